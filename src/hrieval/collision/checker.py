@@ -1,0 +1,231 @@
+"""Batched validity and clearance: (N, dof) joint states -> valid mask and clearance, in one call.
+
+Robot and attached bodies are covered by spheres (:mod:`hrieval.robot.spheres`); the world is a signed
+distance grid (:mod:`hrieval.scene.field`) covering everything the robot can reach. For sphere ``s`` with
+centre ``c_s(q)`` and radius ``r_s`` the checker reads the grid at the nearest cell centre and reports
+
+    clearance(q) = max(0, min_s [ grid(c_s(q)) - h·sqrt(3)/2 - r_s ])
+
+which is a lower bound of the true robot-to-world distance (the spheres contain the links; the grid term is
+a lower bound of the distance of the centre). A state is valid when that minimum is positive, it is within
+the joint limits, and no pair of coarse spheres on links that may collide overlaps (self-collision).
+
+Links that never move (the base, on the table) are not checked against the world: their contact with the
+table is part of the scene, as in MoveIt's allowed collision matrix.
+
+Data layout: sphere centres are produced directly in grid units, (S, 3, N), by one matrix product per link
+on the column-major rotations of :mod:`hrieval.robot.kinematics`, so one integer conversion and one ``take``
+read the whole batch; index arithmetic is int32 and distances stay float32.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hrieval.robot.kinematics import Kinematics
+from hrieval.robot.model import RobotModel
+from hrieval.robot.spheres import RobotSpheres, SphereSet, static_links
+from hrieval.scene.field import DistanceGrid, GridSpec
+from hrieval.scene.world import World
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    valid: np.ndarray
+    """(N,) bool."""
+    clearance: np.ndarray
+    """(N,) float64 metres; 0 where invalid."""
+
+
+@dataclass(frozen=True)
+class _LinkSpheres:
+    link: int
+    center: np.ndarray  # (S_l, 3) local centres (grid units for env spheres, metres for self)
+    first: int  # index of the first sphere of this link in the stacked array
+    count: int
+
+
+def _group(spheres: SphereSet, keep: np.ndarray, scale: float) -> tuple[list[_LinkSpheres], np.ndarray]:
+    groups, radii, start = [], [], 0
+    for link in dict.fromkeys(spheres.link[keep].tolist()):
+        sel = keep & (spheres.link == link)
+        groups.append(
+            _LinkSpheres(int(link), (spheres.center[sel] * scale).astype(np.float32), start, int(sel.sum()))
+        )
+        radii.append(spheres.radius[sel])
+        start += int(sel.sum())
+    return groups, np.concatenate(radii) if radii else np.zeros(0)
+
+
+def reach_bounds(model: RobotModel, spheres: SphereSet) -> tuple[np.ndarray, np.ndarray]:
+    """A box that contains every sphere for every joint state (a chain-length bound, not sampled).
+
+    For a sphere on link k, its centre lies within ``sum |t_j| + |c|`` of the origin of the first moving
+    link on its path from the root (t_j: joint-origin translations from there on, c: local centre).
+    """
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    kin = Kinematics(model)
+    R, p = kin.forward(np.zeros((1, model.dof)))
+    for s in range(len(spheres)):
+        chain = []
+        i = int(spheres.link[s])
+        while i >= 0:
+            chain.append(i)
+            i = int(model.link_parent[i])
+        chain.reverse()
+        moving = [i for i in chain if model.link_joint[i] >= 0]
+        if not moving:
+            c = R[chain[-1]][:, :, 0].T @ spheres.center[s] + p[chain[-1]][:, 0]
+            lo, hi = np.minimum(lo, c - spheres.radius[s]), np.maximum(hi, c + spheres.radius[s])
+            continue
+        first = moving[0]
+        anchor = p[first][:, 0]  # the first moving joint's origin does not move
+        reach = sum(np.linalg.norm(model.parent_T_link[i][:3, 3]) for i in chain[chain.index(first) + 1 :])
+        reach += np.linalg.norm(spheres.center[s]) + spheres.radius[s]
+        lo, hi = np.minimum(lo, anchor - reach), np.maximum(hi, anchor + reach)
+    return lo, hi
+
+
+class CollisionChecker:
+    """Validity and clearance of many joint states of ``model`` (with spheres) in ``world``."""
+
+    def __init__(
+        self,
+        model: RobotModel,
+        spheres: RobotSpheres,
+        world: World,
+        *,
+        resolution: float = 0.015,
+        padding: float = 0.0,
+    ) -> None:
+        self.model = model
+        self.spheres = spheres
+        self.world = world
+        self.padding = float(padding)
+        fixed = static_links(model)
+        env_keep = np.array([int(li) not in fixed for li in spheres.fine.link])
+        lo, hi = reach_bounds(
+            model,
+            SphereSet(
+                spheres.fine.link[env_keep],
+                spheres.fine.center[env_keep],
+                spheres.fine.radius[env_keep],
+                tuple(b for b, k in zip(spheres.fine.body, env_keep, strict=True) if k),
+            ),
+        )
+        self.spec = GridSpec.covering(lo - resolution, hi + resolution, resolution)
+        self._static = world.grid(self.spec)
+        self._field = self._static
+        self._flat = self._static.values.ravel()
+        inv = 1.0 / resolution
+        self._env, radii = _group(spheres.fine, env_keep, inv)
+        self._env_margin = (radii + self._static.error_bound + self.padding)[:, None].astype(np.float32)
+        self._env_bodies = tuple(b for b, k in zip(spheres.fine.body, env_keep, strict=True) if k)
+        # Centre in grid units + 0.5, so truncation to int is rounding to the nearest cell (all positive).
+        self._offset = (-np.asarray(self.spec.origin) * inv + 0.5)[:, None].astype(np.float32)
+        nx, ny, nz = self.spec.shape
+        self._strides = (ny * nz, nz)
+        self._inv = inv
+        used = np.unique(spheres.self_pairs) if len(spheres.self_pairs) else np.zeros(0, dtype=np.int64)
+        keep_self = np.zeros(len(spheres.coarse), dtype=bool)
+        keep_self[used] = True
+        self._self, _ = _group(spheres.coarse, keep_self, 1.0)
+        order = (
+            np.concatenate([np.flatnonzero(keep_self & (spheres.coarse.link == g.link)) for g in self._self])
+            if self._self
+            else np.zeros(0, dtype=np.int64)
+        )
+        remap = {int(old): new for new, old in enumerate(order)}
+        pairs = np.array([[remap[a], remap[b]] for a, b in spheres.self_pairs], dtype=np.int64).reshape(-1, 2)
+        self._pa, self._pb = pairs[:, 0], pairs[:, 1]
+        rr = spheres.coarse.radius[order]
+        self._pair_r2 = ((rr[self._pa] + rr[self._pb]) ** 2)[:, None].astype(np.float32)
+        self._self_links = {g.link for g in self._self}
+        links = {self.model.link_names[g.link] for g in self._env + self._self}
+        self._kin = Kinematics(model, sorted(links))
+
+    # -- world updates ------------------------------------------------------------------------------
+    def set_dynamic_field(self, grid: DistanceGrid | None) -> None:
+        """Add obstacles seen by perception (a grid with this checker's ``spec``); None removes them."""
+        self._field = self._static if grid is None else self._static.minimum(grid)
+        self._flat = self._field.values.ravel()
+
+    @property
+    def field(self) -> DistanceGrid:
+        return self._field
+
+    # -- the batched call ---------------------------------------------------------------------------
+    def check(self, q: np.ndarray) -> CheckResult:
+        """Validity (N,) bool and clearance (N,) metres of joint states q (N, dof)."""
+        q = self.model.check_joint_array(q)
+        R, p = self._kin.forward(q, dtype=np.float32)
+        env = self._env_distance(R, p)
+        valid = (env > 0.0) & self.model.within_bounds(q)
+        if len(self._pa):
+            # Self-collision only decides states that passed the world check (short-circuit "and").
+            todo = np.flatnonzero(valid)
+            if len(todo) == len(valid):
+                valid &= ~self._self_collision(R, p)
+            elif len(todo):
+                sub_R = {k: v[:, :, todo] for k, v in R.items() if k in self._self_links}
+                sub_p = {k: v[:, todo] for k, v in p.items() if k in self._self_links}
+                valid[todo] = ~self._self_collision(sub_R, sub_p)
+        return CheckResult(valid, np.where(valid, env, 0.0))
+
+    def is_valid(self, q: np.ndarray) -> np.ndarray:
+        return self.check(q).valid
+
+    def _centres(self, groups: list[_LinkSpheres], R, p, scale: float, offset) -> np.ndarray:
+        n = p[groups[0].link].shape[1]
+        total = groups[-1].first + groups[-1].count
+        out = np.empty((total, 3 * n), dtype=np.float32)
+        for g in groups:
+            block = out[g.first : g.first + g.count]
+            np.matmul(g.center, R[g.link].reshape(3, 3 * n), out=block)
+            block += (p[g.link] * np.float32(scale) + offset).reshape(1, 3 * n)
+        return out.reshape(total, 3, n)
+
+    def _env_distance(self, R, p) -> np.ndarray:
+        """(N,) min over environment spheres of grid distance - radius - grid error - padding."""
+        G = self._centres(self._env, R, p, self._inv, self._offset)
+        idx = G.astype(np.int32)
+        flat = idx[:, 0] * np.int32(self._strides[0])
+        flat += idx[:, 1] * np.int32(self._strides[1])
+        flat += idx[:, 2]
+        np.clip(flat, 0, self._flat.size - 1, out=flat)
+        vals = self._flat.take(flat)
+        vals -= self._env_margin
+        return vals.min(axis=0).astype(np.float64)  # (N,) float64 for callers
+
+    def _self_collision(self, R, p) -> np.ndarray:
+        C = self._centres(self._self, R, p, 1.0, np.float32(0.0))
+        d = C[self._pa] - C[self._pb]
+        d *= d
+        d2 = d.sum(axis=1)
+        return (d2 < self._pair_r2).any(axis=0)
+
+    # -- diagnostics --------------------------------------------------------------------------------
+    def sphere_distances(self, q: np.ndarray) -> tuple[np.ndarray, tuple[str, ...]]:
+        """(N, S) per-sphere lower-bound distance to the world and the body of each sphere (for reports)."""
+        q = self.model.check_joint_array(q)
+        R, p = self._kin.forward(q, dtype=np.float32)
+        G = self._centres(self._env, R, p, self._inv, self._offset)
+        idx = G.astype(np.intp)
+        flat = np.clip(
+            idx[:, 0] * self._strides[0] + idx[:, 1] * self._strides[1] + idx[:, 2], 0, self._flat.size - 1
+        )
+        return (self._flat.take(flat) - self._env_margin).T.astype(np.float64), self._env_bodies
+
+    def sphere_centres_world(self, q: np.ndarray) -> np.ndarray:
+        """(N, S, 3) world positions of the environment spheres (for rendering and the self filter)."""
+        q = self.model.check_joint_array(q)
+        R, p = self._kin.forward(q, dtype=np.float32)
+        G = self._centres(self._env, R, p, 1.0, np.zeros((3, 1), dtype=np.float32))
+        return np.transpose(G, (2, 0, 1))
+
+    @property
+    def env_radii(self) -> np.ndarray:
+        """(S,) radii of the environment spheres (same order as sphere_centres_world)."""
+        return self._env_margin[:, 0].astype(np.float64) - self._static.error_bound - self.padding

@@ -1,0 +1,315 @@
+"""Robot description: a URDF loaded into a flat kinematic tree that batched kinematics can walk.
+
+The default robot is the UR3 (CB series) of PyPI ``example-robot-data`` (``ur3_robot.urdf``, upstream
+ros-industrial ``universal_robot``, BSD). Any other URDF can be given by path; ``package://`` mesh URIs are
+resolved against the ``share`` folder of the cmeel prefix and against ``package_dirs``.
+
+Frames: the model's root is the URDF root link (``world`` for the UR3 files, with ``base_link`` on it).
+Units: metres, radians.
+"""
+
+from __future__ import annotations
+
+import site
+from dataclasses import dataclass, field
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+
+from hrieval.errors import RobotModelError
+
+#: Robots the package knows by name; each maps to a URDF inside example-robot-data.
+KNOWN_ROBOTS = {
+    "ur3": "robots/ur_description/urdf/ur3_robot.urdf",
+    "ur3_joint_limited": "robots/ur_description/urdf/ur3_joint_limited_robot.urdf",
+    "ur5": "robots/ur_description/urdf/ur5_robot.urdf",
+    "ur10": "robots/ur_description/urdf/ur10_robot.urdf",
+}
+
+#: Joint acceleration limits (rad/s^2) used where a URDF states none. UR's own controller caps joint
+#: acceleration far higher; this is the conservative default of the ur_robot_driver MoveIt configs.
+DEFAULT_ACCELERATION_LIMIT = np.pi
+
+
+@dataclass(frozen=True)
+class CollisionGeometry:
+    """One collision element of a link."""
+
+    kind: str
+    """"mesh", "box", "cylinder" or "sphere"."""
+    link_T_geom: np.ndarray
+    """(4, 4) float64 pose of the geometry in its link's frame."""
+    mesh_path: Path | None = None
+    """Absolute path of the mesh file (kind == "mesh")."""
+    scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    """Mesh scale factors."""
+    size: tuple[float, ...] = ()
+    """Box (x, y, z) size, cylinder (radius, length) or sphere (radius,), metres."""
+
+
+@dataclass(frozen=True)
+class RobotModel:
+    """A robot as a kinematic tree of links in topological order (parents before children).
+
+    ``link_parent[i]`` is the index of link ``i``'s parent (-1 for the root), ``parent_T_link[i]`` the fixed
+    transform of its joint origin, and ``link_joint[i]`` the index in the joint vector ``q`` of the joint
+    that moves it (-1 when the joint is fixed).
+    """
+
+    name: str
+    urdf_path: Path
+    joint_names: tuple[str, ...]
+    """Actuated joints, in the order of the joint vector q."""
+    lower: np.ndarray
+    """(dof,) float64 lower position limits, rad (or m for prismatic joints)."""
+    upper: np.ndarray
+    """(dof,) float64 upper position limits."""
+    velocity_limit: np.ndarray
+    """(dof,) float64 velocity limits, rad/s."""
+    acceleration_limit: np.ndarray
+    """(dof,) float64 acceleration limits, rad/s^2 (URDF has none: DEFAULT_ACCELERATION_LIMIT)."""
+    link_names: tuple[str, ...]
+    link_parent: np.ndarray
+    """(L,) int64 parent link index, -1 for the root."""
+    parent_T_link: np.ndarray
+    """(L, 4, 4) float64 fixed joint-origin transforms."""
+    link_joint: np.ndarray
+    """(L,) int64 index into q of the joint moving each link, -1 if fixed."""
+    joint_axis: np.ndarray
+    """(L, 3) float64 unit axis of each link's joint in the joint frame (zeros where fixed)."""
+    joint_prismatic: np.ndarray
+    """(L,) bool, True where the joint is prismatic."""
+    collision: dict[str, tuple[CollisionGeometry, ...]] = field(default_factory=dict)
+    """Collision geometry per link name (links without geometry are absent)."""
+    disabled_pairs: frozenset[frozenset[str]] = frozenset()
+    """Link pairs never checked for self-collision (adjacent links, SRDF ``disable_collisions``)."""
+
+    @property
+    def dof(self) -> int:
+        return len(self.joint_names)
+
+    def link_index(self, name: str) -> int:
+        try:
+            return self.link_names.index(name)
+        except ValueError:
+            raise RobotModelError(
+                f"robot {self.name!r} has no link {name!r}; links: {', '.join(self.link_names)}"
+            ) from None
+
+    def within_bounds(self, q: np.ndarray) -> np.ndarray:
+        """(N,) bool: each row of q (N, dof) lies within the position limits."""
+        q = np.atleast_2d(q)
+        return np.all((q >= self.lower) & (q <= self.upper), axis=1)
+
+    def check_joint_array(self, q: np.ndarray) -> np.ndarray:
+        """Return q as a (N, dof) float64 array, or raise saying which shape was given."""
+        arr = np.asarray(q, dtype=np.float64)
+        if arr.ndim == 1:
+            arr = arr[None, :]
+        if arr.ndim != 2 or arr.shape[1] != self.dof:
+            raise RobotModelError(
+                f"joint array must have shape (N, {self.dof}) for robot {self.name!r} "
+                f"(joints {', '.join(self.joint_names)}); got shape {np.shape(q)}"
+            )
+        return arr
+
+
+def share_dir() -> Path:
+    """The ``share`` folder of example-robot-data's cmeel prefix (where ``package://`` URIs point)."""
+    for base in site.getsitepackages() + [site.getusersitepackages()]:
+        candidate = Path(base) / "cmeel.prefix" / "share"
+        if (candidate / "example-robot-data").is_dir():
+            return candidate
+    raise RobotModelError(
+        "example-robot-data is not installed (needed for the default UR3 model): pip install example-robot-data"
+    )
+
+
+def resolve_robot_path(robot: str | Path) -> Path:
+    """A known robot name (see KNOWN_ROBOTS) or a path to a URDF file."""
+    if isinstance(robot, str) and robot.lower() in KNOWN_ROBOTS:
+        return share_dir() / "example-robot-data" / KNOWN_ROBOTS[robot.lower()]
+    path = Path(robot)
+    if path.suffix.lower() != ".urdf" or not path.is_file():
+        raise RobotModelError(
+            f"robot {str(robot)!r} is neither a known robot name ({', '.join(sorted(KNOWN_ROBOTS))}) "
+            f"nor an existing .urdf file"
+        )
+    return path
+
+
+def _resolve_uri(uri: str, urdf_dir: Path, package_dirs: tuple[Path, ...]) -> Path:
+    if uri.startswith("package://"):
+        rel = uri[len("package://") :]
+        for base in package_dirs:
+            if (base / rel).exists():
+                return base / rel
+        raise RobotModelError(
+            f"mesh {uri!r} not found under the package folders {', '.join(map(str, package_dirs))}"
+        )
+    if uri.startswith("file://"):
+        uri = uri[len("file://") :]
+    path = Path(uri)
+    return path if path.is_absolute() else urdf_dir / path
+
+
+def _origin(matrix) -> np.ndarray:
+    return np.eye(4) if matrix is None else np.asarray(matrix, dtype=np.float64)
+
+
+def _srdf_disabled(urdf_path: Path) -> set[frozenset[str]]:
+    """disable_collisions pairs of an SRDF next to the URDF (../srdf/<name>.srdf or the UR3 gripper SRDF)."""
+    import xml.etree.ElementTree as ET
+
+    stem = urdf_path.stem.replace("_robot", "").replace("_joint_limited", "")
+    srdf_dir = urdf_path.parent.parent / "srdf"
+    pairs: set[frozenset[str]] = set()
+    for candidate in (srdf_dir / f"{stem}.srdf", srdf_dir / f"{stem}_gripper.srdf"):
+        if candidate.is_file():
+            root = ET.parse(candidate).getroot()
+            for el in root.iter("disable_collisions"):
+                pairs.add(frozenset((el.get("link1"), el.get("link2"))))
+            break
+    return pairs
+
+
+@cache
+def load_robot(robot: str | Path = "ur3", *, package_dirs: tuple[Path, ...] = ()) -> RobotModel:
+    """Load a robot by known name or URDF path into a :class:`RobotModel`.
+
+    Raises :class:`RobotModelError` naming the file and the problem when the URDF does not parse, has an
+    unsupported joint type, or references meshes that do not exist.
+    """
+    import yourdfpy
+
+    path = resolve_robot_path(robot)
+    dirs = tuple(Path(p) for p in package_dirs)
+    try:
+        dirs = dirs + (share_dir(),)
+    except RobotModelError:
+        pass
+    try:
+        urdf = yourdfpy.URDF.load(
+            str(path),
+            build_scene_graph=False,
+            load_meshes=False,
+            load_collision_meshes=False,
+        )
+    except Exception as exc:  # yourdfpy/lxml raise many kinds
+        raise RobotModelError(f"cannot load URDF {path}: {exc}") from exc
+    if not urdf.robot.links:
+        raise RobotModelError(f"URDF {path} defines no links")
+
+    joints = urdf.robot.joints
+    child_of = {j.child: j for j in joints}
+    children: dict[str, list] = {}
+    for j in joints:
+        children.setdefault(j.parent, []).append(j)
+    roots = [link.name for link in urdf.robot.links if link.name not in child_of]
+    if len(roots) != 1:
+        raise RobotModelError(f"URDF {path} must have exactly one root link; found {roots}")
+
+    order: list[str] = []
+    stack = [roots[0]]
+    while stack:
+        name = stack.pop()
+        order.append(name)
+        stack.extend(j.child for j in reversed(children.get(name, [])))
+
+    actuated = [j for j in joints if j.type in ("revolute", "continuous", "prismatic")]
+    unsupported = [
+        f"{j.name} ({j.type})"
+        for j in joints
+        if j.type not in ("revolute", "continuous", "prismatic", "fixed")
+    ]
+    if unsupported:
+        raise RobotModelError(
+            f"URDF {path}: unsupported joint types {', '.join(unsupported)}; supported: revolute, continuous, "
+            "prismatic, fixed"
+        )
+    if any(j.mimic is not None for j in actuated):
+        raise RobotModelError(f"URDF {path}: mimic joints are not supported")
+    # Keep the joint vector in the URDF's order of actuated joints along the tree walk.
+    actuated.sort(key=lambda j: order.index(j.child))
+    jindex = {j.name: i for i, j in enumerate(actuated)}
+
+    L = len(order)
+    link_parent = np.full(L, -1, dtype=np.int64)
+    parent_T_link = np.tile(np.eye(4), (L, 1, 1))
+    link_joint = np.full(L, -1, dtype=np.int64)
+    joint_axis = np.zeros((L, 3))
+    joint_prismatic = np.zeros(L, dtype=bool)
+    disabled: set[frozenset[str]] = set()
+    for i, name in enumerate(order):
+        j = child_of.get(name)
+        if j is None:
+            continue
+        link_parent[i] = order.index(j.parent)
+        parent_T_link[i] = _origin(j.origin)
+        disabled.add(frozenset((j.parent, j.child)))
+        if j.name in jindex:
+            link_joint[i] = jindex[j.name]
+            axis = np.asarray(j.axis if j.axis is not None else (1.0, 0.0, 0.0), dtype=np.float64)
+            joint_axis[i] = axis / np.linalg.norm(axis)
+            joint_prismatic[i] = j.type == "prismatic"
+
+    lower, upper, vel = [], [], []
+    for j in actuated:
+        lim = j.limit
+        if j.type == "continuous" or lim is None or lim.lower is None or lim.upper is None:
+            lo, hi = -np.pi, np.pi
+        else:
+            lo, hi = float(lim.lower), float(lim.upper)
+        lower.append(lo)
+        upper.append(hi)
+        vel.append(float(lim.velocity) if lim is not None and lim.velocity else np.pi)
+
+    collision: dict[str, tuple[CollisionGeometry, ...]] = {}
+    for link in urdf.robot.links:
+        geoms = []
+        for c in link.collisions:
+            g = c.geometry
+            T = _origin(c.origin)
+            if g.mesh is not None:
+                mesh_path = _resolve_uri(g.mesh.filename, path.parent, dirs)
+                if not mesh_path.is_file():
+                    raise RobotModelError(
+                        f"URDF {path}: mesh {mesh_path} of link {link.name!r} does not exist"
+                    )
+                scale = g.mesh.scale if g.mesh.scale is not None else (1.0, 1.0, 1.0)
+                scale = tuple(np.broadcast_to(np.asarray(scale, dtype=float), (3,)).tolist())
+                geoms.append(CollisionGeometry("mesh", T, mesh_path=mesh_path, scale=scale))
+            elif g.box is not None:
+                geoms.append(CollisionGeometry("box", T, size=tuple(map(float, g.box.size))))
+            elif g.cylinder is not None:
+                geoms.append(
+                    CollisionGeometry(
+                        "cylinder", T, size=(float(g.cylinder.radius), float(g.cylinder.length))
+                    )
+                )
+            elif g.sphere is not None:
+                geoms.append(CollisionGeometry("sphere", T, size=(float(g.sphere.radius),)))
+        if geoms:
+            collision[link.name] = tuple(geoms)
+
+    disabled |= _srdf_disabled(path)
+    return RobotModel(
+        name=urdf.robot.name
+        if not isinstance(robot, str) or robot.lower() not in KNOWN_ROBOTS
+        else robot.lower(),
+        urdf_path=path,
+        joint_names=tuple(j.name for j in actuated),
+        lower=np.array(lower),
+        upper=np.array(upper),
+        velocity_limit=np.array(vel),
+        acceleration_limit=np.full(len(actuated), DEFAULT_ACCELERATION_LIMIT),
+        link_names=tuple(order),
+        link_parent=link_parent,
+        parent_T_link=parent_T_link,
+        link_joint=link_joint,
+        joint_axis=joint_axis,
+        joint_prismatic=joint_prismatic,
+        collision=collision,
+        disabled_pairs=frozenset(disabled),
+    )

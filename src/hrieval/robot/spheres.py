@@ -1,0 +1,334 @@
+"""Collision spheres fitted to each link's collision geometry, so that the geometry lies inside their union.
+
+Fitting (conservative by construction): the surface is subdivided until no triangle edge is longer than
+``e``; every surface point then lies within ``e / sqrt(3)`` of a vertex of its triangle (the circumradius
+bound of a triangle whose longest edge is ``e``). The vertices are clustered with k-means; each cluster's
+sphere has radius ``max |v - c| + e / sqrt(3)``. K grows until every radius is at most the link's target
+radius, ``max(min_radius, smallest extent / 2 + bulge)``: a sphere may stand out of a link's thickness by
+at most ``bulge`` (1.5 cm by default), which bounds how much the sphere model under-reports clearance.
+
+Covering the surface is enough for contact with anything that is not wholly inside the link: an obstacle
+that contains a whole link also contains its surface spheres' centres, which the signed distance field
+reports as negative.
+
+Two sets are fitted: *fine* spheres for robot-vs-world checks and clearance, and *coarse* spheres (few per
+link) for self-collision between link pairs that are not disabled (adjacent links, SRDF pairs).
+
+Fits are cached under ``$HRIEVAL_CACHE`` (default ``~/.cache/hrieval``) keyed by the geometry files and the
+parameters, since k-means over ~10^5 vertices takes a fraction of a second per link.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hrieval.errors import RobotModelError
+from hrieval.robot.model import CollisionGeometry, RobotModel
+
+SPHERES_VERSION = 1
+
+
+@dataclass(frozen=True)
+class AttachedBox:
+    """A box rigidly attached to a robot link (the phone at ``tool0`` in the paper's setup)."""
+
+    name: str
+    """Name used for the attached body in results and messages."""
+    link: str
+    """Link it is attached to."""
+    link_T_box: np.ndarray
+    """(4, 4) float64 pose of the box centre in the link frame."""
+    size: tuple[float, float, float]
+    """Box edge lengths (x, y, z), metres."""
+
+
+def phone_at_tool0(
+    size: tuple[float, float, float] = (0.156, 0.075, 0.008), *, link: str = "tool0"
+) -> AttachedBox:
+    """The paper's OnePlus 6 (about 0.156 × 0.075 × 0.008 m), back on the flange, screen along tool0 +z."""
+    T = np.eye(4)
+    T[2, 3] = size[2] / 2.0
+    return AttachedBox(name="phone", link=link, link_T_box=T, size=size)
+
+
+@dataclass(frozen=True)
+class SphereSet:
+    """Spheres in link frames; the robot pose places them in the world."""
+
+    link: np.ndarray
+    """(S,) int64 index of each sphere's link in RobotModel.link_names."""
+    center: np.ndarray
+    """(S, 3) float64 centres in their link frame, metres."""
+    radius: np.ndarray
+    """(S,) float64 radii, metres."""
+    body: tuple[str, ...]
+    """(S,) name of the body each sphere covers: the link name, or the attached body's name."""
+
+    def __len__(self) -> int:
+        return len(self.radius)
+
+
+@dataclass(frozen=True)
+class RobotSpheres:
+    """Fine and coarse sphere models of a robot with its attached bodies, and the self-collision pairs."""
+
+    fine: SphereSet
+    coarse: SphereSet
+    self_pairs: np.ndarray
+    """(P, 2) int64 indices into ``coarse`` of sphere pairs checked for self-collision."""
+    attached: tuple[AttachedBox, ...]
+
+
+def _geometry_mesh(geom: CollisionGeometry):
+    import trimesh
+
+    if geom.kind == "mesh":
+        mesh = trimesh.load(geom.mesh_path, force="mesh")
+        mesh.apply_scale(geom.scale) if len(set(geom.scale)) == 1 else mesh.apply_transform(
+            np.diag([*geom.scale, 1])
+        )
+    elif geom.kind == "box":
+        mesh = trimesh.creation.box(extents=geom.size)
+    elif geom.kind == "cylinder":
+        mesh = trimesh.creation.cylinder(radius=geom.size[0], height=geom.size[1], sections=32)
+        # A faceted cylinder lies inside the true one; grow it so the true surface is inside the facets.
+        mesh.apply_scale(1.0 / np.cos(np.pi / 32))
+    elif geom.kind == "sphere":
+        mesh = trimesh.creation.icosphere(subdivisions=3, radius=geom.size[0] / np.cos(np.pi / 20))
+    else:  # pragma: no cover - RobotModel only produces the kinds above
+        raise RobotModelError(f"unsupported collision geometry kind {geom.kind!r}")
+    mesh.apply_transform(geom.link_T_geom)
+    return mesh
+
+
+def fit_spheres(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    *,
+    max_edge: float = 0.005,
+    spacing: float = 0.045,
+    min_radius: float = 0.025,
+    bulge: float = 0.015,
+    refine: bool = True,
+    seed: int = 0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Spheres (centres (K, 3), radii (K,)) whose union contains the triangle surface (vertices, faces)."""
+    import trimesh
+    from scipy.cluster.vq import kmeans2
+
+    v, _ = trimesh.remesh.subdivide_to_size(vertices, faces, max_edge=max_edge, max_iter=20)
+    v = np.unique(np.round(v, 9), axis=0)
+    slack = max_edge / np.sqrt(3.0)
+    extent = v.max(axis=0) - v.min(axis=0)
+    target = max(min_radius, 0.5 * float(extent.min()) + bulge)
+    k = max(1, int(np.ceil(float(extent.max()) / spacing)))
+    rng = np.random.default_rng(seed)
+    while True:
+        k_eff = min(k, len(v))
+        if k_eff == 1:
+            centers = v.mean(axis=0, keepdims=True)
+            label = np.zeros(len(v), dtype=int)
+        else:
+            centers, label = kmeans2(v, k_eff, minit="++", seed=rng, iter=30)
+        used = np.unique(label)
+        centers = centers[used]
+        label = np.searchsorted(used, label)
+        d = np.linalg.norm(v - centers[label], axis=1)
+        radii = np.zeros(len(centers))
+        np.maximum.at(radii, label, d)
+        radii += slack
+        if not refine or radii.max() <= target or k >= 64:
+            return centers, radii
+        k += 1
+
+
+def _cache_key(model: RobotModel, attached: tuple[AttachedBox, ...], params: dict) -> str:
+    h = hashlib.sha256()
+    h.update(json.dumps({"v": SPHERES_VERSION, **params}, sort_keys=True).encode())
+    for link, geoms in sorted(model.collision.items()):
+        h.update(link.encode())
+        for g in geoms:
+            h.update(g.kind.encode() + np.asarray(g.link_T_geom).tobytes() + repr((g.scale, g.size)).encode())
+            if g.mesh_path is not None:
+                h.update(g.mesh_path.read_bytes())
+    for a in attached:
+        h.update(repr((a.name, a.link, a.size)).encode() + np.asarray(a.link_T_box).tobytes())
+    return h.hexdigest()[:24]
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("HRIEVAL_CACHE", Path.home() / ".cache" / "hrieval"))
+
+
+def robot_spheres(
+    model: RobotModel,
+    *,
+    attached: tuple[AttachedBox, ...] = (),
+    fine_spacing: float = 0.045,
+    coarse_spacing: float = 0.10,
+    max_edge: float = 0.005,
+    min_radius: float = 0.025,
+    bulge: float = 0.015,
+    use_cache: bool = True,
+) -> RobotSpheres:
+    """Fit (or load from the cache) the fine and coarse sphere models of ``model`` with ``attached`` bodies."""
+    import trimesh
+
+    params = {
+        "fine": fine_spacing,
+        "coarse": coarse_spacing,
+        "edge": max_edge,
+        "rmin": min_radius,
+        "bulge": bulge,
+    }
+    key = _cache_key(model, attached, params)
+    path = cache_dir() / "spheres" / f"{model.name}-{key}.npz"
+    bodies: list[tuple[str, int, object]] = []
+    for link, geoms in model.collision.items():
+        meshes = [_geometry_mesh(g) for g in geoms]
+        bodies.append((link, model.link_index(link), trimesh.util.concatenate(meshes)))
+    for a in attached:
+        box = trimesh.creation.box(extents=a.size)
+        box.apply_transform(a.link_T_box)
+        bodies.append((a.name, model.link_index(a.link), box))
+    if not bodies:
+        raise RobotModelError(f"robot {model.name!r} has no collision geometry to fit spheres to")
+
+    sets = {}
+    if use_cache and path.is_file():
+        data = np.load(path, allow_pickle=False)
+        for kind in ("fine", "coarse"):
+            sets[kind] = SphereSet(
+                link=data[f"{kind}_link"],
+                center=data[f"{kind}_center"],
+                radius=data[f"{kind}_radius"],
+                body=tuple(str(b) for b in data[f"{kind}_body"]),
+            )
+    else:
+        for kind, spacing, refine in (("fine", fine_spacing, True), ("coarse", coarse_spacing, False)):
+            links, centers, radii, names = [], [], [], []
+            for name, li, mesh in bodies:
+                c, r = fit_spheres(
+                    np.asarray(mesh.vertices),
+                    np.asarray(mesh.faces),
+                    max_edge=max_edge,
+                    spacing=spacing,
+                    min_radius=min_radius,
+                    bulge=bulge,
+                    refine=refine,
+                )
+                links += [li] * len(r)
+                centers.append(c)
+                radii.append(r)
+                names += [name] * len(r)
+            sets[kind] = SphereSet(
+                link=np.array(links, dtype=np.int64),
+                center=np.vstack(centers),
+                radius=np.concatenate(radii),
+                body=tuple(names),
+            )
+        if use_cache:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(".tmp.npz")
+            np.savez(
+                tmp,
+                **{
+                    f"{kind}_{field}": np.asarray(getattr(s, field))
+                    for kind, s in sets.items()
+                    for field in ("link", "center", "radius", "body")
+                },
+            )
+            os.replace(tmp, path)
+
+    return RobotSpheres(
+        fine=sets["fine"],
+        coarse=sets["coarse"],
+        self_pairs=_self_pairs(model, sets["coarse"], attached),
+        attached=attached,
+    )
+
+
+def _self_pairs(model: RobotModel, coarse: SphereSet, attached: tuple[AttachedBox, ...]) -> np.ndarray:
+    """Coarse sphere pairs of body pairs that can collide: not adjacent, not disabled, not on the same link.
+
+    An attached body is treated as part of its link for adjacency: it is not checked against its own
+    link, that link's parent and children, or links rigidly fixed to its link.
+    """
+    parent = model.link_parent
+    names = model.link_names
+
+    def rigid_group(i: int) -> set[int]:
+        # Links connected to i through fixed joints only.
+        group = {i}
+        changed = True
+        while changed:
+            changed = False
+            for j in range(len(names)):
+                if j in group:
+                    continue
+                p = int(parent[j])
+                if (
+                    (p in group and model.link_joint[j] < 0)
+                    or (j == p)
+                    or any(int(parent[g]) == j and model.link_joint[g] < 0 for g in group)
+                ):
+                    group.add(j)
+                    changed = True
+        return group
+
+    def neighbours(i: int) -> set[int]:
+        out = set()
+        for g in rigid_group(i):
+            out.add(g)
+            if parent[g] >= 0:
+                out |= rigid_group(int(parent[g]))
+            for j in range(len(names)):
+                if parent[j] == g:
+                    out |= rigid_group(j)
+        return out
+
+    attached_names = {a.name for a in attached}
+    static = _static_links(model)
+    pairs = []
+    for a in range(len(coarse)):
+        for b in range(a + 1, len(coarse)):
+            la, lb = int(coarse.link[a]), int(coarse.link[b])
+            ba, bb = coarse.body[a], coarse.body[b]
+            if ba == bb:
+                continue
+            if la in static and lb in static:
+                continue
+            if frozenset((names[la], names[lb])) in model.disabled_pairs and not (
+                ba in attached_names or bb in attached_names
+            ):
+                continue
+            if lb in neighbours(la):
+                continue
+            pairs.append((a, b))
+    return np.array(pairs, dtype=np.int64).reshape(-1, 2)
+
+
+def _static_links(model: RobotModel) -> set[int]:
+    """Links whose pose does not depend on q (no actuated joint between them and the root)."""
+    static = set()
+    for i in range(len(model.link_names)):
+        j, moving = i, False
+        while j >= 0:
+            if model.link_joint[j] >= 0:
+                moving = True
+                break
+            j = int(model.link_parent[j])
+        if not moving:
+            static.add(i)
+    return static
+
+
+def static_links(model: RobotModel) -> set[int]:
+    """Public form of :func:`_static_links`: indices of links that never move."""
+    return _static_links(model)

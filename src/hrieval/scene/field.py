@@ -1,0 +1,113 @@
+"""Signed distance grids: the precomputed field the batched collision checker reads.
+
+A :class:`DistanceGrid` stores the signed distance (metres, negative inside obstacles) at the centres of a
+regular grid. Looking up the nearest cell centre ``g`` of a point ``p`` gives ``d(g)``; since a distance
+function is 1-Lipschitz, ``d(p) >= d(g) - |p - g| >= d(g) - h·sqrt(3)/2``. The checker subtracts that bound
+(:attr:`DistanceGrid.error_bound`), so a grid lookup never calls a point farther from obstacles than it is.
+
+The perception stage produces grids of the same type from the occupancy map (Euclidean distance transform),
+and :meth:`DistanceGrid.minimum` merges them with the static scene's grid.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from hrieval.errors import SceneError
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    """Geometry of a regular grid: cell (i, j, k) has its centre at ``origin + (i, j, k) * resolution``."""
+
+    origin: tuple[float, float, float]
+    """World position of the centre of cell (0, 0, 0), metres."""
+    shape: tuple[int, int, int]
+    resolution: float
+    """Cell edge, metres."""
+
+    @classmethod
+    def covering(cls, lo: np.ndarray, hi: np.ndarray, resolution: float) -> GridSpec:
+        """The smallest grid of this resolution whose cell centres span the box [lo, hi]."""
+        lo = np.asarray(lo, dtype=float)
+        hi = np.asarray(hi, dtype=float)
+        if resolution <= 0 or not np.all(hi > lo):
+            raise SceneError(
+                f"grid needs resolution > 0 and hi > lo; got resolution={resolution}, lo={lo}, hi={hi}"
+            )
+        shape = np.ceil((hi - lo) / resolution).astype(int) + 1
+        return cls(tuple(lo.tolist()), tuple(int(s) for s in shape), float(resolution))
+
+    @property
+    def error_bound(self) -> float:
+        """Largest distance from a point inside the grid to its nearest cell centre: h·sqrt(3)/2."""
+        return self.resolution * np.sqrt(3.0) / 2.0
+
+    @property
+    def upper(self) -> np.ndarray:
+        """World position of the centre of the last cell."""
+        return np.asarray(self.origin) + (np.asarray(self.shape) - 1) * self.resolution
+
+    def centers(self) -> np.ndarray:
+        """(nx*ny*nz, 3) float64 cell centres in C order."""
+        axes = [self.origin[a] + np.arange(self.shape[a]) * self.resolution for a in range(3)]
+        X, Y, Z = np.meshgrid(*axes, indexing="ij")
+        return np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)
+
+    def contains(self, lo: np.ndarray, hi: np.ndarray) -> bool:
+        return bool(np.all(np.asarray(self.origin) <= lo) and np.all(self.upper >= hi))
+
+
+@dataclass(frozen=True)
+class DistanceGrid:
+    """Signed distance sampled at cell centres, (nx, ny, nz) float32, metres."""
+
+    spec: GridSpec
+    values: np.ndarray
+
+    def __post_init__(self) -> None:
+        if self.values.shape != self.spec.shape:
+            raise SceneError(
+                f"grid values have shape {self.values.shape}; the grid spec says {self.spec.shape}"
+            )
+
+    @property
+    def error_bound(self) -> float:
+        return self.spec.error_bound
+
+    def lookup(self, points: np.ndarray) -> np.ndarray:
+        """(M,) value at the nearest cell centre of each point (M, 3); points outside are clamped to the grid."""
+        spec = self.spec
+        idx = np.rint((points - np.asarray(spec.origin)) / spec.resolution).astype(np.intp)
+        np.clip(idx, 0, np.asarray(spec.shape) - 1, out=idx)
+        return self.values[idx[:, 0], idx[:, 1], idx[:, 2]]
+
+    def minimum(self, other: DistanceGrid) -> DistanceGrid:
+        """Cell-wise minimum with a grid of the same spec (the union of both obstacle sets)."""
+        if other.spec != self.spec:
+            raise SceneError(f"cannot merge grids of different geometry: {self.spec} vs {other.spec}")
+        return DistanceGrid(self.spec, np.minimum(self.values, other.values))
+
+
+def grid_from_sdf(
+    spec: GridSpec, sdf: Callable[[np.ndarray], np.ndarray], *, chunk: int = 1 << 18
+) -> DistanceGrid:
+    """Sample a signed distance function (M, 3) -> (M,) at every cell centre of ``spec``."""
+    axes = [spec.origin[a] + np.arange(spec.shape[a]) * spec.resolution for a in range(3)]
+    nx, ny, nz = spec.shape
+    out = np.empty(nx * ny * nz, dtype=np.float32)
+    # Walk the grid in x-slabs so memory stays bounded on large grids.
+    per_slab = ny * nz
+    Y, Z = np.meshgrid(axes[1], axes[2], indexing="ij")
+    yz = np.stack([Y.ravel(), Z.ravel()], axis=1)
+    slabs = max(1, chunk // per_slab)
+    for i0 in range(0, nx, slabs):
+        xs = axes[0][i0 : i0 + slabs]
+        pts = np.empty((len(xs) * per_slab, 3))
+        pts[:, 0] = np.repeat(xs, per_slab)
+        pts[:, 1:] = np.tile(yz, (len(xs), 1))
+        out[i0 * per_slab : (i0 + len(xs)) * per_slab] = sdf(pts)
+    return DistanceGrid(spec, out.reshape(spec.shape))

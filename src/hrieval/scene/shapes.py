@@ -1,0 +1,74 @@
+"""Analytic obstacle shapes with exact signed distance functions (negative inside), vectorised over points.
+
+All positions are in the world frame (the robot's ``base_link`` frame, z up, table top at z = 0), metres.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Capsule:
+    """Segment a–b swept by a sphere of ``radius`` (a body segment of the person)."""
+
+    name: str
+    a: np.ndarray
+    """(3,) float64 segment start, world frame."""
+    b: np.ndarray
+    """(3,) float64 segment end, world frame."""
+    radius: float
+
+    def signed_distance(self, points: np.ndarray) -> np.ndarray:
+        """(M,) signed distance of points (M, 3): |p - closest point on a–b| - radius."""
+        ab = self.b - self.a
+        denom = float(ab @ ab)
+        ap = points - self.a
+        t = np.zeros(len(points)) if denom == 0.0 else np.clip(ap @ ab / denom, 0.0, 1.0)
+        d = ap - t[:, None] * ab
+        return np.sqrt(np.einsum("ij,ij->i", d, d)) - self.radius
+
+
+@dataclass(frozen=True)
+class Box:
+    """Oriented box (the table, or any user box)."""
+
+    name: str
+    center: np.ndarray
+    """(3,) float64 box centre, world frame."""
+    half_extents: np.ndarray
+    """(3,) float64 half edge lengths."""
+    rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
+    """(3, 3) float64 world_R_box."""
+
+    def signed_distance(self, points: np.ndarray) -> np.ndarray:
+        """(M,) exact box SDF: outside, distance to the surface; inside, minus the distance to the nearest face."""
+        local = (points - self.center) @ self.rotation
+        q = np.abs(local) - self.half_extents
+        outside = np.linalg.norm(np.maximum(q, 0.0), axis=1)
+        inside = np.minimum(q.max(axis=1), 0.0)
+        return outside + inside
+
+
+@dataclass(frozen=True)
+class Sphere:
+    name: str
+    center: np.ndarray
+    """(3,) float64 centre, world frame."""
+    radius: float
+
+    def signed_distance(self, points: np.ndarray) -> np.ndarray:
+        return np.linalg.norm(points - self.center, axis=1) - self.radius
+
+
+Shape = Capsule | Box | Sphere
+
+
+def signed_distance(shapes: tuple[Shape, ...], points: np.ndarray) -> np.ndarray:
+    """(M,) minimum signed distance of points (M, 3) to a set of shapes (+inf when there are none)."""
+    out = np.full(len(points), np.inf)
+    for shape in shapes:
+        np.minimum(out, shape.signed_distance(points), out=out)
+    return out

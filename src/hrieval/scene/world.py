@@ -1,0 +1,93 @@
+"""The world a collision checker reads: the table, the person and any user obstacle, plus dynamic fields.
+
+World frame = the robot's ``base_link`` frame: x towards the person, z up, the table top at z = 0 (the
+robot stands on it). A :class:`World` is immutable; a new scene (the person moved, a new occupancy map)
+is a new World or a new dynamic field handed to the checker.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hrieval.scene.field import DistanceGrid, GridSpec, grid_from_sdf
+from hrieval.scene.person import Placement, person_shapes
+from hrieval.scene.shapes import Box, Shape, signed_distance
+
+
+@dataclass(frozen=True)
+class Table:
+    """The table the robot stands on; its top is the plane z = 0."""
+
+    x_range: tuple[float, float] = (-0.40, 0.60)
+    y_range: tuple[float, float] = (-0.60, 0.60)
+    thickness: float = 0.04
+
+    def shape(self) -> Box:
+        c = np.array([sum(self.x_range) / 2, sum(self.y_range) / 2, -self.thickness / 2])
+        h = np.array(
+            [
+                (self.x_range[1] - self.x_range[0]) / 2,
+                (self.y_range[1] - self.y_range[0]) / 2,
+                self.thickness / 2,
+            ]
+        )
+        return Box("table", c, h)
+
+
+@dataclass(frozen=True)
+class World:
+    """Static obstacles as analytic shapes; the checker samples them into a distance grid once."""
+
+    shapes: tuple[Shape, ...]
+    description: dict = field(default_factory=dict, compare=False)
+    """Scene parameters for provenance (posture, placement, table)."""
+
+    def signed_distance(self, points: np.ndarray) -> np.ndarray:
+        """(M,) exact signed distance of points (M, 3) to the world's obstacles."""
+        return signed_distance(self.shapes, points)
+
+    def fingerprint(self) -> str:
+        h = hashlib.sha256()
+        for s in self.shapes:
+            h.update(type(s).__name__.encode() + s.name.encode())
+            for v in vars(s).values():
+                if isinstance(v, np.ndarray | float | int):
+                    h.update(np.asarray(v, dtype=float).tobytes())
+        return h.hexdigest()[:16]
+
+    def grid(self, spec: GridSpec) -> DistanceGrid:
+        return _grid_cache(self, spec)
+
+
+_GRIDS: dict[tuple[str, GridSpec], DistanceGrid] = {}
+
+
+def _grid_cache(world: World, spec: GridSpec) -> DistanceGrid:
+    key = (world.fingerprint(), spec)
+    if key not in _GRIDS:
+        if len(_GRIDS) > 8:
+            _GRIDS.pop(next(iter(_GRIDS)))
+        _GRIDS[key] = grid_from_sdf(spec, world.signed_distance)
+    return _GRIDS[key]
+
+
+def experiment_world(
+    posture: str, *, placement: Placement = Placement(), table: Table = Table(), extra: tuple[Shape, ...] = ()
+) -> World:
+    """The paper's scene: the table and the seated person in ``posture`` (E1, E2 or E3)."""
+    shapes = (table.shape(), *person_shapes(posture, placement=placement), *extra)
+    return World(
+        shapes=shapes,
+        description={
+            "posture": posture,
+            "person_x": placement.x,
+            "person_y": placement.y,
+            "person_yaw": placement.yaw,
+            "floor_z": placement.floor_z,
+            "table_x": list(table.x_range),
+            "table_y": list(table.y_range),
+        },
+    )
