@@ -8,7 +8,8 @@ centre ``c_s(q)`` and radius ``r_s`` the checker reads the grid at the nearest c
 
 which is a lower bound of the true robot-to-world distance (the spheres contain the links; the grid term is
 a lower bound of the distance of the centre). A state is valid when that minimum is positive, it is within
-the joint limits, and no pair of coarse spheres on links that may collide overlaps (self-collision).
+the joint limits, and no two bodies that may collide overlap (self-collision: one enclosing capsule per
+body, all body pairs at once through a vectorised segment-segment distance).
 
 Links that never move (the base, on the table) are not checked against the world: their contact with the
 table is part of the scene, as in MoveIt's allowed collision matrix.
@@ -51,9 +52,7 @@ def _group(spheres: SphereSet, keep: np.ndarray, scale: float) -> tuple[list[_Li
     groups, radii, start = [], [], 0
     for link in dict.fromkeys(spheres.link[keep].tolist()):
         sel = keep & (spheres.link == link)
-        groups.append(
-            _LinkSpheres(int(link), (spheres.center[sel] * scale).astype(np.float32), start, int(sel.sum()))
-        )
+        groups.append(_LinkSpheres(int(link), (spheres.center[sel] * scale).astype(np.float32), start, int(sel.sum())))
         radii.append(spheres.radius[sel])
         start += int(sel.sum())
     return groups, np.concatenate(radii) if radii else np.zeros(0)
@@ -128,22 +127,40 @@ class CollisionChecker:
         nx, ny, nz = self.spec.shape
         self._strides = (ny * nz, nz)
         self._inv = inv
-        used = np.unique(spheres.self_pairs) if len(spheres.self_pairs) else np.zeros(0, dtype=np.int64)
-        keep_self = np.zeros(len(spheres.coarse), dtype=bool)
-        keep_self[used] = True
-        self._self, _ = _group(spheres.coarse, keep_self, 1.0)
+        # Self-collision: the end points of every capsule of a body in a pair (as radius-0 "spheres"),
+        # and every capsule pair of those body pairs, tested in one vectorised call.
+        cap_link = spheres.body_link[spheres.capsule_body]
+        ends = SphereSet(
+            np.repeat(cap_link, 2),
+            np.stack([spheres.capsule_a, spheres.capsule_b], axis=1).reshape(-1, 3),
+            np.zeros(2 * len(cap_link)),
+            tuple(spheres.bodies[b] for b in spheres.capsule_body for _ in range(2)),
+        )
+        self._pairs = spheres.body_pairs
+        cap_pairs = [
+            (i, j)
+            for a, b in self._pairs
+            for i in np.flatnonzero(spheres.capsule_body == a)
+            for j in np.flatnonzero(spheres.capsule_body == b)
+        ]
+        used = sorted({i for pair in cap_pairs for i in pair})
+        keep = np.zeros(len(ends.radius), dtype=bool)
+        keep[[2 * i for i in used] + [2 * i + 1 for i in used]] = True
+        self._cap_groups, _ = _group(ends, keep, 1.0)
         order = (
-            np.concatenate([np.flatnonzero(keep_self & (spheres.coarse.link == g.link)) for g in self._self])
-            if self._self
+            np.concatenate([np.flatnonzero(keep & (ends.link == g.link)) for g in self._cap_groups])
+            if self._cap_groups
             else np.zeros(0, dtype=np.int64)
         )
-        remap = {int(old): new for new, old in enumerate(order)}
-        pairs = np.array([[remap[a], remap[b]] for a, b in spheres.self_pairs], dtype=np.int64).reshape(-1, 2)
-        self._pa, self._pb = pairs[:, 0], pairs[:, 1]
-        rr = spheres.coarse.radius[order]
-        self._pair_r2 = ((rr[self._pa] + rr[self._pb]) ** 2)[:, None].astype(np.float32)
-        self._self_links = {g.link for g in self._self}
-        links = {self.model.link_names[g.link] for g in self._env + self._self}
+        row = {int(o): k for k, o in enumerate(order)}  # stacked row of end point o (2 per capsule)
+        self._ia = np.array([row[2 * i] for i, _ in cap_pairs], dtype=np.int64)
+        self._ja = np.array([row[2 * i + 1] for i, _ in cap_pairs], dtype=np.int64)
+        self._ib = np.array([row[2 * j] for _, j in cap_pairs], dtype=np.int64)
+        self._jb = np.array([row[2 * j + 1] for _, j in cap_pairs], dtype=np.int64)
+        rad = spheres.capsule_radius
+        self._pair_r2 = np.array([(rad[i] + rad[j]) ** 2 for i, j in cap_pairs], dtype=np.float32)[:, None]
+        self._self_links = {g.link for g in self._cap_groups}
+        links = {self.model.link_names[g.link] for g in self._env + self._cap_groups}
         self._kin = Kinematics(model, sorted(links))
 
     # -- world updates ------------------------------------------------------------------------------
@@ -163,7 +180,7 @@ class CollisionChecker:
         R, p = self._kin.forward(q, dtype=np.float32)
         env = self._env_distance(R, p)
         valid = (env > 0.0) & self.model.within_bounds(q)
-        if len(self._pa):
+        if len(self._pairs):
             # Self-collision only decides states that passed the world check (short-circuit "and").
             todo = np.flatnonzero(valid)
             if len(todo) == len(valid):
@@ -200,11 +217,26 @@ class CollisionChecker:
         return vals.min(axis=0).astype(np.float64)  # (N,) float64 for callers
 
     def _self_collision(self, R, p) -> np.ndarray:
-        C = self._centres(self._self, R, p, 1.0, np.float32(0.0))
-        d = C[self._pa] - C[self._pb]
-        d *= d
-        d2 = d.sum(axis=1)
-        return (d2 < self._pair_r2).any(axis=0)
+        """(N,) bool: some pair of body capsules overlaps (closest points of segments, Ericson 2005 §5.1.9)."""
+        E = self._centres(self._cap_groups, R, p, 1.0, np.float32(0.0))  # (2B, 3, N) capsule end points
+        p1, p2 = E[self._ia], E[self._ib]
+        d1 = E[self._ja] - p1
+        d2 = E[self._jb] - p2
+        r = p1 - p2
+        a = np.maximum((d1 * d1).sum(axis=1), 1e-12)
+        e = np.maximum((d2 * d2).sum(axis=1), 1e-12)
+        f = (d2 * r).sum(axis=1)
+        c = (d1 * r).sum(axis=1)
+        b = (d1 * d2).sum(axis=1)
+        denom = a * e - b * b
+        s = np.clip((b * f - c * e) / np.maximum(denom, 1e-12), 0.0, 1.0)
+        s = np.where(denom > 1e-12, s, 0.0)
+        t = (b * s + f) / e
+        tc = np.clip(t, 0.0, 1.0)
+        s = np.where(t == tc, s, np.clip((tc * b - c) / a, 0.0, 1.0))
+        diff = r + d1 * s[:, None] - d2 * tc[:, None]
+        diff *= diff
+        return (diff.sum(axis=1) < self._pair_r2).any(axis=0)
 
     # -- diagnostics --------------------------------------------------------------------------------
     def sphere_distances(self, q: np.ndarray) -> tuple[np.ndarray, tuple[str, ...]]:
@@ -213,9 +245,7 @@ class CollisionChecker:
         R, p = self._kin.forward(q, dtype=np.float32)
         G = self._centres(self._env, R, p, self._inv, self._offset)
         idx = G.astype(np.intp)
-        flat = np.clip(
-            idx[:, 0] * self._strides[0] + idx[:, 1] * self._strides[1] + idx[:, 2], 0, self._flat.size - 1
-        )
+        flat = np.clip(idx[:, 0] * self._strides[0] + idx[:, 1] * self._strides[1] + idx[:, 2], 0, self._flat.size - 1)
         return (self._flat.take(flat) - self._env_margin).T.astype(np.float64), self._env_bodies
 
     def sphere_centres_world(self, q: np.ndarray) -> np.ndarray:

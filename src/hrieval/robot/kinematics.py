@@ -105,9 +105,7 @@ class Kinematics:
         ``dtype=np.float32`` halves the memory traffic for collision checking (1e-7 relative error).
         """
         n = q.shape[0]
-        R: dict[int, np.ndarray] = {
-            self._root: np.broadcast_to(np.eye(3, dtype=dtype)[:, :, None], (3, 3, n))
-        }
+        R: dict[int, np.ndarray] = {self._root: np.broadcast_to(np.eye(3, dtype=dtype)[:, :, None], (3, 3, n))}
         p: dict[int, np.ndarray] = {self._root: np.zeros((3, n), dtype=dtype)}
         qT = np.ascontiguousarray(q.T, dtype=dtype)
         cos_sin: dict[int, tuple[np.ndarray, np.ndarray]] = {}

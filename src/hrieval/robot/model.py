@@ -20,9 +20,11 @@ import numpy as np
 from hrieval.errors import RobotModelError
 
 #: Robots the package knows by name; each maps to a URDF inside example-robot-data.
+#: ``ur3`` is the joint-limited variant (every joint in [-pi, pi], as MoveIt's UR configs recommend);
+#: ``ur3_full_range`` has the controller's ±2π on all joints but the elbow.
 KNOWN_ROBOTS = {
-    "ur3": "robots/ur_description/urdf/ur3_robot.urdf",
-    "ur3_joint_limited": "robots/ur_description/urdf/ur3_joint_limited_robot.urdf",
+    "ur3": "robots/ur_description/urdf/ur3_joint_limited_robot.urdf",
+    "ur3_full_range": "robots/ur_description/urdf/ur3_robot.urdf",
     "ur5": "robots/ur_description/urdf/ur5_robot.urdf",
     "ur10": "robots/ur_description/urdf/ur10_robot.urdf",
 }
@@ -145,9 +147,7 @@ def _resolve_uri(uri: str, urdf_dir: Path, package_dirs: tuple[Path, ...]) -> Pa
         for base in package_dirs:
             if (base / rel).exists():
                 return base / rel
-        raise RobotModelError(
-            f"mesh {uri!r} not found under the package folders {', '.join(map(str, package_dirs))}"
-        )
+        raise RobotModelError(f"mesh {uri!r} not found under the package folders {', '.join(map(str, package_dirs))}")
     if uri.startswith("file://"):
         uri = uri[len("file://") :]
     path = Path(uri)
@@ -219,9 +219,7 @@ def load_robot(robot: str | Path = "ur3", *, package_dirs: tuple[Path, ...] = ()
 
     actuated = [j for j in joints if j.type in ("revolute", "continuous", "prismatic")]
     unsupported = [
-        f"{j.name} ({j.type})"
-        for j in joints
-        if j.type not in ("revolute", "continuous", "prismatic", "fixed")
+        f"{j.name} ({j.type})" for j in joints if j.type not in ("revolute", "continuous", "prismatic", "fixed")
     ]
     if unsupported:
         raise RobotModelError(
@@ -274,9 +272,7 @@ def load_robot(robot: str | Path = "ur3", *, package_dirs: tuple[Path, ...] = ()
             if g.mesh is not None:
                 mesh_path = _resolve_uri(g.mesh.filename, path.parent, dirs)
                 if not mesh_path.is_file():
-                    raise RobotModelError(
-                        f"URDF {path}: mesh {mesh_path} of link {link.name!r} does not exist"
-                    )
+                    raise RobotModelError(f"URDF {path}: mesh {mesh_path} of link {link.name!r} does not exist")
                 scale = g.mesh.scale if g.mesh.scale is not None else (1.0, 1.0, 1.0)
                 scale = tuple(np.broadcast_to(np.asarray(scale, dtype=float), (3,)).tolist())
                 geoms.append(CollisionGeometry("mesh", T, mesh_path=mesh_path, scale=scale))
@@ -284,9 +280,7 @@ def load_robot(robot: str | Path = "ur3", *, package_dirs: tuple[Path, ...] = ()
                 geoms.append(CollisionGeometry("box", T, size=tuple(map(float, g.box.size))))
             elif g.cylinder is not None:
                 geoms.append(
-                    CollisionGeometry(
-                        "cylinder", T, size=(float(g.cylinder.radius), float(g.cylinder.length))
-                    )
+                    CollisionGeometry("cylinder", T, size=(float(g.cylinder.radius), float(g.cylinder.length)))
                 )
             elif g.sphere is not None:
                 geoms.append(CollisionGeometry("sphere", T, size=(float(g.sphere.radius),)))
@@ -295,9 +289,7 @@ def load_robot(robot: str | Path = "ur3", *, package_dirs: tuple[Path, ...] = ()
 
     disabled |= _srdf_disabled(path)
     return RobotModel(
-        name=urdf.robot.name
-        if not isinstance(robot, str) or robot.lower() not in KNOWN_ROBOTS
-        else robot.lower(),
+        name=urdf.robot.name if not isinstance(robot, str) or robot.lower() not in KNOWN_ROBOTS else robot.lower(),
         urdf_path=path,
         joint_names=tuple(j.name for j in actuated),
         lower=np.array(lower),

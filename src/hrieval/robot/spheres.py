@@ -11,8 +11,12 @@ Covering the surface is enough for contact with anything that is not wholly insi
 that contains a whole link also contains its surface spheres' centres, which the signed distance field
 reports as negative.
 
-Two sets are fitted: *fine* spheres for robot-vs-world checks and clearance, and *coarse* spheres (few per
-link) for self-collision between link pairs that are not disabled (adjacent links, SRDF pairs).
+Self-collision uses a few capsules per body (link or attached body) fitted to the same subdivided surface:
+the vertices are split by k-means into K groups (K grows until every capsule meets the same target radius
+as the spheres, so the T-shaped UR links get a tube and their joint housings); each group's capsule has the
+principal axis of its vertices, radius ``R = max distance to the segment + e / sqrt(3)``, and segment ends
+pulled in as far as every vertex allows, so the whole surface lies inside the union. Body pairs that are adjacent,
+rigidly joined or disabled in the SRDF are never tested.
 
 Fits are cached under ``$HRIEVAL_CACHE`` (default ``~/.cache/hrieval``) keyed by the geometry files and the
 parameters, since k-means over ~10^5 vertices takes a fraction of a second per link.
@@ -31,7 +35,7 @@ import numpy as np
 from hrieval.errors import RobotModelError
 from hrieval.robot.model import CollisionGeometry, RobotModel
 
-SPHERES_VERSION = 1
+SPHERES_VERSION = 4
 
 
 @dataclass(frozen=True)
@@ -48,9 +52,7 @@ class AttachedBox:
     """Box edge lengths (x, y, z), metres."""
 
 
-def phone_at_tool0(
-    size: tuple[float, float, float] = (0.156, 0.075, 0.008), *, link: str = "tool0"
-) -> AttachedBox:
+def phone_at_tool0(size: tuple[float, float, float] = (0.156, 0.075, 0.008), *, link: str = "tool0") -> AttachedBox:
     """The paper's OnePlus 6 (about 0.156 × 0.075 × 0.008 m), back on the flange, screen along tool0 +z."""
     T = np.eye(4)
     T[2, 3] = size[2] / 2.0
@@ -76,12 +78,23 @@ class SphereSet:
 
 @dataclass(frozen=True)
 class RobotSpheres:
-    """Fine and coarse sphere models of a robot with its attached bodies, and the self-collision pairs."""
+    """The sphere model of a robot with its attached bodies, and the body pairs tested for self-collision."""
 
     fine: SphereSet
-    coarse: SphereSet
-    self_pairs: np.ndarray
-    """(P, 2) int64 indices into ``coarse`` of sphere pairs checked for self-collision."""
+    bodies: tuple[str, ...]
+    """Body names (links with geometry, then attached bodies)."""
+    body_link: np.ndarray
+    """(B,) int64 link index of each body."""
+    capsule_body: np.ndarray
+    """(C,) int64 body index of each self-collision capsule."""
+    capsule_a: np.ndarray
+    """(C, 3) float64 first end of each capsule segment, in its body's link frame."""
+    capsule_b: np.ndarray
+    """(C, 3) float64 second end of each capsule segment."""
+    capsule_radius: np.ndarray
+    """(C,) float64 capsule radii (a body's capsules together contain its surface)."""
+    body_pairs: np.ndarray
+    """(P, 2) int64 indices into ``bodies`` of the pairs tested for self-collision."""
     attached: tuple[AttachedBox, ...]
 
 
@@ -90,9 +103,7 @@ def _geometry_mesh(geom: CollisionGeometry):
 
     if geom.kind == "mesh":
         mesh = trimesh.load(geom.mesh_path, force="mesh")
-        mesh.apply_scale(geom.scale) if len(set(geom.scale)) == 1 else mesh.apply_transform(
-            np.diag([*geom.scale, 1])
-        )
+        mesh.apply_scale(geom.scale) if len(set(geom.scale)) == 1 else mesh.apply_transform(np.diag([*geom.scale, 1]))
     elif geom.kind == "box":
         mesh = trimesh.creation.box(extents=geom.size)
     elif geom.kind == "cylinder":
@@ -171,18 +182,16 @@ def robot_spheres(
     *,
     attached: tuple[AttachedBox, ...] = (),
     fine_spacing: float = 0.045,
-    coarse_spacing: float = 0.10,
     max_edge: float = 0.005,
     min_radius: float = 0.025,
     bulge: float = 0.015,
     use_cache: bool = True,
 ) -> RobotSpheres:
-    """Fit (or load from the cache) the fine and coarse sphere models of ``model`` with ``attached`` bodies."""
+    """Fit (or load from the cache) the sphere model of ``model`` with ``attached`` bodies."""
     import trimesh
 
     params = {
         "fine": fine_spacing,
-        "coarse": coarse_spacing,
         "edge": max_edge,
         "rmin": min_radius,
         "bulge": bulge,
@@ -200,62 +209,135 @@ def robot_spheres(
     if not bodies:
         raise RobotModelError(f"robot {model.name!r} has no collision geometry to fit spheres to")
 
-    sets = {}
+    fine = None
     if use_cache and path.is_file():
         data = np.load(path, allow_pickle=False)
-        for kind in ("fine", "coarse"):
-            sets[kind] = SphereSet(
-                link=data[f"{kind}_link"],
-                center=data[f"{kind}_center"],
-                radius=data[f"{kind}_radius"],
-                body=tuple(str(b) for b in data[f"{kind}_body"]),
-            )
+        fine = SphereSet(
+            link=data["link"], center=data["center"], radius=data["radius"], body=tuple(str(b) for b in data["body"])
+        )
+        cap_body, cap_a, cap_b, cap_r = data["cap_body"], data["cap_a"], data["cap_b"], data["cap_r"]
     else:
-        for kind, spacing, refine in (("fine", fine_spacing, True), ("coarse", coarse_spacing, False)):
-            links, centers, radii, names = [], [], [], []
-            for name, li, mesh in bodies:
-                c, r = fit_spheres(
-                    np.asarray(mesh.vertices),
-                    np.asarray(mesh.faces),
-                    max_edge=max_edge,
-                    spacing=spacing,
-                    min_radius=min_radius,
-                    bulge=bulge,
-                    refine=refine,
-                )
-                links += [li] * len(r)
-                centers.append(c)
-                radii.append(r)
-                names += [name] * len(r)
-            sets[kind] = SphereSet(
-                link=np.array(links, dtype=np.int64),
-                center=np.vstack(centers),
-                radius=np.concatenate(radii),
-                body=tuple(names),
+        caps = [
+            (k, c)
+            for k, (_, _, mesh) in enumerate(bodies)
+            for c in fit_capsules(
+                np.asarray(mesh.vertices), np.asarray(mesh.faces), max_edge=max_edge, min_radius=min_radius, bulge=bulge
             )
+        ]
+        cap_body = np.array([k for k, _ in caps], dtype=np.int64)
+        cap_a = np.array([c[0] for _, c in caps])
+        cap_b = np.array([c[1] for _, c in caps])
+        cap_r = np.array([c[2] for _, c in caps])
+        links, centers, radii, names = [], [], [], []
+        for name, li, mesh in bodies:
+            c, r = fit_spheres(
+                np.asarray(mesh.vertices),
+                np.asarray(mesh.faces),
+                max_edge=max_edge,
+                spacing=fine_spacing,
+                min_radius=min_radius,
+                bulge=bulge,
+            )
+            links += [li] * len(r)
+            centers.append(c)
+            radii.append(r)
+            names += [name] * len(r)
+        fine = SphereSet(
+            link=np.array(links, dtype=np.int64),
+            center=np.vstack(centers),
+            radius=np.concatenate(radii),
+            body=tuple(names),
+        )
         if use_cache:
             path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(".tmp.npz")
+            tmp = path.with_name(path.stem + ".tmp.npz")
             np.savez(
                 tmp,
-                **{
-                    f"{kind}_{field}": np.asarray(getattr(s, field))
-                    for kind, s in sets.items()
-                    for field in ("link", "center", "radius", "body")
-                },
+                link=fine.link,
+                center=fine.center,
+                radius=fine.radius,
+                body=np.asarray(fine.body),
+                cap_body=cap_body,
+                cap_a=cap_a,
+                cap_b=cap_b,
+                cap_r=cap_r,
             )
             os.replace(tmp, path)
 
+    body_names = tuple(name for name, _, _ in bodies)
+    body_link = np.array([li for _, li, _ in bodies], dtype=np.int64)
     return RobotSpheres(
-        fine=sets["fine"],
-        coarse=sets["coarse"],
-        self_pairs=_self_pairs(model, sets["coarse"], attached),
+        fine=fine,
+        bodies=body_names,
+        body_link=body_link,
+        capsule_body=np.asarray(cap_body),
+        capsule_a=np.asarray(cap_a),
+        capsule_b=np.asarray(cap_b),
+        capsule_radius=np.asarray(cap_r),
+        body_pairs=_self_pairs(model, body_names, body_link, attached),
         attached=attached,
     )
 
 
-def _self_pairs(model: RobotModel, coarse: SphereSet, attached: tuple[AttachedBox, ...]) -> np.ndarray:
-    """Coarse sphere pairs of body pairs that can collide: not adjacent, not disabled, not on the same link.
+def _capsule_of_points(v: np.ndarray, slack: float) -> tuple[np.ndarray, np.ndarray, float]:
+    mean = v.mean(axis=0)
+    if len(v) < 3:
+        return mean, mean.copy(), float(np.linalg.norm(v - mean, axis=1).max()) + slack
+    _, _, vt = np.linalg.svd(v - mean, full_matrices=False)
+    axis = vt[0]
+    t = (v - mean) @ axis
+    rho = np.linalg.norm((v - mean) - t[:, None] * axis, axis=1)
+    R = float(rho.max())
+    reach = np.sqrt(np.maximum(R * R - rho * rho, 0.0))
+    t0 = float((t - reach).max())  # every vertex must have a segment point within its reach
+    t1 = float((t + reach).min())
+    t0, t1 = min(t0, t1), max(t0, t1)
+    a, b = mean + t0 * axis, mean + t1 * axis
+    ab = b - a
+    u = np.clip(((v - a) @ ab) / max(float(ab @ ab), 1e-18), 0.0, 1.0)
+    dist = np.linalg.norm(v - (a + u[:, None] * ab), axis=1)  # exact containment radius for these ends
+    return a, b, float(dist.max()) + slack
+
+
+def fit_capsules(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    *,
+    max_edge: float = 0.005,
+    min_radius: float = 0.025,
+    bulge: float = 0.015,
+    kmax: int = 6,
+    seed: int = 0,
+) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """Capsules (a (3,), b (3,), radius) whose union contains the triangle surface (vertices, faces)."""
+    import trimesh
+    from scipy.cluster.vq import kmeans2
+
+    v, _ = trimesh.remesh.subdivide_to_size(vertices, faces, max_edge=max_edge, max_iter=20)
+    v = np.unique(np.round(v, 9), axis=0)
+    slack = max_edge / np.sqrt(3.0)
+    extent = v.max(axis=0) - v.min(axis=0)
+    target = max(min_radius, 0.5 * float(extent.min()) + bulge)
+    rng = np.random.default_rng(seed)
+    best = None
+    for k in range(1, kmax + 1):
+        if k == 1:
+            label = np.zeros(len(v), dtype=int)
+        else:
+            _, label = kmeans2(v, k, minit="++", seed=rng, iter=30)
+        caps = [_capsule_of_points(v[label == g], slack) for g in np.unique(label)]
+        worst = max(c[2] for c in caps)
+        if best is None or worst < best[0]:
+            best = (worst, caps)
+        if worst <= target:
+            break
+    return best[1]
+
+
+def _self_pairs(
+    model: RobotModel, bodies: tuple[str, ...], body_link: np.ndarray, attached: tuple[AttachedBox, ...]
+) -> np.ndarray:
+    """Body pairs that can collide: not adjacent, not disabled, not on the same rigid group of links.
 
     An attached body is treated as part of its link for adjacency: it is not checked against its own
     link, that link's parent and children, or links rigidly fixed to its link.
@@ -296,16 +378,13 @@ def _self_pairs(model: RobotModel, coarse: SphereSet, attached: tuple[AttachedBo
     attached_names = {a.name for a in attached}
     static = _static_links(model)
     pairs = []
-    for a in range(len(coarse)):
-        for b in range(a + 1, len(coarse)):
-            la, lb = int(coarse.link[a]), int(coarse.link[b])
-            ba, bb = coarse.body[a], coarse.body[b]
-            if ba == bb:
-                continue
+    for a in range(len(bodies)):
+        for b in range(a + 1, len(bodies)):
+            la, lb = int(body_link[a]), int(body_link[b])
             if la in static and lb in static:
                 continue
             if frozenset((names[la], names[lb])) in model.disabled_pairs and not (
-                ba in attached_names or bb in attached_names
+                bodies[a] in attached_names or bodies[b] in attached_names
             ):
                 continue
             if lb in neighbours(la):

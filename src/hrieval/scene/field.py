@@ -35,9 +35,7 @@ class GridSpec:
         lo = np.asarray(lo, dtype=float)
         hi = np.asarray(hi, dtype=float)
         if resolution <= 0 or not np.all(hi > lo):
-            raise SceneError(
-                f"grid needs resolution > 0 and hi > lo; got resolution={resolution}, lo={lo}, hi={hi}"
-            )
+            raise SceneError(f"grid needs resolution > 0 and hi > lo; got resolution={resolution}, lo={lo}, hi={hi}")
         shape = np.ceil((hi - lo) / resolution).astype(int) + 1
         return cls(tuple(lo.tolist()), tuple(int(s) for s in shape), float(resolution))
 
@@ -70,9 +68,7 @@ class DistanceGrid:
 
     def __post_init__(self) -> None:
         if self.values.shape != self.spec.shape:
-            raise SceneError(
-                f"grid values have shape {self.values.shape}; the grid spec says {self.spec.shape}"
-            )
+            raise SceneError(f"grid values have shape {self.values.shape}; the grid spec says {self.spec.shape}")
 
     @property
     def error_bound(self) -> float:
@@ -92,9 +88,7 @@ class DistanceGrid:
         return DistanceGrid(self.spec, np.minimum(self.values, other.values))
 
 
-def grid_from_sdf(
-    spec: GridSpec, sdf: Callable[[np.ndarray], np.ndarray], *, chunk: int = 1 << 18
-) -> DistanceGrid:
+def grid_from_sdf(spec: GridSpec, sdf: Callable[[np.ndarray], np.ndarray], *, chunk: int = 1 << 18) -> DistanceGrid:
     """Sample a signed distance function (M, 3) -> (M,) at every cell centre of ``spec``."""
     axes = [spec.origin[a] + np.arange(spec.shape[a]) * spec.resolution for a in range(3)]
     nx, ny, nz = spec.shape

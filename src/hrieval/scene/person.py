@@ -19,7 +19,7 @@ thighs / shanks         radius 0.07 / 0.05
 =====================  ======  ==================================================
 
 Person frame: origin on the floor under the torso axis, x forward (towards the robot), y to the person's
-left, z up. :class:`Placement` puts it in the world (by default 0.85 m in front of the robot base along
+left, z up. :class:`Placement` puts it in the world (by default 1.05 m in front of the robot base along
 +x, facing the robot, floor 0.75 m below the table top).
 
 Postures: ``E1`` arms relaxed (hanging at the sides), ``E2`` right arm at maximum frontal extension
@@ -49,7 +49,7 @@ RADIUS = {"upper_arm": 0.05, "forearm": 0.04, "hand": 0.045}
 class Placement:
     """Where the person is: position of the person frame's origin in the world and heading."""
 
-    x: float = 0.85
+    x: float = 1.05
     """World x of the torso axis, metres (in front of the robot base)."""
     y: float = 0.0
     floor_z: float = -0.75
@@ -112,9 +112,7 @@ def body_shapes(points: dict[str, np.ndarray]) -> tuple[Capsule | Sphere, ...]:
     ]
     for tag in ("left", "right"):
         shapes += [
-            Capsule(
-                f"upper_arm_{tag}", points[f"shoulder_{tag}"], points[f"elbow_{tag}"], RADIUS["upper_arm"]
-            ),
+            Capsule(f"upper_arm_{tag}", points[f"shoulder_{tag}"], points[f"elbow_{tag}"], RADIUS["upper_arm"]),
             Capsule(f"forearm_{tag}", points[f"elbow_{tag}"], points[f"wrist_{tag}"], RADIUS["forearm"]),
             Capsule(f"hand_{tag}", points[f"wrist_{tag}"], points[f"hand_tip_{tag}"], RADIUS["hand"]),
             Capsule(f"thigh_{tag}", points[f"hip_{tag}"], points[f"knee_{tag}"], 0.07),

@@ -8,6 +8,7 @@ is a new World or a new dynamic field handed to the checker.
 from __future__ import annotations
 
 import hashlib
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -63,15 +64,33 @@ class World:
 
 
 _GRIDS: dict[tuple[str, GridSpec], DistanceGrid] = {}
+GRID_VERSION = 1
 
 
 def _grid_cache(world: World, spec: GridSpec) -> DistanceGrid:
+    """The world's grid for ``spec``: from memory, from the disk cache, or sampled (seconds for ~2M cells)."""
     key = (world.fingerprint(), spec)
-    if key not in _GRIDS:
-        if len(_GRIDS) > 8:
-            _GRIDS.pop(next(iter(_GRIDS)))
-        _GRIDS[key] = grid_from_sdf(spec, world.signed_distance)
-    return _GRIDS[key]
+    if key in _GRIDS:
+        return _GRIDS[key]
+    from hrieval.robot.spheres import cache_dir
+
+    digest = hashlib.sha256(repr((GRID_VERSION, key)).encode()).hexdigest()[:24]
+    path = cache_dir() / "grids" / f"{digest}.npy"
+    grid = None
+    if path.is_file():
+        values = np.load(path, allow_pickle=False)
+        if values.shape == spec.shape:
+            grid = DistanceGrid(spec, values)
+    if grid is None:
+        grid = grid_from_sdf(spec, world.signed_distance)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npy")
+        np.save(tmp, grid.values)
+        os.replace(tmp, path)
+    if len(_GRIDS) > 8:
+        _GRIDS.pop(next(iter(_GRIDS)))
+    _GRIDS[key] = grid
+    return grid
 
 
 def experiment_world(

@@ -1,0 +1,440 @@
+"""The OMPL backend: the only module that imports ``ompl``.
+
+One :class:`PlanningContext` per (robot, world): a 6-D ``RealVectorStateSpace`` bounded by the joint limits,
+a state validity checker and a *batched* motion validator on the :class:`CollisionChecker`, and the
+planners of :mod:`hrieval.planning.configs` (SPARS from :mod:`hrieval.planning.spars`).
+
+A plan follows MoveIt's OMPL pipeline, each stage timed on its own (T = ppt + it + st + pt, paper Eq. 1):
+
+1. **ppt** — IK of a pose goal (all valid solutions become goal states), then ``solve()``;
+2. **st** — OMPL's ``PathSimplifier.simplify`` (shortcutting, B-spline smoothing) with the remaining time;
+3. **it** — ``PathGeometric.interpolate(max(10, round(L / (extent / 100))))``, MoveIt's waypoint rule;
+4. **pt** — one batched validity + clearance call on the final waypoints, tool0 FK and the metrics.
+
+Motion checking interpolates a motion at the longest valid segment (``longest_valid_segment_fraction``
+× the space's maximum extent, MoveIt's 0.005 by default) and checks all its states in one call.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import time
+from dataclasses import dataclass, replace
+from typing import Literal
+
+import numpy as np
+from ompl import base as ob
+from ompl import geometric as og
+from ompl import util as ou
+
+from hrieval.collision.checker import CollisionChecker
+from hrieval.errors import PlanningError
+from hrieval.metrics import evaluate_path
+from hrieval.planning.configs import (
+    BFMTConfig,
+    BITstarConfig,
+    FMTConfig,
+    KPIECE1Config,
+    LBKPIECE1Config,
+    PlannerConfig,
+    PRMConfig,
+    RRTstarConfig,
+    SPARSConfig,
+    planner_config,
+)
+from hrieval.planning.result import JointGoal, PlanResult, PlanStatus, PlanTimes, PoseGoal, Query
+from hrieval.robot.ik import InverseKinematics, pose_matrix
+from hrieval.robot.kinematics import Kinematics
+
+ou.setLogLevel(ou.LOG_WARN)
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """The parts of the plan pipeline around the planner."""
+
+    simplify: bool = True
+    """Run OMPL's path simplifier after solving."""
+    interpolate: bool = True
+    """Densify the final path with MoveIt's waypoint rule."""
+    longest_valid_segment_fraction: float = 0.005
+    """Motion-check resolution as a fraction of the space's maximum extent (MoveIt's default)."""
+    min_waypoints: int = 10
+    """MoveIt's minimum_waypoint_count."""
+    max_segment_fraction: float = 0.01
+    """Interpolated waypoint spacing as a fraction of the max extent (MoveIt: extent / 100)."""
+    distance: Literal["l2", "l1"] = "l2"
+    """Joint-space distance of the length and smoothness metrics (l1 reproduces MoveIt's numbers)."""
+    smoothness: Literal["moveit", "ompl"] = "moveit"
+
+
+def _values(state, dof: int) -> np.ndarray:
+    return np.fromiter((state[i] for i in range(dof)), dtype=np.float64, count=dof)
+
+
+class _ValidityChecker(ob.StateValidityChecker):
+    def __init__(self, si, checker: CollisionChecker, dof: int) -> None:
+        super().__init__(si)
+        self._checker = checker
+        self._dof = dof
+
+    def isValid(self, state) -> bool:
+        return bool(self._checker.check(_values(state, self._dof)[None]).valid[0])
+
+    def clearance(self, state) -> float:
+        return float(self._checker.check(_values(state, self._dof)[None]).clearance[0])
+
+
+class _BatchMotionValidator(ob.MotionValidator):
+    """checkMotion(a, b): every state at the longest-valid-segment resolution, in one batched call."""
+
+    def __init__(self, si, checker: CollisionChecker, dof: int, resolution: float) -> None:
+        super().__init__(si)
+        self._checker = checker
+        self._dof = dof
+        self._resolution = resolution
+        self.calls = 0
+        self.states = 0
+
+    def checkMotion(self, s1, s2) -> bool:
+        a = _values(s1, self._dof)
+        b = _values(s2, self._dof)
+        n = max(1, math.ceil(float(np.linalg.norm(b - a)) / self._resolution))
+        t = np.arange(1, n + 1) / n  # s1 is valid already (OMPL's contract); s2 is included
+        states = a + (b - a) * t[:, None]
+        self.calls += 1
+        self.states += n
+        return bool(self._checker.is_valid(states).all())
+
+
+class _JointProjection(ob.ProjectionEvaluator):
+    """Projection of a joint state onto some of its joints (MoveIt's ``joints(a,b)`` projection for KPIECE)."""
+
+    def __init__(self, space, joints: tuple[int, ...], cell: float) -> None:
+        super().__init__(space)
+        self._joints = joints
+        self._cell = cell
+        self.defaultCellSizes()
+
+    def getDimension(self) -> int:
+        return len(self._joints)
+
+    def defaultCellSizes(self) -> None:
+        for k in range(len(self._joints)):
+            self.setCellSizes(k, self._cell)
+
+    def project(self, state, projection) -> None:
+        for k, j in enumerate(self._joints):
+            projection[k] = state[j]
+
+
+@contextlib.contextmanager
+def _quiet():
+    level = ou.getLogLevel()
+    ou.setLogLevel(ou.LOG_NONE)
+    try:
+        yield
+    finally:
+        ou.setLogLevel(level)
+
+
+def seed_ompl(seed: int) -> None:
+    """Seed OMPL's global generator; planners and samplers created afterwards draw their seeds from it."""
+    with _quiet():  # OMPL warns that re-seeding after first use is not deterministic; it is, per new planner
+        ou.RNG.setSeed(int(seed) & 0x7FFFFFFF)
+
+
+class PlanningContext:
+    """Plans for one robot in one world; reuses its roadmap planners across queries when asked."""
+
+    def __init__(self, checker: CollisionChecker, *, pipeline: PipelineConfig = PipelineConfig()) -> None:
+        self.checker = checker
+        self.model = checker.model
+        self.pipeline = pipeline
+        dof = self.model.dof
+        self.dof = dof
+        self.space = ob.RealVectorStateSpace(dof)
+        bounds = ob.RealVectorBounds(dof)
+        for j in range(dof):
+            bounds.setLow(j, float(self.model.lower[j]))
+            bounds.setHigh(j, float(self.model.upper[j]))
+        self.space.setBounds(bounds)
+        self.ss = og.SimpleSetup(self.space)
+        self.si = self.ss.getSpaceInformation()
+        self._svc = _ValidityChecker(self.si, checker, dof)
+        self.ss.setStateValidityChecker(self._svc)
+        self.extent = float(self.si.getMaximumExtent())
+        self.si.setStateValidityCheckingResolution(pipeline.longest_valid_segment_fraction)
+        self._mv = _BatchMotionValidator(self.si, checker, dof, pipeline.longest_valid_segment_fraction * self.extent)
+        self.si.setMotionValidator(self._mv)
+        self.si.setup()  # not ss.setup(): with no goal yet, it would pick a default planner for a null goal
+        self._ik = InverseKinematics(self.model)
+        self._tcp = Kinematics(self.model, ["tool0"])
+        self._projections: dict[tuple[int, ...], _JointProjection] = {}
+        self._reusable: dict[str, object] = {}
+
+    # -- public -------------------------------------------------------------------------------------
+    def plan(
+        self,
+        query: Query,
+        config: PlannerConfig | str,
+        *,
+        time_limit: float = 5.0,
+        seed: int | None = None,
+        reuse_roadmap: bool = False,
+    ) -> PlanResult:
+        """Plan ``query`` with ``config`` (a config or a planner name) within ``time_limit`` seconds."""
+        if isinstance(config, str):
+            config = planner_config(config)
+        if time_limit <= 0 or not math.isfinite(time_limit):
+            raise PlanningError(f"time_limit must be a positive number of seconds; got {time_limit}")
+        start = np.asarray(query.start, dtype=np.float64)
+        if start.shape != (self.dof,):
+            raise PlanningError(f"query start must have shape ({self.dof},); got {start.shape}")
+        if seed is not None:
+            seed_ompl(seed)
+        t0 = time.perf_counter()
+        bad = self._diagnose(start[None])
+        if bad:
+            return self._failure(config, PlanStatus.INVALID_START, f"start state invalid: {bad}", t0, seed)
+        goals, why = self._goal_states(query.goal, start)
+        if len(goals) == 0:
+            return self._failure(config, PlanStatus.INVALID_GOAL, why, t0, seed)
+
+        planner, fresh = self._planner(config, reuse_roadmap)
+        self.ss.clear() if fresh else planner.clearQuery()
+        self.ss.setPlanner(planner)
+        self.ss.clearStartStates()
+        s = self.space.allocState()
+        for j in range(self.dof):
+            s[j] = float(start[j])
+        self.ss.setStartState(s)
+        goal = ob.GoalStates(self.si)
+        for g in goals:
+            gs = self.space.allocState()
+            for j in range(self.dof):
+                gs[j] = float(g[j])
+            goal.addState(gs)
+        self.ss.setGoal(goal)
+        self.ss.setOptimizationObjective(self._objective(config))
+        calls0, states0 = self._mv.calls, self._mv.states
+        try:
+            status = PlanStatus(int(self.ss.solve(float(time_limit)).getStatus().value))
+        except Exception as exc:  # a planner that throws is a crashed run, recorded, not raised
+            return self._failure(config, PlanStatus.CRASH, f"planner raised {type(exc).__name__}: {exc}", t0, seed)
+        t_plan = time.perf_counter() - t0
+        extra = {
+            "motion_checks": self._mv.calls - calls0,
+            "motion_states": self._mv.states - states0,
+            "goal_states": len(goals),
+        }
+        if hasattr(planner, "stats"):
+            extra.update(planner.stats())
+        if status not in (PlanStatus.EXACT, PlanStatus.APPROXIMATE) or not self.ss.haveSolutionPath():
+            reason = {PlanStatus.TIMEOUT: f"no solution within {time_limit:g} s"}.get(status, status.ompl_string)
+            return self._failure(config, status, reason, t0, seed, plan_time=t_plan, extra=extra)
+        path = self.ss.getSolutionPath()
+        raw = self._path_array(path)
+
+        t_simp = 0.0
+        if self.pipeline.simplify and status == PlanStatus.EXACT:
+            t1 = time.perf_counter()
+            remaining = max(0.0, time_limit - t_plan)
+            self.ss.simplifySolution(remaining)
+            t_simp = time.perf_counter() - t1
+            path = self.ss.getSolutionPath()
+        t_interp = 0.0
+        if self.pipeline.interpolate:
+            t1 = time.perf_counter()
+            count = max(
+                self.pipeline.min_waypoints,
+                int(math.floor(0.5 + path.length() / (self.pipeline.max_segment_fraction * self.extent))),
+            )
+            path.interpolate(count)
+            t_interp = time.perf_counter() - t1
+        t1 = time.perf_counter()
+        final = self._path_array(path)
+        result = self._evaluate(config, status, final, raw, seed, query)
+        t_proc = time.perf_counter() - t1
+        times = PlanTimes(plan=t_plan, interpolate=t_interp, simplify=t_simp, process=t_proc)
+        return replace(result, times=times, extra={**extra, **result.extra})
+
+    def evaluate(self, path: np.ndarray) -> dict:
+        """Validity (N,), clearance (N,), tool0 positions (N, 3) and metrics of an (N, dof) path."""
+        check = self.checker.check(path)
+        tcp = self._tcp.poses(path, ["tool0"])[:, 0, :3, 3]
+        metrics = evaluate_path(
+            path,
+            clearance=check.clearance,
+            tcp_xyz=tcp,
+            valid=check.valid,
+            within_bounds=self.model.within_bounds(path),
+            distance=self.pipeline.distance,
+            smoothness_variant=self.pipeline.smoothness,
+        )
+        return {"valid": check.valid, "clearance": check.clearance, "tcp": tcp, "metrics": metrics}
+
+    def goal_states(self, goal: JointGoal | PoseGoal, reference: np.ndarray) -> np.ndarray:
+        """(K, dof) valid goal joint states for a goal (all valid IK solutions of a pose goal)."""
+        return self._goal_states(goal, reference)[0]
+
+    # -- internals ----------------------------------------------------------------------------------
+    def _evaluate(self, config, status, final, raw, seed, query) -> PlanResult:
+        ev = self.evaluate(final)
+        metrics = ev["metrics"]
+        reason = ""
+        if isinstance(query.goal, PoseGoal) and len(final):
+            T = self._tcp.poses(final[-1:], [query.goal.link])[0, 0]
+            target = pose_matrix(query.goal.position, query.goal.orientation_xyzw)
+            dp = float(np.linalg.norm(T[:3, 3] - target[:3, 3]))
+            if dp > query.goal.position_tolerance:
+                metrics = replace(metrics, correct=False)
+                reason = f"final tool0 position {dp:.4f} m from the goal (tolerance {query.goal.position_tolerance} m)"
+        if not metrics.correct and not reason:
+            bad = int(np.flatnonzero(~ev["valid"])[0]) if not ev["valid"].all() else -1
+            reason = (
+                f"waypoint {bad} of {len(final)} invalid: {self._diagnose(final[bad : bad + 1])}" if bad >= 0 else ""
+            )
+        if status == PlanStatus.APPROXIMATE:
+            reason = reason or "approximate solution: the goal was not reached"
+        return PlanResult(
+            planner=config.planner,
+            status=status,
+            reason=reason,
+            times=PlanTimes(),
+            path=final,
+            raw_path=raw,
+            metrics=metrics,
+            tcp_path=ev["tcp"],
+            seed=seed,
+            config=config.settings(),
+        )
+
+    def _failure(self, config, status, reason, t0, seed, *, plan_time=None, extra=None) -> PlanResult:
+        empty = np.zeros((0, self.dof))
+        t = time.perf_counter() - t0 if plan_time is None else plan_time
+        return PlanResult(
+            planner=config.planner,
+            status=status,
+            reason=reason,
+            times=PlanTimes(plan=t),
+            path=empty,
+            raw_path=empty,
+            metrics=None,
+            tcp_path=np.zeros((0, 3)),
+            seed=seed,
+            config=config.settings(),
+            extra=extra or {},
+        )
+
+    def _diagnose(self, q: np.ndarray) -> str:
+        """Why the state q (1, dof) is invalid, or '' if it is valid."""
+        m = self.model
+        if not m.within_bounds(q)[0]:
+            j = int(np.flatnonzero((q[0] < m.lower) | (q[0] > m.upper))[0])
+            return f"joint {m.joint_names[j]} = {q[0, j]:.4f} outside [{m.lower[j]:.4f}, {m.upper[j]:.4f}]"
+        check = self.checker.check(q)
+        if check.valid[0]:
+            return ""
+        d, bodies = self.checker.sphere_distances(q)
+        k = int(np.argmin(d[0]))
+        if d[0, k] <= 0:
+            return f"{bodies[k]} in collision with the world (distance bound {d[0, k]:.3f} m)"
+        return "self-collision"
+
+    def _goal_states(self, goal, reference) -> tuple[np.ndarray, str]:
+        if isinstance(goal, JointGoal):
+            q = np.asarray(goal.q, dtype=np.float64).reshape(1, -1)
+            if q.shape[1] != self.dof:
+                raise PlanningError(f"joint goal must have {self.dof} values; got {q.shape[1]}")
+            bad = self._diagnose(q)
+            return (np.zeros((0, self.dof)), f"goal state invalid: {bad}") if bad else (q, "")
+        if isinstance(goal, PoseGoal):
+            if goal.link != "tool0":
+                ik = InverseKinematics(self.model, link=goal.link)
+            else:
+                ik = self._ik
+            target = pose_matrix(np.asarray(goal.position, float), np.asarray(goal.orientation_xyzw, float))
+            sol = ik.solve(target, reference=reference)
+            if len(sol.q) == 0:
+                return np.zeros((0, self.dof)), (
+                    f"goal pose unreachable: no IK solution for {goal.link} at position "
+                    f"{np.round(goal.position, 4).tolist()} within the joint limits"
+                )
+            valid = self.checker.check(sol.q).valid
+            if not valid.any():
+                why = self._diagnose(sol.q[:1])
+                return np.zeros((0, self.dof)), f"all {len(sol.q)} IK solutions of the goal pose are invalid ({why})"
+            return sol.q[valid], ""
+        raise PlanningError(f"goal must be a JointGoal or a PoseGoal; got {type(goal).__name__}")
+
+    def _objective(self, config: PlannerConfig):
+        obj = ob.PathLengthOptimizationObjective(self.si)
+        if getattr(config, "termination", "time_limit") == "first_solution":
+            obj.setCostThreshold(ob.Cost(float("inf")))
+        return obj
+
+    def _planner(self, config: PlannerConfig, reuse: bool):
+        key = repr(config.settings())
+        if reuse and config.multi_query and key in self._reusable:
+            return self._reusable[key], False
+        planner = self._make_planner(config)
+        if config.multi_query:
+            self._reusable = {key: planner}
+        return planner, True
+
+    def _make_planner(self, config: PlannerConfig):
+        si = self.si
+        name = config.planner
+        if isinstance(config, SPARSConfig):
+            from hrieval.planning.spars import SPARS
+
+            return SPARS(
+                si,
+                stretch_factor=config.stretch_factor,
+                sparse_delta_fraction=config.sparse_delta_fraction,
+                dense_delta_fraction=config.dense_delta_fraction,
+                max_failures=config.max_failures,
+            )
+        planner = getattr(og, name)(si)
+        if hasattr(config, "range") and config.range > 0:
+            planner.setRange(config.range)
+        if hasattr(config, "goal_bias") and hasattr(planner, "setGoalBias"):
+            planner.setGoalBias(config.goal_bias)
+        if isinstance(config, KPIECE1Config | LBKPIECE1Config) or name == "BKPIECE1":
+            planner.setBorderFraction(config.border_fraction)
+            planner.setMinValidPathFraction(config.min_valid_path_fraction)
+            if hasattr(config, "failed_expansion_score_factor"):
+                planner.setFailedExpansionCellScoreFactor(config.failed_expansion_score_factor)
+            planner.setProjectionEvaluator(self._projection(config.projection))
+        if isinstance(config, PRMConfig):
+            planner.setMaxNearestNeighbors(config.max_nearest_neighbors)
+        if isinstance(config, RRTstarConfig):
+            planner.setRewireFactor(config.rewire_factor)
+        if isinstance(config, BITstarConfig):
+            planner.setSamplesPerBatch(config.samples_per_batch)
+            planner.setRewireFactor(config.rewire_factor)
+        if isinstance(config, FMTConfig | BFMTConfig):
+            planner.setNumSamples(config.num_samples)
+            planner.setNearestK(config.nearest_k)
+            planner.setRadiusMultiplier(config.radius_multiplier)
+        return planner
+
+    def _projection(self, joints: tuple[int, ...]):
+        if any(j < 0 or j >= self.dof for j in joints):
+            raise PlanningError(f"projection joints {joints} must be indices in [0, {self.dof})")
+        if joints not in self._projections:
+            # Cell size: 1/20 of the joint range, as OMPL's default projection would choose.
+            cell = float(np.min(self.model.upper[list(joints)] - self.model.lower[list(joints)]) / 20.0)
+            self._projections[joints] = _JointProjection(self.space, joints, cell)
+        return self._projections[joints]
+
+    def _path_array(self, path) -> np.ndarray:
+        n = path.getStateCount()
+        out = np.empty((n, self.dof))
+        for i in range(n):
+            s = path.getState(i)
+            for j in range(self.dof):
+                out[i, j] = s[j]
+        return out

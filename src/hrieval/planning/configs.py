@@ -1,0 +1,216 @@
+"""One frozen config dataclass per planner, with OMPL's parameter names and defaults.
+
+Planner names are OMPL's (``RRT``, ``RRTConnect``, ``KPIECE1``, ``PRM``, ``SPARS``, ...), matched without
+regard to case; the paper's names are aliases (``KPIECE`` -> ``KPIECE1``). ``range = 0`` means OMPL's
+default (a fraction of the space's maximum extent chosen by the planner's setup).
+
+``termination`` decides when planners that keep improving stop: ``"first_solution"`` (default; what a
+user waiting for the robot wants) or ``"time_limit"`` (OMPL's and MoveIt's default for PRM and the
+asymptotically optimal planners: they grow until the time limit — the paper's PRM ≈ 10 s).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, ClassVar, Literal
+
+from hrieval.errors import PlanningError, unknown_name
+
+Termination = Literal["first_solution", "time_limit"]
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Base of the planner configs. ``settings()`` is what gets stored with every run."""
+
+    planner: ClassVar[str] = ""
+    multi_query: ClassVar[bool] = False
+    optimizing: ClassVar[bool] = False
+
+    def settings(self) -> dict[str, Any]:
+        return {"planner": self.planner, **dataclasses.asdict(self)}
+
+
+@dataclass(frozen=True)
+class RRTConfig(PlannerConfig):
+    planner: ClassVar[str] = "RRT"
+    range: float = 0.0
+    """Maximum extension length, rad (0: OMPL default, 0.2 × max extent)."""
+    goal_bias: float = 0.05
+    """Probability of sampling the goal."""
+
+
+@dataclass(frozen=True)
+class RRTConnectConfig(PlannerConfig):
+    planner: ClassVar[str] = "RRTConnect"
+    range: float = 0.0
+    """Maximum extension length, rad (0: OMPL default)."""
+
+
+@dataclass(frozen=True)
+class KPIECE1Config(PlannerConfig):
+    planner: ClassVar[str] = "KPIECE1"
+    range: float = 0.0
+    """Maximum extension length, rad (0: OMPL default)."""
+    goal_bias: float = 0.05
+    border_fraction: float = 0.9
+    """Fraction of expansions spent on border cells."""
+    failed_expansion_score_factor: float = 0.5
+    min_valid_path_fraction: float = 0.5
+    projection: tuple[int, ...] = (0, 1)
+    """Joints the discretisation projects onto (MoveIt's UR config: shoulder_pan, shoulder_lift)."""
+
+
+@dataclass(frozen=True)
+class BKPIECE1Config(PlannerConfig):
+    planner: ClassVar[str] = "BKPIECE1"
+    range: float = 0.0
+    border_fraction: float = 0.9
+    failed_expansion_score_factor: float = 0.5
+    min_valid_path_fraction: float = 0.5
+    projection: tuple[int, ...] = (0, 1)
+
+
+@dataclass(frozen=True)
+class LBKPIECE1Config(PlannerConfig):
+    planner: ClassVar[str] = "LBKPIECE1"
+    range: float = 0.0
+    border_fraction: float = 0.9
+    min_valid_path_fraction: float = 0.5
+    projection: tuple[int, ...] = (0, 1)
+
+
+@dataclass(frozen=True)
+class PRMConfig(PlannerConfig):
+    planner: ClassVar[str] = "PRM"
+    multi_query: ClassVar[bool] = True
+    max_nearest_neighbors: int = 10
+    termination: Termination = "first_solution"
+
+
+@dataclass(frozen=True)
+class PRMstarConfig(PlannerConfig):
+    planner: ClassVar[str] = "PRMstar"
+    multi_query: ClassVar[bool] = True
+    optimizing: ClassVar[bool] = True
+    termination: Termination = "first_solution"
+
+
+@dataclass(frozen=True)
+class SPARSConfig(PlannerConfig):
+    planner: ClassVar[str] = "SPARS"
+    multi_query: ClassVar[bool] = True
+    stretch_factor: float = 3.0
+    """t of the spanner: sparse paths are within t × the dense path length (+4δ)."""
+    sparse_delta_fraction: float = 0.25
+    """Visibility range of sparse guards, as a fraction of the max extent."""
+    dense_delta_fraction: float = 0.001
+    """Dense-graph interface distance, as a fraction of the max extent."""
+    max_failures: int = 1000
+    """Consecutive samples that add nothing before construction stops."""
+
+
+@dataclass(frozen=True)
+class RRTstarConfig(PlannerConfig):
+    planner: ClassVar[str] = "RRTstar"
+    optimizing: ClassVar[bool] = True
+    range: float = 0.0
+    goal_bias: float = 0.05
+    rewire_factor: float = 1.1
+    termination: Termination = "first_solution"
+
+
+@dataclass(frozen=True)
+class InformedRRTstarConfig(RRTstarConfig):
+    planner: ClassVar[str] = "InformedRRTstar"
+
+
+@dataclass(frozen=True)
+class SORRTstarConfig(RRTstarConfig):
+    planner: ClassVar[str] = "SORRTstar"
+
+
+@dataclass(frozen=True)
+class AORRTCConfig(PlannerConfig):
+    planner: ClassVar[str] = "AORRTC"
+    optimizing: ClassVar[bool] = True
+    range: float = 0.0
+    termination: Termination = "first_solution"
+
+
+@dataclass(frozen=True)
+class BITstarConfig(PlannerConfig):
+    planner: ClassVar[str] = "BITstar"
+    optimizing: ClassVar[bool] = True
+    samples_per_batch: int = 100
+    rewire_factor: float = 1.1
+    termination: Termination = "first_solution"
+
+
+@dataclass(frozen=True)
+class FMTConfig(PlannerConfig):
+    planner: ClassVar[str] = "FMT"
+    num_samples: int = 1000
+    """Samples drawn in the single batch."""
+    nearest_k: bool = True
+    radius_multiplier: float = 1.1
+
+
+@dataclass(frozen=True)
+class BFMTConfig(FMTConfig):
+    planner: ClassVar[str] = "BFMT"
+
+
+CONFIGS: dict[str, type[PlannerConfig]] = {
+    c.planner: c
+    for c in (
+        RRTConfig,
+        RRTConnectConfig,
+        KPIECE1Config,
+        BKPIECE1Config,
+        LBKPIECE1Config,
+        PRMConfig,
+        PRMstarConfig,
+        SPARSConfig,
+        RRTstarConfig,
+        InformedRRTstarConfig,
+        SORRTstarConfig,
+        AORRTCConfig,
+        BITstarConfig,
+        FMTConfig,
+        BFMTConfig,
+    )
+}
+PLANNERS: tuple[str, ...] = tuple(CONFIGS)
+ALIASES = {
+    "KPIECE": "KPIECE1",
+    "BKPIECE": "BKPIECE1",
+    "LBKPIECE": "LBKPIECE1",
+    "RRT*": "RRTstar",
+    "PRM*": "PRMstar",
+    "BIT*": "BITstar",
+}
+#: The planners of the paper, plus MoveIt's default.
+PAPER_PLANNERS: tuple[str, ...] = ("RRT", "KPIECE1", "SPARS", "PRM", "RRTConnect")
+
+
+def resolve_planner(name: str) -> str:
+    """OMPL's planner name for ``name`` (case-insensitive, paper aliases accepted)."""
+    lookup = {n.lower(): n for n in PLANNERS} | {a.lower(): n for a, n in ALIASES.items()}
+    key = name.strip().lower().removeprefix("geometric_")
+    if key not in lookup:
+        raise PlanningError(unknown_name("planner", name, list(PLANNERS) + list(ALIASES)))
+    return lookup[key]
+
+
+def planner_config(name: str, **overrides: Any) -> PlannerConfig:
+    """The config of planner ``name`` with fields overridden; unknown fields are an error listing valid ones."""
+    cls = CONFIGS[resolve_planner(name)]
+    fields = {f.name for f in dataclasses.fields(cls)}
+    bad = sorted(set(overrides) - fields)
+    if bad:
+        raise PlanningError(
+            f"planner {cls.planner} has no parameter(s) {', '.join(bad)}; valid: {', '.join(sorted(fields)) or 'none'}"
+        )
+    return cls(**overrides)
