@@ -1,0 +1,146 @@
+"""One WebSocket session per client: read frames, check them, hand them to the broker; write the replies.
+
+Reading and writing are separate tasks. The reader enforces the size cap and the rate limit (a status
+error, the message dropped), parses and validates, and applies the op; the writer drains the client's
+bounded queue (:class:`~hrieval.server.clients.Client`), so a client that reads slowly only delays itself
+and is dropped once its queue overflows.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import itertools
+import logging
+import time
+from collections.abc import Callable
+from typing import Any
+
+from hrieval.server import protocol, security
+from hrieval.server.broker import Broker
+from hrieval.server.clients import Client, QueueLimits
+from hrieval.server.config import BridgeConfig
+
+log = logging.getLogger(__name__)
+
+
+class Sessions:
+    """The websockets connection handler of one bridge (event loop thread only)."""
+
+    def __init__(
+        self,
+        config: BridgeConfig,
+        broker: Broker,
+        *,
+        token: str,
+        token_required: bool,
+        port: Callable[[], int],
+        counts: dict[str, int],
+    ) -> None:
+        self._config = config
+        self._broker = broker
+        self._token = token
+        self._token_required = token_required
+        self._port = port
+        self._counts = counts
+        self._ids = itertools.count(1)
+
+    async def handle(self, ws: Any) -> None:
+        """Serve one connection until it closes."""
+        from websockets.exceptions import ConnectionClosed
+
+        cfg, broker = self._config, self._broker
+        presented = security.presented_token(ws.request.path, ws.request.headers.get("Cookie"), self._port())
+        client = Client(
+            id=next(self._ids),
+            peer=str(ws.remote_address),
+            limits=QueueLimits(cfg.max_send_queue_messages, cfg.max_send_queue_bytes),
+            bucket=security.TokenBucket(rate_per_s=cfg.rate_msgs_per_s, burst=cfg.rate_burst),
+            fragments=protocol.FragmentBuffer(max_bytes=cfg.max_message_bytes),
+            authenticated=not self._token_required or security.token_matches(presented, self._token),
+            abort=lambda reason, hard: self._drop(ws, client, reason, hard),
+        )
+        broker.add_client(client)
+        log.debug("client %d connected from %s", client.id, client.peer)
+        writer = asyncio.create_task(self._write(ws, client))
+        auth_timer = None
+        if not client.authenticated:
+            loop = asyncio.get_running_loop()
+            auth_timer = loop.call_later(cfg.auth_timeout_s, self._auth_expired, client)
+        try:
+            async for data in ws:
+                self._on_frame(client, data)
+        except ConnectionClosed:
+            pass
+        finally:
+            if auth_timer is not None:
+                auth_timer.cancel()
+            broker.remove_client(client)
+            if client.close_reason is None:
+                writer.cancel()
+            with contextlib.suppress(asyncio.CancelledError, asyncio.TimeoutError, ConnectionClosed):
+                await asyncio.wait_for(writer, 2.0)
+            log.debug("client %d disconnected", client.id)
+
+    def _auth_expired(self, client: Client) -> None:
+        if not client.authenticated and not client.closed:
+            client.status("authentication timed out")
+            client.abort("authentication timed out", False)
+
+    async def _write(self, ws: Any, client: Client) -> None:
+        from websockets.exceptions import ConnectionClosed
+
+        try:
+            while True:
+                item = client.pop()
+                if item is None:
+                    if client.closed:
+                        if client.close_reason is not None:
+                            await ws.close(1008, client.close_reason[:120])
+                        return
+                    client.wakeup.clear()
+                    await client.wakeup.wait()
+                    continue
+                await ws.send(item[0], text=item[1])
+                client.sent_messages += 1
+                self._counts["sent"] += 1
+        except ConnectionClosed:
+            pass
+
+    def _drop(self, ws: Any, client: Client, reason: str, hard: bool) -> None:
+        log.warning("dropping client %d (%s): %s", client.id, client.peer, reason)
+        self._counts["dropped_clients"] += 1
+        client.closed = True
+        if hard:
+            ws.transport.abort()
+        else:
+            client.close_reason = reason
+            client.wakeup.set()
+
+    def _on_frame(self, client: Client, data: str | bytes) -> None:
+        if client.closed:
+            return
+        self._counts["received"] += 1
+        limit = self._config.max_message_bytes
+        if len(data) * 4 > limit:  # cheap pre-check; UTF-8 is at most 4 bytes a character
+            size = len(data.encode("utf-8")) if isinstance(data, str) else len(data)
+            if size > limit:
+                self._counts["status_errors"] += 1
+                client.status(f"message of {size} bytes exceeds the limit of {limit} bytes; dropped")
+                return
+        if not client.bucket.take():
+            self._counts["rate_limited"] += 1
+            now = time.monotonic()
+            if now - client.last_status_s >= 1.0:  # one status a second, not one per dropped message
+                client.last_status_s = now
+                rate, burst = self._config.rate_msgs_per_s, self._config.rate_burst
+                client.status(f"rate limit of {rate:g} messages/s (burst {burst}) exceeded; messages dropped")
+            return
+        try:
+            self._broker.handle(client, protocol.parse_frame(data))
+        except protocol.ProtocolError as exc:
+            self._counts["status_errors"] += 1
+            client.status(str(exc), id=exc.id)
+        except Exception:  # never let one message take the connection or the bridge down
+            log.exception("client %d: internal error on a message", client.id)
+            client.status("internal error while handling the message (see the server log)")

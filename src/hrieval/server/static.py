@@ -1,0 +1,108 @@
+"""Plain HTTP GET of static files on the bridge's port (the phone app and the dashboard pages).
+
+``/`` serves ``index.html``, ``/app`` (or ``/app/``) serves ``app/index.html``, any directory its
+``index.html``, anything else the file of that path under the root. Paths that leave the root (``..``,
+symlinks pointing outside, encoded separators, NUL) are refused with 404 as if absent; hidden files
+(a component starting with ``.``) too.
+"""
+
+from __future__ import annotations
+
+import email.utils
+import mimetypes
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Final
+from urllib.parse import unquote, urlsplit
+
+_TYPES: Final = {
+    ".html": "text/html; charset=utf-8",
+    ".htm": "text/html; charset=utf-8",
+    ".js": "text/javascript; charset=utf-8",
+    ".mjs": "text/javascript; charset=utf-8",
+    ".css": "text/css; charset=utf-8",
+    ".json": "application/json",
+    ".map": "application/json",
+    ".webmanifest": "application/manifest+json",
+    ".svg": "image/svg+xml",
+    ".png": "image/png",
+    ".jpg": "image/jpeg",
+    ".jpeg": "image/jpeg",
+    ".gif": "image/gif",
+    ".ico": "image/x-icon",
+    ".webp": "image/webp",
+    ".wasm": "application/wasm",
+    ".txt": "text/plain; charset=utf-8",
+    ".csv": "text/csv; charset=utf-8",
+    ".woff2": "font/woff2",
+}
+
+
+@dataclass(frozen=True)
+class HttpReply:
+    """What to answer to one GET: status, body and headers (without Date / Content-Length)."""
+
+    status: int
+    """HTTP status code."""
+    body: bytes
+    """Response body."""
+    content_type: str
+    """Value of the Content-Type header."""
+    headers: tuple[tuple[str, str], ...] = ()
+    """Extra headers."""
+
+
+def text_reply(status: int, text: str) -> HttpReply:
+    """A short plain-text reply (errors)."""
+    return HttpReply(status, text.encode("utf-8"), "text/plain; charset=utf-8")
+
+
+def content_type(path: Path) -> str:
+    """Content-Type of a file, by extension; ``application/octet-stream`` when unknown."""
+    suffix = path.suffix.lower()
+    if suffix in _TYPES:
+        return _TYPES[suffix]
+    guessed, _ = mimetypes.guess_type(path.name)
+    return guessed or "application/octet-stream"
+
+
+class StaticSite:
+    """Files under one root directory, served read-only."""
+
+    def __init__(self, root: Path) -> None:
+        self.root = root.resolve()
+
+    def resolve(self, url_path: str) -> Path | None:
+        """The file a URL path maps to, or ``None`` if there is none inside the root."""
+        path = unquote(urlsplit(url_path).path, errors="strict")
+        if "\x00" in path or "\\" in path or not path.startswith("/"):
+            return None
+        parts = [p for p in path.split("/") if p]
+        if any(p in ("..", ".") or p.startswith(".") for p in parts):
+            return None
+        candidate = self.root.joinpath(*parts).resolve()
+        if not candidate.is_relative_to(self.root):
+            return None
+        if candidate.is_dir():
+            candidate = candidate / "index.html"
+        return candidate if candidate.is_file() else None
+
+    def reply(self, url_path: str) -> HttpReply:
+        """The reply to ``GET url_path``: the file with its type, or 404."""
+        try:
+            path = self.resolve(url_path)
+        except (UnicodeDecodeError, ValueError, OSError):
+            path = None
+        if path is None:
+            return text_reply(404, "not found\n")
+        try:
+            body = path.read_bytes()
+            mtime = path.stat().st_mtime
+        except OSError:
+            return text_reply(404, "not found\n")
+        headers = (
+            ("Cache-Control", "no-cache"),
+            ("Last-Modified", email.utils.formatdate(mtime, usegmt=True)),
+            ("X-Content-Type-Options", "nosniff"),
+        )
+        return HttpReply(200, body, content_type(path), headers)

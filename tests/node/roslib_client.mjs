@@ -1,0 +1,86 @@
+// A roslibjs client of the hrieval rosbridge endpoint, run by tests/test_bridge_clients.py.
+//
+//   node tests/node/roslib_client.mjs <port> <roslib1|roslib2> [none|png|cbor]
+//
+// Connects to ws://127.0.0.1:<port>, subscribes to /hrieval/plan_metrics (std_msgs/String whose data is
+// JSON) with the given compression, advertises and publishes /huro_app_circle (std_msgs/Bool) and
+// huro_move_robot_metric (geometry_msgs/PoseStamped, no leading slash, as in the paper's app), and exits 0
+// once a metrics message arrives (1 on error, 2 after 10 s). It also checks getTopics (/rosapi/topics)
+// and that a missing service fails through the error callback.
+import { createRequire } from 'node:module';
+
+const [portArg, flavour = 'roslib2', compression = 'none'] = process.argv.slice(2);
+const url = `ws://127.0.0.1:${Number(portArg)}`;
+
+let ROSLIB;
+if (flavour === 'roslib1') {
+  // roslib 1.4.1 is CommonJS (and pulls `ws` in itself on node).
+  ROSLIB = createRequire(import.meta.url)('roslib1');
+} else if (flavour === 'roslib2') {
+  // roslib 2.x is ESM-only; on node 20 it imports `ws` because there is no global WebSocket.
+  ROSLIB = await import('roslib2');
+} else {
+  console.error(`unknown flavour ${flavour}; use roslib1 or roslib2`);
+  process.exit(1);
+}
+
+const fail = (why) => {
+  console.error(`FAIL: ${why}`);
+  process.exit(1);
+};
+setTimeout(() => {
+  console.error('FAIL: no metrics message within 10 s');
+  process.exit(2);
+}, 10000);
+
+const ros = new ROSLIB.Ros({ url });
+ros.on('error', (e) => fail(`connection error ${e && e.message ? e.message : e}`));
+
+ros.on('connection', () => {
+  const metrics = new ROSLIB.Topic({
+    ros,
+    name: '/hrieval/plan_metrics',
+    messageType: 'std_msgs/String',
+    compression,
+  });
+  const circle = new ROSLIB.Topic({ ros, name: '/huro_app_circle', messageType: 'std_msgs/Bool' });
+  const goal = new ROSLIB.Topic({
+    ros,
+    name: 'huro_move_robot_metric',
+    messageType: 'geometry_msgs/PoseStamped',
+  });
+  let seq = 0;
+  const pose = () => ({
+    header: { seq: seq++, stamp: { secs: Math.floor(Date.now() / 1000), nsecs: 0 }, frame_id: 'base_link' },
+    pose: { position: { x: 0.3, y: -0.2, z: 0.4 }, orientation: { x: 0, y: 0, z: 0, w: 1 } },
+  });
+
+  metrics.subscribe((message) => {
+    const payload = JSON.parse(message.data);
+    if (typeof payload.planner !== 'string') fail(`metrics without planner: ${message.data}`);
+    ros.getTopics(
+      (result) => {
+        for (const name of ['/huro_app_circle', 'huro_move_robot_metric', '/hrieval/plan_metrics']) {
+          if (!result.topics.includes(name)) fail(`getTopics lacks ${name}: ${JSON.stringify(result)}`);
+        }
+        const missing = new ROSLIB.Service({ ros, name: '/no_such_service', serviceType: 'std_srvs/Trigger' });
+        missing.callService(
+          {},
+          () => fail('a missing service succeeded'),
+          (error) => {
+            console.log(`OK ${flavour} ${compression} planner=${payload.planner} error="${error}"`);
+            process.exit(0);
+          },
+        );
+      },
+      (error) => fail(`getTopics failed: ${error}`),
+    );
+  });
+
+  circle.advertise();
+  goal.advertise();
+  circle.publish({ data: true });
+  goal.publish(pose());
+  // Re-publish until the metrics arrive: ops are ordered on one socket, but keep the test robust.
+  setInterval(() => goal.publish(pose()), 250);
+});
