@@ -14,7 +14,10 @@ body, all body pairs at once through a vectorised segment-segment distance).
 Links that never move (the base, on the table) are not checked against the world: their contact with the
 table is part of the scene, as in MoveIt's allowed collision matrix.
 
-Data layout: sphere centres are produced directly in grid units, (S, 3, N), by one matrix product per link
+``check`` runs the compiled kernel of :mod:`hrieval.collision.kernel` (numba); ``check_reference`` is the
+NumPy implementation of the same model, kept as the reference the tests compare the kernel against.
+
+Data layout of the NumPy path: sphere centres are produced directly in grid units, (S, 3, N), by one matrix product per link
 on the column-major rotations of :mod:`hrieval.robot.kinematics`, so one integer conversion and one ``take``
 read the whole batch; index arithmetic is int32 and distances stay float32.
 """
@@ -25,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hrieval.collision.kernel import check_states
 from hrieval.robot.kinematics import Kinematics
 from hrieval.robot.model import RobotModel
 from hrieval.robot.spheres import RobotSpheres, SphereSet, static_links
@@ -162,12 +166,84 @@ class CollisionChecker:
         self._self_links = {g.link for g in self._cap_groups}
         links = {self.model.link_names[g.link] for g in self._env + self._cap_groups}
         self._kin = Kinematics(model, sorted(links))
+        self._kernel_args = self._build_kernel_args(env_keep, cap_pairs)
+        self._buf_valid = np.empty(256, dtype=np.bool_)
+        self._buf_clear = np.empty(256)
+
+    def _build_kernel_args(self, env_keep: np.ndarray, cap_pairs: list[tuple[int, int]]) -> tuple:
+        m, sp = self.model, self.spheres
+        L = len(m.link_names)
+        R0 = m.parent_T_link[:, :3, :3].copy()
+        t0 = m.parent_T_link[:, :3, 3].copy()
+        env_margin = sp.fine.radius[env_keep] + self._static.error_bound + self.padding
+        # Body bounding spheres (broad phase) from the capsules.
+        B = len(sp.bodies)
+        body_center = np.zeros((B, 3))
+        body_radius = np.zeros(B)
+        for b in range(B):
+            sel = sp.capsule_body == b
+            if not sel.any():
+                continue
+            pts = np.vstack([sp.capsule_a[sel], sp.capsule_b[sel]])
+            centre = (pts.min(axis=0) + pts.max(axis=0)) / 2
+            body_center[b] = centre
+            rad = sp.capsule_radius[sel]
+            body_radius[b] = float(
+                np.max(
+                    np.maximum(
+                        np.linalg.norm(sp.capsule_a[sel] - centre, axis=1),
+                        np.linalg.norm(sp.capsule_b[sel] - centre, axis=1),
+                    )
+                    + rad
+                )
+            )
+        pair_start = [0]
+        pca, pcb = [], []
+        for a, b in sp.body_pairs:
+            for i, j in cap_pairs:
+                if sp.capsule_body[i] == a and sp.capsule_body[j] == b:
+                    pca.append(i)
+                    pcb.append(j)
+            pair_start.append(len(pca))
+        i64 = np.int64
+        return (
+            m.lower.astype(np.float64),
+            m.upper.astype(np.float64),
+            m.link_parent.astype(i64),
+            R0,
+            t0,
+            m.link_joint.astype(i64),
+            m.joint_axis.astype(np.float64),
+            m.joint_prismatic.astype(np.bool_),
+            sp.fine.link[env_keep].astype(i64),
+            np.ascontiguousarray(sp.fine.center[env_keep]),
+            env_margin,
+            self._flat,
+            np.asarray(self.spec.origin, dtype=np.float64),
+            float(self._inv),
+            np.asarray(self.spec.shape, dtype=i64),
+            sp.body_link[sp.capsule_body].astype(i64),
+            sp.capsule_a.astype(np.float64),
+            sp.capsule_b.astype(np.float64),
+            sp.capsule_radius.astype(np.float64),
+            sp.body_link.astype(i64),
+            body_center,
+            body_radius,
+            sp.body_pairs[:, 0].astype(i64) if len(sp.body_pairs) else np.zeros(0, i64),
+            sp.body_pairs[:, 1].astype(i64) if len(sp.body_pairs) else np.zeros(0, i64),
+            np.asarray(pair_start, dtype=i64),
+            np.asarray(pca, dtype=i64),
+            np.asarray(pcb, dtype=i64),
+        )
 
     # -- world updates ------------------------------------------------------------------------------
     def set_dynamic_field(self, grid: DistanceGrid | None) -> None:
         """Add obstacles seen by perception (a grid with this checker's ``spec``); None removes them."""
         self._field = self._static if grid is None else self._static.minimum(grid)
         self._flat = self._field.values.ravel()
+        args = list(self._kernel_args)
+        args[11] = self._flat
+        self._kernel_args = tuple(args)
 
     @property
     def field(self) -> DistanceGrid:
@@ -175,7 +251,25 @@ class CollisionChecker:
 
     # -- the batched call ---------------------------------------------------------------------------
     def check(self, q: np.ndarray) -> CheckResult:
-        """Validity (N,) bool and clearance (N,) metres of joint states q (N, dof)."""
+        """Validity (N,) bool and clearance (N,) metres of joint states q (N, dof) (compiled kernel)."""
+        q = np.ascontiguousarray(self.model.check_joint_array(q))
+        valid = np.empty(len(q), dtype=np.bool_)
+        clearance = np.empty(len(q))
+        check_states(q, *self._kernel_args, valid, clearance)
+        return CheckResult(valid, clearance)
+
+    def all_valid(self, q: np.ndarray) -> bool:
+        """True when every row of q (N, dof) float64 (C-contiguous, trusted shape) is valid: the motion check."""
+        n = len(q)
+        if n > len(self._buf_valid):
+            self._buf_valid = np.empty(2 * n, dtype=np.bool_)
+            self._buf_clear = np.empty(2 * n)
+        v = self._buf_valid[:n]
+        check_states(q, *self._kernel_args, v, self._buf_clear[:n])
+        return bool(v.all())
+
+    def check_reference(self, q: np.ndarray) -> CheckResult:
+        """The same as :meth:`check`, computed with NumPy (the reference implementation)."""
         q = self.model.check_joint_array(q)
         R, p = self._kin.forward(q, dtype=np.float32)
         env = self._env_distance(R, p)

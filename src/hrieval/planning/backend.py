@@ -93,40 +93,23 @@ class _BatchMotionValidator(ob.MotionValidator):
         super().__init__(si)
         self._checker = checker
         self._dof = dof
-        self._resolution = resolution
+        self._inv_resolution = 1.0 / resolution
+        self._steps = {}  # n -> (n, 1) column of interpolation parameters t = 1/n .. 1
         self.calls = 0
         self.states = 0
 
     def checkMotion(self, s1, s2) -> bool:
-        a = _values(s1, self._dof)
-        b = _values(s2, self._dof)
-        n = max(1, math.ceil(float(np.linalg.norm(b - a)) / self._resolution))
-        t = np.arange(1, n + 1) / n  # s1 is valid already (OMPL's contract); s2 is included
-        states = a + (b - a) * t[:, None]
+        d = self._dof
+        a = np.array([s1[i] for i in range(d)])
+        delta = np.array([s2[i] for i in range(d)]) - a
+        n = max(1, math.ceil(math.sqrt(float(delta @ delta)) * self._inv_resolution))
+        t = self._steps.get(n)
+        if t is None:
+            t = self._steps[n] = (np.arange(1, n + 1) / n)[:, None]
         self.calls += 1
         self.states += n
-        return bool(self._checker.is_valid(states).all())
-
-
-class _JointProjection(ob.ProjectionEvaluator):
-    """Projection of a joint state onto some of its joints (MoveIt's ``joints(a,b)`` projection for KPIECE)."""
-
-    def __init__(self, space, joints: tuple[int, ...], cell: float) -> None:
-        super().__init__(space)
-        self._joints = joints
-        self._cell = cell
-        self.defaultCellSizes()
-
-    def getDimension(self) -> int:
-        return len(self._joints)
-
-    def defaultCellSizes(self) -> None:
-        for k in range(len(self._joints)):
-            self.setCellSizes(k, self._cell)
-
-    def project(self, state, projection) -> None:
-        for k, j in enumerate(self._joints):
-            projection[k] = state[j]
+        # s1 is valid already (OMPL's contract); s2 is included.
+        return self._checker.all_valid(a + delta * t)
 
 
 @contextlib.contextmanager
@@ -171,7 +154,7 @@ class PlanningContext:
         self.si.setup()  # not ss.setup(): with no goal yet, it would pick a default planner for a null goal
         self._ik = InverseKinematics(self.model)
         self._tcp = Kinematics(self.model, ["tool0"])
-        self._projections: dict[tuple[int, ...], _JointProjection] = {}
+        self._projections: dict[tuple[int, ...], object] = {}
         self._reusable: dict[str, object] = {}
 
     # -- public -------------------------------------------------------------------------------------
@@ -425,9 +408,9 @@ class PlanningContext:
         if any(j < 0 or j >= self.dof for j in joints):
             raise PlanningError(f"projection joints {joints} must be indices in [0, {self.dof})")
         if joints not in self._projections:
-            # Cell size: 1/20 of the joint range, as OMPL's default projection would choose.
-            cell = float(np.min(self.model.upper[list(joints)] - self.model.lower[list(joints)]) / 20.0)
-            self._projections[joints] = _JointProjection(self.space, joints, cell)
+            # Cell size: 1/20 of each joint's range, as OMPL's default projections choose.
+            cells = [float(self.model.upper[j] - self.model.lower[j]) / 20.0 for j in joints]
+            self._projections[joints] = ob.RealVectorOrthogonalProjectionEvaluator(self.space, cells, list(joints))
         return self._projections[joints]
 
     def _path_array(self, path) -> np.ndarray:
