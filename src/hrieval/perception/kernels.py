@@ -1,0 +1,690 @@
+"""Compiled loops of the perception stage (numba, single-threaded): the only module that imports numba.
+
+Every kernel works on flat C-order grids: cell (i, j, k) of a grid of shape (nx, ny, nz) with its centre at
+``origin + (i, j, k) * h`` is element ``(i * ny + j) * nz + k``; a point ``p`` belongs to the cell
+``floor((p - origin) / h + 1/2)``. Flags of a frame's update are ``0`` (no observation), ``1`` (miss: a ray
+passed through) and ``2`` (hit: an end point fell in the cell); a hit wins over a miss in the same frame, as
+in OctoMap's ``computeUpdate`` (free cells that also hold an end point are dropped from the free set).
+
+Kernels are compiled on first use and cached on disk (``cache=True``), so a new process pays about 0.5 s once.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+try:
+    import numba as nb
+except ImportError as exc:  # pragma: no cover - exercised only without the extra
+    from hrieval.errors import MissingDependencyError
+
+    raise MissingDependencyError(
+        "the perception stage needs numba for its compiled kernels: pip install 'hrieval[perception]' "
+        "(or pip install numba)"
+    ) from exc
+
+_BIG = np.float32(1e20)
+_jit = nb.njit(cache=True, nogil=True)
+
+
+# -- Euclidean distance transform ---------------------------------------------------------------------------
+@_jit
+def _lower_envelope(f, n, out, v, z):
+    """1-D squared distance transform of sampled function f (Felzenszwalb & Huttenlocher 2012, Alg. 1).
+
+    ``out[q] = min_p (q - p)^2 + f[p]``; samples with ``f >= 1e19`` are absent. v, z: scratch of n, n+1.
+    """
+    k = -1
+    for q in range(n):
+        fq = f[q]
+        if fq >= 1e19:
+            continue
+        if k < 0:
+            k = 0
+            v[0] = q
+            z[0] = -1e30
+            z[1] = 1e30
+            continue
+        s = 0.0
+        while k >= 0:
+            vk = v[k]
+            s = ((fq + q * q) - (f[vk] + vk * vk)) / (2.0 * (q - vk))
+            if s <= z[k]:
+                k -= 1
+            else:
+                break
+        if k < 0:
+            k = 0
+            v[0] = q
+            z[0] = -1e30
+            z[1] = 1e30
+            continue
+        k += 1
+        v[k] = q
+        z[k] = s
+        z[k + 1] = 1e30
+    if k < 0:
+        for q in range(n):
+            out[q] = _BIG
+        return
+    k = 0
+    for q in range(n):
+        while z[k + 1] < q:
+            k += 1
+        vk = v[k]
+        out[q] = (q - vk) * (q - vk) + f[vk]
+
+
+@_jit
+def signed_distance(occ, res, far, out):
+    """Signed distance (metres) of every cell centre to the occupied cells of ``occ`` (nx, ny, nz) uint8.
+
+    Exact squared EDT in cell units by three separable passes (z by two sweeps, then y and x by lower
+    envelopes), then ``out = h * sqrt(d2) - h/2`` in free cells (the distance to the nearest occupied cell's
+    face when they are aligned on an axis) and ``-h/2`` in occupied cells; ``far`` everywhere when nothing
+    is occupied. Returns the number of occupied cells.
+    """
+    nx, ny, nz = occ.shape
+    d = out
+    count = 0
+    for i in range(nx):
+        for j in range(ny):
+            last = -1
+            for k in range(nz):
+                if occ[i, j, k]:
+                    last = k
+                    d[i, j, k] = 0.0
+                    count += 1
+                elif last >= 0:
+                    t = k - last
+                    d[i, j, k] = t * t
+                else:
+                    d[i, j, k] = _BIG
+            last = -1
+            for k in range(nz - 1, -1, -1):
+                if occ[i, j, k]:
+                    last = k
+                elif last >= 0:
+                    t = last - k
+                    if t * t < d[i, j, k]:
+                        d[i, j, k] = t * t
+    if count == 0:
+        for i in range(nx):
+            for j in range(ny):
+                for k in range(nz):
+                    d[i, j, k] = far
+        return 0
+    n = max(nx, ny, nz)
+    f = np.empty(n, np.float32)
+    o = np.empty(n, np.float32)
+    v = np.empty(n, np.int64)
+    z = np.empty(n + 1, np.float64)
+    for i in range(nx):
+        for k in range(nz):
+            finite = False
+            for j in range(ny):
+                f[j] = d[i, j, k]
+                if f[j] < 1e19:
+                    finite = True
+            if finite:
+                _lower_envelope(f, ny, o, v, z)
+                for j in range(ny):
+                    d[i, j, k] = o[j]
+    half = np.float32(0.5 * res)
+    h = np.float32(res)
+    for j in range(ny):
+        for k in range(nz):
+            finite = False
+            for i in range(nx):
+                f[i] = d[i, j, k]
+                if f[i] < 1e19:
+                    finite = True
+            if finite:
+                _lower_envelope(f, nx, o, v, z)
+            for i in range(nx):
+                val = o[i] if finite else _BIG
+                if occ[i, j, k]:
+                    d[i, j, k] = -half
+                elif val >= 1e19:
+                    d[i, j, k] = far
+                else:
+                    d[i, j, k] = min(far, h * math.sqrt(val) - half)
+    return count
+
+
+# -- self filter --------------------------------------------------------------------------------------------
+@_jit
+def sphere_mask(centres, radii, pad, origin, res, shape, mask):
+    """Mark the cells near spheres (S, 3) / (S,) in the flat uint8 ``mask``: 1 = within ``r + pad`` of a
+    centre plus the cell's half diagonal (any point of the padded sphere lies in a marked cell), 2 = cell
+    centre inside the unpadded sphere (the robot's own volume, cleared as free)."""
+    nx, ny, nz = shape[0], shape[1], shape[2]
+    half_diag = 0.8660254037844386 * res
+    for s in range(centres.shape[0]):
+        r_out = radii[s] + pad + half_diag
+        r_in = radii[s]
+        lo = np.empty(3, np.int64)
+        hi = np.empty(3, np.int64)
+        for a in range(3):
+            lo[a] = max(0, int(math.ceil((centres[s, a] - r_out - origin[a]) / res)))
+            hi[a] = min(shape[a] - 1, int(math.floor((centres[s, a] + r_out - origin[a]) / res)))
+        for i in range(lo[0], hi[0] + 1):
+            dx = origin[0] + i * res - centres[s, 0]
+            for j in range(lo[1], hi[1] + 1):
+                dy = origin[1] + j * res - centres[s, 1]
+                base = (i * ny + j) * nz
+                for k in range(lo[2], hi[2] + 1):
+                    dz = origin[2] + k * res - centres[s, 2]
+                    d2 = dx * dx + dy * dy + dz * dz
+                    if d2 <= r_in * r_in:
+                        mask[base + k] = 2
+                    elif d2 <= r_out * r_out and mask[base + k] == 0:
+                        mask[base + k] = 1
+    return nx * ny * nz
+
+
+# -- depth-image input --------------------------------------------------------------------------------------
+@_jit
+def depth_hits(depth, dirs, eye, tmin, tmax, origin, res, shape, crop_lo, crop_hi, mask, flags):
+    """Back-project depth pixels (P,) through their world ray directions (P, 3) (camera z = 1) and flag
+    the cells of the points inside the crop box as hits, except cells of the self filter.
+
+    A pixel is used only when ``tmin[p] <= depth[p] <= tmax[p]`` (its ray's depth interval inside the crop
+    box); NaN, inf, zero and negative depths fail that test, so no-returns never become obstacles.
+    Returns (points in the crop box, points removed by the self filter).
+    """
+    ny, nz = shape[1], shape[2]
+    inside = 0
+    removed = 0
+    for p in range(depth.shape[0]):
+        d = depth[p]
+        if not (d >= tmin[p] and d <= tmax[p]):
+            continue
+        x = eye[0] + d * dirs[p, 0]
+        y = eye[1] + d * dirs[p, 1]
+        zz = eye[2] + d * dirs[p, 2]
+        if x < crop_lo[0] or x > crop_hi[0] or y < crop_lo[1] or y > crop_hi[1] or zz < crop_lo[2] or zz > crop_hi[2]:
+            continue
+        i = int(math.floor((x - origin[0]) / res + 0.5))
+        j = int(math.floor((y - origin[1]) / res + 0.5))
+        k = int(math.floor((zz - origin[2]) / res + 0.5))
+        if i < 0 or j < 0 or k < 0 or i >= shape[0] or j >= ny or k >= nz:
+            continue
+        inside += 1
+        c = (i * ny + j) * nz + k
+        if mask[c] != 0:
+            removed += 1
+            continue
+        flags[c] = 2
+    return inside, removed
+
+
+@_jit
+def depth_free(cells, pix, zc, depth, margin, flags):
+    """Free-space from the depth image: cell ``cells[n]`` (its centre at camera depth ``zc[n]``, seen by
+    pixel ``pix[n]``) is a miss when that pixel returned a surface farther than ``zc + margin``.
+
+    Pixels without a return (0, NaN, inf, negative) say nothing: the cells they see stay unobserved.
+    Returns the number of cells marked.
+    """
+    marked = 0
+    for n in range(cells.shape[0]):
+        d = depth[pix[n]]
+        if d > 0.0 and d < 1e30 and zc[n] < d - margin:
+            c = cells[n]
+            if flags[c] == 0:
+                flags[c] = 1
+                marked += 1
+    return marked
+
+
+# -- point-cloud input --------------------------------------------------------------------------------------
+@_jit
+def cloud_crop(points, R, t, crop_lo, crop_hi, inside, outside):
+    """Transform points (N, 3) float32 of the sensor frame to the world (``R @ p + t``) and split them into
+    ``inside`` the crop box and valid ``outside`` it (rays that still clear free space). Non-finite points
+    and points at the sensor origin (zero depth) are dropped. Returns (n_inside, n_outside)."""
+    n_in = 0
+    n_out = 0
+    for p in range(points.shape[0]):
+        a = points[p, 0]
+        b = points[p, 1]
+        c = points[p, 2]
+        if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(c)):
+            continue
+        if a == 0.0 and b == 0.0 and c == 0.0:
+            continue
+        x = R[0, 0] * a + R[0, 1] * b + R[0, 2] * c + t[0]
+        y = R[1, 0] * a + R[1, 1] * b + R[1, 2] * c + t[1]
+        z = R[2, 0] * a + R[2, 1] * b + R[2, 2] * c + t[2]
+        if crop_lo[0] <= x <= crop_hi[0] and crop_lo[1] <= y <= crop_hi[1] and crop_lo[2] <= z <= crop_hi[2]:
+            inside[n_in, 0] = x
+            inside[n_in, 1] = y
+            inside[n_in, 2] = z
+            n_in += 1
+        else:
+            outside[n_out, 0] = x
+            outside[n_out, 1] = y
+            outside[n_out, 2] = z
+            n_out += 1
+    return n_in, n_out
+
+
+@_jit
+def voxel_centroids(points, n, origin, res, shape, scratch, cells, centroids):
+    """PCL VoxelGrid: the centroid of the points (n of (N, 3)) in each occupied cell. ``scratch`` is a flat
+    int32 grid of -1 (left as found). Writes ``cells[m]``, ``centroids[m]``; returns m."""
+    ny, nz = shape[1], shape[2]
+    counts = np.zeros(n, np.int64)
+    m = 0
+    for p in range(n):
+        i = int(math.floor((points[p, 0] - origin[0]) / res + 0.5))
+        j = int(math.floor((points[p, 1] - origin[1]) / res + 0.5))
+        k = int(math.floor((points[p, 2] - origin[2]) / res + 0.5))
+        if i < 0 or j < 0 or k < 0 or i >= shape[0] or j >= ny or k >= nz:
+            continue
+        c = (i * ny + j) * nz + k
+        s = scratch[c]
+        if s < 0:
+            s = m
+            scratch[c] = m
+            cells[m] = c
+            centroids[m, 0] = 0.0
+            centroids[m, 1] = 0.0
+            centroids[m, 2] = 0.0
+            m += 1
+        centroids[s, 0] += points[p, 0]
+        centroids[s, 1] += points[p, 1]
+        centroids[s, 2] += points[p, 2]
+        counts[s] += 1
+    for s in range(m):
+        centroids[s, 0] /= counts[s]
+        centroids[s, 1] /= counts[s]
+        centroids[s, 2] /= counts[s]
+        scratch[cells[s]] = -1
+    return m
+
+
+@_jit
+def _clip_segment(o, e, lo, hi):
+    """Parameters [t0, t1] of the segment o + t (e - o), t in [0, 1], inside the box [lo, hi]; t0 > t1 if none."""
+    t0 = 0.0
+    t1 = 1.0
+    for a in range(3):
+        d = e[a] - o[a]
+        if abs(d) < 1e-12:
+            if o[a] < lo[a] or o[a] > hi[a]:
+                return 1.0, 0.0
+            continue
+        ta = (lo[a] - o[a]) / d
+        tb = (hi[a] - o[a]) / d
+        if ta > tb:
+            ta, tb = tb, ta
+        t0 = max(t0, ta)
+        t1 = min(t1, tb)
+    return t0, t1
+
+
+@_jit
+def clear_ends(eye, points, n, origin, res, shape, scratch, ends, end_excl):
+    """Ray ends of points outside the crop box (clear-only rays), one per cell: a point inside the grid
+    ends at its own cell (not cleared: it holds a surface we do not insert); a point beyond the grid ends at
+    the last cell its ray crosses (cleared). ``scratch`` (flat int32, -1) deduplicates; returns the count
+    written to ``ends`` (M, 3) (cell centres) and ``end_excl`` (M,)."""
+    ny, nz = shape[1], shape[2]
+    lo = np.empty(3)
+    hi = np.empty(3)
+    for a in range(3):
+        lo[a] = origin[a] - 0.5 * res
+        hi[a] = origin[a] + (shape[a] - 0.5) * res
+    e = np.empty(3)
+    q = np.empty(3)
+    m = 0
+    touched = np.empty(n, np.int64)
+    for p in range(n):
+        for a in range(3):
+            e[a] = points[p, a]
+        t0, t1 = _clip_segment(eye, e, lo, hi)
+        if t0 > t1:
+            continue
+        excl = t1 >= 1.0
+        tt = 1.0 if excl else t1 - 1e-6
+        for a in range(3):
+            q[a] = eye[a] + tt * (e[a] - eye[a])
+        i = min(max(int(math.floor((q[0] - origin[0]) / res + 0.5)), 0), shape[0] - 1)
+        j = min(max(int(math.floor((q[1] - origin[1]) / res + 0.5)), 0), ny - 1)
+        k = min(max(int(math.floor((q[2] - origin[2]) / res + 0.5)), 0), nz - 1)
+        c = (i * ny + j) * nz + k
+        if scratch[c] >= 0:
+            continue
+        scratch[c] = m
+        touched[m] = c
+        ends[m, 0] = origin[0] + i * res
+        ends[m, 1] = origin[1] + j * res
+        ends[m, 2] = origin[2] + k * res
+        end_excl[m] = excl
+        m += 1
+    for s in range(m):
+        scratch[touched[s]] = -1
+    return m
+
+
+@_jit
+def trace_free(eye, ends, end_excl, m, origin, res, shape, flags):
+    """Mark as misses the cells on the rays from ``eye`` to ``ends[:m]`` inside the grid (3-D DDA,
+    Amanatides & Woo 1987, as OctoMap's ``computeRayKeys``); the end cell itself only where
+    ``end_excl`` is False. A flag already set (a hit) is kept. Returns the number of cell visits."""
+    ny, nz = shape[1], shape[2]
+    lo = np.empty(3)
+    hi = np.empty(3)
+    for a in range(3):
+        lo[a] = origin[a] - 0.5 * res
+        hi[a] = origin[a] + (shape[a] - 0.5) * res
+    e = np.empty(3)
+    start = np.empty(3)
+    cell = np.empty(3, np.int64)
+    last = np.empty(3, np.int64)
+    step = np.empty(3, np.int64)
+    tmax = np.empty(3)
+    tdelta = np.empty(3)
+    visits = 0
+    for r in range(m):
+        for a in range(3):
+            e[a] = ends[r, a]
+        t0, t1 = _clip_segment(eye, e, lo, hi)
+        if t0 > t1:
+            continue
+        length = 0.0
+        for a in range(3):
+            length += (e[a] - eye[a]) ** 2
+        length = math.sqrt(length)
+        if length <= 0.0:
+            continue
+        for a in range(3):
+            start[a] = eye[a] + t0 * (e[a] - eye[a])
+            cell[a] = min(max(int(math.floor((start[a] - origin[a]) / res + 0.5)), 0), shape[a] - 1)
+            last[a] = min(max(int(math.floor((e[a] - origin[a]) / res + 0.5)), 0), shape[a] - 1)
+            d = e[a] - eye[a]
+            if d > 0:
+                step[a] = 1
+                face = origin[a] + (cell[a] + 0.5) * res
+                tmax[a] = (face - eye[a]) / d
+                tdelta[a] = res / d
+            elif d < 0:
+                step[a] = -1
+                face = origin[a] + (cell[a] - 0.5) * res
+                tmax[a] = (face - eye[a]) / d
+                tdelta[a] = -res / d
+            else:
+                step[a] = 0
+                tmax[a] = 1e30
+                tdelta[a] = 1e30
+        limit = shape[0] + shape[1] + shape[2] + 3
+        for _ in range(limit):
+            if cell[0] == last[0] and cell[1] == last[1] and cell[2] == last[2]:
+                if not end_excl[r]:
+                    c = (cell[0] * ny + cell[1]) * nz + cell[2]
+                    if flags[c] == 0:
+                        flags[c] = 1
+                break
+            c = (cell[0] * ny + cell[1]) * nz + cell[2]
+            if flags[c] == 0:
+                flags[c] = 1
+            visits += 1
+            a = 0
+            if tmax[1] < tmax[a]:
+                a = 1
+            if tmax[2] < tmax[a]:
+                a = 2
+            if tmax[a] > t1:
+                break
+            cell[a] += step[a]
+            if cell[a] < 0 or cell[a] >= shape[a]:
+                break
+            tmax[a] += tdelta[a]
+    return visits
+
+
+@_jit
+def mark_hits(cells, keep, flags):
+    """Flag cells[n] as hits where keep[n]."""
+    for n in range(cells.shape[0]):
+        if keep[n]:
+            flags[cells[n]] = 2
+
+
+# -- occupancy update ---------------------------------------------------------------------------------------
+@_jit
+def logodds_update(L, flags, mask, l_hit, l_miss, l_min, l_max, l_occ, occ):
+    """Apply one frame's flags to the log-odds L (flat float32) with clamping [l_min, l_max], OctoMap style:
+    hit ``+l_hit``, miss ``+l_miss`` (negative); cells of the robot's own volume (mask 2) count as misses.
+    Refreshes ``occ`` (L > l_occ) and resets the flags. Returns (cells updated, cells whose state changed)."""
+    updated = 0
+    changed = 0
+    for c in range(L.shape[0]):
+        f = flags[c]
+        if mask[c] == 2:
+            f = 1
+        if f == 0:
+            continue
+        flags[c] = 0
+        v = L[c] + (l_hit if f == 2 else l_miss)
+        if v < l_min:
+            v = l_min
+        elif v > l_max:
+            v = l_max
+        L[c] = v
+        updated += 1
+        o = 1 if v > l_occ else 0
+        if o != occ[c]:
+            occ[c] = o
+            changed += 1
+    return updated, changed
+
+
+# -- synthetic rendering ------------------------------------------------------------------------------------
+@_jit
+def raster_triangles(V, F, fx, fy, cx, cy, near, zbuf):
+    """Z-buffer rasterisation of triangles (vertices V (n, 3) in the camera frame, z forward) at pixel centres
+    (u, v) = (column, row), OpenCV convention; depth is interpolated as 1/z, exact for planar triangles.
+    Triangles with a vertex nearer than ``near`` are skipped."""
+    H, W = zbuf.shape
+    for f in range(F.shape[0]):
+        a = F[f, 0]
+        b = F[f, 1]
+        c = F[f, 2]
+        z0 = V[a, 2]
+        z1 = V[b, 2]
+        z2 = V[c, 2]
+        if z0 < near or z1 < near or z2 < near:
+            continue
+        u0 = fx * V[a, 0] / z0 + cx
+        v0 = fy * V[a, 1] / z0 + cy
+        u1 = fx * V[b, 0] / z1 + cx
+        v1 = fy * V[b, 1] / z1 + cy
+        u2 = fx * V[c, 0] / z2 + cx
+        v2 = fy * V[c, 1] / z2 + cy
+        area = (u1 - u0) * (v2 - v0) - (v1 - v0) * (u2 - u0)
+        if abs(area) < 1e-12:
+            continue
+        xmin = max(0, int(math.ceil(min(u0, u1, u2))))
+        xmax = min(W - 1, int(math.floor(max(u0, u1, u2))))
+        ymin = max(0, int(math.ceil(min(v0, v1, v2))))
+        ymax = min(H - 1, int(math.floor(max(v0, v1, v2))))
+        if xmin > xmax or ymin > ymax:
+            continue
+        inv = 1.0 / area
+        iz0 = 1.0 / z0
+        iz1 = 1.0 / z1
+        iz2 = 1.0 / z2
+        for y in range(ymin, ymax + 1):
+            for x in range(xmin, xmax + 1):
+                w0 = ((u1 - x) * (v2 - y) - (v1 - y) * (u2 - x)) * inv
+                w1 = ((u2 - x) * (v0 - y) - (v2 - y) * (u0 - x)) * inv
+                w2 = 1.0 - w0 - w1
+                if w0 < 0.0 or w1 < 0.0 or w2 < 0.0:
+                    continue
+                z = 1.0 / (w0 * iz0 + w1 * iz1 + w2 * iz2)
+                if z < zbuf[y, x]:
+                    zbuf[y, x] = z
+
+
+@_jit
+def _screen_box(lo, hi, fx, fy, cx, cy, near, W, H):
+    """Pixel rectangle covering the projection of the camera-frame box [lo, hi]; the whole image if the box
+    reaches behind ``near``."""
+    if lo[2] < near:
+        if hi[2] < near:
+            return 1, 0, 1, 0
+        return 0, W - 1, 0, H - 1
+    umin = 1e30
+    umax = -1e30
+    vmin = 1e30
+    vmax = -1e30
+    for ix in range(2):
+        x = lo[0] if ix == 0 else hi[0]
+        for iy in range(2):
+            y = lo[1] if iy == 0 else hi[1]
+            for iz in range(2):
+                z = lo[2] if iz == 0 else hi[2]
+                u = fx * x / z + cx
+                v = fy * y / z + cy
+                umin = min(umin, u)
+                umax = max(umax, u)
+                vmin = min(vmin, v)
+                vmax = max(vmax, v)
+    return (
+        max(0, int(math.floor(umin))),
+        min(W - 1, int(math.ceil(umax))),
+        max(0, int(math.floor(vmin))),
+        min(H - 1, int(math.ceil(vmax))),
+    )
+
+
+@_jit
+def raster_capsules(A, B, radius, fx, fy, cx, cy, near, zbuf):
+    """Exact ray casting of capsules (segment A[s]–B[s], camera frame; a sphere when A == B) into the depth
+    buffer, within each capsule's screen rectangle (ray–capsule intersection after Quilez)."""
+    H, W = zbuf.shape
+    lo = np.empty(3)
+    hi = np.empty(3)
+    for s in range(A.shape[0]):
+        r = radius[s]
+        for a in range(3):
+            lo[a] = min(A[s, a], B[s, a]) - r
+            hi[a] = max(A[s, a], B[s, a]) + r
+        x0, x1, y0, y1 = _screen_box(lo, hi, fx, fy, cx, cy, near, W, H)
+        bax = B[s, 0] - A[s, 0]
+        bay = B[s, 1] - A[s, 1]
+        baz = B[s, 2] - A[s, 2]
+        baba = bax * bax + bay * bay + baz * baz
+        oax = -A[s, 0]
+        oay = -A[s, 1]
+        oaz = -A[s, 2]
+        obx = -B[s, 0]
+        oby = -B[s, 1]
+        obz = -B[s, 2]
+        baoa = bax * oax + bay * oay + baz * oaz
+        oaoa = oax * oax + oay * oay + oaz * oaz
+        for y in range(y0, y1 + 1):
+            ry = (y - cy) / fy
+            for x in range(x0, x1 + 1):
+                rx = (x - cx) / fx
+                norm = math.sqrt(rx * rx + ry * ry + 1.0)
+                dx = rx / norm
+                dy = ry / norm
+                dz = 1.0 / norm
+                t = -1.0
+                if baba > 1e-18:
+                    bard = bax * dx + bay * dy + baz * dz
+                    rdoa = dx * oax + dy * oay + dz * oaz
+                    qa = baba - bard * bard
+                    qb = baba * rdoa - baoa * bard
+                    qc = baba * oaoa - baoa * baoa - r * r * baba
+                    h = qb * qb - qa * qc
+                    if h >= 0.0 and qa > 1e-18:
+                        tc = (-qb - math.sqrt(h)) / qa
+                        yy = baoa + tc * bard
+                        if 0.0 < yy < baba:
+                            t = tc
+                        else:
+                            if yy <= 0.0:
+                                ocx, ocy, ocz = oax, oay, oaz
+                            else:
+                                ocx, ocy, ocz = obx, oby, obz
+                            b2 = dx * ocx + dy * ocy + dz * ocz
+                            c2 = ocx * ocx + ocy * ocy + ocz * ocz - r * r
+                            h2 = b2 * b2 - c2
+                            if h2 > 0.0:
+                                t = -b2 - math.sqrt(h2)
+                    elif h >= 0.0:
+                        # Ray parallel to the axis: the nearer cap decides.
+                        for cap in range(2):
+                            if cap == 0:
+                                ocx, ocy, ocz = oax, oay, oaz
+                            else:
+                                ocx, ocy, ocz = obx, oby, obz
+                            b2 = dx * ocx + dy * ocy + dz * ocz
+                            c2 = ocx * ocx + ocy * ocy + ocz * ocz - r * r
+                            h2 = b2 * b2 - c2
+                            if h2 > 0.0:
+                                tt = -b2 - math.sqrt(h2)
+                                if tt > 0.0 and (t < 0.0 or tt < t):
+                                    t = tt
+                else:
+                    b2 = dx * oax + dy * oay + dz * oaz
+                    c2 = oaoa - r * r
+                    h2 = b2 * b2 - c2
+                    if h2 > 0.0:
+                        t = -b2 - math.sqrt(h2)
+                if t > 0.0:
+                    z = t * dz
+                    if z >= near and z < zbuf[y, x]:
+                        zbuf[y, x] = z
+
+
+@_jit
+def raster_boxes(C, Rt, half, fx, fy, cx, cy, near, zbuf):
+    """Exact ray casting of oriented boxes (centre C[b] in the camera frame, Rt[b] = box_R_cam, half extents
+    half[b]) into the depth buffer by the slab method, within each box's screen rectangle."""
+    H, W = zbuf.shape
+    lo = np.empty(3)
+    hi = np.empty(3)
+    o = np.empty(3)
+    d = np.empty(3)
+    for b in range(C.shape[0]):
+        for a in range(3):
+            ext = abs(Rt[b, 0, a]) * half[b, 0] + abs(Rt[b, 1, a]) * half[b, 1] + abs(Rt[b, 2, a]) * half[b, 2]
+            lo[a] = C[b, a] - ext
+            hi[a] = C[b, a] + ext
+        x0, x1, y0, y1 = _screen_box(lo, hi, fx, fy, cx, cy, near, W, H)
+        for a in range(3):
+            o[a] = -(Rt[b, a, 0] * C[b, 0] + Rt[b, a, 1] * C[b, 1] + Rt[b, a, 2] * C[b, 2])
+        for y in range(y0, y1 + 1):
+            ry = (y - cy) / fy
+            for x in range(x0, x1 + 1):
+                rx = (x - cx) / fx
+                for a in range(3):
+                    d[a] = Rt[b, a, 0] * rx + Rt[b, a, 1] * ry + Rt[b, a, 2]
+                tn = -1e30
+                tf = 1e30
+                hit = True
+                for a in range(3):
+                    if abs(d[a]) < 1e-15:
+                        if abs(o[a]) > half[b, a]:
+                            hit = False
+                            break
+                        continue
+                    t1 = (-half[b, a] - o[a]) / d[a]
+                    t2 = (half[b, a] - o[a]) / d[a]
+                    if t1 > t2:
+                        t1, t2 = t2, t1
+                    tn = max(tn, t1)
+                    tf = min(tf, t2)
+                if not hit or tn > tf or tf <= 0.0:
+                    continue
+                z = tn if tn > 0.0 else tf  # direction has camera z = 1, so t is the depth
+                if z >= near and z < zbuf[y, x]:
+                    zbuf[y, x] = z

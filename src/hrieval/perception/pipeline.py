@@ -1,0 +1,213 @@
+"""The scene-perception pipeline: a sensor frame and the robot's joint state in, an updated occupancy map,
+distance field and collision checker out, every stage timed.
+
+Stages (the paper's Fig. 9 has crop box, type conversion and voxel grid of the PointCloud input):
+
+- ``depth``:      convert -> self_filter -> project (hits) -> free_space -> occupancy -> distance -> publish
+- ``pointcloud``: convert -> crop -> voxel -> self_filter -> insert (hits + rays) -> occupancy -> distance
+  -> publish
+
+``publish`` hands the distance field to the checker (``checker.set_dynamic_field``), after which
+``checker.check(q)`` reports validity and clearance against the table, any static obstacle and everything
+perceived. A frame that does not arrive (``update(None, q)``) is counted as dropped and changes nothing;
+a malformed frame raises :class:`~hrieval.errors.PerceptionError` saying what is accepted.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from hrieval.collision.checker import CollisionChecker
+from hrieval.errors import PerceptionError, unknown_name
+from hrieval.perception.camera import CameraModel
+from hrieval.perception.depthmap import DepthMapInput
+from hrieval.perception.distance import FAR_M, CheckerLink, DistanceField
+from hrieval.perception.frames import CloudFrame, DepthFrame
+from hrieval.perception.occupancy import OccupancyGrid, OccupancyParams
+from hrieval.perception.pointcloud import PointCloudInput
+from hrieval.perception.selffilter import SelfFilter
+from hrieval.perception.timing import StageTimes, Stopwatch, TimingLog
+from hrieval.perception.workspace import crop_box, reach_box, workspace_spec
+from hrieval.scene.field import DistanceGrid, GridSpec
+
+InputKind = Literal["depth", "pointcloud"]
+INPUTS = ("depth", "pointcloud")
+
+
+@dataclass(frozen=True)
+class PerceptionConfig:
+    """Settings of the perception pipeline (saved with every run)."""
+
+    resolution_m: float = 0.02
+    """Edge of the occupancy cells, metres."""
+    margin_m: float = 0.10
+    """The map covers the robot's reach plus this, metres."""
+    table_top_z: float = 0.0
+    """World z of the table top, metres."""
+    crop_above_table_m: float = 0.02
+    """Points lower than this above the table top are cropped (the table is a static obstacle)."""
+    self_padding_m: float = 0.03
+    """Padding of the robot's spheres in the self filter, metres."""
+    free_margin_m: float | None = None
+    """DepthMap input: a cell is free when the surface is this much beyond it (None: h sqrt(3)/2)."""
+    occupancy: OccupancyParams = field(default_factory=OccupancyParams)
+    far_m: float = FAR_M
+    """Distance where nothing is perceived, metres."""
+    publish: bool = True
+    """Hand the distance field to the checker after every frame."""
+
+
+class PerceptionPipeline:
+    """Occupancy map + distance field of one camera, feeding a collision checker."""
+
+    def __init__(
+        self,
+        checker: CollisionChecker,
+        camera: CameraModel,
+        *,
+        input: InputKind = "depth",
+        config: PerceptionConfig = PerceptionConfig(),
+        spec: GridSpec | None = None,
+    ) -> None:
+        if input not in INPUTS:
+            raise PerceptionError(unknown_name("perception input", input, INPUTS))
+        self.checker = checker
+        self.camera = camera
+        self.input = input
+        self.config = config
+        self.spec = spec if spec is not None else workspace_spec(
+            checker,
+            resolution=config.resolution_m,
+            margin_m=config.margin_m,
+            table_top_z=config.table_top_z,
+            crop_above_table_m=config.crop_above_table_m,
+        )
+        self.crop_lo, self.crop_hi = crop_box(self.spec)
+        self.occupancy = OccupancyGrid(self.spec, config.occupancy)
+        self.self_filter = SelfFilter(checker.model, checker.spheres, padding_m=config.self_padding_m)
+        self.field = DistanceField(self.spec, far_m=config.far_m)
+        reach_lo, _ = reach_box(checker)
+        self.link = (
+            CheckerLink(checker, self.spec, far_m=config.far_m, down_to_z=float(reach_lo[2] - config.margin_m))
+            if config.publish
+            else None
+        )
+        if input == "depth":
+            self._depth = DepthMapInput(camera, self.spec, self.crop_lo, self.crop_hi, free_margin_m=config.free_margin_m)
+        else:
+            self._cloud = PointCloudInput(self.spec, self.crop_lo, self.crop_hi)
+        self.log = TimingLog()
+        self._frame = 0
+        self._has_field = False
+
+    # -- results ------------------------------------------------------------------------------------
+    @property
+    def frames(self) -> int:
+        """Frames seen, dropped ones included."""
+        return self._frame
+
+    @property
+    def dropped(self) -> int:
+        return self.log.dropped
+
+    def distance_grid(self) -> DistanceGrid:
+        """The current distance field on the map's grid (a copy)."""
+        return self.field.grid()
+
+    # -- the update ---------------------------------------------------------------------------------
+    def update(self, frame: DepthFrame | CloudFrame | None, q_robot: np.ndarray | None) -> StageTimes:
+        """Integrate one frame seen while the robot was at ``q_robot`` (dof,) (None: no self filter)."""
+        index = self._frame
+        self._frame += 1
+        if frame is None:
+            st = StageTimes(index, float("nan"), self.input, {}, dropped=True)
+            self.log.add(st)
+            return st
+        expected = DepthFrame if self.input == "depth" else CloudFrame
+        if not isinstance(frame, expected):
+            raise PerceptionError(
+                f"the {self.input} input takes {expected.__name__} frames; got {type(frame).__name__}"
+            )
+        watch = Stopwatch()
+        counts = self._update_depth(frame, q_robot, watch) if self.input == "depth" else self._update_cloud(
+            frame, q_robot, watch
+        )
+        grid = self.occupancy
+        with watch.stage("occupancy"):
+            updated, changed = grid.apply()
+        counts.update(updated=updated, changed=changed)
+        with watch.stage("distance"):
+            if changed or not self._has_field:
+                counts["occupied"] = self.field.update(grid.occupied_flat)
+            else:
+                counts["occupied"] = self.field.occupied_count
+        if self.link is not None:
+            with watch.stage("publish"):
+                if changed or not self._has_field:
+                    self.link.publish(self.field)
+        self._has_field = True
+        st = StageTimes(index, float(frame.stamp_s), self.input, watch.stages, counts)
+        self.log.add(st)
+        return st
+
+    def _self_filter(self, q_robot: np.ndarray | None) -> None:
+        if q_robot is None:
+            self.occupancy.mask[:] = 0
+        else:
+            self.self_filter.mark(self.spec, q_robot, self.occupancy.mask)
+
+    def _pose(self, frame: DepthFrame | CloudFrame) -> np.ndarray:
+        return self.camera.world_T_cam if frame.world_T_sensor is None else np.asarray(frame.world_T_sensor, float)
+
+    def _update_depth(self, frame: DepthFrame, q_robot, watch: Stopwatch) -> dict[str, int]:
+        src, grid = self._depth, self.occupancy
+        if frame.world_T_sensor is not None and not np.array_equal(frame.world_T_sensor, src.camera.world_T_cam):
+            src.set_camera(CameraModel(**{**self.camera.__dict__, "world_T_cam": np.asarray(frame.world_T_sensor)}))
+        with watch.stage("convert"):
+            depth = src.convert(frame)
+        with watch.stage("self_filter"):
+            self._self_filter(q_robot)
+        with watch.stage("project"):
+            inside, removed = src.hits(depth, grid)
+        with watch.stage("free_space"):
+            freed = src.free(depth, grid)
+        return {"points_in_crop": inside, "self_filtered": removed, "free_marked": freed}
+
+    def _update_cloud(self, frame: CloudFrame, q_robot, watch: Stopwatch) -> dict[str, int]:
+        src, grid = self._cloud, self.occupancy
+        pose = self._pose(frame)
+        eye = pose[:3, 3]
+        with watch.stage("convert"):
+            xyz = src.convert(frame)
+        with watch.stage("crop"):
+            inside, outside = src.crop(xyz, pose)
+        with watch.stage("voxel"):
+            cells, centroids, ends, excl = src.voxel(inside, outside, eye)
+        with watch.stage("self_filter"):
+            self._self_filter(q_robot)
+            keep = grid.mask[cells] == 0
+        with watch.stage("insert"):
+            visits = src.insert(grid, eye, cells, keep, centroids, ends, excl)
+        return {
+            "points": int(xyz.shape[0]),
+            "points_in_crop": int(inside.shape[0]),
+            "voxels": int(len(cells)),
+            "self_filtered": int(len(cells) - keep.sum()),
+            "clear_rays": int(len(ends)),
+            "ray_visits": visits,
+        }
+
+    def reset(self) -> None:
+        """Forget the map (and remove the perceived obstacles from the checker)."""
+        self.occupancy.clear()
+        self.field = DistanceField(self.spec, far_m=self.config.far_m)
+        self._has_field = False
+        if self.link is not None:
+            self.link.clear()
+
+
+#: The name in the issue; both spellings work.
+ScenePerception = PerceptionPipeline
