@@ -18,6 +18,8 @@ class BridgeConfig:
     """TCP port (0: an ephemeral port, see :attr:`BridgeServer.port`)."""
     static_dir: Path | None = None
     """Directory whose files are served over HTTP (``/`` -> index.html, ``/app`` -> app/index.html)."""
+    static_mounts: tuple[tuple[str, Path], ...] = ()
+    """Extra directories served under a URL prefix: ``(("/reports", report_dir),)`` (a dict works too)."""
     require_token: bool | None = None
     """Require the access token; ``None``: only when ``host`` is not a loopback address."""
     token: str | None = None
@@ -55,6 +57,15 @@ class BridgeConfig:
             if not path.is_dir():
                 raise ServerError(f"static_dir {str(path)!r} is not a directory")
             object.__setattr__(self, "static_dir", path)
+        mounts = self.static_mounts.items() if isinstance(self.static_mounts, dict) else self.static_mounts
+        checked = []
+        for prefix, directory in mounts:
+            if not isinstance(prefix, str) or not prefix.strip("/") or not prefix.startswith("/"):
+                raise ServerError(f"a static mount prefix is a URL path like '/reports', got {prefix!r}")
+            if not Path(directory).is_dir():
+                raise ServerError(f"static mount {prefix!r}: {str(directory)!r} is not a directory")
+            checked.append((prefix, Path(directory)))
+        object.__setattr__(self, "static_mounts", tuple(checked))
         for name in (
             "max_message_bytes",
             "rate_msgs_per_s",

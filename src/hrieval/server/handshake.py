@@ -30,7 +30,8 @@ class HandshakeGate:
         self._token = token
         self._token_required = token_required
         self._port = port
-        self._site = StaticSite(config.static_dir) if config.static_dir is not None else None
+        served = config.static_dir is not None or config.static_mounts
+        self._site = StaticSite(config.static_dir, config.static_mounts) if served else None
         self._loopback_only = security.is_loopback_host(config.host)
 
     async def __call__(self, connection: Any, request: Any) -> Any:

@@ -4,6 +4,9 @@
 ``index.html``, anything else the file of that path under the root. Paths that leave the root (``..``,
 symlinks pointing outside, encoded separators, NUL) are refused with 404 as if absent; hidden files
 (a component starting with ``.``) too.
+
+Other directories can be mounted under a URL prefix: with ``("/reports", report_dir)``,
+``/reports/E1/index.html`` is ``report_dir/E1/index.html``, under the same rules.
 """
 
 from __future__ import annotations
@@ -67,21 +70,33 @@ def content_type(path: Path) -> str:
 
 
 class StaticSite:
-    """Files under one root directory, served read-only."""
+    """Files under one root directory (and under mounted directories), served read-only."""
 
-    def __init__(self, root: Path) -> None:
-        self.root = root.resolve()
+    def __init__(self, root: Path | None, mounts: tuple[tuple[str, Path], ...] = ()) -> None:
+        self.root = root.resolve() if root is not None else None
+        # longest prefix first, so "/reports/old" wins over "/reports"
+        self.mounts = sorted(
+            ((tuple(p for p in prefix.split("/") if p), Path(d).resolve()) for prefix, d in mounts),
+            key=lambda m: -len(m[0]),
+        )
 
     def resolve(self, url_path: str) -> Path | None:
-        """The file a URL path maps to, or ``None`` if there is none inside the root."""
+        """The file a URL path maps to, or ``None`` if there is none inside the root (or its mount)."""
         path = unquote(urlsplit(url_path).path, errors="strict")
         if "\x00" in path or "\\" in path or not path.startswith("/"):
             return None
         parts = [p for p in path.split("/") if p]
         if any(p in ("..", ".") or p.startswith(".") for p in parts):
             return None
-        candidate = self.root.joinpath(*parts).resolve()
-        if not candidate.is_relative_to(self.root):
+        root = self.root
+        for prefix, directory in self.mounts:
+            if prefix and tuple(parts[: len(prefix)]) == prefix:
+                root, parts = directory, parts[len(prefix) :]
+                break
+        if root is None:
+            return None
+        candidate = root.joinpath(*parts).resolve()
+        if not candidate.is_relative_to(root):
             return None
         if candidate.is_dir():
             candidate = candidate / "index.html"
