@@ -68,7 +68,7 @@ class OperatorScript:
     """The hand tip stops this far in front of the phone's screen (hand radius 0.045 + a few mm)."""
     touch_tolerance_m: float = 0.08
     """A hand tip this close to the phone's screen centre touches it."""
-    monitored: str = "neck"
+    monitored: str = "head"
     """Skeleton point the loop tracks (the line of Eq. 7 aims at it)."""
 
 
@@ -101,9 +101,14 @@ class SimulatedOperator:
         return k, SLOTS[k % len(SLOTS)], t_s - k * self.script.slot_s
 
     def _slot_offset(self, k: int) -> np.ndarray:
-        """The upper-body offset the person holds at the end of slot k's sway (seeded, cached)."""
+        """The upper-body offset the person holds at the end of slot k's sway (seeded, cached).
+
+        Only "track" slots sway; during the reaching task (the other slots of a cycle) the person keeps
+        the offset of the cycle's track slot, so every target of the task is computed from the same point.
+        """
         if k < 0:
             return np.zeros(3)
+        k -= k % len(SLOTS)
         if k not in self._offsets:
             rng = np.random.default_rng([self.seed, k])
             amp = np.asarray(self.script.sway_amplitude_m)

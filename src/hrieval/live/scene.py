@@ -9,8 +9,9 @@ time the update took. Two kinds:
   no occupancy map). Exact up to the truncation: the field stores ``min(d(x), truncation_m)``, which only
   under-reports distances (safe), computed only in the box where the person's distance is below the
   truncation (numba, a few ms on the UR3's grid).
-- :class:`PerceptionScene` (in :mod:`hrieval.live.perception_scene`): a synthetic Azure Kinect frame
-  rendered from the same scene through the depth-map or point-cloud pipeline of :mod:`hrieval.perception`.
+- :class:`~hrieval.live.perception_scene.PerceptionScene`: a synthetic Azure Kinect frame rendered from the
+  same scene (person and robot at the frame's time) through the depth-map or point-cloud pipeline of
+  :mod:`hrieval.perception` (occupancy map with free-space clearing, self filter, distance transform).
 
 Both need only the operator's shapes at time t and the robot's joint state, so any person source works.
 """
@@ -43,6 +44,8 @@ class SceneUpdate:
     """Wall time of each stage, seconds (crop, conversion, voxel grid, occupancy, distance transform, ...)."""
     points: int = 0
     """Points or pixels that went into the update."""
+    published: bool = False
+    """True when the source already handed the field to the checker (the perception pipeline does)."""
 
 
 class SceneSource(Protocol):

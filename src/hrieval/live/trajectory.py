@@ -223,9 +223,7 @@ def parameterize(
         d2 = np.asarray(spline(s, 2), dtype=float)
         qd = d1 * sd[:, None]
         qdd = d1 * sdd[:, None] + d2 * (sd * sd)[:, None]
-        ratio = max(
-            float(np.max(np.abs(qd) / vmax)) / stretch, float(np.sqrt(np.max(np.abs(qdd) / amax))) / stretch
-        )
+        ratio = max(float(np.max(np.abs(qd) / vmax)) / stretch, float(np.sqrt(np.max(np.abs(qdd) / amax))) / stretch)
         if ratio <= 1.0 + 1e-9:
             break
         stretch *= ratio * (1.0 + 1e-6)

@@ -1,0 +1,632 @@
+"""The paper's Algorithm 1: continuous operator tracking (mode 1) and the reaching task (mode 2), live.
+
+Every control period (the UR's 8 ms by default) :meth:`LiveLoop.step`:
+
+1. collects the sensor frames captured since the last step into a bounded :class:`~hrieval.live.clock.Mailbox`
+   (newest kept, the rest dropped and counted);
+2. reads the person's tracked points (Algorithm 1, line 2: "public TF user tracking");
+3. when the scene is needed — every new frame while a trajectory executes or a plan is about to be made,
+   every ``idle_update_period_s`` otherwise — takes the newest frame, updates the dynamic field and hands it
+   to the checker; while executing, re-validates the *rest* of the trajectory against it, and if the
+   person stepped into it, stops along the path and replans from where the robot stopped (recorded);
+4. mode 1: when the robot is still and the reach point of the monitored point (Eqs. 6–7) has moved more than
+   ``track_threshold_m`` from the last target, plans to it; the first time the person's hand reaches the
+   phone the loop enters mode 2;
+5. mode 2: moves the phone to the target 30 cm to the person's left, then right, then left, then right; each
+   move starts when the exercise is reported done (:meth:`LiveLoop.exercise_done`, the app's
+   ``/huro_app_circle``; in simulation the person's touch) and the start state is clear of the person; after
+   the fourth exercise it returns to mode 1;
+6. every plan (Algorithm 1's CALCULATE_METRICS): its metrics, stored with its execution sequence, mode,
+   experiment, planner, input and timestamps; a failed plan is recorded and the loop goes on;
+7. executes the plan's time-parameterised trajectory sample by sample on the driver, recording the ground
+   truth and the measured person–robot separation at every sample for the safety figures.
+
+In scene time (:class:`~hrieval.live.clock.SimClock`) planning and perception take no time: every planner
+sees the same person, frame for frame. With the wall clock they take what they take.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+from hrieval.errors import HrievalError
+from hrieval.live.clock import Clock, FrameTimer, Mailbox, SimClock
+from hrieval.live.driver import Driver
+from hrieval.live.reach import ReachTarget, Workspace, lateral_target, track_target
+from hrieval.live.records import LivePlanRecord, RecordSink
+from hrieval.live.safety import PlanSafety, SeparationMonitor, plan_safety
+from hrieval.live.scene import SceneSource, SceneUpdate
+from hrieval.live.trajectory import UR_CONTROL_PERIOD_S, TimedTrajectory, parameterize
+from hrieval.metrics import DEFAULT_SSM, SSMParams
+from hrieval.planning.backend import PlanningContext
+from hrieval.planning.result import PlanResult, PoseGoal, Query
+from hrieval.scene.person import Placement
+
+Mode2Sequence = ("left", "right", "left", "right")
+LoopState = Literal["waiting", "idle", "clearing", "executing", "stopping", "done"]
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """Settings of the live loop (stored with every run)."""
+
+    planner: str = "RRTConnect"
+    time_limit_s: float = 1.0
+    """Planning time limit per plan, seconds (wall time)."""
+    iterations: int = 100
+    """Plans to make (the paper: 100 per experiment and planner)."""
+    control_period_s: float = UR_CONTROL_PERIOD_S
+    frame_rate_hz: float = 30.0
+    """Sensor frame rate (Azure Kinect: 30 fps)."""
+    idle_update_period_s: float = 0.2
+    """Scene updates while nothing executes or is about to be planned."""
+    track_threshold_m: float = 0.03
+    """Mode 1 plans again when the reach point moved this far from the last target."""
+    reach_tolerance_m: float = 0.08
+    """The hand tip this close to the phone's screen centre reaches / touches it."""
+    clear_timeout_s: float = 3.0
+    """How long a move waits for its start state to be clear of the person before planning anyway."""
+    retry_after_s: float = 0.5
+    """After a failed plan, the next attempt waits this long (scene time)."""
+    max_scene_time_s: float = 0.0
+    """Stop the run after this much scene time (0: 30 s per iteration)."""
+    velocity_scale: float = 1.0
+    acceleration_scale: float = 1.0
+    monitored: str = "head"
+    """Tracked point the line of Eq. 7 aims at."""
+    hand: str = "hand_tip_right"
+    """Tracked point that reaches / touches the phone."""
+    simulated_touch: bool = True
+    """A hand touch at a mode-2 target reports the exercise done (in place of the app)."""
+    wait_for_start: bool = False
+    """Stay in "waiting" until :meth:`LiveLoop.start_tracking` (the app's /hu_app_user_tracking)."""
+    ssm: SSMParams = DEFAULT_SSM
+    workspace: Workspace = Workspace()
+    placement: Placement = Placement()
+    phone_screen_offset_m: float = 0.008
+    """The phone's screen is this far along tool0 z from the flange."""
+
+
+@dataclass(frozen=True)
+class LiveEvent:
+    """What the loop reports as it goes (to a progress display, the dashboard, the app bridge)."""
+
+    kind: str
+    """"state", "mode", "plan", "execute", "stop", "exercise_ready", "exercise_done", "scene", "done"."""
+    time_s: float
+    """Scene time."""
+    data: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class _Execution:
+    record: dict[str, Any]
+    traj: TimedTrajectory
+    index: int = 0
+    stopping: TimedTrajectory | None = None
+    t0: float = 0.0
+    stop_t0: float = 0.0
+    samples_t: list[float] = field(default_factory=list)
+    samples_tcp: list[np.ndarray] = field(default_factory=list)
+    sep_true: list[float] = field(default_factory=list)
+    sep_measured: list[float] = field(default_factory=list)
+    updates: int = 0
+    stops: int = 0
+
+
+@dataclass
+class LoopStats:
+    scene_updates: int = 0
+    scene_update_s: list[float] = field(default_factory=list)
+    """Wall time of each scene update (perception + merge into the checker), bounded window."""
+    merge_s: list[float] = field(default_factory=list)
+    frame_wall_s: list[float] = field(default_factory=list)
+    """Wall time of each update including producing the frame (rendering, in simulation)."""
+    revalidate_s: list[float] = field(default_factory=list)
+    frame_to_plan_s: list[float] = field(default_factory=list)
+    """Wall time from taking a frame to an evaluated, validated plan (frames taken right before a plan)."""
+    stops: int = 0
+    replans: int = 0
+    plan_failures: int = 0
+    mode2_targets: list[str] = field(default_factory=list)
+    """Targets of the mode-2 moves, in order."""
+    steps: int = 0
+
+
+def subdivide(path: np.ndarray, factor: int) -> np.ndarray:
+    """(factor·(N−1)+1, dof) the polyline with ``factor − 1`` evenly spaced points inserted in each segment."""
+    if len(path) < 2 or factor <= 1:
+        return path
+    t = (np.arange(factor) / factor)[None, :, None]
+    seg = path[:-1, None, :] + t * (path[1:] - path[:-1])[:, None, :]
+    return np.vstack([seg.reshape(-1, path.shape[1]), path[-1:]])
+
+
+_WINDOW = 20000  # figures kept per list; older ones are dropped (bounded memory in long runs)
+
+
+def _push(values: list[float], x: float) -> None:
+    values.append(x)
+    if len(values) > _WINDOW:
+        del values[: len(values) - _WINDOW]
+
+
+class LiveLoop:
+    """Algorithm 1 over a planning context, a scene source, a person tracker and a driver.
+
+    ``person_points(t)`` returns the tracked skeleton points (world, metres) at scene time t;
+    ``person_shapes(t)`` (simulation only) the ground-truth body for the safety figures.
+    """
+
+    def __init__(
+        self,
+        context: PlanningContext,
+        scene: SceneSource,
+        driver: Driver,
+        person_points: Callable[[float], dict[str, np.ndarray]],
+        *,
+        config: LoopConfig = LoopConfig(),
+        clock: Clock | None = None,
+        sink: RecordSink | None = None,
+        person_shapes: Callable[[float], tuple] | None = None,
+        on_event: Callable[[LiveEvent], None] | None = None,
+        experiment: str = "",
+        run_id: str = "live",
+        seed: int = 0,
+        spheres=None,
+    ) -> None:
+        if config.iterations < 1:
+            raise HrievalError(f"iterations must be >= 1; got {config.iterations}")
+        self.context = context
+        self.checker = context.checker
+        self.model = context.model
+        self.scene = scene
+        self.driver = driver
+        self.person_points = person_points
+        self.person_shapes = person_shapes
+        self.config = config
+        self.clock = clock or SimClock()
+        self.sink = sink
+        self.on_event = on_event
+        self.experiment = experiment
+        self.run_id = run_id
+        self.seed = int(seed)
+        self.monitor = SeparationMonitor(self.model, spheres if spheres is not None else self.checker.spheres)
+        self.frames: Mailbox[tuple[int, float]] = Mailbox(1)
+        self._timer = FrameTimer(config.frame_rate_hz)
+        self.state: LoopState = "waiting" if config.wait_for_start else "idle"
+        self.mode = 1
+        self.sequence = 0
+        self.stats = LoopStats()
+        self.records: list[LivePlanRecord] = []
+        self._target: ReachTarget | None = None
+        self._mode2_index = -1  # index into Mode2Sequence of the current mode-2 target
+        self._exercise_done = threading.Event()
+        self._start_tracking = threading.Event()
+        self._exec: _Execution | None = None
+        self._pending: tuple[ReachTarget, int | None] | None = None  # (target, replan_of) to plan next
+        self._clear_since: float | None = None
+        self._retry_at = 0.0
+        self._last_update_t = -np.inf
+        self._field = None
+        self._touching = False
+        self._arrived = False
+        dt = config.control_period_s
+        self._max_time = config.max_scene_time_s or 30.0 * config.iterations
+        self._dt = dt
+
+    # -- external events (the app through the bridge) ------------------------------------------------
+    def exercise_done(self) -> None:
+        """The app reports the exercise done (a touch on the green circle, /huro_app_circle)."""
+        self._exercise_done.set()
+
+    def start_tracking(self) -> None:
+        """The app asks to start tracking the user (/hu_app_user_tracking)."""
+        self._start_tracking.set()
+
+    # -- running ------------------------------------------------------------------------------------
+    def run(self) -> list[LivePlanRecord]:
+        """Step until ``iterations`` plans were made and the last one finished executing."""
+        while self.state != "done":
+            self.step()
+        return self.records
+
+    def step(self) -> None:
+        cfg = self.config
+        t = self.clock.now()
+        self.stats.steps += 1
+        for frame in self._timer.due(t):
+            self.frames.put(frame)
+        if self.state == "waiting":
+            if self._start_tracking.is_set() or not cfg.wait_for_start:
+                self._set_state("idle", t)
+            self._advance(t)
+            return
+        points = self.person_points(t)
+        executing = self.state in ("executing", "stopping")
+        about_to_plan = self.state in ("idle", "clearing") and self._wants_plan(t, points)
+        if executing or about_to_plan or t - self._last_update_t >= cfg.idle_update_period_s:
+            self._scene_update(t)
+        if self.state == "executing":
+            self._execute_step(t)
+        elif self.state == "stopping":
+            self._stop_step(t)
+        elif self.state in ("idle", "clearing"):
+            self._idle(t, points)
+        if t > self._max_time and self.state not in ("executing", "stopping"):
+            self._finish(t, reason=f"scene time limit {self._max_time:g} s reached")
+        self._advance(t)
+
+    def _advance(self, t: float) -> None:
+        self.clock.sleep_until(t + self._dt)
+
+    def _emit(self, kind: str, t: float, **data: Any) -> None:
+        if self.on_event is not None:
+            self.on_event(LiveEvent(kind, t, data))
+
+    def _set_state(self, state: LoopState, t: float) -> None:
+        if state != self.state:
+            self.state = state
+            self._emit("state", t, state=state, mode=self.mode, sequence=self.sequence)
+
+    def _finish(self, t: float, *, reason: str = "") -> None:
+        self._set_state("done", t)
+        self._emit("done", t, plans=self.sequence, reason=reason)
+
+    # -- scene --------------------------------------------------------------------------------------
+    def _scene_update(self, t: float) -> None:
+        frame = self.frames.take()
+        if frame is None:
+            return
+        _, t_frame = frame
+        w0 = time.perf_counter()
+        upd: SceneUpdate = self.scene.update(t_frame, self.driver.state().q)
+        w1 = time.perf_counter()
+        if not upd.published:
+            self.checker.set_dynamic_field(upd.grid)
+        w2 = time.perf_counter()
+        self._field = upd.grid
+        self._last_update_t = t
+        self.stats.scene_updates += 1
+        # The update's cost is the perception's (not the sensor's rendering) plus the merge into the checker.
+        _push(self.stats.scene_update_s, upd.process_time_s + (w2 - w1))
+        _push(self.stats.merge_s, w2 - w1)
+        _push(self.stats.frame_wall_s, w2 - w0)
+        if self._exec is not None:
+            self._exec.updates += 1
+        if self.stats.scene_updates % 30 == 0:
+            rate = 1.0 / max(float(np.mean(self.stats.scene_update_s[-30:])), 1e-9)
+            self._emit("scene", t, updates=self.stats.scene_updates, rate_hz=rate, dropped=self.frames.stats.dropped)
+
+    # -- deciding what to plan ------------------------------------------------------------------------
+    def _phone_screen(self, q: np.ndarray) -> np.ndarray:
+        _, tcp = self.monitor.centres(q)
+        T = self.context._tcp.poses(q[None], ["tool0"])[0, 0]
+        return tcp + self.config.phone_screen_offset_m * T[:3, 2]
+
+    def _hand_at_phone(self, points: dict[str, np.ndarray], q: np.ndarray) -> bool:
+        hand = points.get(self.config.hand)
+        if hand is None:
+            return False
+        return float(np.linalg.norm(hand - self._phone_screen(q))) <= self.config.reach_tolerance_m
+
+    def _wants_plan(self, t: float, points: dict[str, np.ndarray]) -> bool:
+        if t < self._retry_at or self.sequence >= self.config.iterations:
+            return False
+        if self._pending is not None:
+            return True
+        if self.mode == 1:
+            target = self._track_target(points)
+            return target is not None and self._moved(target)
+        return self._exercise_done.is_set()
+
+    def _track_target(self, points: dict[str, np.ndarray]) -> ReachTarget | None:
+        p = points.get(self.config.monitored)
+        if p is None:
+            return None
+        return track_target(p, workspace=self.config.workspace)
+
+    def _moved(self, target: ReachTarget) -> bool:
+        if self._target is None:
+            return True
+        return float(np.linalg.norm(target.position - self._target.position)) > self.config.track_threshold_m
+
+    def _idle(self, t: float, points: dict[str, np.ndarray]) -> None:
+        cfg = self.config
+        q = self.driver.state().q
+        if self.sequence >= cfg.iterations:
+            self._finish(t)
+            return
+        # Touch detection while the robot holds the phone still at its target: the hand reaches the phone
+        # (rising edge: in mode 1 the reaching task begins) and withdraws (falling edge: in simulation, the
+        # exercise is reported done, as the app would after the touch; the next move starts then).
+        touching = self._arrived and self._hand_at_phone(points, q)
+        touched, released = touching and not self._touching, self._touching and not touching
+        self._touching = touching
+        if touched and self.mode == 1:
+            self.mode = 2
+            self._mode2_index = -1
+            self._emit("mode", t, mode=2, reason="the person reached the target")
+        if released and self.mode == 2 and cfg.simulated_touch:
+            self._exercise_done.set()
+            self._emit("exercise_done", t, target=self._target.label if self._target else "")
+        if self._pending is None:
+            if self.mode == 2 and self._exercise_done.is_set():
+                self._exercise_done.clear()
+                if self._mode2_index + 1 >= len(Mode2Sequence):
+                    self.mode = 1
+                    self._mode2_index = -1
+                    self._emit("mode", t, mode=1, reason="reaching task complete")
+                else:
+                    self._mode2_index += 1
+                    label = Mode2Sequence[self._mode2_index]
+                    p = points.get(cfg.monitored)
+                    if p is not None:
+                        target = lateral_target(p, label, placement=cfg.placement, workspace=cfg.workspace)
+                        self._pending = (target, None)
+                        self.stats.mode2_targets.append(label)
+            if self.mode == 1 and t >= self._retry_at:
+                target = self._track_target(points)
+                if target is not None and self._moved(target):
+                    self._pending = (target, None)
+        if self._pending is None or t < self._retry_at:
+            return
+        # The start must be clear of the person (the hand that just touched the phone withdraws first).
+        if not self.checker.check(q[None]).valid[0]:
+            if self._clear_since is None:
+                self._clear_since = t
+                self._set_state("clearing", t)
+            if t - self._clear_since < cfg.clear_timeout_s:
+                return
+        self._clear_since = None
+        target, replan_of = self._pending
+        self._pending = None
+        self._plan_and_start(t, q, target, replan_of)
+
+    # -- planning -----------------------------------------------------------------------------------
+    def _plan_and_start(self, t: float, q: np.ndarray, target: ReachTarget, replan_of: int | None) -> None:
+        cfg = self.config
+        # The newest frame before planning (a plan is made against the scene as it is now).
+        self._scene_update(t)
+        if not self.checker.check(q[None]).valid[0]:
+            if self._clear_since is None:
+                self._clear_since = t
+            if t - self._clear_since < cfg.clear_timeout_s:
+                self._pending = (target, replan_of)
+                self._set_state("clearing", t)
+                return
+        self._clear_since = None
+        w_frame = time.perf_counter()
+        seq = self.sequence
+        self.sequence += 1
+        seed = self.seed * 100_003 + seq
+        goal = PoseGoal(position=target.position, orientation_xyzw=target.orientation_xyzw)
+        query = Query(start=q.copy(), goal=goal, name=f"{self.experiment}/{target.label}/{seq}")
+        wall_start = time.time()
+        result = self.context.plan(query, cfg.planner, time_limit=cfg.time_limit_s, seed=seed)
+        traj, t_param, outcome_reason = None, 0.0, ""
+        if result.solved and result.metrics is not None and result.metrics.correct:
+            traj, t_param, outcome_reason = self._timed(result.path)
+            if traj is not None:
+                _push(self.stats.frame_to_plan_s, time.perf_counter() - w_frame + self._last_update_cost())
+        elif result.solved and result.metrics is not None:
+            outcome_reason = result.reason or "the plan is not correct"
+        rec = self._record_base(seq, t, wall_start, q, target, result, replan_of, t_param)
+        if replan_of is not None:
+            self.stats.replans += 1
+        if traj is None:
+            self.stats.plan_failures += 1
+            reason = "; ".join(r for r in (result.reason, outcome_reason) if r)
+            self._store(
+                LivePlanRecord(**{**rec, "reason": reason}, outcome="not_executed", safety=None, wall_end=time.time())
+            )
+            # The loop goes on: a stopped move or a mode-2 move is tried again after a pause; mode 1 tries
+            # again when it next sees the (same or a new) reach point, since the target did not change.
+            self._retry_at = t + cfg.retry_after_s
+            if replan_of is not None or self.mode == 2:
+                self._pending = (target, replan_of)
+            self._set_state("idle", t)
+            return
+        self._target = target
+        self._arrived = False
+        self._touching = False
+        self._exec = _Execution(record=rec, traj=traj, t0=t)
+        self._set_state("executing", t)
+        self._emit("execute", t, sequence=seq, duration_s=traj.duration_s, target=target.label)
+
+    def _timed(self, path: np.ndarray) -> tuple[TimedTrajectory | None, float, str]:
+        """The validated time-parameterised trajectory of a path, its compute time, and why not if None.
+
+        The spline through the waypoints may cut a corner of the validated polyline (≈ 0.01 rad); when a
+        sample is invalid, the polyline is subdivided (×4, then ×16) so the spline hugs it, and tried again.
+        """
+        cfg = self.config
+        total = 0.0
+        reason = ""
+        for factor in (1, 4, 16):
+            dense = path if factor == 1 else subdivide(path, factor)
+            traj = parameterize(
+                dense,
+                velocity_limit=self.model.velocity_limit,
+                acceleration_limit=self.model.acceleration_limit,
+                period_s=cfg.control_period_s,
+                velocity_scale=cfg.velocity_scale,
+                acceleration_scale=cfg.acceleration_scale,
+                gridpoints=max(100, min(400, len(dense))),
+            )
+            total += traj.compute_time_s
+            valid = self.checker.check(traj.q).valid
+            if valid.all():
+                return traj, total, ""
+            bad = int(np.flatnonzero(~valid)[0])
+            reason = f"time-parameterised sample {bad} of {len(traj)} is invalid (path subdivided x{factor})"
+        return None, total, reason
+
+    def _last_update_cost(self) -> float:
+        return self.stats.scene_update_s[-1] if self.stats.scene_update_s else 0.0
+
+    def _record_base(self, seq, t, wall_start, q, target, result: PlanResult, replan_of, t_param) -> dict:
+        m = result.metrics
+        metrics = {}
+        if m is not None:
+            metrics = {
+                "length": m.length,
+                "smoothness": m.smoothness,
+                "clearance": m.clearance_mean,
+                "clearance_min": m.clearance_min,
+                "tcp_length_m": m.tcp_length_m,
+                "correct": float(m.correct),
+                "waypoints": float(m.waypoints),
+            }
+        times = result.times
+        return {
+            "run_id": self.run_id,
+            "sequence": seq,
+            "mode": self.mode,
+            "target": target.label,
+            "experiment": self.experiment,
+            "planner": result.planner,
+            "input": getattr(self.scene, "input", ""),
+            "seed": int(result.seed or 0),
+            "scene_time_s": float(t),
+            "wall_start": wall_start,
+            "start": tuple(float(x) for x in q),
+            "goal_position": tuple(float(x) for x in target.position),
+            "goal_orientation_xyzw": tuple(float(x) for x in target.orientation_xyzw),
+            "status": result.status.name,
+            "reason": result.reason,
+            "times_s": {
+                "ppt": times.plan,
+                "it": times.interpolate,
+                "st": times.simplify,
+                "pt": times.process,
+                "T": times.total,
+            },
+            "metrics": metrics,
+            "metrics_time_s": times.process,
+            "replan_of": replan_of,
+            "trajectory_s": 0.0,
+            "parameterize_time_s": t_param,
+            "path": result.path,
+        }
+
+    # -- executing ----------------------------------------------------------------------------------
+    def _sample(self, t: float, q: np.ndarray) -> None:
+        ex = self._exec
+        centres, tcp = self.monitor.centres(q)
+        ex.samples_t.append(t)
+        ex.samples_tcp.append(tcp)
+        shapes = self.person_shapes(t) if self.person_shapes is not None else ()
+        ex.sep_true.append(self.monitor.true_separation(centres, shapes) if shapes else np.inf)
+        ex.sep_measured.append(self.monitor.measured_separation(centres, self._field))
+
+    def _next_index(self, t: float, start_t: float, index: int, n: int) -> int:
+        """The sample due at t + dt: one step on in scene time, more if a wall-clock loop fell behind."""
+        due = int(round((t + self._dt - start_t) / self._dt))
+        return min(n - 1, max(index + 1, due))
+
+    def _execute_step(self, t: float) -> None:
+        ex = self._exec
+        traj = ex.traj
+        if ex.index == 0 and not ex.samples_t:
+            self._sample(t, self.driver.state().q)
+        # Re-validate the rest of the trajectory against the newest scene.
+        if self._last_update_t == t and ex.index < len(traj) - 1:
+            w0 = time.perf_counter()
+            valid = self.checker.check(traj.q[ex.index + 1 :]).valid
+            _push(self.stats.revalidate_s, time.perf_counter() - w0)
+            if not valid.all():
+                first = ex.index + 1 + int(np.flatnonzero(~valid)[0])
+                self._begin_stop(t, first)
+                return
+        if ex.index >= len(traj) - 1:
+            self._end_execution(t, "completed")
+            return
+        ex.index = self._next_index(t, ex.t0, ex.index, len(traj))
+        self.driver.command(traj.q[ex.index], traj.qd[ex.index], t + self._dt)
+        self._sample(t + self._dt, traj.q[ex.index])
+        if ex.index == len(traj) - 1:
+            self._end_execution(t + self._dt, "completed")
+
+    def _begin_stop(self, t: float, blocked_index: int) -> None:
+        ex = self._exec
+        ex.stopping = ex.traj.stop_from(ex.index)
+        ex.stops += 1
+        self.stats.stops += 1
+        ex.index = 0
+        ex.stop_t0 = t
+        self._set_state("stopping", t)
+        self._emit(
+            "stop",
+            t,
+            sequence=ex.record["sequence"],
+            blocked_at_s=float(ex.traj.time_s[blocked_index]),
+            stop_duration_s=ex.stopping.duration_s,
+        )
+        self._stop_step(t)
+
+    def _stop_step(self, t: float) -> None:
+        ex = self._exec
+        stop = ex.stopping
+        if ex.index >= len(stop) - 1:
+            self.driver.stop(float(np.max(stop.acceleration_limit)))
+            self._end_execution(t, "stopped")
+            return
+        ex.index = self._next_index(t, ex.stop_t0, ex.index, len(stop))
+        self.driver.command(stop.q[ex.index], stop.qd[ex.index], t + self._dt)
+        self._sample(t + self._dt, stop.q[ex.index])
+        if ex.index == len(stop) - 1:
+            self.driver.stop(float(np.max(stop.acceleration_limit)))
+            self._end_execution(t + self._dt, "stopped")
+
+    def _end_execution(self, t: float, outcome: str) -> None:
+        ex = self._exec
+        self._exec = None
+        safety: PlanSafety = plan_safety(
+            time_s=np.asarray(ex.samples_t),
+            tcp_m=np.asarray(ex.samples_tcp),
+            separation_true_m=np.asarray(ex.sep_true),
+            separation_measured_m=np.asarray(ex.sep_measured),
+            stops=ex.stops,
+            replans=1 if ex.record["replan_of"] is not None else 0,
+            params=self.config.ssm,
+        )
+        rec = {**ex.record, "trajectory_s": ex.traj.duration_s}
+        self._store(
+            LivePlanRecord(
+                **rec,
+                outcome=outcome,
+                executed_s=float(t - ex.t0),
+                scene_updates=ex.updates,
+                safety=safety,
+                wall_end=time.time(),
+            )
+        )
+        if outcome == "stopped":
+            # Replan to the same target from where the robot stopped.
+            self._pending = (self._target, ex.record["sequence"])
+            self._set_state("idle", t)
+            return
+        self._arrived = True
+        self._set_state("idle", t)
+        if self.mode == 2:
+            self._emit("exercise_ready", t, target=self._target.label, position=self._target.position.tolist())
+
+    def _store(self, record: LivePlanRecord) -> None:
+        self.records.append(record)
+        if len(self.records) > _WINDOW:
+            del self.records[: len(self.records) - _WINDOW]
+        if self.sink is not None:
+            self.sink.write(record)
+        self._emit("plan", record.scene_time_s, record=record)
+
+    def config_dict(self) -> dict[str, Any]:
+        d = asdict(self.config)
+        d["ssm"] = asdict(self.config.ssm)
+        return d

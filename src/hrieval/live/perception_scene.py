@@ -1,0 +1,71 @@
+"""The perception pipeline as the live loop's scene source: synthetic Azure Kinect frames of the simulated
+scene, through the DepthMap or PointCloud input of :mod:`hrieval.perception`.
+
+Frame k is rendered at its capture time from the person's shapes and the robot at the joint state it had
+then (the sensor sees the arm; the pipeline's self filter removes it), with the sensor's noise model; the
+pipeline updates its occupancy map (free-space clearing included) and distance field and publishes the field
+to the checker. Imported only when a perception input is chosen.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from hrieval.collision.checker import CollisionChecker
+from hrieval.live.scene import SceneUpdate
+from hrieval.scene.field import DistanceGrid
+
+
+class PerceptionScene:
+    """``update(t, q)``: render the frame of scene time t, run the pipeline, publish to the checker."""
+
+    def __init__(
+        self,
+        checker: CollisionChecker,
+        shapes_at: Callable[[float], tuple],
+        *,
+        input: str = "depth",
+        static_shapes: tuple = (),
+        noise: bool = True,
+        seed: int = 0,
+        mode: str = "NFOV_UNBINNED",
+    ) -> None:
+        from hrieval.perception.camera import CameraModel
+        from hrieval.perception.noise import NoiseModel
+        from hrieval.perception.pipeline import PerceptionPipeline
+        from hrieval.perception.render import SceneRenderer
+        from hrieval.perception.sensor import SyntheticKinect
+
+        self.input = input
+        self.checker = checker
+        self.shapes_at = shapes_at
+        camera = CameraModel.azure_kinect(mode)
+        renderer = SceneRenderer(
+            camera, model=checker.model, attached=checker.spheres.attached, static_shapes=static_shapes
+        )
+        self.sensor = SyntheticKinect(renderer, noise=NoiseModel() if noise else None, seed=seed)
+        self.pipeline = PerceptionPipeline(checker, camera, input=input)
+        self.fps = float(camera.fps)
+        self.render_s = 0.0
+
+    def update(self, t_s: float, q_robot: np.ndarray) -> SceneUpdate:
+        k = int(round(t_s * self.fps))
+        w0 = time.perf_counter()
+        frame = self.sensor.depth_frame(k, q_robot, self.shapes_at(t_s))
+        if frame is not None and self.input == "pointcloud":
+            frame = self.sensor.cloud_frame(frame)
+        w1 = time.perf_counter()
+        self.render_s = w1 - w0  # the sensor's work, not the perception's
+        st = self.pipeline.update(frame, q_robot)
+        field = self.pipeline.field
+        return SceneUpdate(
+            grid=DistanceGrid(field.spec, field.values),
+            frame_time_s=float(t_s),
+            process_time_s=float(st.total_s),
+            stages_s=dict(st.stages),
+            points=int(st.counts.get("points_in_crop", 0)),
+            published=True,
+        )

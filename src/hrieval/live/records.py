@@ -1,0 +1,246 @@
+"""What the live loop stores for every plan: one :class:`LivePlanRecord`, flattened to long-format metrics.
+
+The paper stores, per iteration, "execution sequence, planner name, metric name, metric value" (§3.4); we
+add the mode, the experiment, the input, the target, the outcome of the execution and the timestamps.
+:meth:`LivePlanRecord.metric_rows` gives the long format (metric name → value; times in seconds, lengths
+in rad or m as named); :meth:`LivePlanRecord.run_row` the rest.
+
+Storage goes through :class:`RecordSink`. :class:`SQLiteSink` is a small adapter with its own tables
+(``live_runs``, ``live_plans``, ``live_metrics``), written so it can be pointed at the project store
+(:mod:`hrieval.store`) once that exists; :class:`MemorySink` keeps records in memory (tests, summaries).
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from hrieval.live.safety import PlanSafety
+
+LIVE_SCHEMA_VERSION = 1
+
+
+@dataclass(frozen=True)
+class LivePlanRecord:
+    """One plan of the live loop and what became of it."""
+
+    run_id: str
+    sequence: int
+    """Execution sequence: 0, 1, 2, ... in the order the plans were made (the paper's iteration)."""
+    mode: int
+    """1: continuous operator tracking, 2: reaching task."""
+    target: str
+    """"track", "left" or "right"."""
+    experiment: str
+    planner: str
+    input: str
+    """Scene input: "depth", "pointcloud" or "ground_truth"."""
+    seed: int
+    """OMPL seed of this plan."""
+    scene_time_s: float
+    """Scene time the plan was requested."""
+    wall_start: float
+    """Unix time the plan started."""
+    wall_end: float
+    """Unix time the execution ended (or the plan, when not executed)."""
+    start: tuple[float, ...]
+    """Start joint state, rad."""
+    goal_position: tuple[float, float, float]
+    goal_orientation_xyzw: tuple[float, float, float, float]
+    status: str
+    """PlanStatus name (EXACT, TIMEOUT, INVALID_GOAL, ...)."""
+    reason: str
+    times_s: dict[str, float]
+    """ppt, it, st, pt and T (paper Eq. 1), seconds (wall time)."""
+    metrics: dict[str, float]
+    """length, smoothness, clearance (mean), clearance_min, tcp_length_m, correct, waypoints (solved plans)."""
+    metrics_time_s: float
+    """Wall time of computing the metrics of this plan (the paper's 2.11 ms figure)."""
+    outcome: str
+    """"completed", "stopped" (the person stepped into it), "not_executed" (failed or invalid trajectory)."""
+    replan_of: int | None = None
+    """Sequence number of the stopped plan this one replaces."""
+    trajectory_s: float = 0.0
+    """Duration of the time-parameterised trajectory, seconds (scene time)."""
+    executed_s: float = 0.0
+    """Scene time spent executing it (including a stop)."""
+    parameterize_time_s: float = 0.0
+    scene_updates: int = 0
+    """Scene updates applied while executing this plan."""
+    safety: PlanSafety | None = None
+    path: np.ndarray | None = field(default=None, repr=False, compare=False)
+    """(N, dof) final path (not stored as metrics)."""
+
+    def metric_rows(self) -> list[tuple[str, float]]:
+        """(metric name, value) rows in long format."""
+        rows: list[tuple[str, float]] = [(f"time_{k}", float(v)) for k, v in self.times_s.items()]
+        rows += [(k, float(v)) for k, v in self.metrics.items()]
+        rows += [
+            ("metrics_time", float(self.metrics_time_s)),
+            ("solved", float(self.status == "EXACT")),
+            ("trajectory_duration", float(self.trajectory_s)),
+            ("executed_duration", float(self.executed_s)),
+            ("parameterize_time", float(self.parameterize_time_s)),
+            ("scene_updates", float(self.scene_updates)),
+        ]
+        s = self.safety
+        if s is not None:
+            rows += [("stops", float(s.stops)), ("replans", float(s.replans)), ("collisions", float(s.collisions))]
+            for prefix, fig in (("", s.figures), ("measured_", s.measured)):
+                if fig is None:
+                    continue
+                rows += [
+                    (f"{prefix}min_separation", fig.min_separation_m),
+                    (f"{prefix}protective_distance_max", fig.protective_distance_max_m),
+                    (f"{prefix}time_below_protective", fig.time_below_protective_s),
+                    (f"{prefix}ssm_stops", float(fig.stops)),
+                ]
+        return rows
+
+    def run_row(self) -> dict[str, Any]:
+        """Everything but the metrics, JSON-friendly."""
+        d = {k: v for k, v in asdict(self).items() if k not in ("metrics", "times_s", "safety", "path")}
+        d["start"] = list(self.start)
+        d["goal_position"] = list(self.goal_position)
+        d["goal_orientation_xyzw"] = list(self.goal_orientation_xyzw)
+        return d
+
+
+class RecordSink(Protocol):
+    def begin_run(self, run_id: str, info: dict[str, Any]) -> None: ...
+
+    def write(self, record: LivePlanRecord) -> None: ...
+
+    def end_run(self, run_id: str, summary: dict[str, Any]) -> None: ...
+
+    def close(self) -> None: ...
+
+
+class MemorySink:
+    """Records kept in a list."""
+
+    def __init__(self) -> None:
+        self.records: list[LivePlanRecord] = []
+        self.runs: dict[str, dict[str, Any]] = {}
+
+    def begin_run(self, run_id: str, info: dict[str, Any]) -> None:
+        self.runs[run_id] = dict(info)
+
+    def write(self, record: LivePlanRecord) -> None:
+        self.records.append(record)
+
+    def end_run(self, run_id: str, summary: dict[str, Any]) -> None:
+        self.runs.setdefault(run_id, {})["summary"] = summary
+
+    def close(self) -> None:
+        pass
+
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS live_meta (key TEXT PRIMARY KEY, value TEXT);
+CREATE TABLE IF NOT EXISTS live_runs (
+    run_id TEXT PRIMARY KEY, kind TEXT, experiment TEXT, planner TEXT, input TEXT, seed INTEGER,
+    started REAL, info TEXT, summary TEXT);
+CREATE TABLE IF NOT EXISTS live_plans (
+    run_id TEXT, sequence INTEGER, mode INTEGER, target TEXT, experiment TEXT, planner TEXT, input TEXT,
+    seed INTEGER, scene_time REAL, wall_start REAL, wall_end REAL, status TEXT, reason TEXT, outcome TEXT,
+    replan_of INTEGER, record TEXT, path TEXT, PRIMARY KEY (run_id, sequence));
+CREATE TABLE IF NOT EXISTS live_metrics (
+    run_id TEXT, sequence INTEGER, planner TEXT, metric TEXT, value REAL);
+CREATE INDEX IF NOT EXISTS live_metrics_run ON live_metrics (run_id, sequence);
+"""
+
+
+class SQLiteSink:
+    """Live records in SQLite: runs, plans and long-format metrics (execution sequence, planner, metric, value)."""
+
+    def __init__(self, db_path: str | Path, *, store_paths: bool = True) -> None:
+        self.path = Path(db_path)
+        if self.path.parent and not self.path.parent.exists():
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._db = sqlite3.connect(str(self.path))
+        self._db.executescript(_SCHEMA)
+        self._db.execute(
+            "INSERT OR REPLACE INTO live_meta VALUES ('live_schema_version', ?)", (str(LIVE_SCHEMA_VERSION),)
+        )
+        self._db.commit()
+        self.store_paths = store_paths
+
+    def begin_run(self, run_id: str, info: dict[str, Any]) -> None:
+        self._db.execute(
+            "INSERT OR REPLACE INTO live_runs VALUES (?, ?, ?, ?, ?, ?, ?, ?, NULL)",
+            (
+                run_id,
+                info.get("kind", "live"),
+                info.get("experiment"),
+                info.get("planner"),
+                info.get("input"),
+                info.get("seed"),
+                time.time(),
+                json.dumps(info, default=str),
+            ),
+        )
+        self._db.execute("DELETE FROM live_plans WHERE run_id = ?", (run_id,))
+        self._db.execute("DELETE FROM live_metrics WHERE run_id = ?", (run_id,))
+        self._db.commit()
+
+    def write(self, record: LivePlanRecord) -> None:
+        row = record.run_row()
+        path = None
+        if self.store_paths and record.path is not None and len(record.path):
+            path = json.dumps(np.round(record.path, 6).tolist())
+        self._db.execute(
+            "INSERT OR REPLACE INTO live_plans VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            (
+                record.run_id,
+                record.sequence,
+                record.mode,
+                record.target,
+                record.experiment,
+                record.planner,
+                record.input,
+                record.seed,
+                record.scene_time_s,
+                record.wall_start,
+                record.wall_end,
+                record.status,
+                record.reason,
+                record.outcome,
+                record.replan_of,
+                json.dumps(row, default=str),
+                path,
+            ),
+        )
+        self._db.executemany(
+            "INSERT INTO live_metrics VALUES (?, ?, ?, ?, ?)",
+            [(record.run_id, record.sequence, record.planner, k, v) for k, v in record.metric_rows()],
+        )
+        self._db.commit()
+
+    def end_run(self, run_id: str, summary: dict[str, Any]) -> None:
+        self._db.execute(
+            "UPDATE live_runs SET summary = ? WHERE run_id = ?", (json.dumps(summary, default=str), run_id)
+        )
+        self._db.commit()
+
+    def close(self) -> None:
+        self._db.close()
+
+
+def read_metrics(db_path: str | Path, run_ids: list[str] | None = None) -> list[tuple[str, int, str, str, float]]:
+    """(run_id, sequence, planner, metric, value) rows of a live database."""
+    db = sqlite3.connect(str(db_path))
+    try:
+        if run_ids:
+            marks = ",".join("?" * len(run_ids))
+            q = f"SELECT run_id, sequence, planner, metric, value FROM live_metrics WHERE run_id IN ({marks})"
+            return list(db.execute(q, run_ids))
+        return list(db.execute("SELECT run_id, sequence, planner, metric, value FROM live_metrics"))
+    finally:
+        db.close()

@@ -1,0 +1,262 @@
+"""One live run, assembled: the robot with the phone, a table-only static world (the person is perceived),
+the simulated operator, a scene source for the chosen input, the driver and the clock — then Algorithm 1.
+
+:func:`run_live` is what ``hrieval live`` calls; :func:`build_live` returns the assembled loop without
+running it (tests, the server, the dynamic campaign).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any, Literal
+
+import numpy as np
+
+from hrieval.collision.checker import CollisionChecker
+from hrieval.errors import HrievalError, unknown_name
+from hrieval.live.clock import SimClock, WallClock
+from hrieval.live.driver import Driver, SimulatedUR3
+from hrieval.live.loop import LiveEvent, LiveLoop, LoopConfig
+from hrieval.live.operator import OperatorScript, SimulatedOperator
+from hrieval.live.records import LivePlanRecord, MemorySink, RecordSink, SQLiteSink
+from hrieval.live.scene import GroundTruthScene, SceneSource
+from hrieval.planning.backend import PipelineConfig, PlanningContext
+from hrieval.planning.configs import resolve_planner
+from hrieval.robot.model import RobotModel, load_robot
+from hrieval.robot.spheres import RobotSpheres, phone_at_tool0, robot_spheres
+from hrieval.scene.experiments import get_experiment, home
+from hrieval.scene.world import Table, World
+
+Input = Literal["depth", "pointcloud", "ground_truth"]
+INPUTS: tuple[str, ...] = ("depth", "pointcloud", "ground_truth")
+
+
+@dataclass
+class _Robot:
+    model: RobotModel
+    spheres: RobotSpheres
+    checker: CollisionChecker
+    context: PlanningContext
+
+
+_ROBOTS: dict[tuple, _Robot] = {}
+
+
+def _robot(robot: str, resolution: float, pipeline: PipelineConfig) -> _Robot:
+    """Robot, checker and planning context on the table-only world (cached: one per process and setting)."""
+    key = (robot, resolution, pipeline)
+    if key not in _ROBOTS:
+        model = load_robot(robot)
+        spheres = robot_spheres(model, attached=(phone_at_tool0(),))
+        table = Table()
+        world = World(shapes=(table.shape(),), description={"table_x": list(table.x_range), "person": "perceived"})
+        checker = CollisionChecker(model, spheres, world, resolution=resolution)
+        _ROBOTS.clear()  # one at a time: a checker holds a 2M-cell grid
+        _ROBOTS[key] = _Robot(model, spheres, checker, PlanningContext(checker, pipeline=pipeline))
+    r = _ROBOTS[key]
+    r.checker.set_dynamic_field(None)
+    return r
+
+
+@dataclass(frozen=True)
+class LiveSummary:
+    """What a live run did."""
+
+    run_id: str
+    experiment: str
+    planner: str
+    input: str
+    seed: int
+    plans: int
+    solved: int
+    completed: int
+    """Plans executed to the end."""
+    stops: int
+    replans: int
+    failures: int
+    """Plans not executed (planner failure, invalid goal, invalid trajectory)."""
+    collisions: int
+    """Executed samples in contact with the person (ground truth); 0 is the requirement."""
+    mode2_targets: tuple[str, ...]
+    """Targets of the mode-2 moves, in order (left, right, left, right per reaching task)."""
+    scene_updates: int
+    scene_update_ms_mean: float
+    scene_update_hz: float
+    """1 / mean wall time of a scene update (perception + merge): the paper's update-rate figure."""
+    frames_received: int
+    frames_dropped: int
+    metrics_ms_mean: float
+    """Mean wall time of computing a plan's metrics (the paper's 2.11 ms)."""
+    frame_to_plan_ms_p50: float
+    """Median wall time from a sensor frame to an evaluated, validated plan."""
+    min_separation_m: float
+    """Smallest ground-truth person–robot distance while moving or not, over the run."""
+    scene_time_s: float
+    wall_time_s: float
+    db_path: str
+    records: tuple[LivePlanRecord, ...] = field(repr=False, default=())
+    notes: tuple[str, ...] = ()
+
+    def as_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d.pop("records")
+        return d
+
+
+def make_scene(
+    input: str, checker: CollisionChecker, operator: SimulatedOperator, *, seed: int = 0, noise: bool = True
+) -> SceneSource:
+    """The scene source for ``input``: the perception pipeline ("depth", "pointcloud") or the ground truth."""
+    if input not in INPUTS:
+        raise HrievalError(unknown_name("scene input", input, INPUTS))
+    if input == "ground_truth":
+        return GroundTruthScene(checker.spec, operator.shapes)
+    from hrieval.live.perception_scene import PerceptionScene
+
+    return PerceptionScene(checker, operator.shapes, input=input, seed=seed, noise=noise)
+
+
+def build_live(
+    experiment: str,
+    planner: str,
+    *,
+    input: str = "depth",
+    iterations: int = 100,
+    seed: int = 0,
+    scenario_seed: int = 0,
+    sink: RecordSink | None = None,
+    on_event: Callable[[LiveEvent], None] | None = None,
+    realtime: bool = False,
+    config: LoopConfig | None = None,
+    script: OperatorScript = OperatorScript(),
+    driver: Driver | None = None,
+    robot: str = "ur3",
+    resolution: float = 0.015,
+    pipeline: PipelineConfig = PipelineConfig(),
+    run_id: str | None = None,
+    noise: bool = True,
+) -> tuple[LiveLoop, SimulatedOperator]:
+    """The loop of one live run and its simulated operator, not yet run."""
+    exp = get_experiment(experiment)
+    name = resolve_planner(planner)
+    r = _robot(robot, resolution, pipeline)
+    operator = SimulatedOperator(exp.posture, placement=exp.placement, script=script, seed=scenario_seed)
+    scene = make_scene(input, r.checker, operator, seed=scenario_seed, noise=noise)
+    cfg = replace(config or LoopConfig(), planner=name, iterations=iterations, placement=exp.placement)
+    cfg = replace(cfg, monitored=script.monitored, reach_tolerance_m=script.touch_tolerance_m)
+    drv = driver or SimulatedUR3(home(), lower=r.model.lower, upper=r.model.upper)
+    rid = run_id or f"live-{exp.name}-{name}-{input}-s{seed}-{int(time.time() * 1000)}"
+    loop = LiveLoop(
+        r.context,
+        scene,
+        drv,
+        operator.points,
+        config=cfg,
+        clock=WallClock() if realtime else SimClock(),
+        sink=sink,
+        person_shapes=operator.shapes,
+        on_event=on_event,
+        experiment=exp.name,
+        run_id=rid,
+        seed=seed,
+        spheres=r.spheres,
+    )
+    return loop, operator
+
+
+def summarize(loop: LiveLoop, *, wall_time_s: float, db_path: str = "", notes: tuple[str, ...] = ()) -> LiveSummary:
+    recs = loop.records
+    st = loop.stats
+    mb = loop.frames.stats
+    upd = np.asarray(st.scene_update_s) if st.scene_update_s else np.zeros(1)
+    mins = [r.safety.min_separation_true_m for r in recs if r.safety is not None]
+    return LiveSummary(
+        run_id=loop.run_id,
+        experiment=loop.experiment,
+        planner=loop.config.planner,
+        input=getattr(loop.scene, "input", ""),
+        seed=loop.seed,
+        plans=len(recs),
+        solved=sum(r.status == "EXACT" for r in recs),
+        completed=sum(r.outcome == "completed" for r in recs),
+        stops=st.stops,
+        replans=st.replans,
+        failures=sum(r.outcome == "not_executed" for r in recs),
+        collisions=sum(r.safety.collisions for r in recs if r.safety is not None),
+        mode2_targets=tuple(st.mode2_targets),
+        scene_updates=st.scene_updates,
+        scene_update_ms_mean=float(upd.mean() * 1e3),
+        scene_update_hz=float(1.0 / max(upd.mean(), 1e-12)),
+        frames_received=mb.received,
+        frames_dropped=mb.dropped,
+        metrics_ms_mean=float(np.mean([r.metrics_time_s for r in recs]) * 1e3) if recs else 0.0,
+        frame_to_plan_ms_p50=float(np.median(st.frame_to_plan_s) * 1e3) if st.frame_to_plan_s else float("nan"),
+        min_separation_m=float(min(mins)) if mins else float("inf"),
+        scene_time_s=float(loop.clock.now()),
+        wall_time_s=float(wall_time_s),
+        db_path=db_path,
+        records=tuple(recs),
+        notes=notes,
+    )
+
+
+def run_live(
+    experiment: str,
+    planner: str,
+    *,
+    input: str = "depth",
+    iterations: int = 100,
+    seed: int = 0,
+    db_path: str | None = "hrieval.db",
+    on_event: Callable[[LiveEvent], None] | None = None,
+    realtime: bool = False,
+    **options: Any,
+) -> LiveSummary:
+    """Run Algorithm 1 for ``iterations`` plans of ``planner`` on ``experiment`` and store every plan.
+
+    Args:
+        experiment: E1, E2 or E3 (the person's posture).
+        planner: an OMPL planner name (RRT, KPIECE, SPARS, PRM, RRTConnect, ...).
+        input: "depth" or "pointcloud" (the perception pipeline on synthetic Azure Kinect frames), or
+            "ground_truth" (the person's capsules straight into the field).
+        iterations: plans to make.
+        seed: OMPL seed base (plan k uses a seed derived from it and k); the person's motion does not
+            depend on it (``scenario_seed=`` sets that).
+        db_path: SQLite file for the records (None: keep them in memory only).
+        on_event: called with every :class:`~hrieval.live.loop.LiveEvent` (mode, plan, scene rate, ...).
+        realtime: pace the loop by the wall clock instead of scene time.
+        **options: passed to :func:`build_live` (``config=``, ``script=``, ``driver=``, ``scenario_seed=``...).
+    """
+    sink: RecordSink = SQLiteSink(db_path) if db_path else MemorySink()
+    loop, _ = build_live(
+        experiment,
+        planner,
+        input=input,
+        iterations=iterations,
+        seed=seed,
+        sink=sink,
+        on_event=on_event,
+        realtime=realtime,
+        **options,
+    )
+    info = {
+        "kind": "live",
+        "experiment": loop.experiment,
+        "planner": loop.config.planner,
+        "input": input,
+        "seed": seed,
+        "config": loop.config_dict(),
+    }
+    sink.begin_run(loop.run_id, info)
+    t0 = time.perf_counter()
+    try:
+        loop.run()
+    finally:
+        wall = time.perf_counter() - t0
+        summary = summarize(loop, wall_time_s=wall, db_path=str(db_path or ""))
+        sink.end_run(loop.run_id, summary.as_dict())
+        sink.close()
+        loop.driver.close()
+    return summary
