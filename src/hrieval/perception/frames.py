@@ -107,7 +107,8 @@ class CloudFrame:
 
 
 def cloud_to_xyz(frame: CloudFrame) -> np.ndarray:
-    """(N, 3) float32 contiguous x, y, z of a cloud: the "type conversion" stage of the point-cloud input.
+    """(N, 3) float32 x, y, z of a cloud (a strided view when x, y, z are the first three floats of each
+    point, else a copy): the "type conversion" stage of the point-cloud input.
 
     Accepts a little-endian buffer with FLOAT32 fields x, y, z (any offsets, any point step) or an (N, 3)
     float array; anything else is rejected naming what is accepted.
@@ -121,7 +122,7 @@ def cloud_to_xyz(frame: CloudFrame) -> np.ndarray:
                 f"cloud points must be an (N, 3) float32/float64 array or a PointCloud2 byte buffer; "
                 f"got shape {data.shape} dtype {data.dtype}"
             )
-        return np.ascontiguousarray(data, dtype=np.float32)
+        return data if data.dtype == np.float32 else data.astype(np.float32)
     if data.dtype != np.uint8 or data.ndim != 1:
         raise PerceptionError(
             f"cloud buffer must be a 1-D uint8 array (PointCloud2 data) or (N, 3) float points; "
@@ -143,7 +144,8 @@ def cloud_to_xyz(frame: CloudFrame) -> np.ndarray:
         )
     ox, oy, oz = (by_name[c][0] for c in "xyz")
     if (ox, oy, oz) == (0, 4, 8) and step % 4 == 0:
-        return np.ascontiguousarray(data.view(np.float32).reshape(n, step // 4)[:, :3])
+        # The common layout: a strided (N, 3) float32 view, no copy (the crop reads it in place).
+        return data.view(np.float32).reshape(n, step // 4)[:, :3]
     dtype = np.dtype({"names": ["x", "y", "z"], "formats": ["<f4"] * 3, "offsets": [ox, oy, oz], "itemsize": step})
     rec = data.view(dtype)
     out = np.empty((n, 3), dtype=np.float32)

@@ -25,69 +25,60 @@ except ImportError as exc:  # pragma: no cover - exercised only without the extr
         "(or pip install numba)"
     ) from exc
 
-_BIG = np.float32(1e20)
 _jit = nb.njit(cache=True, nogil=True)
 
 
 # -- Euclidean distance transform ---------------------------------------------------------------------------
-@_jit
-def _lower_envelope(f, n, out, v, z):
-    """1-D squared distance transform of sampled function f (Felzenszwalb & Huttenlocher 2012, Alg. 1).
+_INF = 1 << 40
 
-    ``out[q] = min_p (q - p)^2 + f[p]``; samples with ``f >= 1e19`` are absent. v, z: scratch of n, n+1.
-    """
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _lower_envelope(f, n, out, v, zn, zd):
+    """1-D squared distance transform of integer samples f (Felzenszwalb & Huttenlocher 2012, Alg. 1):
+    ``out[q] = min_p (q - p)^2 + f[p]``; samples ``>= _INF`` are absent. The breakpoints of the envelope are
+    kept as exact fractions zn/zd (zd > 0), so every comparison is an integer one."""
     k = -1
     for q in range(n):
         fq = f[q]
-        if fq >= 1e19:
+        if fq >= _INF:
             continue
-        if k < 0:
-            k = 0
-            v[0] = q
-            z[0] = -1e30
-            z[1] = 1e30
-            continue
-        s = 0.0
-        while k >= 0:
+        while k > 0:
             vk = v[k]
-            s = ((fq + q * q) - (f[vk] + vk * vk)) / (2.0 * (q - vk))
-            if s <= z[k]:
+            sn = (fq + q * q) - (f[vk] + vk * vk)
+            sd = 2 * (q - vk)
+            if sn * zd[k] <= zn[k] * sd:  # the new parabola hides parabola k entirely
                 k -= 1
             else:
                 break
-        if k < 0:
-            k = 0
-            v[0] = q
-            z[0] = -1e30
-            z[1] = 1e30
-            continue
         k += 1
         v[k] = q
-        z[k] = s
-        z[k + 1] = 1e30
+        if k > 0:
+            vk = v[k - 1]
+            zn[k] = (fq + q * q) - (f[vk] + vk * vk)
+            zd[k] = 2 * (q - vk)
     if k < 0:
         for q in range(n):
-            out[q] = _BIG
+            out[q] = _INF
         return
-    k = 0
+    j = 0
     for q in range(n):
-        while z[k + 1] < q:
-            k += 1
-        vk = v[k]
-        out[q] = (q - vk) * (q - vk) + f[vk]
+        while j < k and zn[j + 1] < q * zd[j + 1]:
+            j += 1
+        vj = v[j]
+        out[q] = (q - vj) * (q - vj) + f[vj]
 
 
 @_jit
 def signed_distance(occ, res, far, out):
     """Signed distance (metres) of every cell centre to the occupied cells of ``occ`` (nx, ny, nz) uint8.
 
-    Exact squared EDT in cell units by three separable passes (z by two sweeps, then y and x by lower
-    envelopes), then ``out = h * sqrt(d2) - h/2`` in free cells (the distance to the nearest occupied cell's
-    face when they are aligned on an axis) and ``-h/2`` in occupied cells; ``far`` everywhere when nothing
-    is occupied. Returns the number of occupied cells.
+    Exact squared EDT in cell units (integers) by three separable passes — z by two sweeps, then y and x
+    by lower envelopes — then ``out = h * sqrt(d2) - h/2`` (a table lookup; ``-h/2`` in occupied cells,
+    where d2 = 0), capped at ``far``; ``far`` everywhere when nothing is occupied. Writes ``out``
+    (nx, ny, nz) float32; returns the number of occupied cells.
     """
     nx, ny, nz = occ.shape
-    d = out
+    d = np.empty((nx, ny, nz), np.int64)
     count = 0
     for i in range(nx):
         for j in range(ny):
@@ -95,62 +86,59 @@ def signed_distance(occ, res, far, out):
             for k in range(nz):
                 if occ[i, j, k]:
                     last = k
-                    d[i, j, k] = 0.0
+                    d[i, j, k] = 0
                     count += 1
                 elif last >= 0:
-                    t = k - last
-                    d[i, j, k] = t * t
+                    d[i, j, k] = (k - last) * (k - last)
                 else:
-                    d[i, j, k] = _BIG
+                    d[i, j, k] = _INF
             last = -1
             for k in range(nz - 1, -1, -1):
                 if occ[i, j, k]:
                     last = k
                 elif last >= 0:
-                    t = last - k
-                    if t * t < d[i, j, k]:
-                        d[i, j, k] = t * t
+                    t = (last - k) * (last - k)
+                    if t < d[i, j, k]:
+                        d[i, j, k] = t
     if count == 0:
         for i in range(nx):
             for j in range(ny):
                 for k in range(nz):
-                    d[i, j, k] = far
+                    out[i, j, k] = far
         return 0
     n = max(nx, ny, nz)
-    f = np.empty(n, np.float32)
-    o = np.empty(n, np.float32)
+    f = np.empty(n, np.int64)
+    o = np.empty(n, np.int64)
     v = np.empty(n, np.int64)
-    z = np.empty(n + 1, np.float64)
+    zn = np.empty(n + 1, np.int64)
+    zd = np.empty(n + 1, np.int64)
     for i in range(nx):
         for k in range(nz):
             finite = False
             for j in range(ny):
                 f[j] = d[i, j, k]
-                if f[j] < 1e19:
-                    finite = True
+                finite |= f[j] < _INF
             if finite:
-                _lower_envelope(f, ny, o, v, z)
+                _lower_envelope(f, ny, o, v, zn, zd)
                 for j in range(ny):
                     d[i, j, k] = o[j]
-    half = np.float32(0.5 * res)
-    h = np.float32(res)
+    top = nx * nx + ny * ny + nz * nz
+    table = np.empty(top + 1, np.float32)
+    for m in range(top + 1):
+        table[m] = min(far, res * math.sqrt(m) - 0.5 * res)
     for j in range(ny):
         for k in range(nz):
             finite = False
             for i in range(nx):
                 f[i] = d[i, j, k]
-                if f[i] < 1e19:
-                    finite = True
+                finite |= f[i] < _INF
             if finite:
-                _lower_envelope(f, nx, o, v, z)
-            for i in range(nx):
-                val = o[i] if finite else _BIG
-                if occ[i, j, k]:
-                    d[i, j, k] = -half
-                elif val >= 1e19:
-                    d[i, j, k] = far
-                else:
-                    d[i, j, k] = min(far, h * math.sqrt(val) - half)
+                _lower_envelope(f, nx, o, v, zn, zd)
+                for i in range(nx):
+                    out[i, j, k] = table[o[i]] if o[i] <= top else far
+            else:
+                for i in range(nx):
+                    out[i, j, k] = far
     return count
 
 
@@ -307,55 +295,63 @@ def voxel_centroids(points, n, origin, res, shape, scratch, cells, centroids):
     return m
 
 
-@_jit
-def _clip_segment(o, e, lo, hi):
-    """Parameters [t0, t1] of the segment o + t (e - o), t in [0, 1], inside the box [lo, hi]; t0 > t1 if none."""
+@nb.njit(cache=True, nogil=True, inline="always")
+def _clip(ox, oy, oz, dx, dy, dz, lo, hi):
+    """Parameters [t0, t1] of the segment o + t d, t in [0, 1], inside the box [lo, hi]; t0 > t1 if none."""
     t0 = 0.0
     t1 = 1.0
     for a in range(3):
-        d = e[a] - o[a]
+        o = ox if a == 0 else (oy if a == 1 else oz)
+        d = dx if a == 0 else (dy if a == 1 else dz)
         if abs(d) < 1e-12:
-            if o[a] < lo[a] or o[a] > hi[a]:
+            if o < lo[a] or o > hi[a]:
                 return 1.0, 0.0
             continue
-        ta = (lo[a] - o[a]) / d
-        tb = (hi[a] - o[a]) / d
+        inv = 1.0 / d
+        ta = (lo[a] - o) * inv
+        tb = (hi[a] - o) * inv
         if ta > tb:
             ta, tb = tb, ta
-        t0 = max(t0, ta)
-        t1 = min(t1, tb)
+        if ta > t0:
+            t0 = ta
+        if tb < t1:
+            t1 = tb
     return t0, t1
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _cell(x, o, res, n):
+    i = int(math.floor((x - o) / res + 0.5))
+    return min(max(i, 0), n - 1)
 
 
 @_jit
 def clear_ends(eye, points, n, origin, res, shape, scratch, ends, end_excl):
     """Ray ends of points outside the crop box (clear-only rays), one per cell: a point inside the grid
     ends at its own cell (not cleared: it holds a surface we do not insert); a point beyond the grid ends at
-    the last cell its ray crosses (cleared). ``scratch`` (flat int32, -1) deduplicates; returns the count
-    written to ``ends`` (M, 3) (cell centres) and ``end_excl`` (M,)."""
-    ny, nz = shape[1], shape[2]
+    the last cell its ray crosses (cleared). ``scratch`` (flat int32, -1; cells >= 0 are skipped)
+    deduplicates; returns the count written to ``ends`` (M, 3) (cell centres) and ``end_excl`` (M,)."""
+    nx, ny, nz = shape[0], shape[1], shape[2]
     lo = np.empty(3)
     hi = np.empty(3)
     for a in range(3):
         lo[a] = origin[a] - 0.5 * res
         hi[a] = origin[a] + (shape[a] - 0.5) * res
-    e = np.empty(3)
-    q = np.empty(3)
+    ex, ey, ez = eye[0], eye[1], eye[2]
     m = 0
     touched = np.empty(n, np.int64)
     for p in range(n):
-        for a in range(3):
-            e[a] = points[p, a]
-        t0, t1 = _clip_segment(eye, e, lo, hi)
+        dx = points[p, 0] - ex
+        dy = points[p, 1] - ey
+        dz = points[p, 2] - ez
+        t0, t1 = _clip(ex, ey, ez, dx, dy, dz, lo, hi)
         if t0 > t1:
             continue
         excl = t1 >= 1.0
         tt = 1.0 if excl else t1 - 1e-6
-        for a in range(3):
-            q[a] = eye[a] + tt * (e[a] - eye[a])
-        i = min(max(int(math.floor((q[0] - origin[0]) / res + 0.5)), 0), shape[0] - 1)
-        j = min(max(int(math.floor((q[1] - origin[1]) / res + 0.5)), 0), ny - 1)
-        k = min(max(int(math.floor((q[2] - origin[2]) / res + 0.5)), 0), nz - 1)
+        i = _cell(ex + tt * dx, origin[0], res, nx)
+        j = _cell(ey + tt * dy, origin[1], res, ny)
+        k = _cell(ez + tt * dz, origin[2], res, nz)
         c = (i * ny + j) * nz + k
         if scratch[c] >= 0:
             continue
@@ -376,74 +372,73 @@ def trace_free(eye, ends, end_excl, m, origin, res, shape, flags):
     """Mark as misses the cells on the rays from ``eye`` to ``ends[:m]`` inside the grid (3-D DDA,
     Amanatides & Woo 1987, as OctoMap's ``computeRayKeys``); the end cell itself only where
     ``end_excl`` is False. A flag already set (a hit) is kept. Returns the number of cell visits."""
-    ny, nz = shape[1], shape[2]
+    nx, ny, nz = shape[0], shape[1], shape[2]
     lo = np.empty(3)
     hi = np.empty(3)
     for a in range(3):
         lo[a] = origin[a] - 0.5 * res
         hi[a] = origin[a] + (shape[a] - 0.5) * res
-    e = np.empty(3)
-    start = np.empty(3)
-    cell = np.empty(3, np.int64)
-    last = np.empty(3, np.int64)
-    step = np.empty(3, np.int64)
-    tmax = np.empty(3)
-    tdelta = np.empty(3)
+    ex, ey, ez = eye[0], eye[1], eye[2]
+    sy = nz
+    sx = ny * nz
     visits = 0
     for r in range(m):
-        for a in range(3):
-            e[a] = ends[r, a]
-        t0, t1 = _clip_segment(eye, e, lo, hi)
+        dx = ends[r, 0] - ex
+        dy = ends[r, 1] - ey
+        dz = ends[r, 2] - ez
+        t0, t1 = _clip(ex, ey, ez, dx, dy, dz, lo, hi)
         if t0 > t1:
             continue
-        length = 0.0
-        for a in range(3):
-            length += (e[a] - eye[a]) ** 2
-        length = math.sqrt(length)
-        if length <= 0.0:
-            continue
-        for a in range(3):
-            start[a] = eye[a] + t0 * (e[a] - eye[a])
-            cell[a] = min(max(int(math.floor((start[a] - origin[a]) / res + 0.5)), 0), shape[a] - 1)
-            last[a] = min(max(int(math.floor((e[a] - origin[a]) / res + 0.5)), 0), shape[a] - 1)
-            d = e[a] - eye[a]
-            if d > 0:
-                step[a] = 1
-                face = origin[a] + (cell[a] + 0.5) * res
-                tmax[a] = (face - eye[a]) / d
-                tdelta[a] = res / d
-            elif d < 0:
-                step[a] = -1
-                face = origin[a] + (cell[a] - 0.5) * res
-                tmax[a] = (face - eye[a]) / d
-                tdelta[a] = -res / d
-            else:
-                step[a] = 0
-                tmax[a] = 1e30
-                tdelta[a] = 1e30
-        limit = shape[0] + shape[1] + shape[2] + 3
-        for _ in range(limit):
-            if cell[0] == last[0] and cell[1] == last[1] and cell[2] == last[2]:
-                if not end_excl[r]:
-                    c = (cell[0] * ny + cell[1]) * nz + cell[2]
-                    if flags[c] == 0:
-                        flags[c] = 1
+        i = _cell(ex + t0 * dx, origin[0], res, nx)
+        j = _cell(ey + t0 * dy, origin[1], res, ny)
+        k = _cell(ez + t0 * dz, origin[2], res, nz)
+        li = _cell(ends[r, 0], origin[0], res, nx)
+        lj = _cell(ends[r, 1], origin[1], res, ny)
+        lk = _cell(ends[r, 2], origin[2], res, nz)
+        # Per axis: step, parameter of the next face crossing, parameter increment per cell.
+        si = 1 if dx > 0 else (-1 if dx < 0 else 0)
+        sj = 1 if dy > 0 else (-1 if dy < 0 else 0)
+        sk = 1 if dz > 0 else (-1 if dz < 0 else 0)
+        txm = (origin[0] + (i + 0.5 * si) * res - ex) / dx if si != 0 else 1e30
+        tym = (origin[1] + (j + 0.5 * sj) * res - ey) / dy if sj != 0 else 1e30
+        tzm = (origin[2] + (k + 0.5 * sk) * res - ez) / dz if sk != 0 else 1e30
+        txd = res / abs(dx) if si != 0 else 1e30
+        tyd = res / abs(dy) if sj != 0 else 1e30
+        tzd = res / abs(dz) if sk != 0 else 1e30
+        c = (i * ny + j) * nz + k
+        end = (li * ny + lj) * nz + lk
+        for _ in range(nx + ny + nz + 3):
+            if c == end:
+                if not end_excl[r] and flags[c] == 0:
+                    flags[c] = 1
                 break
-            c = (cell[0] * ny + cell[1]) * nz + cell[2]
             if flags[c] == 0:
                 flags[c] = 1
             visits += 1
-            a = 0
-            if tmax[1] < tmax[a]:
-                a = 1
-            if tmax[2] < tmax[a]:
-                a = 2
-            if tmax[a] > t1:
-                break
-            cell[a] += step[a]
-            if cell[a] < 0 or cell[a] >= shape[a]:
-                break
-            tmax[a] += tdelta[a]
+            if txm <= tym and txm <= tzm:
+                if txm > t1:
+                    break
+                i += si
+                if i < 0 or i >= nx:
+                    break
+                c += si * sx
+                txm += txd
+            elif tym <= tzm:
+                if tym > t1:
+                    break
+                j += sj
+                if j < 0 or j >= ny:
+                    break
+                c += sj * sy
+                tym += tyd
+            else:
+                if tzm > t1:
+                    break
+                k += sk
+                if k < 0 or k >= nz:
+                    break
+                c += sk
+                tzm += tzd
     return visits
 
 

@@ -1,0 +1,415 @@
+"""Recorded sensor data: read ROS 1 and ROS 2 bags, and write the synthetic sensor's frames to one.
+
+PyPI ``rosbags`` (pure Python, no ROS install; extra ``bags``) does the (de)serialisation; it is imported
+here only. Read: ``sensor_msgs/Image`` depth (16UC1 mm, 32FC1 m), ``sensor_msgs/CameraInfo``,
+``sensor_msgs/PointCloud2``, ``sensor_msgs/JointState`` and ``tf2_msgs/TFMessage`` (``/tf``, ``/tf_static``).
+Write: the same topics under the Azure Kinect ROS driver's names (``/depth/image_raw``,
+``/depth/camera_info``, ``/points2``), plus ``/joint_states`` and the camera's pose on ``/tf_static``
+(``base_link`` -> ``depth_camera_link``). A path ending in ``.bag`` is ROS 1; anything else is a ROS 2 bag
+folder (sqlite3).
+
+Gotchas handled: ROS 1 stores have no tf2_msgs (registered here), CameraInfo's K is ``K`` in ROS 1 and
+``k`` in ROS 2, only ROS 1 headers have ``seq``, and rosbags refuses to overwrite (so do we).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hrieval.errors import MissingDependencyError, PerceptionError
+from hrieval.perception.camera import CameraModel
+from hrieval.perception.frames import DEPTH_ENCODINGS, CloudFrame, DepthFrame
+
+DEPTH_TOPIC = "/depth/image_raw"
+INFO_TOPIC = "/depth/camera_info"
+POINTS_TOPIC = "/points2"
+JOINTS_TOPIC = "/joint_states"
+CAMERA_FRAME = "depth_camera_link"
+WORLD_FRAME = "base_link"
+
+IMAGE = "sensor_msgs/msg/Image"
+INFO = "sensor_msgs/msg/CameraInfo"
+CLOUD = "sensor_msgs/msg/PointCloud2"
+JOINTS = "sensor_msgs/msg/JointState"
+TF = "tf2_msgs/msg/TFMessage"
+
+
+def _rosbags():
+    try:
+        import rosbags  # noqa: F401
+    except ImportError as exc:
+        raise MissingDependencyError("reading and writing bags needs rosbags: pip install 'hrieval[bags]'") from exc
+
+
+def _typestore(ros1: bool):
+    _rosbags()
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    ts = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    if TF not in ts.types:
+        ts.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", TF))
+    return ts
+
+
+# -- records -------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class BagFrame:
+    """One depth image (and the cloud, if the bag has one at the same stamp) with the robot's joint state."""
+
+    stamp_s: float
+    depth: DepthFrame | None
+    cloud: CloudFrame | None
+    q: np.ndarray | None
+    """(dof,) joint positions from the latest JointState, in the JointState's order of ``joint_names``."""
+    joint_names: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class BagContents:
+    """What a bag holds, by topic."""
+
+    path: Path
+    ros1: bool
+    topics: dict[str, str]
+    """Topic -> message type."""
+    counts: dict[str, int]
+
+
+# -- TF --------------------------------------------------------------------------------------------------
+def _T(translation, rotation) -> np.ndarray:
+    x, y, z, w = rotation.x, rotation.y, rotation.z, rotation.w
+    T = np.eye(4)
+    T[:3, :3] = [
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ]
+    T[:3, 3] = [translation.x, translation.y, translation.z]
+    return T
+
+
+def _quat(R: np.ndarray) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of a rotation matrix (Shepperd's method)."""
+    m = R
+    tr = np.trace(m)
+    if tr > 0:
+        s = np.sqrt(tr + 1.0) * 2
+        return ((m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s)
+    i = int(np.argmax(np.diag(m)))
+    j, k = (i + 1) % 3, (i + 2) % 3
+    s = np.sqrt(1.0 + m[i, i] - m[j, j] - m[k, k]) * 2
+    q = np.zeros(4)
+    q[i] = 0.25 * s
+    q[j] = (m[j, i] + m[i, j]) / s
+    q[k] = (m[k, i] + m[i, k]) / s
+    q[3] = (m[k, j] - m[j, k]) / s
+    return tuple(float(v) for v in q)
+
+
+class TfBuffer:
+    """Latest transforms parent -> child (static and dynamic), composed along the tree."""
+
+    def __init__(self) -> None:
+        self.parent: dict[str, tuple[str, np.ndarray]] = {}
+
+    def add(self, msg) -> None:
+        for tr in msg.transforms:
+            child = tr.child_frame_id.lstrip("/")
+            self.parent[child] = (tr.header.frame_id.lstrip("/"), _T(tr.transform.translation, tr.transform.rotation))
+
+    def lookup(self, target: str, source: str) -> np.ndarray:
+        """(4, 4) target_T_source; raises PerceptionError naming the known frames if they are not connected."""
+        def chain(frame: str) -> list[tuple[str, np.ndarray]]:
+            out, seen = [], set()
+            while frame in self.parent and frame not in seen:
+                seen.add(frame)
+                p, T = self.parent[frame]
+                out.append((frame, T))
+                frame = p
+            out.append((frame, np.eye(4)))
+            return out
+
+        def to_root(frame: str) -> tuple[str, np.ndarray]:
+            T = np.eye(4)
+            c = chain(frame)
+            for _, Tp in c[:-1]:
+                T = Tp @ T
+            return c[-1][0], T
+
+        source, target = source.lstrip("/"), target.lstrip("/")
+        r1, root_T_src = to_root(source)
+        r2, root_T_tgt = to_root(target)
+        if r1 != r2:
+            known = sorted(set(self.parent) | {p for p, _ in self.parent.values()})
+            raise PerceptionError(
+                f"no TF path from {target!r} to {source!r} in the bag; known frames: {', '.join(known) or 'none'}"
+            )
+        return np.linalg.inv(root_T_tgt) @ root_T_src
+
+
+# -- reading -------------------------------------------------------------------------------------------------
+def bag_contents(path: str | Path) -> BagContents:
+    _rosbags()
+    from rosbags.highlevel import AnyReader
+
+    path = Path(path)
+    if not path.exists():
+        raise PerceptionError(f"bag {path} does not exist")
+    ros1 = path.suffix == ".bag"
+    with AnyReader([path], default_typestore=_typestore(ros1)) as reader:
+        topics = {c.topic: c.msgtype for c in reader.connections}
+        counts: dict[str, int] = {}
+        for c in reader.connections:
+            counts[c.topic] = counts.get(c.topic, 0) + c.msgcount
+    return BagContents(path, ros1, topics, counts)
+
+
+def _stamp(header) -> float:
+    return float(header.stamp.sec) + 1e-9 * float(header.stamp.nanosec)
+
+
+def _image_frame(msg) -> DepthFrame:
+    enc = msg.encoding
+    if enc not in DEPTH_ENCODINGS:
+        accepted = ", ".join(DEPTH_ENCODINGS)
+        raise PerceptionError(f"depth image on the bag has encoding {enc!r}; accepted: {accepted}")
+    dtype = DEPTH_ENCODINGS[enc][0].newbyteorder(">" if msg.is_bigendian else "<")
+    row = msg.width * dtype.itemsize
+    data = np.asarray(msg.data, dtype=np.uint8)
+    if msg.step < row or data.size < msg.step * msg.height:
+        raise PerceptionError(
+            f"depth image {msg.width}x{msg.height} {enc}: step {msg.step} / {data.size} bytes do not fit"
+        )
+    img = data[: msg.step * msg.height].reshape(msg.height, msg.step)[:, :row].copy().view(dtype)
+    return DepthFrame(img.astype(DEPTH_ENCODINGS[enc][0], copy=False), enc, _stamp(msg.header))
+
+
+def _cloud_frame(msg) -> CloudFrame:
+    fields = tuple((f.name, int(f.offset), int(f.datatype)) for f in msg.fields)
+    return CloudFrame(
+        np.asarray(msg.data, dtype=np.uint8).copy(),
+        fields=fields,
+        point_step=int(msg.point_step),
+        height=int(msg.height),
+        width=int(msg.width),
+        is_bigendian=bool(msg.is_bigendian),
+        stamp_s=_stamp(msg.header),
+    )
+
+
+def _camera_info(msg, ros1: bool) -> tuple[np.ndarray, int, int]:
+    K = np.asarray(msg.K if ros1 else msg.k, dtype=float).reshape(3, 3)
+    return K, int(msg.width), int(msg.height)
+
+
+class BagReader:
+    """The depth frames of a bag, in time order, with camera, TF and joint states resolved.
+
+    ``camera`` is known after the first CameraInfo (and TF from ``world_frame`` to the image's frame);
+    :meth:`frames` yields :class:`BagFrame` records with ``world_T_sensor`` filled in.
+    """
+
+    def __init__(self, path: str | Path, *, world_frame: str = WORLD_FRAME, world_T_cam: np.ndarray | None = None):
+        self.contents = bag_contents(path)
+        self.path = self.contents.path
+        self.world_frame = world_frame
+        self.world_T_cam = world_T_cam
+        self.camera: CameraModel | None = None
+        topics = self.contents.topics
+        images = [t for t, m in topics.items() if m == IMAGE]
+        self.depth_topic = DEPTH_TOPIC if DEPTH_TOPIC in images else next((t for t in images if "depth" in t), None)
+        self.info_topic = next(
+            (t for t, m in topics.items() if m == INFO and (self.depth_topic or "").rsplit("/", 1)[0] in t),
+            next((t for t, m in topics.items() if m == INFO), None),
+        )
+        self.cloud_topic = next((t for t, m in topics.items() if m == CLOUD), None)
+        self.joints_topic = next((t for t, m in topics.items() if m == JOINTS), None)
+        if self.depth_topic is None and self.cloud_topic is None:
+            listing = ", ".join(f"{t} ({m})" for t, m in topics.items()) or "no topics"
+            raise PerceptionError(f"bag {self.path} has no depth image or PointCloud2 topic; it has {listing}")
+
+    def frames(self) -> Iterator[BagFrame]:
+        """Depth images (and clouds) in stamp order; a cloud without an image at its stamp comes alone."""
+        from rosbags.highlevel import AnyReader
+
+        ros1 = self.contents.ros1
+        tf = TfBuffer()
+        q, names = None, ()
+        wanted = {self.depth_topic, self.info_topic, self.cloud_topic, self.joints_topic, "/tf", "/tf_static"}
+        with AnyReader([self.path], default_typestore=_typestore(ros1)) as reader:
+            conns = [c for c in reader.connections if c.topic in wanted]
+            for conn, _t, raw in reader.messages(connections=conns):
+                msg = reader.deserialize(raw, conn.msgtype)
+                if conn.msgtype == TF:
+                    tf.add(msg)
+                elif conn.topic == self.info_topic and self.camera is None:
+                    K, w, h = _camera_info(msg, ros1)
+                    self._info = (K, w, h, msg.header.frame_id)
+                elif conn.topic == self.joints_topic:
+                    q = np.asarray(msg.position, dtype=float)
+                    names = tuple(msg.name)
+                elif conn.topic in (self.depth_topic, self.cloud_topic):
+                    frame_id = msg.header.frame_id
+                    pose = self._pose(tf, frame_id)
+                    if conn.topic == self.depth_topic:
+                        depth = _image_frame(msg)
+                        depth = DepthFrame(depth.image, depth.encoding, depth.stamp_s, pose)
+                        if self.camera is None and hasattr(self, "_info"):
+                            K, w, h, _ = self._info
+                            self.camera = CameraModel.from_camera_info(K, w, h, pose)
+                        yield BagFrame(depth.stamp_s, depth, None, q, names)
+                    else:
+                        cloud = _cloud_frame(msg)
+                        cloud = CloudFrame(**{**cloud.__dict__, "world_T_sensor": pose})
+                        yield BagFrame(cloud.stamp_s, None, cloud, q, names)
+
+    def _pose(self, tf: TfBuffer, frame_id: str) -> np.ndarray:
+        if self.world_T_cam is not None:
+            return np.asarray(self.world_T_cam, dtype=float)
+        return tf.lookup(self.world_frame, frame_id)
+
+
+# -- writing -------------------------------------------------------------------------------------------------
+def _time(ts, stamp_s: float):
+    sec = int(np.floor(stamp_s))
+    return ts.types["builtin_interfaces/msg/Time"](sec=sec, nanosec=int(round((stamp_s - sec) * 1e9)))
+
+
+def _header(ts, ros1: bool, stamp_s: float, frame_id: str, seq: int = 0):
+    H = ts.types["std_msgs/msg/Header"]
+    if ros1:
+        return H(seq=seq, stamp=_time(ts, stamp_s), frame_id=frame_id)
+    return H(stamp=_time(ts, stamp_s), frame_id=frame_id)
+
+
+class BagWriter:
+    """Writes synthetic frames (depth, optional cloud, joint states) and the camera to a new bag."""
+
+    def __init__(self, path: str | Path, camera: CameraModel, *, joint_names: tuple[str, ...] = ()):
+        _rosbags()
+        self.path = Path(path)
+        if self.path.exists():
+            raise PerceptionError(f"bag {self.path} exists already; choose a new path (bags are never overwritten)")
+        self.ros1 = self.path.suffix == ".bag"
+        self.ts = _typestore(self.ros1)
+        self.camera = camera
+        self.joint_names = tuple(joint_names)
+        if self.ros1:
+            from rosbags.rosbag1 import Writer
+
+            self._w = Writer(self.path)
+        else:
+            from rosbags.rosbag2 import Writer
+
+            self._w = Writer(self.path, version=9)
+        self._conns: dict[str, object] = {}
+        self._seq = 0
+        self.frames_written = 0
+
+    def __enter__(self) -> BagWriter:
+        self._w.open()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._w.close()
+
+    def _write(self, topic: str, msgtype: str, msg, stamp_s: float) -> None:
+        if topic not in self._conns:
+            self._conns[topic] = self._w.add_connection(topic, msgtype, typestore=self.ts)
+        data = self.ts.serialize_ros1(msg, msgtype) if self.ros1 else self.ts.serialize_cdr(msg, msgtype)
+        self._w.write(self._conns[topic], int(round(stamp_s * 1e9)), data)
+
+    def write_static(self, stamp_s: float = 0.0) -> None:
+        """The camera's pose (base_link -> depth_camera_link) on /tf_static."""
+        types = self.ts.types
+        T = self.camera.world_T_cam
+        x, y, z, w = _quat(T[:3, :3])
+        tr = types["geometry_msgs/msg/TransformStamped"](
+            header=_header(self.ts, self.ros1, stamp_s, WORLD_FRAME),
+            child_frame_id=CAMERA_FRAME,
+            transform=types["geometry_msgs/msg/Transform"](
+                translation=types["geometry_msgs/msg/Vector3"](x=T[0, 3], y=T[1, 3], z=T[2, 3]),
+                rotation=types["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w),
+            ),
+        )
+        self._write("/tf_static", TF, types[TF](transforms=[tr]), stamp_s)
+
+    def write(self, depth: DepthFrame, *, q: np.ndarray | None = None, cloud: CloudFrame | None = None) -> None:
+        """One frame: depth image + camera info (+ cloud) (+ joint state), all at the depth frame's stamp."""
+        if self.frames_written == 0:
+            self.write_static(depth.stamp_s)
+        types, ros1, stamp = self.ts.types, self.ros1, depth.stamp_s
+        self._seq += 1
+        if q is not None:  # before the image, so a reader has it when the image arrives
+            js = types[JOINTS](
+                header=_header(self.ts, ros1, stamp, "", self._seq),
+                name=list(self.joint_names),
+                position=np.asarray(q, dtype=np.float64),
+                velocity=np.zeros(0),
+                effort=np.zeros(0),
+            )
+            self._write(JOINTS_TOPIC, JOINTS, js, stamp)
+        img = np.ascontiguousarray(depth.image)
+        h, w = img.shape
+        msg = types[IMAGE](
+            header=_header(self.ts, ros1, stamp, CAMERA_FRAME, self._seq),
+            height=h,
+            width=w,
+            encoding=depth.encoding,
+            is_bigendian=0,
+            step=w * img.dtype.itemsize,
+            data=img.view(np.uint8).reshape(-1),
+        )
+        self._write(DEPTH_TOPIC, IMAGE, msg, stamp)
+        intr = self.camera.intrinsics
+        K = intr.K.reshape(-1)
+        P = np.zeros(12)
+        P[[0, 2, 5, 6, 10]] = [intr.fx, intr.cx, intr.fy, intr.cy, 1.0]
+        roi = types["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
+        fields = {"D": np.zeros(5), "K": K, "R": np.eye(3).reshape(-1), "P": P}
+        if not ros1:
+            fields = {k.lower(): v for k, v in fields.items()}
+        info = types[INFO](
+            header=_header(self.ts, ros1, stamp, CAMERA_FRAME, self._seq),
+            height=h,
+            width=w,
+            distortion_model="plumb_bob",
+            binning_x=0,
+            binning_y=0,
+            roi=roi,
+            **fields,
+        )
+        self._write(INFO_TOPIC, INFO, info, stamp)
+        if cloud is not None:
+            PF = types["sensor_msgs/msg/PointField"]
+            pc = types[CLOUD](
+                header=_header(self.ts, ros1, stamp, CAMERA_FRAME, self._seq),
+                height=cloud.height,
+                width=cloud.width,
+                fields=[PF(name=n, offset=o, datatype=d, count=1) for n, o, d in cloud.fields],
+                is_bigendian=False,
+                point_step=cloud.point_step,
+                row_step=cloud.point_step * cloud.width,
+                data=np.asarray(cloud.data, dtype=np.uint8),
+                is_dense=False,
+            )
+            self._write(POINTS_TOPIC, CLOUD, pc, stamp)
+        self.frames_written += 1
+
+
+def write_frames(
+    path: str | Path,
+    camera: CameraModel,
+    frames: Iterable[tuple[DepthFrame, np.ndarray | None]],
+    *,
+    joint_names: tuple[str, ...] = (),
+) -> int:
+    """Write (depth frame, joint state) pairs to a new bag; returns the number of frames written."""
+    with BagWriter(path, camera, joint_names=joint_names) as w:
+        for depth, q in frames:
+            w.write(depth, q=q)
+        return w.frames_written
