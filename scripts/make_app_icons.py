@@ -13,7 +13,7 @@ from PIL import Image, ImageDraw
 
 OUT = Path(__file__).resolve().parents[1] / "src/hrieval/server/static/app/icons"
 BACKGROUND = (16, 48, 59)  # --header
-TARGET = (31, 157, 76)  # --target
+TARGET = (31, 157, 76)  # a brighter green than --target: no text on it
 RING = (14, 94, 43)  # --target-ring
 HALO = (31, 157, 76, 90)
 

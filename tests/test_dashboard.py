@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 import sqlite3
+import subprocess
 import urllib.error
 import urllib.request
 from pathlib import Path
@@ -189,3 +191,13 @@ def test_a_bad_mount_is_refused(tmp_path):
         BridgeServer(port=0, static_mounts=(("/reports", tmp_path / "absent"),))
     with pytest.raises(ServerError, match="URL path"):
         BridgeServer(port=0, static_mounts={"reports": tmp_path})
+
+
+# --- the pages' shared JS modules, under node (no browser) ---------------------------------------------
+
+
+@pytest.mark.skipif(shutil.which("node") is None, reason="node is not installed")
+def test_js_modules_under_node():
+    script = Path(__file__).parent / "node" / "pages_unit.test.mjs"
+    proc = subprocess.run(["node", "--test", str(script)], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-2000:]
