@@ -3,7 +3,8 @@
 A fake robot (a stand-in for the live loop, in this test only) answers each touch of the green circle
 with a plan's metrics on ``/hrieval/plan_metrics`` and a loop state, and publishes a scene, joint states
 and the scene rate. ``tests/node/app_browser.mjs`` opens the dashboard, then ``/app`` on a 412x915 touch
-screen, connects, opens "Touch the circle", taps it and reads what both pages show.
+screen, connects, opens "Touch the circle", taps it and reads what both pages show; then it does the
+"Touch and hold" and "Swipe" exercises.
 
 Needs ``/usr/bin/chromium`` (``apt-get install chromium``) and ``npm ci --prefix tests/node``; skipped
 otherwise. Screenshots go to a temporary folder, or to ``$HRIEVAL_SCREENSHOTS`` when set (the committed
@@ -206,7 +207,7 @@ def test_app_touch_reaches_the_robot_and_the_dashboard(tmp_path):
             history.join(5)
         assert proc.returncode == 0, f"{proc.stderr[-3000:]}\n{proc.stdout[-3000:]}"
         seen = json.loads(proc.stdout.strip().splitlines()[-1])
-        assert robot.circles == [{"data": True}]
+        assert robot.circles == [{"data": True}] * 4  # the touch, the hold, two swipes
         assert robot.tracking == [{"data": True}]
 
     app, dash = seen["app"], seen["dashboard"]
@@ -229,7 +230,7 @@ def test_app_touch_reaches_the_robot_and_the_dashboard(tmp_path):
     assert app["m-smoothness"] == "0.042"
     assert "Mode 2 · reaching" in app["loop-line"] and "iteration 5" in app["loop-line"]
     assert "robot has moved" in app["feedback"]
-    assert "The robot reported" in app["progress-summary"]
+    assert "since you connected" in app["progress-summary"]
     # installable PWA, progress kept on the phone
     sw = app["service_worker"]
     assert sw["active"] and sw["scope"].endswith("/app/") and sw["cached"] >= 10
@@ -251,5 +252,10 @@ def test_app_touch_reaches_the_robot_and_the_dashboard(tmp_path):
     assert sorted(dash["campaigns"]) == ["E1 static evaluation", "E2 static evaluation"]
     assert "/reports/E2/report/index.html" in dash["report_links"]
     assert dash["phone_overflow_px"] <= 0
+    # the other exercises: a short hold and a swipe the wrong way do not count
+    assert app["hold_short"] == 0 and "longer" in app["hold_short_feedback"]
+    assert app["hold_reps"] == 1
+    assert app["swipe_label"] == "← Swipe left" and app["swipe_wrong"] == 0
+    assert app["swipe_label_after"] == "Swipe right →" and app["swipe_reps"] == 2
     for name in ("app.png", "app-list.png", "dashboard.png"):
         assert (out / name).stat().st_size > 10_000

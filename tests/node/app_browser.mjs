@@ -6,8 +6,9 @@
 // circle with a plan's metrics. Steps: open the dashboard (desktop size) and wait for the history the
 // fake robot sends; open /app on a phone-sized touch screen, connect, open "Touch the circle", start
 // tracking, tap the circle, wait for the robot's move; check the service worker and the stored progress;
-// back on the dashboard, wait for the new plan. Prints one JSON object with what the pages showed and
-// every console error; exits 1 (with the error on stderr) when a step fails.
+// back on the dashboard, wait for the new plan; last, do "Touch and hold" and "Swipe" with a mouse.
+// Prints one JSON object with what the pages showed and every console error; exits 1 (with the error on
+// stderr) when a step fails.
 
 import { mkdirSync } from "node:fs";
 import { join } from "node:path";
@@ -149,6 +150,43 @@ try {
   result.dashboard.phone_overflow_px = await small.evaluate(
     () => document.documentElement.scrollWidth - document.documentElement.clientWidth);
   await small.screenshot({ path: join(outDir, "dashboard-phone.png"), fullPage: true });
+
+  // --- the other two exercises, with a mouse (pointer events too): hold 2 s; swipe left, then right --
+  const reps = async () => Number(await text(app, "#reps"));
+  await app.goto(`${base}/app/#exercise/hold`);
+  await app.locator("#conn.open").waitFor();
+  await app.locator("#screen-exercise").waitFor();
+  const hold = await app.locator("#target").boundingBox();
+  const [hx, hy] = [hold.x + hold.width / 2, hold.y + hold.height / 2];
+  await app.mouse.move(hx, hy);
+  await app.mouse.down();
+  await app.waitForTimeout(600);
+  await app.mouse.up(); // too short: no repetition
+  result.app.hold_short = await reps();
+  result.app.hold_short_feedback = await text(app, "#feedback");
+  await app.mouse.down();
+  await app.waitForTimeout(2300);
+  await app.mouse.up();
+  result.app.hold_reps = await reps();
+
+  await app.goto(`${base}/app/#exercise/swipe`);
+  await app.locator("#screen-exercise").waitFor();
+  const swipe = async (dx) => {
+    const b = await app.locator("#target").boundingBox();
+    const [x, y] = [b.x + b.width / 2, b.y + b.height / 2];
+    await app.mouse.move(x, y);
+    await app.mouse.down();
+    await app.mouse.move(x + dx, y, { steps: 8 });
+    await app.mouse.up();
+    await app.waitForTimeout(900); // past the lock after a repetition
+  };
+  result.app.swipe_label = await text(app, "#target-label");
+  await swipe(140); // wrong way first: the circle asks for left
+  result.app.swipe_wrong = await reps();
+  await swipe(-140);
+  result.app.swipe_label_after = await text(app, "#target-label");
+  await swipe(140);
+  result.app.swipe_reps = await reps();
 } catch (err) {
   console.log(JSON.stringify(result));
   console.error(`browser step failed: ${err.stack || err}`);

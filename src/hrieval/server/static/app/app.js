@@ -165,8 +165,11 @@ function repetitionDone() {
 }
 
 $("tracking").addEventListener("click", () => {
+  if (!ros.publish(TOPIC_TRACKING, "std_msgs/Bool", { data: !tracking })) {
+    feedback("Not connected: the robot was not told. Try again in a moment.");
+    return;
+  }
   tracking = !tracking;
-  ros.publish(TOPIC_TRACKING, "std_msgs/Bool", { data: tracking });
   $("tracking").setAttribute("aria-pressed", String(tracking));
   $("tracking").textContent = tracking ? "Stop tracking" : "Start tracking";
   feedback(tracking ? "The robot follows you now." : "Tracking stopped.");
@@ -175,7 +178,8 @@ $("tracking").addEventListener("click", () => {
 function renderProgress() {
   if (!current) return;
   const s = progress.summary(current.id);
-  const plans = server.plans ? ` The robot reported ${server.plans} move${server.plans === 1 ? "" : "s"}.` : "";
+  const n = server.plans;
+  const plans = n ? ` The robot reported ${n} move${n === 1 ? "" : "s"} since you connected.` : "";
   $("progress-summary").textContent =
     `Today ${s.today} · all time ${s.total} in ${s.sessions} session${s.sessions === 1 ? "" : "s"} · best ${s.best}.${plans}`;
   $("progress-sessions").replaceChildren(
