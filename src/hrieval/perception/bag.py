@@ -239,6 +239,7 @@ class BagReader:
         ros1 = self.contents.ros1
         tf = TfBuffer()
         q, names = None, ()
+        pending: list[BagFrame] = []
         wanted = {self.depth_topic, self.info_topic, self.cloud_topic, self.joints_topic, "/tf", "/tf_static"}
         with AnyReader([self.path], default_typestore=_typestore(ros1)) as reader:
             conns = [c for c in reader.connections if c.topic in wanted]
@@ -249,6 +250,10 @@ class BagReader:
                 elif conn.topic == self.info_topic and self.camera is None:
                     K, w, h = _camera_info(msg, ros1)
                     self._info = (K, w, h, msg.header.frame_id)
+                    if pending:  # images that came before their CameraInfo
+                        self.camera = CameraModel.from_camera_info(K, w, h, pending[0].depth.world_T_sensor)
+                        yield from pending
+                        pending = []
                 elif conn.topic == self.joints_topic:
                     q = np.asarray(msg.position, dtype=float)
                     names = tuple(msg.name)
@@ -261,6 +266,9 @@ class BagReader:
                         if self.camera is None and hasattr(self, "_info"):
                             K, w, h, _ = self._info
                             self.camera = CameraModel.from_camera_info(K, w, h, pose)
+                        if self.camera is None:
+                            pending.append(BagFrame(depth.stamp_s, depth, None, q, names))
+                            continue
                         yield BagFrame(depth.stamp_s, depth, None, q, names)
                     else:
                         cloud = _cloud_frame(msg)

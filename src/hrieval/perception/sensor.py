@@ -70,15 +70,23 @@ class SyntheticKinect:
 
     def cloud_frame(self, frame: DepthFrame) -> CloudFrame:
         """The organised point cloud of a depth frame (what the driver's ``points2`` topic carries)."""
-        _, scale = DEPTH_ENCODINGS[frame.encoding]
-        d = frame.image.reshape(-1).astype(np.float32) * np.float32(scale)
-        d[~np.isfinite(d)] = 0.0
-        H, W = self.camera.shape
-        return CloudFrame(
-            cloud_from_depth(d, self._rays_cam),
-            height=H,
-            width=W,
-            point_step=16,
-            stamp_s=frame.stamp_s,
-            world_T_sensor=frame.world_T_sensor,
-        )
+        return cloud_of_depth(frame, self.camera, rays_cam=self._rays_cam)
+
+
+def cloud_of_depth(frame: DepthFrame, camera: CameraModel, *, rays_cam: np.ndarray | None = None) -> CloudFrame:
+    """The organised PointCloud2-style cloud (x y z float32, point step 16, NaN for no-returns) of a depth
+    frame seen by ``camera``."""
+    frame.validate(camera.shape)
+    _, scale = DEPTH_ENCODINGS[frame.encoding]
+    d = frame.image.reshape(-1).astype(np.float32) * np.float32(scale)
+    d[~np.isfinite(d) | (d < 0)] = 0.0
+    rays = camera.intrinsics.pixel_rays().astype(np.float32) if rays_cam is None else rays_cam
+    H, W = camera.shape
+    return CloudFrame(
+        cloud_from_depth(d, rays),
+        height=H,
+        width=W,
+        point_step=16,
+        stamp_s=frame.stamp_s,
+        world_T_sensor=frame.world_T_sensor,
+    )

@@ -1,0 +1,251 @@
+"""``hrieval sense`` as a library call: run the perception pipeline over synthetic or recorded frames and
+report the scene update rate and every stage's time.
+
+Synthetic run (:class:`SenseScene`): the experiment's table, the floor and a wall behind the scene, the person following a script (default:
+:func:`~hrieval.perception.motion.default_script` in the experiment's posture) and the UR3 with the phone
+moving back and forth between the starts of the experiment's two manoeuvres (minimum-jerk in joint space,
+4 s per leg), seen by a synthetic Azure Kinect (NFOV unbinned, default pose) with noise. The checker's
+static world is the table only: the person is known to the checker only through perception.
+
+Recorded run: depth images (or PointCloud2) of a bag, with the camera from CameraInfo and TF and the
+robot's joint state from JointState (no self filter if the bag has none). Frames missing from a bag's
+stream (a stamp gap of more than 1.5 periods) are counted as dropped.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hrieval.collision.checker import CollisionChecker
+from hrieval.errors import PerceptionError
+from hrieval.perception.camera import CameraModel
+from hrieval.perception.frames import CloudFrame, DepthFrame
+from hrieval.perception.motion import PersonMotion, PersonScript, default_script, min_jerk
+from hrieval.perception.noise import NoiseModel
+from hrieval.perception.pipeline import INPUTS, PerceptionConfig, PerceptionPipeline
+from hrieval.perception.render import SceneRenderer
+from hrieval.perception.sensor import SyntheticKinect
+from hrieval.perception.timing import StageSummary
+from hrieval.scene.shapes import Box
+from hrieval.scene.world import Table, World
+
+SENSE_REPORT_VERSION = 1
+
+
+class SenseScene:
+    """The synthetic dynamic scene of an experiment: robot trajectory, person motion, sensor."""
+
+    def __init__(
+        self,
+        experiment: str = "E2",
+        *,
+        seed: int = 0,
+        script: PersonScript | None = None,
+        camera: CameraModel | None = None,
+        noise: NoiseModel | None = None,
+        drop_rate: float = 0.0,
+        resolution_m: float = 0.02,
+        encoding: str = "16UC1",
+    ) -> None:
+        from hrieval.planning.experiment import setup_experiment
+        from hrieval.robot.kinematics import Kinematics
+
+        setup = setup_experiment(experiment)
+        self.experiment = setup.experiment
+        self.model = setup.model
+        self.spheres = setup.spheres
+        exp = setup.experiment
+        self.script = script if script is not None else default_script(exp.posture, placement=exp.placement, seed=seed)
+        self.motion = PersonMotion(self.script)
+        self.waypoints = np.stack([q.start for q in setup.queries])
+        self.camera = camera if camera is not None else CameraModel.azure_kinect()
+        table = Table().shape()
+        floor_z = exp.placement.floor_z
+        floor = Box("floor", np.array([0.5, 0.0, floor_z - 0.01]), np.array([4.0, 4.0, 0.01]))
+        # The lab wall facing the camera, 1.6 m behind the robot: rays without a return clear nothing.
+        wall = Box("wall", np.array([0.5, 1.6, 0.5]), np.array([4.0, 0.01, 2.0]))
+        attached = self.spheres.attached
+        self.renderer = SceneRenderer(self.camera, model=self.model, attached=attached, static_shapes=(table, floor, wall))
+        self.sensor = SyntheticKinect(
+            self.renderer,
+            noise=NoiseModel(seed=seed) if noise is None else noise,
+            encoding=encoding,
+            drop_rate=drop_rate,
+            seed=seed,
+        )
+        self.checker = CollisionChecker(self.model, self.spheres, World((table,)), resolution=resolution_m)
+        self._kin = Kinematics(self.model, [a.link for a in attached] or ["tool0"])
+        self._phone = attached[0] if attached else None
+
+    def q(self, t: float) -> np.ndarray:
+        """(dof,) robot joint state at time t: min-jerk legs of 4 s between the manoeuvre starts."""
+        leg = 4.0
+        n = len(self.waypoints)
+        i = int(t // leg)
+        a, b = self.waypoints[i % n], self.waypoints[(i + 1) % n]
+        return a + min_jerk((t - i * leg) / leg) * (b - a)
+
+    def phone_position(self, t: float) -> np.ndarray:
+        """(3,) world centre of the phone (tool0 if there is none) at time t."""
+        link = self._phone.link if self._phone else "tool0"
+        T = self._kin.poses(self.q(t)[None], [link])[0, 0]
+        if self._phone is not None:
+            T = T @ self._phone.link_T_box
+        return T[:3, 3]
+
+    def frame(self, k: int) -> tuple[float, np.ndarray, tuple, DepthFrame | None]:
+        """(t, q, person shapes, depth frame or None if dropped) of frame k."""
+        t = k / self.camera.fps
+        q = self.q(t)
+        shapes = self.motion.shapes(t, phone=self.phone_position)
+        return t, q, shapes, self.sensor.depth_frame(k, q, shapes)
+
+
+@dataclass(frozen=True)
+class SenseReport:
+    """What ``hrieval sense`` prints and stores."""
+
+    source: str
+    """"synthetic:<experiment>" or "bag:<path>"."""
+    input: str
+    frames: int
+    """Frames in the stream, dropped ones included."""
+    processed: int
+    dropped: int
+    update_rate_hz: float
+    """1 / median total update time."""
+    stages: tuple[StageSummary, ...]
+    render_fps: float | None
+    """Synthetic frames rendered per second (rendering + noise + encoding), None for bags."""
+    records: tuple[dict, ...] = field(repr=False)
+    """Per-frame, per-stage timings (long format) for the result store."""
+    config: dict = field(default_factory=dict)
+    bag_written: str | None = None
+    version: int = SENSE_REPORT_VERSION
+
+    def stage(self, name: str) -> StageSummary:
+        for s in self.stages:
+            if s.stage == name:
+                return s
+        raise PerceptionError(f"no stage {name!r}; stages: {', '.join(s.stage for s in self.stages)}")
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        d["stages"] = [asdict(s) for s in self.stages]
+        return d
+
+
+def _report(pipe: PerceptionPipeline, source: str, render_fps, bag_written, warmup: int) -> SenseReport:
+    stages = tuple(pipe.log.summary(skip=warmup))
+    total = next((s for s in stages if s.stage == "total"), None)
+    rate = 1e3 / total.median_ms if total and total.median_ms > 0 else 0.0
+    cfg = asdict(pipe.config)
+    cfg.update(grid_shape=list(pipe.spec.shape), grid_origin=list(pipe.spec.origin), camera_mode=pipe.camera.mode)
+    return SenseReport(
+        source,
+        pipe.input,
+        pipe.frames,
+        pipe.frames - pipe.dropped,
+        pipe.dropped,
+        rate,
+        stages,
+        render_fps,
+        tuple(pipe.log.records()),
+        cfg,
+        bag_written,
+    )
+
+
+def run_sense(
+    experiment: str = "E2",
+    input: str = "depth",
+    frames: int = 300,
+    *,
+    bag: str | Path | None = None,
+    write_bag: str | Path | None = None,
+    seed: int = 0,
+    config: PerceptionConfig = PerceptionConfig(),
+    noise: NoiseModel | None = None,
+    drop_rate: float = 0.0,
+    warmup: int = 3,
+) -> SenseReport:
+    """Run the perception pipeline over ``frames`` synthetic frames of ``experiment`` (or over a bag).
+
+    ``write_bag``: also write the rendered frames (depth, camera info, TF, joint states) to this new bag
+    (``.bag``: ROS 1, else a ROS 2 folder). ``warmup`` frames are left out of the statistics (compilation,
+    caches). ``frames`` limits a bag run too (0: all).
+    """
+    if input not in INPUTS:
+        raise PerceptionError(f"unknown input {input!r}; valid inputs: {', '.join(INPUTS)}")
+    if bag is not None:
+        return _run_bag(Path(bag), input, frames, config, warmup, experiment)
+    scene = SenseScene(experiment, seed=seed, noise=noise, drop_rate=drop_rate, resolution_m=config.resolution_m)
+    pipe = PerceptionPipeline(scene.checker, scene.camera, input=input, config=config)
+    writer = None
+    if write_bag is not None:
+        from hrieval.perception.bag import BagWriter
+
+        writer = BagWriter(write_bag, scene.camera, joint_names=scene.model.joint_names).__enter__()
+    render_s = []
+    try:
+        for k in range(frames):
+            t0 = time.perf_counter()
+            t, q, _shapes, depth = scene.frame(k)
+            frame: DepthFrame | CloudFrame | None = depth
+            if depth is not None and input == "pointcloud":
+                frame = scene.sensor.cloud_frame(depth)
+            render_s.append(time.perf_counter() - t0)
+            pipe.update(frame, q)
+            if writer is not None and depth is not None:
+                writer.write(depth, q=q)
+    finally:
+        if writer is not None:
+            writer.__exit__(None, None, None)
+    fps = 1.0 / float(np.median(render_s[warmup:] or render_s)) if render_s else None
+    return _report(pipe, f"synthetic:{scene.experiment.name}", fps, str(write_bag) if write_bag else None, warmup)
+
+
+def _run_bag(path: Path, input: str, frames: int, config: PerceptionConfig, warmup: int, experiment: str) -> SenseReport:
+    from hrieval.perception.bag import BagReader
+    from hrieval.perception.sensor import cloud_of_depth
+    from hrieval.planning.experiment import setup_experiment
+
+    reader = BagReader(path)
+    setup = setup_experiment(experiment)
+    checker = CollisionChecker(setup.model, setup.spheres, World((Table().shape(),)), resolution=config.resolution_m)
+    names = setup.model.joint_names
+    pipe = None
+    last_stamp = None
+    count = 0
+    for bf in reader.frames():
+        if input == "depth" and bf.depth is None:
+            continue
+        if input == "pointcloud" and bf.cloud is None and reader.cloud_topic is not None:
+            continue
+        if pipe is None:
+            if reader.camera is None:
+                raise PerceptionError(f"bag {path}: no CameraInfo before the first depth image")
+            pipe = PerceptionPipeline(checker, reader.camera, input=input, config=config)
+        period = 1.0 / reader.camera.fps
+        if last_stamp is not None and bf.stamp_s - last_stamp > 1.5 * period:
+            for _ in range(int(round((bf.stamp_s - last_stamp) / period)) - 1):
+                pipe.update(None, None)
+        last_stamp = bf.stamp_s
+        q = None
+        if bf.q is not None and bf.joint_names:
+            try:
+                q = np.array([bf.q[bf.joint_names.index(n)] for n in names])
+            except ValueError:
+                q = None
+        frame = bf.depth if input == "depth" else (bf.cloud if bf.cloud is not None else cloud_of_depth(bf.depth, reader.camera))
+        pipe.update(frame, q)
+        count += 1
+        if frames and count >= frames:
+            break
+    if pipe is None:
+        raise PerceptionError(f"bag {path} has no frames for the {input} input")
+    return _report(pipe, f"bag:{path}", None, None, warmup)
