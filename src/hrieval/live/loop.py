@@ -377,14 +377,6 @@ class LiveLoop:
                     self._pending = (target, None)
         if self._pending is None or t < self._retry_at:
             return
-        # The start must be clear of the person (the hand that just touched the phone withdraws first).
-        if not self.checker.check(q[None]).valid[0]:
-            if self._clear_since is None:
-                self._clear_since = t
-                self._set_state("clearing", t)
-            if t - self._clear_since < cfg.clear_timeout_s:
-                return
-        self._clear_since = None
         target, replan_of = self._pending
         self._pending = None
         self._plan_and_start(t, q, target, replan_of)
@@ -394,6 +386,8 @@ class LiveLoop:
         cfg = self.config
         # The newest frame before planning (a plan is made against the scene as it is now).
         self._scene_update(t)
+        # The start must be clear of the person (a hand at the phone withdraws first); after
+        # clear_timeout_s the plan is made anyway and its INVALID_START is recorded.
         if not self.checker.check(q[None]).valid[0]:
             if self._clear_since is None:
                 self._clear_since = t
