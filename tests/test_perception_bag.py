@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from _perception_util import HOME, camera
 
 pytest.importorskip("rosbags")
@@ -51,21 +52,28 @@ def test_round_trip(tmp_path, name, encoding):
 
 
 def test_tf_chain_and_quaternions():
-    from types import SimpleNamespace as NS
+    from types import SimpleNamespace as Ns
 
     R = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
     x, y, z, w = _quat(R)
     assert np.allclose([x, y, z, w], [0, 0, np.sqrt(0.5), np.sqrt(0.5)])
 
     def tr(parent, child, t, q):
-        return NS(
-            header=NS(frame_id=parent),
+        return Ns(
+            header=Ns(frame_id=parent),
             child_frame_id=child,
-            transform=NS(translation=NS(x=t[0], y=t[1], z=t[2]), rotation=NS(x=q[0], y=q[1], z=q[2], w=q[3])),
+            transform=Ns(translation=Ns(x=t[0], y=t[1], z=t[2]), rotation=Ns(x=q[0], y=q[1], z=q[2], w=q[3])),
         )
 
     tf = TfBuffer()
-    tf.add(NS(transforms=[tr("base_link", "camera_base", (1, 0, 0), (x, y, z, w)), tr("camera_base", "depth", (0, 1, 0), (0, 0, 0, 1))]))
+    tf.add(
+        Ns(
+            transforms=[
+                tr("base_link", "camera_base", (1, 0, 0), (x, y, z, w)),
+                tr("camera_base", "depth", (0, 1, 0), (0, 0, 0, 1)),
+            ]
+        )
+    )
     T = tf.lookup("base_link", "depth")
     np.testing.assert_allclose(T[:3, 3], [0.0, 0.0, 0.0], atol=1e-12)  # (1,0,0) + Rz(90) (0,1,0)
     with pytest.raises(PerceptionError, match="known frames"):

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _perception_util import HOME, camera, shared_checker
 
+from _perception_util import HOME, camera, shared_checker
 from hrieval.errors import PerceptionError
 from hrieval.perception.frames import CloudFrame, DepthFrame, cloud_to_xyz, depth_to_metres
 from hrieval.perception.pipeline import PerceptionPipeline

@@ -48,7 +48,11 @@ def test_reach_tracks_the_phone_and_keeps_bones():
 def test_posture_switch_step_and_leave():
     script = PersonScript(
         "E1",
-        steps=(MotionStep("posture", 1.0, posture="E3"), MotionStep("step", 1.0, distance_m=0.2), MotionStep("leave", 1.0)),
+        steps=(
+            MotionStep("posture", 1.0, posture="E3"),
+            MotionStep("step", 1.0, distance_m=0.2),
+            MotionStep("leave", 1.0),
+        ),
     )
     m = PersonMotion(script)
     e3 = skeleton("E3")

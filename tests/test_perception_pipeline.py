@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _perception_util import HOME, UP, camera, checker, renderer, robot, shared_checker
 
+from _perception_util import HOME, UP, camera, checker, renderer, robot, shared_checker
 from hrieval.perception.noise import NoiseModel
 from hrieval.perception.pipeline import PerceptionPipeline
 from hrieval.perception.sensor import SyntheticKinect

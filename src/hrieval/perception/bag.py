@@ -123,6 +123,7 @@ class TfBuffer:
 
     def lookup(self, target: str, source: str) -> np.ndarray:
         """(4, 4) target_T_source; raises PerceptionError naming the known frames if they are not connected."""
+
         def chain(frame: str) -> list[tuple[str, np.ndarray]]:
             out, seen = [], set()
             while frame in self.parent and frame not in seen:

@@ -95,4 +95,6 @@ class DepthMapInput:
 
     def free(self, depth_m: np.ndarray, grid: OccupancyGrid) -> int:
         """Flag cells seen through as misses; returns how many."""
-        return int(kernels.depth_free(self._cells, self._pix, self._zc, depth_m, np.float32(self.free_margin_m), grid.flags))
+        return int(
+            kernels.depth_free(self._cells, self._pix, self._zc, depth_m, np.float32(self.free_margin_m), grid.flags)
+        )

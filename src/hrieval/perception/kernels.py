@@ -230,12 +230,28 @@ def depth_free(cells, pix, zc, depth, margin, flags):
 
 # -- point-cloud input --------------------------------------------------------------------------------------
 @_jit
-def cloud_crop(points, R, t, crop_lo, crop_hi, inside, outside):
-    """Transform points (N, 3) float32 of the sensor frame to the world (``R @ p + t``) and split them into
-    ``inside`` the crop box and valid ``outside`` it (rays that still clear free space). Non-finite points
-    and points at the sensor origin (zero depth) are dropped. Returns (n_inside, n_outside)."""
+def cloud_crop(points, R, t, crop_lo, crop_hi, origin, res, shape, scratch, inside, ends, end_excl):
+    """Crop box and ray ends in one pass over the points (N, 3) float32 of the sensor frame.
+
+    Each point goes to the world (``R @ p + t``); points inside the crop box are written to ``inside``.
+    Every other valid point still shows that the space in front of it is empty, and is reduced to one ray
+    end per cell: a point inside the grid ends at its own cell (not cleared: it holds a surface that is not
+    inserted); a point beyond the grid ends at the last cell its ray crosses (cleared). Non-finite points
+    and points at the origin (zero depth) are no-returns. ``scratch`` (flat int32 of -1; cells >= 0 are
+    skipped, e.g. hit cells) deduplicates and is left as found. Returns (n_inside, n_ends, n_outside).
+    """
+    nx, ny, nz = shape[0], shape[1], shape[2]
+    lo = np.empty(3)
+    hi = np.empty(3)
+    for a in range(3):
+        lo[a] = origin[a] - 0.5 * res
+        hi[a] = origin[a] + (shape[a] - 0.5) * res
+    ex, ey, ez = t[0], t[1], t[2]
+    inv_res = 1.0 / res
     n_in = 0
     n_out = 0
+    m = 0
+    touched = np.empty(points.shape[0], np.int64)
     for p in range(points.shape[0]):
         a = points[p, 0]
         b = points[p, 1]
@@ -244,20 +260,40 @@ def cloud_crop(points, R, t, crop_lo, crop_hi, inside, outside):
             continue
         if a == 0.0 and b == 0.0 and c == 0.0:
             continue
-        x = R[0, 0] * a + R[0, 1] * b + R[0, 2] * c + t[0]
-        y = R[1, 0] * a + R[1, 1] * b + R[1, 2] * c + t[1]
-        z = R[2, 0] * a + R[2, 1] * b + R[2, 2] * c + t[2]
+        x = R[0, 0] * a + R[0, 1] * b + R[0, 2] * c + ex
+        y = R[1, 0] * a + R[1, 1] * b + R[1, 2] * c + ey
+        z = R[2, 0] * a + R[2, 1] * b + R[2, 2] * c + ez
         if crop_lo[0] <= x <= crop_hi[0] and crop_lo[1] <= y <= crop_hi[1] and crop_lo[2] <= z <= crop_hi[2]:
             inside[n_in, 0] = x
             inside[n_in, 1] = y
             inside[n_in, 2] = z
             n_in += 1
-        else:
-            outside[n_out, 0] = x
-            outside[n_out, 1] = y
-            outside[n_out, 2] = z
-            n_out += 1
-    return n_in, n_out
+            continue
+        n_out += 1
+        dx = x - ex
+        dy = y - ey
+        dz = z - ez
+        t0, t1 = _clip(ex, ey, ez, dx, dy, dz, lo, hi)
+        if t0 > t1:
+            continue
+        excl = t1 >= 1.0
+        tt = 1.0 if excl else t1 - 1e-6
+        i = _cell(ex + tt * dx, origin[0], inv_res, nx)
+        j = _cell(ey + tt * dy, origin[1], inv_res, ny)
+        k = _cell(ez + tt * dz, origin[2], inv_res, nz)
+        cc = (i * ny + j) * nz + k
+        if scratch[cc] != -1:
+            continue
+        scratch[cc] = m
+        touched[m] = cc
+        ends[m, 0] = origin[0] + i * res
+        ends[m, 1] = origin[1] + j * res
+        ends[m, 2] = origin[2] + k * res
+        end_excl[m] = excl
+        m += 1
+    for s in range(m):
+        scratch[touched[s]] = -1
+    return n_in, m, n_out
 
 
 @_jit
@@ -296,75 +332,40 @@ def voxel_centroids(points, n, origin, res, shape, scratch, cells, centroids):
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _clip(ox, oy, oz, dx, dy, dz, lo, hi):
-    """Parameters [t0, t1] of the segment o + t d, t in [0, 1], inside the box [lo, hi]; t0 > t1 if none."""
-    t0 = 0.0
-    t1 = 1.0
-    for a in range(3):
-        o = ox if a == 0 else (oy if a == 1 else oz)
-        d = dx if a == 0 else (dy if a == 1 else dz)
-        if abs(d) < 1e-12:
-            if o < lo[a] or o > hi[a]:
-                return 1.0, 0.0
-            continue
+def _slab(o, d, lo, hi, t0, t1):
+    """Narrow [t0, t1] to the parameters where o + t d lies in [lo, hi] along one axis."""
+    if d > 1e-12:
         inv = 1.0 / d
-        ta = (lo[a] - o) * inv
-        tb = (hi[a] - o) * inv
-        if ta > tb:
-            ta, tb = tb, ta
-        if ta > t0:
-            t0 = ta
-        if tb < t1:
-            t1 = tb
-    return t0, t1
+        ta = (lo - o) * inv
+        tb = (hi - o) * inv
+    elif d < -1e-12:
+        inv = 1.0 / d
+        ta = (hi - o) * inv
+        tb = (lo - o) * inv
+    else:
+        if o < lo or o > hi:
+            return 1.0, 0.0
+        return t0, t1
+    return max(t0, ta), min(t1, tb)
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _cell(x, o, res, n):
-    i = int(math.floor((x - o) / res + 0.5))
+def _clip(ox, oy, oz, dx, dy, dz, lo, hi):
+    """Parameters [t0, t1] of the segment o + t d, t in [0, 1], inside the box [lo, hi]; t0 > t1 if none."""
+    t0, t1 = _slab(ox, dx, lo[0], hi[0], 0.0, 1.0)
+    if t0 > t1:
+        return t0, t1
+    t0, t1 = _slab(oy, dy, lo[1], hi[1], t0, t1)
+    if t0 > t1:
+        return t0, t1
+    return _slab(oz, dz, lo[2], hi[2], t0, t1)
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _cell(x, o, inv_res, n):
+    """Index of the cell containing coordinate x (grid origin o, 1 / resolution), clamped to [0, n)."""
+    i = int(math.floor((x - o) * inv_res + 0.5))
     return min(max(i, 0), n - 1)
-
-
-@_jit
-def clear_ends(eye, points, n, origin, res, shape, scratch, ends, end_excl):
-    """Ray ends of points outside the crop box (clear-only rays), one per cell: a point inside the grid
-    ends at its own cell (not cleared: it holds a surface we do not insert); a point beyond the grid ends at
-    the last cell its ray crosses (cleared). ``scratch`` (flat int32, -1; cells >= 0 are skipped)
-    deduplicates; returns the count written to ``ends`` (M, 3) (cell centres) and ``end_excl`` (M,)."""
-    nx, ny, nz = shape[0], shape[1], shape[2]
-    lo = np.empty(3)
-    hi = np.empty(3)
-    for a in range(3):
-        lo[a] = origin[a] - 0.5 * res
-        hi[a] = origin[a] + (shape[a] - 0.5) * res
-    ex, ey, ez = eye[0], eye[1], eye[2]
-    m = 0
-    touched = np.empty(n, np.int64)
-    for p in range(n):
-        dx = points[p, 0] - ex
-        dy = points[p, 1] - ey
-        dz = points[p, 2] - ez
-        t0, t1 = _clip(ex, ey, ez, dx, dy, dz, lo, hi)
-        if t0 > t1:
-            continue
-        excl = t1 >= 1.0
-        tt = 1.0 if excl else t1 - 1e-6
-        i = _cell(ex + tt * dx, origin[0], res, nx)
-        j = _cell(ey + tt * dy, origin[1], res, ny)
-        k = _cell(ez + tt * dz, origin[2], res, nz)
-        c = (i * ny + j) * nz + k
-        if scratch[c] >= 0:
-            continue
-        scratch[c] = m
-        touched[m] = c
-        ends[m, 0] = origin[0] + i * res
-        ends[m, 1] = origin[1] + j * res
-        ends[m, 2] = origin[2] + k * res
-        end_excl[m] = excl
-        m += 1
-    for s in range(m):
-        scratch[touched[s]] = -1
-    return m
 
 
 @_jit
@@ -381,6 +382,7 @@ def trace_free(eye, ends, end_excl, m, origin, res, shape, flags):
     ex, ey, ez = eye[0], eye[1], eye[2]
     sy = nz
     sx = ny * nz
+    inv_res = 1.0 / res
     visits = 0
     for r in range(m):
         dx = ends[r, 0] - ex
@@ -389,12 +391,12 @@ def trace_free(eye, ends, end_excl, m, origin, res, shape, flags):
         t0, t1 = _clip(ex, ey, ez, dx, dy, dz, lo, hi)
         if t0 > t1:
             continue
-        i = _cell(ex + t0 * dx, origin[0], res, nx)
-        j = _cell(ey + t0 * dy, origin[1], res, ny)
-        k = _cell(ez + t0 * dz, origin[2], res, nz)
-        li = _cell(ends[r, 0], origin[0], res, nx)
-        lj = _cell(ends[r, 1], origin[1], res, ny)
-        lk = _cell(ends[r, 2], origin[2], res, nz)
+        i = _cell(ex + t0 * dx, origin[0], inv_res, nx)
+        j = _cell(ey + t0 * dy, origin[1], inv_res, ny)
+        k = _cell(ez + t0 * dz, origin[2], inv_res, nz)
+        li = _cell(ends[r, 0], origin[0], inv_res, nx)
+        lj = _cell(ends[r, 1], origin[1], inv_res, ny)
+        lk = _cell(ends[r, 2], origin[2], inv_res, nz)
         # Per axis: step, parameter of the next face crossing, parameter increment per cell.
         si = 1 if dx > 0 else (-1 if dx < 0 else 0)
         sj = 1 if dy > 0 else (-1 if dy < 0 else 0)

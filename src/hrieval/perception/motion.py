@@ -259,7 +259,7 @@ class PersonMotion:
             out = {k: v.copy() for k, v in skeleton(self.script.posture, placement=self.script.placement).items()}
         else:
             index = len(self._segments) - 1
-            for i, (t0, t1, *_rest) in enumerate(self._segments):
+            for i, (_t0, t1, *_rest) in enumerate(self._segments):
                 if t < t1:
                     index = i
                     break

@@ -78,12 +78,16 @@ class PerceptionPipeline:
         self.camera = camera
         self.input = input
         self.config = config
-        self.spec = spec if spec is not None else workspace_spec(
-            checker,
-            resolution=config.resolution_m,
-            margin_m=config.margin_m,
-            table_top_z=config.table_top_z,
-            crop_above_table_m=config.crop_above_table_m,
+        self.spec = (
+            spec
+            if spec is not None
+            else workspace_spec(
+                checker,
+                resolution=config.resolution_m,
+                margin_m=config.margin_m,
+                table_top_z=config.table_top_z,
+                crop_above_table_m=config.crop_above_table_m,
+            )
         )
         self.crop_lo, self.crop_hi = crop_box(self.spec)
         self.occupancy = OccupancyGrid(self.spec, config.occupancy)
@@ -96,7 +100,9 @@ class PerceptionPipeline:
             else None
         )
         if input == "depth":
-            self._depth = DepthMapInput(camera, self.spec, self.crop_lo, self.crop_hi, free_margin_m=config.free_margin_m)
+            self._depth = DepthMapInput(
+                camera, self.spec, self.crop_lo, self.crop_hi, free_margin_m=config.free_margin_m
+            )
         else:
             self._cloud = PointCloudInput(self.spec, self.crop_lo, self.crop_hi)
         self.log = TimingLog()
@@ -132,8 +138,10 @@ class PerceptionPipeline:
                 f"the {self.input} input takes {expected.__name__} frames; got {type(frame).__name__}"
             )
         watch = Stopwatch()
-        counts = self._update_depth(frame, q_robot, watch) if self.input == "depth" else self._update_cloud(
-            frame, q_robot, watch
+        counts = (
+            self._update_depth(frame, q_robot, watch)
+            if self.input == "depth"
+            else self._update_cloud(frame, q_robot, watch)
         )
         grid = self.occupancy
         with watch.stage("occupancy"):
@@ -183,9 +191,9 @@ class PerceptionPipeline:
         with watch.stage("convert"):
             xyz = src.convert(frame)
         with watch.stage("crop"):
-            inside, outside = src.crop(xyz, pose)
+            inside, ends, excl, n_out = src.crop(xyz, pose)
         with watch.stage("voxel"):
-            cells, centroids, ends, excl = src.voxel(inside, outside, eye)
+            cells, centroids = src.voxel(inside)
         with watch.stage("self_filter"):
             self._self_filter(q_robot)
             keep = grid.mask[cells] == 0

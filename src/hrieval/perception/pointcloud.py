@@ -3,10 +3,10 @@ free-space clearing along the rays.
 
 - convert: PointCloud2 bytes (or an (N, 3) array) -> (N, 3) float32 x, y, z (:func:`frames.cloud_to_xyz`);
 - crop: points to the world frame (``world_T_sensor``) and split at the crop box; non-finite points and
-  points at the origin are no-returns and vanish here;
-- voxel: PCL's VoxelGrid, one centroid per occupied cell of the map's grid; the points outside the crop box
-  are reduced to one ray end per cell (where their ray leaves the map, or their own cell when they lie in
-  the map below the crop box), because they still show that the space in front of them is empty;
+  points at the origin are no-returns and vanish here. The points outside the crop box still show that
+  the space in front of them is empty: in the same pass they are reduced to one ray end per cell (where
+  their ray leaves the map, or their own cell if they lie in the map);
+- voxel: PCL's VoxelGrid, one centroid per occupied cell of the map's grid;
 - insert: hit cells (those the self filter keeps) are flagged, then a 3-D DDA walks every ray from the
   sensor to each centroid and each ray end and flags the cells it crosses as misses — OctoMap's
   ``insertPointCloud`` with ``discretize=true``, with rays clipped to the map.
@@ -40,7 +40,6 @@ class PointCloudInput:
 
     def _alloc(self, n: int) -> None:
         self._inside = np.empty((n, 3), dtype=np.float32)
-        self._outside = np.empty((n, 3), dtype=np.float32)
         self._cells = np.empty(n, dtype=np.int32)
         self._centroids = np.empty((n, 3), dtype=np.float64)
         self._ends = np.empty((n, 3), dtype=np.float64)
@@ -50,39 +49,26 @@ class PointCloudInput:
     def convert(frame: CloudFrame) -> np.ndarray:
         return cloud_to_xyz(frame)
 
-    def crop(self, xyz: np.ndarray, world_T_sensor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(inside, outside) world points (views into reused buffers)."""
+    def crop(self, xyz: np.ndarray, world_T_sensor: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+        """(inside world points, clear-ray ends (K, 3), end-excluded flags (K,), points outside the crop)."""
         n = xyz.shape[0]
         if self._inside.shape[0] < n:
             self._alloc(n)
         R = np.ascontiguousarray(world_T_sensor[:3, :3], dtype=np.float64)
         t = np.ascontiguousarray(world_T_sensor[:3, 3], dtype=np.float64)
-        n_in, n_out = kernels.cloud_crop(xyz, R, t, self.crop_lo, self.crop_hi, self._inside, self._outside)
-        return self._inside[:n_in], self._outside[:n_out]
+        n_in, k, n_out = kernels.cloud_crop(
+            xyz, R, t, self.crop_lo, self.crop_hi, self._origin, float(self.spec.resolution), self._shape,
+            self._scratch, self._inside, self._ends, self._excl,
+        )  # fmt: skip
+        return self._inside[:n_in], self._ends[:k], self._excl[:k], int(n_out)
 
-    def voxel(
-        self, inside: np.ndarray, outside: np.ndarray, eye: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(hit cells (M,), centroids (M, 3), clear-ray ends (K, 3), end-excluded flags (K,))."""
-        h = float(self.spec.resolution)
+    def voxel(self, inside: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(hit cells (M,), centroids (M, 3)) of the points inside the crop box."""
         m = kernels.voxel_centroids(
-            inside, inside.shape[0], self._origin, h, self._shape, self._scratch, self._cells, self._centroids
-        )
-        # Clear-only rays are deduplicated against the hit cells too: mark those first.
-        self._scratch[self._cells[:m]] = 0
-        k = kernels.clear_ends(
-            np.asarray(eye, dtype=np.float64),
-            outside,
-            outside.shape[0],
-            self._origin,
-            h,
-            self._shape,
-            self._scratch,
-            self._ends,
-            self._excl,
-        )
-        self._scratch[self._cells[:m]] = -1
-        return self._cells[:m], self._centroids[:m], self._ends[:k], self._excl[:k]
+            inside, inside.shape[0], self._origin, float(self.spec.resolution), self._shape, self._scratch,
+            self._cells, self._centroids,
+        )  # fmt: skip
+        return self._cells[:m], self._centroids[:m]
 
     def insert(
         self,

@@ -1,8 +1,9 @@
 """``hrieval sense`` as a library call: run the perception pipeline over synthetic or recorded frames and
 report the scene update rate and every stage's time.
 
-Synthetic run (:class:`SenseScene`): the experiment's table, the floor and a wall behind the scene, the person following a script (default:
-:func:`~hrieval.perception.motion.default_script` in the experiment's posture) and the UR3 with the phone
+Synthetic run (:class:`SenseScene`): the experiment's table, the floor and a wall behind the scene, the
+person following a script (default: :func:`~hrieval.perception.motion.default_script` in the experiment's
+posture) and the UR3 with the phone
 moving back and forth between the starts of the experiment's two manoeuvres (minimum-jerk in joint space,
 4 s per leg), seen by a synthetic Azure Kinect (NFOV unbinned, default pose) with noise. The checker's
 static world is the table only: the person is known to the checker only through perception.
@@ -69,7 +70,9 @@ class SenseScene:
         # The lab wall facing the camera, 1.6 m behind the robot: rays without a return clear nothing.
         wall = Box("wall", np.array([0.5, 1.6, 0.5]), np.array([4.0, 0.01, 2.0]))
         attached = self.spheres.attached
-        self.renderer = SceneRenderer(self.camera, model=self.model, attached=attached, static_shapes=(table, floor, wall))
+        self.renderer = SceneRenderer(
+            self.camera, model=self.model, attached=attached, static_shapes=(table, floor, wall)
+        )
         self.sensor = SyntheticKinect(
             self.renderer,
             noise=NoiseModel(seed=seed) if noise is None else noise,
@@ -209,7 +212,9 @@ def run_sense(
     return _report(pipe, f"synthetic:{scene.experiment.name}", fps, str(write_bag) if write_bag else None, warmup)
 
 
-def _run_bag(path: Path, input: str, frames: int, config: PerceptionConfig, warmup: int, experiment: str) -> SenseReport:
+def _run_bag(
+    path: Path, input: str, frames: int, config: PerceptionConfig, warmup: int, experiment: str
+) -> SenseReport:
     from hrieval.perception.bag import BagReader
     from hrieval.perception.sensor import cloud_of_depth
     from hrieval.planning.experiment import setup_experiment
@@ -241,7 +246,11 @@ def _run_bag(path: Path, input: str, frames: int, config: PerceptionConfig, warm
                 q = np.array([bf.q[bf.joint_names.index(n)] for n in names])
             except ValueError:
                 q = None
-        frame = bf.depth if input == "depth" else (bf.cloud if bf.cloud is not None else cloud_of_depth(bf.depth, reader.camera))
+        frame = (
+            bf.depth
+            if input == "depth"
+            else (bf.cloud if bf.cloud is not None else cloud_of_depth(bf.depth, reader.camera))
+        )
         pipe.update(frame, q)
         count += 1
         if frames and count >= frames:

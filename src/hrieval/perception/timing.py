@@ -102,7 +102,9 @@ class TimingLog:
         rows = []
         for f in self.frames:
             if f.dropped:
-                rows.append({"frame": f.frame, "stamp_s": f.stamp_s, "input": f.input, "stage": "dropped", "seconds": 0.0})
+                rows.append(
+                    {"frame": f.frame, "stamp_s": f.stamp_s, "input": f.input, "stage": "dropped", "seconds": 0.0}
+                )
                 continue
             for name, sec in f.stages.items():
                 rows.append({"frame": f.frame, "stamp_s": f.stamp_s, "input": f.input, "stage": name, "seconds": sec})
