@@ -368,80 +368,214 @@ def _cell(x, o, inv_res, n):
     return min(max(i, 0), n - 1)
 
 
-@_jit
-def trace_free(eye, ends, end_excl, m, origin, res, shape, flags):
-    """Mark as misses the cells on the rays from ``eye`` to ``ends[:m]`` inside the grid (3-D DDA,
-    Amanatides & Woo 1987, as OctoMap's ``computeRayKeys``); the end cell itself only where
-    ``end_excl`` is False. A flag already set (a hit) is kept. Returns the number of cell visits."""
-    nx, ny, nz = shape[0], shape[1], shape[2]
+@nb.njit(cache=True, nogil=True, inline="always")
+def _dda_ray(ex, ey, ez, px, py, pz, include_end, origin, inv_res, res, nx, ny, nz, lo, hi, buf):
+    """Flat indices of the cells on the segment from (ex, ey, ez) to (px, py, pz) inside the grid, in order
+    (3-D DDA, Amanatides & Woo 1987), the end cell only if ``include_end``; written to ``buf``, count
+    returned."""
+    dx = px - ex
+    dy = py - ey
+    dz = pz - ez
+    t0, t1 = _clip(ex, ey, ez, dx, dy, dz, lo, hi)
+    if t0 > t1:
+        return 0
+    i = _cell(ex + t0 * dx, origin[0], inv_res, nx)
+    j = _cell(ey + t0 * dy, origin[1], inv_res, ny)
+    k = _cell(ez + t0 * dz, origin[2], inv_res, nz)
+    end = (_cell(px, origin[0], inv_res, nx) * ny + _cell(py, origin[1], inv_res, ny)) * nz + _cell(
+        pz, origin[2], inv_res, nz
+    )
+    # Per axis: step, parameter of the next face crossing, parameter increment per cell.
+    si = 1 if dx > 0 else (-1 if dx < 0 else 0)
+    sj = 1 if dy > 0 else (-1 if dy < 0 else 0)
+    sk = 1 if dz > 0 else (-1 if dz < 0 else 0)
+    txm = (origin[0] + (i + 0.5 * si) * res - ex) / dx if si != 0 else 1e30
+    tym = (origin[1] + (j + 0.5 * sj) * res - ey) / dy if sj != 0 else 1e30
+    tzm = (origin[2] + (k + 0.5 * sk) * res - ez) / dz if sk != 0 else 1e30
+    txd = res / abs(dx) if si != 0 else 1e30
+    tyd = res / abs(dy) if sj != 0 else 1e30
+    tzd = res / abs(dz) if sk != 0 else 1e30
+    sx = ny * nz
+    c = (i * ny + j) * nz + k
+    n = 0
+    for _ in range(nx + ny + nz + 3):
+        if c == end:
+            if include_end:
+                buf[n] = c
+                n += 1
+            break
+        buf[n] = c
+        n += 1
+        if txm <= tym and txm <= tzm:
+            if txm > t1:
+                break
+            i += si
+            if i < 0 or i >= nx:
+                break
+            c += si * sx
+            txm += txd
+        elif tym <= tzm:
+            if tym > t1:
+                break
+            j += sj
+            if j < 0 or j >= ny:
+                break
+            c += sj * nz
+            tym += tyd
+        else:
+            if tzm > t1:
+                break
+            k += sk
+            if k < 0 or k >= nz:
+                break
+            c += sk
+            tzm += tzd
+    return n
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _box(origin, res, shape):
     lo = np.empty(3)
     hi = np.empty(3)
     for a in range(3):
         lo[a] = origin[a] - 0.5 * res
         hi[a] = origin[a] + (shape[a] - 0.5) * res
-    ex, ey, ez = eye[0], eye[1], eye[2]
-    sy = nz
-    sx = ny * nz
+    return lo, hi
+
+
+@_jit
+def trace_free(eye, ends, end_excl, m, origin, res, shape, flags):
+    """Mark as misses the cells on the rays from ``eye`` to ``ends[:m]`` inside the grid (as OctoMap's
+    ``computeRayKeys``); the end cell itself only where ``end_excl`` is False. A flag already set (a hit)
+    is kept. Returns the number of cell visits."""
+    nx, ny, nz = shape[0], shape[1], shape[2]
+    lo, hi = _box(origin, res, shape)
     inv_res = 1.0 / res
+    buf = np.empty(nx + ny + nz + 4, np.int64)
     visits = 0
     for r in range(m):
-        dx = ends[r, 0] - ex
-        dy = ends[r, 1] - ey
-        dz = ends[r, 2] - ez
-        t0, t1 = _clip(ex, ey, ez, dx, dy, dz, lo, hi)
-        if t0 > t1:
-            continue
-        i = _cell(ex + t0 * dx, origin[0], inv_res, nx)
-        j = _cell(ey + t0 * dy, origin[1], inv_res, ny)
-        k = _cell(ez + t0 * dz, origin[2], inv_res, nz)
-        li = _cell(ends[r, 0], origin[0], inv_res, nx)
-        lj = _cell(ends[r, 1], origin[1], inv_res, ny)
-        lk = _cell(ends[r, 2], origin[2], inv_res, nz)
-        # Per axis: step, parameter of the next face crossing, parameter increment per cell.
-        si = 1 if dx > 0 else (-1 if dx < 0 else 0)
-        sj = 1 if dy > 0 else (-1 if dy < 0 else 0)
-        sk = 1 if dz > 0 else (-1 if dz < 0 else 0)
-        txm = (origin[0] + (i + 0.5 * si) * res - ex) / dx if si != 0 else 1e30
-        tym = (origin[1] + (j + 0.5 * sj) * res - ey) / dy if sj != 0 else 1e30
-        tzm = (origin[2] + (k + 0.5 * sk) * res - ez) / dz if sk != 0 else 1e30
-        txd = res / abs(dx) if si != 0 else 1e30
-        tyd = res / abs(dy) if sj != 0 else 1e30
-        tzd = res / abs(dz) if sk != 0 else 1e30
-        c = (i * ny + j) * nz + k
-        end = (li * ny + lj) * nz + lk
-        for _ in range(nx + ny + nz + 3):
-            if c == end:
-                if not end_excl[r] and flags[c] == 0:
-                    flags[c] = 1
-                break
+        n = _dda_ray(
+            eye[0], eye[1], eye[2], ends[r, 0], ends[r, 1], ends[r, 2], not end_excl[r],
+            origin, inv_res, res, nx, ny, nz, lo, hi, buf,
+        )  # fmt: skip
+        for q in range(n):
+            c = buf[q]
             if flags[c] == 0:
                 flags[c] = 1
-            visits += 1
-            if txm <= tym and txm <= tzm:
-                if txm > t1:
-                    break
-                i += si
-                if i < 0 or i >= nx:
-                    break
-                c += si * sx
-                txm += txd
-            elif tym <= tzm:
-                if tym > t1:
-                    break
-                j += sj
-                if j < 0 or j >= ny:
-                    break
-                c += sj * sy
-                tym += tyd
-            else:
-                if tzm > t1:
-                    break
-                k += sk
-                if k < 0 or k >= nz:
-                    break
-                c += sk
-                tzm += tzd
+        visits += n
     return visits
+
+
+@_jit
+def trace_lists(eye, cells, origin, res, shape, offsets, data):
+    """The cells on the ray from ``eye`` to the centre of each cell in ``cells`` (K,), end included, as
+    CSR: ray r's cells are ``data[offsets[r]:offsets[r + 1]]``. With ``data`` of size 0 only the offsets
+    are computed (then allocate ``offsets[-1]`` and call again). Returns the total."""
+    nx, ny, nz = shape[0], shape[1], shape[2]
+    lo, hi = _box(origin, res, shape)
+    inv_res = 1.0 / res
+    buf = np.empty(nx + ny + nz + 4, np.int64)
+    fill = data.shape[0] > 0
+    offsets[0] = 0
+    for r in range(cells.shape[0]):
+        c = cells[r]
+        px = origin[0] + (c // (ny * nz)) * res
+        py = origin[1] + ((c // nz) % ny) * res
+        pz = origin[2] + (c % nz) * res
+        n = _dda_ray(eye[0], eye[1], eye[2], px, py, pz, True, origin, inv_res, res, nx, ny, nz, lo, hi, buf)
+        if fill:
+            for q in range(n):
+                data[offsets[r] + q] = buf[q]
+        offsets[r + 1] = offsets[r] + n
+    return offsets[cells.shape[0]]
+
+
+@_jit
+def cloud_crop_cached(points, R, t, crop_lo, crop_hi, inside, tab_cell, tab_cexit, u0, v0, inv_bin, scratch, ends):
+    """:func:`cloud_crop` for a sensor whose pose has a ray-end table: a point's ray end is looked up by
+    its direction in the sensor frame, bin ``((a/c - u0), (b/c - v0)) * inv_bin`` of ``tab_cell`` (the map
+    cell where the bin's central ray leaves the map, -1 if it misses) and ``tab_cexit`` (the sensor-frame
+    depth c at which it leaves). Points nearer than that exit have no ray end (they lie before the map).
+    Writes the unique ray-end cells to ``ends``; returns (n_inside, n_ends, n_outside)."""
+    nv, nu = tab_cell.shape
+    n_in = 0
+    n_out = 0
+    m = 0
+    last_u = -1
+    last_v = -1
+    last_e = -1
+    last_c = 0.0
+    last_added = -1
+    for p in range(points.shape[0]):
+        a = points[p, 0]
+        b = points[p, 1]
+        c = points[p, 2]
+        if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(c)):
+            continue
+        if a == 0.0 and b == 0.0 and c == 0.0:
+            continue
+        x = R[0, 0] * a + R[0, 1] * b + R[0, 2] * c + t[0]
+        y = R[1, 0] * a + R[1, 1] * b + R[1, 2] * c + t[1]
+        z = R[2, 0] * a + R[2, 1] * b + R[2, 2] * c + t[2]
+        if crop_lo[0] <= x <= crop_hi[0] and crop_lo[1] <= y <= crop_hi[1] and crop_lo[2] <= z <= crop_hi[2]:
+            inside[n_in, 0] = x
+            inside[n_in, 1] = y
+            inside[n_in, 2] = z
+            n_in += 1
+            continue
+        n_out += 1
+        if c <= 1e-9:
+            continue
+        inv = 1.0 / c
+        fu = (a * inv - u0) * inv_bin
+        fv = (b * inv - v0) * inv_bin
+        if fu < 0.0 or fv < 0.0 or fu >= nu or fv >= nv:
+            continue
+        iu = int(fu)
+        iv = int(fv)
+        if iu != last_u or iv != last_v:  # neighbouring points often share a bin: skip the table reads
+            last_u = iu
+            last_v = iv
+            last_e = tab_cell[iv, iu]
+            last_c = tab_cexit[iv, iu]
+        if last_e < 0 or c <= last_c or last_e == last_added:
+            continue
+        e = last_e
+        if scratch[e] != -1:
+            continue
+        scratch[e] = m
+        ends[m] = e
+        last_added = e
+        m += 1
+    for r in range(m):
+        scratch[ends[r]] = -1
+    return n_in, m, n_out
+
+
+@_jit
+def mark_rays(ends, m, list_of, active, inv_offsets, inv_rays, flags):
+    """Flag as misses the cells crossed by the precomputed rays of the ray-end cells ``ends[:m]``.
+
+    Cell-centric, so every cell is written at most once however many rays cross it: the rays of the
+    frame are switched on in ``active`` (one byte per ray), then each cell with rays
+    (``inv_rays[inv_offsets[c]:inv_offsets[c + 1]]``) is a miss if any of them is on. A flag already set
+    (a hit) is kept. Returns the number of cells marked."""
+    for r in range(active.shape[0]):
+        active[r] = 0
+    for r in range(m):
+        k = list_of[ends[r]]
+        if k >= 0:
+            active[k] = 1
+    marked = 0
+    for c in range(flags.shape[0]):
+        if flags[c] != 0:
+            continue
+        for idx in range(inv_offsets[c], inv_offsets[c + 1]):
+            if active[inv_rays[idx]]:
+                flags[c] = 1
+                marked += 1
+                break
+    return marked
 
 
 @_jit
