@@ -90,3 +90,22 @@ def test_obstacle_in_view_gives_the_expected_clearance(kind, cam, sensor_no_robo
     diff = got.clearance - ref.clearance[box_decides]
     assert np.all(np.abs(diff) <= h + 1e-6), (diff.min(), diff.max())
     perceived.set_dynamic_field(None)
+
+
+def test_ray_cache_agrees_with_ray_stepping(cam, sensor_robot):
+    """The fixed-sensor ray cache gives (nearly) the same map as stepping every ray with the DDA."""
+    from hrieval.perception.pipeline import PerceptionConfig
+
+    model, _ = robot()
+    hand = (Sphere("hand", np.array([0.35, 0.05, 0.30]), 0.06),)
+    maps = []
+    for cache in (True, False):
+        pipe = PerceptionPipeline(shared_checker(), cam, input="pointcloud", config=PerceptionConfig(ray_cache=cache))
+        for k in range(6):
+            q = HOME + 0.2 * np.sin(k / 3.0)
+            pipe.update(sensor_robot.cloud_frame(sensor_robot.depth_frame(k, q, hand if k < 3 else ())), q)
+        assert (pipe._cloud.cache is not None) == cache
+        maps.append((pipe.occupancy.log_odds != 0, pipe.occupancy.occupied_flat.astype(bool)))
+    (known_a, occ_a), (known_b, occ_b) = maps
+    assert (known_a & known_b).sum() / (known_a | known_b).sum() > 0.97
+    assert (occ_a == occ_b).all()

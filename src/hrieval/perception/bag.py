@@ -147,7 +147,8 @@ class TfBuffer:
         if r1 != r2:
             known = sorted(set(self.parent) | {p for p, _ in self.parent.values()})
             raise PerceptionError(
-                f"no TF path from {target!r} to {source!r} in the bag; known frames: {', '.join(known) or 'none'}"
+                f"no TF path from {target!r} to {source!r} in the bag; known frames: {', '.join(known) or 'none'} "
+                "(give the camera's pose in the robot's frame as world_T_cam, or name another world frame)"
             )
         return np.linalg.inv(root_T_tgt) @ root_T_src
 

@@ -58,6 +58,8 @@ class PerceptionConfig:
     """Distance where nothing is perceived, metres."""
     publish: bool = True
     """Hand the distance field to the checker after every frame."""
+    ray_cache: bool = True
+    """PointCloud input: precompute the clear-only rays of a sensor that stays put (see ``pointcloud``)."""
 
 
 class PerceptionPipeline:
@@ -104,7 +106,7 @@ class PerceptionPipeline:
                 camera, self.spec, self.crop_lo, self.crop_hi, free_margin_m=config.free_margin_m
             )
         else:
-            self._cloud = PointCloudInput(self.spec, self.crop_lo, self.crop_hi)
+            self._cloud = PointCloudInput(self.spec, self.crop_lo, self.crop_hi, ray_cache=config.ray_cache)
         self.log = TimingLog()
         self._frame = 0
         self._has_field = False

@@ -97,7 +97,7 @@ class PointCloudInput:
 
     name = "pointcloud"
 
-    def __init__(self, spec: GridSpec, crop_lo: np.ndarray, crop_hi: np.ndarray) -> None:
+    def __init__(self, spec: GridSpec, crop_lo: np.ndarray, crop_hi: np.ndarray, *, ray_cache: bool = True) -> None:
         self.spec = spec
         self.crop_lo = np.asarray(crop_lo, dtype=np.float64)
         self.crop_hi = np.asarray(crop_hi, dtype=np.float64)
@@ -105,6 +105,7 @@ class PointCloudInput:
         self._shape = np.asarray(spec.shape, dtype=np.int64)
         self._scratch = np.full(int(np.prod(spec.shape)), -1, dtype=np.int32)
         self._alloc(0)
+        self.ray_cache = ray_cache
         self.cache: RayCache | None = None
         self._last_pose: np.ndarray | None = None
         self._cached_frame = False
@@ -122,6 +123,8 @@ class PointCloudInput:
         return cloud_to_xyz(frame)
 
     def _use_cache(self, world_T_sensor: np.ndarray) -> bool:
+        if not self.ray_cache:
+            return False
         if self.cache is not None and self.cache.matches(world_T_sensor):
             return True
         if self._last_pose is not None and np.array_equal(self._last_pose, world_T_sensor):

@@ -175,17 +175,21 @@ def run_sense(
     noise: NoiseModel | None = None,
     drop_rate: float = 0.0,
     warmup: int = 3,
+    world_frame: str = "base_link",
+    world_T_cam: np.ndarray | None = None,
 ) -> SenseReport:
     """Run the perception pipeline over ``frames`` synthetic frames of ``experiment`` (or over a bag).
 
     ``write_bag``: also write the rendered frames (depth, camera info, TF, joint states) to this new bag
     (``.bag``: ROS 1, else a ROS 2 folder). ``warmup`` frames are left out of the statistics (compilation,
-    caches). ``frames`` limits a bag run too (0: all).
+    caches). ``frames`` limits a bag run too (0: all). For a bag, the camera's pose comes from TF
+    (``world_frame`` to the image's frame, e.g. a calibrated ``base_link -> depth_camera_link``) or, for a
+    recording without that link, from ``world_T_cam`` (4, 4).
     """
     if input not in INPUTS:
         raise PerceptionError(f"unknown input {input!r}; valid inputs: {', '.join(INPUTS)}")
     if bag is not None:
-        return _run_bag(Path(bag), input, frames, config, warmup, experiment)
+        return _run_bag(Path(bag), input, frames, config, warmup, experiment, world_frame, world_T_cam)
     scene = SenseScene(experiment, seed=seed, noise=noise, drop_rate=drop_rate, resolution_m=config.resolution_m)
     pipe = PerceptionPipeline(scene.checker, scene.camera, input=input, config=config)
     writer = None
@@ -213,13 +217,20 @@ def run_sense(
 
 
 def _run_bag(
-    path: Path, input: str, frames: int, config: PerceptionConfig, warmup: int, experiment: str
+    path: Path,
+    input: str,
+    frames: int,
+    config: PerceptionConfig,
+    warmup: int,
+    experiment: str,
+    world_frame: str,
+    world_T_cam: np.ndarray | None,
 ) -> SenseReport:
     from hrieval.perception.bag import BagReader
     from hrieval.perception.sensor import cloud_of_depth
     from hrieval.planning.experiment import setup_experiment
 
-    reader = BagReader(path)
+    reader = BagReader(path, world_frame=world_frame, world_T_cam=world_T_cam)
     setup = setup_experiment(experiment)
     checker = CollisionChecker(setup.model, setup.spheres, World((Table().shape(),)), resolution=config.resolution_m)
     names = setup.model.joint_names
@@ -232,10 +243,13 @@ def _run_bag(
         if input == "pointcloud" and bf.cloud is None and reader.cloud_topic is not None:
             continue
         if pipe is None:
-            if reader.camera is None:
-                raise PerceptionError(f"bag {path}: no CameraInfo before the first depth image")
-            pipe = PerceptionPipeline(checker, reader.camera, input=input, config=config)
-        period = 1.0 / reader.camera.fps
+            camera = reader.camera
+            if camera is None and input == "depth":
+                raise PerceptionError(f"bag {path}: no CameraInfo on {reader.info_topic or 'any topic'}")
+            if camera is None:  # a cloud-only bag: the cloud carries its own pose; intrinsics are not used
+                camera = CameraModel.azure_kinect(world_T_cam=bf.cloud.world_T_sensor)
+            pipe = PerceptionPipeline(checker, camera, input=input, config=config)
+        period = 1.0 / pipe.camera.fps
         if last_stamp is not None and bf.stamp_s - last_stamp > 1.5 * period:
             for _ in range(int(round((bf.stamp_s - last_stamp) / period)) - 1):
                 pipe.update(None, None)
@@ -246,11 +260,10 @@ def _run_bag(
                 q = np.array([bf.q[bf.joint_names.index(n)] for n in names])
             except ValueError:
                 q = None
-        frame = (
-            bf.depth
-            if input == "depth"
-            else (bf.cloud if bf.cloud is not None else cloud_of_depth(bf.depth, reader.camera))
-        )
+        if input == "depth":
+            frame = bf.depth
+        else:
+            frame = bf.cloud if bf.cloud is not None else cloud_of_depth(bf.depth, pipe.camera)
         pipe.update(frame, q)
         count += 1
         if frames and count >= frames:
