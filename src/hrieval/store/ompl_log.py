@@ -1,0 +1,211 @@
+"""OMPL benchmark log files from a result database, for ``ompl_benchmark_statistics.py`` and Planner Arena.
+
+One log per (experiment, query) — OMPL's and MoveIt's notion of an experiment is one motion planning
+problem — named ``<campaign>_<experiment>_<query>.log``. The format follows OMPL's grammar
+(``doc/markdown/benchmark.md``) and what its parser really does (``shared/notes/ompl-log-format.md``):
+
+- booleans are written ``0`` / ``1`` (``true`` would be stored as text and averaged as 0);
+- an undefined value (the length of a run without a path) is an empty field, which the parser stores as
+  NULL; every run line ends in ``"; "`` (the parser drops the last element);
+- the counts (experiment properties, run properties, runs) are exact;
+- names carry no spaces where the parser keeps only the last token (experiment name, host name).
+
+Experiment properties: ``scene_type`` (static), ``person_posture`` (E1..E3), the query, the campaign, the
+robot and the person's placement. Run properties mirror OMPL's (``time`` is the planner's solve time ppt,
+``simplification time`` st — Planner Arena adds the two), plus the rest of T (``interpolation time`` it,
+``process time`` pt, ``total time`` T, as MoveIt names it) and the path metrics.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+from hrieval.errors import StoreError
+from hrieval.store.db import ResultStore
+
+STATUS_ENUM = (
+    "status|Unknown status|Invalid start|Invalid goal|Unrecognized goal type|Timeout|Approximate solution|"
+    "Exact solution|Crash|Unknown status|Unknown status"
+)
+
+#: (property name in the log, SQL type, how to get it from a run row)
+RUN_PROPERTIES: tuple[tuple[str, str, Any], ...] = (
+    ("approximate solution", "BOOLEAN", lambda r: int(r["status"] == 5)),
+    ("correct solution", "BOOLEAN", lambda r: int(bool(r["correct"]))),
+    ("interpolation time", "REAL", lambda r: r["time_interpolate"]),
+    ("process time", "REAL", lambda r: r["time_process"]),
+    ("run index", "INTEGER", lambda r: r["run_index"]),
+    ("seed", "INTEGER", lambda r: r["seed"]),
+    ("simplification time", "REAL", lambda r: r["time_simplify"]),
+    ("solution clearance", "REAL", lambda r: r["clearance_mean"]),
+    ("solution clearance min", "REAL", lambda r: r["clearance_min"]),
+    ("solution length", "REAL", lambda r: r["length"]),
+    ("solution segments", "INTEGER", lambda r: r["waypoints"] - 1 if r["waypoints"] else None),
+    ("solution smoothness", "REAL", lambda r: r["smoothness"]),
+    ("solution tcp length", "REAL", lambda r: r["tcp_length"]),
+    ("solved", "BOOLEAN", lambda r: int(bool(r["solved"]))),
+    ("status", "ENUM", lambda r: r["status"]),
+    ("time", "REAL", lambda r: r["time_plan"]),
+    ("total time", "REAL", lambda r: r["time_total"]),
+)
+
+
+def _token(text: str) -> str:
+    """A name the parser keeps whole: no whitespace, no ';' or '|'."""
+    return re.sub(r"[\s;|=]+", "_", str(text)).strip("_") or "unnamed"
+
+
+def _value(v: Any) -> str:
+    """A run-line field: empty for undefined (NULL), integers as integers, floats in full precision."""
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return str(int(v))
+    if isinstance(v, int):
+        return str(v)
+    x = float(v)
+    if not math.isfinite(x):
+        return ""
+    return repr(x)
+
+
+def _setting(v: Any) -> str:
+    if isinstance(v, list | tuple):
+        return ",".join(_setting(x) for x in v)
+    if isinstance(v, bool):
+        return str(int(v))
+    return str(v).replace("\n", " ")
+
+
+def _prop_value(v: Any) -> str:
+    return str(v).replace("\n", " ").replace(" = ", "=")
+
+
+def write_ompl_logs(store: ResultStore, out_dir: str | Path, *, campaign: int | str | None = None) -> list[Path]:
+    """Write one OMPL benchmark log per (experiment, query) of a campaign into ``out_dir``; the paths."""
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise StoreError(f"cannot create the export folder {out}: {exc}") from exc
+    info = store.campaign(campaign)
+    planners = {pid: settings for pid, (_, settings) in store.planner_settings().items()}
+    ompl_version = _ompl_version()
+    by_problem: dict[tuple[str, str], list[dict]] = defaultdict(list)
+    for row in store.run_rows(info.id):
+        by_problem[(row["experiment"], row["query"])].append(row)
+    experiments = {e.name: e for e in store.experiments(info.id)}
+    sessions = store.sessions(info.id)
+    paths: list[Path] = []
+    for (exp_name, query), rows in by_problem.items():
+        exp = experiments[exp_name]
+        name = f"{_token(info.name)}_{_token(exp_name)}_{_token(query)}"
+        path = out / f"{name}.log"
+        text = _log_text(name, info, exp, query, rows, planners, sessions, ompl_version)
+        try:
+            path.write_text(text, encoding="utf-8")
+        except OSError as exc:
+            raise StoreError(f"cannot write {path}: {exc}") from exc
+        paths.append(path)
+    return paths
+
+
+def _ompl_version() -> str:
+    from importlib import metadata
+
+    try:
+        return metadata.version("ompl")
+    except metadata.PackageNotFoundError:
+        return "0.0.0"
+
+
+def _log_text(name, info, exp, query, rows, planners, sessions, ompl_version) -> str:
+    person = exp.scene.get("person", {})
+    props: list[tuple[str, str, Any]] = [
+        ("scene_type", "TEXT", exp.scene_type),
+        ("person_posture", "TEXT", exp.posture),
+        ("query", "TEXT", query),
+        ("campaign", "TEXT", info.name),
+        ("experiment", "TEXT", exp.name),
+        ("robot", "TEXT", Path(exp.robot).name),
+        ("person_x", "REAL", person.get("x")),
+        ("person_y", "REAL", person.get("y")),
+        ("person_yaw", "REAL", person.get("yaw")),
+    ]
+    props = [p for p in props if p[2] is not None]
+    session = _session_for(rows, sessions)
+    machine = session.get("provenance", {}).get("machine", {}) if session else {}
+    versions = session.get("provenance", {}).get("versions", {}) if session else {}
+    git = (session.get("provenance", {}).get("git") or {}) if session else {}
+    hostname = _token(machine.get("hostname") or (rows[0]["worker"].split(":")[0] if rows else "unknown"))
+    started = min(r["started_at"] for r in rows)
+    from datetime import UTC, datetime
+
+    date = datetime.fromtimestamp(started, UTC).isoformat(timespec="microseconds") if started else "unknown"
+    query_info = next((q for q in exp.queries if q.get("name") == query), {})
+    setup_lines = [
+        f"hrieval {versions.get('hrieval', '?')} campaign {info.name} (config {info.config_hash}), "
+        f"experiment {exp.name}, query {query}",
+        f"git commit {git.get('commit', '?')}{' (dirty)' if git.get('dirty') else ''}",
+        f"robot {exp.robot}; scene {json.dumps(exp.scene, sort_keys=True)}",
+        f"query {json.dumps(query_info, sort_keys=True)}",
+    ]
+    cpu_lines = [
+        f"{machine.get('cpu', 'unknown CPU')}",
+        f"{machine.get('cpu_count', '?')} CPUs, {machine.get('memory_bytes') or '?'} bytes of memory, "
+        f"{machine.get('platform', '')}",
+        f"executor {(session or {}).get('executor', '?')} with {(session or {}).get('workers', '?')} worker(s)",
+    ]
+    by_planner: dict[str, list[dict]] = defaultdict(list)
+    for r in rows:
+        by_planner[r["planner"]].append(r)
+    runs_per_planner = max(len(v) for v in by_planner.values())
+    total_time = sum(r["wall_s"] for r in rows)
+
+    lines = [f"OMPL version {ompl_version}", f"Experiment {name}", f"{len(props)} experiment properties"]
+    lines += [f"{pname} {ptype} = {_prop_value(v)}" for pname, ptype, v in props]
+    lines += [f"Running on {hostname}", f"Starting at {date}", "<<<|", *setup_lines, "|>>>", "<<<|", *cpu_lines, "|>>>"]
+    lines += [
+        f"{info.seed} is the random seed",
+        f"{exp.time_limit!r} seconds per run",
+        "-1 MB per run",
+        f"{runs_per_planner} runs per planner",
+        f"{total_time!r} seconds spent to collect the data",
+        "1 enum type",
+        STATUS_ENUM,
+        f"{len(by_planner)} planners",
+    ]
+    for label, prow in by_planner.items():
+        settings = planners.get(prow[0]["planner_config_id"], {})
+        common = {k: v for k, v in sorted(settings.items()) if k not in ("planner", "label")}
+        lines.append(f"geometric_{_token(label)}")
+        lines.append(f"{len(common)} common properties")
+        lines += [f"{k} = {_setting(v)}" for k, v in common.items()]
+        lines.append(f"{len(RUN_PROPERTIES)} properties for each run")
+        lines += [f"{pname} {ptype}" for pname, ptype, _ in RUN_PROPERTIES]
+        lines.append(f"{len(prow)} runs")
+        for r in sorted(prow, key=lambda r: r["run_index"]):
+            lines.append("".join(f"{_value(get(r))}; " for _, _, get in RUN_PROPERTIES))
+        lines.append(".")
+    return "\n".join(lines) + "\n"
+
+
+def _session_for(rows: list[dict], sessions: list[dict]) -> dict | None:
+    """The session that recorded most of these runs."""
+    if not sessions:
+        return None
+    counts: dict[int, int] = defaultdict(int)
+    for r in rows:
+        if r.get("session_id") is not None:
+            counts[r["session_id"]] += 1
+    by_id = {s["id"]: s for s in sessions}
+    if counts:
+        best = max(counts, key=lambda k: counts[k])
+        if best in by_id:
+            return by_id[best]
+    return sessions[-1]

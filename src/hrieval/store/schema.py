@@ -1,0 +1,245 @@
+"""The SQLite schema of a result database, its version, and the migrations between versions.
+
+One file holds everything (``hrieval.db`` by default): the campaigns, their experiments (scene parameters,
+the resolved queries and the provenance of the session that registered them), the planner configs, the
+runs (status, seed, the four time parts, the path metrics, the joint and ``tool0`` paths) and the paper's
+long metrics table (execution sequence, planner, metric name, metric value).
+
+The schema version is stored twice, in ``PRAGMA user_version`` and in ``meta.schema_version``. Opening a
+file applies the migrations from its version up to :data:`SCHEMA_VERSION` in one transaction; a file of a
+newer version, or an SQLite file that is not an hrieval database, is refused with a :class:`StoreError`.
+To change the schema, append a migration to :data:`MIGRATIONS` and bump :data:`SCHEMA_VERSION`; never edit
+a released migration.
+
+Paths are stored as BLOBs of little-endian float64 in row-major order, ``(waypoints, dof)`` for the
+joint path and ``(waypoints, 3)`` for the ``tool0`` path (``np.frombuffer(blob, "<f8").reshape(n, -1)``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sqlite3
+from collections.abc import Iterator
+from datetime import UTC, datetime
+from pathlib import Path
+
+from hrieval.errors import StoreError
+
+SCHEMA_VERSION = 1
+APPLICATION = "hrieval"
+
+_V1 = (
+    """CREATE TABLE meta (
+        key TEXT PRIMARY KEY,
+        value TEXT NOT NULL
+    )""",
+    # One row per invocation of a campaign (a resumed campaign has several): where and with what it ran.
+    """CREATE TABLE sessions (
+        id INTEGER PRIMARY KEY,
+        campaign_id INTEGER REFERENCES campaigns(id) ON DELETE CASCADE,
+        started_at TEXT NOT NULL,
+        finished_at TEXT,
+        state TEXT NOT NULL DEFAULT 'running',    -- running | finished | interrupted | failed
+        executor TEXT NOT NULL,
+        workers INTEGER NOT NULL,
+        hostname TEXT NOT NULL,
+        provenance TEXT NOT NULL,                 -- JSON: package versions, machine, git commit
+        runs_recorded INTEGER NOT NULL DEFAULT 0
+    )""",
+    """CREATE TABLE campaigns (
+        id INTEGER PRIMARY KEY,
+        name TEXT NOT NULL,
+        config_hash TEXT NOT NULL UNIQUE,         -- sha256 of the scenario and the options that change results
+        scenario TEXT NOT NULL,                   -- JSON of the validated scenario
+        source TEXT NOT NULL,                     -- the scenario file's path (or built-in name)
+        seed INTEGER NOT NULL,
+        reuse_roadmap INTEGER NOT NULL,
+        runs_requested INTEGER NOT NULL,
+        created_at TEXT NOT NULL,
+        updated_at TEXT NOT NULL
+    )""",
+    """CREATE TABLE experiments (
+        id INTEGER PRIMARY KEY,
+        campaign_id INTEGER NOT NULL REFERENCES campaigns(id) ON DELETE CASCADE,
+        name TEXT NOT NULL,
+        scene_type TEXT NOT NULL,                 -- 'static' for campaigns
+        posture TEXT NOT NULL,                    -- person posture (E1, E2, E3)
+        robot TEXT NOT NULL,
+        time_limit REAL NOT NULL,                 -- seconds per run
+        scene TEXT NOT NULL,                      -- JSON: person placement, table, attached bodies, grid, pipeline
+        queries TEXT NOT NULL,                    -- JSON: per query its start joints (resolved) and goal
+        config_hash TEXT NOT NULL,
+        provenance TEXT NOT NULL,                 -- JSON of the session that registered the experiment
+        created_at TEXT NOT NULL,
+        UNIQUE (campaign_id, name)
+    )""",
+    """CREATE TABLE planner_configs (
+        id INTEGER PRIMARY KEY,
+        planner TEXT NOT NULL,                    -- OMPL planner name
+        settings TEXT NOT NULL,                   -- JSON of the resolved config (every parameter)
+        config_hash TEXT NOT NULL UNIQUE
+    )""",
+    """CREATE TABLE runs (
+        id INTEGER PRIMARY KEY,
+        campaign_id INTEGER NOT NULL REFERENCES campaigns(id) ON DELETE CASCADE,
+        experiment_id INTEGER NOT NULL REFERENCES experiments(id) ON DELETE CASCADE,
+        planner_config_id INTEGER NOT NULL REFERENCES planner_configs(id),
+        session_id INTEGER REFERENCES sessions(id) ON DELETE SET NULL,
+        planner TEXT NOT NULL,                    -- label in the scenario
+        query TEXT NOT NULL,
+        run_index INTEGER NOT NULL,
+        seed INTEGER NOT NULL,
+        status INTEGER NOT NULL,                  -- OMPL status enum value
+        status_name TEXT NOT NULL,
+        reason TEXT NOT NULL,
+        solved INTEGER NOT NULL,                  -- 0/1
+        correct INTEGER NOT NULL,                 -- 0/1
+        time_total REAL NOT NULL,                 -- T = ppt + it + st + pt, seconds
+        time_plan REAL NOT NULL,
+        time_interpolate REAL NOT NULL,
+        time_simplify REAL NOT NULL,
+        time_process REAL NOT NULL,
+        length REAL,                              -- NULL when there is no path
+        smoothness REAL,
+        clearance_mean REAL,
+        clearance_min REAL,
+        tcp_length REAL,
+        waypoints INTEGER NOT NULL,
+        dof INTEGER NOT NULL,
+        joint_path BLOB,
+        tcp_path BLOB,
+        roadmap TEXT,                             -- fresh | reused | NULL
+        extra TEXT NOT NULL,                      -- JSON
+        worker TEXT NOT NULL,
+        started_at REAL NOT NULL,
+        wall_s REAL NOT NULL,
+        recorded_at TEXT NOT NULL,
+        UNIQUE (experiment_id, query, planner, run_index)
+    )""",
+    # The paper's long format (§3.4): execution sequence, planner name, metric name, metric value.
+    """CREATE TABLE metrics (
+        id INTEGER PRIMARY KEY,
+        run_id INTEGER NOT NULL REFERENCES runs(id) ON DELETE CASCADE,
+        experiment_id INTEGER NOT NULL REFERENCES experiments(id) ON DELETE CASCADE,
+        execution_sequence INTEGER NOT NULL,      -- run index within (experiment, query, planner)
+        planner TEXT NOT NULL,
+        metric TEXT NOT NULL,
+        value REAL,
+        UNIQUE (run_id, metric)
+    )""",
+    "CREATE INDEX runs_by_campaign ON runs (campaign_id, experiment_id, planner)",
+    "CREATE INDEX metrics_by_experiment ON metrics (experiment_id, planner, metric)",
+    """CREATE VIEW metrics_long AS
+        SELECT c.name AS campaign, e.name AS experiment, r.query AS query, m.execution_sequence,
+               m.planner, m.metric, m.value, m.run_id, r.campaign_id
+        FROM metrics m JOIN runs r ON r.id = m.run_id JOIN experiments e ON e.id = m.experiment_id
+        JOIN campaigns c ON c.id = r.campaign_id""",
+)
+
+#: migrations[v] takes a database of version v - 1 to version v.
+MIGRATIONS: dict[int, tuple[str, ...]] = {1: _V1}
+
+
+def now_iso() -> str:
+    """The current UTC time, ISO 8601 with microseconds."""
+    return datetime.now(UTC).isoformat(timespec="microseconds")
+
+
+def connect(path: str | Path, *, readonly: bool = False) -> sqlite3.Connection:
+    """Open (and create or migrate, unless ``readonly``) the result database at ``path``.
+
+    WAL journal: readers (a report, the dashboard) never block the campaign's single writer, and a
+    committed run survives the writer being killed, even with SIGKILL.
+    """
+    path = Path(path)
+    if readonly and not path.is_file():
+        raise StoreError(f"result database {path} does not exist")
+    if not readonly and path.parent and not path.parent.exists():
+        raise StoreError(f"cannot create result database {path}: folder {path.parent} does not exist")
+    try:
+        if readonly:
+            conn = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True, timeout=30.0)
+            conn.isolation_level = None
+        else:
+            conn = sqlite3.connect(path, timeout=30.0)
+        conn.isolation_level = None  # autocommit; every write goes through transaction()
+        conn.execute("PRAGMA foreign_keys = ON")
+        conn.execute("PRAGMA busy_timeout = 30000")
+        version = conn.execute("PRAGMA user_version").fetchone()[0]
+    except sqlite3.DatabaseError as exc:
+        raise StoreError(f"{path} is not an SQLite database ({exc})") from exc
+    conn.row_factory = sqlite3.Row
+    try:
+        _check_application(conn, path, version)
+        if version > SCHEMA_VERSION:
+            raise StoreError(
+                f"{path} has schema version {version}, newer than this hrieval's {SCHEMA_VERSION}; upgrade hrieval"
+            )
+        if version < SCHEMA_VERSION:
+            if readonly:
+                raise StoreError(
+                    f"{path} has schema version {version}; open it writable once to migrate it to {SCHEMA_VERSION}"
+                )
+            _migrate(conn, version)
+        if not readonly:
+            conn.execute("PRAGMA journal_mode = WAL")
+            conn.execute("PRAGMA synchronous = NORMAL")
+    except BaseException:
+        conn.close()
+        raise
+    return conn
+
+
+@contextlib.contextmanager
+def transaction(conn: sqlite3.Connection) -> Iterator[sqlite3.Connection]:
+    """``BEGIN IMMEDIATE`` ... ``COMMIT``, or ``ROLLBACK`` on any exception."""
+    conn.execute("BEGIN IMMEDIATE")
+    try:
+        yield conn
+    except BaseException:
+        conn.execute("ROLLBACK")
+        raise
+    conn.execute("COMMIT")
+
+
+def schema_version(conn: sqlite3.Connection) -> int:
+    return int(conn.execute("PRAGMA user_version").fetchone()[0])
+
+
+def _check_application(conn: sqlite3.Connection, path: Path, version: int) -> None:
+    tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+    if version == 0 and tables:
+        raise StoreError(
+            f"{path} is an SQLite database but not an hrieval result database (tables: {', '.join(sorted(tables))})"
+        )
+    if version > 0:
+        row = conn.execute("SELECT value FROM meta WHERE key = 'application'").fetchone() if "meta" in tables else None
+        if row is None or row[0] != APPLICATION:
+            raise StoreError(f"{path} has user_version {version} but is not an hrieval result database")
+
+
+def _migrate(conn: sqlite3.Connection, version: int) -> None:
+    from hrieval import __version__
+
+    try:
+        conn.execute("BEGIN IMMEDIATE")
+        # Another process may have migrated it between our read and the lock.
+        current = conn.execute("PRAGMA user_version").fetchone()[0]
+        for v in range(current + 1, SCHEMA_VERSION + 1):
+            for statement in MIGRATIONS[v]:
+                conn.execute(statement)
+            conn.execute(f"PRAGMA user_version = {v}")
+        if current == 0:
+            conn.executemany(
+                "INSERT INTO meta (key, value) VALUES (?, ?)",
+                [("application", APPLICATION), ("created_at", now_iso()), ("created_by", __version__)],
+            )
+        conn.execute(
+            "INSERT INTO meta (key, value) VALUES ('schema_version', ?) "
+            "ON CONFLICT(key) DO UPDATE SET value = excluded.value",
+            (str(SCHEMA_VERSION),),
+        )
+        conn.execute("COMMIT")
+    except sqlite3.Error as exc:
+        conn.execute("ROLLBACK")
+        raise StoreError(f"cannot migrate the result database to schema version {SCHEMA_VERSION}: {exc}") from exc
