@@ -1,0 +1,128 @@
+"""The dynamic campaign behind the paper's Fig. 10: E1–E3 × RRT, KPIECE, SPARS, PRM, RRTConnect × 100
+iterations × both scene inputs (DepthMap, PointCloud), every plan stored, then reported.
+
+Each (experiment, planner, input) is one live run of Algorithm 1 in scene time with the same operator
+script (the same person motion, frame for frame, for every planner) and seed. Reported
+(:mod:`hrieval.report.dynamic`): TPIx per iteration per planner per experiment (Fig. 10 style; the paper's
+Eq. 5 over time, length, smoothness and clearance of the planners' i-th plans, and the clearly named
+variant ``tpix_with_separation`` that adds the minimum person–robot separation), the scene update rate per
+input, the metric computation time, and the safety figures.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from hrieval.live.loop import LoopConfig
+from hrieval.live.records import SQLiteSink
+from hrieval.live.session import LiveSummary, build_live, summarize
+from hrieval.planning.configs import PAPER_PLANNERS
+
+EXPERIMENTS = ("E1", "E2", "E3")
+CAMPAIGN_INPUTS = ("depth", "pointcloud")
+
+
+@dataclass(frozen=True)
+class DynamicCampaign:
+    """What the dynamic campaign runs."""
+
+    experiments: tuple[str, ...] = EXPERIMENTS
+    planners: tuple[str, ...] = ("RRT", "KPIECE1", "SPARS", "PRM", "RRTConnect")
+    inputs: tuple[str, ...] = CAMPAIGN_INPUTS
+    iterations: int = 100
+    seed: int = 0
+    scenario_seed: int = 0
+    config: LoopConfig = field(default_factory=lambda: replace(LoopConfig(), idle_update_period_s=0.5))
+
+
+@dataclass(frozen=True)
+class DynamicSummary:
+    runs: tuple[LiveSummary, ...] = field(repr=False)
+    db_path: str
+    out_dir: str
+    files: tuple[str, ...]
+    """Report files written (figure, tables)."""
+    wall_time_s: float
+    tpix: dict[str, dict[str, dict[str, list[float | None]]]] = field(repr=False, default_factory=dict)
+    """input → experiment → planner → TPIx per iteration (None where the planner had no solved plan)."""
+    update_rates: dict[str, dict[str, float]] = field(default_factory=dict)
+    """input → {updates, mean_ms, median_ms, hz, frames_received, frames_dropped}."""
+
+    def as_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["runs"] = [r.as_dict() for r in self.runs]
+        return d
+
+
+def quick_campaign() -> DynamicCampaign:
+    """``--quick``: the same grid, 3 iterations each, shorter planning limits."""
+    return DynamicCampaign(iterations=3, config=replace(DynamicCampaign().config, time_limit_s=0.5))
+
+
+def run_dynamic(
+    *,
+    quick: bool = False,
+    db_path: str = "hrieval.db",
+    progress: Callable[[str, int, int], None] | None = None,
+    out_dir: str = "report",
+    campaign: DynamicCampaign | None = None,
+) -> DynamicSummary:
+    """Run the dynamic campaign, store every plan in ``db_path`` and write the report to ``out_dir``.
+
+    ``progress(label, done, total)`` is called after every run (and with done = 0 at the start).
+    """
+    from hrieval.report.dynamic import write_dynamic_report
+
+    c = campaign or (quick_campaign() if quick else DynamicCampaign())
+    grid = [(e, p, i) for i in c.inputs for e in c.experiments for p in c.planners]
+    total = len(grid)
+    if progress is not None:
+        progress("dynamic campaign", 0, total)
+    sink = SQLiteSink(db_path)
+    runs: list[LiveSummary] = []
+    stamp = int(time.time())
+    t0 = time.perf_counter()
+    try:
+        for k, (exp, planner, inp) in enumerate(grid):
+            run_id = f"dynamic-{stamp}-{exp}-{planner}-{inp}-s{c.seed}"
+            loop, _ = build_live(
+                exp,
+                planner,
+                input=inp,
+                iterations=c.iterations,
+                seed=c.seed,
+                scenario_seed=c.scenario_seed,
+                sink=sink,
+                config=c.config,
+                run_id=run_id,
+            )
+            sink.begin_run(
+                run_id,
+                {"kind": "dynamic", "experiment": exp, "planner": loop.config.planner, "input": inp, "seed": c.seed},
+            )
+            w0 = time.perf_counter()
+            loop.run()
+            s = summarize(loop, wall_time_s=time.perf_counter() - w0, db_path=db_path)
+            sink.end_run(run_id, s.as_dict())
+            runs.append(s)
+            if progress is not None:
+                progress(f"{exp} {loop.config.planner} {inp}", k + 1, total)
+    finally:
+        sink.close()
+    report = write_dynamic_report(runs, out_dir=out_dir)
+    return DynamicSummary(
+        runs=tuple(runs),
+        db_path=db_path,
+        out_dir=out_dir,
+        files=tuple(str(Path(f)) for f in report.files),
+        wall_time_s=time.perf_counter() - t0,
+        tpix=report.tpix,
+        update_rates=report.update_rates,
+    )
+
+
+__all__ = ["PAPER_PLANNERS", "DynamicCampaign", "DynamicSummary", "quick_campaign", "run_dynamic"]
