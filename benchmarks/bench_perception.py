@@ -211,10 +211,12 @@ def compare_octomap(scene: SenseScene, frames, n: int):
     print(f"\nOctoMap (pyoctomap {getattr(pyoctomap, '__version__', '?')}, insertPointCloud, discretize=True, 2 cm), "
           f"{n} frames; ours = full update (all stages incl. distance field + checker)")  # fmt: skip
     print(f"{'':34s} {'median ms':>10s} {'p95 ms':>8s}")
+    skip = 3 if n > 6 else 0  # ours: compilation and the ray cache's build on frame 2 are one-offs
+    t_ours = {k: t[skip:] for k, t in t_ours.items()}
     for name, t in t_oct.items():
         print(f"  OctoMap insert, {name:18s} {med_p95(t)}")
     for k, t in t_ours.items():
-        print(f"  ours full update, {k:16s} {med_p95(t)}")
+        print(f"  ours full update, {k:16s} {med_p95(t)}   (frames {skip + 1}-{n})")
     print("speed ratio (OctoMap insert / our full update, medians) and IoU of occupied cells in the crop box")
     for k in ours:
         for name in trees:

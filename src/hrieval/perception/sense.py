@@ -136,6 +136,20 @@ class SenseReport:
                 return s
         raise PerceptionError(f"no stage {name!r}; stages: {', '.join(s.stage for s in self.stages)}")
 
+    def table(self) -> str:
+        """The text ``hrieval sense`` prints: update rate, frames, then median and p95 of every stage."""
+        lines = [
+            f"{self.source}  input={self.input}  frames={self.frames} processed={self.processed} "
+            f"dropped={self.dropped}",
+            f"scene update rate {self.update_rate_hz:.1f} Hz"
+            + (f"   synthetic rendering {self.render_fps:.0f} frames/s" if self.render_fps else ""),
+            f"{'stage':14s}{'median ms':>11s}{'p95 ms':>9s}",
+        ]
+        lines += [f"{s.stage:14s}{s.median_ms:11.2f}{s.p95_ms:9.2f}" for s in self.stages]
+        if self.bag_written:
+            lines.append(f"frames written to {self.bag_written}")
+        return "\n".join(lines)
+
     def as_dict(self) -> dict:
         d = asdict(self)
         d["stages"] = [asdict(s) for s in self.stages]
