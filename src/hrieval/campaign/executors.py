@@ -1,0 +1,355 @@
+"""Where a campaign's jobs run: a local pool of worker processes (default) or a Dask cluster.
+
+Both run every job in a :class:`~hrieval.campaign.sandbox.Sandbox` worker process through the same
+:class:`~hrieval.campaign.sandbox.JobExecution`, so the same jobs give the same records (timings apart)
+on either, and a run that hangs or kills its worker is recorded (TIMEOUT / CRASH) on either.
+
+- :class:`LocalExecutor`: ``workers`` sandboxes driven from the calling thread with ``select``; a job goes
+  to an idle worker that already built its scene when there is one.
+- :class:`DaskExecutor`: each job is a Dask task; the task drives a sandbox that lives as long as the Dask
+  worker process (one per worker thread). ``dask[distributed]`` is optional (``pip install hrieval[dask]``);
+  every Dask worker needs hrieval installed.
+
+Timing fairness: parallel runs share the machine's memory bandwidth, caches and turbo budget, so a
+planner's time in a parallel campaign is somewhat longer than alone; with more workers than cores the
+runs also share cores and planning times inflate by the oversubscription factor. The default is one
+worker per usable core (:func:`hrieval.store.provenance.usable_cpus`); use ``workers=1`` for the timings
+closest to an idle machine. Every session stores its executor and worker count.
+"""
+
+from __future__ import annotations
+
+import select
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from typing import Any, Protocol
+
+from hrieval.campaign.jobs import Job
+from hrieval.campaign.sandbox import JobExecution, Sandbox, new_sandbox
+from hrieval.campaign.scenario import Scenario
+from hrieval.campaign.worker import scene_key
+from hrieval.errors import CampaignError, MissingDependencyError
+from hrieval.store.records import RunRecord
+
+Emit = Callable[[RunRecord], None]
+
+
+class Executor(Protocol):
+    name: str
+    workers: int
+
+    def scenes(self, scenario: Scenario, experiments: Sequence[str]) -> dict[str, list[dict]]:
+        """Build every experiment's scene on the workers; its resolved queries, or CampaignError."""
+        ...
+
+    def run(self, jobs: Sequence[Job], emit: Emit, *, grace_s: float) -> None:
+        """Run every job, handing each record to ``emit`` (in the calling thread) as it arrives."""
+        ...
+
+    def close(self) -> None: ...
+
+
+def _scene_errors(errors: dict[str, str]) -> CampaignError:
+    lines = "; ".join(f"{name}: {msg}" for name, msg in errors.items())
+    return CampaignError(f"the scene of {len(errors)} experiment(s) cannot be built, no run was started: {lines}")
+
+
+class LocalExecutor:
+    """A pool of ``workers`` sandbox processes on this machine."""
+
+    name = "local"
+
+    def __init__(self, workers: int, *, env: dict[str, str] | None = None) -> None:
+        if workers < 1:
+            raise CampaignError(f"workers must be at least 1; got {workers}")
+        self.workers = workers
+        self._env = env
+        self._pool: list[Sandbox] = []
+
+    def _make(self) -> Sandbox:
+        return new_sandbox(self._env)
+
+    def _ensure_pool(self) -> None:
+        if self._pool:
+            return
+        pool = [Sandbox(env=self._env) for _ in range(self.workers)]
+        for s in pool:  # start them all, then wait: imports overlap
+            s.start()
+        try:
+            for s in pool:
+                s.wait_hello()
+        except BaseException:
+            for s in pool:
+                s.kill()
+            raise
+        self._pool = pool
+
+    def scenes(self, scenario: Scenario, experiments: Sequence[str]) -> dict[str, list[dict]]:
+        self._ensure_pool()
+        todo = deque(experiments)
+        busy: dict[int, tuple[Sandbox, str]] = {}
+        idle = list(range(len(self._pool)))
+        out: dict[str, list[dict]] = {}
+        errors: dict[str, str] = {}
+        while todo or busy:
+            while todo and idle:
+                i = idle.pop()
+                name = todo.popleft()
+                sandbox = self._pool[i]
+                if not sandbox.send(("scene", scenario, name)):
+                    errors[name] = f"worker died ({sandbox.describe_death()})"
+                    self._pool[i] = self._make()
+                    idle.append(i)
+                    continue
+                busy[i] = (sandbox, name)
+            fds = {sandbox.fileno: i for i, (sandbox, _) in busy.items()}
+            ready, _, _ = select.select(list(fds), [], [], 600.0)
+            if not ready:
+                for i, (sandbox, name) in busy.items():
+                    errors[name] = "building the scene took longer than 600 s"
+                    sandbox.kill()
+                    self._pool[i] = self._make()
+                    idle.append(i)
+                busy.clear()
+                continue
+            for fd in ready:
+                i = fds[fd]
+                sandbox, name = busy.pop(i)
+                try:
+                    msg = sandbox.recv(None)
+                except (EOFError, OSError):
+                    errors[name] = f"worker died building the scene ({sandbox.describe_death()})"
+                    sandbox.kill()
+                    self._pool[i] = self._make()
+                    idle.append(i)
+                    continue
+                if msg[0] == "scene_ok":
+                    out[name] = msg[2]
+                    sandbox.scenes.add(scene_key(scenario, name))
+                else:
+                    errors[name] = msg[2]
+                idle.append(i)
+        if errors:
+            raise _scene_errors(errors)
+        return out
+
+    def run(self, jobs: Sequence[Job], emit: Emit, *, grace_s: float) -> None:
+        self._ensure_pool()
+        pending: deque[Job] = deque(jobs)
+        active: dict[int, JobExecution] = {}
+        keys: dict[tuple[str, str], str] = {}
+
+        def key_of(job: Job) -> str:
+            k = (job.scenario.name, job.experiment)
+            if k not in keys:
+                keys[k] = scene_key(job.scenario, job.experiment)
+            return keys[k]
+
+        def pick(sandbox: Sandbox) -> Job:
+            for idx, job in enumerate(pending):  # prefer a job whose scene this worker has built
+                if key_of(job) in sandbox.scenes:
+                    del pending[idx]
+                    return job
+                if idx > 256:
+                    break
+            return pending.popleft()
+
+        try:
+            while pending or active:
+                for i, sandbox in enumerate(self._pool):
+                    if i not in active and pending:
+                        job = pick(sandbox)
+                        ex = JobExecution(
+                            job, sandbox, emit, grace_s=grace_s, scene_key=key_of(job), make_sandbox=self._make
+                        )
+                        active[i] = ex
+                        ex.start()
+                        self._pool[i] = ex.sandbox
+                for i in [i for i, ex in active.items() if ex.finished]:
+                    self._pool[i] = active.pop(i).sandbox
+                if not active:
+                    continue
+                now = time.monotonic()
+                timeout = max(0.0, min(ex.deadline for ex in active.values()) - now)
+                fds = {ex.sandbox.fileno: i for i, ex in active.items()}
+                ready, _, _ = select.select(list(fds), [], [], timeout)
+                handled = {fds[fd] for fd in ready}
+                for i in handled:
+                    ex = active[i]
+                    try:
+                        msg = ex.sandbox.recv(None)
+                    except (EOFError, OSError):
+                        ex.on_death()
+                    else:
+                        ex.on_message(msg)
+                now = time.monotonic()
+                for i, ex in active.items():
+                    if i not in handled and not ex.finished and ex.deadline <= now:
+                        ex.on_timeout()
+                for i in list(active):
+                    ex = active[i]
+                    self._pool[i] = ex.sandbox
+                    if ex.finished:
+                        del active[i]
+        except BaseException:
+            for sandbox in self._pool:  # an interrupted campaign leaves no worker behind
+                sandbox.kill()
+            self._pool = []
+            raise
+
+    def close(self) -> None:
+        for sandbox in self._pool:
+            sandbox.close()
+        self._pool = []
+
+
+# -- Dask --------------------------------------------------------------------------------------------
+_LOCAL = threading.local()
+
+
+def _dask_sandbox() -> Sandbox:
+    sandbox = getattr(_LOCAL, "sandbox", None)
+    if sandbox is None or sandbox.proc is None or sandbox.proc.poll() is not None:
+        sandbox = new_sandbox()
+        _LOCAL.sandbox = sandbox
+    return sandbox
+
+
+def _dask_scene(scenario: Scenario, experiment: str) -> tuple[str, Any]:
+    """Dask task: build a scene in this Dask worker's sandbox."""
+    sandbox = _dask_sandbox()
+    if not sandbox.send(("scene", scenario, experiment)):
+        return "scene_error", f"worker died ({sandbox.describe_death()})"
+    try:
+        msg = sandbox.recv(600.0)
+    except (EOFError, OSError):
+        detail = sandbox.describe_death()
+        sandbox.kill()
+        _LOCAL.sandbox = None
+        return "scene_error", f"worker died building the scene ({detail})"
+    if msg is None:
+        sandbox.kill()
+        _LOCAL.sandbox = None
+        return "scene_error", "building the scene took longer than 600 s"
+    if msg[0] == "scene_ok":
+        sandbox.scenes.add(scene_key(scenario, experiment))
+    return msg[0], msg[2]
+
+
+def _dask_job(job: Job, grace_s: float) -> list[RunRecord]:
+    """Dask task: run one job in this Dask worker's sandbox; the records in run order."""
+    records: list[RunRecord] = []
+
+    def make() -> Sandbox:
+        s = new_sandbox()
+        _LOCAL.sandbox = s
+        return s
+
+    ex = JobExecution(
+        job,
+        _dask_sandbox(),
+        records.append,
+        grace_s=grace_s,
+        scene_key=scene_key(job.scenario, job.experiment),
+        make_sandbox=make,
+    )
+    ex.run_blocking()
+    _LOCAL.sandbox = ex.sandbox
+    return records
+
+
+def _import_distributed():
+    try:
+        import distributed
+    except ImportError as exc:
+        raise MissingDependencyError(
+            "the Dask executor needs dask.distributed: pip install 'hrieval[dask]' (or pip install 'dask[distributed]')"
+        ) from exc
+    return distributed
+
+
+class DaskExecutor:
+    """Jobs as Dask tasks on a scheduler (``tcp://host:port``), or on a LocalCluster of ``workers`` processes."""
+
+    name = "dask"
+
+    def __init__(self, scheduler: str | None = None, *, workers: int = 1) -> None:
+        distributed = _import_distributed()
+        self._cluster = None
+        try:
+            if scheduler is None:
+                self._cluster = distributed.LocalCluster(
+                    n_workers=workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    host="127.0.0.1",
+                    dashboard_address=None,
+                    silence_logs=50,
+                )
+                self.client = distributed.Client(self._cluster)
+            else:
+                self.client = distributed.Client(scheduler, timeout="30s")
+        except (OSError, TimeoutError) as exc:
+            if self._cluster is not None:
+                self._cluster.close()
+            raise CampaignError(
+                f"cannot connect to the Dask scheduler {scheduler or '(local cluster)'}: {exc}"
+            ) from exc
+        self.scheduler = scheduler or self.client.scheduler.address
+        threads = self.client.nthreads()
+        self.workers = max(1, sum(threads.values()))
+        self._distributed = distributed
+
+    def scenes(self, scenario: Scenario, experiments: Sequence[str]) -> dict[str, list[dict]]:
+        futures = {name: self.client.submit(_dask_scene, scenario, name, pure=False) for name in experiments}
+        out: dict[str, list[dict]] = {}
+        errors: dict[str, str] = {}
+        for name, fut in futures.items():
+            try:
+                kind, value = fut.result()
+            except Exception as exc:
+                kind, value = "scene_error", f"Dask task failed: {exc}"
+            if kind == "scene_ok":
+                out[name] = value
+            else:
+                errors[name] = value
+        if errors:
+            raise _scene_errors(errors)
+        return out
+
+    def run(self, jobs: Sequence[Job], emit: Emit, *, grace_s: float) -> None:
+        futures = [self.client.submit(_dask_job, job, grace_s, pure=False) for job in jobs]
+        by_key = {f.key: job for f, job in zip(futures, jobs, strict=True)}
+        try:
+            for fut in self._distributed.as_completed(futures):
+                try:
+                    records = fut.result()
+                except Exception as exc:  # the Dask worker itself was lost too often
+                    from hrieval.campaign.worker import failure_record
+
+                    job = by_key[fut.key]
+                    records = [failure_record(spec, 7, f"Dask task failed: {exc}") for spec in job.runs]
+                for rec in records:
+                    emit(rec)
+        except BaseException:
+            self.client.cancel(futures)
+            raise
+
+    def close(self) -> None:
+        self.client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+
+
+def make_executor(
+    kind: str, *, workers: int, scheduler: str | None = None, env: dict[str, str] | None = None
+) -> Executor:
+    if kind == "local":
+        if scheduler is not None:
+            raise CampaignError("a scheduler address needs executor='dask'")
+        return LocalExecutor(workers, env=env)
+    if kind == "dask":
+        return DaskExecutor(scheduler, workers=workers)
+    raise CampaignError(f"unknown executor {kind!r}; valid executors: dask, local")

@@ -1,0 +1,279 @@
+"""Run a campaign: planners × experiments × queries × runs, stored as they finish, resumable.
+
+:func:`run_campaign` validates the scenario, opens the result database, skips the runs it already holds,
+builds every scene on the workers before the first run (so a bad scene fails before any run), then fans
+the jobs out to the executor and writes each record in its own transaction as it arrives. Only this
+(parent) process writes the database; a campaign killed at any point, even by SIGKILL, keeps every run it
+had recorded and re-running the same command does the rest.
+
+A campaign's identity is its scenario (planners, experiments, queries, time limit, seed, pipeline) plus the
+roadmap-reuse flag: ``runs``, ``quick``, the experiment/planner selection, the executor and the worker
+count do not change it, so ``--quick`` then a full run share their first five runs of each series.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections import Counter
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+from hrieval.campaign.executors import Executor, make_executor
+from hrieval.campaign.jobs import make_jobs
+from hrieval.campaign.scenario import Scenario, load_scenario
+from hrieval.errors import CampaignError
+from hrieval.store.db import open_store
+from hrieval.store.provenance import config_hash, provenance, usable_cpus
+from hrieval.store.records import RunRecord
+
+ExecutorKind = Literal["local", "dask"]
+QUICK_RUNS = 5
+DEFAULT_GRACE_S = 10.0
+
+
+@dataclass(frozen=True)
+class Progress:
+    """Handed to the ``progress`` callback once before the first run and after every recorded run."""
+
+    done: int
+    """Runs recorded in this session."""
+    total: int
+    """Runs this session has to record."""
+    failures: int
+    """Recorded runs without an exact solution (timeouts, crashes, invalid goals, ...)."""
+    skipped: int
+    """Runs of the selection already in the database (not run again)."""
+    elapsed_s: float
+    eta_s: float | None
+    """Estimated seconds to go (None before the first run)."""
+    last: RunRecord | None = None
+    status_counts: Mapping[str, int] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class CampaignSummary:
+    campaign_id: int
+    name: str
+    config_hash: str
+    db_path: Path
+    source: str
+    runs_per_series: int
+    runs_total: int
+    """Runs of the selected experiments × queries × planners × runs."""
+    runs_recorded: int
+    """Recorded by this session."""
+    runs_skipped: int
+    """Already in the database."""
+    failures: int
+    status_counts: Mapping[str, int]
+    wall_time_s: float
+    executor: str
+    workers: int
+    session_id: int | None
+
+
+def _apply_overrides(scenario: Scenario, *, seed: int | None, time_limit: float | None) -> Scenario:
+    changes: dict = {}
+    if seed is not None:
+        if seed < 0:
+            raise CampaignError(f"seed must be >= 0; got {seed}")
+        changes["seed"] = int(seed)
+    if time_limit is not None:
+        if not time_limit > 0:
+            raise CampaignError(f"time_limit must be > 0 seconds; got {time_limit}")
+        changes["time_limit"] = float(time_limit)
+    return dataclasses.replace(scenario, **changes) if changes else scenario
+
+
+def campaign_hash(scenario: Scenario, *, reuse_roadmap: bool) -> str:
+    return config_hash({"scenario": scenario.to_dict(), "reuse_roadmap": bool(reuse_roadmap)})
+
+
+def _scene_dict(scenario: Scenario, name: str) -> dict:
+    spec = scenario.experiment(name)
+    return {
+        "person": dataclasses.asdict(spec.person),
+        "description": spec.description,
+        "robot": scenario.robot,
+        "attached": [dataclasses.asdict(a) for a in scenario.attached],
+        "resolution": scenario.resolution,
+        "pipeline": dataclasses.asdict(scenario.pipeline),
+    }
+
+
+def run_campaign(
+    scenario_or_path: str | Path | Scenario = "paper_static",
+    *,
+    db_path: str | Path = "hrieval.db",
+    runs: int | None = None,
+    quick: bool = False,
+    workers: int | None = None,
+    executor: ExecutorKind = "local",
+    scheduler: str | None = None,
+    progress: Callable[[Progress], None] | None = None,
+    reuse_roadmap: bool = False,
+    experiments: Sequence[str] | None = None,
+    planners: Sequence[str] | None = None,
+    seed: int | None = None,
+    time_limit: float | None = None,
+    grace_s: float = DEFAULT_GRACE_S,
+) -> CampaignSummary:
+    """Run (or resume) a static evaluation campaign and store every run in ``db_path``.
+
+    Args:
+        scenario_or_path: a built-in scenario name (``paper_static``), a .yaml/.toml path, or a Scenario.
+        db_path: the SQLite result database (created if missing).
+        runs: runs per (experiment, query, planner); default the scenario's ``runs``.
+        quick: :data:`QUICK_RUNS` runs per series instead (what the README's first command runs).
+        workers: worker processes (local) or LocalCluster workers (dask without scheduler); default one
+            per usable core — see :mod:`hrieval.campaign.executors` on timing fairness.
+        executor: ``"local"`` (a process pool) or ``"dask"``.
+        scheduler: a Dask scheduler address (``tcp://host:8786``); None with dask starts a LocalCluster.
+        progress: called with a :class:`Progress` before the first run and after every recorded run.
+        reuse_roadmap: PRM / SPARS / PRMstar keep their roadmap across the queries of a scene (one job per
+            run index over all queries; records say whether they built or reused the roadmap).
+        experiments, planners: run only these (names / labels); the campaign stays the same.
+        seed, time_limit: override the scenario's (this makes a different campaign).
+        grace_s: seconds beyond ``time_limit`` a run may take before its worker is killed (TIMEOUT).
+    """
+    t_start = time.perf_counter()
+    if executor not in ("local", "dask"):
+        raise CampaignError(f"unknown executor {executor!r}; valid executors: dask, local")
+    if grace_s <= 0:
+        raise CampaignError(f"grace_s must be > 0; got {grace_s}")
+    full = _apply_overrides(load_scenario(scenario_or_path), seed=seed, time_limit=time_limit)
+    selected = full.select(experiments=experiments, planners=planners)
+    n_runs = QUICK_RUNS if quick else (full.runs if runs is None else int(runs))
+    if n_runs < 1:
+        raise CampaignError(f"runs must be at least 1; got {n_runs}")
+    n_workers = usable_cpus() if workers is None else int(workers)
+    if n_workers < 1:
+        raise CampaignError(f"workers must be at least 1; got {n_workers}")
+    digest = campaign_hash(full, reuse_roadmap=reuse_roadmap)
+    runs_total = sum(len(e.queries) for e in selected.experiments) * len(selected.planners) * n_runs
+
+    with open_store(db_path) as store:
+        campaign_id = store.ensure_campaign(
+            name=full.name,
+            config_hash=digest,
+            scenario=full.to_dict(),
+            source=full.source,
+            seed=full.seed,
+            reuse_roadmap=reuse_roadmap,
+            runs_requested=n_runs,
+        )
+        jobs, new_runs = make_jobs(
+            selected, runs=n_runs, reuse_roadmap=reuse_roadmap, skip=store.finished_keys(campaign_id)
+        )
+        skipped = runs_total - new_runs
+        counts: Counter[str] = Counter()
+        state = {"done": 0, "failures": 0}
+
+        def report(last: RunRecord | None) -> None:
+            if progress is None:
+                return
+            elapsed = time.perf_counter() - t_start
+            done = state["done"]
+            eta = elapsed / done * (new_runs - done) if done else None
+            progress(Progress(done, new_runs, state["failures"], skipped, elapsed, eta, last, dict(counts)))
+
+        report(None)
+        if not jobs:
+            return CampaignSummary(
+                campaign_id,
+                full.name,
+                digest,
+                Path(db_path),
+                full.source,
+                n_runs,
+                runs_total,
+                0,
+                skipped,
+                0,
+                {},
+                time.perf_counter() - t_start,
+                executor,
+                n_workers,
+                None,
+            )
+
+        ex: Executor = make_executor(executor, workers=n_workers, scheduler=scheduler)
+        session_id = None
+        session_state = "failed"
+        try:
+            prov = provenance() | {
+                "executor": executor,
+                "workers": ex.workers,
+                "scheduler": getattr(ex, "scheduler", None),
+                "grace_s": grace_s,
+                "runs": n_runs,
+                "quick": quick,
+            }
+            session_id = store.begin_session(
+                executor=executor, workers=ex.workers, provenance=prov, campaign_id=campaign_id
+            )
+            known = {e.name: e for e in store.experiments(campaign_id)}
+            missing = [e.name for e in selected.experiments if e.name not in known]
+            resolved = ex.scenes(selected, missing) if missing else {}
+            experiment_ids = {name: known[name].id for name in known}
+            for name in missing:
+                experiment_ids[name] = store.ensure_experiment(
+                    campaign_id,
+                    name=name,
+                    posture=selected.experiment(name).person.posture,
+                    robot=selected.robot,
+                    time_limit=selected.time_limit,
+                    scene=_scene_dict(selected, name),
+                    queries=resolved[name],
+                    provenance=prov,
+                )
+            planner_ids = {
+                p.label: store.ensure_planner(p.config.planner, {"label": p.label, **p.config.settings()})
+                for p in selected.planners
+            }
+
+            def emit(record: RunRecord) -> None:
+                run_id = store.add_run(
+                    record,
+                    campaign_id=campaign_id,
+                    experiment_id=experiment_ids[record.key.experiment],
+                    planner_config_id=planner_ids[record.key.planner],
+                    session_id=session_id,
+                )
+                if run_id is None:
+                    return  # a re-run job's record of a run already stored
+                state["done"] += 1
+                counts[record.status_name] += 1
+                if not record.solved:
+                    state["failures"] += 1
+                report(record)
+
+            ex.run(jobs, emit, grace_s=grace_s)
+            session_state = "finished"
+        except KeyboardInterrupt:
+            session_state = "interrupted"
+            raise
+        finally:
+            ex.close()
+            if session_id is not None:
+                store.end_session(session_id, state=session_state, runs_recorded=state["done"])
+        return CampaignSummary(
+            campaign_id=campaign_id,
+            name=full.name,
+            config_hash=digest,
+            db_path=Path(db_path),
+            source=full.source,
+            runs_per_series=n_runs,
+            runs_total=runs_total,
+            runs_recorded=state["done"],
+            runs_skipped=skipped,
+            failures=state["failures"],
+            status_counts=dict(counts),
+            wall_time_s=time.perf_counter() - t_start,
+            executor=executor,
+            workers=ex.workers,
+            session_id=session_id,
+        )

@@ -1,0 +1,286 @@
+"""A worker process that can be watched, killed and replaced: the unit both executors run jobs in.
+
+A :class:`Sandbox` is one ``python -m hrieval.campaign.worker`` child with pipes to it. A
+:class:`JobExecution` drives one job through a sandbox and enforces the time budget: the worker reports
+when the scene is ready and after every run, and a run that is silent for longer than
+``time_limit + grace_s`` is a hang — the sandbox is killed (SIGKILL), the run is recorded as TIMEOUT, a new
+sandbox is started and the job goes on with its next run. A worker that dies (segfault, abort, out of
+memory) has its run recorded as CRASH, with the exit signal and the tail of its stderr, the same way.
+
+Runs killed this way restart a multi-query planner's roadmap: the next run of the job builds a fresh one
+(its record says ``roadmap = "fresh"``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import select
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import replace
+from typing import Any
+
+from hrieval.campaign.jobs import Job
+from hrieval.campaign.worker import failure_record, read_frame, write_frame
+from hrieval.errors import CampaignError
+from hrieval.store.records import RunRecord
+
+#: Seconds a fresh worker may take to import hrieval and answer.
+START_TIMEOUT_S = 120.0
+#: Seconds a worker may take to build a scene (robot, spheres, distance grid, IK) before it is a hang.
+SCENE_TIMEOUT_S = 600.0
+TIMEOUT = 4
+CRASH = 7
+
+
+class Sandbox:
+    """One worker process. Not thread-safe: one owner drives it."""
+
+    def __init__(self, *, env: dict[str, str] | None = None) -> None:
+        self._env = env
+        self.proc: subprocess.Popen | None = None
+        self._stderr = None
+        self.scenes: set[str] = set()
+        """Scene keys this worker has built (its cache)."""
+        self.pid: int | None = None
+
+    def start(self) -> None:
+        self._stderr = tempfile.TemporaryFile()  # noqa: SIM115 (lives as long as the worker)
+        env = dict(os.environ if self._env is None else self._env)
+        env.setdefault("NB_LEAK_CHECK", "0")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "hrieval.campaign.worker"],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=self._stderr,
+            bufsize=0,
+            env=env,
+            close_fds=True,
+        )
+        self.pid = self.proc.pid
+        self.scenes = set()
+
+    def wait_hello(self, timeout: float = START_TIMEOUT_S) -> None:
+        msg = self.recv(timeout)
+        if msg is None or msg[0] != "hello":
+            detail = self.describe_death()
+            self.kill()
+            raise CampaignError(f"a campaign worker did not start within {timeout:g} s ({detail})")
+
+    @property
+    def fileno(self) -> int:
+        assert self.proc is not None and self.proc.stdout is not None
+        return self.proc.stdout.fileno()
+
+    def send(self, msg: Any) -> bool:
+        """False if the worker is gone."""
+        assert self.proc is not None and self.proc.stdin is not None
+        try:
+            write_frame(self.proc.stdin, msg)
+            return True
+        except (BrokenPipeError, OSError):
+            return False
+
+    def recv(self, timeout: float | None) -> Any | None:
+        """The next message, None on timeout; raises EOFError if the worker died."""
+        assert self.proc is not None and self.proc.stdout is not None
+        if timeout is not None:
+            ready, _, _ = select.select([self.fileno], [], [], max(0.0, timeout))
+            if not ready:
+                return None
+        return read_frame(self.proc.stdout)
+
+    def kill(self) -> None:
+        if self.proc is None:
+            return
+        if self.proc.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                self.proc.send_signal(signal.SIGKILL)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            self.proc.wait(timeout=10)
+        self._close_pipes()
+
+    def close(self) -> None:
+        """Ask the worker to exit; kill it if it does not within a few seconds."""
+        if self.proc is None:
+            return
+        if self.proc.poll() is None:
+            self.send(("exit",))
+            try:
+                self.proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self.kill()
+        self._close_pipes()
+
+    def _close_pipes(self) -> None:
+        assert self.proc is not None
+        for stream in (self.proc.stdin, self.proc.stdout):
+            try:
+                if stream is not None:
+                    stream.close()
+            except OSError:
+                pass
+        if self._stderr is not None:
+            self._stderr.close()
+            self._stderr = None
+
+    def describe_death(self) -> str:
+        """Exit status and the last lines the worker wrote to stderr."""
+        assert self.proc is not None
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            self.proc.wait(timeout=5)
+        code = self.proc.returncode
+        if code is None:
+            what = "still running"
+        elif code < 0:
+            try:
+                what = f"killed by {signal.Signals(-code).name}"
+            except ValueError:
+                what = f"killed by signal {-code}"
+        else:
+            what = f"exit code {code}"
+        tail = self.stderr_tail()
+        return f"{what}; stderr: {tail}" if tail else what
+
+    def stderr_tail(self, n_bytes: int = 600) -> str:
+        if self._stderr is None:
+            return ""
+        try:
+            self._stderr.flush()
+            size = self._stderr.seek(0, os.SEEK_END)
+            self._stderr.seek(max(0, size - n_bytes))
+            text = self._stderr.read().decode("utf-8", "replace")
+        except (OSError, ValueError):
+            return ""
+        lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+        return " | ".join(lines[-4:])
+
+
+class JobExecution:
+    """One job through one sandbox, replacing the sandbox when a run hangs or kills it.
+
+    Call :meth:`start`, then feed it messages (:meth:`on_message`) or tell it the deadline passed
+    (:meth:`on_timeout`) or the worker died (:meth:`on_death`) until :attr:`finished`. Records are handed
+    to ``emit`` as they arrive.
+    """
+
+    def __init__(
+        self,
+        job: Job,
+        sandbox: Sandbox,
+        emit: Callable[[RunRecord], None],
+        *,
+        grace_s: float,
+        scene_key: str,
+        make_sandbox: Callable[[], Sandbox],
+    ) -> None:
+        self.job = job
+        self.sandbox = sandbox
+        self.emit = emit
+        self.grace_s = grace_s
+        self.scene_key = scene_key
+        self._make_sandbox = make_sandbox
+        self.received = 0
+        self.finished = False
+        self.deadline = 0.0
+        self._current = job
+        self._ready = False
+
+    @property
+    def run_budget_s(self) -> float:
+        return self.job.time_limit + self.grace_s
+
+    def start(self) -> None:
+        self._send(self._current)
+
+    def _send(self, job: Job) -> None:
+        self._current = job
+        self._ready = False
+        cached = self.scene_key in self.sandbox.scenes
+        self.deadline = time.monotonic() + (self.run_budget_s if cached else SCENE_TIMEOUT_S)
+        if not self.sandbox.send(("job", job)):
+            self.on_death()
+
+    def on_message(self, msg: Any) -> None:
+        kind = msg[0]
+        if kind == "ready":
+            self._ready = True
+            self.sandbox.scenes.add(self.scene_key)
+            self.deadline = time.monotonic() + self.run_budget_s
+        elif kind == "record":
+            self.received += 1
+            self.deadline = time.monotonic() + self.run_budget_s
+            self.emit(msg[2])
+        elif kind == "done":
+            self.finished = True
+        elif kind == "job_error":
+            for spec in self._remaining():
+                self.emit(failure_record(spec, CRASH, f"worker could not run the job: {msg[2]}"))
+            self.finished = True
+
+    def _remaining(self):
+        return self.job.runs[self.received :]
+
+    def on_timeout(self) -> None:
+        """The current run (or scene build) exceeded its budget: kill, record TIMEOUT, go on."""
+        self.sandbox.kill()
+        remaining = self._remaining()
+        if not self._ready and self.received == 0:
+            reason = f"worker killed: building the scene took longer than {SCENE_TIMEOUT_S:g} s"
+        else:
+            reason = f"worker killed: the run took longer than time_limit + grace = {self.run_budget_s:g} s (hang)"
+        self._fail_current(remaining, TIMEOUT, reason)
+
+    def on_death(self) -> None:
+        detail = self.sandbox.describe_death()
+        self.sandbox.kill()
+        self._fail_current(self._remaining(), CRASH, f"worker process died ({detail})")
+
+    def _fail_current(self, remaining, status: int, reason: str) -> None:
+        if not remaining:
+            self.finished = True
+            self.sandbox = self._replace_sandbox()
+            return
+        spec = remaining[0]
+        roadmap = None
+        if self.job.roadmap_job:
+            roadmap = "reused" if spec.reuse_roadmap else "fresh"
+        self.received += 1
+        self.emit(failure_record(spec, status, reason, roadmap=roadmap))
+        self.sandbox = self._replace_sandbox()
+        rest = remaining[1:]
+        if not rest:
+            self.finished = True
+            return
+        if self.job.roadmap_job:  # the roadmap died with the worker: the next run builds a new one
+            rest = (replace(rest[0], reuse_roadmap=False), *rest[1:])
+        self._send(replace(self.job, runs=tuple(rest)))
+
+    def _replace_sandbox(self) -> Sandbox:
+        return self._make_sandbox()
+
+    def run_blocking(self) -> None:
+        """Drive the job to the end in this thread (the Dask task does this)."""
+        self.start()
+        while not self.finished:
+            try:
+                msg = self.sandbox.recv(max(0.0, self.deadline - time.monotonic()))
+            except (EOFError, OSError):
+                self.on_death()
+                continue
+            if msg is None:
+                self.on_timeout()
+            else:
+                self.on_message(msg)
+
+
+def new_sandbox(env: dict[str, str] | None = None) -> Sandbox:
+    s = Sandbox(env=env)
+    s.start()
+    s.wait_hello()
+    return s

@@ -1,0 +1,748 @@
+"""Scenario files: a static evaluation campaign as data (YAML or TOML), validated before any run starts.
+
+A scenario names the robot and what it carries, the planners with their parameters, the time limit, the
+runs per planner and the campaign seed, and its experiments: a person posture and placement, and queries
+whose start and goal are joint states or ``tool0`` poses. Queries given at the top level are shared by every
+experiment that gives none (the paper: the same two manoeuvres in E1–E3, the person not moving).
+
+The built-in scenarios live in ``hrieval/data/scenarios/`` (``paper_static.yaml`` is the paper's Section
+5.1; ``docs/campaigns.md`` documents every field). A file is loaded by path, a built-in one by name::
+
+    scenario = load_scenario("paper_static")
+    scenario = load_scenario("my_scene.toml")
+
+Every problem is reported with the file, the field (``experiments[1].queries[0].goal.position``) and what
+is accepted, as a :class:`hrieval.errors.CampaignError`. Keys starting with ``x-`` are ignored (room for
+YAML anchors).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from hrieval.errors import CampaignError, HrievalError
+from hrieval.planning.backend import PipelineConfig
+from hrieval.planning.configs import PlannerConfig, planner_config, resolve_planner
+from hrieval.scene.person import POSTURES, Placement
+
+FORMAT_VERSION = 1
+SUFFIXES = (".yaml", ".yml", ".toml")
+
+
+# -- the validated scenario ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class JointState:
+    """A joint state, rad (one value per joint of the robot)."""
+
+    joints: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class PoseSpec:
+    """A pose of ``link`` in the world (robot base) frame: a PoseStamped goal, or a start solved by IK."""
+
+    position: tuple[float, float, float]
+    """Metres."""
+    orientation_xyzw: tuple[float, float, float, float]
+    """Unit quaternion (x, y, z, w)."""
+    link: str = "tool0"
+    position_tolerance: float = 1e-3
+    """Metres (goals only)."""
+    orientation_tolerance: float = 1e-2
+    """Rad (goals only)."""
+
+
+@dataclass(frozen=True)
+class QuerySpec:
+    """A start and a goal. A pose start becomes the valid IK solution closest to HOME, once per scene."""
+
+    name: str
+    start: JointState | PoseSpec
+    goal: JointState | PoseSpec
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class PersonSpec:
+    """The seated person: posture (Fig. 4) and where the person frame is in the world."""
+
+    posture: str
+    x: float = Placement.x
+    y: float = Placement.y
+    yaw: float = Placement.yaw
+    floor_z: float = Placement.floor_z
+
+    def placement(self) -> Placement:
+        return Placement(x=self.x, y=self.y, floor_z=self.floor_z, yaw=self.yaw)
+
+
+@dataclass(frozen=True)
+class ExperimentSpec:
+    name: str
+    person: PersonSpec
+    queries: tuple[QuerySpec, ...]
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class AttachedSpec:
+    """A box rigidly attached to a robot link (the phone at tool0 in the paper)."""
+
+    name: str
+    link: str
+    size: tuple[float, float, float]
+    """Edge lengths, metres."""
+    position: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Box centre in the link frame, metres."""
+    orientation_xyzw: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
+
+    def box(self):
+        from hrieval.robot.ik import pose_matrix
+        from hrieval.robot.spheres import AttachedBox
+
+        T = pose_matrix(np.asarray(self.position, float), np.asarray(self.orientation_xyzw, float))
+        return AttachedBox(name=self.name, link=self.link, link_T_box=T, size=self.size)
+
+
+@dataclass(frozen=True)
+class PlannerSpec:
+    """A planner of the campaign: its label in results and its resolved config."""
+
+    label: str
+    config: PlannerConfig
+
+
+#: The paper's phone (OnePlus 6) on the flange, screen along tool0 +z.
+PHONE = AttachedSpec("phone", "tool0", (0.156, 0.075, 0.008), (0.0, 0.0, 0.004))
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated campaign definition."""
+
+    name: str
+    planners: tuple[PlannerSpec, ...]
+    experiments: tuple[ExperimentSpec, ...]
+    robot: str = "ur3"
+    """A known robot name or an absolute URDF path."""
+    attached: tuple[AttachedSpec, ...] = (PHONE,)
+    time_limit: float = 5.0
+    """Seconds per run (the planner's budget; the watchdog allows a grace period on top)."""
+    runs: int = 50
+    """Runs per (experiment, query, planner)."""
+    seed: int = 0
+    """Campaign seed; each run's seed is derived from it (see :func:`hrieval.campaign.seeds.run_seed`)."""
+    resolution: float = 0.015
+    """Distance grid cell, metres."""
+    pipeline: PipelineConfig = PipelineConfig()
+    description: str = ""
+    source: str = ""
+    """Where it was loaded from: a file path or ``builtin:<name>``."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """Canonical JSON-able form (what is stored and hashed; ``runs`` and ``source`` excluded)."""
+        return {
+            "format": FORMAT_VERSION,
+            "name": self.name,
+            "description": self.description,
+            "robot": self.robot,
+            "attached": [dataclasses.asdict(a) for a in self.attached],
+            "time_limit": self.time_limit,
+            "seed": self.seed,
+            "resolution": self.resolution,
+            "pipeline": dataclasses.asdict(self.pipeline),
+            "planners": [{"label": p.label, **p.config.settings()} for p in self.planners],
+            "experiments": [
+                {
+                    "name": e.name,
+                    "description": e.description,
+                    "person": dataclasses.asdict(e.person),
+                    "queries": [_query_dict(q) for q in e.queries],
+                }
+                for e in self.experiments
+            ],
+        }
+
+    def experiment(self, name: str) -> ExperimentSpec:
+        for e in self.experiments:
+            if e.name == name:
+                return e
+        raise CampaignError(
+            f"scenario {self.name} has no experiment {name!r}; experiments: {', '.join(self.experiment_names)}"
+        )
+
+    def planner(self, label: str) -> PlannerSpec:
+        for p in self.planners:
+            if p.label == label:
+                return p
+        raise CampaignError(
+            f"scenario {self.name} has no planner {label!r}; planners: {', '.join(self.planner_labels)}"
+        )
+
+    @property
+    def experiment_names(self) -> tuple[str, ...]:
+        return tuple(e.name for e in self.experiments)
+
+    @property
+    def planner_labels(self) -> tuple[str, ...]:
+        return tuple(p.label for p in self.planners)
+
+    def select(self, *, experiments: Sequence[str] | None = None, planners: Sequence[str] | None = None) -> Scenario:
+        """The scenario restricted to some experiments and planners (labels or planner names)."""
+        exps = self.experiments
+        if experiments:
+            wanted = [_match(self.experiment_names, e, "experiment", self.name) for e in experiments]
+            exps = tuple(e for e in self.experiments if e.name in wanted)
+        plans = self.planners
+        if planners:
+            wanted = []
+            for p in planners:
+                if p in self.planner_labels:
+                    wanted.append(p)
+                    continue
+                try:
+                    ompl_name = resolve_planner(p)
+                except HrievalError as exc:
+                    raise CampaignError(str(exc)) from exc
+                hits = [s.label for s in self.planners if s.config.planner == ompl_name]
+                if not hits:
+                    raise CampaignError(
+                        f"scenario {self.name} has no planner {p!r}; planners: {', '.join(self.planner_labels)}"
+                    )
+                wanted += hits
+            plans = tuple(s for s in self.planners if s.label in wanted)
+        return dataclasses.replace(self, experiments=exps, planners=plans)
+
+
+def _match(names: Sequence[str], name: str, kind: str, scenario: str) -> str:
+    for n in names:
+        if n.lower() == name.strip().lower():
+            return n
+    raise CampaignError(f"scenario {scenario} has no {kind} {name!r}; {kind}s: {', '.join(names)}")
+
+
+def _state_dict(s: JointState | PoseSpec) -> dict[str, Any]:
+    if isinstance(s, JointState):
+        return {"joints": list(s.joints)}
+    return dataclasses.asdict(s)
+
+
+def _query_dict(q: QuerySpec) -> dict[str, Any]:
+    return {"name": q.name, "description": q.description, "start": _state_dict(q.start), "goal": _state_dict(q.goal)}
+
+
+# -- loading ------------------------------------------------------------------------------------------
+def scenario_dir() -> Path:
+    return Path(str(resources.files("hrieval") / "data" / "scenarios"))
+
+
+def scenario_names() -> tuple[str, ...]:
+    """Names of the built-in scenarios."""
+    return tuple(sorted(p.stem for p in scenario_dir().iterdir() if p.suffix in SUFFIXES))
+
+
+def scenario_path(name_or_path: str | Path) -> Path:
+    """The file of a built-in scenario name or a path."""
+    p = Path(name_or_path)
+    if p.suffix.lower() in SUFFIXES or p.exists():
+        if not p.is_file():
+            raise CampaignError(f"scenario file {p} does not exist")
+        return p
+    for suffix in SUFFIXES:
+        candidate = scenario_dir() / f"{name_or_path}{suffix}"
+        if candidate.is_file():
+            return candidate
+    raise CampaignError(
+        f"no scenario {str(name_or_path)!r}: not a file and not a built-in scenario "
+        f"({', '.join(scenario_names())}); scenario files end in .yaml, .yml or .toml"
+    )
+
+
+def load_scenario(name_or_path: str | Path | Scenario, *, check_reach: bool = True) -> Scenario:
+    """Load and validate a scenario (a built-in name or a .yaml/.yml/.toml path); Scenario passes through.
+
+    With ``check_reach`` every pose is solved by IK on the scenario's robot: a pose with no solution within
+    the joint limits fails here, before any run (collisions of the start are checked when the scene is
+    built, also before any run).
+    """
+    if isinstance(name_or_path, Scenario):
+        return name_or_path
+    path = scenario_path(name_or_path)
+    builtin = path.parent.resolve() == scenario_dir().resolve()
+    label = f"builtin:{path.stem}" if builtin else str(path)
+    data = _parse(path)
+    scenario = _build(data, path, label)
+    if check_reach:
+        check_scenario_reach(scenario)
+    return scenario
+
+
+def loads_scenario(text: str, *, fmt: str = "yaml", filename: str = "<string>", check_reach: bool = True) -> Scenario:
+    """A scenario from the text of a YAML or TOML file (``fmt`` "yaml" or "toml")."""
+    data = _parse_text(text, fmt, filename)
+    scenario = _build(data, Path(filename), filename)
+    if check_reach:
+        check_scenario_reach(scenario)
+    return scenario
+
+
+def _parse(path: Path) -> Any:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise CampaignError(f"cannot read scenario file {path}: {exc}") from exc
+    fmt = "toml" if path.suffix.lower() == ".toml" else "yaml"
+    return _parse_text(text, fmt, str(path))
+
+
+def _parse_text(text: str, fmt: str, filename: str) -> Any:
+    if fmt == "toml":
+        try:
+            return tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise CampaignError(f"{filename}: malformed TOML: {exc}") from exc
+    if fmt != "yaml":
+        raise CampaignError(f"scenario format {fmt!r} unknown; valid formats: toml, yaml")
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise CampaignError(f"{filename}: malformed YAML{where}: {problem}") from exc
+
+
+class _Fields:
+    """Reads a mapping, naming the file and the field in every error, and refusing unknown keys."""
+
+    def __init__(self, file: str, where: str, data: Any, allowed: Sequence[str]) -> None:
+        self.file = file
+        self.where = where
+        if not isinstance(data, Mapping):
+            self.fail(f"expected a mapping with keys {', '.join(allowed)}; got {_kind(data)}")
+        self.data = {k: v for k, v in data.items() if not (isinstance(k, str) and k.startswith("x-"))}
+        unknown = sorted(str(k) for k in self.data if k not in allowed)
+        if unknown:
+            self.fail(f"unknown field(s) {', '.join(unknown)}; accepted fields: {', '.join(allowed)}")
+
+    def at(self, key: str | int) -> str:
+        if isinstance(key, int):
+            return f"{self.where}[{key}]"
+        return f"{self.where}.{key}" if self.where else key
+
+    def fail(self, message: str, key: str | None = None) -> None:
+        where = self.at(key) if key is not None else (self.where or "top level")
+        raise CampaignError(f"{self.file}: {where}: {message}")
+
+    def has(self, key: str) -> bool:
+        return key in self.data and self.data[key] is not None
+
+    def required(self, key: str, what: str) -> Any:
+        if not self.has(key):
+            self.fail(f"missing required field {key!r} ({what})")
+        return self.data[key]
+
+    def string(self, key: str, default: str | None = None, *, what: str = "a string") -> str:
+        if not self.has(key):
+            if default is None:
+                self.fail(f"missing required field {key!r} ({what})")
+            return default
+        value = self.data[key]
+        if not isinstance(value, str) or not value.strip():
+            self.fail(f"expected {what}; got {value!r}", key)
+        return value.strip()
+
+    def number(self, key: str, default: float, *, positive: bool = False, minimum: float | None = None) -> float:
+        if not self.has(key):
+            return default
+        value = self.data[key]
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+            self.fail(f"expected a finite number; got {value!r}", key)
+        if positive and value <= 0:
+            self.fail(f"expected a number > 0; got {value!r}", key)
+        if minimum is not None and value < minimum:
+            self.fail(f"expected a number >= {minimum}; got {value!r}", key)
+        return float(value)
+
+    def integer(self, key: str, default: int, *, minimum: int | None = None) -> int:
+        if not self.has(key):
+            return default
+        value = self.data[key]
+        if isinstance(value, bool) or not isinstance(value, int):
+            self.fail(f"expected an integer; got {value!r}", key)
+        if minimum is not None and value < minimum:
+            self.fail(f"expected an integer >= {minimum}; got {value!r}", key)
+        return int(value)
+
+    def vector(self, key: str, n: int | None, what: str) -> tuple[float, ...]:
+        value = self.required(key, what)
+        ok = isinstance(value, list | tuple) and all(
+            isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in value
+        )
+        if not ok or (n is not None and len(value) != n):
+            self.fail(f"expected {what}; got {value!r}", key)
+        return tuple(float(v) for v in value)
+
+    def sequence(self, key: str, what: str) -> list:
+        value = self.required(key, what)
+        if not isinstance(value, list) or not value:
+            self.fail(f"expected a non-empty list ({what}); got {_kind(value)}", key)
+        return value
+
+
+def _kind(value: Any) -> str:
+    if value is None:
+        return "nothing (empty)"
+    if isinstance(value, Mapping):
+        return "a mapping"
+    if isinstance(value, list):
+        return f"a list of {len(value)}"
+    return f"{type(value).__name__} {value!r}"
+
+
+_TOP = (
+    "format",
+    "name",
+    "description",
+    "robot",
+    "attached",
+    "time_limit",
+    "runs",
+    "seed",
+    "resolution",
+    "pipeline",
+    "planners",
+    "queries",
+    "experiments",
+)
+
+
+def _build(data: Any, path: Path, file: str) -> Scenario:
+    if data is None:
+        raise CampaignError(f"{file}: the scenario file is empty; accepted top-level fields: {', '.join(_TOP)}")
+    top = _Fields(file, "", data, _TOP)
+    fmt = top.integer("format", FORMAT_VERSION)
+    if fmt != FORMAT_VERSION:
+        top.fail(f"scenario format {fmt} is not supported; supported: {FORMAT_VERSION}", "format")
+    name = top.string("name", path.stem if path.stem and not path.stem.startswith("<") else None, what="a name")
+    robot = top.string("robot", "ur3", what="a robot name (ur3, ur3_full_range, ur5, ur10) or a URDF path")
+    robot = _resolve_robot(robot, path, file)
+    attached = _attached(top, file) if "attached" in top.data else (PHONE,)
+    pipeline = _pipeline(top, file)
+    planners = _planners(top, file)
+    shared: tuple[QuerySpec, ...] | None = None
+    if top.has("queries"):
+        shared = _queries(top, "queries", file)
+    experiments = _experiments(top, file, shared)
+    return Scenario(
+        name=name,
+        description=top.string("description", "", what="a string") if top.has("description") else "",
+        robot=robot,
+        attached=attached,
+        time_limit=top.number("time_limit", 5.0, positive=True),
+        runs=top.integer("runs", 50, minimum=1),
+        seed=top.integer("seed", 0, minimum=0),
+        resolution=top.number("resolution", 0.015, positive=True),
+        pipeline=pipeline,
+        planners=planners,
+        experiments=experiments,
+        source=file,
+    )
+
+
+def _resolve_robot(robot: str, path: Path, file: str) -> str:
+    from hrieval.robot.model import KNOWN_ROBOTS
+
+    if robot.lower() in KNOWN_ROBOTS:
+        return robot.lower()
+    p = Path(robot)
+    if not p.is_absolute():
+        p = (path.parent / p).resolve()
+    if p.suffix.lower() != ".urdf" or not p.is_file():
+        raise CampaignError(
+            f"{file}: robot: {robot!r} is neither a known robot ({', '.join(sorted(KNOWN_ROBOTS))}) nor an existing "
+            ".urdf file (relative paths are relative to the scenario file)"
+        )
+    return str(p)
+
+
+def _attached(top: _Fields, file: str) -> tuple[AttachedSpec, ...]:
+    value = top.data["attached"]
+    if value is None or value == []:
+        return ()
+    if not isinstance(value, list):
+        top.fail(f"expected a list of attached boxes (or [] for none); got {_kind(value)}", "attached")
+    out = []
+    for i, item in enumerate(value):
+        f = _Fields(file, f"attached[{i}]", item, ("name", "link", "size", "position", "orientation_xyzw"))
+        size = f.vector("size", 3, "3 edge lengths in metres, e.g. [0.156, 0.075, 0.008]")
+        if min(size) <= 0:
+            f.fail(f"edge lengths must be > 0; got {list(size)}", "size")
+        out.append(
+            AttachedSpec(
+                name=f.string("name", f"attached_{i}"),
+                link=f.string("link", "tool0"),
+                size=size,  # type: ignore[arg-type]
+                position=f.vector("position", 3, "[x, y, z] in metres") if f.has("position") else (0.0, 0.0, 0.0),
+                orientation_xyzw=_quaternion(f, "orientation_xyzw") if f.has("orientation_xyzw") else (0, 0, 0, 1.0),
+            )
+        )
+    return tuple(out)
+
+
+def _quaternion(f: _Fields, key: str) -> tuple[float, float, float, float]:
+    q = f.vector(key, 4, "a unit quaternion [x, y, z, w]")
+    norm = math.sqrt(sum(v * v for v in q))
+    if abs(norm - 1.0) > 1e-3:
+        f.fail(f"expected a unit quaternion [x, y, z, w]; got {list(q)} of norm {norm:.4f}", key)
+    return tuple(v / norm for v in q)  # type: ignore[return-value]
+
+
+def _pipeline(top: _Fields, file: str) -> PipelineConfig:
+    if not top.has("pipeline"):
+        return PipelineConfig()
+    fields = {fl.name: fl for fl in dataclasses.fields(PipelineConfig)}
+    f = _Fields(file, "pipeline", top.data["pipeline"], tuple(fields))
+    choices = {"distance": ("l2", "l1"), "smoothness": ("moveit", "ompl")}
+    kwargs: dict[str, Any] = {}
+    default = PipelineConfig()
+    for key, value in f.data.items():
+        current = getattr(default, key)
+        if key in choices:
+            if value not in choices[key]:
+                f.fail(f"expected one of {', '.join(choices[key])}; got {value!r}", key)
+            kwargs[key] = value
+        elif isinstance(current, bool):
+            if not isinstance(value, bool):
+                f.fail(f"expected true or false; got {value!r}", key)
+            kwargs[key] = value
+        elif isinstance(current, int):
+            kwargs[key] = f.integer(key, current, minimum=1)
+        else:
+            kwargs[key] = f.number(key, current, positive=True)
+    return PipelineConfig(**kwargs)
+
+
+def _planners(top: _Fields, file: str) -> tuple[PlannerSpec, ...]:
+    from hrieval.planning.configs import ALIASES, PLANNERS
+
+    valid = ", ".join(list(PLANNERS) + list(ALIASES))
+    out: list[PlannerSpec] = []
+    for i, item in enumerate(top.sequence("planners", f"planner names or {{planner: NAME, ...parameters}}; {valid}")):
+        where = f"planners[{i}]"
+        if isinstance(item, str):
+            name, label, params = item, None, {}
+        elif isinstance(item, Mapping):
+            params = {k: v for k, v in item.items() if k not in ("planner", "label")}
+            if "planner" not in item:
+                raise CampaignError(f"{file}: {where}: missing required field 'planner' (one of {valid})")
+            name, label = item["planner"], item.get("label")
+            if label is not None and (not isinstance(label, str) or not label.strip()):
+                raise CampaignError(f"{file}: {where}.label: expected a non-empty string; got {label!r}")
+        else:
+            raise CampaignError(f"{file}: {where}: expected a planner name or a mapping; got {_kind(item)}")
+        if not isinstance(name, str):
+            raise CampaignError(f"{file}: {where}: expected a planner name ({valid}); got {name!r}")
+        try:
+            ompl_name = resolve_planner(name)
+            params = {k: tuple(v) if isinstance(v, list) else v for k, v in params.items()}
+            config = planner_config(ompl_name, **params)
+            _check_config_types(config)
+        except HrievalError as exc:
+            raise CampaignError(f"{file}: {where}: {exc}") from exc
+        except TypeError as exc:
+            raise CampaignError(f"{file}: {where}: {exc}") from exc
+        label = (label or ompl_name).strip()
+        if label in {p.label for p in out}:
+            raise CampaignError(
+                f"{file}: {where}: planner label {label!r} is used twice; give each config its own 'label'"
+            )
+        out.append(PlannerSpec(label=label, config=config))
+    return tuple(out)
+
+
+def _check_config_types(config: PlannerConfig) -> None:
+    for fl in dataclasses.fields(config):
+        value = getattr(config, fl.name)
+        default = fl.default
+        if default is dataclasses.MISSING:
+            continue
+        if isinstance(default, bool) != isinstance(value, bool) or (
+            isinstance(default, int | float) and not isinstance(value, int | float)
+        ):
+            raise CampaignError(
+                f"parameter {fl.name} of {config.planner}: expected {type(default).__name__}; got {value!r}"
+            )
+        if isinstance(default, str) and not isinstance(value, str):
+            raise CampaignError(f"parameter {fl.name} of {config.planner}: expected a string; got {value!r}")
+        if fl.name == "termination" and value not in ("first_solution", "time_limit"):
+            raise CampaignError(
+                f"parameter termination of {config.planner}: expected first_solution or time_limit; got {value!r}"
+            )
+
+
+def _state(f: _Fields, key: str, *, goal: bool) -> JointState | PoseSpec:
+    value = f.required(key, "{joints: [...]} or {position: [x, y, z], orientation_xyzw: [x, y, z, w]}")
+    where = f.at(key)
+    if isinstance(value, Mapping) and "joints" in value:
+        g = _Fields(f.file, where, value, ("joints",))
+        return JointState(g.vector("joints", None, "a list of joint values in rad"))
+    allowed = ("position", "orientation_xyzw", "link") + (
+        ("position_tolerance", "orientation_tolerance") if goal else ()
+    )
+    g = _Fields(f.file, where, value, allowed + ("joints",))
+    return PoseSpec(
+        position=g.vector("position", 3, "[x, y, z] in metres, world frame"),  # type: ignore[arg-type]
+        orientation_xyzw=_quaternion(g, "orientation_xyzw") if g.has("orientation_xyzw") else _missing(g),
+        link=g.string("link", "tool0"),
+        position_tolerance=g.number("position_tolerance", 1e-3, positive=True),
+        orientation_tolerance=g.number("orientation_tolerance", 1e-2, positive=True),
+    )
+
+
+def _missing(g: _Fields) -> tuple[float, float, float, float]:
+    g.fail("missing required field 'orientation_xyzw' (a unit quaternion [x, y, z, w])")
+    raise AssertionError
+
+
+def _queries(f: _Fields, key: str, file: str) -> tuple[QuerySpec, ...]:
+    out: list[QuerySpec] = []
+    for i, item in enumerate(f.sequence(key, "queries, each {name, start, goal}")):
+        q = _Fields(file, f"{f.at(key)}[{i}]", item, ("name", "description", "start", "goal"))
+        name = q.string("name", what="a query name, e.g. M1")
+        if name in {x.name for x in out}:
+            q.fail(f"query name {name!r} is used twice", "name")
+        if "/" in name:
+            q.fail(f"query names may not contain '/'; got {name!r}", "name")
+        out.append(
+            QuerySpec(
+                name=name,
+                start=_state(q, "start", goal=False),
+                goal=_state(q, "goal", goal=True),
+                description=q.string("description", "") if q.has("description") else "",
+            )
+        )
+    return tuple(out)
+
+
+def _experiments(top: _Fields, file: str, shared: tuple[QuerySpec, ...] | None) -> tuple[ExperimentSpec, ...]:
+    out: list[ExperimentSpec] = []
+    for i, item in enumerate(top.sequence("experiments", "experiments, each {name, person, queries}")):
+        e = _Fields(file, f"experiments[{i}]", item, ("name", "description", "person", "queries"))
+        name = e.string("name", what="an experiment name, e.g. E1")
+        if name in {x.name for x in out}:
+            e.fail(f"experiment name {name!r} is used twice", "name")
+        if any(c.isspace() for c in name):
+            e.fail(f"experiment names may not contain spaces (OMPL logs keep only the last word); got {name!r}", "name")
+        p = _Fields(
+            file,
+            e.at("person"),
+            e.required("person", "{posture: E1|E2|E3, x, y, yaw, floor_z}"),
+            ("posture", "x", "y", "yaw", "floor_z"),
+        )
+        posture = p.string("posture", what=f"a posture: {', '.join(POSTURES)}")
+        if posture not in POSTURES:
+            p.fail(f"unknown posture {posture!r}; valid postures: {', '.join(POSTURES)}", "posture")
+        person = PersonSpec(
+            posture=posture,
+            x=p.number("x", Placement.x),
+            y=p.number("y", Placement.y),
+            yaw=p.number("yaw", Placement.yaw),
+            floor_z=p.number("floor_z", Placement.floor_z),
+        )
+        if e.has("queries"):
+            queries = _queries(e, "queries", file)
+        elif shared is not None:
+            queries = shared
+        else:
+            e.fail("missing field 'queries' (and the scenario has no top-level 'queries' to share)")
+        out.append(
+            ExperimentSpec(
+                name=name,
+                person=person,
+                queries=queries,
+                description=e.string("description", "") if e.has("description") else "",
+            )
+        )
+    return tuple(out)
+
+
+# -- reachability -------------------------------------------------------------------------------------
+def check_scenario_reach(scenario: Scenario) -> None:
+    """Every pose has an IK solution within the joint limits; every joint state has the robot's dof and
+    lies within its limits. Raises :class:`CampaignError` naming the experiment, query and field."""
+    from hrieval.robot.ik import InverseKinematics, pose_matrix
+    from hrieval.robot.model import load_robot
+
+    try:
+        model = load_robot(scenario.robot)
+    except HrievalError as exc:
+        raise CampaignError(f"{scenario.source}: robot: {exc}") from exc
+    for a in scenario.attached:
+        try:
+            model.link_index(a.link)
+        except HrievalError as exc:
+            raise CampaignError(f"{scenario.source}: attached {a.name}: {exc}") from exc
+    solvers: dict[str, InverseKinematics] = {}
+    seen: set[tuple] = set()
+    for e in scenario.experiments:
+        for q in e.queries:
+            for part in ("start", "goal"):
+                s = getattr(q, part)
+                where = f"{scenario.source}: experiment {e.name}, query {q.name}, {part}"
+                if (repr(s), part) in seen:
+                    continue
+                seen.add((repr(s), part))
+                if isinstance(s, JointState):
+                    if len(s.joints) != model.dof:
+                        raise CampaignError(
+                            f"{where}.joints: expected {model.dof} values ({', '.join(model.joint_names)}); "
+                            f"got {len(s.joints)}"
+                        )
+                    qa = np.asarray(s.joints)[None]
+                    if not model.within_bounds(qa)[0]:
+                        j = int(np.flatnonzero((qa[0] < model.lower) | (qa[0] > model.upper))[0])
+                        raise CampaignError(
+                            f"{where}.joints: {model.joint_names[j]} = {qa[0, j]:.4f} is outside its limits "
+                            f"[{model.lower[j]:.4f}, {model.upper[j]:.4f}]"
+                        )
+                    continue
+                try:
+                    ik = solvers.setdefault(s.link, InverseKinematics(model, link=s.link))
+                except HrievalError as exc:
+                    raise CampaignError(f"{where}.link: {exc}") from exc
+                sol = ik.solve(pose_matrix(np.asarray(s.position), np.asarray(s.orientation_xyzw)))
+                if len(sol.q) == 0:
+                    raise CampaignError(
+                        f"{where}.position: pose {list(s.position)} (orientation {list(s.orientation_xyzw)}) is out "
+                        f"of reach of {s.link} on {scenario.robot}: no IK solution within the joint limits"
+                    )
+
+
+__all__ = [
+    "FORMAT_VERSION",
+    "PHONE",
+    "AttachedSpec",
+    "ExperimentSpec",
+    "JointState",
+    "PersonSpec",
+    "PlannerSpec",
+    "PoseSpec",
+    "QuerySpec",
+    "Scenario",
+    "check_scenario_reach",
+    "load_scenario",
+    "loads_scenario",
+    "scenario_names",
+    "scenario_path",
+]
