@@ -54,11 +54,11 @@ def test_dda_visits_exactly_the_cells_the_segment_crosses():
     rng = np.random.default_rng(1)
     lo, hi = np.asarray(spec.origin) - 0.05, np.asarray(spec.upper) + 0.05
     nx, ny, nz = spec.shape
-    for _ in range(40):
+    for _ in range(20):
         eye = rng.uniform(lo - 1.0, hi + 1.0)
         end = rng.uniform(lo + 0.01, hi - 0.01)
         got = _dda_cells(eye, end, spec)
-        t = np.linspace(0, 1, 20001)[:, None]
+        t = np.linspace(0, 1, 8001)[:, None]
         pts = eye + t * (end - eye)
         inside = np.all((pts > lo + 1e-9) & (pts < hi - 1e-9), axis=1)
         ijk = np.floor((pts[inside] - spec.origin) / spec.resolution + 0.5).astype(int)

@@ -18,7 +18,7 @@ INPUTS = ("depth", "pointcloud")
 
 @pytest.fixture(scope="module")
 def cam():
-    return camera()
+    return camera("NFOV_2X2BINNED")  # 320x288: same geometry as NFOV unbinned, a quarter of the pixels
 
 
 @pytest.fixture(scope="module")
