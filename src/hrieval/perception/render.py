@@ -6,9 +6,9 @@ triangles, sampled at pixel centres like a ray cast). Person capsules and sphere
 phone, the table) are ray cast exactly. Table and floor do not move: their depth is computed once per
 camera pose.
 
-Why not Open3D's ``RaycastingScene``: the robot moves every frame, so its BVH has to be rebuilt every frame,
-and casting 368 k rays took about 30 ms per frame here for the robot alone (``benchmarks/bench_perception.py``
-measures both); the rasteriser draws the whole scene in a few milliseconds on one core.
+Why not Open3D's ``RaycastingScene``: the robot moves, so its BVH has to be rebuilt every frame; with the
+whole scene that took 54–122 ms per 640×576 frame here against 3.6–5 ms for this rasteriser on one core,
+with the same depths (``benchmarks/bench_perception.py`` measures both).
 """
 
 from __future__ import annotations
