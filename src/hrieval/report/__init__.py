@@ -1,1 +1,60 @@
-"""report stage of hrieval."""
+"""Report stage of hrieval: Table 1, statistics, figures like the paper's and one self-contained HTML page.
+
+- :func:`write_report`: ``report/index.html`` + PNG and SVG figures + ``table1.txt`` for a campaign.
+- :func:`format_table1`: Table 1 as text for the terminal.
+- :func:`analyse`: the numbers behind both, as typed values.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from hrieval.errors import StoreError
+from hrieval.report.analysis import CampaignReport, ExperimentResult, PlannerData, Table1Row, analyse
+from hrieval.report.tables import TPIX_NOTE, format_table1
+
+
+@dataclass(frozen=True)
+class ReportPaths:
+    out_dir: Path
+    html: Path
+    """The self-contained page (figures embedded)."""
+    table1: Path
+    """Table 1 as text."""
+    figures: dict[str, tuple[Path, Path]]
+    """Figure name -> (PNG, SVG)."""
+
+
+def write_report(
+    db_path: str | Path, out_dir: str | Path = "report", *, campaign: int | str | None = None
+) -> ReportPaths:
+    """Write the report of a campaign of ``db_path`` (default: the one updated last) into ``out_dir``."""
+    from hrieval.report.figures import save_figures
+    from hrieval.report.html import render_html
+
+    report = analyse(db_path, campaign=campaign)
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        figures = save_figures(report, out)
+        table1 = out / "table1.txt"
+        table1.write_text(format_table1(report) + "\n", encoding="utf-8")
+        page = out / "index.html"
+        page.write_text(render_html(report, figures), encoding="utf-8")
+    except OSError as exc:
+        raise StoreError(f"cannot write the report into {out}: {exc}") from exc
+    return ReportPaths(out, page, table1, figures)
+
+
+__all__ = [
+    "TPIX_NOTE",
+    "CampaignReport",
+    "ExperimentResult",
+    "PlannerData",
+    "ReportPaths",
+    "Table1Row",
+    "analyse",
+    "format_table1",
+    "write_report",
+]

@@ -1,0 +1,277 @@
+"""The numbers of a campaign report: per experiment and overall, per planner, per metric.
+
+Conventions (stated in the report too):
+
+- Path metrics and the planning time are summarised over the **solved** runs (exact solutions); the
+  success rate (with its Wilson interval) says how many runs that is.
+- Table 1 (paper §5.1): per experiment, each metric's percentage value V is the planner's mean divided by
+  the largest mean among the planners on that experiment (:func:`hrieval.metrics.percentage_values`), and
+  TPIx is Eq. 5 on the four metrics time (T), length, clearance (mean) and smoothness
+  (:func:`hrieval.metrics.tpix`). The overall row of a planner averages its per-experiment V and TPIx (Eq. 5
+  is linear in V, so both readings agree). A planner without a solved run on an experiment has no TPIx
+  there.
+- Significance: Kruskal–Wallis over the planners of an experiment, and pairwise two-sided Mann–Whitney U
+  with Cliff's delta as the effect size, p-values Holm-adjusted over the pairs of one metric.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from dataclasses import dataclass, field
+from itertools import combinations
+from pathlib import Path
+
+import numpy as np
+
+from hrieval.errors import StoreError
+from hrieval.metrics import (
+    Comparison,
+    KruskalResult,
+    SuccessRate,
+    Summary,
+    compare,
+    kruskal,
+    percentage_values,
+    success_rate,
+    summarize,
+    tpix,
+)
+from hrieval.store.db import CampaignInfo, ExperimentInfo, open_store
+
+#: metric name -> (runs column, label with unit)
+METRICS: dict[str, tuple[str, str]] = {
+    "time": ("time_total", "planning time T (s)"),
+    "ppt": ("time_plan", "ppt, plan (s)"),
+    "it": ("time_interpolate", "it, interpolate (s)"),
+    "st": ("time_simplify", "st, simplify (s)"),
+    "pt": ("time_process", "pt, process (s)"),
+    "length": ("length", "path length (rad)"),
+    "smoothness": ("smoothness", "smoothness"),
+    "clearance": ("clearance_mean", "mean clearance (m)"),
+    "clearance_min": ("clearance_min", "minimum clearance (m)"),
+    "tcp_length": ("tcp_length", "tool0 path length (m)"),
+}
+#: The four metrics of Table 1 and TPIx, in the paper's column order.
+TPIX_METRICS = ("time", "length", "clearance", "smoothness")
+OVERALL = "overall"
+
+
+@dataclass(frozen=True)
+class PlannerData:
+    """One planner on one experiment (or overall): its runs' values."""
+
+    planner: str
+    values: dict[str, np.ndarray]
+    """metric -> (n_solved,) float64 over the solved runs."""
+    runs: int
+    solved: int
+    correct: int
+    status_counts: dict[str, int]
+    roadmap_time: dict[str, np.ndarray] = field(default_factory=dict)
+    """'fresh' / 'reused' -> (n,) ppt of solved runs that built / reused a roadmap (multi-query reuse)."""
+
+    @property
+    def success(self) -> SuccessRate:
+        return success_rate(self.solved, self.runs)
+
+    def summary(self, metric: str) -> Summary:
+        return summarize(self.values.get(metric, np.zeros(0)))
+
+
+@dataclass(frozen=True)
+class Table1Row:
+    planner: str
+    v: dict[str, float]
+    """metric -> percentage value V in [0, 1] (Table 1's columns)."""
+    tpix: float
+    means: dict[str, float]
+    success: SuccessRate
+    experiments: int = 1
+    """Experiments averaged into this row."""
+
+
+@dataclass(frozen=True)
+class PairTest:
+    metric: str
+    a: str
+    b: str
+    comparison: Comparison
+    p_holm: float
+
+
+@dataclass(frozen=True)
+class Significance:
+    metric: str
+    kruskal: KruskalResult | None
+    pairs: tuple[PairTest, ...]
+
+
+@dataclass(frozen=True)
+class ExperimentResult:
+    name: str
+    posture: str
+    planners: dict[str, PlannerData]
+    table1: tuple[Table1Row, ...]
+    significance: tuple[Significance, ...]
+    excluded: tuple[str, ...] = ()
+    """Planners without a solved run here (no TPIx)."""
+
+
+@dataclass(frozen=True)
+class CampaignReport:
+    """Everything a report shows, computed once from the database."""
+
+    campaign: CampaignInfo
+    experiments: tuple[ExperimentResult, ...]
+    overall: ExperimentResult
+    """All experiments pooled (statistics) and Table 1 averaged over experiments."""
+    planners: tuple[str, ...]
+    sessions: list[dict]
+    experiment_info: tuple[ExperimentInfo, ...]
+    failures: list[tuple[str, str, str, int, str, str]]
+    """(experiment, query, planner, run, status, reason) of every unsolved run."""
+    db_path: Path
+
+    @property
+    def runs(self) -> int:
+        return sum(p.runs for p in self.overall.planners.values())
+
+
+def _planner_data(name: str, rows: list[dict]) -> PlannerData:
+    solved = [r for r in rows if r["solved"]]
+    values = {
+        m: np.array([np.nan if r[col] is None else float(r[col]) for r in solved], dtype=np.float64)
+        for m, (col, _) in METRICS.items()
+    }
+    statuses: dict[str, int] = defaultdict(int)
+    for r in rows:
+        statuses[r["status_name"]] += 1
+    roadmap = {
+        kind: np.array([r["time_plan"] for r in solved if r["roadmap"] == kind], dtype=np.float64)
+        for kind in ("fresh", "reused")
+        if any(r["roadmap"] == kind for r in solved)
+    }
+    return PlannerData(
+        planner=name,
+        values=values,
+        runs=len(rows),
+        solved=len(solved),
+        correct=sum(1 for r in solved if r["correct"]),
+        status_counts=dict(statuses),
+        roadmap_time=roadmap,
+    )
+
+
+def _table1(planners: dict[str, PlannerData]) -> tuple[tuple[Table1Row, ...], tuple[str, ...]]:
+    means = {}
+    excluded = []
+    for name, pd in planners.items():
+        if pd.solved == 0:
+            excluded.append(name)
+            continue
+        row = {m: float(np.nanmean(pd.values[m])) for m in TPIX_METRICS}
+        if not all(math.isfinite(v) for v in row.values()):
+            excluded.append(name)
+            continue
+        means[name] = row
+    if not means:
+        return (), tuple(excluded)
+    v = percentage_values(means)
+    index = tpix(means)
+    rows = tuple(
+        Table1Row(name, v[name], index[name], means[name], planners[name].success) for name in planners if name in means
+    )
+    return rows, tuple(excluded)
+
+
+def _holm(p: list[float]) -> list[float]:
+    """Holm–Bonferroni adjusted p-values, in the input order."""
+    order = sorted(range(len(p)), key=lambda i: p[i])
+    adjusted = [0.0] * len(p)
+    running = 0.0
+    for rank, i in enumerate(order):
+        running = max(running, min(1.0, (len(p) - rank) * p[i]))
+        adjusted[i] = running
+    return adjusted
+
+
+def _significance(planners: dict[str, PlannerData]) -> tuple[Significance, ...]:
+    out = []
+    for metric in TPIX_METRICS + ("clearance_min",):
+        groups = {n: pd.values[metric][~np.isnan(pd.values[metric])] for n, pd in planners.items()}
+        groups = {n: g for n, g in groups.items() if g.size}
+        kw = kruskal(groups) if len(groups) >= 2 else None
+        pairs = [(a, b, compare(groups[a], groups[b])) for a, b in combinations(groups, 2)]
+        adjusted = _holm([c.p_value for _, _, c in pairs]) if pairs else []
+        out.append(
+            Significance(
+                metric,
+                kw,
+                tuple(PairTest(metric, a, b, c, p) for (a, b, c), p in zip(pairs, adjusted, strict=True)),
+            )
+        )
+    return tuple(out)
+
+
+def _overall_table1(experiments: list[ExperimentResult], planners: tuple[str, ...], pooled: dict[str, PlannerData]):
+    rows = []
+    for name in planners:
+        per = [r for e in experiments for r in e.table1 if r.planner == name]
+        if not per:
+            continue
+        v = {m: float(np.mean([r.v[m] for r in per])) for m in TPIX_METRICS}
+        means = {m: float(np.mean([r.means[m] for r in per])) for m in TPIX_METRICS}
+        rows.append(Table1Row(name, v, float(np.mean([r.tpix for r in per])), means, pooled[name].success, len(per)))
+    return tuple(rows)
+
+
+def analyse(db_path: str | Path, *, campaign: int | str | None = None) -> CampaignReport:
+    """Read a campaign (default: the one updated last) and compute every table of the report."""
+    with open_store(db_path, readonly=True) as store:
+        info = store.campaign(campaign)
+        rows = store.run_rows(info.id)
+        experiments = store.experiments(info.id)
+        sessions = store.sessions(info.id)
+    if not rows:
+        raise StoreError(f"campaign {info.name} ({info.config_hash}) in {db_path} has no recorded run yet")
+    scenario_order = [p.get("label", p.get("planner")) for p in info.scenario.get("planners", [])]
+    seen = list(dict.fromkeys(r["planner"] for r in rows))
+    planners = tuple([p for p in scenario_order if p in seen] + [p for p in seen if p not in scenario_order])
+    by_exp: dict[str, dict[str, list[dict]]] = defaultdict(lambda: defaultdict(list))
+    for r in rows:
+        by_exp[r["experiment"]][r["planner"]].append(r)
+    results = []
+    for e in experiments:
+        if e.name not in by_exp:
+            continue
+        pdata = {p: _planner_data(p, by_exp[e.name][p]) for p in planners if p in by_exp[e.name]}
+        t1, excluded = _table1(pdata)
+        results.append(ExperimentResult(e.name, e.posture, pdata, t1, _significance(pdata), excluded))
+    pooled_rows: dict[str, list[dict]] = defaultdict(list)
+    for r in rows:
+        pooled_rows[r["planner"]].append(r)
+    pooled = {p: _planner_data(p, pooled_rows[p]) for p in planners}
+    overall = ExperimentResult(
+        OVERALL,
+        "",
+        pooled,
+        _overall_table1(results, planners, pooled),
+        _significance(pooled),
+        tuple(p for p in planners if pooled[p].solved == 0),
+    )
+    failures = [
+        (r["experiment"], r["query"], r["planner"], r["run_index"], r["status_name"], r["reason"])
+        for r in rows
+        if not r["solved"]
+    ]
+    return CampaignReport(
+        campaign=info,
+        experiments=tuple(results),
+        overall=overall,
+        planners=planners,
+        sessions=sessions,
+        experiment_info=tuple(experiments),
+        failures=failures,
+        db_path=Path(db_path),
+    )

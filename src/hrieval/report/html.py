@@ -1,0 +1,265 @@
+"""One self-contained HTML page for a campaign: tables, figures (PNG embedded as base64), provenance.
+
+No external resource (script, font, stylesheet, image) is referenced: the page opens offline.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import math
+from pathlib import Path
+
+from hrieval.report.analysis import (
+    METRICS,
+    OVERALL,
+    TPIX_METRICS,
+    CampaignReport,
+    ExperimentResult,
+)
+from hrieval.report.figures import FIGURES
+from hrieval.report.tables import TABLE1_HEADER, TPIX_NOTE, table1_rows
+
+CSS = """
+body { font-family: system-ui, -apple-system, "Segoe UI", Roboto, sans-serif; margin: 2rem auto; max-width: 72rem;
+       padding: 0 1rem; color: #222; line-height: 1.45; }
+h1 { font-size: 1.6rem; } h2 { margin-top: 2.2rem; border-bottom: 1px solid #ddd; } h3 { margin-top: 1.4rem; }
+table { border-collapse: collapse; margin: .6rem 0 1rem; font-size: .9rem; }
+th, td { border: 1px solid #ddd; padding: .25rem .55rem; text-align: right; }
+th:first-child, td:first-child { text-align: left; }
+th { background: #f4f4f4; } tr:nth-child(even) td { background: #fafafa; }
+.note { background: #fff8e1; border-left: 4px solid #f0b400; padding: .5rem .8rem; font-size: .9rem; }
+figure { margin: 1rem 0 2rem; } figure img { max-width: 100%; } figcaption { font-size: .9rem; color: #555; }
+code { background: #f4f4f4; padding: 0 .25rem; } details { margin: .5rem 0; } summary { cursor: pointer; }
+.small { font-size: .85rem; color: #555; }
+"""
+
+
+def _e(x: object) -> str:
+    return html.escape(str(x))
+
+
+def _num(x: float, digits: int = 4) -> str:
+    if x is None or not math.isfinite(x):
+        return "–"
+    if x != 0 and (abs(x) < 1e-3 or abs(x) >= 1e5):
+        return f"{x:.3e}"
+    return f"{x:.{digits}g}"
+
+
+def _table(header: tuple[str, ...] | list[str], rows: list[tuple | list]) -> str:
+    head = "".join(f"<th>{_e(h)}</th>" for h in header)
+    body = "".join("<tr>" + "".join(f"<td>{_e(c)}</td>" for c in row) + "</tr>" for row in rows)
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def _table1(result: ExperimentResult) -> str:
+    out = _table(TABLE1_HEADER, table1_rows(result))
+    if result.excluded:
+        out += f"<p class='small'>No solved run, no TPIx: {_e(', '.join(result.excluded))}</p>"
+    return out
+
+
+def _stats(result: ExperimentResult) -> str:
+    rows = []
+    for p, pd in result.planners.items():
+        for m, (_, label) in METRICS.items():
+            s = pd.summary(m)
+            if s.n == 0:
+                continue
+            rows.append(
+                (
+                    p,
+                    label,
+                    s.n,
+                    _num(s.mean),
+                    _num(s.std),
+                    _num(s.median),
+                    _num(s.ci_low),
+                    _num(s.ci_high),
+                    _num(s.min),
+                    _num(s.max),
+                )
+            )
+    return _table(("planner", "metric", "n", "mean", "std", "median", "95% CI low", "95% CI high", "min", "max"), rows)
+
+
+def _success(result: ExperimentResult) -> str:
+    rows = []
+    for p, pd in result.planners.items():
+        s = pd.success
+        rate = "–" if s.n == 0 else f"{100 * s.rate:.1f} % [{100 * s.low:.1f}, {100 * s.high:.1f}]"
+        statuses = ", ".join(f"{k} {v}" for k, v in sorted(pd.status_counts.items()))
+        rows.append((p, pd.runs, pd.solved, rate, pd.correct, statuses))
+    return _table(("planner", "runs", "solved", "success rate [95% Wilson]", "correct", "statuses"), rows)
+
+
+def _significance(result: ExperimentResult) -> str:
+    parts = []
+    for sig in result.significance:
+        label = METRICS[sig.metric][1]
+        kw = sig.kruskal
+        head = (
+            f"Kruskal–Wallis H = {_num(kw.statistic)}, p = {_num(kw.p_value)}"
+            if kw is not None
+            else "fewer than 2 planners"
+        )
+        rows = [
+            (
+                t.a,
+                t.b,
+                _num(t.comparison.u_statistic),
+                _num(t.comparison.p_value),
+                _num(t.p_holm),
+                f"{t.comparison.cliffs_delta:+.3f}",
+                t.comparison.magnitude,
+            )
+            for t in sig.pairs
+        ]
+        parts.append(f"<h4>{_e(label)} — {_e(head)}</h4>")
+        if rows:
+            parts.append(_table(("a", "b", "Mann–Whitney U", "p", "p (Holm)", "Cliff's δ (a vs b)", "effect"), rows))
+    return "".join(parts)
+
+
+def _roadmaps(report: CampaignReport) -> str:
+    rows = []
+    for e in report.experiments:
+        for p, pd in e.planners.items():
+            if not pd.roadmap_time:
+                continue
+            fresh = pd.roadmap_time.get("fresh")
+            reused = pd.roadmap_time.get("reused")
+            rows.append(
+                (
+                    e.name,
+                    p,
+                    0 if fresh is None else fresh.size,
+                    "–" if fresh is None or not fresh.size else _num(float(fresh.mean())),
+                    0 if reused is None else reused.size,
+                    "–" if reused is None or not reused.size else _num(float(reused.mean())),
+                )
+            )
+    if not rows:
+        return ""
+    return (
+        "<h2>Multi-query planners: roadmap construction vs. query</h2>"
+        "<p>With roadmap reuse, the first query of a scene builds the roadmap (its ppt is construction plus the "
+        "first query) and the others reuse it (their ppt is the query).</p>"
+        + _table(
+            ("experiment", "planner", "runs building", "mean ppt building (s)", "runs reusing", "mean ppt reusing (s)"),
+            rows,
+        )
+    )
+
+
+def _provenance(report: CampaignReport) -> str:
+    rows = []
+    for s in report.sessions:
+        prov = s.get("provenance", {})
+        m = prov.get("machine", {})
+        v = prov.get("versions", {})
+        g = prov.get("git") or {}
+        rows.append(
+            (
+                s["id"],
+                s["started_at"][:19].replace("T", " "),
+                (s.get("finished_at") or "")[:19].replace("T", " "),
+                s["state"],
+                s["runs_recorded"],
+                f"{s['executor']} × {s['workers']}",
+                m.get("hostname", "?"),
+                f"{m.get('cpu', '?')} ({m.get('usable_cpus', '?')} usable CPUs)",
+                f"hrieval {v.get('hrieval')}, ompl {v.get('ompl')}, numpy {v.get('numpy')}, python {v.get('python')}",
+                (g.get("commit", "?")[:10] + (" dirty" if g.get("dirty") else "")) if g else "–",
+            )
+        )
+    return _table(
+        ("session", "started (UTC)", "finished", "state", "runs", "executor", "host", "CPU", "versions", "git"), rows
+    )
+
+
+def _figures(paths: dict[str, tuple[Path, Path]]) -> str:
+    parts = []
+    for name, (png, svg) in paths.items():
+        title, caption = FIGURES[name]
+        data = base64.b64encode(png.read_bytes()).decode("ascii")
+        parts.append(
+            f"<figure id='{_e(name)}'><img alt='{_e(title)}' src='data:image/png;base64,{data}'>"
+            f"<figcaption><b>{_e(title)}</b> — {_e(caption)}. Files: <code>{_e(png.name)}</code>, "
+            f"<code>{_e(svg.name)}</code>.</figcaption></figure>"
+        )
+    return "".join(parts)
+
+
+def render_html(report: CampaignReport, figures: dict[str, tuple[Path, Path]]) -> str:
+    c = report.campaign
+    sc = c.scenario
+    planners = ", ".join(report.planners)
+    exps = ", ".join(f"{e.name} ({e.posture})" for e in report.experiments)
+    results = [report.overall, *report.experiments]
+    body = [
+        f"<h1>hrieval report — {_e(c.name)}</h1>",
+        f"<p>{_e(sc.get('description', ''))}</p>",
+        _table(
+            ("campaign", "value"),
+            [
+                ("config hash", c.config_hash),
+                ("scenario", c.source),
+                ("experiments", exps),
+                ("planners", planners),
+                ("runs recorded", report.runs),
+                ("time limit per run (s)", sc.get("time_limit")),
+                ("campaign seed", c.seed),
+                ("roadmap reuse", "yes" if c.reuse_roadmap else "no"),
+                ("database", str(report.db_path)),
+            ],
+        ),
+        "<h2>Table 1 — percentage values and TPIx</h2>",
+        f"<p class='note'>{_e(TPIX_NOTE)} Means are over the solved runs; the success column gives their share "
+        "with its 95 % Wilson interval.</p>",
+    ]
+    for result in results:
+        title = "Overall (mean of the experiments)" if result.name == OVERALL else f"Experiment {result.name}"
+        body += [f"<h3>{_e(title)}</h3>", _table1(result)]
+    body += ["<h2>Figures</h2>", _figures(figures)]
+    body.append("<h2>Statistics per experiment</h2>")
+    body.append(
+        "<p>Mean, standard deviation, median and the 95 % t-interval of the mean over the solved runs; success rate "
+        "with the Wilson interval.</p>"
+    )
+    for result in results:
+        title = "All experiments pooled" if result.name == OVERALL else f"Experiment {result.name}"
+        body += [
+            f"<h3>{_e(title)}</h3>",
+            _success(result),
+            f"<details><summary>Descriptive statistics ({_e(title)})</summary>{_stats(result)}</details>",
+            f"<details><summary>Significance between planners ({_e(title)})</summary>"
+            "<p class='small'>Two-sided Mann–Whitney U per pair, p-values Holm-adjusted over the pairs of one metric; "
+            "Cliff's δ &gt; 0 means a's values tend to be larger (magnitudes after Romano et al. 2006).</p>"
+            f"{_significance(result)}</details>",
+        ]
+    body.append(_roadmaps(report))
+    if report.failures:
+        rows = report.failures[:200]
+        body += [
+            f"<h2>Runs without an exact solution ({len(report.failures)})</h2>",
+            _table(("experiment", "query", "planner", "run", "status", "reason"), rows),
+        ]
+    body += [
+        "<h2>Provenance and timing</h2>",
+        "<p>Planning times were measured with the executor and worker count of each session below. Parallel runs "
+        "share the machine's memory bandwidth, caches and turbo budget, so planning times in a parallel campaign are "
+        "somewhat longer than on an idle machine; with more workers than cores they inflate by the oversubscription "
+        "factor. The default is one worker per usable core.</p>",
+        _provenance(report),
+    ]
+    metrics_note = ", ".join(f"{m}: {METRICS[m][1]}" for m in TPIX_METRICS)
+    body.append(f"<p class='small'>Table 1 metrics — {_e(metrics_note)}.</p>")
+    return (
+        "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
+        "<meta name='viewport' content='width=device-width, initial-scale=1'>"
+        f"<title>hrieval report — {_e(c.name)}</title><style>{CSS}</style></head><body>"
+        + "\n".join(body)
+        + "</body></html>\n"
+    )
