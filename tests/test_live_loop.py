@@ -46,9 +46,9 @@ def test_person_stepping_into_the_trajectory_stops_and_replans_without_contact()
     def on_event(loop, op, e):
         if e.kind == "execute" and not injected:
             traj = loop._exec.traj
-            k = int(0.8 * (len(traj) - 1))
+            k = int(0.9 * (len(traj) - 1))
             _, tcp = loop.monitor.centres(traj.q[k])
-            op.intrude(e.time_s + 0.05, tcp, duration_s=0.8)  # the hand goes where the phone will pass
+            op.intrude(e.time_s + 0.05, tcp, duration_s=0.4)  # the hand goes where the phone will pass
             injected.update(seq=e.data["sequence"], t=e.time_s)
         if e.kind == "stop":
             injected["stop"] = e.time_s
@@ -59,7 +59,7 @@ def test_person_stepping_into_the_trajectory_stops_and_replans_without_contact()
     recs = {r.sequence: r for r in sink.records}
     stopped = recs[injected["seq"]]
     assert stopped.outcome == "stopped" and stopped.safety.stops == 1
-    assert stopped.executed_s < 0.8 * stopped.trajectory_s  # stopped before the point the hand went to
+    assert stopped.executed_s < 0.9 * stopped.trajectory_s  # stopped before the point the hand went to
     replans = [r for r in sink.records if r.replan_of == injected["seq"]]
     assert replans and replans[-1].outcome == "completed", [(r.status, r.outcome, r.reason) for r in replans]
     assert replans[-1].safety.replans == 1

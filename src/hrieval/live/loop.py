@@ -70,9 +70,15 @@ class LoopConfig:
     """Mode 1 plans again when the reach point moved this far from the last target."""
     reach_tolerance_m: float = 0.08
     """The hand tip this close to the phone's screen centre reaches / touches it."""
+    start_clearance_m: float = 0.15
+    """A move starts only when the tracked hand is this far from the phone: the occupancy map's self filter
+    removes what is within a few cm of the robot (a hand at the phone), so the map alone cannot tell."""
     clear_timeout_s: float = 3.0
     """How long a move waits for its start state to be clear of the person before planning anyway."""
     retry_after_s: float = 0.5
+    max_target_failures: int = 3
+    """A mode-2 target whose plans failed this many times in a row is given up: the task goes on to the
+    next target (recorded in the plans' outcomes; an unreachable lateral target must not stall the loop)."""
     """After a failed plan, the next attempt waits this long (scene time)."""
     max_scene_time_s: float = 0.0
     """Stop the run after this much scene time (0: 30 s per iteration)."""
@@ -84,6 +90,9 @@ class LoopConfig:
     """Tracked point that reaches / touches the phone."""
     simulated_touch: bool = True
     """A hand touch at a mode-2 target reports the exercise done (in place of the app)."""
+    warmup_s: float = 0.5
+    """Scene time of scene updates before the first plan: an occupancy map needs a few frames to mark the
+    person occupied (log-odds), and a plan against an empty map would go through them."""
     wait_for_start: bool = False
     """Stay in "waiting" until :meth:`LiveLoop.start_tracking` (the app's /hu_app_user_tracking)."""
     ssm: SSMParams = DEFAULT_SSM
@@ -213,6 +222,7 @@ class LiveLoop:
         self._pending: tuple[ReachTarget, int | None] | None = None  # (target, replan_of) to plan next
         self._clear_since: float | None = None
         self._retry_at = 0.0
+        self._failures = 0
         self._last_update_t = -np.inf
         self._field = None
         self._touching = False
@@ -249,7 +259,7 @@ class LiveLoop:
             self._advance(t)
             return
         points = self.person_points(t)
-        executing = self.state in ("executing", "stopping")
+        executing = self.state in ("executing", "stopping") or t < cfg.warmup_s
         about_to_plan = self.state in ("idle", "clearing") and self._wants_plan(t, points)
         if executing or about_to_plan or t - self._last_update_t >= cfg.idle_update_period_s:
             self._scene_update(t)
@@ -317,7 +327,7 @@ class LiveLoop:
         return float(np.linalg.norm(hand - self._phone_screen(q))) <= self.config.reach_tolerance_m
 
     def _wants_plan(self, t: float, points: dict[str, np.ndarray]) -> bool:
-        if t < self._retry_at or self.sequence >= self.config.iterations:
+        if t < max(self._retry_at, self.config.warmup_s) or self.sequence >= self.config.iterations:
             return False
         if self._pending is not None:
             return True
@@ -375,20 +385,24 @@ class LiveLoop:
                 target = self._track_target(points)
                 if target is not None and self._moved(target):
                     self._pending = (target, None)
-        if self._pending is None or t < self._retry_at:
+        if self._pending is None or t < max(self._retry_at, cfg.warmup_s):
             return
         target, replan_of = self._pending
         self._pending = None
-        self._plan_and_start(t, q, target, replan_of)
+        self._plan_and_start(t, q, target, replan_of, points)
 
     # -- planning -----------------------------------------------------------------------------------
-    def _plan_and_start(self, t: float, q: np.ndarray, target: ReachTarget, replan_of: int | None) -> None:
+    def _plan_and_start(
+        self, t: float, q: np.ndarray, target: ReachTarget, replan_of: int | None, points: dict[str, np.ndarray]
+    ) -> None:
         cfg = self.config
         # The newest frame before planning (a plan is made against the scene as it is now).
         self._scene_update(t)
         # The start must be clear of the person (a hand at the phone withdraws first); after
         # clear_timeout_s the plan is made anyway and its INVALID_START is recorded.
-        if not self.checker.check(q[None]).valid[0]:
+        hand = points.get(cfg.hand)
+        near = hand is not None and float(np.linalg.norm(hand - self._phone_screen(q))) < cfg.start_clearance_m
+        if near or not self.checker.check(q[None]).valid[0]:
             if self._clear_since is None:
                 self._clear_since = t
             if t - self._clear_since < cfg.clear_timeout_s:
@@ -423,10 +437,16 @@ class LiveLoop:
             # The loop goes on: a stopped move or a mode-2 move is tried again after a pause; mode 1 tries
             # again when it next sees the (same or a new) reach point, since the target did not change.
             self._retry_at = t + cfg.retry_after_s
+            self._failures += 1
             if replan_of is not None or self.mode == 2:
                 self._pending = (target, replan_of)
+                if self.mode == 2 and self._failures >= cfg.max_target_failures:
+                    self._pending = None  # give the target up: the next exercise follows
+                    self._exercise_done.set()
+                    self._emit("skip", t, target=target.label, failures=self._failures)
             self._set_state("idle", t)
             return
+        self._failures = 0
         self._target = target
         self._arrived = False
         self._touching = False

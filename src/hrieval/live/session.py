@@ -24,12 +24,18 @@ from hrieval.live.records import LivePlanRecord, MemorySink, RecordSink, SQLiteS
 from hrieval.live.scene import GroundTruthScene, SceneSource
 from hrieval.planning.backend import PipelineConfig, PlanningContext
 from hrieval.planning.configs import resolve_planner
+from hrieval.planning.result import PoseGoal
 from hrieval.robot.model import RobotModel, load_robot
 from hrieval.robot.spheres import RobotSpheres, phone_at_tool0, robot_spheres
-from hrieval.scene.experiments import get_experiment, home
+from hrieval.scene.experiments import FACING_PERSON_XYZW, get_experiment, home
 from hrieval.scene.world import Table, World
 
 Input = Literal["depth", "pointcloud", "ground_truth"]
+
+#: Where the run starts: tool0 at this world position facing the person, the phone held back over the base
+#: (HOME would put the phone inside the extended right hand of E2 / E3, whose fingertips are 0.30 m from
+#: the base; from here the person is ≥ 0.12 m away in every posture).
+READY_POSITION = (0.22, 0.0, 0.42)
 INPUTS: tuple[str, ...] = ("depth", "pointcloud", "ground_truth")
 
 
@@ -105,6 +111,15 @@ class LiveSummary:
         return d
 
 
+def ready_state(context: PlanningContext) -> np.ndarray:
+    """(dof,) the valid IK solution of :data:`READY_POSITION` (facing the person) closest to HOME."""
+    goal = PoseGoal(np.asarray(READY_POSITION, float), np.asarray(FACING_PERSON_XYZW, float))
+    q = context.goal_states(goal, home())
+    if len(q) == 0:
+        return home()
+    return q[int(np.argmin(np.linalg.norm(q - home(), axis=1)))]
+
+
 def make_scene(
     input: str, checker: CollisionChecker, operator: SimulatedOperator, *, seed: int = 0, noise: bool = True
 ) -> SceneSource:
@@ -146,7 +161,7 @@ def build_live(
     scene = make_scene(input, r.checker, operator, seed=scenario_seed, noise=noise)
     cfg = replace(config or LoopConfig(), planner=name, iterations=iterations, placement=exp.placement)
     cfg = replace(cfg, monitored=script.monitored, reach_tolerance_m=script.touch_tolerance_m)
-    drv = driver or SimulatedUR3(home(), lower=r.model.lower, upper=r.model.upper)
+    drv = driver or SimulatedUR3(ready_state(r.context), lower=r.model.lower, upper=r.model.upper)
     rid = run_id or f"live-{exp.name}-{name}-{input}-s{seed}-{int(time.time() * 1000)}"
     loop = LiveLoop(
         r.context,
