@@ -58,18 +58,19 @@ def test_campaign_records_every_run_and_resumes(tmp_path):
 
 
 def test_hanging_and_crashing_runs_are_recorded_and_the_campaign_goes_on(tmp_path, monkeypatch):
-    monkeypatch.setenv(FAULT_ENV, "crash:RRT:0:M1,hang:RRTConnect:0:M2,raise:RRT:0:M2")
+    monkeypatch.setenv(FAULT_ENV, "crash:RRT:0:M1,hang:RRTConnect:0:M2,raise:RRT:0:M2,spin:RRTConnect:0:M1")
     db = tmp_path / "r.db"
-    s = run_campaign(loads_scenario(TINY, filename="tiny.yaml"), db_path=db, runs=1, workers=2, grace_s=1.0)
-    assert s.runs_recorded == 4 and s.failures == 3
+    s = run_campaign(loads_scenario(TINY, filename="tiny.yaml"), db_path=db, runs=1, workers=2, grace_s=3.0)
+    assert s.runs_recorded == 4 and s.failures == 4
     _, rows = _keys(db)
     by = {(r["query"], r["planner"]): r for r in rows}
     assert by[("M1", "RRT")]["status_name"] == "CRASH"
     assert "killed by SIGKILL" in by[("M1", "RRT")]["reason"]
-    assert by[("M2", "RRTConnect")]["status_name"] == "TIMEOUT"
-    assert "time_limit + grace = 3 s" in by[("M2", "RRTConnect")]["reason"]
+    assert by[("M2", "RRTConnect")]["status_name"] == "TIMEOUT"  # a deadlock is caught by the idle watchdog
+    assert "used no CPU" in by[("M2", "RRTConnect")]["reason"]
+    assert by[("M1", "RRTConnect")]["status_name"] == "TIMEOUT"  # a busy hang by the time budget
+    assert "time_limit + grace = 5 s" in by[("M1", "RRTConnect")]["reason"]
     assert by[("M2", "RRT")]["status_name"] == "CRASH" and "injected fault" in by[("M2", "RRT")]["reason"]
-    assert by[("M1", "RRTConnect")]["status_name"] == "EXACT"
 
 
 def test_bad_scene_fails_before_any_run(tmp_path):

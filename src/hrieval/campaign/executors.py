@@ -27,7 +27,7 @@ from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
 from hrieval.campaign.jobs import Job
-from hrieval.campaign.sandbox import JobExecution, Sandbox, new_sandbox
+from hrieval.campaign.sandbox import WATCH_INTERVAL_S, JobExecution, Sandbox, new_sandbox
 from hrieval.campaign.scenario import Scenario
 from hrieval.campaign.worker import scene_key
 from hrieval.errors import CampaignError, MissingDependencyError
@@ -172,7 +172,7 @@ class LocalExecutor:
                 if not active:
                     continue
                 now = time.monotonic()
-                timeout = max(0.0, min(ex.deadline for ex in active.values()) - now)
+                timeout = min(WATCH_INTERVAL_S, max(0.0, min(ex.deadline for ex in active.values()) - now))
                 fds = {ex.sandbox.fileno: i for i, ex in active.items()}
                 ready, _, _ = select.select(list(fds), [], [], timeout)
                 handled = {fds[fd] for fd in ready}
@@ -184,10 +184,9 @@ class LocalExecutor:
                         ex.on_death()
                     else:
                         ex.on_message(msg)
-                now = time.monotonic()
                 for i, ex in active.items():
-                    if i not in handled and not ex.finished and ex.deadline <= now:
-                        ex.on_timeout()
+                    if i not in handled:
+                        ex.watch()
                 for i in list(active):
                     ex = active[i]
                     self._pool[i] = ex.sandbox

@@ -4,8 +4,10 @@ A :class:`Sandbox` is one ``python -m hrieval.campaign.worker`` child with pipes
 :class:`JobExecution` drives one job through a sandbox and enforces the time budget: the worker reports
 when the scene is ready and after every run, and a run that is silent for longer than
 ``time_limit + grace_s`` is a hang — the sandbox is killed (SIGKILL), the run is recorded as TIMEOUT, a new
-sandbox is started and the job goes on with its next run. A worker that dies (segfault, abort, out of
-memory) has its run recorded as CRASH, with the exit signal and the tail of its stderr, the same way.
+sandbox is started and the job goes on with its next run. A worker that stops using CPU during a run for
+:data:`IDLE_TIMEOUT_S` is deadlocked and handled the same way, without waiting for the time budget. A
+worker that dies (segfault, abort, out of memory) has its run recorded as CRASH, with the exit signal and
+the tail of its stderr, the same way.
 
 Runs killed this way restart a multi-query planner's roadmap: the next run of the job builds a fresh one
 (its record says ``roadmap = "fresh"``).
@@ -34,8 +36,19 @@ from hrieval.store.records import RunRecord
 START_TIMEOUT_S = 120.0
 #: Seconds a worker may take to build a scene (robot, spheres, distance grid, IK) before it is a hang.
 SCENE_TIMEOUT_S = 600.0
+#: A run whose worker uses no CPU for this long is deadlocked (a planner thread and the Python GIL waiting
+#: on each other): it is killed before its time budget runs out. Planners are CPU-bound, so a live run
+#: never idles this long.
+IDLE_TIMEOUT_S = 3.0
+#: How often the watchdog looks at the workers' CPU time.
+WATCH_INTERVAL_S = 0.5
 TIMEOUT = 4
 CRASH = 7
+
+try:
+    _CLOCK_TICKS = float(os.sysconf("SC_CLK_TCK"))
+except (AttributeError, ValueError, OSError):
+    _CLOCK_TICKS = 100.0
 
 
 class Sandbox:
@@ -94,6 +107,17 @@ class Sandbox:
             if not ready:
                 return None
         return read_frame(self.proc.stdout)
+
+    def cpu_time(self) -> float | None:
+        """User + system CPU seconds of the worker (all threads), or None where /proc is not available."""
+        if self.pid is None:
+            return None
+        try:
+            with open(f"/proc/{self.pid}/stat", "rb") as f:
+                fields = f.read().rsplit(b")", 1)[1].split()
+            return (int(fields[11]) + int(fields[12])) / _CLOCK_TICKS
+        except (OSError, ValueError, IndexError):
+            return None
 
     def kill(self) -> None:
         if self.proc is None:
@@ -190,6 +214,8 @@ class JobExecution:
         self.deadline = 0.0
         self._current = job
         self._ready = False
+        self.idle_timeout_s = IDLE_TIMEOUT_S
+        self._cpu = (None, 0.0)  # (cpu seconds, monotonic time they last changed)
 
     @property
     def run_budget_s(self) -> float:
@@ -212,9 +238,11 @@ class JobExecution:
             self._ready = True
             self.sandbox.scenes.add(self.scene_key)
             self.deadline = time.monotonic() + self.run_budget_s
+            self._cpu = (None, time.monotonic())
         elif kind == "record":
             self.received += 1
             self.deadline = time.monotonic() + self.run_budget_s
+            self._cpu = (None, time.monotonic())
             self.emit(msg[2])
         elif kind == "done":
             self.finished = True
@@ -226,13 +254,32 @@ class JobExecution:
     def _remaining(self):
         return self.job.runs[self.received :]
 
-    def on_timeout(self) -> None:
+    def watch(self) -> None:
+        """Between messages: kill the worker if its run is past the deadline or deadlocked (no CPU time)."""
+        if self.finished:
+            return
+        now = time.monotonic()
+        if now >= self.deadline:
+            self.on_timeout()
+            return
+        if not self._ready or self.idle_timeout_s is None:
+            return
+        cpu = self.sandbox.cpu_time()
+        if cpu is None:
+            return
+        last, since = self._cpu
+        if last is None or cpu - last > 0.01:
+            self._cpu = (cpu, now)
+        elif now - since >= self.idle_timeout_s:
+            self.on_timeout(f"worker killed: it used no CPU for {now - since:.1f} s during the run (deadlocked)")
+
+    def on_timeout(self, reason: str | None = None) -> None:
         """The current run (or scene build) exceeded its budget: kill, record TIMEOUT, go on."""
         self.sandbox.kill()
         remaining = self._remaining()
-        if not self._ready and self.received == 0:
+        if reason is None and not self._ready and self.received == 0:
             reason = f"worker killed: building the scene took longer than {SCENE_TIMEOUT_S:g} s"
-        else:
+        elif reason is None:
             reason = f"worker killed: the run took longer than time_limit + grace = {self.run_budget_s:g} s (hang)"
         self._fail_current(remaining, TIMEOUT, reason)
 
@@ -269,12 +316,12 @@ class JobExecution:
         self.start()
         while not self.finished:
             try:
-                msg = self.sandbox.recv(max(0.0, self.deadline - time.monotonic()))
+                msg = self.sandbox.recv(min(WATCH_INTERVAL_S, max(0.0, self.deadline - time.monotonic())))
             except (EOFError, OSError):
                 self.on_death()
                 continue
             if msg is None:
-                self.on_timeout()
+                self.watch()
             else:
                 self.on_message(msg)
 

@@ -35,7 +35,8 @@ from hrieval.store.records import RunRecord
 
 MAX_SCENES = 4
 #: Test hook: ``kind:planner:run[:query]`` items, comma-separated; kind is ``crash`` (the worker process
-#: aborts), ``hang`` (sleeps for an hour) or ``raise`` (the plan raises). Only read by worker processes.
+#: is killed), ``hang`` (sleeps: a deadlock), ``spin`` (busy loop forever) or ``raise`` (the plan
+#: raises). Only read by worker processes.
 FAULT_ENV = "HRIEVAL_TEST_FAULT"
 
 
@@ -300,6 +301,9 @@ def _maybe_fault(faults, spec: RunSpec) -> None:
                 os.kill(os.getpid(), signal.SIGKILL)
             elif kind == "hang":
                 time.sleep(3600)
+            elif kind == "spin":
+                while True:
+                    pass
             elif kind == "raise":
                 raise RuntimeError(f"injected fault for {spec.key}")
 

@@ -68,8 +68,10 @@ class PlannerData:
     solved: int
     correct: int
     status_counts: dict[str, int]
-    roadmap_time: dict[str, np.ndarray] = field(default_factory=dict)
-    """'fresh' / 'reused' -> (n,) ppt of solved runs that built / reused a roadmap (multi-query reuse)."""
+    roadmap_time: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
+    """'fresh' / 'reused' -> {'ppt', 'construction', 'query'} -> (n,) seconds, over the solved runs that
+    built / reused a roadmap (multi-query reuse); construction and query as the planner reports them (NaN
+    where it does not)."""
 
     @property
     def success(self) -> SuccessRate:
@@ -147,11 +149,15 @@ def _planner_data(name: str, rows: list[dict]) -> PlannerData:
     statuses: dict[str, int] = defaultdict(int)
     for r in rows:
         statuses[r["status_name"]] += 1
-    roadmap = {
-        kind: np.array([r["time_plan"] for r in solved if r["roadmap"] == kind], dtype=np.float64)
-        for kind in ("fresh", "reused")
-        if any(r["roadmap"] == kind for r in solved)
-    }
+    roadmap = {}
+    for kind in ("fresh", "reused"):
+        sel = [r for r in solved if r["roadmap"] == kind]
+        if sel:
+            roadmap[kind] = {
+                "ppt": np.array([r["time_plan"] for r in sel], dtype=np.float64),
+                "construction": np.array([_num(r["extra"].get("last_construction_time_s")) for r in sel]),
+                "query": np.array([_num(r["extra"].get("last_query_time_s")) for r in sel]),
+            }
     return PlannerData(
         planner=name,
         values=values,
@@ -161,6 +167,10 @@ def _planner_data(name: str, rows: list[dict]) -> PlannerData:
         status_counts=dict(statuses),
         roadmap_time=roadmap,
     )
+
+
+def _num(x: object) -> float:
+    return float(x) if isinstance(x, int | float) and not isinstance(x, bool) else math.nan
 
 
 def _table1(planners: dict[str, PlannerData]) -> tuple[tuple[Table1Row, ...], tuple[str, ...]]:

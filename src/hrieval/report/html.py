@@ -10,6 +10,8 @@ import html
 import math
 from pathlib import Path
 
+import numpy as np
+
 from hrieval.report.analysis import (
     METRICS,
     OVERALL,
@@ -122,32 +124,40 @@ def _significance(result: ExperimentResult) -> str:
     return "".join(parts)
 
 
+def _mean(a) -> str:
+    if a is None or not a.size or not np.isfinite(a).any():
+        return "–"
+    return _num(float(np.nanmean(a)))
+
+
 def _roadmaps(report: CampaignReport) -> str:
     rows = []
     for e in report.experiments:
         for p, pd in e.planners.items():
-            if not pd.roadmap_time:
-                continue
-            fresh = pd.roadmap_time.get("fresh")
-            reused = pd.roadmap_time.get("reused")
-            rows.append(
-                (
-                    e.name,
-                    p,
-                    0 if fresh is None else fresh.size,
-                    "–" if fresh is None or not fresh.size else _num(float(fresh.mean())),
-                    0 if reused is None else reused.size,
-                    "–" if reused is None or not reused.size else _num(float(reused.mean())),
+            for kind in ("fresh", "reused"):
+                t = pd.roadmap_time.get(kind)
+                if t is None:
+                    continue
+                rows.append(
+                    (
+                        e.name,
+                        p,
+                        "builds" if kind == "fresh" else "reuses",
+                        t["ppt"].size,
+                        _mean(t["ppt"]),
+                        _mean(t["construction"]),
+                        _mean(t["query"]),
+                    )
                 )
-            )
     if not rows:
         return ""
     return (
         "<h2>Multi-query planners: roadmap construction vs. query</h2>"
-        "<p>With roadmap reuse, the first query of a scene builds the roadmap (its ppt is construction plus the "
-        "first query) and the others reuse it (their ppt is the query).</p>"
+        "<p>With roadmap reuse, the first query of a scene builds the roadmap and the others reuse it. ppt is the "
+        "whole plan call; construction and query are the planner's own split of it (growing the roadmap vs. "
+        "connecting the query and extracting the path).</p>"
         + _table(
-            ("experiment", "planner", "runs building", "mean ppt building (s)", "runs reusing", "mean ppt reusing (s)"),
+            ("experiment", "planner", "roadmap", "runs", "mean ppt (s)", "mean construction (s)", "mean query (s)"),
             rows,
         )
     )
