@@ -90,6 +90,7 @@ class LocalExecutor:
         self._ensure_pool()
         todo = deque(experiments)
         busy: dict[int, tuple[Sandbox, str]] = {}
+        msg: Any
         idle = list(range(len(self._pool)))
         out: dict[str, list[dict]] = {}
         errors: dict[str, str] = {}

@@ -57,7 +57,7 @@ class Sandbox:
     def __init__(self, *, env: dict[str, str] | None = None) -> None:
         self._env = env
         self.proc: subprocess.Popen | None = None
-        self._stderr = None
+        self._stderr: Any = None
         self.scenes: set[str] = set()
         """Scene keys this worker has built (its cache)."""
         self.pid: int | None = None
@@ -215,7 +215,7 @@ class JobExecution:
         self._current = job
         self._ready = False
         self.idle_timeout_s = IDLE_TIMEOUT_S
-        self._cpu = (None, 0.0)  # (cpu seconds, monotonic time they last changed)
+        self._cpu: tuple[float | None, float] = (None, 0.0)  # (cpu seconds, monotonic time they last changed)
 
     @property
     def run_budget_s(self) -> float:

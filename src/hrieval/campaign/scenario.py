@@ -25,10 +25,10 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
-import yaml
+import yaml  # type: ignore[import-untyped]
 
 from hrieval.errors import CampaignError, HrievalError
 from hrieval.planning.backend import PipelineConfig
@@ -340,7 +340,7 @@ class _Fields:
             return f"{self.where}[{key}]"
         return f"{self.where}.{key}" if self.where else key
 
-    def fail(self, message: str, key: str | None = None) -> None:
+    def fail(self, message: str, key: str | None = None) -> NoReturn:
         where = self.at(key) if key is not None else (self.where or "top level")
         raise CampaignError(f"{self.file}: {where}: {message}")
 
@@ -493,7 +493,9 @@ def _attached(top: _Fields, file: str) -> tuple[AttachedSpec, ...]:
                 name=f.string("name", f"attached_{i}"),
                 link=f.string("link", "tool0"),
                 size=size,  # type: ignore[arg-type]
-                position=f.vector("position", 3, "[x, y, z] in metres") if f.has("position") else (0.0, 0.0, 0.0),
+                position=f.vector("position", 3, "[x, y, z] in metres")  # type: ignore[arg-type]
+                if f.has("position")
+                else (0.0, 0.0, 0.0),
                 orientation_xyzw=_quaternion(f, "orientation_xyzw") if f.has("orientation_xyzw") else (0, 0, 0, 1.0),
             )
         )
@@ -612,7 +614,6 @@ def _state(f: _Fields, key: str, *, goal: bool) -> JointState | PoseSpec:
 
 def _missing(g: _Fields) -> tuple[float, float, float, float]:
     g.fail("missing required field 'orientation_xyzw' (a unit quaternion [x, y, z, w])")
-    raise AssertionError
 
 
 def _queries(f: _Fields, key: str, file: str) -> tuple[QuerySpec, ...]:

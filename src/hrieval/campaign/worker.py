@@ -23,7 +23,7 @@ import traceback
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, BinaryIO
+from typing import IO, Any
 
 import numpy as np
 
@@ -104,6 +104,7 @@ def build_scene(scenario: Scenario, spec: ExperimentSpec) -> Scene:
     resolved: list[dict[str, Any]] = []
     for q in spec.queries:
         start = _start_state(scenario, spec, q, setup, InverseKinematics, pose_matrix, home())
+        goal: JointGoal | PoseGoal
         if isinstance(q.goal, JointState):
             goal = JointGoal(np.asarray(q.goal.joints, dtype=np.float64))
         else:
@@ -312,13 +313,13 @@ def _maybe_fault(faults, spec: RunSpec) -> None:
 _HEADER = struct.Struct("<Q")
 
 
-def write_frame(stream: BinaryIO, obj: Any) -> None:
+def write_frame(stream: IO[bytes], obj: Any) -> None:
     data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
     stream.write(_HEADER.pack(len(data)) + data)
     stream.flush()
 
 
-def read_frame(stream: BinaryIO) -> Any:
+def read_frame(stream: IO[bytes]) -> Any:
     head = _read_exact(stream, _HEADER.size)
     if head is None:
         raise EOFError
@@ -329,7 +330,7 @@ def read_frame(stream: BinaryIO) -> Any:
     return pickle.loads(body)
 
 
-def _read_exact(stream: BinaryIO, n: int) -> bytes | None:
+def _read_exact(stream: IO[bytes], n: int) -> bytes | None:
     chunks = []
     while n:
         chunk = stream.read(n)
@@ -365,12 +366,16 @@ def main() -> None:
             continue
         if kind == "job":
             job: Job = msg[1]
+            jid = job.id
+
+            def emit(rec: RunRecord, jid: int = jid) -> None:
+                write_frame(out, ("record", jid, rec))
+
+            def ready(jid: int = jid) -> None:
+                write_frame(out, ("ready", jid))
+
             try:
-                execute_job(
-                    job,
-                    lambda rec, j=job.id: write_frame(out, ("record", j, rec)),
-                    on_ready=lambda j=job.id: write_frame(out, ("ready", j)),
-                )
+                execute_job(job, emit, on_ready=ready)
                 write_frame(out, ("done", job.id))
             except Exception as exc:
                 write_frame(out, ("job_error", job.id, _message(exc)))

@@ -111,7 +111,7 @@ class ResultStore:
                 "VALUES (?, ?, ?, ?, ?, ?)",
                 (campaign_id, now_iso(), executor, workers, socket.gethostname(), _json(provenance)),
             )
-            return int(cur.lastrowid)
+            return _rowid(cur)
 
     def end_session(self, session_id: int, *, state: str, runs_recorded: int) -> None:
         with transaction(self.conn) as c:
@@ -146,7 +146,7 @@ class ResultStore:
                 "created_at, updated_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 (name, config_hash, _json(scenario), source, seed, int(reuse_roadmap), runs_requested, now, now),
             )
-            return int(cur.lastrowid)
+            return _rowid(cur)
 
     def set_session_campaign(self, session_id: int, campaign_id: int) -> None:
         with transaction(self.conn) as c:
@@ -198,7 +198,7 @@ class ResultStore:
                     now_iso(),
                 ),
             )
-            return int(cur.lastrowid)
+            return _rowid(cur)
 
     def ensure_planner(self, planner: str, settings: dict) -> int:
         digest = config_hash(settings)
@@ -210,7 +210,7 @@ class ResultStore:
                 "INSERT INTO planner_configs (planner, settings, config_hash) VALUES (?, ?, ?)",
                 (planner, _json(settings), digest),
             )
-            return int(cur.lastrowid)
+            return _rowid(cur)
 
     def add_run(
         self,
@@ -270,7 +270,7 @@ class ResultStore:
             )
             if cur.rowcount == 0:
                 return None
-            run_id = int(cur.lastrowid)
+            run_id = _rowid(cur)
             c.executemany(
                 "INSERT INTO metrics (run_id, experiment_id, execution_sequence, planner, metric, value) "
                 "VALUES (?, ?, ?, ?, ?, ?)",
@@ -450,6 +450,13 @@ _RUN_COLUMNS_NO_PATHS = (
     "wall_s",
     "recorded_at",
 )
+
+
+def _rowid(cur: sqlite3.Cursor) -> int:
+    rowid = cur.lastrowid
+    if rowid is None:  # pragma: no cover - an INSERT always sets it
+        raise StoreError("SQLite reported no row id for an insert")
+    return int(rowid)
 
 
 def _nan(x: float | None) -> float:

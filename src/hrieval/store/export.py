@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import csv
 import math
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from hrieval.errors import MissingDependencyError, StoreError
 from hrieval.store.db import METRICS_LONG_COLUMNS, open_store
@@ -64,14 +65,14 @@ def export(
             raise StoreError(f"cannot write {path}: {exc}") from exc
         return [path]
     try:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
+        import pyarrow as pa  # type: ignore[import-untyped]
+        import pyarrow.parquet as pq  # type: ignore[import-untyped]
     except ImportError as exc:
         raise MissingDependencyError(
             "Parquet export needs pyarrow: pip install 'hrieval[parquet]' (or pip install pyarrow)"
         ) from exc
     path = _target(out, ".parquet", f"{info.name}_metrics")
-    cols = list(zip(*rows, strict=True)) if rows else [[] for _ in METRICS_LONG_COLUMNS]
+    cols: list[Sequence[Any]] = list(zip(*rows, strict=True)) if rows else [() for _ in METRICS_LONG_COLUMNS]
     types = (pa.string(), pa.string(), pa.string(), pa.int64(), pa.string(), pa.string(), pa.float64(), pa.int64())
     table = pa.table(
         {name: pa.array(list(col), type=t) for name, col, t in zip(METRICS_LONG_COLUMNS, cols, types, strict=True)}

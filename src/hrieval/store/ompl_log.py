@@ -147,7 +147,7 @@ def _log_text(name, info, exp, query, rows, planners, sessions, ompl_version) ->
     from datetime import UTC, datetime
 
     date = datetime.fromtimestamp(started, UTC).isoformat(timespec="microseconds") if started else "unknown"
-    query_info = next((q for q in exp.queries if q.get("name") == query), {})
+    query_info: dict[str, Any] = next((q for q in exp.queries if q.get("name") == query), {})
     setup_lines = [
         f"hrieval {versions.get('hrieval', '?')} campaign {info.name} (config {info.config_hash}), "
         f"experiment {exp.name}, query {query}",
