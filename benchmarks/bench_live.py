@@ -29,7 +29,7 @@ def rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def bench_parameterisation(n_paths: int = 6) -> None:
+def bench_parameterisation(n_paths: int = 4) -> None:
     import ruckig
 
     from hrieval.live.trajectory import parameterize
@@ -118,7 +118,7 @@ def bench_soak(minutes: float) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--soak-minutes", type=float, default=10.0)
-    ap.add_argument("--plans", type=int, default=30)
+    ap.add_argument("--plans", type=int, default=10)
     ap.add_argument("--skip", action="append", default=[], choices=["param", "frame", "soak"])
     args = ap.parse_args()
     t0 = time.perf_counter()
