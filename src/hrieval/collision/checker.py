@@ -12,7 +12,10 @@ the joint limits, and no two bodies that may collide overlap (self-collision: on
 body, all body pairs at once through a vectorised segment-segment distance).
 
 Links that never move (the base, on the table) are not checked against the world: their contact with the
-table is part of the scene, as in MoveIt's allowed collision matrix.
+table is part of the scene, as in MoveIt's allowed collision matrix. Links that only spin about the first
+joint's axis (the UR's ``shoulder_link``, 8.6 cm above the table whatever q is) are checked for validity
+but do not count for clearance: otherwise their constant distance to the table would be every path's
+clearance (``clearance_ignore``).
 
 ``check`` runs the compiled kernel of :mod:`hrieval.collision.kernel` (numba); ``check_reference`` is the
 NumPy implementation of the same model, kept as the reference the tests compare the kernel against.
@@ -91,6 +94,22 @@ def reach_bounds(model: RobotModel, spheres: SphereSet) -> tuple[np.ndarray, np.
     return lo, hi
 
 
+def first_joint_links(model: RobotModel) -> tuple[str, ...]:
+    """Links moved only by the first actuated joint (rigidly attached to its child link)."""
+    first = [i for i in range(len(model.link_names)) if model.link_joint[i] >= 0]
+    if not first:
+        return ()
+    root_child = min(first, key=lambda i: model.link_joint[i])
+    out = {root_child}
+    for i in range(len(model.link_names)):
+        j = i
+        while j >= 0 and model.link_joint[j] < 0:
+            j = int(model.link_parent[j])
+        if j == root_child:
+            out.add(i)
+    return tuple(model.link_names[i] for i in sorted(out))
+
+
 class CollisionChecker:
     """Validity and clearance of many joint states of ``model`` (with spheres) in ``world``."""
 
@@ -102,6 +121,7 @@ class CollisionChecker:
         *,
         resolution: float = 0.015,
         padding: float = 0.0,
+        clearance_ignore: tuple[str, ...] | None = None,
     ) -> None:
         self.model = model
         self.spheres = spheres
@@ -109,6 +129,11 @@ class CollisionChecker:
         self.padding = float(padding)
         fixed = static_links(model)
         env_keep = np.array([int(li) not in fixed for li in spheres.fine.link])
+        if clearance_ignore is None:
+            clearance_ignore = first_joint_links(model)
+        self.clearance_ignore = tuple(clearance_ignore)
+        ignore_idx = {model.link_index(n) for n in self.clearance_ignore}
+        self._env_counts = np.array([int(li) not in ignore_idx for li in spheres.fine.link[env_keep]])
         lo, hi = reach_bounds(
             model,
             SphereSet(
@@ -218,6 +243,7 @@ class CollisionChecker:
             sp.fine.link[env_keep].astype(i64),
             np.ascontiguousarray(sp.fine.center[env_keep]),
             env_margin,
+            self._env_counts.astype(np.bool_),
             self._flat,
             np.asarray(self.spec.origin, dtype=np.float64),
             float(self._inv),
@@ -242,7 +268,7 @@ class CollisionChecker:
         self._field = self._static if grid is None else self._static.minimum(grid)
         self._flat = self._field.values.ravel()
         args = list(self._kernel_args)
-        args[11] = self._flat
+        args[12] = self._flat
         self._kernel_args = tuple(args)
 
     @property
@@ -283,7 +309,7 @@ class CollisionChecker:
                 sub_R = {k: v[:, :, todo] for k, v in R.items() if k in self._self_links}
                 sub_p = {k: v[:, todo] for k, v in p.items() if k in self._self_links}
                 valid[todo] = ~self._self_collision(sub_R, sub_p)
-        return CheckResult(valid, np.where(valid, env, 0.0))
+        return CheckResult(valid, np.where(valid, self._last_clearance, 0.0))
 
     def is_valid(self, q: np.ndarray) -> np.ndarray:
         return self.check(q).valid
@@ -308,6 +334,7 @@ class CollisionChecker:
         np.clip(flat, 0, self._flat.size - 1, out=flat)
         vals = self._flat.take(flat)
         vals -= self._env_margin
+        self._last_clearance = vals[self._env_counts].min(axis=0).astype(np.float64)
         return vals.min(axis=0).astype(np.float64)  # (N,) float64 for callers
 
     def _self_collision(self, R, p) -> np.ndarray:
@@ -346,8 +373,9 @@ class CollisionChecker:
         """(N, S, 3) world positions of the environment spheres (for rendering and the self filter)."""
         q = self.model.check_joint_array(q)
         R, p = self._kin.forward(q, dtype=np.float32)
-        G = self._centres(self._env, R, p, 1.0, np.zeros((3, 1), dtype=np.float32))
-        return np.transpose(G, (2, 0, 1))
+        G = self._centres(self._env, R, p, self._inv, self._offset).astype(np.float64)  # grid units
+        world = (G - self._offset.astype(np.float64)[None]) / self._inv
+        return np.transpose(world, (2, 0, 1))
 
     @property
     def env_radii(self) -> np.ndarray:

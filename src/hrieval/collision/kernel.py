@@ -7,7 +7,8 @@ tests compare the two), compiled with numba so the per-call cost of the small ba
 1. joint limits;
 2. forward kinematics of the kinematic tree (generic: any URDF's revolute/prismatic/fixed joints);
 3. world: for every sphere, the signed distance grid at the nearest cell centre minus (radius + grid error
-   bound + padding); the minimum is the clearance lower bound; <= 0 is a collision;
+   bound + padding); a minimum <= 0 is a collision; the minimum over the spheres that count for clearance
+   (``env_counts``) is the clearance lower bound;
 4. self: the capsules' world end points once per state; per body pair a bounding-sphere broad phase, then
    per capsule pair a bounding-sphere test and the exact segment–segment distance (Ericson 2005,
    §5.1.9), stopping at the first overlap.
@@ -120,7 +121,7 @@ def _segment_distance2(p1, q1, p2, q2) -> float:
 def check_states(
     Q, lower, upper,
     parent, R0, t0, joint, axis, prismatic,
-    env_link, env_center, env_margin,
+    env_link, env_center, env_margin, env_counts,
     grid, origin, inv_res, shape,
     cap_link, cap_a, cap_b, cap_r,
     body_link, body_center, body_radius,
@@ -155,7 +156,8 @@ def check_states(
         if not inside:
             continue
         _fk(Q[n], parent, R0, t0, joint, axis, prismatic, R, p)
-        dmin = np.inf
+        dmin = np.inf  # over all world spheres: validity
+        cmin = np.inf  # over the spheres that count for clearance
         for s in range(env_link.shape[0]):
             _world_point(R, p, env_link[s], env_center[s], w)
             ix = int((w[0] - origin[0]) * inv_res + 0.5)
@@ -165,6 +167,8 @@ def check_states(
             iy = min(max(iy, 0), ny - 1)
             iz = min(max(iz, 0), nz - 1)
             d = grid[(ix * ny + iy) * nz + iz] - env_margin[s]
+            if env_counts[s] and d < cmin:
+                cmin = d
             if d < dmin:
                 dmin = d
                 if dmin <= 0.0:
@@ -203,4 +207,4 @@ def check_states(
         if hit:
             continue
         valid[n] = True
-        clearance[n] = dmin
+        clearance[n] = cmin

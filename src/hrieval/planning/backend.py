@@ -39,6 +39,7 @@ from hrieval.planning.configs import (
     LBKPIECE1Config,
     PlannerConfig,
     PRMConfig,
+    PRMstarConfig,
     RRTstarConfig,
     SPARSConfig,
     planner_config,
@@ -185,7 +186,7 @@ class PlanningContext:
         if len(goals) == 0:
             return self._failure(config, PlanStatus.INVALID_GOAL, why, t0, seed)
 
-        planner, fresh = self._planner(config, reuse_roadmap)
+        planner, fresh = self._planner(config, reuse_roadmap, seed)
         self.ss.clear() if fresh else planner.clearQuery()
         self.ss.setPlanner(planner)
         self.ss.clearStartStates()
@@ -213,7 +214,10 @@ class PlanningContext:
             "goal_states": len(goals),
         }
         if hasattr(planner, "stats"):
-            extra.update(planner.stats())
+            st = planner.stats()
+            extra.update(st if isinstance(st, dict) else {
+                k: v for k, v in vars(st).items() if isinstance(v, int | float | str)
+            } if hasattr(st, "__dict__") else {})
         if status not in (PlanStatus.EXACT, PlanStatus.APPROXIMATE) or not self.ss.haveSolutionPath():
             reason = {PlanStatus.TIMEOUT: f"no solution within {time_limit:g} s"}.get(status, status.ompl_string)
             return self._failure(config, status, reason, t0, seed, plan_time=t_plan, extra=extra)
@@ -358,16 +362,16 @@ class PlanningContext:
             obj.setCostThreshold(ob.Cost(float("inf")))
         return obj
 
-    def _planner(self, config: PlannerConfig, reuse: bool):
+    def _planner(self, config: PlannerConfig, reuse: bool, seed: int | None):
         key = repr(config.settings())
         if reuse and config.multi_query and key in self._reusable:
             return self._reusable[key], False
-        planner = self._make_planner(config)
+        planner = self._make_planner(config, seed)
         if config.multi_query:
             self._reusable = {key: planner}
         return planner, True
 
-    def _make_planner(self, config: PlannerConfig):
+    def _make_planner(self, config: PlannerConfig, seed: int | None = None):
         si = self.si
         name = config.planner
         if isinstance(config, SPARSConfig):
@@ -379,7 +383,24 @@ class PlanningContext:
                 sparse_delta_fraction=config.sparse_delta_fraction,
                 dense_delta_fraction=config.dense_delta_fraction,
                 max_failures=config.max_failures,
+                seed=seed,
             )
+        if isinstance(config, PRMConfig | PRMstarConfig):
+            # OMPL's C++ PRM/PRM* call back into Python from a second thread while solve() holds the GIL
+            # (the nanobind bindings do not release it), which deadlocks: they run as single-threaded planners
+            # on OMPL's Planner API instead (hrieval.planning.prm, following OMPL's PRM.cpp).
+            from hrieval.planning.prm import PRM, PRMstar, interpolated_motion_fn
+
+            res = self.pipeline.longest_valid_segment_fraction * self.extent
+            kw = dict(
+                stop_on_first_solution=config.termination == "first_solution",
+                seed=seed,
+                valid_fn=lambda Q: self.checker.check(Q).valid,
+                motion_fn=interpolated_motion_fn(self.checker.all_valid, res),
+            )
+            if isinstance(config, PRMConfig):
+                return PRM(si, max_nearest_neighbors=config.max_nearest_neighbors, **kw)
+            return PRMstar(si, **kw)
         planner = getattr(og, name)(si)
         if hasattr(config, "range") and config.range > 0:
             planner.setRange(config.range)
@@ -391,8 +412,6 @@ class PlanningContext:
             if hasattr(config, "failed_expansion_score_factor"):
                 planner.setFailedExpansionCellScoreFactor(config.failed_expansion_score_factor)
             planner.setProjectionEvaluator(self._projection(config.projection))
-        if isinstance(config, PRMConfig):
-            planner.setMaxNearestNeighbors(config.max_nearest_neighbors)
         if isinstance(config, RRTstarConfig):
             planner.setRewireFactor(config.rewire_factor)
         if isinstance(config, BITstarConfig):

@@ -1,0 +1,122 @@
+"""The batched checker: compiled kernel = NumPy reference; conservative against coal on the real meshes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hrieval.collision.checker import CollisionChecker, first_joint_links
+from hrieval.errors import RobotModelError
+from hrieval.scene.field import DistanceGrid, grid_from_sdf
+from hrieval.scene.shapes import Box
+from hrieval.scene.world import experiment_world
+
+#: Documented margin of the sphere model's clearance below coal's exact distance (docs/conventions.md):
+#: sphere bulge <= 1.5 cm beyond a link's thickness (2 cm on the thin phone), plus the grid bound
+#: h*sqrt(3)/2 = 1.3 cm at 1.5 cm, plus k-means spheres whose centres sit near the shell.
+CLEARANCE_MARGIN_M = 0.065
+
+
+@pytest.fixture(scope="module", params=["E1", "E2", "E3"])
+def checker(request, ur3, ur3_spheres):
+    return CollisionChecker(ur3, ur3_spheres, experiment_world(request.param))
+
+
+def test_kernel_equals_numpy_reference(checker, ur3):
+    q = np.random.default_rng(5).uniform(ur3.lower, ur3.upper, (5000, 6))
+    a, b = checker.check(q), checker.check_reference(q)
+    np.testing.assert_array_equal(a.valid, b.valid)
+    np.testing.assert_allclose(a.clearance, b.clearance, atol=1e-5)
+    assert 0.05 < a.valid.mean() < 0.6  # the random states are a real mix of valid and invalid
+
+
+def test_clearance_is_zero_exactly_where_invalid(checker, ur3):
+    r = checker.check(np.random.default_rng(6).uniform(ur3.lower, ur3.upper, (2000, 6)))
+    assert np.all(r.clearance[~r.valid] == 0.0)
+    assert np.all(r.clearance[r.valid] > 0.0)
+
+
+def test_outside_joint_limits_is_invalid(checker, ur3):
+    q = np.random.default_rng(8).uniform(ur3.lower, ur3.upper, (500, 6))
+    ok = q[checker.check(q).valid][0]
+    out = ok.copy()
+    out[2] = ur3.upper[2] + 0.01  # the same state with the elbow just beyond its limit
+    assert checker.check(np.stack([ok, out])).valid.tolist() == [True, False]
+
+
+def test_rejects_wrong_shape(checker):
+    with pytest.raises(RobotModelError, match="shape"):
+        checker.check(np.zeros((4, 7)))
+
+
+def test_all_valid_matches_check(checker, ur3):
+    q = np.random.default_rng(7).uniform(ur3.lower, ur3.upper, (40, 6))
+    assert checker.all_valid(q) == bool(checker.check(q).valid.all())
+    good = np.tile(q[checker.check(q).valid][:1], (30, 1)) if checker.check(q).valid.any() else None
+    if good is not None:
+        assert checker.all_valid(good)
+
+
+def test_shoulder_counts_for_validity_not_clearance(ur3):
+    assert first_joint_links(ur3) == ("shoulder_link",)
+
+
+def test_dynamic_field_obstacle_sets_the_expected_clearance(ur3, ur3_spheres):
+    checker = CollisionChecker(ur3, ur3_spheres, experiment_world("E1"))
+    home = np.array([[0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]])
+    base = checker.check(home).clearance[0]
+    # A box placed 5 cm beyond the phone's surface along tool0 z (towards the person).
+    centres = checker.sphere_centres_world(home)[0]
+    radii = checker.env_radii
+    phone = np.array([b == "phone" for b in checker._env_bodies])
+    front = centres[phone][:, 0].max() + radii[phone].max()
+    box = Box("obstacle", np.array([front + 0.05 + 0.1, 0.0, centres[phone][:, 2].mean()]), np.array([0.1, 0.3, 0.3]))
+    grid = grid_from_sdf(checker.spec, box.signed_distance)
+    checker.set_dynamic_field(grid)
+    near = checker.check(home).clearance[0]
+    assert near < base
+    # The sphere model reports at most 5 cm (and at least 5 cm - one grid bound - the sphere bulge).
+    assert 0.05 - 2 * grid.error_bound - 0.03 <= near <= 0.05 + 1e-6
+    checker.set_dynamic_field(None)
+    assert checker.check(home).clearance[0] == pytest.approx(base)
+
+
+def test_dynamic_field_must_match_the_spec(ur3, ur3_spheres):
+    from hrieval.errors import SceneError
+    from hrieval.scene.field import GridSpec
+
+    checker = CollisionChecker(ur3, ur3_spheres, experiment_world("E1"))
+    other = GridSpec((0.0, 0.0, 0.0), (2, 2, 2), 0.5)
+    with pytest.raises(SceneError, match="different geometry"):
+        checker.set_dynamic_field(DistanceGrid(other, np.zeros((2, 2, 2), dtype=np.float32)))
+
+
+@pytest.mark.parametrize("posture", ["E1", "E2", "E3"])
+def test_sphere_model_never_calls_a_contact_free(ur3, ur3_spheres, posture):
+    """>= 10,000 random states per scene: every state the spheres call free is free for coal on the meshes."""
+    from hrieval.collision.exact import ExactChecker
+
+    world = experiment_world(posture)
+    checker = CollisionChecker(ur3, ur3_spheres, world)
+    exact = ExactChecker(ur3, ur3_spheres, world, clearance_ignore=checker.clearance_ignore)
+    rng = np.random.default_rng(11)
+    q = rng.uniform(ur3.lower, ur3.upper, (10_000, 6))
+    free = checker.check(q).valid
+    assert free.sum() > 500
+    contact = exact.contact(q[free])
+    assert not contact.contact.any(), f"spheres call {contact.contact.sum()} contact states free: {contact.body}"
+
+
+def test_clearance_is_below_coal_within_the_documented_margin(ur3, ur3_spheres):
+    from hrieval.collision.exact import ExactChecker
+
+    world = experiment_world("E2")
+    checker = CollisionChecker(ur3, ur3_spheres, world)
+    exact = ExactChecker(ur3, ur3_spheres, world, clearance_ignore=checker.clearance_ignore)
+    q = np.random.default_rng(12).uniform(ur3.lower, ur3.upper, (3000, 6))
+    r = checker.check(q)
+    q = q[r.valid][:150]
+    ours = r.clearance[r.valid][:150]
+    e = exact.check(q)
+    assert np.all(ours <= e.distance + 1e-9)
+    assert np.all(e.distance - ours <= CLEARANCE_MARGIN_M)

@@ -1,0 +1,104 @@
+"""Conservative geometry: spheres and capsules contain the meshes; grid lookups are lower bounds."""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from hrieval.robot.spheres import _geometry_mesh, fit_capsules, fit_spheres, robot_spheres
+from hrieval.scene.field import GridSpec, grid_from_sdf
+from hrieval.scene.shapes import Box, Capsule, signed_distance
+
+
+def _surface_points(mesh, n=4000, seed=0):
+    pts, _ = trimesh.sample.sample_surface(mesh, n, seed=seed)
+    return np.vstack([pts, mesh.vertices])
+
+
+def test_spheres_contain_every_link_surface(ur3, ur3_spheres):
+    fine = ur3_spheres.fine
+    body = np.array(fine.body)
+    for link, geoms in ur3.collision.items():
+        pts = _surface_points(trimesh.util.concatenate([_geometry_mesh(g) for g in geoms]))
+        c, r = fine.center[body == link], fine.radius[body == link]
+        d = np.linalg.norm(pts[:, None] - c[None], axis=2) - r[None]
+        assert d.min(axis=1).max() <= 1e-9, link
+
+
+def test_spheres_and_capsules_contain_the_phone(ur3_spheres):
+    phone = ur3_spheres.attached[0]
+    box = trimesh.creation.box(extents=phone.size)
+    box.apply_transform(phone.link_T_box)
+    pts = _surface_points(box)
+    body = np.array(ur3_spheres.fine.body)
+    c, r = ur3_spheres.fine.center[body == "phone"], ur3_spheres.fine.radius[body == "phone"]
+    assert (np.linalg.norm(pts[:, None] - c[None], axis=2) - r).min(axis=1).max() <= 1e-9
+    k = ur3_spheres.bodies.index("phone")
+    sel = ur3_spheres.capsule_body == k
+    caps = [Capsule("c", a, b, rr) for a, b, rr in zip(ur3_spheres.capsule_a[sel], ur3_spheres.capsule_b[sel],
+                                                        ur3_spheres.capsule_radius[sel], strict=True)]
+    assert signed_distance(tuple(caps), pts).max() <= 1e-9
+
+
+def test_capsules_contain_every_link_surface(ur3, ur3_spheres):
+    for k, name in enumerate(ur3_spheres.bodies):
+        if name not in ur3.collision:
+            continue
+        mesh = trimesh.util.concatenate([_geometry_mesh(g) for g in ur3.collision[name]])
+        sel = ur3_spheres.capsule_body == k
+        caps = tuple(Capsule("c", a, b, r) for a, b, r in zip(ur3_spheres.capsule_a[sel],
+                                                             ur3_spheres.capsule_b[sel],
+                                                             ur3_spheres.capsule_radius[sel], strict=True))
+        assert signed_distance(caps, _surface_points(mesh)).max() <= 1e-9, name
+
+
+def test_sphere_fit_of_a_box_is_conservative_and_tight():
+    box = trimesh.creation.box(extents=(0.3, 0.09, 0.09))
+    c, r = fit_spheres(np.asarray(box.vertices), np.asarray(box.faces))
+    pts = _surface_points(box)
+    assert (np.linalg.norm(pts[:, None] - c[None], axis=2) - r).min(axis=1).max() <= 1e-9
+    assert r.max() <= 0.5 * 0.09 + 0.015 + 1e-9  # the bulge target
+
+
+def test_capsule_fit_of_a_cylinder_hugs_it():
+    cyl = trimesh.creation.cylinder(radius=0.04, height=0.3, sections=48)
+    caps = fit_capsules(np.asarray(cyl.vertices), np.asarray(cyl.faces))
+    assert len(caps) == 1 and 0.04 <= caps[0][2] <= 0.05
+
+
+def test_sphere_cache_round_trip(ur3, tmp_path, monkeypatch):
+    from hrieval.robot.spheres import phone_at_tool0
+
+    monkeypatch.setenv("HRIEVAL_CACHE", str(tmp_path))
+    a = robot_spheres(ur3, attached=(phone_at_tool0(),))
+    assert list((tmp_path / "spheres").glob("*.npz"))
+    b = robot_spheres(ur3, attached=(phone_at_tool0(),))
+    np.testing.assert_array_equal(a.fine.center, b.fine.center)
+    np.testing.assert_array_equal(a.capsule_radius, b.capsule_radius)
+    assert a.body_pairs.tolist() == b.body_pairs.tolist()
+
+
+_SHAPES = (Capsule("arm", np.array([0.1, 0.0, 0.2]), np.array([0.5, 0.1, 0.3]), 0.05),
+           Box("box", np.array([-0.2, 0.2, 0.1]), np.array([0.1, 0.05, 0.1])))
+_SPEC = GridSpec.covering(np.array([-0.5, -0.5, -0.2]), np.array([0.7, 0.5, 0.6]), 0.02)
+_GRID = grid_from_sdf(_SPEC, lambda p: signed_distance(_SHAPES, p))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.tuples(st.floats(-0.5, 0.7), st.floats(-0.5, 0.5), st.floats(-0.2, 0.6)))
+def test_grid_lookup_is_within_its_error_bound(p):
+    p = np.array([p])
+    exact = signed_distance(_SHAPES, p)[0]
+    looked = _GRID.lookup(p)[0]
+    assert looked - _GRID.error_bound <= exact + 1e-6  # a lower bound after subtracting the bound
+    assert abs(looked - exact) <= _GRID.error_bound + 1e-6
+
+
+def test_grid_gradient_matches_finite_differences_of_the_sdf():
+    # Interior of the grid, away from the medial axis: central differences of the sampled field are unit length.
+    v = _GRID.values.astype(np.float64)
+    gx, gy, gz = np.gradient(v, _SPEC.resolution)
+    norm = np.sqrt(gx**2 + gy**2 + gz**2)[5:-5, 5:-5, 5:-5]
+    assert np.median(norm) == np.float64(np.median(norm)) and abs(np.median(norm) - 1.0) < 0.02
