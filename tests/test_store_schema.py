@@ -65,6 +65,18 @@ def test_foreign_sqlite_file_is_refused(tmp_path):
         open_store(db)
 
 
+def test_a_file_the_live_loop_wrote_first_is_accepted(tmp_path):
+    db = tmp_path / "hrieval.db"
+    conn = sqlite3.connect(db)
+    conn.execute("CREATE TABLE live_runs (run_id TEXT PRIMARY KEY)")
+    conn.execute("INSERT INTO live_runs VALUES ('x')")
+    conn.commit()
+    conn.close()
+    with open_store(db) as store:
+        assert store.schema_version == SCHEMA_VERSION
+        assert store.conn.execute("SELECT run_id FROM live_runs").fetchall() == [("x",)]
+
+
 def test_newer_schema_is_refused(tmp_path):
     db = tmp_path / "r.db"
     open_store(db).close()

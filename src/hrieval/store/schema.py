@@ -208,9 +208,11 @@ def schema_version(conn: sqlite3.Connection) -> int:
 
 def _check_application(conn: sqlite3.Connection, path: Path, version: int) -> None:
     tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
-    if version == 0 and tables:
+    # The live loop's own tables (hrieval.live.records.SQLiteSink) may be there first in ./hrieval.db.
+    foreign = {t for t in tables if not t.startswith(("live_", "sqlite_"))}
+    if version == 0 and foreign:
         raise StoreError(
-            f"{path} is an SQLite database but not an hrieval result database (tables: {', '.join(sorted(tables))})"
+            f"{path} is an SQLite database but not an hrieval result database (tables: {', '.join(sorted(foreign))})"
         )
     if version > 0:
         row = conn.execute("SELECT value FROM meta WHERE key = 'application'").fetchone() if "meta" in tables else None
