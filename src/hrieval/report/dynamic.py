@@ -140,9 +140,15 @@ def _figure(series: dict, path: Path, title: str) -> None:
     for r, inp in enumerate(inputs):
         for c, exp in enumerate(exps):
             ax = axes[r][c]
+            drawn = False
             for planner, ys in sorted(series[inp].get(exp, {}).items()):
                 y = np.array([np.nan if v is None else v for v in ys], float)
                 ax.plot(np.arange(1, len(y) + 1), y, marker="o", ms=2.5, lw=1.0, label=planner)
+                drawn |= bool(np.isfinite(y).any())
+            if not drawn:
+                msg = "no iteration with ≥ 2 solved plans"
+                ax.text(0.5, 0.5, msg, ha="center", va="center", transform=ax.transAxes)
+            ax.xaxis.get_major_locator().set_params(integer=True)
             ax.set_ylim(0, 1)
             ax.set_title(f"{exp} · {inp}")
             ax.set_xlabel("iteration")
