@@ -74,7 +74,7 @@ def test_a_file_the_live_loop_wrote_first_is_accepted(tmp_path):
     conn.close()
     with open_store(db) as store:
         assert store.schema_version == SCHEMA_VERSION
-        assert store.conn.execute("SELECT run_id FROM live_runs").fetchall() == [("x",)]
+        assert [tuple(r) for r in store.conn.execute("SELECT run_id FROM live_runs")] == [("x",)]
 
 
 def test_newer_schema_is_refused(tmp_path):
