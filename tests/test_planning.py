@@ -87,8 +87,10 @@ def test_colliding_pose_goal_is_invalid_goal(setups):
     assert r.status == PlanStatus.INVALID_GOAL and "invalid" in r.reason
 
 
-def test_disconnected_goal_times_out(setups):
-    """Free space = two bubbles around the start and the goal: no path exists, the planner times out."""
+@pytest.mark.parametrize(("planner", "expected"), [("RRTConnect", PlanStatus.APPROXIMATE), ("PRM", PlanStatus.TIMEOUT)])
+def test_disconnected_goal_is_not_solved(setups, planner, expected):
+    """Free space = two bubbles around the start and the goal: no path exists; OMPL's RRTConnect reports its
+    closest approach (APPROXIMATE), PRM times out; neither is a solution."""
     from hrieval.collision.checker import CollisionChecker
 
     s = setups("E1")
@@ -105,8 +107,9 @@ def test_disconnected_goal_times_out(setups):
         near |= np.einsum("ij,ij->i", pts - c, pts - c) < 0.12**2
     values = np.where(near, 1.0, -1.0).astype(np.float32).reshape(checker.spec.shape)
     checker.set_dynamic_field(DistanceGrid(checker.spec, values))
-    r = ctx.plan(Query(start, JointGoal(goal)), "RRTConnect", time_limit=0.3, seed=0)
-    assert r.status == PlanStatus.TIMEOUT and "0.3" in r.reason
+    r = ctx.plan(Query(start, JointGoal(goal)), planner, time_limit=0.3, seed=0)
+    assert r.status == expected and not r.solved
+    assert ("0.3 s" in r.reason) if expected == PlanStatus.TIMEOUT else ("not reached" in r.reason)
 
 
 def test_pipeline_switches(setups):

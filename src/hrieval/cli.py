@@ -87,6 +87,160 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
+def _tqdm_progress(desc: str):
+    from tqdm import tqdm
+
+    bar = {"bar": None}
+
+    def update(p) -> None:
+        if bar["bar"] is None:
+            bar["bar"] = tqdm(total=p.total, desc=desc, unit="run", dynamic_ncols=True)
+        b = bar["bar"]
+        b.n = p.done
+        b.set_postfix(failures=p.failures, skipped=p.skipped, refresh=False)
+        b.refresh()
+        if p.done >= p.total:
+            b.close()
+
+    return update
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from hrieval.campaign.runner import run_campaign
+    from hrieval.report import format_table1, write_report
+    from hrieval.report.analysis import analyse
+
+    summary = run_campaign(
+        args.scenario,
+        db_path=args.db,
+        runs=args.runs,
+        quick=args.quick,
+        workers=args.workers,
+        executor=args.executor,
+        scheduler=args.scheduler,
+        progress=None if args.no_progress else _tqdm_progress("campaign"),
+        reuse_roadmap=args.reuse_roadmap,
+        experiments=args.experiment or None,
+        planners=args.planner or None,
+        seed=args.seed,
+        time_limit=args.time_limit,
+    )
+    print(
+        f"campaign {summary.name!r} (id {summary.campaign_id}): {summary.runs_recorded} runs recorded, "
+        f"{summary.runs_skipped} already stored, {summary.failures} without an exact solution, "
+        f"{summary.wall_time_s:.1f} s on {summary.workers} {summary.executor} worker(s) -> {summary.db_path}"
+    )
+    print(format_table1(analyse(args.db, campaign=summary.campaign_id)))
+    if not args.no_report:
+        paths = write_report(args.db, args.report_dir, campaign=summary.campaign_id)
+        print(f"report: {getattr(paths, 'html', args.report_dir)}")
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from hrieval.report import format_table1, write_report
+    from hrieval.report.analysis import analyse
+
+    print(format_table1(analyse(args.db, campaign=args.campaign)))
+    paths = write_report(args.db, args.out, campaign=args.campaign)
+    print(f"report: {getattr(paths, 'html', args.out)}")
+    return 0
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from hrieval.store.export import export
+
+    for path in export(args.db, fmt=args.format, out=args.out, campaign=args.campaign):
+        print(path)
+    return 0
+
+
+def _cmd_sense(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from hrieval.perception import run_sense, write_stage_figure
+
+    report = run_sense(
+        args.experiment, args.input, args.frames, bag=args.bag, write_bag=args.write_bag, seed=args.seed
+    )
+    print(report.table())
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    for path in write_stage_figure([report], out / f"stage_times_{args.input}"):
+        print(f"figure: {path}")
+    return 0
+
+
+def _cmd_live(args: argparse.Namespace) -> int:
+    from hrieval.live import run_live
+
+    def show(event) -> None:
+        if event.kind == "plan":
+            d = event.data
+            m = d.get("metrics") or {}
+            t = (d.get("times_s") or {}).get("T")
+            print(
+                f"t={event.time_s:7.2f}s mode {d.get('mode')} it {d.get('sequence', '?'):>3} {d.get('status', '')!s:<13}"
+                + (f" T {t * 1e3:7.2f} ms" if isinstance(t, float) else "")
+                + (f" L {m['length']:.3f}" if isinstance(m.get("length"), float) else "")
+                + (f" clr {m['clearance_min']:.3f}" if isinstance(m.get("clearance_min"), float) else "")
+            )
+        elif event.kind in ("mode", "stop"):
+            print(f"t={event.time_s:7.2f}s {event.kind}: {event.data}")
+
+    summary = run_live(
+        args.experiment, args.planner, input=args.input, iterations=args.iterations, seed=args.seed,
+        db_path=args.db, on_event=None if args.quiet else show, realtime=args.realtime,
+    )
+    print(
+        f"{summary.plans} plans ({summary.solved} solved, {summary.completed} executed), {summary.stops} stops, "
+        f"{summary.replans} replans, {summary.collisions} executed samples in contact; scene update "
+        f"{summary.scene_update_hz:.1f} Hz ({summary.frames_dropped} of {summary.frames_received} frames dropped); "
+        f"metrics {summary.metrics_ms_mean:.2f} ms/plan; frame-to-plan p50 {summary.frame_to_plan_ms_p50:.1f} ms; "
+        f"min separation {summary.min_separation_m:.3f} m -> {summary.db_path}"
+    )
+    return 0
+
+
+def _cmd_dynamic(args: argparse.Namespace) -> int:
+    from hrieval.live import run_dynamic
+
+    def progress(label: str, done: int, total: int) -> None:
+        print(f"[{done}/{total}] {label}", flush=True)
+
+    summary = run_dynamic(quick=args.quick, db_path=args.db, progress=progress, out_dir=args.out)
+    for inp, rate in summary.update_rates.items():
+        print(f"scene update ({inp}): {rate.get('hz', float('nan')):.1f} Hz, median {rate.get('median_ms', 0):.1f} ms")
+    for f in summary.files:
+        print(f"report: {f}")
+    print(f"dynamic campaign done in {summary.wall_time_s:.0f} s -> {summary.db_path}")
+    return 0
+
+
+def _cmd_serve(args: argparse.Namespace) -> int:
+    import signal
+    import threading
+
+    from hrieval.server.app import serve
+
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    with serve(host=args.host, port=args.port, db_path=args.db, report_dir=args.report_dir) as bridge:
+        token = f"?token={bridge.token}" if bridge.token_required else ""
+        print(f"rosbridge v2 on ws://{bridge.host}:{bridge.port}  dashboard {bridge.page_url('/')}{token}  "
+              f"app {bridge.page_url('/app')}{token}", flush=True)
+        if args.experiment:
+            from hrieval.live.session import attach_to_bridge  # the live loop driven by the app
+
+            attach_to_bridge(bridge, experiment=args.experiment, planner=args.planner, input=args.input,
+                             db_path=args.db, stop=stop)
+        try:
+            stop.wait()
+        except KeyboardInterrupt:
+            pass
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from hrieval.planning.configs import PLANNERS
 
@@ -109,6 +263,74 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--reuse-roadmap", action="store_true", help="PRM/SPARS keep their roadmap across runs")
     plan.add_argument("--json", action="store_true", help="one JSON object per run")
     plan.set_defaults(func=_cmd_plan)
+
+    bench = sub.add_parser("bench", help="static campaign: E1-E3 x manoeuvres x planners x runs, stored + Table 1")
+    bench.add_argument("scenario", nargs="?", default="paper_static", help="scenario name or YAML/TOML file")
+    bench.add_argument("--quick", action="store_true", help="5 runs per series (the README's main job)")
+    bench.add_argument("--runs", type=int, default=None, help="runs per series (default: the scenario's, 50)")
+    bench.add_argument("--experiment", action="append", help="only these experiments (repeatable)")
+    bench.add_argument("--planner", action="append", help="only these planners (repeatable)")
+    bench.add_argument("--workers", type=int, default=None, help="parallel runs (default: one per core)")
+    bench.add_argument("--executor", choices=("local", "dask"), default="local")
+    bench.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786")
+    bench.add_argument("--reuse-roadmap", action="store_true", help="PRM/SPARS keep their roadmap per scene")
+    bench.add_argument("--seed", type=int, default=None, help="campaign seed (default: the scenario's)")
+    bench.add_argument("--time-limit", type=float, default=None, help="seconds per run (default: the scenario's)")
+    bench.add_argument("--db", default="hrieval.db", help="SQLite result file (default ./hrieval.db)")
+    bench.add_argument("--report-dir", default="report", help="where the HTML report goes (default report/)")
+    bench.add_argument("--no-report", action="store_true", help="do not write the report")
+    bench.add_argument("--no-progress", action="store_true", help="no progress bar")
+    bench.set_defaults(func=_cmd_bench)
+
+    report = sub.add_parser("report", help="Table 1, statistics, figures and an HTML page of a stored campaign")
+    report.add_argument("db", nargs="?", default="hrieval.db")
+    report.add_argument("--out", default="report")
+    report.add_argument("--campaign", default=None, help="campaign id or name (default: the last one)")
+    report.set_defaults(func=_cmd_report)
+
+    export = sub.add_parser("export", help="export a campaign as OMPL benchmark logs, CSV or Parquet")
+    export.add_argument("db", nargs="?", default="hrieval.db")
+    export.add_argument("--format", choices=("ompl", "csv", "parquet"), default="ompl")
+    export.add_argument("--out", default="logs")
+    export.add_argument("--campaign", default=None)
+    export.set_defaults(func=_cmd_export)
+
+    sense = sub.add_parser("sense", help="perception: scene update rate and stage times (synthetic Kinect or bag)")
+    sense.add_argument("--experiment", "-e", default="E2")
+    sense.add_argument("--input", choices=("depth", "pointcloud"), default="depth")
+    sense.add_argument("--frames", type=int, default=300)
+    sense.add_argument("--bag", default=None, help="read frames from a ROS 1/2 bag instead of rendering")
+    sense.add_argument("--write-bag", default=None, help="also write the rendered frames to this bag")
+    sense.add_argument("--seed", type=int, default=0)
+    sense.add_argument("--out", default="report", help="where the stage-time figure goes")
+    sense.set_defaults(func=_cmd_sense)
+
+    live = sub.add_parser("live", help="the paper's Algorithm 1 in a dynamic scene, every plan evaluated and stored")
+    live.add_argument("--experiment", "-e", default="E1")
+    live.add_argument("--planner", "-p", default="RRTConnect")
+    live.add_argument("--input", choices=("depth", "pointcloud"), default="depth")
+    live.add_argument("--iterations", type=int, default=100)
+    live.add_argument("--seed", type=int, default=0)
+    live.add_argument("--db", default="hrieval.db")
+    live.add_argument("--realtime", action="store_true", help="wall clock instead of the simulated clock")
+    live.add_argument("--quiet", action="store_true")
+    live.set_defaults(func=_cmd_live)
+
+    dyn = sub.add_parser("dynamic", help="dynamic campaign (paper Fig. 10): E1-E3 x planners x both inputs")
+    dyn.add_argument("--quick", action="store_true", help="fewer iterations")
+    dyn.add_argument("--db", default="hrieval.db")
+    dyn.add_argument("--out", default="report")
+    dyn.set_defaults(func=_cmd_dynamic)
+
+    srv = sub.add_parser("serve", help="rosbridge v2 endpoint + phone app (/app) + dashboard (/)")
+    srv.add_argument("--host", default="127.0.0.1", help="bind address (non-loopback requires the token)")
+    srv.add_argument("--port", type=int, default=9090)
+    srv.add_argument("--experiment", "-e", default=None, help="run the live loop for this experiment")
+    srv.add_argument("--planner", "-p", default="RRTConnect")
+    srv.add_argument("--input", choices=("depth", "pointcloud"), default="depth")
+    srv.add_argument("--db", default="hrieval.db")
+    srv.add_argument("--report-dir", default="report")
+    srv.set_defaults(func=_cmd_serve)
     return p
 
 

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hrieval.collision.kernel import check_motion as _check_motion
 from hrieval.collision.kernel import check_states
 from hrieval.robot.kinematics import Kinematics
 from hrieval.robot.model import RobotModel
@@ -192,6 +193,7 @@ class CollisionChecker:
         links = {self.model.link_names[g.link] for g in self._env + self._cap_groups}
         self._kin = Kinematics(model, sorted(links))
         self._kernel_args = self._build_kernel_args(env_keep, cap_pairs)
+        self.joint_reach = self._joint_reach()
         self._buf_valid = np.empty(256, dtype=np.bool_)
         self._buf_clear = np.empty(256)
 
@@ -293,6 +295,50 @@ class CollisionChecker:
         v = self._buf_valid[:n]
         check_states(q, *self._kernel_args, v, self._buf_clear[:n])
         return bool(v.all())
+
+    def check_motion(
+        self, qa: np.ndarray, qb: np.ndarray, *, max_step: float = 1.0, min_margin: float = 0.002
+    ) -> tuple[bool, int]:
+        """Certified check of the straight motion qa -> qb (dof,): (free, states checked).
+
+        Conservative advancement (see :func:`hrieval.collision.kernel.check_motion`): no state between the
+        checked ones can touch the world in the sphere model, unlike a fixed-resolution check;
+        self-collision is checked at every visited state. ``max_step`` caps each step as a fraction of the
+        motion.
+        """
+        ok, n = _check_motion(
+            np.ascontiguousarray(qa, dtype=np.float64),
+            np.ascontiguousarray(qb, dtype=np.float64),
+            self.joint_reach,
+            float(min_margin),
+            float(max_step),
+            *self._kernel_args,
+        )
+        return bool(ok), int(n)
+
+    def _joint_reach(self) -> np.ndarray:
+        """(dof,) bound of the distance from joint j's origin of anything joint j moves (spheres, capsules)."""
+        m, sp = self.model, self.spheres
+        points = [(int(li), c, r) for li, c, r in zip(sp.fine.link, sp.fine.center, sp.fine.radius, strict=True)]
+        cap_link = sp.body_link[sp.capsule_body]
+        for li, a, b, r in zip(cap_link, sp.capsule_a, sp.capsule_b, sp.capsule_radius, strict=True):
+            points += [(int(li), a, r), (int(li), b, r)]
+        reach = np.zeros(m.dof)
+        for li, c, r in points:
+            chain = []
+            i = li
+            while i >= 0:
+                chain.append(i)
+                i = int(m.link_parent[i])
+            chain.reverse()  # root ... li
+            for k, link in enumerate(chain):
+                j = int(m.link_joint[link])
+                if j < 0:
+                    continue
+                # The joint's origin is link's frame origin; sum the translations after it, plus |c| + r.
+                d = sum(float(np.linalg.norm(m.parent_T_link[x][:3, 3])) for x in chain[k + 1 :])
+                reach[j] = max(reach[j], d + float(np.linalg.norm(c)) + float(r))
+        return reach
 
     def check_reference(self, q: np.ndarray) -> CheckResult:
         """The same as :meth:`check`, computed with NumPy (the reference implementation)."""

@@ -157,8 +157,14 @@ class ExactChecker:
             if out[n]:
                 continue
             for i, j in self._pairs:
-                if coal.collide(self._bodies[i][2], tfs[i], self._bodies[j][2], tfs[j], coal.CollisionRequest(),
-                                coal.CollisionResult()):
+                if coal.collide(
+                    self._bodies[i][2],
+                    tfs[i],
+                    self._bodies[j][2],
+                    tfs[j],
+                    coal.CollisionRequest(),
+                    coal.CollisionResult(),
+                ):
                     out[n], who[n] = True, f"{self._bodies[i][0]}/{self._bodies[j][0]}"
                     break
         return ContactResult(out, tuple(who))

@@ -208,3 +208,144 @@ def check_states(
             continue
         valid[n] = True
         clearance[n] = cmin
+
+
+@njit(cache=True, nogil=True)
+def _state_margins(
+    q, lower, upper,
+    parent, R0, t0, joint, axis, prismatic,
+    env_link, env_center, env_margin,
+    grid, origin, inv_res, shape,
+    cap_link, cap_a, cap_b, cap_r,
+    body_link, body_center, body_radius,
+    pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b,
+    R, p, ends_a, ends_b,
+):  # fmt: skip
+    """(world margin over all spheres, self margin over tested pairs) of one state; <= 0 means invalid.
+
+    Both are lower bounds of the true gaps (spheres contain the links; the grid term is a lower bound; capsule
+    pairs are exact segment distances minus radii; far body pairs contribute their bounding-sphere gap).
+    """
+    dof = q.shape[0]
+    for j in range(dof):
+        if q[j] < lower[j] or q[j] > upper[j]:
+            return -1.0, -1.0
+    _fk(q, parent, R0, t0, joint, axis, prismatic, R, p)
+    nx, ny, nz = shape[0], shape[1], shape[2]
+    w = np.empty(3)
+    dmin = np.inf
+    for s in range(env_link.shape[0]):
+        _world_point(R, p, env_link[s], env_center[s], w)
+        ix = min(max(int((w[0] - origin[0]) * inv_res + 0.5), 0), nx - 1)
+        iy = min(max(int((w[1] - origin[1]) * inv_res + 0.5), 0), ny - 1)
+        iz = min(max(int((w[2] - origin[2]) * inv_res + 0.5), 0), nz - 1)
+        d = grid[(ix * ny + iy) * nz + iz] - env_margin[s]
+        if d < dmin:
+            dmin = d
+            if dmin <= 0.0:
+                return dmin, 0.0
+    for ci in range(cap_link.shape[0]):
+        _world_point(R, p, cap_link[ci], cap_a[ci], ends_a[ci])
+        _world_point(R, p, cap_link[ci], cap_b[ci], ends_b[ci])
+    smin = np.inf
+    wa = np.empty(3)
+    wb = np.empty(3)
+    for k in range(pair_body_a.shape[0]):
+        ba, bb = pair_body_a[k], pair_body_b[k]
+        _world_point(R, p, body_link[ba], body_center[ba], wa)
+        _world_point(R, p, body_link[bb], body_center[bb], wb)
+        dx, dy, dz = wa[0] - wb[0], wa[1] - wb[1], wa[2] - wb[2]
+        gap = np.sqrt(dx * dx + dy * dy + dz * dz) - body_radius[ba] - body_radius[bb]
+        if gap >= smin:
+            continue
+        if gap > 0.0:
+            smin = gap  # the bodies' bounding spheres are apart: their gap bounds the capsule gaps from below
+            continue
+        for m in range(pair_start[k], pair_start[k + 1]):
+            ca, cb = pair_cap_a[m], pair_cap_b[m]
+            g = np.sqrt(_segment_distance2(ends_a[ca], ends_b[ca], ends_a[cb], ends_b[cb])) - cap_r[ca] - cap_r[cb]
+            if g < smin:
+                smin = g
+                if smin <= 0.0:
+                    return dmin, smin
+    return dmin, smin
+
+
+@njit(cache=True, nogil=True)
+def check_motion(
+    qa, qb, reach, min_margin, max_step,
+    lower, upper,
+    parent, R0, t0, joint, axis, prismatic,
+    env_link, env_center, env_margin, env_counts,
+    grid, origin, inv_res, shape,
+    cap_link, cap_a, cap_b, cap_r,
+    body_link, body_center, body_radius,
+    pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b,
+):  # fmt: skip
+    """Certified check of the straight joint motion qa -> qb (conservative advancement); returns (ok, states).
+
+    A joint step dq moves every point of the robot by at most ``sum_j |dq_j| * reach[j]`` (reach[j] bounds
+    the distance of anything joint j moves from joint j's origin). From a state whose world margin is c_w,
+    the motion is therefore free of the world for a further ``c_w / L`` of the segment
+    (L = sum_j |qb_j - qa_j| * reach[j]). World margins below ``min_margin`` count as contact, which bounds
+    the number of steps. Self-collision is checked at every visited state; ``max_step`` caps a step (a
+    fraction of the segment) so the states are never sparser than the discrete check's.
+    """
+    dof = qa.shape[0]
+    L = 0.0
+    for j in range(dof):
+        L += abs(qb[j] - qa[j]) * reach[j]
+    Lk = parent.shape[0]
+    R = np.empty((Lk, 3, 3))
+    p = np.empty((Lk, 3))
+    C = cap_link.shape[0]
+    ends_a = np.empty((C, 3))
+    ends_b = np.empty((C, 3))
+    q = np.empty(dof)
+    t = 0.0
+    states = 0
+    while True:
+        for j in range(dof):
+            q[j] = qa[j] + (qb[j] - qa[j]) * t
+        cw, cs = _state_margins(
+            q,
+            lower,
+            upper,
+            parent,
+            R0,
+            t0,
+            joint,
+            axis,
+            prismatic,
+            env_link,
+            env_center,
+            env_margin,
+            grid,
+            origin,
+            inv_res,
+            shape,
+            cap_link,
+            cap_a,
+            cap_b,
+            cap_r,
+            body_link,
+            body_center,
+            body_radius,
+            pair_body_a,
+            pair_body_b,
+            pair_start,
+            pair_cap_a,
+            pair_cap_b,
+            R,
+            p,
+            ends_a,
+            ends_b,
+        )
+        states += 1
+        if cw <= min_margin or cs <= 0.0:
+            return False, states
+        c = cw
+        if t >= 1.0:
+            return True, states
+        step = max_step if L <= 0.0 else min(max_step, c / L)
+        t = min(1.0, t + step)

@@ -11,8 +11,9 @@ A plan follows MoveIt's OMPL pipeline, each stage timed on its own (T = ppt + it
 3. **it** — ``PathGeometric.interpolate(max(10, round(L / (extent / 100))))``, MoveIt's waypoint rule;
 4. **pt** — one batched validity + clearance call on the final waypoints, tool0 FK and the metrics.
 
-Motion checking interpolates a motion at the longest valid segment (``longest_valid_segment_fraction``
-× the space's maximum extent, MoveIt's 0.005 by default) and checks all its states in one call.
+Motion checking is certified rather than discrete: conservative advancement steps along the motion by the
+distance the robot may move before it could touch anything (clearance / the joints' reach), and never by
+more than the longest valid segment (``longest_valid_segment_fraction`` × the max extent, MoveIt's 0.005).
 """
 
 from __future__ import annotations
@@ -61,6 +62,9 @@ class PipelineConfig:
     """Densify the final path with MoveIt's waypoint rule."""
     longest_valid_segment_fraction: float = 0.005
     """Motion-check resolution as a fraction of the space's maximum extent (MoveIt's default)."""
+    motion_check: Literal["certified", "discrete"] = "certified"
+    """"certified": conservative advancement, no state between checks touches the world (default);
+    "discrete": MoveIt/OMPL's fixed-resolution check at the longest valid segment (faster, can miss)."""
     min_waypoints: int = 10
     """MoveIt's minimum_waypoint_count."""
     max_segment_fraction: float = 0.01
@@ -88,10 +92,16 @@ class _ValidityChecker(ob.StateValidityChecker):
 
 
 class _BatchMotionValidator(ob.MotionValidator):
-    """checkMotion(a, b): every state at the longest-valid-segment resolution, in one batched call."""
+    """checkMotion(a, b): a certified check of the whole straight motion in one compiled call.
 
-    def __init__(self, si, checker: CollisionChecker, dof: int, resolution: float) -> None:
+    Conservative advancement (:meth:`CollisionChecker.check_motion`) steps by the clearance, so no state
+    between the checked ones collides (in the sphere/capsule model), and never by more than the
+    longest valid segment.
+    """
+
+    def __init__(self, si, checker: CollisionChecker, dof: int, resolution: float, certified: bool = True) -> None:
         super().__init__(si)
+        self._certified = certified
         self._checker = checker
         self._dof = dof
         self._inv_resolution = 1.0 / resolution
@@ -102,15 +112,17 @@ class _BatchMotionValidator(ob.MotionValidator):
     def checkMotion(self, s1, s2) -> bool:
         d = self._dof
         a = np.array([s1[i] for i in range(d)])
-        delta = np.array([s2[i] for i in range(d)]) - a
+        b = np.array([s2[i] for i in range(d)])
+        delta = b - a
         n = max(1, math.ceil(math.sqrt(float(delta @ delta)) * self._inv_resolution))
-        t = self._steps.get(n)
-        if t is None:
-            t = self._steps[n] = (np.arange(1, n + 1) / n)[:, None]
         self.calls += 1
-        self.states += n
-        # s1 is valid already (OMPL's contract); s2 is included.
-        return self._checker.all_valid(a + delta * t)
+        if not self._certified:  # s1 is valid already (OMPL's contract); s2 is included
+            self.states += n
+            return self._checker.all_valid(a + delta * (np.arange(1, n + 1) / n)[:, None])
+        # Certified: conservative advancement between states, at most the discrete resolution per step.
+        ok, checked = self._checker.check_motion(a, b, max_step=1.0 / n)
+        self.states += checked
+        return ok
 
 
 @contextlib.contextmanager
@@ -150,7 +162,13 @@ class PlanningContext:
         self.ss.setStateValidityChecker(self._svc)
         self.extent = float(self.si.getMaximumExtent())
         self.si.setStateValidityCheckingResolution(pipeline.longest_valid_segment_fraction)
-        self._mv = _BatchMotionValidator(self.si, checker, dof, pipeline.longest_valid_segment_fraction * self.extent)
+        self._mv = _BatchMotionValidator(
+            self.si,
+            checker,
+            dof,
+            pipeline.longest_valid_segment_fraction * self.extent,
+            certified=pipeline.motion_check == "certified",
+        )
         self.si.setMotionValidator(self._mv)
         self.si.setup()  # not ss.setup(): with no goal yet, it would pick a default planner for a null goal
         self._ik = InverseKinematics(self.model)
@@ -215,9 +233,13 @@ class PlanningContext:
         }
         if hasattr(planner, "stats"):
             st = planner.stats()
-            extra.update(st if isinstance(st, dict) else {
-                k: v for k, v in vars(st).items() if isinstance(v, int | float | str)
-            } if hasattr(st, "__dict__") else {})
+            extra.update(
+                st
+                if isinstance(st, dict)
+                else {k: v for k, v in vars(st).items() if isinstance(v, int | float | str)}
+                if hasattr(st, "__dict__")
+                else {}
+            )
         if status not in (PlanStatus.EXACT, PlanStatus.APPROXIMATE) or not self.ss.haveSolutionPath():
             reason = {PlanStatus.TIMEOUT: f"no solution within {time_limit:g} s"}.get(status, status.ompl_string)
             return self._failure(config, status, reason, t0, seed, plan_time=t_plan, extra=extra)
@@ -392,11 +414,18 @@ class PlanningContext:
             from hrieval.planning.prm import PRM, PRMstar, interpolated_motion_fn
 
             res = self.pipeline.longest_valid_segment_fraction * self.extent
+            if self.pipeline.motion_check == "certified":
+
+                def motion_fn(a, b, _res=res):
+                    n = max(1, math.ceil(float(np.linalg.norm(b - a)) / _res))
+                    return self.checker.check_motion(a, b, max_step=1.0 / n)[0]
+            else:
+                motion_fn = interpolated_motion_fn(self.checker.all_valid, res)
             kw = dict(
                 stop_on_first_solution=config.termination == "first_solution",
                 seed=seed,
                 valid_fn=lambda Q: self.checker.check(Q).valid,
-                motion_fn=interpolated_motion_fn(self.checker.all_valid, res),
+                motion_fn=motion_fn,
             )
             if isinstance(config, PRMConfig):
                 return PRM(si, max_nearest_neighbors=config.max_nearest_neighbors, **kw)

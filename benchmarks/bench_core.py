@@ -1,0 +1,117 @@
+"""Benchmarks of the planning core (issue: planning and evaluation core).
+
+Prints, with medians, against the goals and the paper's reference figures side by side:
+
+1. batched validity + clearance on the static scenes E1-E3, states/s on one core (batches of 1,000), with
+   coal's exact mesh distance on the same states for the ratio;
+2. planning time medians of RRTConnect, RRT and KPIECE1 on the six manoeuvres (30 runs each): ppt (the
+   planner's solve) and T = ppt + it + st + pt;
+3. all metrics of one plan on its interpolated path (the checker call for clearance included).
+
+    python benchmarks/bench_core.py            # about 2 minutes
+    python benchmarks/bench_core.py --runs 5   # quicker
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+
+import numpy as np
+
+os.environ.setdefault("NB_LEAK_CHECK", "0")
+
+
+def _median_time(fn, reps: int) -> float:
+    ts = []
+    for _ in range(reps):
+        t = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t)
+    return float(np.median(ts))
+
+
+def bench_checker(batches: int) -> None:
+    from hrieval.collision.checker import CollisionChecker
+    from hrieval.collision.exact import ExactChecker
+    from hrieval.robot.model import load_robot
+    from hrieval.robot.spheres import phone_at_tool0, robot_spheres
+    from hrieval.scene.world import experiment_world
+
+    model = load_robot("ur3")
+    spheres = robot_spheres(model, attached=(phone_at_tool0(),))
+    print("\n1. Batched validity + clearance, one core, batches of 1,000 (goal >= 1,000,000 states/s)")
+    print(f"   {'scene':<6}{'kernel states/s':>18}{'numpy ref states/s':>20}{'coal exact states/s':>21}{'ratio':>9}")
+    for posture in ("E1", "E2", "E3"):
+        world = experiment_world(posture)
+        checker = CollisionChecker(model, spheres, world)
+        exact = ExactChecker(model, spheres, world, clearance_ignore=checker.clearance_ignore)
+        rng = np.random.default_rng(0)
+        qs = [rng.uniform(model.lower, model.upper, (1000, 6)) for _ in range(batches)]
+        checker.check(qs[0])  # compile / load the cached kernel
+        it = iter(qs * 3)
+        t_kernel = _median_time(lambda: checker.check(next(it)), batches)
+        it2 = iter(qs * 3)
+        t_numpy = _median_time(lambda: checker.check_reference(next(it2)), max(3, batches // 4))
+        few = qs[0][:40]
+        t_exact = _median_time(lambda: exact.check(few), 3) / len(few)
+        kernel_rate = 1000 / t_kernel
+        print(f"   {posture:<6}{kernel_rate:>18,.0f}{1000 / t_numpy:>20,.0f}{1 / t_exact:>21,.0f}"
+              f"{kernel_rate * t_exact:>8,.0f}x")
+
+
+def bench_planning(runs: int) -> dict:
+    from hrieval.planning.experiment import setup_experiment
+
+    goals = {"RRTConnect": 2.0, "RRT": 5.0, "KPIECE1": 10.0}
+    paper = {"RRTConnect": None, "RRT": 20.0, "KPIECE1": 84.0}
+    ppt: dict[str, list[float]] = {p: [] for p in goals}
+    total: dict[str, list[float]] = {p: [] for p in goals}
+    solved: dict[str, int] = dict.fromkeys(goals, 0)
+    setups = [setup_experiment(e) for e in ("E1", "E2", "E3")]
+    for s in setups:  # warm-up: kernel load, first planner allocation
+        s.context.plan(s.queries[0], "RRTConnect", seed=0)
+    for planner in goals:
+        for s in setups:
+            for q in s.queries:
+                for k in range(runs):
+                    r = s.context.plan(q, planner, seed=1000 + k, time_limit=5.0)
+                    solved[planner] += r.solved
+                    ppt[planner].append(r.times.plan * 1e3)
+                    total[planner].append(r.times.total * 1e3)
+    n = 6 * runs
+    print(f"\n2. Planning time on the six manoeuvres, {runs} runs each ({n} plans per planner), medians")
+    print(f"   {'planner':<12}{'ppt ms':>9}{'goal':>8}{'T ms':>9}{'paper T ms':>12}{'solved':>9}")
+    for p in goals:
+        ref = "-" if paper[p] is None else f"{paper[p]:.0f}"
+        mark = "ok" if np.median(ppt[p]) <= goals[p] else "MISSED"
+        print(f"   {p:<12}{np.median(ppt[p]):>9.2f}{'<= ' + format(goals[p], 'g'):>8}{np.median(total[p]):>9.2f}"
+              f"{ref:>12}{solved[p]:>6}/{n}  {mark}")
+    return {"setups": setups}
+
+
+def bench_metrics(setups) -> None:
+    s = setups[1]
+    r = s.context.plan(s.queries[0], "RRTConnect", seed=7)
+    path = r.path
+    t = _median_time(lambda: s.context.evaluate(path), 2000)
+    print(f"\n3. All metrics of one plan ({len(path)} interpolated waypoints, clearance via the checker): "
+          f"median {t * 1e3:.3f} ms (goal <= 0.2 ms; paper 2.11 ms) -> {2.11e-3 / t:.0f}x the paper")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=30, help="runs per manoeuvre and planner (default 30)")
+    ap.add_argument("--batches", type=int, default=200, help="checker batches of 1,000 states (default 200)")
+    args = ap.parse_args()
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+          f"Python {platform.python_version()}, one process")
+    bench_checker(args.batches)
+    out = bench_planning(args.runs)
+    bench_metrics(out["setups"])
+
+
+if __name__ == "__main__":
+    main()
