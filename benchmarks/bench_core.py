@@ -52,14 +52,16 @@ def bench_checker(batches: int) -> None:
         qs = [rng.uniform(model.lower, model.upper, (1000, 6)) for _ in range(batches)]
         checker.check(qs[0])  # compile / load the cached kernel
         it = iter(qs * 3)
-        t_kernel = _median_time(lambda: checker.check(next(it)), batches)
+        t_kernel = _median_time(lambda c=checker, i=it: c.check(next(i)), batches)
         it2 = iter(qs * 3)
-        t_numpy = _median_time(lambda: checker.check_reference(next(it2)), max(3, batches // 4))
+        t_numpy = _median_time(lambda c=checker, i=it2: c.check_reference(next(i)), max(3, batches // 4))
         few = qs[0][:40]
-        t_exact = _median_time(lambda: exact.check(few), 3) / len(few)
+        t_exact = _median_time(lambda e=exact, f=few: e.check(f), 3) / len(few)
         kernel_rate = 1000 / t_kernel
-        print(f"   {posture:<6}{kernel_rate:>18,.0f}{1000 / t_numpy:>20,.0f}{1 / t_exact:>21,.0f}"
-              f"{kernel_rate * t_exact:>8,.0f}x")
+        print(
+            f"   {posture:<6}{kernel_rate:>18,.0f}{1000 / t_numpy:>20,.0f}{1 / t_exact:>21,.0f}"
+            f"{kernel_rate * t_exact:>8,.0f}x"
+        )
 
 
 def bench_planning(runs: int) -> dict:
@@ -87,8 +89,10 @@ def bench_planning(runs: int) -> dict:
     for p in goals:
         ref = "-" if paper[p] is None else f"{paper[p]:.0f}"
         mark = "ok" if np.median(ppt[p]) <= goals[p] else "MISSED"
-        print(f"   {p:<12}{np.median(ppt[p]):>9.2f}{'<= ' + format(goals[p], 'g'):>8}{np.median(total[p]):>9.2f}"
-              f"{ref:>12}{solved[p]:>6}/{n}  {mark}")
+        print(
+            f"   {p:<12}{np.median(ppt[p]):>9.2f}{'<= ' + format(goals[p], 'g'):>8}{np.median(total[p]):>9.2f}"
+            f"{ref:>12}{solved[p]:>6}/{n}  {mark}"
+        )
     return {"setups": setups}
 
 
@@ -97,8 +101,10 @@ def bench_metrics(setups) -> None:
     r = s.context.plan(s.queries[0], "RRTConnect", seed=7)
     path = r.path
     t = _median_time(lambda: s.context.evaluate(path), 2000)
-    print(f"\n3. All metrics of one plan ({len(path)} interpolated waypoints, clearance via the checker): "
-          f"median {t * 1e3:.3f} ms (goal <= 0.2 ms; paper 2.11 ms) -> {2.11e-3 / t:.0f}x the paper")
+    print(
+        f"\n3. All metrics of one plan ({len(path)} interpolated waypoints, clearance via the checker): "
+        f"median {t * 1e3:.3f} ms (goal <= 0.2 ms; paper 2.11 ms) -> {2.11e-3 / t:.0f}x the paper"
+    )
 
 
 def main() -> None:
@@ -106,8 +112,10 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=30, help="runs per manoeuvre and planner (default 30)")
     ap.add_argument("--batches", type=int, default=200, help="checker batches of 1,000 states (default 200)")
     args = ap.parse_args()
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-          f"Python {platform.python_version()}, one process")
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"Python {platform.python_version()}, one process"
+    )
     bench_checker(args.batches)
     out = bench_planning(args.runs)
     bench_metrics(out["setups"])

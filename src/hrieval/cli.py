@@ -6,6 +6,7 @@ User errors (:class:`hrieval.errors.HrievalError`) are caught once here, printed
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -17,10 +18,6 @@ from hrieval.errors import HrievalError
 
 def _quiet_native_leaks() -> None:
     # nanobind reports "leaked instances" of OMPL objects at interpreter exit: harmless, noisy.
-    try:
-        import nanobind  # noqa: F401
-    except ImportError:
-        pass
     os.environ.setdefault("NB_LEAK_CHECK", "0")
 
 
@@ -56,13 +53,23 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         t = r.times
         if args.json:
             out = {
-                "experiment": rec.experiment, "query": rec.query, "run": rec.run, "seed": rec.seed,
-                "planner": r.planner, "status": r.status.name, "reason": r.reason,
+                "experiment": rec.experiment,
+                "query": rec.query,
+                "run": rec.run,
+                "seed": rec.seed,
+                "planner": r.planner,
+                "status": r.status.name,
+                "reason": r.reason,
                 "times_s": {"T": t.total, "ppt": t.plan, "it": t.interpolate, "st": t.simplify, "pt": t.process},
-                "metrics": None if r.metrics is None else {
-                    "length": r.metrics.length, "smoothness": r.metrics.smoothness,
-                    "clearance_mean": r.metrics.clearance_mean, "clearance_min": r.metrics.clearance_min,
-                    "tcp_length_m": r.metrics.tcp_length_m, "correct": r.metrics.correct,
+                "metrics": None
+                if r.metrics is None
+                else {
+                    "length": r.metrics.length,
+                    "smoothness": r.metrics.smoothness,
+                    "clearance_mean": r.metrics.clearance_mean,
+                    "clearance_min": r.metrics.clearance_min,
+                    "tcp_length_m": r.metrics.tcp_length_m,
+                    "correct": r.metrics.correct,
                     "waypoints": r.metrics.waypoints,
                 },
             }
@@ -160,9 +167,7 @@ def _cmd_sense(args: argparse.Namespace) -> int:
 
     from hrieval.perception import run_sense, write_stage_figure
 
-    report = run_sense(
-        args.experiment, args.input, args.frames, bag=args.bag, write_bag=args.write_bag, seed=args.seed
-    )
+    report = run_sense(args.experiment, args.input, args.frames, bag=args.bag, write_bag=args.write_bag, seed=args.seed)
     print(report.table())
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -180,7 +185,8 @@ def _cmd_live(args: argparse.Namespace) -> int:
             m = d.get("metrics") or {}
             t = (d.get("times_s") or {}).get("T")
             print(
-                f"t={event.time_s:7.2f}s mode {d.get('mode')} it {d.get('sequence', '?'):>3} {d.get('status', '')!s:<13}"
+                f"t={event.time_s:7.2f}s mode {d.get('mode')} it {d.get('sequence', '?'):>3} "
+                f"{d.get('status', '')!s:<13}"
                 + (f" T {t * 1e3:7.2f} ms" if isinstance(t, float) else "")
                 + (f" L {m['length']:.3f}" if isinstance(m.get("length"), float) else "")
                 + (f" clr {m['clearance_min']:.3f}" if isinstance(m.get("clearance_min"), float) else "")
@@ -189,8 +195,14 @@ def _cmd_live(args: argparse.Namespace) -> int:
             print(f"t={event.time_s:7.2f}s {event.kind}: {event.data}")
 
     summary = run_live(
-        args.experiment, args.planner, input=args.input, iterations=args.iterations, seed=args.seed,
-        db_path=args.db, on_event=None if args.quiet else show, realtime=args.realtime,
+        args.experiment,
+        args.planner,
+        input=args.input,
+        iterations=args.iterations,
+        seed=args.seed,
+        db_path=args.db,
+        on_event=None if args.quiet else show,
+        realtime=args.realtime,
     )
     print(
         f"{summary.plans} plans ({summary.solved} solved, {summary.completed} executed), {summary.stops} stops, "
@@ -227,17 +239,19 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     with serve(host=args.host, port=args.port, db_path=args.db, report_dir=args.report_dir) as bridge:
         token = f"?token={bridge.token}" if bridge.token_required else ""
-        print(f"rosbridge v2 on ws://{bridge.host}:{bridge.port}  dashboard {bridge.page_url('/')}{token}  "
-              f"app {bridge.page_url('/app')}{token}", flush=True)
+        print(
+            f"rosbridge v2 on ws://{bridge.host}:{bridge.port}  dashboard {bridge.page_url('/')}{token}  "
+            f"app {bridge.page_url('/app')}{token}",
+            flush=True,
+        )
         if args.experiment:
             from hrieval.live.session import attach_to_bridge  # the live loop driven by the app
 
-            attach_to_bridge(bridge, experiment=args.experiment, planner=args.planner, input=args.input,
-                             db_path=args.db, stop=stop)
-        try:
+            attach_to_bridge(
+                bridge, experiment=args.experiment, planner=args.planner, input=args.input, db_path=args.db, stop=stop
+            )
+        with contextlib.suppress(KeyboardInterrupt):
             stop.wait()
-        except KeyboardInterrupt:
-            pass
     return 0
 
 

@@ -20,7 +20,8 @@ clearance (``clearance_ignore``).
 ``check`` runs the compiled kernel of :mod:`hrieval.collision.kernel` (numba); ``check_reference`` is the
 NumPy implementation of the same model, kept as the reference the tests compare the kernel against.
 
-Data layout of the NumPy path: sphere centres are produced directly in grid units, (S, 3, N), by one matrix product per link
+Data layout of the NumPy path: sphere centres are produced directly in grid units, (S, 3, N), by one matrix
+product per link
 on the column-major rotations of :mod:`hrieval.robot.kinematics`, so one integer conversion and one ``take``
 read the whole batch; index arithmetic is int32 and distances stay float32.
 """
@@ -199,7 +200,6 @@ class CollisionChecker:
 
     def _build_kernel_args(self, env_keep: np.ndarray, cap_pairs: list[tuple[int, int]]) -> tuple:
         m, sp = self.model, self.spheres
-        L = len(m.link_names)
         R0 = m.parent_T_link[:, :3, :3].copy()
         t0 = m.parent_T_link[:, :3, 3].copy()
         env_margin = sp.fine.radius[env_keep] + self._static.error_bound + self.padding

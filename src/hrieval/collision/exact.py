@@ -123,7 +123,7 @@ class ExactChecker:
         self._kin = Kinematics(model)
         # Bounding sphere of each body in its link frame, to skip far world shapes in contact tests.
         self._bound = []
-        for name, _, geom, T in self._bodies:
+        for name, _, _, T in self._bodies:
             if name in {a.name for a in spheres.attached}:
                 size = next(a.size for a in spheres.attached if a.name == name)
                 self._bound.append((T[:3, 3].copy(), 0.5 * float(np.linalg.norm(size))))

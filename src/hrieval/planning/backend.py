@@ -360,10 +360,7 @@ class PlanningContext:
             bad = self._diagnose(q)
             return (np.zeros((0, self.dof)), f"goal state invalid: {bad}") if bad else (q, "")
         if isinstance(goal, PoseGoal):
-            if goal.link != "tool0":
-                ik = InverseKinematics(self.model, link=goal.link)
-            else:
-                ik = self._ik
+            ik = self._ik if goal.link == "tool0" else InverseKinematics(self.model, link=goal.link)
             target = pose_matrix(np.asarray(goal.position, float), np.asarray(goal.orientation_xyzw, float))
             sol = ik.solve(target, reference=reference)
             if len(sol.q) == 0:

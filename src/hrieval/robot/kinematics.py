@@ -3,7 +3,8 @@
 Each link pose is ``root_T_link = root_T_parent · parent_T_link(origin) · joint(q)``. The data layout is
 chosen for many states per call: a rotation is stored column-major as ``Rc[k, i, n] = R_n[i, k]`` (3, 3, N)
 and a translation as (3, N). Every column of every rotation is then a contiguous (3, N) block, and
-``C @ Rc.reshape(3, 3N)`` places all of a link's sphere centres (C: (S, 3)) for all states in one BLAS call. Constant joint origins whose
+``C @ Rc.reshape(3, 3N)`` places all of a link's sphere centres (C: (S, 3)) for all states in one BLAS call.
+Constant joint origins whose
 rotation is a signed permutation (every UR joint: identity or ±90° about an axis) are applied as column
 shuffles, and rotations about a coordinate axis as two-column updates, so one link costs a handful of
 vectorised operations instead of a (N, 4, 4) matrix product.
@@ -37,7 +38,7 @@ class _LinkStep:
 
 
 def _signed_permutation(R: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-    """If R has one ±1 per column (within 1e-9), return (perm, sign) so that R_parent @ R == R_parent[:, perm] * sign."""
+    """If R has one ±1 per column (within 1e-9): (perm, sign) with R_parent @ R == R_parent[:, perm] * sign."""
     rounded = np.round(R)
     if not np.allclose(R, rounded, atol=1e-9) or not np.all(np.abs(rounded).sum(axis=0) == 1):
         return None

@@ -10,6 +10,7 @@ Units: metres, radians.
 
 from __future__ import annotations
 
+import contextlib
 import site
 from dataclasses import dataclass, field
 from functools import cache
@@ -185,10 +186,8 @@ def load_robot(robot: str | Path = "ur3", *, package_dirs: tuple[Path, ...] = ()
 
     path = resolve_robot_path(robot)
     dirs = tuple(Path(p) for p in package_dirs)
-    try:
+    with contextlib.suppress(RobotModelError):
         dirs = dirs + (share_dir(),)
-    except RobotModelError:
-        pass
     try:
         urdf = yourdfpy.URDF.load(
             str(path),
