@@ -1,0 +1,1008 @@
+"""The live loop behind the rosbridge endpoint: the phone app drives Algorithm 1, every plan is published.
+
+:func:`attach_to_bridge` is what ``hrieval serve --experiment E1`` runs. It builds the live loop of the
+experiment (:func:`~hrieval.live.session.build_live`, waiting for the app's "start tracking"), runs it on a
+worker thread (``hrieval-live``) and wires it to the topics of ``docs/topics.md``:
+
+==============================  =========  ==================================================================
+topic                           direction  what happens
+==============================  =========  ==================================================================
+``/huro_app_circle``            in         ``{data: true}`` in mode 2: :meth:`LiveLoop.exercise_done` (the next
+                                           reaching step). In mode 1 there is no exercise to finish: ignored.
+``/hu_app_user_tracking``       in         ``true``: :meth:`LiveLoop.start_tracking` (or resume); ``false``:
+                                           pause (the loop is not stepped once its current move ended; the
+                                           robot holds still; goals are still served)
+``huro_move_robot_metric``      in         plan to that ``tool0`` pose, evaluate, execute (below)
+``/hrieval/plan_metrics``       out        every plan's record (latched)
+``/hrieval/loop_state``         out        mode, iteration, planner, experiment, status (latched, on change)
+``/joint_states``               out        ~30 Hz while the robot moves, 1 Hz otherwise
+``/hrieval/scene``              out        robot, person, occupied cells, ~2 Hz (latched)
+``/hrieval/scene_rate``         out        1 / mean scene-update time of the last 30 updates, once a second
+``/rosout``                     out        rejected input (``rosgraph_msgs/Log``, level WARN)
+==============================  =========  ==================================================================
+
+**Threads.** Bridge callbacks only parse and queue (they never block); everything else — stepping the
+loop, planning, executing, publishing — happens on the worker thread, so the loop is never touched from
+two threads.
+
+**Goals from ``huro_move_robot_metric``.** The loop plans only to targets it computes itself (Eqs. 6–7), so
+an external goal takes a separate path on the same worker thread: it waits until the loop is between moves
+(not executing or stopping, not waiting for the person to clear), which pauses the loop while it runs;
+updates the scene; plans with the loop's :class:`~hrieval.planning.backend.PlanningContext` and planner from
+the robot's current joint state; time-parameterises and validates the trajectory as the loop does; executes
+it on the loop's driver sample by sample, re-validating the rest of it on every new frame and stopping along
+the path when the person steps into it (no automatic replan: the client sends the goal again); and stores
+and publishes the record with the loop's next execution sequence, ``target: "external"``. Frames
+``base_link``, ``world`` and ``""`` are accepted (they coincide here); others are rejected with a
+``/rosout`` warning. A goal that arrives while another waits replaces it (newest wins).
+
+**Clocks.** ``realtime=True``: the wall clock (planning and perception take the time they take).
+``realtime=False``: :class:`PacedClock`, the simulated clock (computing costs no scene time, so the
+person's script is deterministic) paced to the wall clock. The loop is not stepped until the app starts
+tracking, so with the paced clock the person's script starts then.
+
+The module never prints; it logs to ``logging.getLogger("hrieval.live.bridge")``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import queue
+import threading
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from hrieval.errors import HrievalError
+from hrieval.live.clock import SimClock
+from hrieval.live.loop import LiveEvent, LiveLoop, LoopConfig, subdivide
+from hrieval.live.records import LivePlanRecord, MemorySink, RecordSink, SQLiteSink
+from hrieval.live.safety import plan_safety
+from hrieval.live.trajectory import TimedTrajectory, parameterize
+from hrieval.planning.result import PlanResult, PoseGoal, Query
+
+log = logging.getLogger(__name__)
+
+TOPIC_CIRCLE = "/huro_app_circle"
+TOPIC_TRACKING = "/hu_app_user_tracking"
+TOPIC_GOAL = "huro_move_robot_metric"
+TOPIC_METRICS = "/hrieval/plan_metrics"
+TOPIC_LOOP = "/hrieval/loop_state"
+TOPIC_SCENE = "/hrieval/scene"
+TOPIC_SCENE_RATE = "/hrieval/scene_rate"
+TOPIC_JOINTS = "/joint_states"
+TOPIC_ROSOUT = "/rosout"
+
+#: Frames a goal on ``huro_move_robot_metric`` may be given in: the robot base is the world origin.
+GOAL_FRAMES = ("base_link", "world", "")
+MESSAGE_VERSION = 1
+NODE_NAME = "/hrieval_live"
+_ROSOUT_WARN = 4
+_MAX_OCCUPIED = 20_000
+_SCENE_VOXEL_M = 0.05
+_STATUS = {
+    "waiting": "waiting for the app",
+    "idle": "idle",
+    "clearing": "waiting for the person to clear",
+    "executing": "executing",
+    "stopping": "stopping",
+    "done": "finished",
+}
+
+
+@dataclass(frozen=True)
+class PublishRates:
+    """How often the bridge publishes what changes continuously (wall time)."""
+
+    joint_states_hz: float = 30.0
+    """``/joint_states`` while the robot moves."""
+    idle_joint_states_hz: float = 1.0
+    """``/joint_states`` while it holds still (so a page opened late shows the joints)."""
+    scene_hz: float = 2.0
+    """``/hrieval/scene``."""
+    scene_rate_period_s: float = 1.0
+    """``/hrieval/scene_rate`` (only when scene updates happened since the last one)."""
+
+
+class PacedClock(SimClock):
+    """The simulated clock (scene time advances only through :meth:`sleep_until`), paced to the wall clock.
+
+    Computing costs no scene time, as with :class:`~hrieval.live.clock.SimClock`; ``sleep_until`` also waits
+    until the wall clock has caught up (``speed`` scene seconds per wall second). When scene time lags the
+    wall clock by more than ``max_lag_s`` (a plan took a while), the pacing restarts from now instead of
+    running fast to catch up.
+    """
+
+    def __init__(self, speed: float = 1.0, *, max_lag_s: float = 0.1) -> None:
+        if not speed > 0:
+            raise HrievalError(f"clock speed must be > 0; got {speed}")
+        super().__init__()
+        self.speed = float(speed)
+        self.max_lag_s = float(max_lag_s)
+        self._w0 = time.monotonic()
+
+    def sleep_until(self, t_s: float) -> None:
+        super().sleep_until(t_s)
+        due = self._w0 + self.now() / self.speed
+        delay = due - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        elif delay < -self.max_lag_s:
+            self._w0 -= delay
+
+
+@dataclass(frozen=True)
+class GoalRequest:
+    """A goal from ``huro_move_robot_metric``."""
+
+    position: np.ndarray
+    """(3,) float64 world position of tool0, metres."""
+    orientation_xyzw: np.ndarray
+    """(4,) float64 unit quaternion."""
+    frame_id: str = ""
+    stamp: dict[str, int] = field(default_factory=dict)
+    seq: int | None = None
+
+
+def parse_pose_stamped(msg: Mapping[str, Any]) -> GoalRequest:
+    """The goal of a ``geometry_msgs/PoseStamped`` message (rosbridge JSON).
+
+    Raises:
+        ValueError: a field is missing or not finite, the quaternion is zero, or the frame is not one of
+            :data:`GOAL_FRAMES`.
+    """
+    try:
+        header = msg.get("header") or {}
+        frame = str(header.get("frame_id") or "")
+        pose = msg["pose"]
+        p, o = pose["position"], pose["orientation"]
+        position = np.array([float(p[k]) for k in "xyz"], dtype=np.float64)
+        quat = np.array([float(o[k]) for k in "xyzw"], dtype=np.float64)
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise ValueError(f"not a geometry_msgs/PoseStamped: {exc!r}") from None
+    if frame.lstrip("/") not in GOAL_FRAMES:
+        accepted = ", ".join(repr(f) for f in GOAL_FRAMES)
+        raise ValueError(f"frame_id {frame!r} is not accepted; give the pose in {accepted}")
+    if not (np.isfinite(position).all() and np.isfinite(quat).all()):
+        raise ValueError("the pose has a non-finite value")
+    n = float(np.linalg.norm(quat))
+    if n < 1e-6:
+        raise ValueError("the orientation quaternion is zero")
+    stamp = header.get("stamp") if isinstance(header.get("stamp"), dict) else {}
+    seq = header.get("seq")
+    return GoalRequest(position, quat / n, frame, dict(stamp), seq if isinstance(seq, int) else None)
+
+
+# -- messages ---------------------------------------------------------------------------------------------
+
+
+def _num(x: Any) -> float | None:
+    """A finite float, else None (JSON has no NaN or infinity that browsers accept)."""
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return None
+    return v if math.isfinite(v) else None
+
+
+def _compact(d: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in d.items() if v is not None}
+
+
+def _ros_time(unix_s: float) -> dict[str, int]:
+    secs = int(unix_s)
+    return {"secs": secs, "nsecs": int(round((unix_s - secs) * 1e9)) % 1_000_000_000}
+
+
+def mode_name(mode: int) -> str:
+    """``"tracking"`` (Algorithm 1 mode 1) or ``"reaching"`` (mode 2)."""
+    return "reaching" if mode == 2 else "tracking"
+
+
+def plan_metrics_message(record: LivePlanRecord, *, extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The JSON object of ``/hrieval/plan_metrics`` for one plan record (``docs/topics.md``).
+
+    Unknown figures (a plan not executed has no separation; TPIx needs other planners) are left out, and
+    so is every non-finite number.
+    """
+    times = record.times_s or {}
+    m = record.metrics or {}
+    safety = record.safety
+    figures = safety.figures if safety is not None else None
+    measured = safety.measured if safety is not None else None
+    msg = {
+        "version": MESSAGE_VERSION,
+        "iteration": int(record.sequence),
+        "mode": mode_name(record.mode),
+        "target": record.target,
+        "planner": record.planner,
+        "experiment": record.experiment,
+        "input": record.input,
+        "run_id": record.run_id,
+        "status": record.status,
+        "reason": record.reason,
+        "outcome": record.outcome,
+        "planning_time_s": _num(times.get("T")),
+        "times_s": _compact(
+            {
+                "plan": _num(times.get("ppt")),
+                "interpolate": _num(times.get("it")),
+                "simplify": _num(times.get("st")),
+                "process": _num(times.get("pt")),
+            }
+        ),
+        "length": _num(m.get("length")),
+        "tcp_length_m": _num(m.get("tcp_length_m")),
+        "smoothness": _num(m.get("smoothness")),
+        "clearance_mean_m": _num(m.get("clearance")),
+        "clearance_min_m": _num(m.get("clearance_min")),
+        "min_separation_m": _num(figures.min_separation_m) if figures is not None else None,
+        "min_separation_measured_m": _num(measured.min_separation_m) if measured is not None else None,
+        "stops": int(safety.stops) if safety is not None else None,
+        "collisions": int(safety.collisions) if safety is not None else None,
+        "replan_of": record.replan_of,
+        "trajectory_s": _num(record.trajectory_s),
+        "executed_s": _num(record.executed_s),
+        "goal_position_m": [round(float(x), 4) for x in record.goal_position],
+        "goal_orientation_xyzw": [round(float(x), 6) for x in record.goal_orientation_xyzw],
+        "scene_time_s": _num(record.scene_time_s),
+        "stamp": _ros_time(record.wall_end or time.time()),
+    }
+    return _compact({**msg, **(extra or {})})
+
+
+def _string(data: Mapping[str, Any]) -> dict[str, str]:
+    return {"data": json.dumps(data, allow_nan=False, separators=(",", ":"))}
+
+
+# -- the bridge -------------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Samples:
+    t: list[float] = field(default_factory=list)
+    tcp: list[np.ndarray] = field(default_factory=list)
+    true: list[float] = field(default_factory=list)
+    measured: list[float] = field(default_factory=list)
+
+
+class LiveBridge:
+    """The live loop of one experiment wired to a :class:`~hrieval.server.bridge.BridgeServer`.
+
+    :meth:`start` builds the loop on the worker thread and subscribes (raises when the loop cannot be
+    built); :meth:`close` stops the worker (the robot is stopped, the run's summary stored) and
+    unsubscribes. :func:`attach_to_bridge` is the blocking form.
+    """
+
+    def __init__(
+        self,
+        bridge: Any,
+        *,
+        experiment: str,
+        planner: str,
+        input: str = "depth",
+        db_path: str | None = "hrieval.db",
+        stop: threading.Event | None = None,
+        realtime: bool = True,
+        seed: int = 0,
+        config: LoopConfig | None = None,
+        iterations: int = 1_000_000,
+        rates: PublishRates = PublishRates(),
+        clock_speed: float = 1.0,
+        **options: Any,
+    ) -> None:
+        from hrieval.live.session import INPUTS
+        from hrieval.planning.configs import resolve_planner
+        from hrieval.scene.experiments import get_experiment
+
+        if input not in INPUTS:
+            raise HrievalError(f"unknown scene input {input!r}; use one of {', '.join(INPUTS)}")
+        self.experiment = get_experiment(experiment).name
+        self.planner = resolve_planner(planner)
+        self.bridge = bridge
+        self.input = input
+        self.db_path = db_path
+        self.stop_event = stop if stop is not None else threading.Event()
+        self.realtime = bool(realtime)
+        self.seed = int(seed)
+        # The app's taps report the exercises in mode 2, so the simulated person's touch does not (unless a
+        # config says otherwise); the loop waits for "start tracking".
+        self.config = replace(config or LoopConfig(simulated_touch=False), wait_for_start=True)
+        self.iterations = int(iterations)
+        self.rates = rates
+        self.clock_speed = float(clock_speed)
+        self.options = options
+        self.loop: LiveLoop | None = None
+        self.operator: Any = None
+        self.sink: RecordSink | None = None
+        self.error: BaseException | None = None
+        self.circles = 0
+        """``{data: true}`` messages received on /huro_app_circle."""
+        self.goals_received = 0
+        self.goals_rejected = 0
+        self._commands: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=1000)
+        self._halt = threading.Event()
+        self._ready = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._subs: list[Any] = []
+        self._subs_lock = threading.Lock()
+        self._needs_warmup = False  # perceive before the loop's first plans after a start or resume
+        self._started = False  # the app asked to start tracking
+        self._paused = False  # ... and then to stop
+        self._goal: GoalRequest | None = None
+        self._activity = ""  # what an external goal is doing, for the loop state
+        self._awaiting = ""  # mode-2 target where the robot waits for the exercise
+        self._scene_goal: list[float] | None = None
+        self._field = None  # the newest dynamic field of an external move's own scene updates
+        self._last_state: dict[str, Any] | None = None
+        self._joint_seq = 0
+        self._next_joints = 0.0
+        self._next_scene = 0.0
+        self._next_rate = 0.0
+        self._rate_updates = 0
+        self._wall_start = 0.0
+        self._links: list[str] = []
+        self._kin: Any = None
+
+    # -- lifecycle ------------------------------------------------------------------------------------
+    def start(self, timeout_s: float = 120.0) -> LiveBridge:
+        """Build the loop (on the worker thread), subscribe, publish the first state; raises on failure."""
+        if self._thread is not None:
+            raise HrievalError("the live bridge is already started")
+        for topic, type_ in (
+            (TOPIC_METRICS, "std_msgs/String"),
+            (TOPIC_LOOP, "std_msgs/String"),
+            (TOPIC_SCENE, "std_msgs/String"),
+            (TOPIC_SCENE_RATE, "std_msgs/Float32"),
+            (TOPIC_JOINTS, "sensor_msgs/JointState"),
+            (TOPIC_ROSOUT, "rosgraph_msgs/Log"),
+        ):
+            self.bridge.advertise(topic, type=type_)
+        self._thread = threading.Thread(target=self._run, name="hrieval-live", daemon=True)
+        self._thread.start()
+        if not self._ready.wait(timeout_s):
+            self._halt.set()
+            raise HrievalError(f"the live loop was not built within {timeout_s:g} s")
+        if self.error is not None:
+            self._thread.join(5.0)
+            raise HrievalError(f"the live loop could not be built: {self.error}") from self.error
+        subs = [
+            self.bridge.subscribe(TOPIC_CIRCLE, self._on_circle, type="std_msgs/Bool"),
+            self.bridge.subscribe(TOPIC_TRACKING, self._on_tracking, type="std_msgs/Bool"),
+            self.bridge.subscribe(TOPIC_GOAL, self._on_goal, type="geometry_msgs/PoseStamped"),
+        ]
+        with self._subs_lock:
+            self._subs = subs
+        return self
+
+    @property
+    def alive(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def close(self, timeout_s: float = 30.0) -> None:
+        """Stop the worker and unsubscribe; safe to call twice. Raises nothing; see :attr:`error`."""
+        self._halt.set()
+        self._unsubscribe()
+        if self._thread is not None:
+            self._thread.join(timeout_s)
+            if self._thread.is_alive():
+                log.error("the live loop did not stop within %.1f s", timeout_s)
+
+    def _stopping(self) -> bool:
+        return self._halt.is_set() or self.stop_event.is_set()
+
+    def _unsubscribe(self) -> None:
+        with self._subs_lock:
+            subs, self._subs = self._subs, []
+        for sub in subs:
+            try:
+                sub.unsubscribe()
+            except Exception:  # the bridge may already be stopped
+                log.debug("unsubscribe failed", exc_info=True)
+
+    # -- bridge callbacks (callback thread: parse and queue, never block) ---------------------------------
+    def _put(self, command: tuple[str, Any]) -> None:
+        try:
+            self._commands.put_nowait(command)
+        except queue.Full:
+            log.warning("live bridge: command queue full, %s dropped", command[0])
+
+    def _on_circle(self, msg: dict[str, Any]) -> None:
+        if msg.get("data") is True:
+            self._put(("circle", True))
+
+    def _on_tracking(self, msg: dict[str, Any]) -> None:
+        data = msg.get("data")
+        if isinstance(data, bool):
+            self._put(("tracking", data))
+
+    def _on_goal(self, msg: dict[str, Any]) -> None:
+        try:
+            goal = parse_pose_stamped(msg)
+        except ValueError as exc:
+            self.goals_rejected += 1
+            self._warn(f"{TOPIC_GOAL}: goal rejected: {exc}")
+            return
+        self._put(("goal", goal))
+
+    def _warn(self, text: str) -> None:
+        log.warning("%s", text)
+        now = time.time()
+        self.bridge.publish(
+            TOPIC_ROSOUT,
+            {
+                "header": {"seq": 0, "stamp": _ros_time(now), "frame_id": ""},
+                "level": _ROSOUT_WARN,
+                "name": NODE_NAME,
+                "msg": text,
+                "file": __name__,
+                "function": "",
+                "line": 0,
+                "topics": [TOPIC_GOAL],
+            },
+            type="rosgraph_msgs/Log",
+        )
+
+    # -- the worker -----------------------------------------------------------------------------------
+    def _build(self) -> None:
+        from hrieval.live.session import build_live
+
+        self.sink = SQLiteSink(self.db_path) if self.db_path else MemorySink()
+        options = dict(self.options)
+        loop, operator = build_live(
+            self.experiment,
+            self.planner,
+            input=self.input,
+            iterations=self.iterations,
+            seed=self.seed,
+            sink=self.sink,
+            on_event=self._on_event,
+            realtime=self.realtime,
+            config=self.config,
+            **options,
+        )
+        if not self.realtime:
+            loop.clock = PacedClock(self.clock_speed)
+        self.loop, self.operator = loop, operator
+        from hrieval.robot.kinematics import Kinematics
+
+        model = loop.model
+        chain, i = [], model.link_index("tool0")
+        while i >= 0 and int(model.link_parent[i]) >= 0:  # tool0 up to (not including) the root
+            chain.append(model.link_names[i])
+            i = int(model.link_parent[i])
+        self._links = chain[::-1]
+        self._kin = Kinematics(model, self._links)
+        info = {
+            "kind": "live",
+            "source": "serve",
+            "experiment": loop.experiment,
+            "planner": loop.config.planner,
+            "input": self.input,
+            "seed": self.seed,
+            "realtime": self.realtime,
+            "config": loop.config_dict(),
+        }
+        self.sink.begin_run(loop.run_id, info)
+
+    def _run(self) -> None:
+        try:
+            self._build()
+        except BaseException as exc:  # reported by start()
+            self.error = exc
+            if self.sink is not None:
+                self.sink.close()
+            self._ready.set()
+            return
+        self._wall_start = time.perf_counter()
+        self._tick(force=True)
+        self._ready.set()
+        try:
+            while not self._stopping():
+                self._drain(0.0)
+                loop = self.loop
+                if self._goal is not None and loop.state in ("waiting", "idle", "done"):
+                    goal, self._goal = self._goal, None
+                    self._move_to(goal)
+                elif self._steppable():
+                    if self._needs_warmup:
+                        self._needs_warmup = False
+                        self._warm_up()
+                    loop.step()
+                else:
+                    self._drain(0.02)
+                self._tick()
+        except Exception as exc:
+            self.error = exc
+            log.exception("the live loop failed")
+        finally:
+            self._shutdown()
+
+    def _steppable(self) -> bool:
+        state = self.loop.state
+        if state == "done" or not self._started:
+            return False
+        if self._paused and state not in ("executing", "stopping"):
+            return False
+        return True
+
+    def _drain(self, block_s: float) -> None:
+        try:
+            command = self._commands.get(timeout=block_s) if block_s > 0 else self._commands.get_nowait()
+        except queue.Empty:
+            return
+        while True:
+            self._command(*command)
+            try:
+                command = self._commands.get_nowait()
+            except queue.Empty:
+                return
+
+    def _command(self, kind: str, value: Any) -> None:
+        loop = self.loop
+        if kind == "circle":
+            self.circles += 1
+            if loop.mode == 2:
+                loop.exercise_done()
+                self._awaiting = ""
+            else:
+                log.debug("circle in mode 1 ignored: there is no exercise to finish")
+        elif kind == "tracking":
+            if value:
+                if not self._started or self._paused:
+                    # The loop's own warm-up happens only in the first warmup_s of scene time: after a
+                    # wait on the wall clock (or a pause) the map must be refreshed before it plans.
+                    late = loop.clock.now() >= loop.config.warmup_s
+                    self._needs_warmup = late and (self.realtime or not self._started)
+                loop.start_tracking()
+                self._started, self._paused = True, False
+            elif self._started:
+                self._paused = True
+        elif kind == "goal":
+            self.goals_received += 1
+            if self._goal is not None:
+                log.info("%s: a newer goal replaces the waiting one", TOPIC_GOAL)
+            self._goal = value
+
+    def _on_event(self, e: LiveEvent) -> None:
+        if e.kind == "plan":
+            self._publish_plan(e.data["record"])
+        elif e.kind == "exercise_ready":
+            self._awaiting = str(e.data.get("target", ""))
+            pos = e.data.get("position")
+            if pos is not None:
+                self._scene_goal = [round(float(x), 4) for x in pos]
+        elif e.kind in ("execute", "mode"):
+            self._awaiting = ""
+
+    def _shutdown(self) -> None:
+        self._unsubscribe()
+        loop = self.loop
+        try:
+            if loop is not None:
+                if loop.state in ("executing", "stopping"):
+                    loop.driver.stop(float(np.max(loop.model.acceleration_limit)))
+                from hrieval.live.session import summarize
+
+                summary = summarize(
+                    loop, wall_time_s=time.perf_counter() - self._wall_start, db_path=str(self.db_path or "")
+                )
+                self.sink.end_run(loop.run_id, summary.as_dict())
+                self._publish_state(status="stopped")
+        except Exception:
+            log.exception("the live run could not be closed cleanly")
+        finally:
+            if self.sink is not None:
+                self.sink.close()
+            if loop is not None:
+                loop.driver.close()
+
+    # -- publishing -----------------------------------------------------------------------------------
+    def _publish_plan(self, record: LivePlanRecord, extra: Mapping[str, Any] | None = None) -> None:
+        self._scene_goal = [round(float(x), 4) for x in record.goal_position]
+        msg = plan_metrics_message(record, extra=extra)
+        self.bridge.publish(TOPIC_METRICS, _string(msg), type="std_msgs/String", latch=True)
+
+    def _status(self) -> str:
+        loop = self.loop
+        if self._activity:
+            return self._activity
+        if loop.state == "waiting":
+            return "paused" if self._paused else _STATUS["waiting"]
+        if self._paused and loop.state not in ("executing", "stopping"):
+            return "paused (tracking stopped)"
+        if loop.state == "idle" and loop.mode == 2 and self._awaiting:
+            return f"waiting for the exercise ({self._awaiting})"
+        return _STATUS.get(loop.state, loop.state)
+
+    def _state(self, status: str | None = None) -> dict[str, Any]:
+        loop = self.loop
+        return _compact(
+            {
+                "version": MESSAGE_VERSION,
+                "mode": mode_name(loop.mode),
+                "iteration": loop.sequence - 1 if loop.sequence > 0 else None,
+                "planner": loop.config.planner,
+                "experiment": loop.experiment,
+                "input": self.input,
+                "status": status or self._status(),
+                "run_id": loop.run_id,
+            }
+        )
+
+    def _publish_state(self, status: str | None = None) -> None:
+        state = self._state(status)
+        if state != self._last_state:
+            self._last_state = state
+            self.bridge.publish(TOPIC_LOOP, _string(state), type="std_msgs/String", latch=True)
+
+    def _tick(self, *, moving: bool | None = None, force: bool = False) -> None:
+        """Publish what is due: the loop state (on change), joint states, the scene and its rate."""
+        loop = self.loop
+        now = time.monotonic()
+        self._publish_state()
+        if moving is None:
+            moving = loop.state in ("executing", "stopping")
+        if force or now >= self._next_joints:
+            hz = self.rates.joint_states_hz if moving else self.rates.idle_joint_states_hz
+            self._next_joints = now + 1.0 / hz
+            self._publish_joints()
+        elif moving and self._next_joints - now > 1.0 / self.rates.joint_states_hz:
+            self._next_joints = now  # started moving: publish at the fast rate from now on
+        if force or now >= self._next_scene:
+            self._next_scene = now + 1.0 / self.rates.scene_hz
+            self._publish_scene()
+        if now >= self._next_rate:
+            self._next_rate = now + self.rates.scene_rate_period_s
+            costs = loop.stats.scene_update_s[-30:]
+            if loop.stats.scene_updates > self._rate_updates and costs:
+                self._rate_updates = loop.stats.scene_updates
+                hz = 1.0 / max(float(np.mean(costs)), 1e-9)
+                self.bridge.publish(TOPIC_SCENE_RATE, {"data": round(hz, 3)}, type="std_msgs/Float32")
+
+    def _publish_joints(self) -> None:
+        st = self.loop.driver.state()
+        self._joint_seq += 1
+        msg = {
+            "header": {"seq": self._joint_seq, "stamp": _ros_time(time.time()), "frame_id": ""},
+            "name": list(self.loop.model.joint_names),
+            "position": [float(x) for x in st.q],
+            "velocity": [float(x) for x in st.qd],
+            "effort": [],
+        }
+        self.bridge.publish(TOPIC_JOINTS, msg, type="sensor_msgs/JointState")
+
+    def scene_message(self) -> dict[str, Any]:
+        """The JSON object of ``/hrieval/scene`` now (robot, person, occupied cells, table, goal)."""
+        from hrieval.scene.world import Table
+
+        loop = self.loop
+        t = loop.clock.now()
+        q = loop.driver.state().q
+        robot = self._kin.poses(q[None, :], self._links)[0, :, :3, 3]
+        shapes = tuple(loop.person_shapes(t)) if loop.person_shapes is not None else ()
+        capsules = []
+        for s in shapes:
+            a = getattr(s, "a", getattr(s, "center", None))
+            if a is None:
+                continue
+            b = getattr(s, "b", a)
+            capsules.append(
+                {"name": s.name, "a": np.round(a, 3).tolist(), "b": np.round(b, 3).tolist(), "r": round(float(s.radius), 4)}
+            )
+        table = Table()
+        msg = {
+            "version": MESSAGE_VERSION,
+            "frame": "world",
+            "stamp": _ros_time(time.time()),
+            "robot_points": np.round(robot, 3).tolist(),
+            "person_capsules": capsules,
+            "occupied": np.round(self._occupied(shapes), 3).tolist(),
+            "voxel_m": _SCENE_VOXEL_M,
+            "table": {"x": list(table.x_range), "y": list(table.y_range), "z_top": 0.0, "thickness": table.thickness},
+            "goal": self._scene_goal,
+            "scene_time_s": round(float(t), 3),
+        }
+        return _compact(msg)
+
+    def _occupied(self, shapes: tuple) -> np.ndarray:
+        """(M, 3) centres of the occupied 5 cm cells: the occupancy map (perception) or the person (ground truth)."""
+        v = _SCENE_VOXEL_M
+        pipeline = getattr(self.loop.scene, "pipeline", None)
+        if pipeline is not None:
+            centres = pipeline.occupancy.occupied_centres()
+            if len(centres) == 0:
+                return np.zeros((0, 3))
+            cells = np.unique(np.floor(centres / v).astype(np.int64), axis=0)
+        else:
+            from hrieval.scene.shapes import signed_distance
+
+            if not shapes:
+                return np.zeros((0, 3))
+            spec = self.loop.checker.spec
+            lo = np.asarray(spec.origin, float)
+            hi = lo + np.asarray(spec.shape) * spec.resolution
+            z_min = getattr(self.loop.scene, "z_min_m", None)
+            if z_min is not None:
+                lo[2] = max(lo[2], float(z_min))
+            k0, k1 = np.floor(lo / v).astype(np.int64), np.ceil(hi / v).astype(np.int64)
+            axes = [np.arange(k0[a], k1[a]) for a in range(3)]
+            grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+            inside = signed_distance(shapes, (grid + 0.5) * v) <= 0.0
+            cells = grid[inside]
+        return (cells[:_MAX_OCCUPIED] + 0.5) * v
+
+    def _publish_scene(self) -> None:
+        self.bridge.publish(TOPIC_SCENE, _string(self.scene_message()), type="std_msgs/String", latch=True)
+
+    # -- goals from huro_move_robot_metric ------------------------------------------------------------------
+    def _update_scene(self) -> None:
+        """The newest frame into the checker (as the loop's scene update does), counted in the loop's stats."""
+        loop = self.loop
+        t = loop.clock.now()
+        upd = loop.scene.update(t, loop.driver.state().q)
+        if not upd.published:
+            loop.checker.set_dynamic_field(upd.grid)
+        self._field = upd.grid
+        stats = loop.stats
+        stats.scene_updates += 1
+        stats.scene_update_s.append(upd.process_time_s)
+        if len(stats.scene_update_s) > 20_000:
+            del stats.scene_update_s[:-20_000]
+
+    def _warm_up(self) -> None:
+        """Scene updates over the loop's warm-up time, when the loop has not been perceiving (not started or
+        paused): an occupancy map needs a few frames to mark the person."""
+        loop = self.loop
+        cfg = loop.config
+        t_end = loop.clock.now() + cfg.warmup_s
+        period = 1.0 / cfg.frame_rate_hz
+        while not self._stopping():
+            self._update_scene()
+            t = loop.clock.now()
+            if t >= t_end:
+                return
+            loop.clock.sleep_until(t + period)
+            self._tick(moving=False)
+
+    def _timed(self, path: np.ndarray) -> tuple[TimedTrajectory | None, float, str]:
+        """The validated time-parameterised trajectory of a path (subdivided x4, x16 when the spline cuts a
+        corner of the validated polyline), its compute time, and why not when None; as the loop does."""
+        loop = self.loop
+        cfg, model = loop.config, loop.model
+        total, reason = 0.0, ""
+        for factor in (1, 4, 16):
+            dense = path if factor == 1 else subdivide(path, factor)
+            traj = parameterize(
+                dense,
+                velocity_limit=model.velocity_limit,
+                acceleration_limit=model.acceleration_limit,
+                period_s=cfg.control_period_s,
+                velocity_scale=cfg.velocity_scale,
+                acceleration_scale=cfg.acceleration_scale,
+                gridpoints=max(100, min(400, len(dense))),
+            )
+            total += traj.compute_time_s
+            valid = loop.checker.check(traj.q).valid
+            if valid.all():
+                return traj, total, ""
+            bad = int(np.flatnonzero(~valid)[0])
+            reason = f"time-parameterised sample {bad} of {len(traj)} is invalid (path subdivided x{factor})"
+        return None, total, reason
+
+    def _sample(self, s: _Samples, t: float, q: np.ndarray) -> None:
+        loop = self.loop
+        centres, tcp = loop.monitor.centres(q)
+        s.t.append(t)
+        s.tcp.append(tcp)
+        shapes = loop.person_shapes(t) if loop.person_shapes is not None else ()
+        s.true.append(loop.monitor.true_separation(centres, shapes) if shapes else np.inf)
+        s.measured.append(loop.monitor.measured_separation(centres, self._field))
+
+    def _execute(self, traj: TimedTrajectory, s: _Samples) -> tuple[str, float, int, int]:
+        """Stream the trajectory to the driver in (scene) time; stop along the path when the rest of it
+        becomes invalid in a newer scene, or when the bridge stops. (outcome, executed s, updates, stops)."""
+        loop = self.loop
+        clock, driver = loop.clock, loop.driver
+        dt = loop.config.control_period_s
+        frame_period = 1.0 / loop.config.frame_rate_hz
+        t0 = clock.now()
+        self._sample(s, t0, traj.q[0])
+        active, start_t, index = traj, t0, 0
+        last_update, updates, stopping = t0, 0, False
+        while index < len(active) - 1:
+            t = clock.now()
+            if not stopping:
+                blocked = self._stopping()
+                if not blocked and t - last_update >= frame_period:
+                    self._update_scene()
+                    updates += 1
+                    last_update = t
+                    rest = traj.q[index + 1 :]
+                    blocked = len(rest) > 0 and not bool(loop.checker.check(rest).valid.all())
+                if blocked:
+                    active, start_t, index, stopping = traj.stop_from(index), t, 0, True
+                    self._activity = "stopping (goal)"
+                    continue
+            due = int(round((t + dt - start_t) / dt))
+            index = min(len(active) - 1, max(index + 1, due))
+            driver.command(active.q[index], active.qd[index], t + dt)
+            self._sample(s, t + dt, active.q[index])
+            self._tick(moving=True)
+            clock.sleep_until(t + dt)
+        if stopping:
+            driver.stop(float(np.max(active.acceleration_limit)))
+        return ("stopped" if stopping else "completed"), clock.now() - t0, updates, int(stopping)
+
+    def _move_to(self, goal: GoalRequest) -> None:
+        """Plan, evaluate, execute and publish one goal from ``huro_move_robot_metric`` (the loop paused)."""
+        loop = self.loop
+        cfg = loop.config
+        self._scene_goal = [round(float(x), 4) for x in goal.position]
+        self._activity = "planning (goal)"
+        self._tick(moving=False)
+        try:
+            perceiving = self._started and not self._paused and loop.state != "waiting"
+            if perceiving:
+                self._update_scene()
+            else:
+                self._warm_up()
+            t = loop.clock.now()
+            q = loop.driver.state().q.copy()
+            seq = loop.sequence
+            loop.sequence += 1
+            wall_start = time.time()
+            pose = PoseGoal(position=goal.position.copy(), orientation_xyzw=goal.orientation_xyzw.copy())
+            query = Query(start=q, goal=pose, name=f"{loop.experiment}/external/{seq}")
+            result = loop.context.plan(query, cfg.planner, time_limit=cfg.time_limit_s, seed=loop.seed * 100_003 + seq)
+            traj, t_param, why = None, 0.0, ""
+            if result.solved and result.metrics is not None and result.metrics.correct:
+                traj, t_param, why = self._timed(result.path)
+            elif result.solved and result.metrics is not None:
+                why = result.reason or "the plan is not correct"
+            base = self._record_base(seq, t, wall_start, q, goal, result, t_param)
+            extra = {"goal_frame": goal.frame_id, "goal_stamp": goal.stamp or None, "goal_seq": goal.seq}
+            if traj is None:
+                reason = "; ".join(r for r in (result.reason, why) if r)
+                self._store(LivePlanRecord(**{**base, "reason": reason}, outcome="not_executed", wall_end=time.time()), extra)
+                return
+            self._activity = "executing (goal)"
+            samples = _Samples()
+            outcome, executed, updates, stops = self._execute(traj, samples)
+            safety = plan_safety(
+                time_s=np.asarray(samples.t),
+                tcp_m=np.asarray(samples.tcp),
+                separation_true_m=np.asarray(samples.true),
+                separation_measured_m=np.asarray(samples.measured),
+                stops=stops,
+                replans=0,
+                params=cfg.ssm,
+            )
+            record = LivePlanRecord(
+                **base,
+                outcome=outcome,
+                trajectory_s=traj.duration_s,
+                executed_s=float(executed),
+                scene_updates=updates,
+                safety=safety,
+                wall_end=time.time(),
+            )
+            self._store(record, extra)
+        finally:
+            self._activity = ""
+            self._tick(moving=False)
+
+    def _record_base(
+        self, seq: int, t: float, wall_start: float, q: np.ndarray, goal: GoalRequest, result: PlanResult, t_param: float
+    ) -> dict[str, Any]:
+        loop = self.loop
+        m = result.metrics
+        metrics: dict[str, float] = {}
+        if m is not None:
+            metrics = {
+                "length": m.length,
+                "smoothness": m.smoothness,
+                "clearance": m.clearance_mean,
+                "clearance_min": m.clearance_min,
+                "tcp_length_m": m.tcp_length_m,
+                "correct": float(m.correct),
+                "waypoints": float(m.waypoints),
+            }
+        times = result.times
+        return {
+            "run_id": loop.run_id,
+            "sequence": seq,
+            "mode": loop.mode,
+            "target": "external",
+            "experiment": loop.experiment,
+            "planner": result.planner,
+            "input": getattr(loop.scene, "input", ""),
+            "seed": int(result.seed or 0),
+            "scene_time_s": float(t),
+            "wall_start": wall_start,
+            "start": tuple(float(x) for x in q),
+            "goal_position": tuple(float(x) for x in goal.position),
+            "goal_orientation_xyzw": tuple(float(x) for x in goal.orientation_xyzw),
+            "status": result.status.name,
+            "reason": result.reason,
+            "times_s": {
+                "ppt": times.plan,
+                "it": times.interpolate,
+                "st": times.simplify,
+                "pt": times.process,
+                "T": times.total,
+            },
+            "metrics": metrics,
+            "metrics_time_s": times.process,
+            "replan_of": None,
+            "parameterize_time_s": t_param,
+            "path": result.path,
+        }
+
+    def _store(self, record: LivePlanRecord, extra: Mapping[str, Any]) -> None:
+        loop = self.loop
+        loop.records.append(record)
+        if len(loop.records) > 20_000:
+            del loop.records[:-20_000]
+        self.sink.write(record)
+        self._publish_plan(record, extra)
+
+
+def attach_to_bridge(
+    bridge: Any,
+    *,
+    experiment: str,
+    planner: str,
+    input: str = "depth",
+    db_path: str | None = "hrieval.db",
+    stop: threading.Event,
+    realtime: bool = True,
+    seed: int = 0,
+    **options: Any,
+) -> None:
+    """Run the live loop of ``experiment`` behind ``bridge`` until ``stop`` is set (blocking).
+
+    Args:
+        bridge: a started :class:`~hrieval.server.bridge.BridgeServer` (``hrieval.server.app.serve()``).
+        experiment: E1, E2 or E3 (the simulated person's posture).
+        planner: an OMPL planner name (RRTConnect, RRT, KPIECE, PRM, SPARS, ...).
+        input: "depth" or "pointcloud" (the perception pipeline on synthetic frames) or "ground_truth".
+        db_path: SQLite file for the plan records (the ``live_*`` tables; None: in memory).
+        stop: set it to stop: the robot is stopped, the run's summary stored, the subscriptions removed.
+        realtime: the wall clock; False: the simulated clock paced to the wall clock (:class:`PacedClock`).
+        seed: OMPL seed base.
+        **options: :class:`LiveBridge` settings (``config=`` a :class:`~hrieval.live.loop.LoopConfig`,
+            ``iterations=``, ``rates=``, ``clock_speed=``) or :func:`~hrieval.live.session.build_live`
+            options (``script=``, ``scenario_seed=``, ``driver=``, ...).
+
+    Raises:
+        HrievalError: the loop could not be built (unknown experiment, planner or input), or it failed.
+
+    A Ctrl-C while it waits sets ``stop`` and returns after the clean shutdown.
+    """
+    live = LiveBridge(
+        bridge,
+        experiment=experiment,
+        planner=planner,
+        input=input,
+        db_path=db_path,
+        stop=stop,
+        realtime=realtime,
+        seed=seed,
+        **options,
+    )
+    live.start()
+    try:
+        while not stop.wait(0.25) and live.alive:
+            pass
+    except KeyboardInterrupt:
+        stop.set()
+    finally:
+        live.close()
+    if live.error is not None:
+        raise HrievalError(f"the live loop failed: {live.error}") from live.error
