@@ -64,7 +64,8 @@ def bench_checker(batches: int) -> None:
         )
 
 
-def bench_planning(runs: int) -> dict:
+def bench_planning(runs: int, motion_check: str) -> dict:
+    from hrieval.planning.backend import PipelineConfig
     from hrieval.planning.experiment import setup_experiment
 
     goals = {"RRTConnect": 2.0, "RRT": 5.0, "KPIECE1": 10.0}
@@ -72,7 +73,7 @@ def bench_planning(runs: int) -> dict:
     ppt: dict[str, list[float]] = {p: [] for p in goals}
     total: dict[str, list[float]] = {p: [] for p in goals}
     solved: dict[str, int] = dict.fromkeys(goals, 0)
-    setups = [setup_experiment(e) for e in ("E1", "E2", "E3")]
+    setups = [setup_experiment(e, pipeline=PipelineConfig(motion_check=motion_check)) for e in ("E1", "E2", "E3")]
     for s in setups:  # warm-up: kernel load, first planner allocation
         s.context.plan(s.queries[0], "RRTConnect", seed=0)
     for planner in goals:
@@ -84,7 +85,8 @@ def bench_planning(runs: int) -> dict:
                     ppt[planner].append(r.times.plan * 1e3)
                     total[planner].append(r.times.total * 1e3)
     n = 6 * runs
-    print(f"\n2. Planning time on the six manoeuvres, {runs} runs each ({n} plans per planner), medians")
+    print(f"\n2. Planning time on the six manoeuvres, {runs} runs each ({n} plans per planner), medians, "
+          f"{motion_check} motion checks")
     print(f"   {'planner':<12}{'ppt ms':>9}{'goal':>8}{'T ms':>9}{'paper T ms':>12}{'solved':>9}")
     for p in goals:
         ref = "-" if paper[p] is None else f"{paper[p]:.0f}"
@@ -117,7 +119,8 @@ def main() -> None:
         f"Python {platform.python_version()}, one process"
     )
     bench_checker(args.batches)
-    out = bench_planning(args.runs)
+    out = bench_planning(args.runs, "certified")
+    bench_planning(args.runs, "discrete")
     bench_metrics(out["setups"])
 
 
