@@ -1,14 +1,17 @@
-"""The phone app and the dashboard in a real browser: Debian's chromium, driven by playwright-core.
+"""The phone app and the dashboard in a real browser (Debian's chromium, driven by playwright-core), with the
+real live loop behind the server.
 
-A fake robot (a stand-in for the live loop, in this test only) answers each touch of the green circle
-with a plan's metrics on ``/hrieval/plan_metrics`` and a loop state, and publishes a scene, joint states
-and the scene rate. ``tests/node/app_browser.mjs`` opens the dashboard, then ``/app`` on a 412x915 touch
-screen, connects, opens "Touch the circle", taps it and reads what both pages show; then it does the
-"Touch and hold" and "Swipe" exercises.
+``serve()`` runs with :func:`~hrieval.live.bridge.attach_to_bridge` (E1, RRTConnect, the ground-truth
+scene, the simulated clock paced to the wall clock, so the simulated person's script starts when the app
+starts tracking). ``tests/node/app_browser.mjs`` opens the dashboard, then ``/app`` on a 412x915 touch
+screen, connects, opens "Touch the circle" and starts tracking. The loop tracks the person (mode 1) until
+the person's hand reaches the phone (mode 2); the script then taps the circle, which reports the exercise
+done, and the robot moves the phone to the next target. Both pages must show that move's plan with the
+metrics the loop published; then it does the "Touch and hold" and "Swipe" exercises.
 
 Needs ``/usr/bin/chromium`` (``apt-get install chromium``) and ``npm ci --prefix tests/node``; skipped
 otherwise. Screenshots go to a temporary folder, or to ``$HRIEVAL_SCREENSHOTS`` when set (the committed
-ones in docs/screenshots/ come from ``HRIEVAL_SCREENSHOTS=docs/screenshots pytest tests/test_app_browser.py``).
+``app.png`` and ``dashboard.png`` in docs/screenshots/ come from such a run).
 """
 
 from __future__ import annotations
@@ -18,36 +21,18 @@ import os
 import shutil
 import subprocess
 import threading
-import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
-from hrieval.server import protocol
+from hrieval.live.bridge import attach_to_bridge
+from hrieval.live.loop import LoopConfig
 from hrieval.server.app import serve
 
 NODE_DIR = Path(__file__).parent / "node"
 CHROMIUM = os.environ.get("HRIEVAL_CHROMIUM", "/usr/bin/chromium")
 METRICS = "/hrieval/plan_metrics"
 LOOP = "/hrieval/loop_state"
-
-# The plan the fake robot reports for the touch (what both pages must show).
-TOUCH_PLAN = {
-    "planner": "RRTConnect",
-    "experiment": "E1",
-    "mode": "reaching",
-    "status": "EXACT",
-    "planning_time_s": 0.021,
-    "times_s": {"plan": 0.012, "interpolate": 0.002, "simplify": 0.005, "process": 0.002},
-    "length": 1.234,
-    "tcp_length_m": 0.312,
-    "smoothness": 0.0421,
-    "clearance_mean_m": 0.142,
-    "clearance_min_m": 0.084,
-    "min_separation_m": 0.231,
-    "tpix": 0.91,
-}
 
 
 def _skip_reason() -> str | None:
@@ -63,93 +48,21 @@ def _skip_reason() -> str | None:
 pytestmark = pytest.mark.skipif(_skip_reason() is not None, reason=_skip_reason() or "")
 
 
-def _scene() -> tuple[dict, list[str], list[float]]:
-    """A scene message (the UR3 at home, the E1 person, its surface cells), joint names, home q."""
-    from hrieval.robot.kinematics import Kinematics
-    from hrieval.robot.model import load_robot
-    from hrieval.scene.experiments import home
-    from hrieval.scene.person import person_shapes
-    from hrieval.scene.world import Table
-
-    model = load_robot("ur3")
-    links = ["base_link", "shoulder_link", "upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link"]
-    links += ["wrist_3_link", "tool0"]
-    poses = Kinematics(model).poses(home()[None, :], links)[0]
-    shapes = person_shapes("E1")
-    capsules = []
-    for s in shapes:
-        a = getattr(s, "a", getattr(s, "center", None))
-        b = getattr(s, "b", a)
-        capsules.append({"name": s.name, "a": np.round(a, 3).tolist(), "b": np.round(b, 3).tolist(), "r": s.radius})
-    # occupied cells: the 5 cm voxels of the person's surface facing the camera
-    voxel = 0.05
-    axes = [np.arange(lo, hi, voxel) + voxel / 2 for lo, hi in ((0.2, 1.4), (-0.6, 0.6), (-0.8, 0.7))]
-    centres = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
-    sd = np.min([s.signed_distance(centres) for s in shapes], axis=0)
-    surface = centres[(sd < 0.0) & (sd > -voxel)]
-    table = Table()
-    return (
-        {
-            "frame": "world",
-            "robot_points": np.round(poses[:, :3, 3], 3).tolist(),
-            "person_capsules": capsules,
-            "occupied": np.round(surface, 3).tolist(),
-            "voxel_m": voxel,
-            "table": {"x": list(table.x_range), "y": list(table.y_range), "z_top": 0.0, "thickness": table.thickness},
-            "goal": [0.42, 0.0, 0.33],
-        },
-        list(model.joint_names),
-        home().tolist(),
-    )
+# The pages' number formats (static/js/metrics.js), to compare what they show with what the loop sent.
+def fmt_time(s: float) -> str:
+    if abs(s) < 1:
+        return f"{s * 1000:.{1 if s < 0.01 else 0}f} ms"
+    return f"{s:.2f} s"
 
 
-class FakeRobot:
-    """Test-only stand-in for the live loop: a touch on the circle -> one plan's metrics + loop state."""
+def fmt_metres(m: float | None) -> str:
+    if m is None:
+        return "–"
+    return f"{m * 100:.1f} cm" if abs(m) < 1 else f"{m:.2f} m"
 
-    def __init__(self, bridge) -> None:
-        self.bridge = bridge
-        self.circles: list[dict] = []
-        self.tracking: list[dict] = []
-        self.iteration = 0
-        bridge.subscribe("/huro_app_circle", self._on_circle, type="std_msgs/Bool")
-        bridge.subscribe("/hu_app_user_tracking", self.tracking.append, type="std_msgs/Bool")
 
-    def publish_world(self) -> None:
-        scene, names, q = _scene()
-        self.bridge.publish("/hrieval/scene", {"data": json.dumps(scene)}, type="std_msgs/String", latch=True)
-        joints = {"header": {"seq": 1, "stamp": protocol.ros_time(), "frame_id": ""}, "name": names}
-        joints |= {"position": q, "velocity": [0.0] * len(q), "effort": []}
-        self.bridge.publish("/joint_states", joints, type="sensor_msgs/JointState", latch=True)
-        self.bridge.publish("/hrieval/scene_rate", {"data": 1.96}, type="std_msgs/Float32", latch=True)
-
-    def publish_history(self) -> None:
-        """Four earlier iterations of two planners, in mode 1 (tracking), so the TPIx chart has lines."""
-        for it in range(1, 5):
-            self.iteration = it
-            for planner, tpix, t, length in (
-                ("RRTConnect", 0.86 + 0.01 * it, 0.018 + 0.002 * it, 1.31 - 0.03 * it),
-                ("PRM", 0.80 - 0.02 * it, 1.1 + 0.05 * it, 1.02 + 0.01 * it),
-            ):
-                plan = TOUCH_PLAN | {"planner": planner, "mode": "tracking", "tpix": round(tpix, 3)}
-                plan |= {"planning_time_s": t, "length": length, "tcp_length_m": 0.25 * length}
-                self._plan(plan)
-
-    def _plan(self, plan: dict) -> None:
-        plan = plan | {"version": 1, "iteration": self.iteration, "stamp": protocol.ros_time()}
-        self.bridge.publish(METRICS, {"data": json.dumps(plan)}, type="std_msgs/String", latch=True)
-
-    def _state(self, status: str) -> None:
-        state = {"mode": "reaching", "iteration": self.iteration, "planner": "RRTConnect", "experiment": "E1"}
-        self.bridge.publish(LOOP, {"data": json.dumps(state | {"status": status})}, type="std_msgs/String", latch=True)
-
-    def _on_circle(self, msg: dict) -> None:
-        self.circles.append(msg)
-        if msg.get("data") is not True:
-            return
-        self.iteration += 1
-        self._state("planning")
-        self._plan(TOUCH_PLAN)
-        self._state("executing")
+def fmt_number(x: float | None, digits: int) -> str:
+    return "–" if x is None else f"{x:.{digits}f}"
 
 
 def _report_dir(root: Path) -> Path:
@@ -170,31 +83,34 @@ def _report_dir(root: Path) -> Path:
     return reports
 
 
-def _run_robot(robot: FakeRobot, stop: threading.Event) -> None:
-    """Once the dashboard (opened first) subscribes: the history, then the scene rate every 0.25 s."""
-    deadline = time.monotonic() + 120
-    while not stop.is_set() and robot.bridge.subscriber_count(METRICS) < 1:
-        if time.monotonic() > deadline:
-            return
-        time.sleep(0.05)
-    robot.publish_history()
-    robot._state("waiting for the app")
-    k = 0
-    while not stop.wait(0.25):
-        hz = 1.96 + 0.08 * np.sin(k / 3.0)  # about the paper's depth-map rate
-        robot.bridge.publish("/hrieval/scene_rate", {"data": round(hz, 3)}, type="std_msgs/Float32")
-        k += 1
-
-
-def test_app_touch_reaches_the_robot_and_the_dashboard(tmp_path):
+def test_app_touch_reaches_the_real_loop_and_the_dashboard(tmp_path):
     out = Path(os.environ.get("HRIEVAL_SCREENSHOTS") or tmp_path / "screenshots")
-    with serve(host="127.0.0.1", port=0, report_dir=_report_dir(tmp_path), db_path=tmp_path / "none.db") as bridge:
-        robot = FakeRobot(bridge)
-        robot.publish_world()
-        stop = threading.Event()
-        history = threading.Thread(target=_run_robot, args=(robot, stop), daemon=True)
-        history.start()
+    db = tmp_path / "live.db"
+    stop = threading.Event()
+    errors: list[BaseException] = []
+    plans: list[dict] = []
+    circles: list[dict] = []
+    tracking: list[dict] = []
+    with serve(host="127.0.0.1", port=0, report_dir=_report_dir(tmp_path), db_path=db) as bridge:
+        bridge.subscribe(METRICS, lambda m: plans.append(json.loads(m["data"])), type="std_msgs/String")
+        bridge.subscribe("/huro_app_circle", circles.append, type="std_msgs/Bool")
+        bridge.subscribe("/hu_app_user_tracking", tracking.append, type="std_msgs/Bool")
+        first_state = threading.Event()
+        bridge.subscribe(LOOP, lambda m: first_state.set(), type="std_msgs/String")
+
+        def run() -> None:
+            try:
+                attach_to_bridge(
+                    bridge, experiment="E1", planner="RRTConnect", input="ground_truth", db_path=str(db), stop=stop,
+                    realtime=False, config=LoopConfig(simulated_touch=False, time_limit_s=0.5),
+                )  # fmt: skip
+            except BaseException as exc:  # reported below
+                errors.append(exc)
+
+        live = threading.Thread(target=run, name="test-live", daemon=True)
+        live.start()
         try:
+            assert first_state.wait(60), errors
             proc = subprocess.run(
                 ["node", str(NODE_DIR / "app_browser.mjs"), f"http://127.0.0.1:{bridge.port}", str(out)],
                 capture_output=True,
@@ -204,11 +120,12 @@ def test_app_touch_reaches_the_robot_and_the_dashboard(tmp_path):
             )
         finally:
             stop.set()
-            history.join(5)
+            live.join(30)
+        assert not live.is_alive() and not errors, errors
         assert proc.returncode == 0, f"{proc.stderr[-3000:]}\n{proc.stdout[-3000:]}"
         seen = json.loads(proc.stdout.strip().splitlines()[-1])
-        assert robot.circles == [{"data": True}] * 4  # the touch, the hold, two swipes
-        assert robot.tracking == [{"data": True}]
+        assert circles == [{"data": True}] * 4  # the touch, the hold, two swipes
+        assert tracking == [{"data": True}]
 
     app, dash = seen["app"], seen["dashboard"]
     assert seen["problems"] == []
@@ -218,17 +135,25 @@ def test_app_touch_reaches_the_robot_and_the_dashboard(tmp_path):
     assert app["exercises"] == ["Touch the circle", "Touch and hold", "Swipe left and right"]
     assert app["target_css_px"] >= 150
     assert app["tracking_pressed"] == "true"
-    # the robot's move reported for the touch
+    # tracking: the loop's own mode-1 moves, then mode 2 once the person reached the phone
+    assert "Mode 2 · reaching" in app["loop_before_tap"] and "RRTConnect" in app["loop_before_tap"]
+    assert "waiting for the exercise" in app["loop_before_tap"]
+    assert any(p["mode"] == "tracking" and p["target"] == "track" and p["status"] == "EXACT" for p in plans)
+    # the robot's move for the touch: the next reaching target, as the loop published it
+    shown = int(app["m-iteration"].lstrip("#"))
+    assert app["m-iteration"] != app["plan_before_tap"]
+    plan = next(p for p in plans if p["iteration"] == shown)
+    assert plan["mode"] == "reaching" and plan["target"] == "left", plan
+    assert plan["status"] == "EXACT" and plan["outcome"] == "completed" and plan["length"] > 0
     assert app["reps"] == "1"
-    assert app["m-iteration"] == "#5"
     assert app["m-planner"] == "RRTConnect"
     assert app["m-status"] == "Solved"
-    assert app["m-time"] == "21 ms"
-    assert app["m-length"] == "31.2 cm"
-    assert app["m-clearance"] == "8.4 cm"
-    assert app["m-separation"] == "23.1 cm"
-    assert app["m-smoothness"] == "0.042"
-    assert "Mode 2 · reaching" in app["loop-line"] and "iteration 5" in app["loop-line"]
+    assert app["m-time"] == fmt_time(plan["planning_time_s"])
+    assert app["m-length"] == fmt_metres(plan["tcp_length_m"])
+    assert app["m-clearance"] == fmt_metres(plan["clearance_min_m"])
+    assert app["m-separation"] == fmt_metres(plan["min_separation_m"])
+    assert app["m-smoothness"] == fmt_number(plan["smoothness"], 3)
+    assert f"iteration {shown}" in app["loop-line"] and "E1" in app["loop-line"]
     assert "robot has moved" in app["feedback"]
     assert "since you connected" in app["progress-summary"]
     # installable PWA, progress kept on the phone
@@ -236,17 +161,24 @@ def test_app_touch_reaches_the_robot_and_the_dashboard(tmp_path):
     assert sw["active"] and sw["scope"].endswith("/app/") and sw["cached"] >= 10
     assert sw["icons"] == [200, 200, 200]
     assert app["count_after_reload"].startswith("1 repetition in 1 session")
-    # the dashboard: the history, then the touch's plan on top
-    assert dash["history_rows"] == 8
-    assert dash["rows"] == 9
+    # the dashboard: the loop's plans, that move's on top, the loop state, the scene and joints
+    assert dash["status_before"] == "waiting for the app" and dash["history_rows"] == 0
+    assert dash["rows"] == len([p for p in plans if p["iteration"] <= shown])
     row = dash["first_row"]
-    assert row[:5] == ["5", "reaching", "RRTConnect", "exact", "21 ms"]
-    assert row[5:] == ["1.234", "31.2 cm", "0.042", "14.2 cm", "8.4 cm", "23.1 cm", "0.91"]
-    assert dash["s-mode"] == "Mode 2 · reaching" and dash["s-iteration"] == "5"
+    assert row[:5] == [str(shown), "reaching", "RRTConnect", "exact", fmt_time(plan["planning_time_s"])]
+    assert row[5:11] == [
+        fmt_number(plan["length"], 3),
+        fmt_metres(plan["tcp_length_m"]),
+        fmt_number(plan["smoothness"], 3),
+        fmt_metres(plan["clearance_mean_m"]),
+        fmt_metres(plan["clearance_min_m"]),
+        fmt_metres(plan["min_separation_m"]),
+    ]
+    assert row[11] == "–"  # TPIx needs the other planners
+    assert dash["s-mode"] == "Mode 2 · reaching" and dash["s-iteration"] == str(shown)
     assert dash["s-planner"] == "RRTConnect" and dash["s-experiment"] == "E1"
-    assert dash["s-status"] == "executing"
+    assert dash["s-status"].startswith("waiting for the exercise")
     assert dash["s-rate"].endswith(" Hz")
-    assert dash["tpix_series"] == 2
     assert dash["joints"] == 6
     assert "occupied cells" in dash["scene-info"] and "8 robot points" in dash["scene-info"]
     assert sorted(dash["campaigns"]) == ["E1 static evaluation", "E2 static evaluation"]

@@ -2,11 +2,12 @@
 //
 //   node tests/node/app_browser.mjs http://127.0.0.1:9090 <screenshot dir>
 //
-// Used by tests/test_app_browser.py, which runs the server and a fake robot that answers a touch of the
-// circle with a plan's metrics. Steps: open the dashboard (desktop size) and wait for the history the
-// fake robot sends; open /app on a phone-sized touch screen, connect, open "Touch the circle", start
-// tracking, tap the circle, wait for the robot's move; check the service worker and the stored progress;
-// back on the dashboard, wait for the new plan; last, do "Touch and hold" and "Swipe" with a mouse.
+// Used by tests/test_app_browser.py, which runs the server with the real live loop behind it
+// (attach_to_bridge: E1, a simulated person). Steps: open the dashboard (desktop size); open /app on a
+// phone-sized touch screen, connect, open "Touch the circle", start tracking; wait until the loop is in
+// mode 2 (the simulated person reached the phone the robot brought), tap the circle, wait for the robot's
+// move (its plan's metrics); check the service worker and the stored progress; back on the dashboard, wait
+// for that plan; last, do "Touch and hold" and "Swipe" with a mouse.
 // Prints one JSON object with what the pages showed and every console error; exits 1 (with the error on
 // stderr) when a step fails.
 
@@ -22,6 +23,7 @@ if (!base || !outDir) {
 mkdirSync(outDir, { recursive: true });
 const executablePath = process.env.HRIEVAL_CHROMIUM || "/usr/bin/chromium";
 const STEP_MS = 15000;
+const MODE2_MS = 40000; // tracking start -> the person's first reach (about 5 s of the script) -> mode 2
 const problems = [];
 const log = [];
 const result = { app: {}, dashboard: {}, problems, log };
@@ -41,6 +43,9 @@ function watch(page, name) {
 }
 
 const text = (page, selector) => page.locator(selector).innerText();
+const t0 = Date.now();
+result.timing = {};
+const mark = (name) => { result.timing[name] = Date.now() - t0; };
 
 const browser = await chromium.launch({
   executablePath,
@@ -58,10 +63,11 @@ try {
   watch(dash, "dashboard");
   await dash.goto(`${base}/`);
   await dash.locator("#conn.open").waitFor();
-  await dash.locator("#plans-body tr:not(.empty)").first().waitFor();
-  await dash.waitForFunction(() => document.querySelectorAll("#plans-body tr:not(.empty)").length >= 8);
-  result.dashboard.history_rows = await dash.locator("#plans-body tr").count();
+  await dash.waitForFunction(() => /waiting for the app/.test(document.querySelector("#s-status").textContent));
+  result.dashboard.status_before = await text(dash, "#s-status");
+  result.dashboard.history_rows = await dash.locator("#plans-body tr:not(.empty)").count();
 
+  mark("dashboard");
   // --- phone app -----------------------------------------------------------------------------------
   const phone = await browser.newContext({
     viewport: { width: 412, height: 915 },
@@ -88,9 +94,17 @@ try {
   result.app.title = await text(app, "#exercise-title");
   const box = await app.locator("#target").boundingBox();
   result.app.target_css_px = Math.round(box.width);
+  mark("exercise");
   await app.locator("#tracking").tap();
   result.app.tracking_pressed = await app.locator("#tracking").getAttribute("aria-pressed");
-  const before = await text(app, "#m-iteration");
+  // The loop tracks the person (mode 1) until the person reaches the phone; then each touch of the circle
+  // is one exercise done, and the robot moves the phone to the next target (mode 2).
+  await app.waitForFunction(() => /Mode 2/.test(document.querySelector("#loop-line").textContent), null,
+    { timeout: MODE2_MS });
+  mark("mode2");
+  result.app.loop_before_tap = await text(app, "#loop-line");
+  result.app.plan_before_tap = await text(app, "#m-iteration");
+  const before = result.app.plan_before_tap;
   await app.locator("#target").tap();
   await app.waitForFunction((old) => document.querySelector("#m-iteration").textContent !== old, before);
   await app.waitForFunction(() => /moved/.test(document.querySelector("#feedback").textContent));
@@ -98,6 +112,7 @@ try {
     "m-separation", "m-smoothness", "loop-line", "feedback", "progress-summary"]) {
     result.app[id] = await text(app, `#${id}`);
   }
+  mark("moved");
   await app.waitForTimeout(1300); // let the "fresh" highlight fade before the picture
   await app.screenshot({ path: join(outDir, "app.png"), fullPage: true });
 
@@ -116,12 +131,14 @@ try {
     return { active: true, scope: reg.scope, cached: (await cache.keys()).length, manifest: manifest.name, icons };
   });
 
+  mark("sw");
   // progress survives a reload (localStorage), and the remembered server reconnects by itself
   await app.goto(`${base}/app/#exercises`);
   await app.locator("#screen-exercises").waitFor();
   await app.locator("#conn.open").waitFor();
   result.app.count_after_reload = await text(app, '.exercise[data-exercise="touch"] .count');
 
+  mark("reload");
   // --- dashboard again: the new plan ---------------------------------------------------------------
   const iteration = result.app["m-iteration"].replace("#", "");
   await dash.waitForFunction(
@@ -129,7 +146,7 @@ try {
   await dash.locator("#campaigns .campaign").first().waitFor();
   await dash.waitForFunction(() => !/^no scene/.test(document.querySelector("#scene-info").textContent));
   await dash.waitForFunction(() => document.querySelectorAll("#joints-body tr:not(.empty)").length > 0);
-  await dash.waitForFunction(() => document.querySelectorAll("#tpix-chart path.series").length > 0);
+  await dash.waitForFunction(() => / Hz$/.test(document.querySelector("#s-rate").textContent));
   result.dashboard.first_row = await dash.locator("#plans-body tr").first().locator("td").allInnerTexts();
   result.dashboard.rows = await dash.locator("#plans-body tr").count();
   for (const id of ["s-mode", "s-iteration", "s-planner", "s-experiment", "s-status", "s-rate", "scene-info"]) {
@@ -142,6 +159,7 @@ try {
   await dash.waitForTimeout(300);
   await dash.screenshot({ path: join(outDir, "dashboard.png"), fullPage: true });
 
+  mark("dashboard2");
   // the dashboard on the phone too: no horizontal scrolling of the page
   const small = await phone.newPage();
   watch(small, "dashboard-phone");
@@ -150,7 +168,12 @@ try {
   result.dashboard.phone_overflow_px = await small.evaluate(
     () => document.documentElement.scrollWidth - document.documentElement.clientWidth);
   await small.screenshot({ path: join(outDir, "dashboard-phone.png"), fullPage: true });
+  // The dashboards re-render on every message of the moving robot; close them so that the exercises'
+  // pointer events (one rendered frame each) are not starved of the 2 cores.
+  await small.close();
+  await desk.close();
 
+  mark("phone");
   // --- the other two exercises, with a mouse (pointer events too): hold 2 s; swipe left, then right --
   const reps = async () => Number(await text(app, "#reps"));
   await app.goto(`${base}/app/#exercise/hold`);
@@ -169,6 +192,7 @@ try {
   await app.mouse.up();
   result.app.hold_reps = await reps();
 
+  mark("hold");
   await app.goto(`${base}/app/#exercise/swipe`);
   await app.locator("#screen-exercise").waitFor();
   const swipe = async (dx) => {
@@ -187,6 +211,7 @@ try {
   result.app.swipe_label_after = await text(app, "#target-label");
   await swipe(140);
   result.app.swipe_reps = await reps();
+  mark("swipe");
 } catch (err) {
   console.log(JSON.stringify(result));
   console.error(`browser step failed: ${err.stack || err}`);

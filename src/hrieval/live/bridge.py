@@ -65,6 +65,7 @@ from hrieval.live.records import LivePlanRecord, MemorySink, RecordSink, SQLiteS
 from hrieval.live.safety import plan_safety
 from hrieval.live.trajectory import TimedTrajectory, parameterize
 from hrieval.planning.result import PlanResult, PoseGoal, Query
+from hrieval.scene.field import DistanceGrid
 
 log = logging.getLogger(__name__)
 
@@ -173,9 +174,10 @@ def parse_pose_stamped(msg: Mapping[str, Any]) -> GoalRequest:
     n = float(np.linalg.norm(quat))
     if n < 1e-6:
         raise ValueError("the orientation quaternion is zero")
-    stamp = header.get("stamp") if isinstance(header.get("stamp"), dict) else {}
+    raw = header.get("stamp")
+    stamp: dict[str, int] = dict(raw) if isinstance(raw, dict) else {}
     seq = header.get("seq")
-    return GoalRequest(position, quat / n, frame, dict(stamp), seq if isinstance(seq, int) else None)
+    return GoalRequest(position, quat / n, frame, stamp, seq if isinstance(seq, int) else None)
 
 
 # -- messages ---------------------------------------------------------------------------------------------
@@ -317,9 +319,9 @@ class LiveBridge:
         self.rates = rates
         self.clock_speed = float(clock_speed)
         self.options = options
-        self.loop: LiveLoop | None = None
+        self._loop: LiveLoop | None = None
         self.operator: Any = None
-        self.sink: RecordSink | None = None
+        self._sink: RecordSink | None = None
         self.error: BaseException | None = None
         self.circles = 0
         """``{data: true}`` messages received on /huro_app_circle."""
@@ -328,6 +330,7 @@ class LiveBridge:
         self._commands: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=1000)
         self._halt = threading.Event()
         self._ready = threading.Event()
+        self._subscribed = threading.Event()
         self._thread: threading.Thread | None = None
         self._subs: list[Any] = []
         self._subs_lock = threading.Lock()
@@ -336,9 +339,9 @@ class LiveBridge:
         self._paused = False  # ... and then to stop
         self._goal: GoalRequest | None = None
         self._activity = ""  # what an external goal is doing, for the loop state
-        self._awaiting = ""  # mode-2 target where the robot waits for the exercise
+        self._awaiting: str | None = None  # in mode 2, the robot waits for the exercise (at this target)
         self._scene_goal: list[float] | None = None
-        self._field = None  # the newest dynamic field of an external move's own scene updates
+        self._field: DistanceGrid | None = None  # the newest dynamic field of a goal's own scene updates
         self._last_state: dict[str, Any] | None = None
         self._joint_seq = 0
         self._next_joints = 0.0
@@ -348,6 +351,19 @@ class LiveBridge:
         self._wall_start = 0.0
         self._links: list[str] = []
         self._kin: Any = None
+
+    @property
+    def loop(self) -> LiveLoop:
+        """The live loop (once :meth:`start` returned). Touch it only from its thread, or read it."""
+        if self._loop is None:
+            raise HrievalError("the live loop is not built yet")
+        return self._loop
+
+    @property
+    def sink(self) -> RecordSink:
+        if self._sink is None:
+            raise HrievalError("the live loop is not built yet")
+        return self._sink
 
     # -- lifecycle ------------------------------------------------------------------------------------
     def start(self, timeout_s: float = 120.0) -> LiveBridge:
@@ -371,13 +387,19 @@ class LiveBridge:
         if self.error is not None:
             self._thread.join(5.0)
             raise HrievalError(f"the live loop could not be built: {self.error}") from self.error
-        subs = [
-            self.bridge.subscribe(TOPIC_CIRCLE, self._on_circle, type="std_msgs/Bool"),
-            self.bridge.subscribe(TOPIC_TRACKING, self._on_tracking, type="std_msgs/Bool"),
-            self.bridge.subscribe(TOPIC_GOAL, self._on_goal, type="geometry_msgs/PoseStamped"),
-        ]
-        with self._subs_lock:
-            self._subs = subs
+        try:
+            for topic, type_, callback in (
+                (TOPIC_CIRCLE, "std_msgs/Bool", self._on_circle),
+                (TOPIC_TRACKING, "std_msgs/Bool", self._on_tracking),
+                (TOPIC_GOAL, "geometry_msgs/PoseStamped", self._on_goal),
+            ):
+                sub = self.bridge.subscribe(topic, callback, type=type_)
+                with self._subs_lock:
+                    self._subs.append(sub)
+        except BaseException:
+            self.close()
+            raise
+        self._subscribed.set()
         return self
 
     @property
@@ -452,7 +474,8 @@ class LiveBridge:
     def _build(self) -> None:
         from hrieval.live.session import build_live
 
-        self.sink = SQLiteSink(self.db_path) if self.db_path else MemorySink()
+        sink: RecordSink = SQLiteSink(self.db_path) if self.db_path else MemorySink()
+        self._sink = sink
         options = dict(self.options)
         loop, operator = build_live(
             self.experiment,
@@ -460,7 +483,7 @@ class LiveBridge:
             input=self.input,
             iterations=self.iterations,
             seed=self.seed,
-            sink=self.sink,
+            sink=sink,
             on_event=self._on_event,
             realtime=self.realtime,
             config=self.config,
@@ -468,7 +491,7 @@ class LiveBridge:
         )
         if not self.realtime:
             loop.clock = PacedClock(self.clock_speed)
-        self.loop, self.operator = loop, operator
+        self._loop, self.operator = loop, operator
         from hrieval.robot.kinematics import Kinematics
 
         model = loop.model
@@ -488,25 +511,28 @@ class LiveBridge:
             "realtime": self.realtime,
             "config": loop.config_dict(),
         }
-        self.sink.begin_run(loop.run_id, info)
+        sink.begin_run(loop.run_id, info)
 
     def _run(self) -> None:
         try:
             self._build()
         except BaseException as exc:  # reported by start()
             self.error = exc
-            if self.sink is not None:
-                self.sink.close()
+            if self._sink is not None:
+                self._sink.close()
             self._ready.set()
             return
         self._wall_start = time.perf_counter()
-        self._tick(force=True)
         self._ready.set()
         try:
+            # The first state goes out once start() subscribed: a client that sees it can be heard.
+            while not self._subscribed.wait(0.05) and not self._stopping():
+                pass
+            self._tick(force=True)
             while not self._stopping():
                 self._drain(0.0)
                 loop = self.loop
-                if self._goal is not None and loop.state in ("waiting", "idle", "done"):
+                if self._goal is not None and self._between_moves():
                     goal, self._goal = self._goal, None
                     self._move_to(goal)
                 elif self._steppable():
@@ -523,13 +549,17 @@ class LiveBridge:
         finally:
             self._shutdown()
 
+    def _between_moves(self) -> bool:
+        """Whether a goal may be served now: the loop is not moving the robot, nor about to (clearing)."""
+        state = self.loop.state
+        return state in ("waiting", "idle", "done") or (state == "clearing" and not self._steppable())
+
     def _steppable(self) -> bool:
         state = self.loop.state
         if state == "done" or not self._started:
             return False
-        if self._paused and state not in ("executing", "stopping"):
-            return False
-        return True
+        # Paused: the current move ends first.
+        return not self._paused or state in ("executing", "stopping")
 
     def _drain(self, block_s: float) -> None:
         try:
@@ -549,7 +579,7 @@ class LiveBridge:
             self.circles += 1
             if loop.mode == 2:
                 loop.exercise_done()
-                self._awaiting = ""
+                self._awaiting = None
             else:
                 log.debug("circle in mode 1 ignored: there is no exercise to finish")
         elif kind == "tracking":
@@ -577,12 +607,15 @@ class LiveBridge:
             pos = e.data.get("position")
             if pos is not None:
                 self._scene_goal = [round(float(x), 4) for x in pos]
-        elif e.kind in ("execute", "mode"):
-            self._awaiting = ""
+        elif e.kind == "mode":
+            # Mode 2 begins with the person at the phone: the first exercise is theirs to do.
+            self._awaiting = "" if e.data.get("mode") == 2 else None
+        elif e.kind == "execute":
+            self._awaiting = None
 
     def _shutdown(self) -> None:
         self._unsubscribe()
-        loop = self.loop
+        loop = self._loop
         try:
             if loop is not None:
                 if loop.state in ("executing", "stopping"):
@@ -597,14 +630,16 @@ class LiveBridge:
         except Exception:
             log.exception("the live run could not be closed cleanly")
         finally:
-            if self.sink is not None:
-                self.sink.close()
+            if self._sink is not None:
+                self._sink.close()
             if loop is not None:
                 loop.driver.close()
 
     # -- publishing -----------------------------------------------------------------------------------
     def _publish_plan(self, record: LivePlanRecord, extra: Mapping[str, Any] | None = None) -> None:
         self._scene_goal = [round(float(x), 4) for x in record.goal_position]
+        if record.outcome != "not_executed":
+            self._publish_joints()  # where the move ended, before its metrics
         msg = plan_metrics_message(record, extra=extra)
         self.bridge.publish(TOPIC_METRICS, _string(msg), type="std_msgs/String", latch=True)
 
@@ -616,8 +651,8 @@ class LiveBridge:
             return "paused" if self._paused else _STATUS["waiting"]
         if self._paused and loop.state not in ("executing", "stopping"):
             return "paused (tracking stopped)"
-        if loop.state == "idle" and loop.mode == 2 and self._awaiting:
-            return f"waiting for the exercise ({self._awaiting})"
+        if loop.state == "idle" and loop.mode == 2 and self._awaiting is not None:
+            return "waiting for the exercise" + (f" ({self._awaiting})" if self._awaiting else "")
         return _STATUS.get(loop.state, loop.state)
 
     def _state(self, status: str | None = None) -> dict[str, Any]:
@@ -692,9 +727,8 @@ class LiveBridge:
             if a is None:
                 continue
             b = getattr(s, "b", a)
-            capsules.append(
-                {"name": s.name, "a": np.round(a, 3).tolist(), "b": np.round(b, 3).tolist(), "r": round(float(s.radius), 4)}
-            )
+            a, b = np.round(a, 3).tolist(), np.round(b, 3).tolist()
+            capsules.append({"name": s.name, "a": a, "b": b, "r": round(float(s.radius), 4)})
         table = Table()
         msg = {
             "version": MESSAGE_VERSION,
@@ -867,9 +901,12 @@ class LiveBridge:
                 why = result.reason or "the plan is not correct"
             base = self._record_base(seq, t, wall_start, q, goal, result, t_param)
             extra = {"goal_frame": goal.frame_id, "goal_stamp": goal.stamp or None, "goal_seq": goal.seq}
+            if traj is not None and self._stopping():
+                traj, why = None, "the server stopped before the move"
             if traj is None:
                 reason = "; ".join(r for r in (result.reason, why) if r)
-                self._store(LivePlanRecord(**{**base, "reason": reason}, outcome="not_executed", wall_end=time.time()), extra)
+                failed = LivePlanRecord(**{**base, "reason": reason}, outcome="not_executed", wall_end=time.time())
+                self._store(failed, extra)
                 return
             self._activity = "executing (goal)"
             samples = _Samples()
@@ -898,7 +935,14 @@ class LiveBridge:
             self._tick(moving=False)
 
     def _record_base(
-        self, seq: int, t: float, wall_start: float, q: np.ndarray, goal: GoalRequest, result: PlanResult, t_param: float
+        self,
+        seq: int,
+        t: float,
+        wall_start: float,
+        q: np.ndarray,
+        goal: GoalRequest,
+        result: PlanResult,
+        t_param: float,
     ) -> dict[str, Any]:
         loop = self.loop
         m = result.metrics
