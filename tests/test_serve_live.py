@@ -256,3 +256,30 @@ def test_roslibjs_moves_the_real_robot(tmp_path, flavour, compression):
     np.testing.assert_allclose(seen["goal_position_m"], GOAL_XYZ, atol=1e-4)
     assert seen["joint_states"] >= 5 and seen["joint_names"] == 6
     assert "waiting for the app" in seen["states"] and "executing (goal)" in seen["states"]
+
+
+def test_a_goal_s_move_stops_when_the_person_steps_into_it(tmp_path):
+    from hrieval.live.bridge import LiveBridge
+
+    plans = []
+    with serve(host="127.0.0.1", port=0) as bridge:
+        bridge.subscribe(METRICS, lambda m: plans.append(json.loads(m["data"])), type="std_msgs/String")
+        live = LiveBridge(
+            bridge, experiment="E1", planner="RRTConnect", input="ground_truth", db_path=None, realtime=False,
+            config=CONFIG,
+        ).start()  # fmt: skip
+        try:
+            # Tracking is not started: the goal is served with a warm-up of 0.5 s (scene time), then planned
+            # and executed (0.6 s). The hand reaches where the phone is going while it moves.
+            goal = np.asarray(GOAL_XYZ)
+            live.operator.intrude(live.loop.clock.now() + 0.55, goal + [0.06, 0.0, 0.0], duration_s=0.25)
+            bridge.publish("huro_move_robot_metric", goal_message(), type="geometry_msgs/PoseStamped")
+            wait_until(lambda: plans, timeout_s=15, what="the goal's plan")
+        finally:
+            live.close()
+    plan = plans[0]
+    assert plan["target"] == "external" and plan["status"] == "EXACT"
+    assert plan["outcome"] == "stopped" and plan["stops"] == 1, plan
+    assert plan["executed_s"] < plan["trajectory_s"]  # stopped along the path, before the goal
+    assert plan["collisions"] == 0 and plan["min_separation_m"] > 0
+    assert live.error is None
