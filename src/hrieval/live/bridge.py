@@ -54,18 +54,19 @@ import threading
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from hrieval.errors import HrievalError
 from hrieval.live.clock import SimClock
-from hrieval.live.loop import LiveEvent, LiveLoop, LoopConfig, subdivide
-from hrieval.live.records import LivePlanRecord, MemorySink, RecordSink, SQLiteSink
-from hrieval.live.safety import plan_safety
-from hrieval.live.trajectory import TimedTrajectory, parameterize
-from hrieval.planning.result import PlanResult, PoseGoal, Query
-from hrieval.scene.field import DistanceGrid
+
+if TYPE_CHECKING:  # the loop and what it needs are imported on the worker thread (a second or so)
+    from hrieval.live.loop import LiveEvent, LiveLoop, LoopConfig
+    from hrieval.live.records import LivePlanRecord, RecordSink
+    from hrieval.live.trajectory import TimedTrajectory
+    from hrieval.planning.result import PlanResult
+    from hrieval.scene.field import DistanceGrid
 
 log = logging.getLogger(__name__)
 
@@ -298,23 +299,19 @@ class LiveBridge:
         clock_speed: float = 1.0,
         **options: Any,
     ) -> None:
-        from hrieval.live.session import INPUTS
-        from hrieval.planning.configs import resolve_planner
-        from hrieval.scene.experiments import get_experiment
-
-        if input not in INPUTS:
-            raise HrievalError(f"unknown scene input {input!r}; use one of {', '.join(INPUTS)}")
-        self.experiment = get_experiment(experiment).name
-        self.planner = resolve_planner(planner)
+        # Nothing heavy here: start() subscribes before the loop (and its imports) is built, and a wrong
+        # experiment, planner or input fails the build, which start() raises.
+        self.experiment = experiment
+        self.planner = planner
         self.bridge = bridge
         self.input = input
         self.db_path = db_path
         self.stop_event = stop if stop is not None else threading.Event()
         self.realtime = bool(realtime)
         self.seed = int(seed)
-        # The app's taps report the exercises in mode 2, so the simulated person's touch does not (unless a
-        # config says otherwise); the loop waits for "start tracking".
-        self.config = replace(config or LoopConfig(simulated_touch=False), wait_for_start=True)
+        self._config = config
+        self.config: LoopConfig | None = None
+        """The loop's settings, once built (``config`` with ``wait_for_start``)."""
         self.iterations = int(iterations)
         self.rates = rates
         self.clock_speed = float(clock_speed)
@@ -330,7 +327,6 @@ class LiveBridge:
         self._commands: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=1000)
         self._halt = threading.Event()
         self._ready = threading.Event()
-        self._subscribed = threading.Event()
         self._thread: threading.Thread | None = None
         self._subs: list[Any] = []
         self._subs_lock = threading.Lock()
@@ -367,7 +363,11 @@ class LiveBridge:
 
     # -- lifecycle ------------------------------------------------------------------------------------
     def start(self, timeout_s: float = 120.0) -> LiveBridge:
-        """Build the loop (on the worker thread), subscribe, publish the first state; raises on failure."""
+        """Subscribe, build the loop (on the worker thread), publish the first state; raises on failure.
+
+        The subscriptions come first, so that what a client sends while the loop is being built (a second
+        or two) waits in the queue instead of being lost.
+        """
         if self._thread is not None:
             raise HrievalError("the live bridge is already started")
         for topic, type_ in (
@@ -379,14 +379,6 @@ class LiveBridge:
             (TOPIC_ROSOUT, "rosgraph_msgs/Log"),
         ):
             self.bridge.advertise(topic, type=type_)
-        self._thread = threading.Thread(target=self._run, name="hrieval-live", daemon=True)
-        self._thread.start()
-        if not self._ready.wait(timeout_s):
-            self._halt.set()
-            raise HrievalError(f"the live loop was not built within {timeout_s:g} s")
-        if self.error is not None:
-            self._thread.join(5.0)
-            raise HrievalError(f"the live loop could not be built: {self.error}") from self.error
         try:
             for topic, type_, callback in (
                 (TOPIC_CIRCLE, "std_msgs/Bool", self._on_circle),
@@ -397,9 +389,16 @@ class LiveBridge:
                 with self._subs_lock:
                     self._subs.append(sub)
         except BaseException:
-            self.close()
+            self._unsubscribe()
             raise
-        self._subscribed.set()
+        self._thread = threading.Thread(target=self._run, name="hrieval-live", daemon=True)
+        self._thread.start()
+        if not self._ready.wait(timeout_s):
+            self.close(0.0)
+            raise HrievalError(f"the live loop was not built within {timeout_s:g} s")
+        if self.error is not None:
+            self.close(5.0)
+            raise HrievalError(f"the live loop could not be built: {self.error}") from self.error
         return self
 
     @property
@@ -472,8 +471,13 @@ class LiveBridge:
 
     # -- the worker -----------------------------------------------------------------------------------
     def _build(self) -> None:
+        from hrieval.live.loop import LoopConfig
+        from hrieval.live.records import MemorySink, SQLiteSink
         from hrieval.live.session import build_live
 
+        # The app's taps report the exercises in mode 2, so the simulated person's touch does not (unless a
+        # config says otherwise); the loop waits for "start tracking".
+        self.config = replace(self._config or LoopConfig(simulated_touch=False), wait_for_start=True)
         sink: RecordSink = SQLiteSink(self.db_path) if self.db_path else MemorySink()
         self._sink = sink
         options = dict(self.options)
@@ -492,6 +496,7 @@ class LiveBridge:
         if not self.realtime:
             loop.clock = PacedClock(self.clock_speed)
         self._loop, self.operator = loop, operator
+        self.experiment, self.planner = loop.experiment, loop.config.planner
         from hrieval.robot.kinematics import Kinematics
 
         model = loop.model
@@ -525,9 +530,6 @@ class LiveBridge:
         self._wall_start = time.perf_counter()
         self._ready.set()
         try:
-            # The first state goes out once start() subscribed: a client that sees it can be heard.
-            while not self._subscribed.wait(0.05) and not self._stopping():
-                pass
             self._tick(force=True)
             while not self._stopping():
                 self._drain(0.0)
@@ -648,7 +650,7 @@ class LiveBridge:
         if self._activity:
             return self._activity
         if loop.state == "waiting":
-            return "paused" if self._paused else _STATUS["waiting"]
+            return "starting" if self._started else _STATUS["waiting"]
         if self._paused and loop.state not in ("executing", "stopping"):
             return "paused (tracking stopped)"
         if loop.state == "idle" and loop.mode == 2 and self._awaiting is not None:
@@ -807,6 +809,9 @@ class LiveBridge:
     def _timed(self, path: np.ndarray) -> tuple[TimedTrajectory | None, float, str]:
         """The validated time-parameterised trajectory of a path (subdivided x4, x16 when the spline cuts a
         corner of the validated polyline), its compute time, and why not when None; as the loop does."""
+        from hrieval.live.loop import subdivide
+        from hrieval.live.trajectory import parameterize
+
         loop = self.loop
         cfg, model = loop.config, loop.model
         total, reason = 0.0, ""
@@ -875,6 +880,10 @@ class LiveBridge:
 
     def _move_to(self, goal: GoalRequest) -> None:
         """Plan, evaluate, execute and publish one goal from ``huro_move_robot_metric`` (the loop paused)."""
+        from hrieval.live.records import LivePlanRecord
+        from hrieval.live.safety import plan_safety
+        from hrieval.planning.result import PoseGoal, Query
+
         loop = self.loop
         cfg = loop.config
         self._scene_goal = [round(float(x), 4) for x in goal.position]
