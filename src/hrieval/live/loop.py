@@ -450,6 +450,8 @@ class LiveLoop:
         self._target = target
         self._arrived = False
         self._touching = False
+        # The move starts now: on the wall clock planning took time (on the simulated clock it took none).
+        t = max(t, self.clock.now())
         self._exec = _Execution(record=rec, traj=traj, t0=t)
         self._set_state("executing", t)
         self._emit("execute", t, sequence=seq, duration_s=traj.duration_s, target=target.label)
