@@ -181,18 +181,25 @@ def _cmd_live(args: argparse.Namespace) -> int:
 
     def show(event) -> None:
         if event.kind == "plan":
-            d = event.data
-            m = d.get("metrics") or {}
-            t = (d.get("times_s") or {}).get("T")
-            print(
-                f"t={event.time_s:7.2f}s mode {d.get('mode')} it {d.get('sequence', '?'):>3} "
-                f"{d.get('status', '')!s:<13}"
+            rec = event.data.get("record")
+            if rec is None:
+                return
+            m = rec.metrics or {}
+            t = (rec.times_s or {}).get("T")
+            line = (
+                f"t={event.time_s:7.2f}s mode {rec.mode} it {rec.sequence:>3} {rec.target:<8} {rec.status:<13}"
                 + (f" T {t * 1e3:7.2f} ms" if isinstance(t, float) else "")
-                + (f" L {m['length']:.3f}" if isinstance(m.get("length"), float) else "")
-                + (f" clr {m['clearance_min']:.3f}" if isinstance(m.get("clearance_min"), float) else "")
+                + (f" length {m['length']:.3f}" if isinstance(m.get("length"), float) else "")
+                + (f" clearance min {m['clearance_min']:.3f} m" if isinstance(m.get("clearance_min"), float) else "")
+                + f" -> {rec.outcome}"
             )
+            print(line + (f" ({rec.reason})" if rec.reason else ""))
         elif event.kind in ("mode", "stop"):
             print(f"t={event.time_s:7.2f}s {event.kind}: {event.data}")
+        elif event.kind == "scene" and int(event.time_s) % 10 == 0:
+            rate = event.data.get("rate_hz") or event.data.get("rate")
+            if rate:
+                print(f"t={event.time_s:7.2f}s scene update rate {float(rate):.1f} Hz")
 
     summary = run_live(
         args.experiment,
