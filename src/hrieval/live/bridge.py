@@ -54,6 +54,7 @@ import threading
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
+from types import SimpleNamespace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -953,49 +954,11 @@ class LiveBridge:
         result: PlanResult,
         t_param: float,
     ) -> dict[str, Any]:
-        loop = self.loop
-        m = result.metrics
-        metrics: dict[str, float] = {}
-        if m is not None:
-            metrics = {
-                "length": m.length,
-                "smoothness": m.smoothness,
-                "clearance": m.clearance_mean,
-                "clearance_min": m.clearance_min,
-                "tcp_length_m": m.tcp_length_m,
-                "correct": float(m.correct),
-                "waypoints": float(m.waypoints),
-            }
-        times = result.times
-        return {
-            "run_id": loop.run_id,
-            "sequence": seq,
-            "mode": loop.mode,
-            "target": "external",
-            "experiment": loop.experiment,
-            "planner": result.planner,
-            "input": getattr(loop.scene, "input", ""),
-            "seed": int(result.seed or 0),
-            "scene_time_s": float(t),
-            "wall_start": wall_start,
-            "start": tuple(float(x) for x in q),
-            "goal_position": tuple(float(x) for x in goal.position),
-            "goal_orientation_xyzw": tuple(float(x) for x in goal.orientation_xyzw),
-            "status": result.status.name,
-            "reason": result.reason,
-            "times_s": {
-                "ppt": times.plan,
-                "it": times.interpolate,
-                "st": times.simplify,
-                "pt": times.process,
-                "T": times.total,
-            },
-            "metrics": metrics,
-            "metrics_time_s": times.process,
-            "replan_of": None,
-            "parameterize_time_s": t_param,
-            "path": result.path,
-        }
+        """The loop's record of a plan, for an external goal (target "external", no replan)."""
+        target = SimpleNamespace(label="external", position=goal.position, orientation_xyzw=goal.orientation_xyzw)
+        record = self.loop._record_base(seq, t, wall_start, q, target, result, None, t_param)
+        record.pop("trajectory_s", None)  # set by the caller once the move is timed
+        return record
 
     def _store(self, record: LivePlanRecord, extra: Mapping[str, Any]) -> None:
         loop = self.loop
