@@ -91,6 +91,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from hrieval.errors import PlanningError
+from hrieval.planning.query_states import query_states
 
 Termination = Literal["none", "solved", "ptc", "max_iterations"]
 ValidFn = Callable[[np.ndarray], np.ndarray]
@@ -453,25 +454,10 @@ class PRM(ob.Planner):
     # ---------------------------------------------------------------------------------------------- query
     def _add_query_states(self, pdef: ob.ProblemDefinition) -> int | None:
         """Turn the problem's start and goal states into milestones; an error status, or None when fine."""
-        pis = self.getPlannerInputStates()
-        pis.update()
-        pis.restart()
-        starts: list[ob.State] = []
-        while (st := pis.nextStart()) is not None:
-            starts.append(st)
-        goal = pdef.getGoal()
-        goal_states: list[ob.State] = []
-        if hasattr(goal, "getStateCount"):  # GoalStates
-            goal_states = [goal.getState(i) for i in range(goal.getStateCount())]
-        elif isinstance(goal, ob.GoalState):
-            goal_states = [goal.getState()]
-        elif hasattr(goal, "sampleGoal") and hasattr(goal, "maxSampleCount"):
-            for _ in range(min(int(goal.maxSampleCount()), MAX_GOAL_SAMPLES)):
-                st = self._si.allocState()
-                goal.sampleGoal(st)
-                goal_states.append(st)
-        else:
+        found = query_states(self, pdef, self._si, max_samples=MAX_GOAL_SAMPLES)
+        if found is None:
             return ob.PlannerStatus.UNRECOGNIZED_GOAL_TYPE
+        starts, goal_states = found
 
         self._starts = self._query_nodes(starts)
         if not self._starts:

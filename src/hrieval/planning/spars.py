@@ -97,6 +97,7 @@ from ompl import base as ob
 from ompl import geometric as og
 
 from hrieval.errors import PlanningError
+from hrieval.planning.query_states import query_states
 
 SamplerKind = Literal["auto", "numpy", "ompl"]
 Termination = Literal["none", "solved", "ptc", "max_failures", "max_iterations"]
@@ -476,25 +477,10 @@ class SPARS(ob.Planner):
     # ---------------------------------------------------------------------------------------------- query
     def _add_query_states(self, pdef: ob.ProblemDefinition) -> int | None:
         """Turn the problem's start and goal states into guards; an error status, or None when fine."""
-        pis = self.getPlannerInputStates()
-        pis.update()
-        pis.restart()
-        starts: list[ob.State] = []
-        while (st := pis.nextStart()) is not None:
-            starts.append(st)
-        goal = pdef.getGoal()
-        goal_states: list[ob.State] = []
-        if hasattr(goal, "getStateCount"):  # GoalStates
-            goal_states = [goal.getState(i) for i in range(goal.getStateCount())]
-        elif isinstance(goal, ob.GoalState):
-            goal_states = [goal.getState()]
-        elif hasattr(goal, "sampleGoal") and hasattr(goal, "maxSampleCount"):
-            for _ in range(min(int(goal.maxSampleCount()), 100)):
-                st = self._si.allocState()
-                goal.sampleGoal(st)
-                goal_states.append(st)
-        else:
+        found = query_states(self, pdef, self._si, max_samples=100)
+        if found is None:
             return ob.PlannerStatus.UNRECOGNIZED_GOAL_TYPE
+        starts, goal_states = found
 
         self._starts = self._query_guards(starts, GuardType.START)
         if not self._starts:
