@@ -460,22 +460,31 @@ class LiveLoop:
         """The validated time-parameterised trajectory of a path, its compute time, and why not if None.
 
         The spline through the waypoints may cut a corner of the validated polyline (≈ 0.01 rad); when a
-        sample is invalid, the polyline is subdivided (×4, then ×16) so the spline hugs it, and tried again.
+        sample is invalid, or TOPP-RA finds no parameterisation of the spline, the polyline is subdivided
+        (×4, then ×16) so the spline hugs it, and tried again.
         """
         cfg = self.config
         total = 0.0
         reason = ""
         for factor in (1, 4, 16):
             dense = path if factor == 1 else subdivide(path, factor)
-            traj = parameterize(
-                dense,
-                velocity_limit=self.model.velocity_limit,
-                acceleration_limit=self.model.acceleration_limit,
-                period_s=cfg.control_period_s,
-                velocity_scale=cfg.velocity_scale,
-                acceleration_scale=cfg.acceleration_scale,
-                gridpoints=max(100, min(400, len(dense))),
-            )
+            w0 = time.perf_counter()
+            try:
+                traj = parameterize(
+                    dense,
+                    velocity_limit=self.model.velocity_limit,
+                    acceleration_limit=self.model.acceleration_limit,
+                    period_s=cfg.control_period_s,
+                    velocity_scale=cfg.velocity_scale,
+                    acceleration_scale=cfg.acceleration_scale,
+                    gridpoints=max(100, min(400, len(dense))),
+                )
+            except HrievalError as exc:
+                # TOPP-RA can fail on a badly conditioned spline (a sharp corner); the subdivided path
+                # gives a tamer one. A path none of them parameterises is not executed (recorded).
+                total += time.perf_counter() - w0
+                reason = f"time parameterisation failed (path subdivided x{factor}): {exc}"
+                continue
             total += traj.compute_time_s
             valid = self.checker.check(traj.q).valid
             if valid.all():
