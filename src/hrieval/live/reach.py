@@ -22,6 +22,29 @@ in mode 2. So the mode-2 target is the reach point of the monitored point moved 
 left (or right) axis: the line from the base aims 30 cm beside the person and the phone stays on the
 workspace sphere. With the person 1.05 m in front of the base this moves the phone about 0.13 m sideways.
 
+**When the nominal point is blocked: the nearest reachable point on the sphere.** Eqs. 6–7 say where the
+phone should go, not whether the robot can put it there. With the person's arms extended (E3, and E2 on
+the right) the reach point lies between or beside the forearms and hands, where no IK solution of the
+UR3 is collision-free. Then — and only then — :func:`resolve_target` takes the nearest point *on the same
+workspace sphere*, in angle from the nominal direction u, that is acceptable:
+
+1. candidates lie on rings of angular offset θ_k = k·Δ (k = 1, 2, …, θ_k ≤ θ_max; Δ = ``step_deg``,
+   θ_max = ``max_offset_deg``), each ring sampled every ≈ Δ of arc, azimuths φ_j = 2πj/n_k measured about
+   u from the "up" tangent (world +z projected ⟂ u; world +x when u is vertical):
+   d = cos θ_k u + sin θ_k (cos φ_j e_up + sin φ_j (u × e_up)), position c + r d;
+2. a candidate is *acceptable* when the phone's pose there (same orientation, facing the person) has an
+   IK solution that is valid in the loop's current scene (table, self-collision and the perceived
+   person: what the planner will be given), and the phone is at least ``min_phone_clearance_m`` from the
+   perceived person (a phone pressed against the forearm is not a target a therapist would set);
+3. the first ring with an acceptable candidate wins; within it, the candidate with the largest phone
+   clearance (ties: the lower azimuth index j).
+
+The nominal point is always tried first and kept when acceptable, so Eqs. 6–7 stay the target whenever
+the robot can reach it. The search is deterministic (a fixed candidate order; the scene of a seeded run
+is seeded). When no candidate within θ_max is acceptable the nominal point is kept (the plan is then
+recorded as INVALID_GOAL). Every plan records the nominal point, the point used, θ and the rule that
+gave it (``"nominal"``, ``"nearest_valid"`` or ``"blocked"``), so a moved target is never hidden.
+
 Frames: world = robot ``base_link`` (x towards the person, z up), metres. The person faces −x in the
 default placement, so the person's left is world −y; :func:`person_left_axis` derives it from a
 :class:`~hrieval.scene.person.Placement`.
@@ -29,7 +52,8 @@ default placement, so the person's left is world −y; :func:`person_left_axis` 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -39,6 +63,7 @@ from hrieval.scene.experiments import FACING_PERSON_XYZW
 from hrieval.scene.person import Placement
 
 Side = Literal["left", "right"]
+ReachRule = Literal["nominal", "nearest_valid", "blocked"]
 
 #: The UR3's rated reach (Universal Robots UR3 technical specifications: 500 mm), the r of Eq. 6.
 UR3_REACH_M = 0.5
@@ -66,6 +91,32 @@ class ReachTarget:
     """(3,) float64 the point the line of Eq. 7 aims at (the monitored point, shifted in mode 2)."""
     label: str
     """"track" (mode 1), "left" or "right" (mode 2)."""
+    nominal_m: np.ndarray | None = None
+    """(3,) float64 the reach point of Eqs. 6–7 before any search; None: ``position`` is that point."""
+    offset_deg: float = 0.0
+    """Angle at the sphere centre between the nominal point and ``position``, degrees."""
+    rule: ReachRule = "nominal"
+    """How ``position`` was chosen: the nominal point, the nearest acceptable point on the sphere, or the
+    nominal point kept because none within the search's maximum offset was acceptable."""
+
+    @property
+    def nominal(self) -> np.ndarray:
+        """(3,) the reach point of Eqs. 6–7 (``position`` unless a search moved it)."""
+        return self.position if self.nominal_m is None else self.nominal_m
+
+
+@dataclass(frozen=True)
+class ReachSearch:
+    """How :func:`resolve_target` looks for a reachable point when the nominal one is blocked."""
+
+    step_deg: float = 2.5
+    """Δ: angular offset between rings, and the arc spacing of the candidates on a ring, degrees."""
+    max_offset_deg: float = 40.0
+    """θ_max: the largest angular offset searched, degrees."""
+    min_phone_clearance_m: float = 0.05
+    """The phone at an acceptable point is at least this far from the perceived person, metres."""
+    enabled: bool = True
+    """False: always the nominal point (the paper's Eqs. 6–7 only)."""
 
 
 def reach_point(monitored_m: np.ndarray, *, workspace: Workspace = Workspace()) -> np.ndarray:
@@ -120,3 +171,72 @@ def lateral_target(
     sign = 1.0 if side == "left" else -1.0
     aim = np.asarray(monitored_m, dtype=np.float64) + sign * offset_m * person_left_axis(placement)
     return ReachTarget(reach_point(aim, workspace=workspace), np.asarray(orientation_xyzw, float), aim, side)
+
+
+def sphere_rings(
+    direction: np.ndarray, *, step_deg: float = 2.5, max_offset_deg: float = 40.0
+) -> Iterator[tuple[float, np.ndarray]]:
+    """Rings of unit directions around ``direction``, nearest first: (θ in degrees, (n, 3) float64 directions).
+
+    Ring k (k = 1, 2, ...) is at θ_k = k·step_deg from the (normalised) direction u, sampled at
+    n_k = max(6, ⌈360 sin θ_k / step_deg⌉) azimuths φ_j = 2πj/n_k from the "up" tangent e_up (world +z
+    made ⟂ u; world +x when u is vertical), towards u × e_up. Deterministic: no randomness, a fixed order.
+    """
+    if not (step_deg > 0 and max_offset_deg >= 0):
+        raise SceneError(f"step_deg must be > 0 and max_offset_deg >= 0; got {step_deg}, {max_offset_deg}")
+    u = np.asarray(direction, dtype=np.float64)
+    n = float(np.linalg.norm(u))
+    if u.shape != (3,) or not np.isfinite(u).all() or n < 1e-12:
+        raise SceneError(f"direction must be a finite non-zero (3,) vector; got {u!r}")
+    u = u / n
+    up = np.array([0.0, 0.0, 1.0])
+    if abs(float(u @ up)) > 1.0 - 1e-9:
+        up = np.array([1.0, 0.0, 0.0])
+    e1 = up - (up @ u) * u
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(u, e1)
+    k = 1
+    while k * step_deg <= max_offset_deg + 1e-9:
+        theta = np.radians(k * step_deg)
+        count = max(6, int(np.ceil(360.0 * np.sin(theta) / step_deg - 1e-9)))
+        phi = 2.0 * np.pi * np.arange(count) / count
+        ring = np.cos(theta) * u + np.sin(theta) * (np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2)
+        yield float(k * step_deg), ring
+        k += 1
+
+
+PhoneScore = Callable[[np.ndarray, np.ndarray], np.ndarray]
+"""``score(positions (K, 3), orientation_xyzw (4,)) -> (K,)`` phone clearance from the perceived person,
+metres, of tool0 poses that have a valid IK solution; −inf where none is valid."""
+
+
+def resolve_target(
+    target: ReachTarget,
+    score: PhoneScore,
+    *,
+    workspace: Workspace = Workspace(),
+    search: ReachSearch = ReachSearch(),
+) -> ReachTarget:
+    """The nominal target when it is acceptable, else the nearest acceptable point on the sphere (see the
+    module docstring), else the nominal target marked ``"blocked"``.
+
+    A target that was already resolved is resolved again from its nominal point (the scene may have
+    changed). ``score`` is only called for the nominal point and, when that is not acceptable, ring by ring.
+    """
+    nominal = np.asarray(target.nominal, dtype=np.float64).copy()
+    orientation = np.asarray(target.orientation_xyzw, dtype=np.float64)
+    base = replace(target, position=nominal, nominal_m=nominal, offset_deg=0.0, rule="nominal")
+    if not search.enabled:
+        return base
+    need = search.min_phone_clearance_m
+    if float(np.asarray(score(nominal[None], orientation), dtype=np.float64)[0]) >= need:
+        return base
+    c = np.asarray(workspace.center, dtype=np.float64)
+    for theta_deg, ring in sphere_rings(nominal - c, step_deg=search.step_deg, max_offset_deg=search.max_offset_deg):
+        positions = c + workspace.radius_m * ring
+        s = np.asarray(score(positions, orientation), dtype=np.float64)
+        ok = np.flatnonzero(s >= need)
+        if len(ok):
+            best = int(ok[np.argmax(s[ok])])  # argmax returns the first of equal maxima: the lower j
+            return replace(base, position=positions[best].copy(), offset_deg=theta_deg, rule="nearest_valid")
+    return replace(base, rule="blocked")
