@@ -17,8 +17,10 @@ joint's axis (the UR's ``shoulder_link``, 8.6 cm above the table whatever q is) 
 but do not count for clearance: otherwise their constant distance to the table would be every path's
 clearance (``clearance_ignore``).
 
-``check`` runs the compiled kernel of :mod:`hrieval.collision.kernel` (numba); ``check_reference`` is the
-NumPy implementation of the same model, kept as the reference the tests compare the kernel against.
+``check`` runs the compiled kernel of :mod:`hrieval.collision.kernel` (numba) on the arrays laid out by
+:mod:`hrieval.collision.layout` (moving frames only, z joint axes, sphere centres in grid units, spheres in
+the order that rejects colliding states soonest); ``check_reference`` is the NumPy implementation of the
+same model, kept as the reference the tests compare the kernel against.
 
 Data layout of the NumPy path: sphere centres are produced directly in grid units, (S, 3, N), by one matrix
 product per link
@@ -32,8 +34,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hrieval.collision.kernel import GRID_ARG, check_states
 from hrieval.collision.kernel import check_motion as _check_motion
-from hrieval.collision.kernel import check_states
+from hrieval.collision.layout import compact_chain, greedy_order, self_layout
 from hrieval.robot.kinematics import Kinematics
 from hrieval.robot.model import RobotModel
 from hrieval.robot.spheres import RobotSpheres, SphereSet, static_links
@@ -193,75 +196,55 @@ class CollisionChecker:
         self._self_links = {g.link for g in self._cap_groups}
         links = {self.model.link_names[g.link] for g in self._env + self._cap_groups}
         self._kin = Kinematics(model, sorted(links))
-        self._kernel_args = self._build_kernel_args(env_keep, cap_pairs)
+        self._kernel_args = self._build_kernel_args(env_keep)
         self.joint_reach = self._joint_reach()
         self._buf_valid = np.empty(256, dtype=np.bool_)
         self._buf_clear = np.empty(256)
 
-    def _build_kernel_args(self, env_keep: np.ndarray, cap_pairs: list[tuple[int, int]]) -> tuple:
+    def _build_kernel_args(self, env_keep: np.ndarray) -> tuple:
+        """The kernel's arrays, laid out by :mod:`hrieval.collision.layout` (argument order: kernel docstring)."""
         m, sp = self.model, self.spheres
-        R0 = m.parent_T_link[:, :3, :3].copy()
-        t0 = m.parent_T_link[:, :3, 3].copy()
+        chain = compact_chain(m)
+        env_model_link = sp.fine.link[env_keep]
         env_margin = sp.fine.radius[env_keep] + self._static.error_bound + self.padding
-        # Body bounding spheres (broad phase) from the capsules.
-        B = len(sp.bodies)
-        body_center = np.zeros((B, 3))
-        body_radius = np.zeros(B)
-        for b in range(B):
-            sel = sp.capsule_body == b
-            if not sel.any():
-                continue
-            pts = np.vstack([sp.capsule_a[sel], sp.capsule_b[sel]])
-            centre = (pts.min(axis=0) + pts.max(axis=0)) / 2
-            body_center[b] = centre
-            rad = sp.capsule_radius[sel]
-            body_radius[b] = float(
-                np.max(
-                    np.maximum(
-                        np.linalg.norm(sp.capsule_a[sel] - centre, axis=1),
-                        np.linalg.norm(sp.capsule_b[sel] - centre, axis=1),
-                    )
-                    + rad
-                )
-            )
-        pair_start = [0]
-        pca, pcb = [], []
-        for a, b in sp.body_pairs:
-            for i, j in cap_pairs:
-                if sp.capsule_body[i] == a and sp.capsule_body[j] == b:
-                    pca.append(i)
-                    pcb.append(j)
-            pair_start.append(len(pca))
+        # Rows of the environment spheres in the NumPy path's order (grouped by link), to rank them.
+        rows = np.concatenate([np.flatnonzero(env_model_link == g.link) for g in self._env])
+        sample = np.random.default_rng(0).uniform(m.lower, m.upper, (4096, m.dof))
+        hit = self.sphere_distances(sample)[0] <= 0.0
+        order = rows[greedy_order(hit)]
+        centre = chain.to_anchor(env_model_link[order], sp.fine.center[env_keep][order]) * self._inv
+        sl = self_layout(chain, sp)
         i64 = np.int64
         return (
             m.lower.astype(np.float64),
             m.upper.astype(np.float64),
-            m.link_parent.astype(i64),
-            R0,
-            t0,
-            m.link_joint.astype(i64),
-            m.joint_axis.astype(np.float64),
-            m.joint_prismatic.astype(np.bool_),
-            sp.fine.link[env_keep].astype(i64),
-            np.ascontiguousarray(sp.fine.center[env_keep]),
-            env_margin,
-            self._env_counts.astype(np.bool_),
+            chain.parent,
+            chain.R0,
+            chain.t0,
+            chain.joint,
+            chain.prismatic,
+            chain.anchor[env_model_link[order]].astype(i64),
+            np.ascontiguousarray(centre),
+            np.ascontiguousarray(env_margin[order]),
+            self._env_counts[order].astype(np.bool_),
             self._flat,
             np.asarray(self.spec.origin, dtype=np.float64),
             float(self._inv),
             np.asarray(self.spec.shape, dtype=i64),
-            sp.body_link[sp.capsule_body].astype(i64),
-            sp.capsule_a.astype(np.float64),
-            sp.capsule_b.astype(np.float64),
-            sp.capsule_radius.astype(np.float64),
-            sp.body_link.astype(i64),
-            body_center,
-            body_radius,
-            sp.body_pairs[:, 0].astype(i64) if len(sp.body_pairs) else np.zeros(0, i64),
-            sp.body_pairs[:, 1].astype(i64) if len(sp.body_pairs) else np.zeros(0, i64),
-            np.asarray(pair_start, dtype=i64),
-            np.asarray(pca, dtype=i64),
-            np.asarray(pcb, dtype=i64),
+            sl.cap_link,
+            sl.cap_a,
+            sl.cap_b,
+            sl.cap_r,
+            sl.cap_bound,
+            sl.body_link,
+            sl.body_center,
+            sl.body_radius,
+            sl.body_cap_start,
+            sl.pair_body_a,
+            sl.pair_body_b,
+            sl.pair_start,
+            sl.pair_cap_a,
+            sl.pair_cap_b,
         )
 
     # -- world updates ------------------------------------------------------------------------------
@@ -270,7 +253,7 @@ class CollisionChecker:
         self._field = self._static if grid is None else self._static.minimum(grid)
         self._flat = self._field.values.ravel()
         args = list(self._kernel_args)
-        args[12] = self._flat
+        args[GRID_ARG] = self._flat
         self._kernel_args = tuple(args)
 
     @property

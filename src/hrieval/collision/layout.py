@@ -1,0 +1,178 @@
+"""The data layout of the compiled checker: a compact kinematic chain and everything expressed on it.
+
+The kernel (:mod:`hrieval.collision.kernel`) spends its time on forward kinematics and on moving points
+(sphere centres, capsule ends) into the world. Both get cheaper when the model is laid out for it once, at
+construction:
+
+* **Only moving links are posed.** Fixed joints are folded into the next moving joint's origin, and every
+  sphere, capsule and body centre is expressed in the frame of its nearest moving ancestor (or the root).
+  The UR3 with the phone has 11 links; the chain has 7 frames (the root and the six joints).
+* **Every joint axis is the local z axis.** Each moving frame k is replaced by frame k · A_k, where A_k is a
+  fixed rotation with A_k e_z = axis_k. A revolute joint is then R_k = (R_parent · R0_k) · Rz(q): two
+  columns of four products each instead of a general rotation (Rodrigues) and a 3×3 product.
+* **Sphere centres are stored in grid units** (scaled by 1/h); each frame's translation is converted to
+  grid units once per state, so a centre's cell index is one 3×3 product and a truncation.
+* **Spheres are ordered for the early exit**: most states that touch the world are rejected by the first
+  few spheres when the spheres most often in contact come first. The order is the greedy one over a fixed
+  sample of random states (the sphere that rejects most of the remaining states, repeatedly); it changes
+  the speed only, never a result.
+* **Capsules are grouped by body**, so a body's capsule ends are computed only when a body pair passes the
+  bounding-sphere test.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hrieval.robot.model import RobotModel
+from hrieval.robot.spheres import RobotSpheres
+
+
+def _z_to(axis: np.ndarray) -> np.ndarray:
+    """A rotation A with A e_z = axis (unit); the identity for the z axis itself."""
+    a = np.asarray(axis, dtype=float)
+    if np.allclose(a, (0.0, 0.0, 1.0)):
+        return np.eye(3)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, a)
+    x /= np.linalg.norm(x)
+    return np.stack([x, np.cross(a, x), a], axis=1)
+
+
+@dataclass(frozen=True)
+class Chain:
+    """The moving frames of a model: compact index 0 is the root, then one frame per moving joint."""
+
+    parent: np.ndarray  # (K,) int64 compact parent (-1 for the root)
+    R0: np.ndarray  # (K, 3, 3) fixed rotation from the parent's (canonical) frame to the joint frame
+    t0: np.ndarray  # (K, 3) fixed translation of the joint origin in the parent's frame
+    joint: np.ndarray  # (K,) int64 index into q (-1 for the root)
+    prismatic: np.ndarray  # (K,) bool
+    anchor: np.ndarray  # (L,) int64 compact frame each model link is rigidly attached to
+    anchor_T_link: np.ndarray  # (L, 4, 4) pose of each model link in its anchor's (canonical) frame
+
+    def to_anchor(self, link: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """(M, 3) points given in model-link frames ``link`` (M,), expressed in their anchors' frames."""
+        T = self.anchor_T_link[np.asarray(link, dtype=np.int64)]
+        return np.einsum("mij,mj->mi", T[:, :3, :3], points) + T[:, :3, 3]
+
+
+def compact_chain(model: RobotModel) -> Chain:
+    L = len(model.link_names)
+    moving = [i for i in range(L) if model.link_joint[i] >= 0]
+    compact = {0: 0} | {li: k + 1 for k, li in enumerate(moving)}
+    A = {0: np.eye(3)} | {li: _z_to(model.joint_axis[li]) for li in moving}
+    anchor = np.zeros(L, dtype=np.int64)
+    anchor_T_link = np.tile(np.eye(4), (L, 1, 1))
+    K = len(moving) + 1
+    parent = np.full(K, -1, dtype=np.int64)
+    R0 = np.tile(np.eye(3), (K, 1, 1))
+    t0 = np.zeros((K, 3))
+    joint = np.full(K, -1, dtype=np.int64)
+    prismatic = np.zeros(K, dtype=bool)
+    for i in range(1, L):  # parents come before children in the model's link order
+        par = int(model.link_parent[i])
+        a = int(anchor[par])
+        T = anchor_T_link[par] @ model.parent_T_link[i]  # the joint origin of link i, in the anchor frame
+        if model.link_joint[i] < 0:
+            anchor[i] = a
+            anchor_T_link[i] = T
+            continue
+        k = compact[i]
+        parent[k] = a
+        R0[k] = T[:3, :3] @ A[i]  # the anchor frame is already canonical; the new frame is made so
+        t0[k] = T[:3, 3]
+        joint[k] = int(model.link_joint[i])
+        prismatic[k] = bool(model.joint_prismatic[i])
+        anchor[i] = k
+        anchor_T_link[i] = np.eye(4)
+        anchor_T_link[i][:3, :3] = A[i].T  # a point p in link i's frame is A_i^T p in the canonical frame
+    return Chain(parent, R0, t0, joint, prismatic, anchor, anchor_T_link)
+
+
+def greedy_order(hit: np.ndarray) -> np.ndarray:
+    """Order of the columns of ``hit`` (N states, S spheres; True = in contact) for the earliest rejection."""
+    N, S = hit.shape
+    left = np.ones(N, dtype=bool)
+    order: list[int] = []
+    remaining = list(range(S))
+    while remaining:
+        counts = hit[left][:, remaining].sum(axis=0)
+        best = remaining[int(np.argmax(counts))] if counts.size and counts.max() > 0 else remaining[0]
+        order.append(best)
+        remaining.remove(best)
+        left &= ~hit[:, best]
+    return np.asarray(order, dtype=np.int64)
+
+
+@dataclass(frozen=True)
+class SelfLayout:
+    """Self-collision data on the chain: capsules grouped by body, body pairs, and capsule pairs per pair."""
+
+    cap_link: np.ndarray  # (C,) compact frame of each capsule
+    cap_a: np.ndarray  # (C, 3) end points in that frame, metres
+    cap_b: np.ndarray
+    cap_r: np.ndarray  # (C,) radii
+    cap_bound: np.ndarray  # (C,) radius of each capsule's bounding sphere about its midpoint
+    body_link: np.ndarray  # (B,) compact frame of each body
+    body_center: np.ndarray  # (B, 3) centre of each body's bounding sphere, in that frame
+    body_radius: np.ndarray  # (B,)
+    body_cap_start: np.ndarray  # (B+1,) capsules of body b are cap_*[start[b]:start[b+1]]
+    pair_body_a: np.ndarray  # (P,)
+    pair_body_b: np.ndarray
+    pair_start: np.ndarray  # (P+1,) capsule pairs of body pair k are pair_cap_*[start[k]:start[k+1]]
+    pair_cap_a: np.ndarray  # (M,) capsule indices (into cap_*)
+    pair_cap_b: np.ndarray
+
+
+def self_layout(chain: Chain, spheres: RobotSpheres) -> SelfLayout:
+    sp = spheres
+    order = np.argsort(sp.capsule_body, kind="stable")  # capsules grouped by body
+    new_index = np.empty(len(order), dtype=np.int64)
+    new_index[order] = np.arange(len(order))
+    cap_model_link = sp.body_link[sp.capsule_body[order]]
+    cap_a = chain.to_anchor(cap_model_link, sp.capsule_a[order]) if len(order) else np.zeros((0, 3))
+    cap_b = chain.to_anchor(cap_model_link, sp.capsule_b[order]) if len(order) else np.zeros((0, 3))
+    cap_r = sp.capsule_radius[order].astype(np.float64)
+    cap_bound = 0.5 * np.linalg.norm(cap_b - cap_a, axis=1) + cap_r
+    B = len(sp.bodies)
+    counts = np.bincount(sp.capsule_body, minlength=B)
+    body_cap_start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    body_center = np.zeros((B, 3))
+    body_radius = np.zeros(B)
+    for b in range(B):
+        s, e = body_cap_start[b], body_cap_start[b + 1]
+        if s == e:
+            continue
+        pts = np.vstack([cap_a[s:e], cap_b[s:e]])
+        c = (pts.min(axis=0) + pts.max(axis=0)) / 2
+        body_center[b] = c
+        reach = np.maximum(np.linalg.norm(cap_a[s:e] - c, axis=1), np.linalg.norm(cap_b[s:e] - c, axis=1))
+        body_radius[b] = float(np.max(reach + cap_r[s:e]))
+    pair_start, pca, pcb = [0], [], []
+    for a, b in sp.body_pairs:
+        for i in range(body_cap_start[a], body_cap_start[a + 1]):
+            for j in range(body_cap_start[b], body_cap_start[b + 1]):
+                pca.append(i)
+                pcb.append(j)
+        pair_start.append(len(pca))
+    i64 = np.int64
+    pairs = np.asarray(sp.body_pairs, dtype=i64).reshape(-1, 2)
+    return SelfLayout(
+        chain.anchor[sp.body_link[sp.capsule_body[order]]].astype(i64),
+        np.ascontiguousarray(cap_a),
+        np.ascontiguousarray(cap_b),
+        cap_r,
+        cap_bound,
+        chain.anchor[sp.body_link].astype(i64),
+        body_center,
+        body_radius,
+        body_cap_start,
+        np.ascontiguousarray(pairs[:, 0]),
+        np.ascontiguousarray(pairs[:, 1]),
+        np.asarray(pair_start, dtype=i64),
+        np.asarray(pca, dtype=i64),
+        np.asarray(pcb, dtype=i64),
+    )

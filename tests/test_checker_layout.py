@@ -1,0 +1,75 @@
+"""The compiled checker's data layout: the compact chain poses every point as the model's kinematics does."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hrieval.collision import kernel
+from hrieval.collision.layout import compact_chain, greedy_order
+from hrieval.robot.kinematics import Kinematics
+from hrieval.robot.model import load_robot
+
+# A fixed joint between the base and the first moving joint, a revolute joint about a general axis, a fixed
+# link after it, then a prismatic joint along a non-coordinate axis and a fixed tip: every folding case.
+ARM = """<robot name="arm">
+  <link name="base"/><link name="mount"/><link name="l1"/><link name="l1_tip"/><link name="slider"/><link name="tip"/>
+  <joint name="fix0" type="fixed"><parent link="base"/><child link="mount"/>
+    <origin xyz="0.1 -0.2 0.05" rpy="0.3 -0.2 0.9"/></joint>
+  <joint name="j1" type="revolute"><parent link="mount"/><child link="l1"/><origin xyz="0 0.02 0.1" rpy="0.1 0 0"/>
+    <axis xyz="0.6 0 0.8"/><limit lower="-3" upper="3" velocity="1" effort="1"/></joint>
+  <joint name="fix1" type="fixed"><parent link="l1"/><child link="l1_tip"/><origin xyz="0.3 0 0" rpy="0 0.5 0"/></joint>
+  <joint name="j2" type="prismatic"><parent link="l1_tip"/><child link="slider"/><origin xyz="0 0.1 0" rpy="0 0 0.4"/>
+    <axis xyz="0 0.6 -0.8"/><limit lower="0" upper="0.5" velocity="1" effort="1"/></joint>
+  <joint name="j3" type="revolute"><parent link="slider"/><child link="tip"/><origin xyz="0.05 0 0"/>
+    <axis xyz="0 0 -1"/><limit lower="-3" upper="3" velocity="1" effort="1"/></joint>
+</robot>"""
+
+
+@pytest.fixture(scope="module")
+def arm(tmp_path_factory):
+    path = tmp_path_factory.mktemp("urdf") / "arm.urdf"
+    path.write_text(ARM)
+    return load_robot(path)
+
+
+@pytest.mark.parametrize("robot", ["arm", "ur3"])
+def test_compact_chain_places_points_like_the_model(robot, request):
+    model = request.getfixturevalue(robot)
+    chain = compact_chain(model)
+    assert len(chain.parent) == 1 + int((model.link_joint >= 0).sum())  # fixed joints are folded away
+    rng = np.random.default_rng(3)
+    q = rng.uniform(model.lower, model.upper, (25, model.dof))
+    links = list(model.link_names)
+    poses = Kinematics(model, links).poses(q, links)  # (N, L, 4, 4)
+    local = rng.normal(size=(len(links), 3)) * 0.1  # one point per link, in that link's frame
+    anchored = chain.to_anchor(np.arange(len(links)), local)
+    K = len(chain.parent)
+    R, p, pg = np.empty((K, 3, 3)), np.empty((K, 3)), np.empty((K, 3))
+    origin = np.array([-1.0, -2.0, -3.0])
+    for n in range(len(q)):
+        kernel._fk(q[n], chain.parent, chain.R0, chain.t0, chain.joint, chain.prismatic, origin, 50.0, R, p, pg)
+        np.testing.assert_allclose(pg, (p - origin) * 50.0 + 0.5, atol=1e-12)
+        for li in range(len(links)):
+            a = chain.anchor[li]
+            want = poses[n, li, :3, :3] @ local[li] + poses[n, li, :3, 3]
+            np.testing.assert_allclose(R[a] @ anchored[li] + p[a], want, atol=1e-12)
+            np.testing.assert_allclose(R[a] @ R[a].T, np.eye(3), atol=1e-12)
+
+
+def test_greedy_order_rejects_most_states_first():
+    hit = np.array(
+        [
+            [0, 1, 0, 1],
+            [0, 1, 0, 0],
+            [0, 1, 1, 0],
+            [0, 0, 1, 0],
+            [0, 0, 0, 1],
+            [0, 0, 0, 0],
+        ],
+        dtype=bool,
+    )
+    # Sphere 1 rejects 3 states; of the rest, 2 and 3 reject one each (2 first: ties go to the lower index);
+    # sphere 0 rejects nothing and comes last.
+    assert greedy_order(hit).tolist() == [1, 2, 3, 0]
+    assert sorted(greedy_order(np.zeros((3, 5), dtype=bool)).tolist()) == [0, 1, 2, 3, 4]
