@@ -10,12 +10,17 @@ Every control period (the UR's 8 ms by default) :meth:`LiveLoop.step`:
    to the checker; while executing, re-validates the *rest* of the trajectory against it, and if the
    person stepped into it, stops along the path and replans from where the robot stopped (recorded);
 4. mode 1: when the robot is still and the reach point of the monitored point (Eqs. 6–7) has moved more than
-   ``track_threshold_m`` from the last target, plans to it; the first time the person's hand reaches the
-   phone the loop enters mode 2;
+   ``track_threshold_m`` from the last target — or the person came closer to the still robot than
+   ``keep_clear_m`` — plans to it; the first time the person's hand reaches the phone the
+   loop enters mode 2;
 5. mode 2: moves the phone to the target 30 cm to the person's left, then right, then left, then right; each
    move starts when the exercise is reported done (:meth:`LiveLoop.exercise_done`, the app's
-   ``/huro_app_circle``; in simulation the person's touch) and the start state is clear of the person; after
-   the fourth exercise it returns to mode 1;
+   ``/huro_app_circle``; in simulation the person's touch), the start state is clear of the person and the
+   tracked hand has settled (a retracting hand sweeps the space beside the phone); after
+   the fourth exercise it returns to mode 1; in both modes a target whose point is blocked in the newest
+   scene (no collision-free IK solution, or the phone too close to the person) is replaced, right before
+   planning, by the nearest acceptable point on the workspace sphere
+   (:func:`~hrieval.live.reach.resolve_target`; nominal point, point used and offset are recorded);
 6. every plan (Algorithm 1's CALCULATE_METRICS): its metrics, stored with its execution sequence, mode,
    experiment, planner, input and timestamps; a failed plan is recorded and the loop goes on;
 7. executes the plan's time-parameterised trajectory sample by sample on the driver, recording the ground
@@ -38,7 +43,8 @@ import numpy as np
 from hrieval.errors import HrievalError
 from hrieval.live.clock import Clock, FrameTimer, Mailbox, SimClock
 from hrieval.live.driver import Driver
-from hrieval.live.reach import ReachTarget, Workspace, lateral_target, track_target
+from hrieval.live.reach import ReachSearch, ReachTarget, Workspace, lateral_target, resolve_target, track_target
+from hrieval.live.reachable import GoalClearance
 from hrieval.live.records import LivePlanRecord, RecordSink
 from hrieval.live.safety import PlanSafety, SeparationMonitor, plan_safety
 from hrieval.live.scene import SceneSource, SceneUpdate
@@ -73,6 +79,11 @@ class LoopConfig:
     start_clearance_m: float = 0.15
     """A move starts only when the tracked hand is this far from the phone: the occupancy map's self filter
     removes what is within a few cm of the robot (a hand at the phone), so the map alone cannot tell."""
+    settle_speed_mps: float = 0.05
+    """A mode-2 move (and a replan after a stop) also waits until the tracked hand is still: slower than this
+    over the last ``settle_window_s``. A hand retracting from the last touch moves back through the space
+    beside the phone; a move (and its target search) started then would head into it."""
+    settle_window_s: float = 0.2
     clear_timeout_s: float = 3.0
     """How long a move waits for its start state to be clear of the person before planning anyway."""
     retry_after_s: float = 0.5
@@ -97,6 +108,14 @@ class LoopConfig:
     """Stay in "waiting" until :meth:`LiveLoop.start_tracking` (the app's /hu_app_user_tracking)."""
     ssm: SSMParams = DEFAULT_SSM
     workspace: Workspace = Workspace()
+    keep_clear_m: float = 0.04
+    """Mode 1 also plans (the target resolved again) when the person comes closer than this to the still
+    robot, measured in the newest scene: below the reach search's ``min_clearance_m`` (hysteresis), well
+    above the checker's margin (the grid's h·√3/2 ≈ 0.013 m), so the robot moves before its state is
+    invalid."""
+    reach_search: ReachSearch = ReachSearch()
+    """What replaces a blocked reach point (:func:`hrieval.live.reach.resolve_target`); resolved right before
+    each plan, against the newest scene."""
     placement: Placement = Placement()
     phone_screen_offset_m: float = 0.008
     """The phone's screen is this far along tool0 z from the flange."""
@@ -207,6 +226,7 @@ class LiveLoop:
         self.run_id = run_id
         self.seed = int(seed)
         self.monitor = SeparationMonitor(self.model, spheres if spheres is not None else self.checker.spheres)
+        self.goal_score = GoalClearance(context, self.monitor)
         self.frames: Mailbox[tuple[int, float]] = Mailbox(1)
         self._timer = FrameTimer(config.frame_rate_hz)
         self.state: LoopState = "waiting" if config.wait_for_start else "idle"
@@ -221,6 +241,7 @@ class LiveLoop:
         self._exec: _Execution | None = None
         self._pending: tuple[ReachTarget, int | None] | None = None  # (target, replan_of) to plan next
         self._clear_since: float | None = None
+        self._hand_track: list[tuple[float, np.ndarray]] = []  # (t, tracked hand) over the settle window
         self._retry_at = 0.0
         self._failures = 0
         self._last_update_t = -np.inf
@@ -259,6 +280,7 @@ class LiveLoop:
             self._advance(t)
             return
         points = self.person_points(t)
+        self._track_hand(t, points)
         executing = self.state in ("executing", "stopping") or t < cfg.warmup_s
         about_to_plan = self.state in ("idle", "clearing") and self._wants_plan(t, points)
         if executing or about_to_plan or t - self._last_update_t >= cfg.idle_update_period_s:
@@ -320,6 +342,24 @@ class LiveLoop:
         T = self.context._tcp.poses(q[None], ["tool0"])[0, 0]
         return tcp + self.config.phone_screen_offset_m * T[:3, 2]
 
+    def _track_hand(self, t: float, points: dict[str, np.ndarray]) -> None:
+        hand = points.get(self.config.hand)
+        if hand is None:
+            self._hand_track.clear()
+            return
+        self._hand_track.append((t, np.asarray(hand, dtype=np.float64).copy()))
+        while len(self._hand_track) > 2 and t - self._hand_track[1][0] >= self.config.settle_window_s:
+            self._hand_track.pop(0)
+
+    def _hand_settled(self) -> bool:
+        """The tracked hand moved slower than ``settle_speed_mps`` over the last ``settle_window_s``."""
+        if len(self._hand_track) < 2:
+            return True
+        (t0, p0), (t1, p1) = self._hand_track[0], self._hand_track[-1]
+        if t1 - t0 <= 0.0:
+            return True
+        return float(np.linalg.norm(p1 - p0)) / (t1 - t0) <= self.config.settle_speed_mps
+
     def _hand_at_phone(self, points: dict[str, np.ndarray], q: np.ndarray) -> bool:
         hand = points.get(self.config.hand)
         if hand is None:
@@ -333,8 +373,21 @@ class LiveLoop:
             return True
         if self.mode == 1:
             target = self._track_target(points)
-            return target is not None and self._moved(target)
+            return target is not None and (self._moved(target) or self._crowded(points))
         return self._exercise_done.is_set()
+
+    def _crowded(self, points: dict[str, np.ndarray]) -> bool:
+        """Mode 1: the person moved closer than ``keep_clear_m`` to the robot holding still (in the newest
+        scene; the hand not at the phone): the target is resolved again so the robot keeps clear of a swaying
+        body instead of waiting, parked, until it is touched."""
+        if self._field is None or self.state not in ("idle", "clearing") or self._target is None:
+            return False
+        q = self.driver.state().q
+        hand = points.get(self.config.hand)
+        if hand is not None and float(np.linalg.norm(hand - self._phone_screen(q))) < self.config.start_clearance_m:
+            return False
+        centres, _ = self.monitor.centres(q)
+        return self.monitor.measured_separation(centres, self._field) < self.config.keep_clear_m
 
     def _track_target(self, points: dict[str, np.ndarray]) -> ReachTarget | None:
         p = points.get(self.config.monitored)
@@ -343,9 +396,22 @@ class LiveLoop:
         return track_target(p, workspace=self.config.workspace)
 
     def _moved(self, target: ReachTarget) -> bool:
+        # The nominal points (Eqs. 6–7) are compared: the person moved, not the search's choice.
         if self._target is None:
             return True
-        return float(np.linalg.norm(target.position - self._target.position)) > self.config.track_threshold_m
+        return float(np.linalg.norm(target.nominal - self._target.nominal)) > self.config.track_threshold_m
+
+    def resolve(self, target: ReachTarget, q: np.ndarray) -> ReachTarget:
+        """``target`` as planned to from joint state ``q`` (dof,): its nominal point, or the nearest acceptable
+        one when that is blocked in the current scene (:func:`hrieval.live.reach.resolve_target`)."""
+        search = self.config.reach_search
+        self.goal_score.prepare(field=self._field, reference=q, max_joint_distance_rad=search.max_joint_distance_rad)
+        return resolve_target(target, self.goal_score, workspace=self.config.workspace, search=search)
+
+    @property
+    def presented_target(self) -> ReachTarget | None:
+        """The target of the last plan that was executed (where the robot holds, or is taking, the phone)."""
+        return self._target
 
     def _idle(self, t: float, points: dict[str, np.ndarray]) -> None:
         cfg = self.config
@@ -383,7 +449,7 @@ class LiveLoop:
                         self.stats.mode2_targets.append(label)
             if self.mode == 1 and t >= self._retry_at:
                 target = self._track_target(points)
-                if target is not None and self._moved(target):
+                if target is not None and (self._moved(target) or self._crowded(points)):
                     self._pending = (target, None)
         if self._pending is None or t < max(self._retry_at, cfg.warmup_s):
             return
@@ -402,6 +468,8 @@ class LiveLoop:
         # clear_timeout_s the plan is made anyway and its INVALID_START is recorded.
         hand = points.get(cfg.hand)
         near = hand is not None and float(np.linalg.norm(hand - self._phone_screen(q))) < cfg.start_clearance_m
+        if (self.mode == 2 or replan_of is not None) and not self._hand_settled():
+            near = True
         if near or not self.checker.check(q[None]).valid[0]:
             if self._clear_since is None:
                 self._clear_since = t
@@ -411,6 +479,7 @@ class LiveLoop:
                 return
         self._clear_since = None
         w_frame = time.perf_counter()
+        target = self.resolve(target, q)
         seq = self.sequence
         self.sequence += 1
         seed = self.seed * 100_003 + seq
@@ -510,6 +579,7 @@ class LiveLoop:
                 "waypoints": float(m.waypoints),
             }
         times = result.times
+        nominal = getattr(target, "nominal", None)  # an external goal (the bridge) has none
         return {
             "run_id": self.run_id,
             "sequence": seq,
@@ -524,6 +594,9 @@ class LiveLoop:
             "start": tuple(float(x) for x in q),
             "goal_position": tuple(float(x) for x in target.position),
             "goal_orientation_xyzw": tuple(float(x) for x in target.orientation_xyzw),
+            "goal_nominal_position": tuple(float(x) for x in nominal) if nominal is not None else None,
+            "goal_offset_deg": float(getattr(target, "offset_deg", 0.0)),
+            "goal_rule": str(getattr(target, "rule", "external")),
             "status": result.status.name,
             "reason": result.reason,
             "times_s": {

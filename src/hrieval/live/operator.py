@@ -1,18 +1,28 @@
 """The simulated operator of a live run: a seated person whose motion is a fixed script in scene time.
 
-The script is the same for every planner and seed (it depends on the experiment and the scenario seed only),
-so every planner sees the same person, frame for frame. It repeats a *cycle* of five slots; in each slot the
-person sways the upper body (so mode 1 has a moving point to track), keeps still, then reaches with the right
-hand to where the phone should be, holds the touch, and retracts:
+The script's timing and body motion are the same for every planner and seed (they depend on the experiment
+and the scenario seed only), so every planner sees the same person, frame for frame — except for the point the
+hand reaches for, which is the phone (below). It repeats a *cycle* of five slots; in each slot the person sways
+the upper body (so mode 1 has a moving point to track), keeps still, then reaches with the right hand for the
+phone, holds the touch, and retracts:
 
 ===========  =====================================================================================
-slot         the hand goes to
+slot         the slot's target (where the hand goes when no loop is attached)
 ===========  =====================================================================================
 0 "track"    the mode-1 reach point of the monitored point (Eqs. 6–7)
 1 "left"     the mode-2 target 30 cm to the person's left
 2 "right"    the mode-2 target 30 cm to the person's right
 3 "left",    4 "right": the same, a second time (the paper's "twice")
 ===========  =====================================================================================
+
+The hand reaches for the phone *where the robot presents it*: when a loop is attached
+(:attr:`SimulatedOperator.phone_goal`, set by :func:`~hrieval.live.session.build_live` to the goal of the
+loop's latest move), the touch point is taken from that goal, latched when the reach of the slot starts;
+without one it is the slot's target above. The two are the same point whenever the reach point of
+Eqs. 6–7 is reachable; when it is blocked (the extended arms of E2 / E3) the loop moves the phone to the
+nearest reachable point (:func:`hrieval.live.reach.resolve_target`), and a person reaches for the phone
+they see, not for a point of the equations. Everything else of the script (the sway, the timing) does not
+depend on the loop, and with the same scene the loop resolves the same goal for every planner.
 
 A reach is a minimum-jerk motion of the hand tip, x(τ) = x₀ + (x₁ − x₀)(10τ³ − 15τ⁴ + 6τ⁵) (Flash & Hogan
 1985), with the arm's elbow and wrist from a two-link arm solution that keeps the segment lengths of
@@ -27,6 +37,7 @@ a smooth offset (min-jerk between seeded random offsets).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -93,6 +104,10 @@ class SimulatedOperator:
         self._forward = placement.world_T_person()[:3, 0].copy()  # the person's forward axis (towards the robot)
         self._offsets: dict[int, np.ndarray] = {}
         self._intrusion: tuple[float, float, np.ndarray, np.ndarray, float | None] | None = None
+        self.phone_goal: Callable[[], np.ndarray | None] | None = None
+        """Where the robot presents the phone ((3,) tool0 goal, world, metres; None: not known); the hand
+        reaches for it. None: the hand reaches for the slot's target (:meth:`target`)."""
+        self._touch: dict[int, np.ndarray] = {}
 
     # -- script -------------------------------------------------------------------------------------
     def slot(self, t_s: float) -> tuple[int, str, float]:
@@ -136,6 +151,18 @@ class SimulatedOperator:
             return track_target(monitored, workspace=self.workspace)
         return lateral_target(monitored, label, placement=self.placement, workspace=self.workspace)
 
+    def _latched_touch(self, t_s: float) -> np.ndarray:
+        """The touch point of the slot containing t_s, fixed at the first look once the reach started (a new
+        goal of the robot meanwhile does not make the hand jump)."""
+        k = self.slot(t_s)[0]
+        if k not in self._touch:
+            goal = self.phone_goal() if self.phone_goal is not None else None
+            phone = self.target(t_s).position if goal is None else np.asarray(goal, dtype=np.float64)
+            self._touch[k] = self.touch_point(phone)
+            if len(self._touch) > 64:
+                self._touch.pop(min(self._touch))
+        return self._touch[k]
+
     def touch_point(self, phone_screen_m: np.ndarray) -> np.ndarray:
         """(3,) where the hand tip stops to touch a phone screen centred at ``phone_screen_m``."""
         return np.asarray(phone_screen_m, float) - self.script.touch_standoff_m * self._forward
@@ -166,7 +193,7 @@ class SimulatedOperator:
         t_back, t_done = t_hold + s.hold_s, t_hold + s.hold_s + s.retract_s
         if tau < t_reach or tau >= t_done:
             return None
-        touch = self.touch_point(self.target(t_s).position)
+        touch = self._latched_touch(t_s)
         if tau < t_hold:
             return rest + (touch - rest) * min_jerk((tau - t_reach) / s.reach_s)
         if tau < t_back:

@@ -32,18 +32,30 @@ workspace sphere*, in angle from the nominal direction u, that is acceptable:
    θ_max = ``max_offset_deg``), each ring sampled every ≈ Δ of arc, azimuths φ_j = 2πj/n_k measured about
    u from the "up" tangent (world +z projected ⟂ u; world +x when u is vertical):
    d = cos θ_k u + sin θ_k (cos φ_j e_up + sin φ_j (u × e_up)), position c + r d;
-2. a candidate is *acceptable* when the phone's pose there (same orientation, facing the person) has an
+2. a point is *acceptable* when the phone's pose there (same orientation, facing the person) has an
    IK solution that is valid in the loop's current scene (table, self-collision and the perceived
-   person: what the planner will be given), and the phone is at least ``min_phone_clearance_m`` from the
-   perceived person (a phone pressed against the forearm is not a target a therapist would set);
-3. the first ring with an acceptable candidate wins; within it, the candidate with the largest phone
-   clearance (ties: the lower azimuth index j).
+   person: what the planner will be given), within ``max_joint_distance_rad`` (L2) of the robot's joint
+   state at planning time — reachable without reconfiguring the arm (a UR3 wrist flip between the
+   person's forearms is a 4–5 rad detour through them) — and with the robot, phone included, at least
+   ``min_clearance_m`` from the perceived person (:class:`hrieval.live.reachable.GoalClearance`). A goal
+   state valid with a millimetre to spare is an island of free space no planner reaches, and a robot
+   parked a few cm from extended forearms is hit as soon as the person sways;
+3. the first ring with an acceptable candidate wins; within it, the candidate farthest from the person
+   (ties: the lower azimuth index j).
 
-The nominal point is always tried first and kept when acceptable, so Eqs. 6–7 stay the target whenever
-the robot can reach it. The search is deterministic (a fixed candidate order; the scene of a seeded run
-is seeded). When no candidate within θ_max is acceptable the nominal point is kept (the plan is then
-recorded as INVALID_GOAL). Every plan records the nominal point, the point used, θ and the rule that
-gave it (``"nominal"``, ``"nearest_valid"`` or ``"blocked"``), so a moved target is never hidden.
+The nominal point is always tried first (with the same test) and kept when acceptable, so Eqs. 6–7
+stay the target whenever the robot can reach it. The search is deterministic: a fixed candidate order,
+and the scene of a seeded run is seeded. When no candidate within θ_max is acceptable the nominal point
+is kept (the plan is then recorded as INVALID_GOAL). Every plan records the nominal point, the point
+used, θ and the rule that gave it (``"nominal"``, ``"nearest_valid"`` or ``"blocked"``), so a moved
+target is never hidden.
+
+Why not Eq. 7 in the horizontal plane at a fixed working height? Printed that way, Eqs. 6–7 leave the
+height free, and some height has to be chosen; the 3-D line to the monitored point (the head) chooses
+it. A different fixed height does not unblock E3: below the forearms (z ≈ 0.29 m) no point of the
+sphere between them keeps the UR3's wrist ``min_clearance_m`` from them (measured on the 2.5° grid),
+and above them the sphere is already over the hands — the search finds those points, at a recorded
+offset, without a new constant.
 
 Frames: world = robot ``base_link`` (x towards the person, z up), metres. The person faces −x in the
 default placement, so the person's left is world −y; :func:`person_left_axis` derives it from a
@@ -113,8 +125,17 @@ class ReachSearch:
     """Δ: angular offset between rings, and the arc spacing of the candidates on a ring, degrees."""
     max_offset_deg: float = 40.0
     """θ_max: the largest angular offset searched, degrees."""
-    min_phone_clearance_m: float = 0.05
-    """The phone at an acceptable point is at least this far from the perceived person, metres."""
+    min_clearance_m: float = 0.06
+    """At an acceptable point the robot (every collision sphere, the phone's included) is at least this far
+    from the perceived person, metres, in its IK solution farthest from the person. 0.06 m: ISO/TS 15066's
+    position uncertainties Z_d + Z_r (0.02 + 0.02 m, :data:`hrieval.metrics.DEFAULT_SSM`) plus the
+    field's lookup error h·√3/2 (0.013 m on the 1.5 cm grid), rounded up. Measured: with 0.03 m the
+    swaying E3 person (up to 8 cm sideways) ran into the robot parked between the forearms; with
+    0.06 m it did not (tests/test_live_reach.py)."""
+    max_joint_distance_rad: float | None = 2.5
+    """An acceptable point has a valid IK solution this close (L2, rad) to the robot's current joint state;
+    None: any valid IK solution. The UR3's IK branches of one tool pose are ≥ 3 rad apart, the moves of
+    one branch in the experiments ≤ 1.7 rad."""
     enabled: bool = True
     """False: always the nominal point (the paper's Eqs. 6–7 only)."""
 
@@ -205,14 +226,15 @@ def sphere_rings(
         k += 1
 
 
-PhoneScore = Callable[[np.ndarray, np.ndarray], np.ndarray]
-"""``score(positions (K, 3), orientation_xyzw (4,)) -> (K,)`` phone clearance from the perceived person,
-metres, of tool0 poses that have a valid IK solution; −inf where none is valid."""
+GoalScore = Callable[[np.ndarray, np.ndarray], np.ndarray]
+"""``score(positions (K, 3), orientation_xyzw (4,)) -> (K,)``: the robot's clearance from the perceived
+person, metres, at tool0 poses that have a valid IK solution near the robot's state
+(:class:`hrieval.live.reachable.GoalClearance`); −inf where none is."""
 
 
 def resolve_target(
     target: ReachTarget,
-    score: PhoneScore,
+    score: GoalScore,
     *,
     workspace: Workspace = Workspace(),
     search: ReachSearch = ReachSearch(),
@@ -228,7 +250,7 @@ def resolve_target(
     base = replace(target, position=nominal, nominal_m=nominal, offset_deg=0.0, rule="nominal")
     if not search.enabled:
         return base
-    need = search.min_phone_clearance_m
+    need = search.min_clearance_m
     if float(np.asarray(score(nominal[None], orientation), dtype=np.float64)[0]) >= need:
         return base
     c = np.asarray(workspace.center, dtype=np.float64)

@@ -74,6 +74,13 @@ class LivePlanRecord:
     scene_updates: int = 0
     """Scene updates applied while executing this plan."""
     safety: PlanSafety | None = None
+    goal_nominal_position: tuple[float, float, float] | None = None
+    """The reach point of Eqs. 6–7 for this target (``goal_position`` is the point planned to; they differ
+    when the nominal point was blocked, see :func:`hrieval.live.reach.resolve_target`)."""
+    goal_offset_deg: float = 0.0
+    """Angle at the workspace centre between the nominal point and the point used, degrees."""
+    goal_rule: str = "nominal"
+    """"nominal", "nearest_valid" (the nominal point was blocked) or "blocked" (no acceptable point found)."""
     path: np.ndarray | None = field(default=None, repr=False, compare=False)
     """(N, dof) final path (not stored as metrics)."""
 
@@ -88,10 +95,12 @@ class LivePlanRecord:
             ("executed_duration", float(self.executed_s)),
             ("parameterize_time", float(self.parameterize_time_s)),
             ("scene_updates", float(self.scene_updates)),
+            ("goal_offset_deg", float(self.goal_offset_deg)),
         ]
         s = self.safety
         if s is not None:
             rows += [("stops", float(s.stops)), ("replans", float(s.replans)), ("collisions", float(s.collisions))]
+            rows += [("contact", float(s.contact)), ("penetration_max", float(s.penetration_max_m))]
             for prefix, fig in (("", s.figures), ("measured_", s.measured)):
                 if fig is None:
                     continue
@@ -109,6 +118,8 @@ class LivePlanRecord:
         d["start"] = list(self.start)
         d["goal_position"] = list(self.goal_position)
         d["goal_orientation_xyzw"] = list(self.goal_orientation_xyzw)
+        if self.goal_nominal_position is not None:
+            d["goal_nominal_position"] = list(self.goal_nominal_position)
         return d
 
 

@@ -16,7 +16,10 @@ From these and the TCP speed, :func:`plan_safety` gives :class:`~hrieval.metrics
 S_p = v_h (T_r + T_s) + v_r T_r + v_s T_s + C + Z_d + Z_r with the parameters documented on
 :class:`~hrieval.metrics.SSMParams` (v_h 1.6 m/s, T_r 0.1 s, T_s 0.3 s, C 0, Z_d = Z_r = 0.02 m by
 default), the time the separation was below it while moving, the protective stops an SSM controller would
-have made, and the loop's own stops and replans.
+have made, and the loop's own stops and replans — and, from the ground truth, whether the robot touched the
+person (``collisions``: samples at separation ≤ 0) and how deep the sphere model overlapped the person's
+capsules (``penetration_max_m``). A person who moves into the robot later than the stopping distance
+allows makes contact however the loop reacts; those figures report it rather than hide it.
 """
 
 from __future__ import annotations
@@ -45,6 +48,10 @@ class SeparationMonitor:
         self._sphere_link = fine.link.astype(np.int64)
         self._centre = fine.center.astype(np.float64)
         self._radius = fine.radius.astype(np.float64)
+        self.radius = self._radius
+        """(S,) float64 sphere radii, metres."""
+        self.body = np.asarray(fine.body)
+        """(S,) body name of each sphere (link names, "phone")."""
 
     def centres(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(S, 3) world sphere centres and (3,) tool0 position at joint state q (dof,)."""
@@ -95,6 +102,14 @@ class PlanSafety:
     replans: int
     collisions: int
     """Executed samples with a ground-truth separation ≤ 0 (should be 0)."""
+    penetration_max_m: float = 0.0
+    """Largest ground-truth overlap of the robot's spheres with the person over the execution,
+    max(0, −min separation), metres; > 0 means the robot touched the person (contact)."""
+
+    @property
+    def contact(self) -> bool:
+        """The ground-truth separation reached 0 at some executed sample (robot and person touched)."""
+        return self.collisions > 0
 
 
 def plan_safety(
@@ -143,4 +158,5 @@ def plan_safety(
         stops=int(stops),
         replans=int(replans),
         collisions=int(np.count_nonzero(sep_t <= 0.0)),
+        penetration_max_m=float(max(0.0, -sep_t.min())) if np.isfinite(sep_t.min()) else 0.0,
     )

@@ -178,6 +178,8 @@ def build_live(
         seed=seed,
         spheres=r.spheres,
     )
+    # The person reaches for the phone where the robot presents it (the goal of the loop's latest move).
+    operator.phone_goal = lambda: None if loop.presented_target is None else loop.presented_target.position
     return loop, operator
 
 

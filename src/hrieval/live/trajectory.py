@@ -183,6 +183,10 @@ def parameterize(
     if not (0 < velocity_scale <= 1 and 0 < acceleration_scale <= 1):
         raise HrievalError("velocity_scale and acceleration_scale must be in (0, 1]")
     seg = np.linalg.norm(np.diff(q, axis=0), axis=1)
+    if float(seg.sum()) < 1e-6:
+        # Start and goal coincide (a replan from a robot that stopped at its goal): nothing to move, and a
+        # spline through sub-micro-radian segments has no feasible TOPP-RA parameterisation.
+        return _at_rest(q[-1:], vmax, amax, period_s, time.perf_counter() - t0)
     keep = np.r_[True, seg > 1e-9]
     q = q[keep]
     if len(q) < 2:
