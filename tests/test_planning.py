@@ -33,9 +33,8 @@ def _assert_good_plan(setup, query, result):
     assert min(t.plan, t.interpolate, t.simplify, t.process) >= 0
 
 
-# OMPL 2.0.1's AORRTC does not honour the time limit (it ran past it on E2/M2 and hung in solve()) and
-# rejects queries whose straight motion is free ("Zero-length path found"): a bug upstream, see docs/planners.md.
-IN_PROCESS_PLANNERS = [p for p in PLANNERS if p != "AORRTC"]
+# Every planner runs in-process: AORRTC is hrieval's (OMPL 2.0.1's hangs, docs/planners.md; tests/test_aorrtc.py).
+IN_PROCESS_PLANNERS = list(PLANNERS)
 
 
 @pytest.mark.parametrize("planner", IN_PROCESS_PLANNERS)

@@ -33,6 +33,7 @@ from hrieval.collision.checker import CollisionChecker
 from hrieval.errors import PlanningError
 from hrieval.metrics import evaluate_path
 from hrieval.planning.configs import (
+    AORRTCConfig,
     BFMTConfig,
     BITstarConfig,
     FMTConfig,
@@ -408,25 +409,33 @@ class PlanningContext:
             # OMPL's C++ PRM/PRM* call back into Python from a second thread while solve() holds the GIL
             # (the nanobind bindings do not release it), which deadlocks: they run as single-threaded planners
             # on OMPL's Planner API instead (hrieval.planning.prm, following OMPL's PRM.cpp).
-            from hrieval.planning.prm import PRM, PRMstar, interpolated_motion_fn
+            from hrieval.planning.prm import PRM, PRMstar
 
-            res = self.pipeline.longest_valid_segment_fraction * self.extent
-            if self.pipeline.motion_check == "certified":
-
-                def motion_fn(a, b, _res=res):
-                    n = max(1, math.ceil(float(np.linalg.norm(b - a)) / _res))
-                    return self.checker.check_motion(a, b, max_step=1.0 / n)[0]
-            else:
-                motion_fn = interpolated_motion_fn(self.checker.all_valid, res)
             kw = dict(
                 stop_on_first_solution=config.termination == "first_solution",
                 seed=seed,
                 valid_fn=lambda Q: self.checker.check(Q).valid,
-                motion_fn=motion_fn,
+                motion_fn=self._motion_fn(),
             )
             if isinstance(config, PRMConfig):
                 return PRM(si, max_nearest_neighbors=config.max_nearest_neighbors, **kw)
             return PRMstar(si, **kw)
+        if isinstance(config, AORRTCConfig):
+            # OMPL 2.0.1's C++ AORRTC ignores the first-solution objective, can hang in solve() and returns
+            # INVALID_GOAL when the straight motion is free (docs/planners.md): this one follows its source
+            # with the three bugs fixed (hrieval.planning.aorrtc).
+            from hrieval.planning.aorrtc import AORRTC
+
+            return AORRTC(
+                si,
+                range=config.range,
+                stop_on_first_solution=config.termination == "first_solution",
+                max_resample_attempts=config.max_resample_attempts,
+                max_internal_vertices=config.max_internal_vertices,
+                max_internal_samples=config.max_internal_samples,
+                seed=seed,
+                motion_fn=self._motion_fn(),
+            )
         planner = getattr(og, name)(si)
         if hasattr(config, "range") and config.range > 0:
             planner.setRange(config.range)
@@ -448,6 +457,20 @@ class PlanningContext:
             planner.setNearestK(config.nearest_k)
             planner.setRadiusMultiplier(config.radius_multiplier)
         return planner
+
+    def _motion_fn(self):
+        """motion(a, b) -> bool on (dof,) arrays, the check the motion validator does, for the Python planners."""
+        from hrieval.planning.prm import interpolated_motion_fn
+
+        res = self.pipeline.longest_valid_segment_fraction * self.extent
+        if self.pipeline.motion_check != "certified":
+            return interpolated_motion_fn(self.checker.all_valid, res)
+
+        def motion_fn(a, b):
+            n = max(1, math.ceil(float(np.linalg.norm(b - a)) / res))
+            return self.checker.check_motion(a, b, max_step=1.0 / n)[0]
+
+        return motion_fn
 
     def _projection(self, joints: tuple[int, ...]):
         if any(j < 0 or j >= self.dof for j in joints):

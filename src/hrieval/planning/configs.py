@@ -133,10 +133,19 @@ class SORRTstarConfig(RRTstarConfig):
 
 @dataclass(frozen=True)
 class AORRTCConfig(PlannerConfig):
+    """AORRTC (hrieval.planning.aorrtc: OMPL 2.0.1's C++ one is broken, see docs/planners.md)."""
+
     planner: ClassVar[str] = "AORRTC"
     optimizing: ClassVar[bool] = True
     range: float = 0.0
+    """Maximum extension length, rad (0: OMPL default, 0.2 × max extent)."""
     termination: Termination = "first_solution"
+    max_resample_attempts: int = 100
+    """Cost-resampling draws per new vertex (OMPL's maxResampleAttempts_)."""
+    max_internal_vertices: int = 10_000
+    """Tree vertices at which a search without a path restarts, raised by as much per restart (OMPL's)."""
+    max_internal_samples: int = 10_000_000
+    """Samples at which a search without a path restarts, raised by as much per restart (OMPL's)."""
 
 
 @dataclass(frozen=True)
