@@ -588,31 +588,41 @@ def mark_hits(cells, keep, flags):
 
 # -- occupancy update ---------------------------------------------------------------------------------------
 @_jit
-def logodds_update(L, flags, mask, l_hit, l_miss, l_min, l_max, l_occ, occ):
+def logodds_update(L, flags, mask, l_hit, l_miss, l_min, l_max, l_occ, decay, occ):
     """Apply one frame's flags to the log-odds L (flat float32) with clamping [l_min, l_max], OctoMap style:
-    hit ``+l_hit``, miss ``+l_miss`` (negative); cells of the robot's own volume (mask 2) count as misses.
-    Refreshes ``occ`` (L > l_occ) and resets the flags. Returns (cells updated, cells whose state changed)."""
+    hit ``+l_hit``, miss ``+l_miss`` (negative). Cells of the robot's own volume (mask 2) are set free
+    (``l_min``): the robot is there, so nothing else can be. Cells the frame did not observe that lean
+    occupied (L > 0) decay towards unknown, ``L <- max(L - decay, 0)`` (``decay`` >= 0, log-odds; 0: none).
+    Refreshes ``occ`` (L > l_occ) where L changed and resets the flags.
+
+    Written without branches (every cell computes every case and keeps one): the loop vectorises, so it
+    costs what the hit/miss update alone did with branches (about 0.2 ms for 280k cells).
+    Returns (cells observed, cells whose state changed, cells decayed).
+    """
     updated = 0
     changed = 0
+    decayed = 0
+    zero = L.dtype.type(0.0)
+    decays = decay > 0.0
     for c in range(L.shape[0]):
         f = flags[c]
-        if mask[c] == 2:
-            f = 1
-        if f == 0:
-            continue
-        flags[c] = 0
-        v = L[c] + (l_hit if f == 2 else l_miss)
-        if v < l_min:
-            v = l_min
-        elif v > l_max:
-            v = l_max
+        own = mask[c] == 2
+        seen = f != 0
+        lc = L[c]
+        v = min(max(lc + (l_hit if f == 2 else l_miss), l_min), l_max)
+        w = lc - decay
+        w = w if w >= 1e-4 else zero  # float32 steps of a decay that adds up to L land within rounding of 0
+        dec = decays and not seen and not own and lc > zero
+        v = l_min if own else (v if seen else (w if dec else lc))
         L[c] = v
-        updated += 1
-        o = 1 if v > l_occ else 0
-        if o != occ[c]:
-            occ[c] = o
-            changed += 1
-    return updated, changed
+        flags[c] = 0
+        touched = seen or own or dec
+        o = (1 if v > l_occ else 0) if touched else occ[c]
+        changed += o != occ[c]
+        occ[c] = o
+        updated += seen or own
+        decayed += dec
+    return updated, changed, decayed
 
 
 # -- synthetic rendering ------------------------------------------------------------------------------------

@@ -11,8 +11,25 @@ of a known cell). Clamping bounds how long the map remembers: an occupied cell t
 frame is free again after ``ceil((l_max - l_occ) / |l_miss|)`` frames (9 with the defaults), which is how
 cells a person vacates become free (:attr:`OccupancyParams.frames_to_free`).
 
+Two rules for what the camera cannot see (OctoMap has neither):
+
+- **Own volume.** A cell whose centre lies inside the robot's (or the phone's) collision spheres at the
+  frame's joint state is set free (``L = l_min``) every frame: the robot is there, so nothing else can be
+  (the self filter's mask 2). This is what lets the robot move off a spot the person's hand was seen at.
+- **Decay of unobserved cells**, as the spatio-temporal voxel layer (Macenski et al. 2020) does it: a cell
+  that a frame neither hits nor sees through, and that leans occupied (``L > 0``), loses
+  ``l_max * dt / decay_s`` of log-odds, ``dt`` the time between the frame's stamp and the previous one, down
+  to 0 (unknown, not occupied). A saturated cell that no frame observes is forgotten after ``decay_s``
+  seconds (2 s by default), a weaker one sooner. Without it a cell the camera can never see again — behind
+  the phone or the arm, or where pixels return nothing (out of range, a dark surface) — stays occupied
+  forever and blocks every plan through it. The price: an obstacle hidden from the camera for longer than
+  ``decay_s`` is forgotten too, so keep it longer than the occlusions you expect of a still person (the
+  live loop also checks the tracked hand before it moves). ``decay_s = None`` turns decay off. Cells seen
+  (hit or miss) are never decayed, so decay does not change how fast a vacated cell in view becomes free.
+
 Storage: flat float32 log-odds and a uint8 occupied mask over a :class:`~hrieval.scene.field.GridSpec`
-(C order), so the compiled update is one pass over the workspace.
+(C order), so the compiled update — hits, misses, the robot's own volume and decay — is one branch-free
+pass over the workspace.
 """
 
 from __future__ import annotations
@@ -45,6 +62,9 @@ class OccupancyParams:
     """Upper clamping probability."""
     threshold: float = 0.5
     """Occupied above this probability."""
+    decay_s: float | None = 2.0
+    """Seconds after which a saturated occupied cell that no frame observes is back to unknown (linear decay
+    of its log-odds, frame stamps as the clock); None: never (OctoMap)."""
 
     def __post_init__(self) -> None:
         ok = 0 < self.clamp_min < self.prob_miss < self.threshold < self.prob_hit < self.clamp_max < 1
@@ -52,6 +72,10 @@ class OccupancyParams:
             raise PerceptionError(
                 "occupancy parameters must satisfy 0 < clamp_min < prob_miss < threshold < prob_hit < clamp_max "
                 f"< 1; got {self}"
+            )
+        if self.decay_s is not None and not (math.isfinite(self.decay_s) and self.decay_s > 0):
+            raise PerceptionError(
+                f"decay_s must be a positive number of seconds or None (no decay); got {self.decay_s}"
             )
 
     @property
@@ -97,13 +121,31 @@ class OccupancyGrid:
     def cell_count(self) -> int:
         return self.log_odds.size
 
-    def apply(self) -> tuple[int, int]:
-        """Integrate the frame's flags; returns (cells updated, cells whose occupied state changed)."""
+    def decay_per(self, dt_s: float) -> float:
+        """Log-odds an unobserved occupied cell loses in ``dt_s`` seconds (0 without decay)."""
+        if self.params.decay_s is None or not dt_s > 0:
+            return 0.0
+        return float(self._lo[3]) * float(dt_s) / self.params.decay_s
+
+    def apply(self, dt_s: float = 0.0) -> tuple[int, int, int]:
+        """Integrate the frame's flags, ``dt_s`` seconds after the previous frame (decay; 0: none).
+
+        Returns (cells observed, cells whose occupied state changed, cells decayed).
+        """
         l_hit, l_miss, l_min, l_max, l_occ = self._lo
-        updated, changed = kernels.logodds_update(
-            self.log_odds, self.flags, self.mask, l_hit, l_miss, l_min, l_max, l_occ, self.occupied_flat
+        updated, changed, decayed = kernels.logodds_update(
+            self.log_odds,
+            self.flags,
+            self.mask,
+            l_hit,
+            l_miss,
+            l_min,
+            l_max,
+            l_occ,
+            np.float32(self.decay_per(dt_s)),
+            self.occupied_flat,
         )
-        return int(updated), int(changed)
+        return int(updated), int(changed), int(decayed)
 
     def occupied(self) -> np.ndarray:
         """(nx, ny, nz) bool occupied cells."""

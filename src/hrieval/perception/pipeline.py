@@ -9,12 +9,15 @@ Stages (the paper's Fig. 9 has crop box, type conversion and voxel grid of the P
 
 ``publish`` hands the distance field to the checker (``checker.set_dynamic_field``), after which
 ``checker.check(q)`` reports validity and clearance against the table, any static obstacle and everything
-perceived. A frame that does not arrive (``update(None, q)``) is counted as dropped and changes nothing;
+perceived. The occupancy update also sets the robot's own volume free and lets occupied cells that no frame
+observes decay to unknown over ``occupancy.decay_s`` seconds of frame stamps (see :mod:`.occupancy`).
+A frame that does not arrive (``update(None, q)``) is counted as dropped and changes nothing;
 a malformed frame raises :class:`~hrieval.errors.PerceptionError` saying what is accepted.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -110,6 +113,7 @@ class PerceptionPipeline:
         self.log = TimingLog()
         self._frame = 0
         self._has_field = False
+        self._last_stamp: float | None = None
 
     # -- results ------------------------------------------------------------------------------------
     @property
@@ -146,9 +150,14 @@ class PerceptionPipeline:
             else self._update_cloud(frame, q_robot, watch)
         )
         grid = self.occupancy
+        stamp = float(frame.stamp_s)
+        # Decay runs on the sensor's clock: a frame stamped at or before the previous one decays nothing.
+        dt = 0.0 if self._last_stamp is None or not math.isfinite(stamp) else max(0.0, stamp - self._last_stamp)
+        if math.isfinite(stamp):
+            self._last_stamp = stamp if self._last_stamp is None else max(self._last_stamp, stamp)
         with watch.stage("occupancy"):
-            updated, changed = grid.apply()
-        counts.update(updated=updated, changed=changed)
+            updated, changed, decayed = grid.apply(dt)
+        counts.update(updated=updated, changed=changed, decayed=decayed)
         with watch.stage("distance"):
             if changed or not self._has_field:
                 counts["occupied"] = self.field.update(grid.occupied_flat)
@@ -215,6 +224,7 @@ class PerceptionPipeline:
         self.occupancy.clear()
         self.field = DistanceField(self.spec, far_m=self.config.far_m)
         self._has_field = False
+        self._last_stamp = None
         if self.link is not None:
             self.link.clear()
 

@@ -4,9 +4,10 @@ The robot is covered by its conservative sphere model (:mod:`hrieval.robot.spher
 lies inside its link's spheres; the phone has its own). At the frame's joint state, every cell that a
 sphere grown by ``padding_m`` touches (centre within ``r + padding + h sqrt(3)/2`` of the cell centre, so
 any point of the padded sphere falls in a marked cell) takes no hits; cells whose centre lies inside a
-sphere itself are the robot's own volume and count as misses, so an obstacle remembered where the robot
-now is cannot block the robot. The padding absorbs depth noise and the robot's motion during a frame.
-MoveIt's ``mesh_filter`` does the same with the link meshes rendered into the depth image.
+sphere itself are the robot's own volume and are set free every frame (the robot is there, so nothing else
+can be), so an obstacle remembered where the robot now is cannot block the robot. The padding absorbs depth
+noise and the robot's motion during a frame. MoveIt's ``mesh_filter`` does the same with the link meshes
+rendered into the depth image.
 
 Unlike the checker, which leaves out links that never move, the filter uses every link: the base on the
 table is seen by the camera too.
