@@ -3,6 +3,7 @@
 from dataclasses import replace
 
 import numpy as np
+import pytest
 
 from hrieval.live.loop import LoopConfig
 from hrieval.live.records import MemorySink
@@ -132,3 +133,72 @@ def test_run_live_stores_long_format_metrics(tmp_path):
     assert {"time_T", "length", "smoothness", "clearance", "metrics_time", "min_separation"} <= names
     assert {r[1] for r in rows} == {0, 1}
     assert summary.scene_update_hz > 0 and summary.frames_received >= summary.frames_dropped
+
+
+def _by_target(records):
+    out = {}
+    for r in records:
+        solved, plans = out.get(r.target, (0, 0))
+        out[r.target] = (solved + (r.status == "EXACT"), plans + 1)
+    return out
+
+
+@pytest.mark.parametrize("experiment", ["E1", "E2", "E3"])
+def test_track_left_and_right_are_mostly_solved_in_every_experiment(experiment):
+    """Ground-truth input, RRTConnect: the reach point of Eqs. 6-7 (E1) or, where the extended arms block it
+    (E2 right, E3), the nearest acceptable point on the workspace sphere is planned to and reached."""
+    sink = MemorySink()
+    loop, _ = build_live(experiment, "RRTConnect", input="ground_truth", iterations=12, sink=sink)
+    loop.run()
+    recs = sink.records
+    by = _by_target(recs)
+    assert set(by) == {"track", "left", "right"}, by
+    for target, (solved, plans) in by.items():
+        assert solved >= 1 and solved / plans >= 0.6, (target, by)
+    assert sum(s for s, _ in by.values()) >= 10, by  # of 12 (a 1 s wall-time limit can time out under load)
+    assert sum(r.outcome == "completed" for r in recs) >= 8
+    moved = [r for r in recs if r.goal_rule == "nearest_valid"]
+    if experiment == "E1":
+        assert not moved  # E1's reach points are reachable: Eqs. 6-7 as printed
+    else:
+        assert moved
+    for r in recs:  # the record says where the target came from and how far it moved
+        assert r.goal_nominal_position is not None
+        g, n = np.array(r.goal_position), np.array(r.goal_nominal_position)
+        ang = np.degrees(np.arccos(np.clip(g @ n / (np.linalg.norm(g) * np.linalg.norm(n)), -1, 1)))
+        assert abs(ang - r.goal_offset_deg) < 1e-6
+        assert (r.goal_offset_deg > 0) == (r.goal_rule == "nearest_valid")
+        assert ("goal_offset_deg", r.goal_offset_deg) in r.metric_rows()
+    if experiment == "E3":
+        # The head's reach point is between the forearms: the first plan already goes elsewhere.
+        assert recs[0].goal_rule == "nearest_valid" and recs[0].status == "EXACT"
+
+
+def test_a_late_intrusion_is_reported_as_contact():
+    """The hand lands on the phone's path faster than the robot can stop: the loop stops, the ground truth
+    overlaps, and the record and the run summary say so (count of plans with contact, deepest overlap)."""
+    from hrieval.live.session import summarize
+
+    injected = {}
+
+    def on_event(loop, op, e):
+        if e.kind == "execute" and not injected and e.data["sequence"] >= 1:
+            traj = loop._exec.traj
+            k = min(len(traj) - 1, int(round(0.25 / traj.period_s)))  # where the robot is 0.25 s from now
+            _, tcp = loop.monitor.centres(traj.q[k])
+            op.intrude(e.time_s + 0.15, tcp, duration_s=0.1)
+            injected.update(seq=e.data["sequence"])
+        if e.kind == "plan" and injected and e.data["record"].sequence == injected["seq"]:
+            op.release(e.time_s + 1.0)
+
+    loop, op, sink = _run(3, on_event=on_event)
+    rec = next(r for r in sink.records if r.sequence == injected["seq"])
+    s = rec.safety
+    assert s.contact and s.collisions > 0 and s.penetration_max_m > 0.005
+    assert np.isclose(s.penetration_max_m, -s.min_separation_true_m)
+    rows = dict(rec.metric_rows())
+    assert rows["contact"] == 1.0 and np.isclose(rows["penetration_max"], s.penetration_max_m)
+    summary = summarize(loop, wall_time_s=0.0)
+    assert summary.contact_plans >= 1 and summary.penetration_max_m >= s.penetration_max_m
+    clean = [r for r in sink.records if r.safety is not None and r.sequence != injected["seq"]]
+    assert all(not r.safety.contact and r.safety.penetration_max_m == 0.0 for r in clean if r.safety.collisions == 0)

@@ -72,3 +72,140 @@ def test_reach_targets_of_the_default_scene_are_reachable_and_valid():
 
         goals = r.context.goal_states(PoseGoal(target.position, target.orientation_xyzw), np.zeros(6))
         assert len(goals) > 0, target
+
+
+# -- the rule for a blocked reach point (resolve_target) ---------------------------------------------------
+
+
+def _angle_deg(a, b):
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return float(np.degrees(np.arccos(np.clip(a @ b / (np.linalg.norm(a) * np.linalg.norm(b)), -1.0, 1.0))))
+
+
+def test_sphere_rings_are_at_their_offset_in_a_fixed_order():
+    from hrieval.live.reach import sphere_rings
+
+    u = np.array([1.05, 0.0, 0.45])
+    rings = list(sphere_rings(u, step_deg=5.0, max_offset_deg=20.0))
+    assert [th for th, _ in rings] == [5.0, 10.0, 15.0, 20.0]
+    for th, ring in rings:
+        assert np.allclose(np.linalg.norm(ring, axis=1), 1.0)
+        assert all(abs(_angle_deg(d, u) - th) < 1e-9 for d in ring)
+        # Arc spacing about the step: n = max(6, ceil(360 sin θ / step)).
+        assert len(ring) == max(6, int(np.ceil(360.0 * np.sin(np.radians(th)) / 5.0 - 1e-9)))
+    # The first candidate of each ring is "up" (towards world +z).
+    assert all(ring[0][2] > u[2] / np.linalg.norm(u) for _, ring in rings)
+    again = list(sphere_rings(u, step_deg=5.0, max_offset_deg=20.0))
+    assert all(np.array_equal(a[1], b[1]) for a, b in zip(rings, again, strict=True))
+    vertical = list(sphere_rings(np.array([0.0, 0.0, 1.0]), step_deg=10.0, max_offset_deg=10.0))
+    assert len(vertical) == 1 and np.isfinite(vertical[0][1]).all()
+    with pytest.raises(SceneError):
+        list(sphere_rings(np.zeros(3)))
+
+
+def test_resolve_target_keeps_an_acceptable_nominal_point():
+    from hrieval.live.reach import ReachSearch, resolve_target
+
+    head = np.array([1.05, 0.0, 0.45])
+    calls = []
+
+    def everywhere(positions, orientation):
+        calls.append(len(positions))
+        return np.full(len(positions), 1.0)
+
+    t = resolve_target(track_target(head), everywhere)
+    assert t.rule == "nominal" and t.offset_deg == 0.0 and calls == [1]
+    np.testing.assert_array_equal(t.position, reach_point(head))
+    np.testing.assert_array_equal(t.nominal, reach_point(head))
+    # Disabled: the nominal point whatever the score says.
+    off = resolve_target(track_target(head), lambda p, o: np.full(len(p), -np.inf), search=ReachSearch(enabled=False))
+    assert off.rule == "nominal"
+
+
+def test_resolve_target_takes_the_nearest_acceptable_point_on_the_sphere():
+    """A blocked cone of 12° around the nominal direction (an E3-like pocket): the target moves to the first
+    ring outside it, stays on the sphere, and the record keeps the nominal point and the offset."""
+    from hrieval.live.reach import ReachSearch, resolve_target
+
+    head = np.array([1.05, 0.0, 0.45])
+    nominal = reach_point(head)
+
+    def cone(positions, orientation):
+        ang = np.array([_angle_deg(p, nominal) for p in positions])
+        score = np.where(ang > 12.0 + 1e-9, 0.10, -np.inf)
+        return score + 0.01 * (positions[:, 2] < nominal[2])  # below the nominal point: farther from the person
+
+    search = ReachSearch(step_deg=2.5, max_offset_deg=40.0, min_clearance_m=0.06)
+    t = resolve_target(track_target(head), cone, search=search)
+    assert t.rule == "nearest_valid" and t.offset_deg == 12.5
+    assert np.isclose(np.linalg.norm(t.position), 0.5)
+    assert abs(_angle_deg(t.position, nominal) - 12.5) < 1e-9
+    assert t.position[2] < nominal[2]  # within the ring, the candidate farthest from the person
+    np.testing.assert_array_equal(t.nominal_m, nominal)
+    assert resolve_target(track_target(head), cone, search=search).position.tolist() == t.position.tolist()
+    # Resolving a resolved target starts again from its nominal point.
+    assert resolve_target(t, lambda p, o: np.full(len(p), 1.0)).rule == "nominal"
+    # Nothing acceptable within the maximum offset: the nominal point, marked blocked.
+    blocked = resolve_target(track_target(head), lambda p, o: np.full(len(p), -np.inf), search=search)
+    assert blocked.rule == "blocked" and blocked.offset_deg == 0.0
+    np.testing.assert_array_equal(blocked.position, nominal)
+    # A clearance below the threshold is not acceptable.
+    near = resolve_target(track_target(head), lambda p, o: np.full(len(p), 0.05), search=search)
+    assert near.rule == "blocked"
+
+
+def _scene_score(posture):
+    from hrieval.live.reachable import GoalClearance
+    from hrieval.live.safety import SeparationMonitor
+    from hrieval.live.scene import truncated_field
+    from hrieval.live.session import _robot, ready_state
+    from hrieval.planning.backend import PipelineConfig
+    from hrieval.scene.person import person_shapes
+
+    r = _robot("ur3", 0.015, PipelineConfig())
+    field = truncated_field(r.checker.spec, person_shapes(posture), truncation_m=0.25, z_min_m=-0.06)
+    r.checker.set_dynamic_field(field)
+    score = GoalClearance(r.context, SeparationMonitor(r.model, r.spheres))
+    score.prepare(field=field, reference=ready_state(r.context), max_joint_distance_rad=2.5)
+    return r, score
+
+
+@pytest.mark.parametrize(
+    ("posture", "label", "moved", "max_offset"),
+    [
+        ("E1", "track", False, 0.0),
+        ("E1", "left", False, 0.0),
+        ("E1", "right", False, 0.0),
+        ("E2", "left", False, 0.0),
+        ("E2", "right", True, 25.0),  # 30 cm to the right: beside the extended right forearm
+        ("E3", "track", True, 25.0),  # the head's reach point lies between the two extended forearms
+        ("E3", "left", True, 25.0),
+        ("E3", "right", True, 25.0),
+    ],
+)
+def test_reach_rule_in_the_experiments_static_postures(posture, label, moved, max_offset):
+    from hrieval.live.reach import ReachSearch, resolve_target
+    from hrieval.planning.result import PoseGoal
+    from hrieval.scene.person import skeleton
+
+    r, score = _scene_score(posture)
+    try:
+        head = skeleton(posture)["head"]
+        nominal = track_target(head) if label == "track" else lateral_target(head, label)
+        search = ReachSearch()
+        t = resolve_target(nominal, score, search=search)
+        assert t.rule == ("nearest_valid" if moved else "nominal"), (t.rule, t.offset_deg)
+        assert 0.0 < t.offset_deg <= max_offset if moved else t.offset_deg == 0.0
+        assert np.isclose(np.linalg.norm(t.position), 0.5)
+        assert abs(_angle_deg(t.position, t.nominal) - t.offset_deg) < 1e-6
+        # What the planner is given: a valid goal state on the ready pose's branch, 6 cm from the person.
+        goals = r.context.goal_states(PoseGoal(t.position, t.orientation_xyzw), score.reference)
+        near = goals[np.linalg.norm(goals - score.reference, axis=1) <= search.max_joint_distance_rad]
+        assert len(near) > 0
+        assert score(t.position[None], t.orientation_xyzw)[0] >= search.min_clearance_m
+        if moved:  # the nominal point itself is not acceptable
+            assert score(t.nominal[None], t.orientation_xyzw)[0] < search.min_clearance_m
+        again = resolve_target(nominal, score, search=search)
+        np.testing.assert_array_equal(again.position, t.position)  # deterministic
+    finally:
+        r.checker.set_dynamic_field(None)

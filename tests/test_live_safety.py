@@ -62,3 +62,46 @@ def test_plan_safety_figures():
     assert ps.stops == 1 and ps.collisions == 0
     none = plan_safety(time_s=t, tcp_m=tcp, separation_true_m=np.full(5, np.inf), separation_measured_m=sep)
     assert none.figures is None and none.measured is not None
+
+
+def test_plan_safety_reports_ground_truth_contact_and_its_depth():
+    t = np.arange(4) * 0.1
+    tcp = np.zeros((4, 3))
+    sep = np.array([0.05, -0.012, -0.049, 0.02])  # a hand came in faster than the robot could stop
+    ps = plan_safety(time_s=t, tcp_m=tcp, separation_true_m=sep, separation_measured_m=sep)
+    assert ps.contact and ps.collisions == 2
+    assert np.isclose(ps.penetration_max_m, 0.049) and np.isclose(ps.min_separation_true_m, -0.049)
+    free = plan_safety(time_s=t, tcp_m=tcp, separation_true_m=np.abs(sep) + 0.01, separation_measured_m=sep)
+    assert not free.contact and free.penetration_max_m == 0.0
+    unknown = plan_safety(time_s=t, tcp_m=tcp, separation_true_m=np.full(4, np.inf), separation_measured_m=sep)
+    assert not unknown.contact and unknown.penetration_max_m == 0.0
+
+
+def test_dynamic_report_tables_count_contact_plans_and_the_deepest_overlap(tmp_path):
+    from types import SimpleNamespace
+
+    from hrieval.report.dynamic import _safety_rows, write_dynamic_report
+
+    def rec(seq, sep, rule="nominal", offset=0.0):
+        s = np.array([0.1, sep, 0.1])
+        safety = plan_safety(time_s=np.arange(3) * 0.1, tcp_m=np.zeros((3, 3)), separation_true_m=s,
+                             separation_measured_m=s)  # fmt: skip
+        return SimpleNamespace(sequence=seq, status="EXACT", safety=safety, goal_rule=rule, goal_offset_deg=offset,
+                               metrics={"length": 1.0, "smoothness": 0.1, "clearance": 0.1}, times_s={"T": 0.01},
+                               metrics_time_s=0.001)  # fmt: skip
+
+    run = SimpleNamespace(
+        input="ground_truth", experiment="E3", planner="RRTConnect", plans=3, solved=3, stops=1, replans=1,
+        collisions=3, metrics_ms_mean=1.0, scene_updates=10, scene_update_ms_mean=2.0, frames_received=10,
+        frames_dropped=0, records=(rec(0, 0.05), rec(1, -0.049, "nearest_valid", 17.5), rec(2, -0.01)),
+        as_dict=lambda: {},
+    )  # fmt: skip
+    row = _safety_rows([run])[0]
+    assert row["contact_plans"] == 2 and np.isclose(row["penetration_max_m"], 0.049)
+    assert row["goal_moved_plans"] == 1 and row["goal_offset_deg_max"] == 17.5
+    report = write_dynamic_report([run], out_dir=tmp_path)
+    md = (tmp_path / "dynamic_safety.md").read_text()
+    assert "| contact plans | max penetration (mm) |" in md and "| 2 | 49.0 |" in md
+    assert "2 executed plan(s) touched the person, deepest overlap 49.0 mm" in md
+    assert str(tmp_path / "dynamic_safety.md") in report.files
+    assert "contact_plans" in (tmp_path / "dynamic_safety.csv").read_text()

@@ -213,7 +213,8 @@ def _cmd_live(args: argparse.Namespace) -> int:
     )
     print(
         f"{summary.plans} plans ({summary.solved} solved, {summary.completed} executed), {summary.stops} stops, "
-        f"{summary.replans} replans, {summary.collisions} executed samples in contact; scene update "
+        f"{summary.replans} replans, {summary.collisions} executed samples in contact "
+        f"({summary.contact_plans} plans, deepest {summary.penetration_max_m * 1e3:.1f} mm); scene update "
         f"{summary.scene_update_hz:.1f} Hz ({summary.frames_dropped} of {summary.frames_received} frames dropped); "
         f"metrics {summary.metrics_ms_mean:.2f} ms/plan; frame-to-plan p50 {summary.frame_to_plan_ms_p50:.1f} ms; "
         f"min separation {summary.min_separation_m:.3f} m -> {summary.db_path}"
@@ -230,6 +231,11 @@ def _cmd_dynamic(args: argparse.Namespace) -> int:
     summary = run_dynamic(quick=args.quick, db_path=args.db, progress=progress, out_dir=args.out)
     for inp, rate in summary.update_rates.items():
         print(f"scene update ({inp}): {rate.get('hz', float('nan')):.1f} Hz, median {rate.get('median_ms', 0):.1f} ms")
+    for run in summary.runs:
+        print(
+            f"{run.experiment} {run.input} {run.planner}: {run.solved}/{run.plans} solved, "
+            f"{run.contact_plans} plans with ground-truth contact (deepest {run.penetration_max_m * 1e3:.1f} mm)"
+        )
     for f in summary.files:
         print(f"report: {f}")
     print(f"dynamic campaign done in {summary.wall_time_s:.0f} s -> {summary.db_path}")

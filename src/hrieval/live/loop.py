@@ -227,6 +227,9 @@ class LiveLoop:
         self.seed = int(seed)
         self.monitor = SeparationMonitor(self.model, spheres if spheres is not None else self.checker.spheres)
         self.goal_score = GoalClearance(context, self.monitor)
+        self.reference_q = np.asarray(driver.state().q, dtype=np.float64).copy()
+        """(dof,) the joint state the run starts in (the ready pose): the reach search's IK branch reference,
+        so a resolved target depends on the scene only, not on where a planner's last path left the arm."""
         self.frames: Mailbox[tuple[int, float]] = Mailbox(1)
         self._timer = FrameTimer(config.frame_rate_hz)
         self.state: LoopState = "waiting" if config.wait_for_start else "idle"
@@ -401,11 +404,13 @@ class LiveLoop:
             return True
         return float(np.linalg.norm(target.nominal - self._target.nominal)) > self.config.track_threshold_m
 
-    def resolve(self, target: ReachTarget, q: np.ndarray) -> ReachTarget:
-        """``target`` as planned to from joint state ``q`` (dof,): its nominal point, or the nearest acceptable
-        one when that is blocked in the current scene (:func:`hrieval.live.reach.resolve_target`)."""
+    def resolve(self, target: ReachTarget) -> ReachTarget:
+        """``target`` as planned to: its nominal point, or the nearest acceptable one when that is blocked in
+        the current scene (:func:`hrieval.live.reach.resolve_target`; IK branch near :attr:`reference_q`)."""
         search = self.config.reach_search
-        self.goal_score.prepare(field=self._field, reference=q, max_joint_distance_rad=search.max_joint_distance_rad)
+        self.goal_score.prepare(
+            field=self._field, reference=self.reference_q, max_joint_distance_rad=search.max_joint_distance_rad
+        )
         return resolve_target(target, self.goal_score, workspace=self.config.workspace, search=search)
 
     @property
@@ -479,7 +484,7 @@ class LiveLoop:
                 return
         self._clear_since = None
         w_frame = time.perf_counter()
-        target = self.resolve(target, q)
+        target = self.resolve(target)
         seq = self.sequence
         self.sequence += 1
         seed = self.seed * 100_003 + seq

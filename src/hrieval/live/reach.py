@@ -34,9 +34,11 @@ workspace sphere*, in angle from the nominal direction u, that is acceptable:
    d = cos θ_k u + sin θ_k (cos φ_j e_up + sin φ_j (u × e_up)), position c + r d;
 2. a point is *acceptable* when the phone's pose there (same orientation, facing the person) has an
    IK solution that is valid in the loop's current scene (table, self-collision and the perceived
-   person: what the planner will be given), within ``max_joint_distance_rad`` (L2) of the robot's joint
-   state at planning time — reachable without reconfiguring the arm (a UR3 wrist flip between the
-   person's forearms is a 4–5 rad detour through them) — and with the robot, phone included, at least
+   person: what the planner will be given), within ``max_joint_distance_rad`` (L2) of the run's ready
+   configuration — on the arm's working IK branch, no reconfiguration (a UR3 wrist flip between the
+   person's forearms is a 4–5 rad detour through them); the ready state rather than the current one, so
+   the target depends on the scene, not on where a planner's last path left the arm — and with the
+   robot, phone included, at least
    ``min_clearance_m`` from the perceived person (:class:`hrieval.live.reachable.GoalClearance`). A goal
    state valid with a millimetre to spare is an island of free space no planner reaches, and a robot
    parked a few cm from extended forearms is hit as soon as the person sways;
@@ -133,9 +135,10 @@ class ReachSearch:
     swaying E3 person (up to 8 cm sideways) ran into the robot parked between the forearms; with
     0.06 m it did not (tests/test_live_reach.py)."""
     max_joint_distance_rad: float | None = 2.5
-    """An acceptable point has a valid IK solution this close (L2, rad) to the robot's current joint state;
-    None: any valid IK solution. The UR3's IK branches of one tool pose are ≥ 3 rad apart, the moves of
-    one branch in the experiments ≤ 1.7 rad."""
+    """An acceptable point has a valid IK solution this close (L2, rad) to the run's ready configuration
+    (:attr:`hrieval.live.loop.LiveLoop.reference_q`); None: any valid IK solution. The UR3's IK branches of
+    one tool pose are ≥ 3 rad apart; the reach points of the experiments are ≤ 2.0 rad from the ready pose
+    on its own branch."""
     enabled: bool = True
     """False: always the nominal point (the paper's Eqs. 6–7 only)."""
 

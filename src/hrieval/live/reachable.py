@@ -6,8 +6,8 @@ For each candidate tool0 position (the orientation shared), :class:`GoalClearanc
 1. solves the IK (all solutions within the joint limits; analytic for the UR3);
 2. keeps the solutions that are valid in the checker's *current* scene — the table, self-collision and
    the perceived person, exactly what the planner will be given for that goal — and within
-   ``max_joint_distance_rad`` (L2) of :attr:`GoalClearance.reference`, the robot's joint state at planning
-   time (no arm reconfiguration);
+   ``max_joint_distance_rad`` (L2) of :attr:`GoalClearance.reference` (the loop passes the run's ready
+   configuration: the arm's working IK branch);
 3. returns, over those, the largest distance of the robot from the perceived person: the smallest
    ``field(x_s) − r_s`` over all of the robot's collision spheres (:mod:`hrieval.robot.spheres`, the phone's
    included) in the *dynamic* field (the person, not the table; the same reading as
@@ -37,7 +37,7 @@ class GoalClearance:
         self.field: DistanceGrid | None = None
         """The dynamic field of the newest scene update."""
         self.reference: np.ndarray | None = None
-        """(dof,) float64 the robot's joint state at planning time (None: no joint-distance test)."""
+        """(dof,) float64 the IK branch reference (None: no joint-distance test)."""
         self.max_joint_distance_rad: float | None = None
         """Valid IK solutions farther than this from :attr:`reference` do not count (None: all count)."""
         self.evaluated = 0

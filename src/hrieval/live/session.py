@@ -85,6 +85,10 @@ class LiveSummary:
     """Plans not executed (planner failure, invalid goal, invalid trajectory)."""
     collisions: int
     """Executed samples in contact with the person (ground truth); 0 is the requirement."""
+    contact_plans: int
+    """Executed plans with at least one such sample (the robot touched the person while moving or stopping)."""
+    penetration_max_m: float
+    """Deepest ground-truth overlap of the robot's collision spheres with the person over the run, metres."""
     mode2_targets: tuple[str, ...]
     """Targets of the mode-2 moves, in order (left, right, left, right per reaching task)."""
     scene_updates: int
@@ -202,6 +206,8 @@ def summarize(loop: LiveLoop, *, wall_time_s: float, db_path: str = "", notes: t
         replans=st.replans,
         failures=sum(r.outcome == "not_executed" for r in recs),
         collisions=sum(r.safety.collisions for r in recs if r.safety is not None),
+        contact_plans=sum(1 for r in recs if r.safety is not None and r.safety.contact),
+        penetration_max_m=max((r.safety.penetration_max_m for r in recs if r.safety is not None), default=0.0),
         mode2_targets=tuple(st.mode2_targets),
         scene_updates=st.scene_updates,
         scene_update_ms_mean=float(upd.mean() * 1e3),

@@ -6,6 +6,11 @@ experiment and input was solved, with their planning time T, joint-space length,
 clearance as the metric values ("percent" normalisation). ``tpix_sep`` is the clearly named variant
 :func:`hrieval.metrics.tpix_with_separation` with the plan's minimum ground-truth person–robot separation
 as a fifth metric (executed plans only). A planner with no solved i-th plan has no value there.
+
+The safety table (``dynamic_safety.md`` / ``.csv``) reports, per run, the smallest ground-truth separation,
+the loop's stops, and ground-truth *contact*: the executed plans whose separation reached 0 and the deepest
+overlap (``penetration_max_m``) — a person reaching in later than the stopping distance allows touches the
+robot, and that is counted, not hidden — plus how many goals the reach search moved and by how much.
 """
 
 from __future__ import annotations
@@ -119,6 +124,10 @@ def _safety_rows(runs) -> list[dict[str, Any]]:
                 "loop_stops": run.stops,
                 "replans": run.replans,
                 "collisions": run.collisions,
+                "contact_plans": sum(1 for r in ex if r.safety.contact),
+                "penetration_max_m": max((r.safety.penetration_max_m for r in ex), default=0.0),
+                "goal_moved_plans": sum(1 for r in run.records if r.goal_rule == "nearest_valid"),
+                "goal_offset_deg_max": max((r.goal_offset_deg for r in run.records), default=0.0),
                 "metrics_ms_mean": run.metrics_ms_mean,
                 "plan_time_ms_mean": float(np.mean([r.times_s["T"] for r in run.records]) * 1e3)
                 if run.records
@@ -126,6 +135,37 @@ def _safety_rows(runs) -> list[dict[str, Any]]:
             }
         )
     return rows
+
+
+def _mm(x: float) -> str:
+    return "–" if not math.isfinite(x) else f"{x * 1e3:.1f}"
+
+
+def _safety_markdown(rows: list[dict[str, Any]]) -> str:
+    """The safety table: separations, stops, ground-truth contact (plans, deepest overlap), moved goals."""
+    lines = [
+        "| input | experiment | planner | plans | solved | executed | min separation (mm) | loop stops "
+        "| contact plans | max penetration (mm) | goals moved | max goal offset (°) |",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['input']} | {r['experiment']} | {r['planner']} | {r['plans']} | {r['solved']} | {r['executed']} "
+            f"| {_mm(r['min_separation_true_m'])} | {r['loop_stops']} | {r['contact_plans']} "
+            f"| {_mm(r['penetration_max_m'])} | {r['goal_moved_plans']} | {r['goal_offset_deg_max']:.1f} |"
+        )
+    total = sum(r["contact_plans"] for r in rows)
+    deepest = max((r["penetration_max_m"] for r in rows), default=0.0)
+    lines += [
+        "",
+        f"Ground-truth contact: {total} executed plan(s) touched the person, deepest overlap {deepest * 1e3:.1f} mm "
+        "(robot collision spheres vs. the person's capsules; the spheres stand out of the links by ≤ 15 mm). "
+        "Contact happens when the person moves into the robot later than its stopping distance allows: the loop "
+        "stops along the path, but not before the hand arrives. It is reported, not filtered.",
+        "Goals moved: plans whose reach point (Eqs. 6–7) was blocked and replaced by the nearest acceptable point "
+        "on the workspace sphere (hrieval.live.reach.resolve_target); each plan's record holds both points.",
+    ]
+    return "\n".join(lines) + "\n"
 
 
 def _figure(series: dict, path: Path, title: str) -> None:
@@ -174,7 +214,7 @@ def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
 
 def write_dynamic_report(runs, *, out_dir: str | Path = "report") -> DynamicReport:
     """Write ``dynamic_tpix.png``, ``dynamic_tpix_separation.png``, ``dynamic_update_rates.md/.csv``,
-    ``dynamic_safety.csv`` and ``dynamic_summary.json`` to ``out_dir``."""
+    ``dynamic_safety.csv/.md`` and ``dynamic_summary.json`` to ``out_dir``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     tp, tp_sep = tpix_per_iteration(runs)
@@ -204,6 +244,8 @@ def write_dynamic_report(runs, *, out_dir: str | Path = "report") -> DynamicRepo
     safety = _safety_rows(runs)
     f5 = out / "dynamic_safety.csv"
     _write_csv(f5, safety)
+    f7 = out / "dynamic_safety.md"
+    f7.write_text(_safety_markdown(safety))
     metrics_ms = [r.metrics_time_s * 1e3 for run in runs for r in run.records if r.metrics]
     f6 = out / "dynamic_summary.json"
     summary = {
@@ -221,7 +263,7 @@ def write_dynamic_report(runs, *, out_dir: str | Path = "report") -> DynamicRepo
         "runs": [r.as_dict() for r in runs],
     }
     f6.write_text(json.dumps(_finite(summary), indent=1, default=str))
-    files += [str(f3), str(f4), str(f5), str(f6)]
+    files += [str(f3), str(f4), str(f5), str(f7), str(f6)]
     return DynamicReport(tuple(files), tp, tp_sep, rates)
 
 
