@@ -249,11 +249,17 @@ def plan_metrics_message(record: LivePlanRecord, *, extra: Mapping[str, Any] | N
         "min_separation_measured_m": _num(measured.min_separation_m) if measured is not None else None,
         "stops": int(safety.stops) if safety is not None else None,
         "collisions": int(safety.collisions) if safety is not None else None,
+        "penetration_max_m": _num(safety.penetration_max_m) if safety is not None else None,
         "replan_of": record.replan_of,
         "trajectory_s": _num(record.trajectory_s),
         "executed_s": _num(record.executed_s),
         "goal_position_m": [round(float(x), 4) for x in record.goal_position],
         "goal_orientation_xyzw": [round(float(x), 6) for x in record.goal_orientation_xyzw],
+        "goal_nominal_position_m": [round(float(x), 4) for x in record.goal_nominal_position]
+        if record.goal_nominal_position is not None
+        else None,
+        "goal_offset_deg": _num(record.goal_offset_deg),
+        "goal_rule": record.goal_rule,
         "scene_time_s": _num(record.scene_time_s),
         "stamp": _ros_time(record.wall_end or time.time()),
     }
