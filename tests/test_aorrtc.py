@@ -24,7 +24,7 @@ def _check(setup, query, result):
     goals = setup.context.goal_states(query.goal, query.start)
     assert np.min(np.linalg.norm(goals - result.raw_path[-1], axis=1)) < 1e-9
     dense = np.concatenate([np.linspace(a, b, 8) for a, b in zip(result.path[:-1], result.path[1:], strict=True)])
-    assert setup.checker.check(dense).valid.all()
+    assert setup.checker.exact_free(dense).all()  # the sphere model against the exact world, between waypoints
 
 
 @pytest.fixture(scope="module")

@@ -120,3 +120,50 @@ def test_clearance_is_below_coal_within_the_documented_margin(ur3, ur3_spheres):
     e = exact.check(q)
     assert np.all(ours <= e.distance + 1e-9)
     assert np.all(e.distance - ours <= CLEARANCE_MARGIN_M)
+
+
+def _random_motions(checker, ur3, n, rng, *, length):
+    """n pairs (a, b) of valid states about ``length`` apart (radians, Euclidean)."""
+    out = []
+    while len(out) < n:
+        a = rng.uniform(ur3.lower, ur3.upper, (256, 6))
+        a = a[checker.check(a).valid]
+        d = rng.normal(size=a.shape)
+        b = np.clip(a + length * d / np.linalg.norm(d, axis=1, keepdims=True), ur3.lower, ur3.upper)
+        ok = checker.check(b).valid
+        out += list(zip(a[ok], b[ok], strict=True))
+    return out[:n]
+
+
+@pytest.mark.parametrize("posture", ["E1", "E3"])
+def test_certified_motion_is_free_between_its_states(posture, ur3, ur3_spheres):
+    checker = CollisionChecker(ur3, ur3_spheres, experiment_world(posture))
+    rng = np.random.default_rng(11)
+    accepted = rejected_touching = 0
+    t = np.linspace(0.0, 1.0, 400)[:, None]
+    for a, b in _random_motions(checker, ur3, 300, rng, length=2.5):
+        ok, states = checker.check_motion(a, b, resolution=0.05)
+        dense = a + t * (b - a)
+        free = checker.exact_free(dense)
+        if ok:
+            accepted += 1
+            assert free.all(), "a certified motion touches the world or itself between its states"
+        elif not free.all():
+            rejected_touching += 1
+        assert states >= 1
+    assert accepted > 50 and rejected_touching > 10, (accepted, rejected_touching)  # both outcomes happen
+
+
+def test_certified_motion_catches_self_collision_between_states(ur3, ur3_spheres):
+    """Motions whose end states are free but which pass through a self-collision are rejected, however long."""
+    checker = CollisionChecker(ur3, ur3_spheres, experiment_world("E1"))
+    rng = np.random.default_rng(12)
+    t = np.linspace(0.0, 1.0, 400)[:, None]
+    caught = 0
+    for a, b in _random_motions(checker, ur3, 400, rng, length=2.5):
+        dense = a + t * (b - a)
+        R, p = checker._kin.forward(dense, dtype=np.float32)
+        if checker._self_collision(R, p).any():
+            assert not checker.check_motion(a, b, max_step=1.0, resolution=1.0)[0]
+            caught += 1
+    assert caught > 10

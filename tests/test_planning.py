@@ -22,9 +22,9 @@ def _assert_good_plan(setup, query, result):
     assert len(path) >= 10
     np.testing.assert_allclose(path[0], query.start, atol=1e-9)
     assert setup.checker.check(path).valid.all()
-    # Densely re-check the motion between waypoints too.
+    # Densely re-check the motion between waypoints too: free in the sphere model against the exact world.
     dense = np.concatenate([np.linspace(a, b, 8) for a, b in zip(path[:-1], path[1:], strict=True)])
-    assert setup.checker.check(dense).valid.all()
+    assert setup.checker.exact_free(dense).all()
     T = Kinematics(setup.model, ["tool0"]).poses(path[-1:], ["tool0"])[0, 0]
     target = pose_matrix(query.goal.position, query.goal.orientation_xyzw)
     np.testing.assert_allclose(T[:3, 3], target[:3, 3], atol=1e-3)

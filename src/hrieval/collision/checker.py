@@ -34,9 +34,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hrieval.collision.kernel import GRID_ARG, check_states
 from hrieval.collision.kernel import check_motion as _check_motion
-from hrieval.collision.layout import compact_chain, greedy_order, self_layout
+from hrieval.collision.kernel import check_states, pack
+from hrieval.collision.layout import compact_chain, greedy_order, motion_bounds, self_layout
 from hrieval.robot.kinematics import Kinematics
 from hrieval.robot.model import RobotModel
 from hrieval.robot.spheres import RobotSpheres, SphereSet, static_links
@@ -197,12 +197,11 @@ class CollisionChecker:
         links = {self.model.link_names[g.link] for g in self._env + self._cap_groups}
         self._kin = Kinematics(model, sorted(links))
         self._kernel_args = self._build_kernel_args(env_keep)
-        self.joint_reach = self._joint_reach()
         self._buf_valid = np.empty(256, dtype=np.bool_)
         self._buf_clear = np.empty(256)
 
-    def _build_kernel_args(self, env_keep: np.ndarray) -> tuple:
-        """The kernel's arrays, laid out by :mod:`hrieval.collision.layout` (argument order: kernel docstring)."""
+    def _build_kernel_args(self, env_keep: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The kernel's arrays, laid out by :mod:`hrieval.collision.layout`, packed (``kernel.pack``)."""
         m, sp = self.model, self.spheres
         chain = compact_chain(m)
         env_model_link = sp.fine.link[env_keep]
@@ -214,37 +213,40 @@ class CollisionChecker:
         order = rows[greedy_order(hit)]
         centre = chain.to_anchor(env_model_link[order], sp.fine.center[env_keep][order]) * self._inv
         sl = self_layout(chain, sp)
-        i64 = np.int64
-        return (
-            m.lower.astype(np.float64),
-            m.upper.astype(np.float64),
-            chain.parent,
-            chain.R0,
-            chain.t0,
-            chain.joint,
-            chain.prismatic,
-            chain.anchor[env_model_link[order]].astype(i64),
-            np.ascontiguousarray(centre),
-            np.ascontiguousarray(env_margin[order]),
-            self._env_counts[order].astype(np.bool_),
-            self._flat,
-            np.asarray(self.spec.origin, dtype=np.float64),
-            float(self._inv),
-            np.asarray(self.spec.shape, dtype=i64),
-            sl.cap_link,
-            sl.cap_a,
-            sl.cap_b,
-            sl.cap_r,
-            sl.cap_bound,
-            sl.body_link,
-            sl.body_center,
-            sl.body_radius,
-            sl.body_cap_start,
-            sl.pair_body_a,
-            sl.pair_body_b,
-            sl.pair_start,
-            sl.pair_cap_a,
-            sl.pair_cap_b,
+        mb = motion_bounds(m, sp, env_model_link[order], sp.fine.center[env_keep][order])
+        return pack(
+            {
+                "lower": m.lower,
+                "upper": m.upper,
+                "parent": chain.parent,
+                "R0": chain.R0,
+                "t0": chain.t0,
+                "joint": chain.joint,
+                "prismatic": chain.prismatic,
+                "env_link": chain.anchor[env_model_link[order]],
+                "env_center": centre,
+                "env_margin": env_margin[order],
+                "env_counts": self._env_counts[order],
+                "origin": np.asarray(self.spec.origin, dtype=np.float64),
+                "inv_res": [self._inv],
+                "shape": self.spec.shape,
+                "cap_link": sl.cap_link,
+                "cap_a": sl.cap_a,
+                "cap_b": sl.cap_b,
+                "cap_r": sl.cap_r,
+                "cap_bound": sl.cap_bound,
+                "body_link": sl.body_link,
+                "body_center": sl.body_center,
+                "body_radius": sl.body_radius,
+                "body_cap_start": sl.body_cap_start,
+                "pair_body_a": sl.pair_body_a,
+                "pair_body_b": sl.pair_body_b,
+                "pair_start": sl.pair_start,
+                "pair_cap_a": sl.pair_cap_a,
+                "pair_cap_b": sl.pair_cap_b,
+                "env_reach": mb.env_reach,
+                "pair_reach": mb.pair_reach,
+            }
         )
 
     # -- world updates ------------------------------------------------------------------------------
@@ -252,9 +254,6 @@ class CollisionChecker:
         """Add obstacles seen by perception (a grid with this checker's ``spec``); None removes them."""
         self._field = self._static if grid is None else self._static.minimum(grid)
         self._flat = self._field.values.ravel()
-        args = list(self._kernel_args)
-        args[GRID_ARG] = self._flat
-        self._kernel_args = tuple(args)
 
     @property
     def field(self) -> DistanceGrid:
@@ -266,7 +265,7 @@ class CollisionChecker:
         q = np.ascontiguousarray(self.model.check_joint_array(q))
         valid = np.empty(len(q), dtype=np.bool_)
         clearance = np.empty(len(q))
-        check_states(q, *self._kernel_args, valid, clearance)
+        check_states(q, *self._kernel_args, self._flat, valid, clearance)
         return CheckResult(valid, clearance)
 
     def all_valid(self, q: np.ndarray) -> bool:
@@ -276,52 +275,38 @@ class CollisionChecker:
             self._buf_valid = np.empty(2 * n, dtype=np.bool_)
             self._buf_clear = np.empty(2 * n)
         v = self._buf_valid[:n]
-        check_states(q, *self._kernel_args, v, self._buf_clear[:n])
+        check_states(q, *self._kernel_args, self._flat, v, self._buf_clear[:n])
         return bool(v.all())
 
     def check_motion(
-        self, qa: np.ndarray, qb: np.ndarray, *, max_step: float = 1.0, min_margin: float = 0.002
+        self,
+        qa: np.ndarray,
+        qb: np.ndarray,
+        *,
+        resolution: float = 1.0,
+        max_step: float = 1.0,
+        min_margin: float = 0.002,
     ) -> tuple[bool, int]:
         """Certified check of the straight motion qa -> qb (dof,): (free, states checked).
 
         Conservative advancement (see :func:`hrieval.collision.kernel.check_motion`): no state between the
-        checked ones can touch the world in the sphere model, unlike a fixed-resolution check;
-        self-collision is checked at every visited state. ``max_step`` caps each step as a fraction of the
-        motion.
+        checked ones touches the world or the robot itself, in the sphere and capsule models, unlike a
+        fixed-resolution check. World margins and self gaps at or below ``min_margin`` (metres) count as
+        contact. ``max_step`` caps each step as a fraction of the motion; ``resolution`` (a fraction of the
+        motion, e.g. MoveIt's longest valid segment over the motion's length) is the sampling density used
+        within a grid cell's error of obstacles, so every state in between also passes :meth:`check`.
         """
         ok, n = _check_motion(
             np.ascontiguousarray(qa, dtype=np.float64),
             np.ascontiguousarray(qb, dtype=np.float64),
-            self.joint_reach,
             float(min_margin),
             float(max_step),
+            float(resolution),
+            2.0 * self._static.error_bound,
             *self._kernel_args,
+            self._flat,
         )
         return bool(ok), int(n)
-
-    def _joint_reach(self) -> np.ndarray:
-        """(dof,) bound of the distance from joint j's origin of anything joint j moves (spheres, capsules)."""
-        m, sp = self.model, self.spheres
-        points = [(int(li), c, r) for li, c, r in zip(sp.fine.link, sp.fine.center, sp.fine.radius, strict=True)]
-        cap_link = sp.body_link[sp.capsule_body]
-        for li, a, b, r in zip(cap_link, sp.capsule_a, sp.capsule_b, sp.capsule_radius, strict=True):
-            points += [(int(li), a, r), (int(li), b, r)]
-        reach = np.zeros(m.dof)
-        for li, c, r in points:
-            chain = []
-            i = li
-            while i >= 0:
-                chain.append(i)
-                i = int(m.link_parent[i])
-            chain.reverse()  # root ... li
-            for k, link in enumerate(chain):
-                j = int(m.link_joint[link])
-                if j < 0:
-                    continue
-                # The joint's origin is link's frame origin; sum the translations after it, plus |c| + r.
-                d = sum(float(np.linalg.norm(m.parent_T_link[x][:3, 3])) for x in chain[k + 1 :])
-                reach[j] = max(reach[j], d + float(np.linalg.norm(c)) + float(r))
-        return reach
 
     def check_reference(self, q: np.ndarray) -> CheckResult:
         """The same as :meth:`check`, computed with NumPy (the reference implementation)."""
@@ -339,6 +324,23 @@ class CollisionChecker:
                 sub_p = {k: v[:, todo] for k, v in p.items() if k in self._self_links}
                 valid[todo] = ~self._self_collision(sub_R, sub_p)
         return CheckResult(valid, np.where(valid, self._last_clearance, 0.0))
+
+    def exact_free(self, q: np.ndarray) -> np.ndarray:
+        """(N,) bool: the sphere and capsule model is free at q (N, dof) against the static world's exact
+        signed distance (no grid): within the joint limits, every environment sphere clear of the world by
+        more than its radius plus ``padding``, no self-collision.
+
+        This is what the certified motion check guarantees for every state between the ones it checks;
+        :meth:`check` is more conservative by up to the grid's error (h·sqrt(3)/2) per sphere.
+        """
+        q = self.model.check_joint_array(q)
+        centres = self.sphere_centres_world(q)  # (N, S, 3)
+        d = self.world.signed_distance(centres.reshape(-1, 3)).reshape(centres.shape[:2])
+        free = (d - self.env_radii[None] - self.padding > 0.0).all(axis=1) & self.model.within_bounds(q)
+        if len(self._pairs):
+            R, p = self._kin.forward(q, dtype=np.float32)
+            free &= ~self._self_collision(R, p)
+        return free
 
     def is_valid(self, q: np.ndarray) -> np.ndarray:
         return self.check(q).valid

@@ -19,21 +19,15 @@ grid units, capsules grouped by body):
 States stop at the first failing stage (a state in collision with the world is not tested for
 self-collision; its clearance is 0 either way).
 
-Argument order of every entry point after its own leading arguments (``CollisionChecker`` builds it)::
-
-    lower, upper, parent, R0, t0, joint, prismatic,
-    env_link, env_center, env_margin, env_counts, grid, origin, inv_res, shape,
-    cap_link, cap_a, cap_b, cap_r, cap_bound, body_link, body_center, body_radius, body_cap_start,
-    pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b
+The entry points ``check_states`` and ``check_motion`` take the model as two flat buffers (:func:`pack`:
+float64 and int64, with a table of offsets) and the distance grid: numba's dispatcher costs about 0.2 µs
+per argument, so passing ~30 arrays cost more than checking a short motion.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
-
-#: Position of ``grid`` in the argument tuple (``CollisionChecker.set_dynamic_field`` replaces it).
-GRID_ARG = 11
 
 
 @njit(cache=True, fastmath=False, nogil=True)
@@ -86,6 +80,83 @@ def _sphere_value(R, pg, link, c, grid, nx, ny, nz):
     return grid[(ix * ny + iy) * nz + iz]
 
 
+#: Order of the float64 and int64 arrays in the packed buffers (``pack``); the kernel unpacks them in it.
+F64_FIELDS = (
+    "lower", "upper", "R0", "t0", "env_center", "env_margin", "origin", "inv_res",
+    "cap_a", "cap_b", "cap_r", "cap_bound", "body_center", "body_radius", "env_reach", "pair_reach",
+)  # fmt: skip
+I64_FIELDS = (
+    "shape", "parent", "joint", "prismatic", "env_link", "env_counts", "cap_link", "body_link", "body_cap_start",
+    "pair_body_a", "pair_body_b", "pair_start", "pair_cap_a", "pair_cap_b",
+)  # fmt: skip
+_NF, _NI = len(F64_FIELDS), len(I64_FIELDS)
+
+
+def pack(arrays: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(f64, i64, meta): the kernel's arrays in two flat buffers, and meta = [dof, K, S, C, B, P] + offsets.
+
+    One call then passes 4 arrays instead of ~30: numba's dispatcher costs about 0.2 µs per argument, which
+    was most of the cost of checking one motion.
+    """
+    f = [np.ascontiguousarray(arrays[k], dtype=np.float64).ravel() for k in F64_FIELDS]
+    i = [np.ascontiguousarray(arrays[k]).astype(np.int64).ravel() for k in I64_FIELDS]
+    sizes = [
+        len(arrays["lower"]),
+        len(arrays["parent"]),
+        len(arrays["env_link"]),
+        len(arrays["cap_link"]),
+        len(arrays["body_link"]),
+        len(arrays["pair_body_a"]),
+    ]
+    f_off = np.concatenate([[0], np.cumsum([len(a) for a in f])])
+    i_off = np.concatenate([[0], np.cumsum([len(a) for a in i])])
+    meta = np.concatenate([sizes, f_off, i_off]).astype(np.int64)
+    return np.concatenate(f), np.concatenate(i), meta
+
+
+@njit(cache=True, inline="always")
+def _unpack(f64, i64, meta):
+    dof, K, S, C, B, P = meta[0], meta[1], meta[2], meta[3], meta[4], meta[5]
+    fo = meta[6 : 6 + _NF + 1]
+    io = meta[6 + _NF + 1 : 6 + _NF + 1 + _NI + 1]
+    lower = f64[fo[0] : fo[1]]
+    upper = f64[fo[1] : fo[2]]
+    R0 = f64[fo[2] : fo[3]].reshape((K, 3, 3))
+    t0 = f64[fo[3] : fo[4]].reshape((K, 3))
+    env_center = f64[fo[4] : fo[5]].reshape((S, 3))
+    env_margin = f64[fo[5] : fo[6]]
+    origin = f64[fo[6] : fo[7]]
+    inv_res = f64[fo[7]]
+    cap_a = f64[fo[8] : fo[9]].reshape((C, 3))
+    cap_b = f64[fo[9] : fo[10]].reshape((C, 3))
+    cap_r = f64[fo[10] : fo[11]]
+    cap_bound = f64[fo[11] : fo[12]]
+    body_center = f64[fo[12] : fo[13]].reshape((B, 3))
+    body_radius = f64[fo[13] : fo[14]]
+    env_reach = f64[fo[14] : fo[15]].reshape((S, dof))
+    pair_reach = f64[fo[15] : fo[16]].reshape((P, dof))
+    shape = i64[io[0] : io[1]]
+    parent = i64[io[1] : io[2]]
+    joint = i64[io[2] : io[3]]
+    prismatic = i64[io[3] : io[4]]
+    env_link = i64[io[4] : io[5]]
+    env_counts = i64[io[5] : io[6]]
+    cap_link = i64[io[6] : io[7]]
+    body_link = i64[io[7] : io[8]]
+    body_cap_start = i64[io[8] : io[9]]
+    pair_body_a = i64[io[9] : io[10]]
+    pair_body_b = i64[io[10] : io[11]]
+    pair_start = i64[io[11] : io[12]]
+    pair_cap_a = i64[io[12] : io[13]]
+    pair_cap_b = i64[io[13] : io[14]]
+    return (
+        lower, upper, parent, R0, t0, joint, prismatic,
+        env_link, env_center, env_margin, env_counts, origin, inv_res, shape,
+        cap_link, cap_a, cap_b, cap_r, cap_bound, body_link, body_center, body_radius, body_cap_start,
+        pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b, env_reach, pair_reach,
+    )  # fmt: skip
+
+
 @njit(cache=True, nogil=True)
 def _segment_distance2(p1, q1, p2, q2) -> float:
     """Squared distance between segments p1-q1 and p2-q2 (Ericson, Real-Time Collision Detection, 5.1.9)."""
@@ -125,17 +196,14 @@ def _segment_distance2(p1, q1, p2, q2) -> float:
 
 
 @njit(cache=True, nogil=True)
-def check_states(
-    Q, lower, upper,
-    parent, R0, t0, joint, prismatic,
-    env_link, env_center, env_margin, env_counts,
-    grid, origin, inv_res, shape,
-    cap_link, cap_a, cap_b, cap_r, cap_bound,
-    body_link, body_center, body_radius, body_cap_start,
-    pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b,
-    valid, clearance,
-):  # fmt: skip
-    """Fill valid (N,) and clearance (N,) for joint states Q (N, dof). Arrays as built by CollisionChecker."""
+def check_states(Q, f64, i64, meta, grid, valid, clearance):
+    """Fill valid (N,) and clearance (N,) for joint states Q (N, dof); f64, i64, meta from :func:`pack`."""
+    (
+        lower, upper, parent, R0, t0, joint, prismatic,
+        env_link, env_center, env_margin, env_counts, origin, inv_res, shape,
+        cap_link, cap_a, cap_b, cap_r, cap_bound, body_link, body_center, body_radius, body_cap_start,
+        pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b, env_reach, pair_reach,
+    ) = _unpack(f64, i64, meta)  # fmt: skip
     N, dof = Q.shape
     K = parent.shape[0]
     R = np.empty((K, 3, 3))
@@ -184,7 +252,8 @@ def check_states(
                 rr = body_radius[ba] + body_radius[bb]
                 if dx * dx + dy * dy + dz * dz >= rr * rr:
                     continue
-                for b in (ba, bb):
+                for side in range(2):
+                    b = ba if side == 0 else bb
                     if posed[b] != n:
                         posed[b] = n
                         for ci in range(body_cap_start[b], body_cap_start[b + 1]):
@@ -213,32 +282,57 @@ def check_states(
 
 
 @njit(cache=True, nogil=True)
-def check_motion(
-    qa, qb, reach, min_margin, max_step,
-    lower, upper,
-    parent, R0, t0, joint, prismatic,
-    env_link, env_center, env_margin, env_counts,
-    grid, origin, inv_res, shape,
-    cap_link, cap_a, cap_b, cap_r, cap_bound,
-    body_link, body_center, body_radius, body_cap_start,
-    pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b,
-):  # fmt: skip
+def check_motion(qa, qb, min_margin, max_step, resolution, jump, f64, i64, meta, grid):
     """Certified check of the straight joint motion qa -> qb (conservative advancement); returns (ok, states).
 
-    A joint step dq moves every point of the robot by at most ``sum_j |dq_j| * reach[j]`` (reach[j] bounds
-    the distance of anything joint j moves from joint j's origin). From a state whose world margin is c_w,
-    the motion is therefore free of the world for a further ``c_w / L`` of the segment
-    (L = sum_j |qb_j - qa_j| * reach[j]). World margins below ``min_margin`` count as contact, which bounds
-    the number of steps. Self-collision is checked at every visited state; ``max_step`` caps a step (a
-    fraction of the segment) so the states are never sparser than the discrete check's.
+    Along the motion q(t) = qa + t (qb - qa), t in [0, 1], sphere s's centre moves at most
+    ``L_s = env_reach[s] @ |qb - qa|`` and the gap of self pair k shrinks at most
+    ``L_k = pair_reach[k] @ |qb - qa|`` (:func:`hrieval.collision.layout.motion_bounds`). From a state whose
+    sphere margins are d_s (lower bounds of the true gaps: the spheres contain the links, the grid term is a
+    lower bound of a centre's distance) and whose pair gaps are g_k, the motion is therefore free for a
+    further ``min(min_s d_s / L_s, min_k g_k / L_k)`` of t: nothing between the checked states touches the
+    world or itself, in the sphere and capsule models. Margins and gaps at or below ``min_margin`` count as
+    contact, which bounds the number of steps; ``max_step`` caps a step (a fraction of the motion).
 
-    The world margin of a state is a lower bound of the true gap (the spheres contain the links; the grid
-    term is a lower bound of a centre's distance).
+    Certified is not the same as "every state in between passes :func:`check_states`": the grid value at the
+    nearest cell centre jumps by up to ``jump`` (2 · h·sqrt(3)/2) between cells, so a state the sphere model
+    proves free can read as touching within that band. A sphere whose margin d exceeds ``jump`` steps by
+    (d - jump) / L_s, which keeps every state in between valid in the checker's terms too, when that is at
+    least ``resolution`` (MoveIt's longest valid segment, as a fraction of the motion). Nearer obstacles it
+    steps by d / L_s (certified) but never more than ``resolution`` nor half a grid cell of its centre's
+    motion, so the checked states see every cell the centre passes through, as densely as the discrete
+    check or more.
+
+    The world spheres are measured at every state. A self pair keeps the horizon up to which it is certified
+    free and is measured again only when that horizon would shorten the step the spheres allow: a body pair
+    (a capsule pair) by its bounding spheres when they allow that step, exactly otherwise. The end state qb
+    is measured in full.
     """
+    (
+        lower, upper, parent, R0, t0, joint, prismatic,
+        env_link, env_center, env_margin, env_counts, origin, inv_res, shape,
+        cap_link, cap_a, cap_b, cap_r, cap_bound, body_link, body_center, body_radius, body_cap_start,
+        pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b, env_reach, pair_reach,
+    ) = _unpack(f64, i64, meta)  # fmt: skip
+    half_cell = 0.5 / inv_res
     dof = qa.shape[0]
-    L = 0.0
+    S = env_link.shape[0]
+    P = pair_body_a.shape[0]
+    dq = np.empty(dof)
     for j in range(dof):
-        L += abs(qb[j] - qa[j]) * reach[j]
+        dq[j] = abs(qb[j] - qa[j])
+    inv_ls = np.empty(S)  # 1 / L_s (inf where the sphere does not move)
+    for s in range(S):
+        acc = 0.0
+        for j in range(dof):
+            acc += env_reach[s, j] * dq[j]
+        inv_ls[s] = np.inf if acc <= 0.0 else 1.0 / acc
+    inv_lk = np.empty(P)
+    for k in range(P):
+        acc = 0.0
+        for j in range(dof):
+            acc += pair_reach[k, j] * dq[j]
+        inv_lk[k] = np.inf if acc <= 0.0 else 1.0 / acc
     K = parent.shape[0]
     R = np.empty((K, 3, 3))
     p = np.empty((K, 3))
@@ -246,68 +340,87 @@ def check_motion(
     nx, ny, nz = shape[0], shape[1], shape[2]
     C = cap_link.shape[0]
     B = body_link.shape[0]
+    M = pair_cap_a.shape[0]
     ends_a = np.empty((C, 3))
     ends_b = np.empty((C, 3))
     mids = np.empty((C, 3))
-    bc = np.empty((B, 3))
-    posed = np.full(B, -1, dtype=np.int64)  # the state whose capsule ends of body b are in ends_a/b
+    posed = np.full(B, -1, dtype=np.int64)  # the step whose capsule ends of body b are in ends_a/b
+    wa = np.empty(3)
+    wb = np.empty(3)
+    # Horizons of the self pairs: pair i is certified free for every t' in [t_i, until_i]; it is measured
+    # again only when its horizon would shorten the step the world spheres allow (body pairs by their
+    # bounding spheres; capsule pairs of body pairs whose bounding spheres overlap).
+    body_until = np.zeros(P)
+    cap_until = np.zeros(M)
+    pair_until = np.zeros(P)  # the horizon of body pair k: body_until, or the earliest of its capsule pairs
     q = np.empty(dof)
     t = 0.0
     states = 0
     while True:
+        last = t >= 1.0  # the end state is measured in full
         for j in range(dof):
             q[j] = qa[j] + (qb[j] - qa[j]) * t
         for j in range(dof):
             if q[j] < lower[j] or q[j] > upper[j]:
                 return False, states + 1
         _fk(q, parent, R0, t0, joint, prismatic, origin, inv_res, R, p, pg)
-        cw = np.inf  # world margin over all spheres
-        for s in range(env_link.shape[0]):
-            d = _sphere_value(R, pg, env_link[s], env_center[s], grid, nx, ny, nz) - env_margin[s]
-            if d < cw:
-                cw = d
-                if cw <= min_margin:
-                    break
         states += 1
-        if cw <= min_margin:
-            return False, states
-        if pair_body_a.shape[0] > 0:
-            # Self: inline here and in check_motion (a call per state with these ~20 arrays costs more
-            # than the test). Body centres first; a body's capsule ends only once a pair of it needs them.
-            for b in range(B):
-                _world_point(R, p, body_link[b], body_center[b], bc[b])
-            hit = False
-            for k in range(pair_body_a.shape[0]):
-                ba, bb = pair_body_a[k], pair_body_b[k]
-                dx, dy, dz = bc[ba, 0] - bc[bb, 0], bc[ba, 1] - bc[bb, 1], bc[ba, 2] - bc[bb, 2]
-                rr = body_radius[ba] + body_radius[bb]
-                if dx * dx + dy * dy + dz * dz >= rr * rr:
-                    continue
-                for b in (ba, bb):
-                    if posed[b] != states:
-                        posed[b] = states
-                        for ci in range(body_cap_start[b], body_cap_start[b + 1]):
-                            _world_point(R, p, cap_link[ci], cap_a[ci], ends_a[ci])
-                            _world_point(R, p, cap_link[ci], cap_b[ci], ends_b[ci])
-                            for i in range(3):
-                                mids[ci, i] = 0.5 * (ends_a[ci, i] + ends_b[ci, i])
-                for m in range(pair_start[k], pair_start[k + 1]):
-                    ca, cb = pair_cap_a[m], pair_cap_b[m]
-                    dx = mids[ca, 0] - mids[cb, 0]
-                    dy = mids[ca, 1] - mids[cb, 1]
-                    dz = mids[ca, 2] - mids[cb, 2]
-                    rb = cap_bound[ca] + cap_bound[cb]
-                    if dx * dx + dy * dy + dz * dz >= rb * rb:
-                        continue
-                    rs = cap_r[ca] + cap_r[cb]
-                    if _segment_distance2(ends_a[ca], ends_b[ca], ends_a[cb], ends_b[cb]) < rs * rs:
-                        hit = True
-                        break
-                if hit:
-                    break
-            if hit:
+        nxt = t + max_step
+        for s in range(S):
+            d = _sphere_value(R, pg, env_link[s], env_center[s], grid, nx, ny, nz) - env_margin[s]
+            if d <= min_margin:
                 return False, states
-        if t >= 1.0:
+            # Free in the sphere model for d / L_s; valid *in the checker's own terms* (a positive grid
+            # margin at every state in between, which may jump by ``jump`` between cells) for (d - jump) / L_s.
+            # Nearer the obstacles: the former, but at most the resolution step and half a cell of the centre's
+            # motion, so the states checked see every cell the centre passes through.
+            ts = t + max((d - jump) * inv_ls[s], min(min(d, half_cell) * inv_ls[s], resolution))
+            if ts < nxt:
+                nxt = ts
+        for k in range(P):
+            if last or pair_until[k] < nxt:
+                il = inv_lk[k]
+                ba, bb = pair_body_a[k], pair_body_b[k]
+                _world_point(R, p, body_link[ba], body_center[ba], wa)
+                _world_point(R, p, body_link[bb], body_center[bb], wb)
+                dx, dy, dz = wa[0] - wb[0], wa[1] - wb[1], wa[2] - wb[2]
+                gap = np.sqrt(dx * dx + dy * dy + dz * dz) - body_radius[ba] - body_radius[bb]
+                if gap > min_margin and t + gap * il >= nxt:
+                    body_until[k] = t + gap * il  # the bounding spheres are apart, far enough for this step
+                    pair_until[k] = body_until[k]
+                else:
+                    for side in range(2):
+                        b = ba if side == 0 else bb
+                        if posed[b] != states:
+                            posed[b] = states
+                            for ci in range(body_cap_start[b], body_cap_start[b + 1]):
+                                _world_point(R, p, cap_link[ci], cap_a[ci], ends_a[ci])
+                                _world_point(R, p, cap_link[ci], cap_b[ci], ends_b[ci])
+                                for i in range(3):
+                                    mids[ci, i] = 0.5 * (ends_a[ci, i] + ends_b[ci, i])
+                    earliest = np.inf
+                    for m in range(pair_start[k], pair_start[k + 1]):
+                        if last or cap_until[m] < nxt:
+                            ca, cb = pair_cap_a[m], pair_cap_b[m]
+                            dx = mids[ca, 0] - mids[cb, 0]
+                            dy = mids[ca, 1] - mids[cb, 1]
+                            dz = mids[ca, 2] - mids[cb, 2]
+                            g = np.sqrt(dx * dx + dy * dy + dz * dz) - cap_bound[ca] - cap_bound[cb]
+                            if g > min_margin and (last or t + g * il >= nxt):
+                                cap_until[m] = t + g * il  # their bounding spheres are far enough
+                                if cap_until[m] < earliest:
+                                    earliest = cap_until[m]
+                                continue
+                            g2 = _segment_distance2(ends_a[ca], ends_b[ca], ends_a[cb], ends_b[cb])
+                            g = np.sqrt(g2) - cap_r[ca] - cap_r[cb]
+                            if g <= min_margin:
+                                return False, states
+                            cap_until[m] = t + g * il
+                        if cap_until[m] < earliest:
+                            earliest = cap_until[m]
+                    pair_until[k] = earliest
+            if pair_until[k] < nxt:
+                nxt = pair_until[k]
+        if last:
             return True, states
-        step = max_step if L <= 0.0 else min(max_step, cw / L)
-        t = min(1.0, t + step)
+        t = min(1.0, nxt)

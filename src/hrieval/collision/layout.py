@@ -176,3 +176,73 @@ def self_layout(chain: Chain, spheres: RobotSpheres) -> SelfLayout:
         np.asarray(pca, dtype=i64),
         np.asarray(pcb, dtype=i64),
     )
+
+
+def _chain_links(model: RobotModel, link: int) -> list[int]:
+    chain = []
+    i = int(link)
+    while i >= 0:
+        chain.append(i)
+        i = int(model.link_parent[i])
+    return chain[::-1]  # root ... link
+
+
+def point_reach(model: RobotModel, link: int, radius_m: float) -> np.ndarray:
+    """(dof,) per joint j, a bound of how far any point within ``radius_m`` of ``link``'s origin moves per
+    unit of joint j: its distance bound from joint j's axis (revolute, the chain length from the joint's
+    origin), 1 (prismatic), or 0 (joint j is not on the link's chain).
+
+    A motion Δq then moves such a point by at most ``sum_j |Δq_j| * reach_j``: the point's velocity is a sum
+    of one term per joint, each at most |q̇_j| times its distance from that joint's axis.
+    """
+    out = np.zeros(model.dof)
+    chain = _chain_links(model, link)
+    for k, li in enumerate(chain):
+        j = int(model.link_joint[li])
+        if j < 0:
+            continue
+        if model.joint_prismatic[li]:
+            out[j] = 1.0
+            continue
+        out[j] = sum(float(np.linalg.norm(model.parent_T_link[x][:3, 3])) for x in chain[k + 1 :]) + radius_m
+    return out
+
+
+@dataclass(frozen=True)
+class MotionBounds:
+    """Per joint, how fast the world gap of each sphere and the gap of each self pair can shrink."""
+
+    env_reach: np.ndarray  # (S, dof): a sphere centre moves at most env_reach[s] @ |Δq|
+    pair_reach: np.ndarray  # (P, dof): the gap of body pair k shrinks at most pair_reach[k] @ |Δq|
+
+
+def motion_bounds(
+    model: RobotModel, spheres: RobotSpheres, env_link: np.ndarray, env_center: np.ndarray
+) -> MotionBounds:
+    """Bounds for the certified motion check; ``env_link``/``env_center``: the kernel's spheres (model links,
+    centres in their link frames), in the kernel's order.
+
+    A self pair's gap changes only by the joints that move one body and not the other (the joints they share
+    move both rigidly), so its rate is the sum of each body's reach over the joints of its own branch.
+    """
+    env = (
+        np.stack(
+            [point_reach(model, int(li), float(np.linalg.norm(c))) for li, c in zip(env_link, env_center, strict=True)]
+        )
+        if len(env_link)
+        else np.zeros((0, model.dof))
+    )
+    body_reach = np.zeros((len(spheres.bodies), model.dof))
+    for b in range(len(spheres.bodies)):
+        sel = spheres.capsule_body == b
+        if not sel.any():
+            continue
+        r = float(np.max(np.linalg.norm(np.vstack([spheres.capsule_a[sel], spheres.capsule_b[sel]]), axis=1)))
+        body_reach[b] = point_reach(model, int(spheres.body_link[b]), r)
+    pairs = np.asarray(spheres.body_pairs, dtype=np.int64).reshape(-1, 2)
+    pair = np.zeros((len(pairs), model.dof))
+    for k, (a, b) in enumerate(pairs):
+        on_a = point_reach(model, int(spheres.body_link[a]), 1.0) > 0
+        on_b = point_reach(model, int(spheres.body_link[b]), 1.0) > 0
+        pair[k] = np.where(on_b, 0.0, body_reach[a]) * on_a + np.where(on_a, 0.0, body_reach[b]) * on_b
+    return MotionBounds(np.ascontiguousarray(env), np.ascontiguousarray(pair))

@@ -93,11 +93,12 @@ class _ValidityChecker(ob.StateValidityChecker):
 
 
 class _BatchMotionValidator(ob.MotionValidator):
-    """checkMotion(a, b): a certified check of the whole straight motion in one compiled call.
+    """checkMotion(a, b): one compiled call per straight motion.
 
-    Conservative advancement (:meth:`CollisionChecker.check_motion`) steps by the clearance, so no state
-    between the checked ones collides (in the sphere/capsule model), and never by more than the
-    longest valid segment.
+    Certified (default): conservative advancement (:meth:`CollisionChecker.check_motion`) steps by the world
+    clearance of every sphere and the gap of every self pair over how fast they can shrink, so no state
+    between the checked ones touches the world or the robot itself (in the sphere/capsule model). Discrete:
+    MoveIt/OMPL's states every longest valid segment.
     """
 
     def __init__(self, si, checker: CollisionChecker, dof: int, resolution: float, certified: bool = True) -> None:
@@ -106,7 +107,6 @@ class _BatchMotionValidator(ob.MotionValidator):
         self._checker = checker
         self._dof = dof
         self._inv_resolution = 1.0 / resolution
-        self._steps = {}  # n -> (n, 1) column of interpolation parameters t = 1/n .. 1
         self.calls = 0
         self.states = 0
 
@@ -114,14 +114,14 @@ class _BatchMotionValidator(ob.MotionValidator):
         d = self._dof
         a = np.array([s1[i] for i in range(d)])
         b = np.array([s2[i] for i in range(d)])
+        self.calls += 1
         delta = b - a
         n = max(1, math.ceil(math.sqrt(float(delta @ delta)) * self._inv_resolution))
-        self.calls += 1
         if not self._certified:  # s1 is valid already (OMPL's contract); s2 is included
             self.states += n
             return self._checker.all_valid(a + delta * (np.arange(1, n + 1) / n)[:, None])
-        # Certified: conservative advancement between states, at most the discrete resolution per step.
-        ok, checked = self._checker.check_motion(a, b, max_step=1.0 / n)
+        # Certified: conservative advancement, steps as long as the world and self gaps allow.
+        ok, checked = self._checker.check_motion(a, b, resolution=1.0 / n)
         self.states += checked
         return ok
 
@@ -468,7 +468,7 @@ class PlanningContext:
 
         def motion_fn(a, b):
             n = max(1, math.ceil(float(np.linalg.norm(b - a)) / res))
-            return self.checker.check_motion(a, b, max_step=1.0 / n)[0]
+            return self.checker.check_motion(a, b, resolution=1.0 / n)[0]
 
         return motion_fn
 
