@@ -268,6 +268,12 @@ class CollisionChecker:
         check_states(q, *self._kernel_args, self._flat, valid, clearance)
         return CheckResult(valid, clearance)
 
+    def valid_one(self, q: np.ndarray) -> bool:
+        """Validity of one state q (dof,) float64 (trusted shape): a planner's state validity check."""
+        v = self._buf_valid[:1]
+        check_states(q.reshape(1, -1), *self._kernel_args, self._flat, v, self._buf_clear[:1])
+        return bool(v[0])
+
     def all_valid(self, q: np.ndarray) -> bool:
         """True when every row of q (N, dof) float64 (C-contiguous, trusted shape) is valid: the motion check."""
         n = len(q)

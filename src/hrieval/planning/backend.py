@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import operator
 import time
 from dataclasses import dataclass, replace
 from typing import Literal
@@ -79,17 +80,25 @@ def _values(state, dof: int) -> np.ndarray:
     return np.fromiter((state[i] for i in range(dof)), dtype=np.float64, count=dof)
 
 
+def _reader(dof: int):
+    """state -> (dof,) float64: the joint values of an OMPL state (one C-level itemgetter call, ~1 µs)."""
+    get = operator.itemgetter(*range(dof))
+    if dof == 1:
+        return lambda state: np.array((get(state),), dtype=np.float64)
+    return lambda state: np.array(get(state), dtype=np.float64)
+
+
 class _ValidityChecker(ob.StateValidityChecker):
     def __init__(self, si, checker: CollisionChecker, dof: int) -> None:
         super().__init__(si)
         self._checker = checker
-        self._dof = dof
+        self._read = _reader(dof)
 
     def isValid(self, state) -> bool:
-        return bool(self._checker.check(_values(state, self._dof)[None]).valid[0])
+        return self._checker.valid_one(self._read(state))
 
     def clearance(self, state) -> float:
-        return float(self._checker.check(_values(state, self._dof)[None]).clearance[0])
+        return float(self._checker.check(self._read(state)[None]).clearance[0])
 
 
 class _BatchMotionValidator(ob.MotionValidator):
@@ -105,15 +114,14 @@ class _BatchMotionValidator(ob.MotionValidator):
         super().__init__(si)
         self._certified = certified
         self._checker = checker
-        self._dof = dof
+        self._read = _reader(dof)
         self._inv_resolution = 1.0 / resolution
         self.calls = 0
         self.states = 0
 
     def checkMotion(self, s1, s2) -> bool:
-        d = self._dof
-        a = np.array([s1[i] for i in range(d)])
-        b = np.array([s2[i] for i in range(d)])
+        a = self._read(s1)
+        b = self._read(s2)
         self.calls += 1
         delta = b - a
         n = max(1, math.ceil(math.sqrt(float(delta @ delta)) * self._inv_resolution))
