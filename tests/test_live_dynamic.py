@@ -22,5 +22,30 @@ def test_tiny_dynamic_campaign_writes_the_report(tmp_path):
     summary = json.loads((tmp_path / "rep" / "dynamic_summary.json").read_text())
     assert summary["update_rates"]["ground_truth"]["hz"] > 0
     db = sqlite3.connect(tmp_path / "d.db")
-    n = db.execute("SELECT COUNT(DISTINCT run_id || ':' || sequence) FROM live_metrics").fetchone()[0]
-    assert n == 6
+    n = db.execute("SELECT COUNT(DISTINCT run_key || ':' || execution_sequence) FROM dynamic_metrics_long").fetchone()
+    assert n[0] == 6
+    db.close()
+
+    # Stored like a static campaign: read back equal, reported and exported from the database.
+    from hrieval.cli import main
+    from hrieval.live.storage import read_records, read_runs
+    from hrieval.store import open_store
+
+    stored = {r.run_id: r for r in read_runs(tmp_path / "d.db")}
+    for run in s.runs:
+        assert list(stored[run.run_id].records) == list(run.records)
+        assert read_records(tmp_path / "d.db", run.run_id) == list(run.records)
+        assert stored[run.run_id].scene_update_hz == run.scene_update_hz
+    with open_store(tmp_path / "d.db", readonly=True) as store:
+        info = store.campaign()
+        assert info.kind == "dynamic" and {e.name for e in store.experiments(info.id)} == {"E1-ground_truth"}
+        assert len(store.run_rows(info.id)) == 6
+    out = tmp_path / "rep2"
+    assert main(["report", str(tmp_path / "d.db"), "--out", str(out)]) == 0
+    assert (out / "index.html").is_file() and (out / "table1.txt").is_file()
+    again = json.loads((out / "dynamic_summary.json").read_text())
+    assert again["tpix"] == summary["tpix"]
+    assert main(["export", str(tmp_path / "d.db"), "--format", "csv", "--out", str(tmp_path / "m.csv")]) == 0
+    lines = (tmp_path / "m.csv").read_text().splitlines()
+    assert lines[0].startswith("campaign,experiment,query,execution_sequence,planner,metric,value")
+    assert any(",E1-ground_truth,track,0,RRT,mode,1.0," in line for line in lines)

@@ -167,8 +167,11 @@ def test_roslibpy_drives_the_real_loop(tmp_path):
     # Stopped cleanly: the run and every plan published are stored, the summary written.
     db = sqlite3.connect(tmp_path / "live.db")
     try:
-        rows = db.execute("SELECT sequence, target, status, outcome FROM live_plans ORDER BY sequence").fetchall()
-        (summary,) = db.execute("SELECT summary FROM live_runs").fetchone()
+        rows = db.execute(
+            "SELECT p.sequence, p.target, r.status_name, p.outcome FROM dynamic_plans p JOIN runs r ON r.id = p.run_id "
+            "ORDER BY p.sequence"
+        ).fetchall()
+        (summary,) = db.execute("SELECT summary FROM dynamic_runs").fetchone()
     finally:
         db.close()
     assert (plan["iteration"], "external", "EXACT", "completed") in rows

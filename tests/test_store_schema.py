@@ -14,7 +14,8 @@ from hrieval.errors import StoreError
 from hrieval.store import SCHEMA_VERSION, open_store
 from hrieval.store.schema import MIGRATIONS
 
-GOLDEN = Path(__file__).parent / "data" / "store_schema_v1.sql"
+DATA = Path(__file__).parent / "data"
+GOLDEN = DATA / f"store_schema_v{SCHEMA_VERSION}.sql"
 
 
 def _ddl(path: Path) -> str:
@@ -45,6 +46,19 @@ def test_schema_matches_the_golden_file(tmp_path):
     db = tmp_path / "r.db"
     open_store(db).close()
     assert _ddl(db) == GOLDEN.read_text(), "schema changed: add a migration, bump SCHEMA_VERSION, update the golden"
+
+
+def test_released_migrations_are_never_edited(tmp_path):
+    """Each version's migrations, applied in turn, give that version's golden file."""
+    db = tmp_path / "r.db"
+    conn = sqlite3.connect(db)
+    for v in sorted(MIGRATIONS):
+        for statement in MIGRATIONS[v]:
+            statement(conn) if callable(statement) else conn.execute(statement)
+        conn.commit()
+        golden = DATA / f"store_schema_v{v}.sql"
+        assert _ddl(db) == golden.read_text(), f"migration {v} no longer gives {golden.name}"
+    conn.close()
 
 
 def test_reopening_is_idempotent(tmp_path):

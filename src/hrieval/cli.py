@@ -151,6 +151,18 @@ def _cmd_report(args: argparse.Namespace) -> int:
     print(format_table1(analyse(args.db, campaign=args.campaign)))
     paths = write_report(args.db, args.out, campaign=args.campaign)
     print(f"report: {getattr(paths, 'html', args.out)}")
+    for f in getattr(paths, "dynamic", ()):
+        print(f"dynamic report: {f}")
+    return 0
+
+
+def _cmd_migrate(args: argparse.Namespace) -> int:
+    from hrieval.store import open_store
+
+    with open_store(args.db, readonly=True) as store:
+        before = store.schema_version
+    with open_store(args.db) as store:
+        print(f"{args.db}: schema version {before} -> {store.schema_version}")
     return 0
 
 
@@ -314,6 +326,10 @@ def build_parser() -> argparse.ArgumentParser:
     report.add_argument("--out", default="report")
     report.add_argument("--campaign", default=None, help="campaign id or name (default: the last one)")
     report.set_defaults(func=_cmd_report)
+
+    migrate = sub.add_parser("migrate", help="migrate a result database to this hrieval's schema (lossless)")
+    migrate.add_argument("db", nargs="?", default="hrieval.db")
+    migrate.set_defaults(func=_cmd_migrate)
 
     export = sub.add_parser("export", help="export a campaign as OMPL benchmark logs, CSV or Parquet")
     export.add_argument("db", nargs="?", default="hrieval.db")

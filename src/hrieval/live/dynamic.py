@@ -2,7 +2,9 @@
 iterations × both scene inputs (DepthMap, PointCloud), every plan stored, then reported.
 
 Each (experiment, planner, input) is one live run of Algorithm 1 in scene time with the same operator
-script (the same person motion, frame for frame, for every planner) and seed. Reported
+script (the same person motion, frame for frame, for every planner) and seed. Every plan goes to the
+result database as it is made (one campaign of kind ``dynamic`` per invocation, :mod:`hrieval.live.storage`),
+so ``hrieval report`` and ``hrieval export`` read the campaign like a static one. Reported
 (:mod:`hrieval.report.dynamic`): TPIx per iteration per planner per experiment (Fig. 10 style; the paper's
 Eq. 5 over time, length, smoothness and clearance of the planners' i-th plans, and the clearly named
 variant ``tpix_with_separation`` that adds the minimum person–robot separation), the scene update rate per
@@ -18,8 +20,8 @@ from pathlib import Path
 from typing import Any
 
 from hrieval.live.loop import LoopConfig
-from hrieval.live.records import SQLiteSink
 from hrieval.live.session import LiveSummary, build_live, summarize
+from hrieval.live.storage import StoreSink
 from hrieval.planning.configs import PAPER_PLANNERS
 
 EXPERIMENTS = ("E1", "E2", "E3")
@@ -82,9 +84,23 @@ def run_dynamic(
     total = len(grid)
     if progress is not None:
         progress("dynamic campaign", 0, total)
-    sink = SQLiteSink(db_path)
-    runs: list[LiveSummary] = []
     stamp = int(time.time())
+    scenario = {
+        "experiments": list(c.experiments),
+        "planners": [{"planner": p} for p in c.planners],
+        "inputs": list(c.inputs),
+        "iterations": c.iterations,
+        "runs_requested": c.iterations * total,
+        "seed": c.seed,
+        "scenario_seed": c.scenario_seed,
+        "loop": asdict(c.config),
+    }
+    # One campaign per invocation, in the project's result database: hrieval report / export read it.
+    sink = StoreSink(
+        db_path, kind="dynamic", campaign=f"dynamic-{stamp}", campaign_key=str(stamp), scenario=scenario,
+        source="hrieval dynamic" + (" --quick" if quick else ""),
+    )  # fmt: skip
+    runs: list[LiveSummary] = []
     t0 = time.perf_counter()
     try:
         for k, (exp, planner, inp) in enumerate(grid):
@@ -102,7 +118,14 @@ def run_dynamic(
             )
             sink.begin_run(
                 run_id,
-                {"kind": "dynamic", "experiment": exp, "planner": loop.config.planner, "input": inp, "seed": c.seed},
+                {
+                    "kind": "dynamic",
+                    "experiment": exp,
+                    "planner": loop.config.planner,
+                    "input": inp,
+                    "seed": c.seed,
+                    "config": loop.config_dict(),
+                },
             )
             w0 = time.perf_counter()
             loop.run()

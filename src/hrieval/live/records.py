@@ -5,16 +5,13 @@ add the mode, the experiment, the input, the target, the outcome of the executio
 :meth:`LivePlanRecord.metric_rows` gives the long format (metric name → value; times in seconds, lengths
 in rad or m as named); :meth:`LivePlanRecord.run_row` the rest.
 
-Storage goes through :class:`RecordSink`. :class:`SQLiteSink` is a small adapter with its own tables
-(``live_runs``, ``live_plans``, ``live_metrics``), written so it can be pointed at the project store
-(:mod:`hrieval.store`) once that exists; :class:`MemorySink` keeps records in memory (tests, summaries).
+Storage goes through :class:`RecordSink`: :class:`hrieval.live.storage.StoreSink` writes every plan to the
+project's result database (:mod:`hrieval.store`, like a static run, one transaction per plan);
+:class:`MemorySink` keeps records in memory (tests, summaries).
 """
 
 from __future__ import annotations
 
-import json
-import sqlite3
-import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -22,8 +19,6 @@ from typing import Any, Protocol
 import numpy as np
 
 from hrieval.live.safety import PlanSafety
-
-LIVE_SCHEMA_VERSION = 1
 
 
 @dataclass(frozen=True)
@@ -153,105 +148,28 @@ class MemorySink:
         pass
 
 
-_SCHEMA = """
-CREATE TABLE IF NOT EXISTS live_meta (key TEXT PRIMARY KEY, value TEXT);
-CREATE TABLE IF NOT EXISTS live_runs (
-    run_id TEXT PRIMARY KEY, kind TEXT, experiment TEXT, planner TEXT, input TEXT, seed INTEGER,
-    started REAL, info TEXT, summary TEXT);
-CREATE TABLE IF NOT EXISTS live_plans (
-    run_id TEXT, sequence INTEGER, mode INTEGER, target TEXT, experiment TEXT, planner TEXT, input TEXT,
-    seed INTEGER, scene_time REAL, wall_start REAL, wall_end REAL, status TEXT, reason TEXT, outcome TEXT,
-    replan_of INTEGER, record TEXT, path TEXT, PRIMARY KEY (run_id, sequence));
-CREATE TABLE IF NOT EXISTS live_metrics (
-    run_id TEXT, sequence INTEGER, planner TEXT, metric TEXT, value REAL);
-CREATE INDEX IF NOT EXISTS live_metrics_run ON live_metrics (run_id, sequence);
-"""
+def SQLiteSink(db_path: str | Path, **options: Any) -> RecordSink:  # noqa: N802 - the old class name
+    """Live records in the result database at ``db_path``: :class:`hrieval.live.storage.StoreSink` (the name
+    of the sink that wrote the live loop's own tables before the store held dynamic runs; schema v2 of
+    :mod:`hrieval.store` copies those tables into the store)."""
+    from hrieval.live.storage import StoreSink
 
-
-class SQLiteSink:
-    """Live records in SQLite: runs, plans and long-format metrics (execution sequence, planner, metric, value)."""
-
-    def __init__(self, db_path: str | Path, *, store_paths: bool = True) -> None:
-        self.path = Path(db_path)
-        if self.path.parent and not self.path.parent.exists():
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._db = sqlite3.connect(str(self.path))
-        self._db.executescript(_SCHEMA)
-        self._db.execute(
-            "INSERT OR REPLACE INTO live_meta VALUES ('live_schema_version', ?)", (str(LIVE_SCHEMA_VERSION),)
-        )
-        self._db.commit()
-        self.store_paths = store_paths
-
-    def begin_run(self, run_id: str, info: dict[str, Any]) -> None:
-        self._db.execute(
-            "INSERT OR REPLACE INTO live_runs VALUES (?, ?, ?, ?, ?, ?, ?, ?, NULL)",
-            (
-                run_id,
-                info.get("kind", "live"),
-                info.get("experiment"),
-                info.get("planner"),
-                info.get("input"),
-                info.get("seed"),
-                time.time(),
-                json.dumps(info, default=str),
-            ),
-        )
-        self._db.execute("DELETE FROM live_plans WHERE run_id = ?", (run_id,))
-        self._db.execute("DELETE FROM live_metrics WHERE run_id = ?", (run_id,))
-        self._db.commit()
-
-    def write(self, record: LivePlanRecord) -> None:
-        row = record.run_row()
-        path = None
-        if self.store_paths and record.path is not None and len(record.path):
-            path = json.dumps(np.round(record.path, 6).tolist())
-        self._db.execute(
-            "INSERT OR REPLACE INTO live_plans VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-            (
-                record.run_id,
-                record.sequence,
-                record.mode,
-                record.target,
-                record.experiment,
-                record.planner,
-                record.input,
-                record.seed,
-                record.scene_time_s,
-                record.wall_start,
-                record.wall_end,
-                record.status,
-                record.reason,
-                record.outcome,
-                record.replan_of,
-                json.dumps(row, default=str),
-                path,
-            ),
-        )
-        self._db.executemany(
-            "INSERT INTO live_metrics VALUES (?, ?, ?, ?, ?)",
-            [(record.run_id, record.sequence, record.planner, k, v) for k, v in record.metric_rows()],
-        )
-        self._db.commit()
-
-    def end_run(self, run_id: str, summary: dict[str, Any]) -> None:
-        self._db.execute(
-            "UPDATE live_runs SET summary = ? WHERE run_id = ?", (json.dumps(summary, default=str), run_id)
-        )
-        self._db.commit()
-
-    def close(self) -> None:
-        self._db.close()
+    return StoreSink(db_path, **options)
 
 
 def read_metrics(db_path: str | Path, run_ids: list[str] | None = None) -> list[tuple[str, int, str, str, float]]:
-    """(run_id, sequence, planner, metric, value) rows of a live database."""
-    db = sqlite3.connect(str(db_path))
-    try:
-        if run_ids:
-            marks = ",".join("?" * len(run_ids))
-            q = f"SELECT run_id, sequence, planner, metric, value FROM live_metrics WHERE run_id IN ({marks})"
-            return list(db.execute(q, run_ids))
-        return list(db.execute("SELECT run_id, sequence, planner, metric, value FROM live_metrics"))
-    finally:
-        db.close()
+    """(run_id, sequence, planner, metric, value) rows of the live runs stored in a result database, with
+    the names of :meth:`LivePlanRecord.metric_rows` (the store's long table renames a few, see
+    :data:`hrieval.store.dynamic.LIVE_METRIC_NAMES`)."""
+    from hrieval.live.storage import read_records
+    from hrieval.store.db import open_store
+
+    if not run_ids:
+        with open_store(db_path, readonly=True) as store:
+            run_ids = [r[0] for r in store.conn.execute("SELECT run_key FROM dynamic_runs ORDER BY id")]
+    return [
+        (key, rec.sequence, rec.planner, name, value)
+        for key in run_ids
+        for rec in read_records(db_path, key)
+        for name, value in rec.metric_rows()
+    ]

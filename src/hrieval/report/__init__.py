@@ -24,12 +24,19 @@ class ReportPaths:
     """Table 1 as text."""
     figures: dict[str, tuple[Path, Path]]
     """Figure name -> (PNG, SVG)."""
+    dynamic: tuple[Path, ...] = ()
+    """For a dynamic or live campaign: the dynamic report's files (Fig. 10-style TPIx per iteration, update
+    rates, safety table, summary JSON; :func:`hrieval.report.dynamic.write_dynamic_report`)."""
 
 
 def write_report(
     db_path: str | Path, out_dir: str | Path = "report", *, campaign: int | str | None = None
 ) -> ReportPaths:
-    """Write the report of a campaign of ``db_path`` (default: the one updated last) into ``out_dir``."""
+    """Write the report of a campaign of ``db_path`` (default: the one updated last) into ``out_dir``.
+
+    Every campaign gets Table 1, the statistics, the figures and the HTML page over its stored runs; a
+    dynamic or live campaign (the live loop's plans) also gets the dynamic report, read back from the store.
+    """
     from hrieval.report.figures import save_figures
     from hrieval.report.html import render_html
 
@@ -42,9 +49,16 @@ def write_report(
         table1.write_text(format_table1(report) + "\n", encoding="utf-8")
         page = out / "index.html"
         page.write_text(render_html(report, figures), encoding="utf-8")
+        dynamic: tuple[Path, ...] = ()
+        if report.campaign.kind != "static":
+            from hrieval.live.storage import read_runs
+            from hrieval.report.dynamic import write_dynamic_report
+
+            runs = read_runs(db_path, campaign=report.campaign.id)
+            dynamic = tuple(Path(f) for f in write_dynamic_report(runs, out_dir=out).files)
     except OSError as exc:
         raise StoreError(f"cannot write the report into {out}: {exc}") from exc
-    return ReportPaths(out, page, table1, figures)
+    return ReportPaths(out, page, table1, figures, dynamic)
 
 
 __all__ = [

@@ -8,7 +8,6 @@ together, so a run is either fully stored or absent, whenever the writer is kill
 from __future__ import annotations
 
 import json
-import math
 import socket
 import sqlite3
 from collections.abc import Iterable, Iterator
@@ -16,41 +15,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from hrieval.errors import StoreError
+from hrieval.store import dynamic
+from hrieval.store.dynamic import DynamicPlan, DynamicRunInfo
 from hrieval.store.provenance import config_hash
 from hrieval.store.records import RunKey, RunRecord
+from hrieval.store.rows import insert_run, json_text, last_rowid, run_record, run_row_dict
 from hrieval.store.schema import connect, now_iso, schema_version, transaction
-
-
-def _json(obj: Any) -> str:
-    return json.dumps(obj, sort_keys=True, default=_default)
-
-
-def _default(obj: Any) -> Any:
-    if hasattr(obj, "tolist"):
-        return obj.tolist()
-    if isinstance(obj, tuple | set | frozenset):
-        return list(obj)
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return str(obj)
-
-
-def _real(x: float) -> float | None:
-    """NULL for NaN / inf (undefined values)."""
-    return float(x) if x is not None and math.isfinite(x) else None
-
-
-def _blob(a: np.ndarray) -> bytes | None:
-    return np.ascontiguousarray(a, dtype="<f8").tobytes() if a.size else None
-
-
-def _array(blob: bytes | None, n: int, cols: int) -> np.ndarray:
-    if blob is None or n == 0:
-        return np.zeros((0, cols))
-    return np.frombuffer(blob, dtype="<f8").reshape(n, -1).copy()
 
 
 @dataclass(frozen=True)
@@ -65,6 +36,8 @@ class CampaignInfo:
     created_at: str
     updated_at: str
     scenario: dict
+    kind: str = "static"
+    """"static" (hrieval bench), "dynamic" (hrieval dynamic) or "live" (hrieval live / serve)."""
 
 
 @dataclass(frozen=True)
@@ -85,10 +58,10 @@ class ExperimentInfo:
 class ResultStore:
     """A result database file; a context manager that closes the connection."""
 
-    def __init__(self, path: str | Path, *, readonly: bool = False) -> None:
+    def __init__(self, path: str | Path, *, readonly: bool = False, shared: bool = False) -> None:
         self.path = Path(path)
         self.readonly = readonly
-        self.conn = connect(self.path, readonly=readonly)
+        self.conn = connect(self.path, readonly=readonly, shared=shared)
 
     def __enter__(self) -> ResultStore:
         return self
@@ -109,9 +82,9 @@ class ResultStore:
             cur = c.execute(
                 "INSERT INTO sessions (campaign_id, started_at, executor, workers, hostname, provenance) "
                 "VALUES (?, ?, ?, ?, ?, ?)",
-                (campaign_id, now_iso(), executor, workers, socket.gethostname(), _json(provenance)),
+                (campaign_id, now_iso(), executor, workers, socket.gethostname(), json_text(provenance)),
             )
-            return _rowid(cur)
+            return last_rowid(cur)
 
     def end_session(self, session_id: int, *, state: str, runs_recorded: int) -> None:
         with transaction(self.conn) as c:
@@ -130,6 +103,7 @@ class ResultStore:
         seed: int,
         reuse_roadmap: bool,
         runs_requested: int,
+        kind: str = "static",
     ) -> int:
         """The id of the campaign with ``config_hash``, created if new (its requested runs only grow)."""
         now = now_iso()
@@ -143,10 +117,21 @@ class ResultStore:
                 return int(row["id"])
             cur = c.execute(
                 "INSERT INTO campaigns (name, config_hash, scenario, source, seed, reuse_roadmap, runs_requested, "
-                "created_at, updated_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                (name, config_hash, _json(scenario), source, seed, int(reuse_roadmap), runs_requested, now, now),
+                "created_at, updated_at, kind) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (
+                    name,
+                    config_hash,
+                    json_text(scenario),
+                    source,
+                    seed,
+                    int(reuse_roadmap),
+                    runs_requested,
+                    now,
+                    now,
+                    kind,
+                ),
             )
-            return _rowid(cur)
+            return last_rowid(cur)
 
     def set_session_campaign(self, session_id: int, campaign_id: int) -> None:
         with transaction(self.conn) as c:
@@ -191,14 +176,14 @@ class ResultStore:
                     posture,
                     robot,
                     time_limit,
-                    _json(scene),
-                    _json(queries),
+                    json_text(scene),
+                    json_text(queries),
                     digest,
-                    _json(provenance),
+                    json_text(provenance),
                     now_iso(),
                 ),
             )
-            return _rowid(cur)
+            return last_rowid(cur)
 
     def ensure_planner(self, planner: str, settings: dict) -> int:
         digest = config_hash(settings)
@@ -208,9 +193,9 @@ class ResultStore:
                 return int(row["id"])
             cur = c.execute(
                 "INSERT INTO planner_configs (planner, settings, config_hash) VALUES (?, ?, ?)",
-                (planner, _json(settings), digest),
+                (planner, json_text(settings), digest),
             )
-            return _rowid(cur)
+            return last_rowid(cur)
 
     def add_run(
         self,
@@ -222,61 +207,44 @@ class ResultStore:
         session_id: int | None,
     ) -> int | None:
         """Store a run and its metrics in one transaction; ``None`` if the key was stored already."""
-        k = record.key
-        jp, tp = record.joint_path, record.tcp_path
         with transaction(self.conn) as c:
-            cur = c.execute(
-                "INSERT OR IGNORE INTO runs (campaign_id, experiment_id, planner_config_id, session_id, planner, "
-                "query, run_index, seed, status, status_name, reason, solved, correct, time_total, time_plan, "
-                "time_interpolate, time_simplify, time_process, length, smoothness, clearance_mean, clearance_min, "
-                "tcp_length, waypoints, dof, joint_path, tcp_path, roadmap, extra, worker, started_at, wall_s, "
-                "recorded_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, "
-                "?, ?, ?, ?, ?, ?, ?, ?)",
-                (
-                    campaign_id,
-                    experiment_id,
-                    planner_config_id,
-                    session_id,
-                    k.planner,
-                    k.query,
-                    k.run,
-                    record.seed,
-                    record.status,
-                    record.status_name,
-                    record.reason,
-                    int(record.solved),
-                    int(record.correct),
-                    record.time_total_s,
-                    record.time_plan_s,
-                    record.time_interpolate_s,
-                    record.time_simplify_s,
-                    record.time_process_s,
-                    _real(record.length),
-                    _real(record.smoothness),
-                    _real(record.clearance_mean),
-                    _real(record.clearance_min),
-                    _real(record.tcp_length_m),
-                    int(jp.shape[0]),
-                    int(jp.shape[1]) if jp.ndim == 2 else 0,
-                    _blob(jp),
-                    _blob(tp),
-                    record.roadmap,
-                    _json(record.extra),
-                    record.worker,
-                    record.started_at,
-                    record.wall_s,
-                    now_iso(),
-                ),
+            return insert_run(
+                c,
+                record,
+                campaign_id=campaign_id,
+                experiment_id=experiment_id,
+                planner_config_id=planner_config_id,
+                session_id=session_id,
             )
-            if cur.rowcount == 0:
-                return None
-            run_id = _rowid(cur)
-            c.executemany(
-                "INSERT INTO metrics (run_id, experiment_id, execution_sequence, planner, metric, value) "
-                "VALUES (?, ?, ?, ?, ?, ?)",
-                [(run_id, experiment_id, k.run, k.planner, m, _real(v)) for m, v in record.metrics().items()],
-            )
-            return run_id
+
+    # -- dynamic runs (the live loop; rows and rules in hrieval.store.dynamic) ----------------------------
+    def begin_dynamic_run(self, **fields: Any) -> DynamicRunInfo:
+        """Register a live run (keyword fields of :func:`hrieval.store.dynamic.insert_dynamic_run`)."""
+        with transaction(self.conn) as c:
+            run_id = dynamic.insert_dynamic_run(c, **fields)
+        return self.dynamic_run(run_id)
+
+    def add_dynamic_plan(self, run: DynamicRunInfo, plan: DynamicPlan) -> int:
+        """Store one plan of a live run — its runs row, long metrics and dynamic row — in one transaction."""
+        with transaction(self.conn) as c:
+            return dynamic.insert_dynamic_plan(c, run, plan)
+
+    def end_dynamic_run(self, run_id: int, *, summary: dict[str, Any], state: str = "finished") -> None:
+        with transaction(self.conn) as c:
+            dynamic.finish_dynamic_run(c, run_id, summary=summary, state=state)
+
+    def dynamic_run(self, run_id: int) -> DynamicRunInfo:
+        return dynamic.read_dynamic_run(self.conn, run_id)
+
+    def dynamic_runs(self, campaign_id: int) -> list[DynamicRunInfo]:
+        """The live runs of a campaign, in the order they began (none in a v1 file opened read-only)."""
+        if self.schema_version < 2:
+            return []
+        return dynamic.read_dynamic_runs(self.conn, campaign_id)
+
+    def dynamic_plans(self, run_id: int) -> list[DynamicPlan]:
+        """The stored plans of a live run, by execution sequence (joint paths included)."""
+        return dynamic.read_dynamic_plans(self.conn, run_id)
 
     # -- reading ------------------------------------------------------------------------------------
     def campaigns(self) -> list[CampaignInfo]:
@@ -294,6 +262,7 @@ class ResultStore:
                 created_at=r["created_at"],
                 updated_at=r["updated_at"],
                 scenario=json.loads(r["scenario"]),
+                kind=r["kind"] if "kind" in r.keys() else "static",  # noqa: SIM118 - sqlite3.Row; v1 read-only
             )
             for r in rows
         ]
@@ -354,46 +323,17 @@ class ResultStore:
         ).fetchall()
         out = []
         for row in rows:
+            if paths:
+                out.append(run_row_dict(row, row["experiment"]))
+                continue
             d = dict(row)
             d["extra"] = json.loads(d["extra"])
-            if paths:
-                d["joint_path"] = _array(d["joint_path"], d["waypoints"], d["dof"] or 1)
-                d["tcp_path"] = _array(d["tcp_path"], d["waypoints"], 3)
             out.append(d)
         return out
 
     def records(self, campaign_id: int) -> list[RunRecord]:
         """The stored runs of a campaign as :class:`RunRecord` (paths included)."""
-        out = []
-        for d in self.run_rows(campaign_id, paths=True):
-            out.append(
-                RunRecord(
-                    key=RunKey(d["experiment"], d["query"], d["planner"], d["run_index"]),
-                    seed=d["seed"],
-                    status=d["status"],
-                    status_name=d["status_name"],
-                    reason=d["reason"],
-                    time_plan_s=d["time_plan"],
-                    time_interpolate_s=d["time_interpolate"],
-                    time_simplify_s=d["time_simplify"],
-                    time_process_s=d["time_process"],
-                    length=_nan(d["length"]),
-                    smoothness=_nan(d["smoothness"]),
-                    clearance_mean=_nan(d["clearance_mean"]),
-                    clearance_min=_nan(d["clearance_min"]),
-                    tcp_length_m=_nan(d["tcp_length"]),
-                    correct=bool(d["correct"]),
-                    waypoints=d["waypoints"],
-                    joint_path=d["joint_path"],
-                    tcp_path=d["tcp_path"],
-                    roadmap=d["roadmap"],
-                    extra=d["extra"],
-                    worker=d["worker"],
-                    started_at=d["started_at"],
-                    wall_s=d["wall_s"],
-                )
-            )
-        return out
+        return [run_record(d) for d in self.run_rows(campaign_id, paths=True)]
 
     def metrics_long(self, campaign_id: int | None = None) -> Iterator[tuple]:
         """Rows (campaign, experiment, query, execution_sequence, planner, metric, value, run_id)."""
@@ -452,20 +392,9 @@ _RUN_COLUMNS_NO_PATHS = (
 )
 
 
-def _rowid(cur: sqlite3.Cursor) -> int:
-    rowid = cur.lastrowid
-    if rowid is None:  # pragma: no cover - an INSERT always sets it
-        raise StoreError("SQLite reported no row id for an insert")
-    return int(rowid)
-
-
-def _nan(x: float | None) -> float:
-    return math.nan if x is None else float(x)
-
-
-def open_store(path: str | Path, *, readonly: bool = False) -> ResultStore:
+def open_store(path: str | Path, *, readonly: bool = False, shared: bool = False) -> ResultStore:
     """Open a result database (created and migrated to the current schema unless ``readonly``)."""
     try:
-        return ResultStore(path, readonly=readonly)
+        return ResultStore(path, readonly=readonly, shared=shared)
     except sqlite3.Error as exc:
         raise StoreError(f"cannot open result database {path}: {exc}") from exc

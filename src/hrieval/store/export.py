@@ -5,6 +5,12 @@
 - ``csv``: the long metrics table (campaign, experiment, query, execution_sequence, planner, metric, value,
   run_id), one row per metric of a run — the paper's storage format plus where each value came from.
 - ``parquet``: the same table (needs ``pyarrow``: ``pip install 'hrieval[parquet]'``).
+
+A dynamic or live campaign (the live loop's plans) exports to CSV / Parquet the same way — experiment
+``E1-depth`` (experiment and scene input), query the target (``track``, ``left``, ``right``), execution
+sequence the plan's, with the live metrics (``mode``, ``min_separation``, ``stops``, ...) as rows; the view
+``dynamic_metrics_long`` has input, mode and target as columns of their own. OMPL logs are refused for it
+(each plan of a live run is another planning problem, not a repetition of one).
 """
 
 from __future__ import annotations
@@ -51,6 +57,12 @@ def export(
     with open_store(db_path, readonly=True) as store:
         info = store.campaign(campaign)
         if fmt == "ompl":
+            if info.kind != "static":
+                raise StoreError(
+                    f"campaign {info.name} is a {info.kind} campaign: OMPL benchmark logs hold repeated runs of one "
+                    "planning problem, and each plan of a live run solves another (its own start, target and "
+                    "scene); export it with --format csv or --format parquet"
+                )
             return write_ompl_logs(store, out, campaign=info.id)
         rows = list(store.metrics_long(info.id))
     if fmt == "csv":

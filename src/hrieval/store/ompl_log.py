@@ -96,10 +96,12 @@ def write_ompl_logs(store: ResultStore, out_dir: str | Path, *, campaign: int | 
     info = store.campaign(campaign)
     planners = {pid: settings for pid, (_, settings) in store.planner_settings().items()}
     ompl_version = _ompl_version()
+    experiments = {e.name: e for e in store.experiments(info.id)}
     by_problem: dict[tuple[str, str], list[dict]] = defaultdict(list)
     for row in store.run_rows(info.id):
+        if experiments[row["experiment"]].scene_type == "dynamic":
+            continue  # a live run's plans: each another problem (hrieval.store.export says so for a campaign)
         by_problem[(row["experiment"], row["query"])].append(row)
-    experiments = {e.name: e for e in store.experiments(info.id)}
     sessions = store.sessions(info.id)
     paths: list[Path] = []
     for (exp_name, query), rows in by_problem.items():

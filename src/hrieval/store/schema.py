@@ -3,7 +3,13 @@
 One file holds everything (``hrieval.db`` by default): the campaigns, their experiments (scene parameters,
 the resolved queries and the provenance of the session that registered them), the planner configs, the
 runs (status, seed, the four time parts, the path metrics, the joint and ``tool0`` paths) and the paper's
-long metrics table (execution sequence, planner, metric name, metric value).
+long metrics table (execution sequence, planner, metric name, metric value). The dynamic evaluation's plans
+(the live loop, Algorithm 1) are runs too, of campaigns of kind ``dynamic`` or ``live``, with a
+``dynamic_runs`` row per live run and a ``dynamic_plans`` row per plan (:mod:`hrieval.store.dynamic`).
+
+Versions: 1, the static campaigns; 2, the dynamic runs (``campaigns.kind``, ``dynamic_runs``,
+``dynamic_plans``, the ``dynamic_metrics_long`` view), and the live loop's old tables of a v1 file
+(``live_runs``, ``live_plans``, ``live_metrics``) copied into them, the old tables left as they were.
 
 The schema version is stored twice, in ``PRAGMA user_version`` and in ``meta.schema_version``. Opening a
 file applies the migrations from its version up to :data:`SCHEMA_VERSION` in one transaction; a file of a
@@ -19,13 +25,13 @@ from __future__ import annotations
 
 import contextlib
 import sqlite3
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from datetime import UTC, datetime
 from pathlib import Path
 
 from hrieval.errors import StoreError
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 APPLICATION = "hrieval"
 
 _V1 = (
@@ -136,8 +142,68 @@ _V1 = (
         JOIN campaigns c ON c.id = r.campaign_id""",
 )
 
-#: migrations[v] takes a database of version v - 1 to version v.
-MIGRATIONS: dict[int, tuple[str, ...]] = {1: _V1}
+
+def _import_live_tables(conn: sqlite3.Connection) -> None:
+    from hrieval.store.legacy import import_live_tables  # the store's row code imports this module
+
+    import_live_tables(conn)
+
+
+# v2: the live loop's plans are stored like the static runs (hrieval.store.dynamic), and the live loop's own
+# tables of v1 (live_runs, live_plans, live_metrics, written next to them by its old SQLiteSink) are copied
+# into them; the old tables are kept as they were.
+_V2: tuple[str | Callable[[sqlite3.Connection], None], ...] = (
+    # static (hrieval bench) | dynamic (hrieval dynamic) | live (hrieval live, hrieval serve)
+    "ALTER TABLE campaigns ADD COLUMN kind TEXT NOT NULL DEFAULT 'static'",
+    # One row per live run of Algorithm 1 (one experiment, planner and scene input); its plans are runs rows.
+    """CREATE TABLE dynamic_runs (
+        id INTEGER PRIMARY KEY,
+        campaign_id INTEGER NOT NULL REFERENCES campaigns(id) ON DELETE CASCADE,
+        experiment_id INTEGER NOT NULL REFERENCES experiments(id) ON DELETE CASCADE,
+        planner_config_id INTEGER NOT NULL REFERENCES planner_configs(id),
+        session_id INTEGER REFERENCES sessions(id) ON DELETE SET NULL,
+        run_key TEXT NOT NULL UNIQUE,             -- the loop's run id
+        kind TEXT NOT NULL,                       -- dynamic | live
+        experiment TEXT NOT NULL,                 -- the paper's experiment (E1, E2, E3)
+        planner TEXT NOT NULL,
+        input TEXT NOT NULL,                      -- depth | pointcloud | ground_truth
+        seed INTEGER NOT NULL,
+        state TEXT NOT NULL DEFAULT 'running',    -- running | finished | interrupted | failed
+        started_at TEXT NOT NULL,
+        finished_at TEXT,
+        info TEXT NOT NULL,                       -- JSON: the loop's resolved config and where it ran
+        summary TEXT                              -- JSON: the run's summary (update rates, ...), once it ended
+    )""",
+    # What only a live plan has, one row per runs row of a dynamic run (runs.query = target,
+    # runs.run_index = sequence).
+    """CREATE TABLE dynamic_plans (
+        run_id INTEGER PRIMARY KEY REFERENCES runs(id) ON DELETE CASCADE,
+        dynamic_run_id INTEGER NOT NULL REFERENCES dynamic_runs(id) ON DELETE CASCADE,
+        sequence INTEGER NOT NULL,                -- execution sequence within the live run
+        mode INTEGER NOT NULL,                    -- 1 operator tracking, 2 reaching task
+        target TEXT NOT NULL,                     -- track | left | right | external
+        input TEXT NOT NULL,
+        scene_time REAL NOT NULL,                 -- scene time the plan was requested, seconds
+        wall_start REAL NOT NULL,                 -- Unix time the plan started
+        wall_end REAL NOT NULL,                   -- Unix time its execution ended (or the plan, if not executed)
+        outcome TEXT NOT NULL,                    -- completed | stopped | not_executed
+        replan_of INTEGER,                        -- sequence of the stopped plan this one replaces
+        record TEXT NOT NULL,                     -- JSON: the whole plan record, safety figures included
+        UNIQUE (dynamic_run_id, sequence)
+    )""",
+    "CREATE INDEX dynamic_runs_by_campaign ON dynamic_runs (campaign_id, experiment, planner, input)",
+    # The paper's long format for the dynamic evaluation: with the live run, input, mode and target.
+    """CREATE VIEW dynamic_metrics_long AS
+        SELECT c.name AS campaign, d.experiment, d.input, d.run_key, p.sequence AS execution_sequence, p.mode,
+               p.target, m.planner, m.metric, m.value, m.run_id, d.campaign_id
+        FROM metrics m JOIN dynamic_plans p ON p.run_id = m.run_id JOIN dynamic_runs d ON d.id = p.dynamic_run_id
+        JOIN campaigns c ON c.id = d.campaign_id""",
+    _import_live_tables,
+)
+
+#: migrations[v] takes a database of version v - 1 to version v: SQL statements, or functions of the
+#: connection (inside the migration's transaction) for what SQL alone cannot do.
+MIGRATIONS: dict[int, tuple[str | Callable[[sqlite3.Connection], None], ...]] = {1: _V1, 2: _V2}
 
 
 def now_iso() -> str:
@@ -145,11 +211,14 @@ def now_iso() -> str:
     return datetime.now(UTC).isoformat(timespec="microseconds")
 
 
-def connect(path: str | Path, *, readonly: bool = False) -> sqlite3.Connection:
+def connect(path: str | Path, *, readonly: bool = False, shared: bool = False) -> sqlite3.Connection:
     """Open (and create or migrate, unless ``readonly``) the result database at ``path``.
 
     WAL journal: readers (a report, the dashboard) never block the campaign's single writer, and a
-    committed run survives the writer being killed, even with SIGKILL.
+    committed run survives the writer being killed, even with SIGKILL. A file of an older version opened
+    ``readonly`` is read as it is (nothing is written to it; what a later version added reads as absent).
+    ``shared``: the connection may be used from other threads than the one that opened it (the caller
+    serialises the calls).
     """
     path = Path(path)
     if readonly and not path.is_file():
@@ -158,10 +227,12 @@ def connect(path: str | Path, *, readonly: bool = False) -> sqlite3.Connection:
         raise StoreError(f"cannot create result database {path}: folder {path.parent} does not exist")
     try:
         if readonly:
-            conn = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True, timeout=30.0)
+            conn = sqlite3.connect(
+                f"{path.resolve().as_uri()}?mode=ro", uri=True, timeout=30.0, check_same_thread=not shared
+            )
             conn.isolation_level = None
         else:
-            conn = sqlite3.connect(path, timeout=30.0)
+            conn = sqlite3.connect(path, timeout=30.0, check_same_thread=not shared)
         conn.isolation_level = None  # autocommit; every write goes through transaction()
         conn.execute("PRAGMA foreign_keys = ON")
         conn.execute("PRAGMA busy_timeout = 30000")
@@ -177,10 +248,13 @@ def connect(path: str | Path, *, readonly: bool = False) -> sqlite3.Connection:
             )
         if version < SCHEMA_VERSION:
             if readonly:
-                raise StoreError(
-                    f"{path} has schema version {version}; open it writable once to migrate it to {SCHEMA_VERSION}"
-                )
-            _migrate(conn, version)
+                if version == 0:
+                    raise StoreError(
+                        f"{path} holds no hrieval results yet (schema version 0); open it writable once to "
+                        f"create the schema (version {SCHEMA_VERSION})"
+                    )
+            else:
+                _migrate(conn, version)
         if not readonly:
             conn.execute("PRAGMA journal_mode = WAL")
             conn.execute("PRAGMA synchronous = NORMAL")
@@ -229,7 +303,10 @@ def _migrate(conn: sqlite3.Connection, version: int) -> None:
         current = conn.execute("PRAGMA user_version").fetchone()[0]
         for v in range(current + 1, SCHEMA_VERSION + 1):
             for statement in MIGRATIONS[v]:
-                conn.execute(statement)
+                if callable(statement):
+                    statement(conn)
+                else:
+                    conn.execute(statement)
             conn.execute(f"PRAGMA user_version = {v}")
         if current == 0:
             conn.executemany(
@@ -242,6 +319,6 @@ def _migrate(conn: sqlite3.Connection, version: int) -> None:
             (str(SCHEMA_VERSION),),
         )
         conn.execute("COMMIT")
-    except sqlite3.Error as exc:
+    except (sqlite3.Error, StoreError, ValueError, KeyError, TypeError) as exc:
         conn.execute("ROLLBACK")
         raise StoreError(f"cannot migrate the result database to schema version {SCHEMA_VERSION}: {exc}") from exc
