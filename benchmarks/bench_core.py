@@ -8,6 +8,9 @@ Prints, with medians, against the goals and the paper's reference figures side b
    planner's solve) and T = ppt + it + st + pt;
 3. all metrics of one plan on its interpolated path (the checker call for clearance included).
 
+"states" is the median number of robot states the motion checks of one plan evaluated (simplification
+included).
+
     python benchmarks/bench_core.py            # about 2 minutes
     python benchmarks/bench_core.py --runs 5   # quicker
 """
@@ -72,6 +75,7 @@ def bench_planning(runs: int, motion_check: str) -> dict:
     paper = {"RRTConnect": None, "RRT": 20.0, "KPIECE1": 84.0}
     ppt: dict[str, list[float]] = {p: [] for p in goals}
     total: dict[str, list[float]] = {p: [] for p in goals}
+    states: dict[str, list[int]] = {p: [] for p in goals}
     solved: dict[str, int] = dict.fromkeys(goals, 0)
     setups = [setup_experiment(e, pipeline=PipelineConfig(motion_check=motion_check)) for e in ("E1", "E2", "E3")]
     for s in setups:  # warm-up: kernel load, first planner allocation
@@ -80,20 +84,24 @@ def bench_planning(runs: int, motion_check: str) -> dict:
         for s in setups:
             for q in s.queries:
                 for k in range(runs):
+                    before = s.context._mv.states
                     r = s.context.plan(q, planner, seed=1000 + k, time_limit=5.0)
+                    states[planner].append(s.context._mv.states - before)
                     solved[planner] += r.solved
                     ppt[planner].append(r.times.plan * 1e3)
                     total[planner].append(r.times.total * 1e3)
     n = 6 * runs
-    print(f"\n2. Planning time on the six manoeuvres, {runs} runs each ({n} plans per planner), medians, "
-          f"{motion_check} motion checks")
-    print(f"   {'planner':<12}{'ppt ms':>9}{'goal':>8}{'T ms':>9}{'paper T ms':>12}{'solved':>9}")
+    print(
+        f"\n2. Planning time on the six manoeuvres, {runs} runs each ({n} plans per planner), medians, "
+        f"{motion_check} motion checks"
+    )
+    print(f"   {'planner':<12}{'ppt ms':>9}{'goal':>8}{'T ms':>9}{'paper T ms':>12}{'states':>8}{'solved':>9}")
     for p in goals:
         ref = "-" if paper[p] is None else f"{paper[p]:.0f}"
         mark = "ok" if np.median(ppt[p]) <= goals[p] else "MISSED"
         print(
             f"   {p:<12}{np.median(ppt[p]):>9.2f}{'<= ' + format(goals[p], 'g'):>8}{np.median(total[p]):>9.2f}"
-            f"{ref:>12}{solved[p]:>6}/{n}  {mark}"
+            f"{ref:>12}{np.median(states[p]):>8.0f}{solved[p]:>6}/{n}  {mark}"
         )
     return {"setups": setups}
 
@@ -116,7 +124,7 @@ def main() -> None:
     args = ap.parse_args()
     print(
         f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-        f"Python {platform.python_version()}, one process"
+        f"Python {platform.python_version()}, one process, load average {os.getloadavg()[0]:.2f} at start"
     )
     bench_checker(args.batches)
     out = bench_planning(args.runs, "certified")
