@@ -479,13 +479,14 @@ class LiveBridge:
     # -- the worker -----------------------------------------------------------------------------------
     def _build(self) -> None:
         from hrieval.live.loop import LoopConfig
-        from hrieval.live.records import MemorySink, SQLiteSink
+        from hrieval.live.records import MemorySink
         from hrieval.live.session import build_live
+        from hrieval.live.storage import StoreSink
 
         # The app's taps report the exercises in mode 2, so the simulated person's touch does not (unless a
         # config says otherwise); the loop waits for "start tracking".
         self.config = replace(self._config or LoopConfig(simulated_touch=False), wait_for_start=True)
-        sink: RecordSink = SQLiteSink(self.db_path) if self.db_path else MemorySink()
+        sink: RecordSink = StoreSink(self.db_path, source="hrieval serve") if self.db_path else MemorySink()
         self._sink = sink
         options = dict(self.options)
         loop, operator = build_live(

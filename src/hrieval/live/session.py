@@ -20,8 +20,9 @@ from hrieval.live.clock import SimClock, WallClock
 from hrieval.live.driver import Driver, SimulatedUR3
 from hrieval.live.loop import LiveEvent, LiveLoop, LoopConfig
 from hrieval.live.operator import OperatorScript, SimulatedOperator
-from hrieval.live.records import LivePlanRecord, MemorySink, RecordSink, SQLiteSink
+from hrieval.live.records import LivePlanRecord, MemorySink, RecordSink
 from hrieval.live.scene import GroundTruthScene, SceneSource
+from hrieval.live.storage import StoreSink
 from hrieval.planning.backend import PipelineConfig, PlanningContext
 from hrieval.planning.configs import resolve_planner
 from hrieval.planning.result import PoseGoal
@@ -247,12 +248,13 @@ def run_live(
         iterations: plans to make.
         seed: OMPL seed base (plan k uses a seed derived from it and k); the person's motion does not
             depend on it (``scenario_seed=`` sets that).
-        db_path: SQLite file for the records (None: keep them in memory only).
+        db_path: the result database for the records (a campaign of kind "live" of its own, see
+            :mod:`hrieval.live.storage`; None: keep them in memory only).
         on_event: called with every :class:`~hrieval.live.loop.LiveEvent` (mode, plan, scene rate, ...).
         realtime: pace the loop by the wall clock instead of scene time.
         **options: passed to :func:`build_live` (``config=``, ``script=``, ``driver=``, ``scenario_seed=``...).
     """
-    sink: RecordSink = SQLiteSink(db_path) if db_path else MemorySink()
+    sink: RecordSink = StoreSink(db_path) if db_path else MemorySink()
     loop, _ = build_live(
         experiment,
         planner,
