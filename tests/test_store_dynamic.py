@@ -282,6 +282,7 @@ def test_report_and_export_of_a_dynamic_campaign(tmp_path):
 
     paths = write_report(db, tmp_path / "rep")
     assert paths.html.is_file() and "E2-depth" in paths.table1.read_text()
+    assert "Dynamic evaluation" in paths.html.read_text() and "dynamic_tpix.png" in paths.html.read_text()
     names = {p.name for p in paths.dynamic}
     assert {"dynamic_tpix.png", "dynamic_safety.csv", "dynamic_summary.json", "dynamic_update_rates.md"} <= names
     summary = json.loads((tmp_path / "rep" / "dynamic_summary.json").read_text())

@@ -47,8 +47,6 @@ def write_report(
         figures = save_figures(report, out)
         table1 = out / "table1.txt"
         table1.write_text(format_table1(report) + "\n", encoding="utf-8")
-        page = out / "index.html"
-        page.write_text(render_html(report, figures), encoding="utf-8")
         dynamic: tuple[Path, ...] = ()
         if report.campaign.kind != "static":
             from hrieval.live.storage import read_runs
@@ -56,6 +54,8 @@ def write_report(
 
             runs = read_runs(db_path, campaign=report.campaign.id)
             dynamic = tuple(Path(f) for f in write_dynamic_report(runs, out_dir=out).files)
+        page = out / "index.html"
+        page.write_text(render_html(report, figures, dynamic), encoding="utf-8")
     except OSError as exc:
         raise StoreError(f"cannot write the report into {out}: {exc}") from exc
     return ReportPaths(out, page, table1, figures, dynamic)

@@ -204,7 +204,31 @@ def _figures(paths: dict[str, tuple[Path, Path]]) -> str:
     return "".join(parts)
 
 
-def render_html(report: CampaignReport, figures: dict[str, tuple[Path, Path]]) -> str:
+def _dynamic(files: tuple[Path, ...]) -> str:
+    """The dynamic report of a dynamic / live campaign: its figures embedded, its tables linked."""
+    if not files:
+        return ""
+    parts = [
+        "<h2>Dynamic evaluation (the live loop, Algorithm 1)</h2>",
+        "<p>TPIx per iteration over the planners' i-th plans of an experiment and input (Eq. 5; Fig. 10 style), "
+        "the scene update rate per input and the safety figures, from the plans stored in the database. Table 1 "
+        "above pools each planner's plans per experiment and input.</p>",
+    ]
+    for f in files:
+        if f.suffix == ".png":
+            data = base64.b64encode(f.read_bytes()).decode("ascii")
+            parts.append(
+                f"<figure><img alt='{_e(f.stem)}' src='data:image/png;base64,{data}'>"
+                f"<figcaption>File: <code>{_e(f.name)}</code>.</figcaption></figure>"
+            )
+        elif f.name == "dynamic_update_rates.md":
+            parts.append(f"<pre>{_e(f.read_text(encoding='utf-8'))}</pre>")
+    others = ", ".join(f"<code>{_e(f.name)}</code>" for f in files if f.suffix in (".csv", ".json", ".md"))
+    parts.append(f"<p class='small'>Tables: {others}.</p>")
+    return "".join(parts)
+
+
+def render_html(report: CampaignReport, figures: dict[str, tuple[Path, Path]], dynamic: tuple[Path, ...] = ()) -> str:
     c = report.campaign
     sc = c.scenario
     planners = ", ".join(report.planners)
@@ -234,7 +258,7 @@ def render_html(report: CampaignReport, figures: dict[str, tuple[Path, Path]]) -
     for result in results:
         title = "Overall (mean of the experiments)" if result.name == OVERALL else f"Experiment {result.name}"
         body += [f"<h3>{_e(title)}</h3>", _table1(result)]
-    body += ["<h2>Figures</h2>", _figures(figures)]
+    body += ["<h2>Figures</h2>", _figures(figures), _dynamic(dynamic)]
     body.append("<h2>Statistics per experiment</h2>")
     body.append(
         "<p>Mean, standard deviation, median and the 95 % t-interval of the mean over the solved runs; success rate "
