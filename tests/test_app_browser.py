@@ -181,7 +181,10 @@ def test_app_touch_reaches_the_real_loop_and_the_dashboard(tmp_path):
     assert dash["s-rate"].endswith(" Hz")
     assert dash["joints"] == 6
     assert "occupied cells" in dash["scene-info"] and "8 robot points" in dash["scene-info"]
-    assert sorted(dash["campaigns"]) == ["E1 static evaluation", "E2 static evaluation"]
+    static = [c for c in dash["campaigns"] if not c.startswith("live-")]
+    assert sorted(static) == ["E1 static evaluation", "E2 static evaluation"]
+    live = [c for c in dash["campaigns"] if c.startswith("live-E1-RRTConnect-")]  # this session, in the store
+    assert len(live) == 1 and len(dash["campaigns"]) == 3
     assert "/reports/E2/report/index.html" in dash["report_links"]
     assert dash["phone_overflow_px"] <= 0
     # the other exercises: a short hold and a swipe the wrong way do not count
