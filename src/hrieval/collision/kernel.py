@@ -345,8 +345,8 @@ def check_motion(qa, qb, min_margin, max_step, resolution, jump, f64, i64, meta,
     ends_b = np.empty((C, 3))
     mids = np.empty((C, 3))
     posed = np.full(B, -1, dtype=np.int64)  # the step whose capsule ends of body b are in ends_a/b
-    wa = np.empty(3)
-    wb = np.empty(3)
+    bc = np.empty((B, 3))
+    centred = np.full(B, -1, dtype=np.int64)  # the step whose centre of body b is in bc
     # Horizons of the self pairs: pair i is certified free for every t' in [t_i, until_i]; it is measured
     # again only when its horizon would shorten the step the world spheres allow (body pairs by their
     # bounding spheres; capsule pairs of body pairs whose bounding spheres overlap).
@@ -381,9 +381,12 @@ def check_motion(qa, qb, min_margin, max_step, resolution, jump, f64, i64, meta,
             if last or pair_until[k] < nxt:
                 il = inv_lk[k]
                 ba, bb = pair_body_a[k], pair_body_b[k]
-                _world_point(R, p, body_link[ba], body_center[ba], wa)
-                _world_point(R, p, body_link[bb], body_center[bb], wb)
-                dx, dy, dz = wa[0] - wb[0], wa[1] - wb[1], wa[2] - wb[2]
+                for side in range(2):
+                    b = ba if side == 0 else bb
+                    if centred[b] != states:
+                        centred[b] = states
+                        _world_point(R, p, body_link[b], body_center[b], bc[b])
+                dx, dy, dz = bc[ba, 0] - bc[bb, 0], bc[ba, 1] - bc[bb, 1], bc[ba, 2] - bc[bb, 2]
                 gap = np.sqrt(dx * dx + dy * dy + dz * dz) - body_radius[ba] - body_radius[bb]
                 if gap > min_margin and t + gap * il >= nxt:
                     body_until[k] = t + gap * il  # the bounding spheres are apart, far enough for this step
