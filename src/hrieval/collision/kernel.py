@@ -69,6 +69,16 @@ def _world_point(R, p, link, c, out):
 
 
 @njit(cache=True, inline="always")
+def _pose_capsules(R, p, first, end, cap_link, cap_a, cap_b, ends_a, ends_b, mids):
+    """World end points and midpoints of capsules first..end-1 (one body's)."""
+    for ci in range(first, end):
+        _world_point(R, p, cap_link[ci], cap_a[ci], ends_a[ci])
+        _world_point(R, p, cap_link[ci], cap_b[ci], ends_b[ci])
+        for i in range(3):
+            mids[ci, i] = 0.5 * (ends_a[ci, i] + ends_b[ci, i])
+
+
+@njit(cache=True, inline="always")
 def _sphere_value(R, pg, link, c, grid, nx, ny, nz):
     """Grid value at the nearest cell centre of a sphere centre c (grid units, in frame ``link``)."""
     ix = int(pg[link, 0] + R[link, 0, 0] * c[0] + R[link, 0, 1] * c[1] + R[link, 0, 2] * c[2])
@@ -256,11 +266,9 @@ def check_states(Q, f64, i64, meta, grid, valid, clearance):
                     b = ba if side == 0 else bb
                     if posed[b] != n:
                         posed[b] = n
-                        for ci in range(body_cap_start[b], body_cap_start[b + 1]):
-                            _world_point(R, p, cap_link[ci], cap_a[ci], ends_a[ci])
-                            _world_point(R, p, cap_link[ci], cap_b[ci], ends_b[ci])
-                            for i in range(3):
-                                mids[ci, i] = 0.5 * (ends_a[ci, i] + ends_b[ci, i])
+                        _pose_capsules(
+                            R, p, body_cap_start[b], body_cap_start[b + 1], cap_link, cap_a, cap_b, ends_a, ends_b, mids
+                        )
                 for m in range(pair_start[k], pair_start[k + 1]):
                     ca, cb = pair_cap_a[m], pair_cap_b[m]
                     dx = mids[ca, 0] - mids[cb, 0]
@@ -396,11 +404,18 @@ def check_motion(qa, qb, min_margin, max_step, resolution, jump, f64, i64, meta,
                         b = ba if side == 0 else bb
                         if posed[b] != states:
                             posed[b] = states
-                            for ci in range(body_cap_start[b], body_cap_start[b + 1]):
-                                _world_point(R, p, cap_link[ci], cap_a[ci], ends_a[ci])
-                                _world_point(R, p, cap_link[ci], cap_b[ci], ends_b[ci])
-                                for i in range(3):
-                                    mids[ci, i] = 0.5 * (ends_a[ci, i] + ends_b[ci, i])
+                            _pose_capsules(
+                                R,
+                                p,
+                                body_cap_start[b],
+                                body_cap_start[b + 1],
+                                cap_link,
+                                cap_a,
+                                cap_b,
+                                ends_a,
+                                ends_b,
+                                mids,
+                            )
                     earliest = np.inf
                     for m in range(pair_start[k], pair_start[k + 1]):
                         if last or cap_until[m] < nxt:
