@@ -36,7 +36,7 @@ def _median_time(fn, reps: int) -> float:
     return float(np.median(ts))
 
 
-def bench_checker(batches: int) -> None:
+def bench_checker(batches: int, passes: int = 5) -> None:
     from hrieval.collision.checker import CollisionChecker
     from hrieval.collision.exact import ExactChecker
     from hrieval.robot.model import load_robot
@@ -45,26 +45,40 @@ def bench_checker(batches: int) -> None:
 
     model = load_robot("ur3")
     spheres = robot_spheres(model, attached=(phone_at_tool0(),))
-    print("\n1. Batched validity + clearance, one core, batches of 1,000 (goal >= 1,000,000 states/s)")
-    print(f"   {'scene':<6}{'kernel states/s':>18}{'numpy ref states/s':>20}{'coal exact states/s':>21}{'ratio':>9}")
+    print(
+        f"\n1. Batched validity + clearance, one core, batches of 1,000 fresh random states "
+        f"(goal >= 1,000,000 states/s); {passes} passes over {batches} batches per scene, interleaved"
+    )
+    scenes = {}
     for posture in ("E1", "E2", "E3"):
         world = experiment_world(posture)
         checker = CollisionChecker(model, spheres, world)
-        exact = ExactChecker(model, spheres, world, clearance_ignore=checker.clearance_ignore)
         rng = np.random.default_rng(0)
         qs = [rng.uniform(model.lower, model.upper, (1000, 6)) for _ in range(batches)]
         checker.check(qs[0])  # compile / load the cached kernel
-        it = iter(qs * 3)
-        t_kernel = _median_time(lambda c=checker, i=it: c.check(next(i)), batches)
+        scenes[posture] = (world, checker, qs, [])
+    for _ in range(passes):  # interleaved, so a noisy moment of the machine does not hit one scene only
+        for _world, checker, qs, times in scenes.values():
+            t = []
+            for q in qs:
+                t0 = time.perf_counter()
+                checker.check(q)
+                t.append(time.perf_counter() - t0)
+            times.append(t)
+    print(f"   {'scene':<6}{'kernel states/s':>16}{'best pass':>12}{'numpy ref':>11}{'coal exact':>12}{'ratio':>9}")
+    for posture, (world, checker, qs, times) in scenes.items():
+        exact = ExactChecker(model, spheres, world, clearance_ignore=checker.clearance_ignore)
+        all_rate = 1000 / float(np.median(np.concatenate(times)))
+        best_rate = 1000 / min(float(np.median(t)) for t in times)
         it2 = iter(qs * 3)
         t_numpy = _median_time(lambda c=checker, i=it2: c.check_reference(next(i)), max(3, batches // 4))
         few = qs[0][:40]
         t_exact = _median_time(lambda e=exact, f=few: e.check(f), 3) / len(few)
-        kernel_rate = 1000 / t_kernel
         print(
-            f"   {posture:<6}{kernel_rate:>18,.0f}{1000 / t_numpy:>20,.0f}{1 / t_exact:>21,.0f}"
-            f"{kernel_rate * t_exact:>8,.0f}x"
+            f"   {posture:<6}{all_rate:>16,.0f}{best_rate:>12,.0f}{1000 / t_numpy:>11,.0f}{1 / t_exact:>12,.0f}"
+            f"{all_rate * t_exact:>8,.0f}x"
         )
+    print("   (kernel: median over every batch of every pass; best pass: the fastest pass's median)")
 
 
 def bench_planning(runs: int, motion_check: str) -> dict:
