@@ -49,3 +49,27 @@ def test_tiny_dynamic_campaign_writes_the_report(tmp_path):
     lines = (tmp_path / "m.csv").read_text().splitlines()
     assert lines[0].startswith("campaign,experiment,query,execution_sequence,planner,metric,value")
     assert any(",E1-ground_truth,track,0,RRT,mode,1.0," in line for line in lines)
+
+
+# Metrics that are durations of computation (wall clock), and so differ between two runs of one campaign.
+TIMINGS = {"time", "ppt", "it", "st", "pt", "metrics_time", "parameterize_time"}
+
+
+def test_same_campaign_same_seed_stores_the_same_plans(tmp_path):
+    """Two runs of one dynamic campaign with one seed store the same plans and metrics, timings apart."""
+    c = DynamicCampaign(experiments=("E2",), planners=("RRT",), inputs=("depth",), iterations=4, seed=5)
+
+    def stored(name):
+        run_dynamic(db_path=str(tmp_path / f"{name}.db"), out_dir=str(tmp_path / name), campaign=c)
+        db = sqlite3.connect(tmp_path / f"{name}.db")
+        rows = db.execute(
+            "SELECT experiment, input, execution_sequence, mode, target, planner, metric, value "
+            "FROM dynamic_metrics_long ORDER BY execution_sequence, metric"
+        ).fetchall()
+        db.close()
+        return [r for r in rows if r[6] not in TIMINGS]
+
+    a, b = stored("a"), stored("b")
+    assert len(a) > 4 * 20  # every plan has its rows
+    assert {r[6] for r in a} >= {"length", "smoothness", "clearance", "min_separation", "mode"}
+    assert a == b
