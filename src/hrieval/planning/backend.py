@@ -120,8 +120,10 @@ class _BatchMotionValidator(ob.MotionValidator):
         self.states = 0
 
     def checkMotion(self, s1, s2) -> bool:
-        a = self._read(s1)
-        b = self._read(s2)
+        return self.check_arrays(self._read(s1), self._read(s2))
+
+    def check_arrays(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """The same check on (dof,) float64 arrays (the Python planners call it directly)."""
         self.calls += 1
         delta = b - a
         n = max(1, math.ceil(math.sqrt(float(delta @ delta)) * self._inv_resolution))
@@ -467,18 +469,9 @@ class PlanningContext:
         return planner
 
     def _motion_fn(self):
-        """motion(a, b) -> bool on (dof,) arrays, the check the motion validator does, for the Python planners."""
-        from hrieval.planning.prm import interpolated_motion_fn
-
-        res = self.pipeline.longest_valid_segment_fraction * self.extent
-        if self.pipeline.motion_check != "certified":
-            return interpolated_motion_fn(self.checker.all_valid, res)
-
-        def motion_fn(a, b):
-            n = max(1, math.ceil(float(np.linalg.norm(b - a)) / res))
-            return self.checker.check_motion(a, b, resolution=1.0 / n)[0]
-
-        return motion_fn
+        """motion(a, b) -> bool on (dof,) arrays for the Python planners: the motion validator's own check (and
+        its counts of calls and states)."""
+        return self._mv.check_arrays
 
     def _projection(self, joints: tuple[int, ...]):
         if any(j < 0 or j >= self.dof for j in joints):
