@@ -263,17 +263,6 @@ def test_a_v1_file_is_migrated_without_loss_and_its_live_tables_copied_in(tmp_pa
         assert store.conn.execute("SELECT COUNT(*) FROM dynamic_plans").fetchone()[0] == 3
 
 
-def test_a_file_the_live_loop_wrote_first_with_odd_live_tables_is_left_alone(tmp_path):
-    db = tmp_path / "hrieval.db"
-    conn = sqlite3.connect(db)
-    conn.execute("CREATE TABLE live_runs (run_id TEXT PRIMARY KEY)")
-    conn.execute("INSERT INTO live_runs VALUES ('x')")
-    conn.commit()
-    conn.close()
-    with open_store(db) as store:
-        assert store.campaigns() == [] and store.schema_version == SCHEMA_VERSION
-
-
 def test_report_and_export_of_a_dynamic_campaign(tmp_path):
     db = tmp_path / "d.db"
     _write(db, [_record(0), _record(1), _record(2, status="TIMEOUT", executed=False), _record(3)], kind="dynamic",

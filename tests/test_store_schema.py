@@ -88,6 +88,7 @@ def test_a_file_the_live_loop_wrote_first_is_accepted(tmp_path):
     conn.close()
     with open_store(db) as store:
         assert store.schema_version == SCHEMA_VERSION
+        assert store.campaigns() == []  # live tables of another shape are left alone, not copied in
         assert [tuple(r) for r in store.conn.execute("SELECT run_id FROM live_runs")] == [("x",)]
 
 
