@@ -113,9 +113,7 @@ VECTORS = [
 ]
 
 
-@pytest.mark.parametrize(
-    ("points", "len_l2", "len_l1", "ompl_l2", "moveit_l2", "moveit_l1", "ompl_l1"), VECTORS
-)
+@pytest.mark.parametrize(("points", "len_l2", "len_l1", "ompl_l2", "moveit_l2", "moveit_l1", "ompl_l1"), VECTORS)
 def test_validation_vectors(points, len_l2, len_l1, ompl_l2, moveit_l2, moveit_l1, ompl_l1):
     q = np.array(points, dtype=float)
     tol = 5e-7  # the table is printed to 6 decimals
@@ -212,9 +210,7 @@ def test_evaluate_path_agrees_with_the_single_functions():
 
 
 def test_single_waypoint_path():
-    m = evaluate_path(
-        np.zeros((1, 6)), clearance=[0.4], tcp_xyz=np.zeros((1, 3)), valid=[True], within_bounds=[True]
-    )
+    m = evaluate_path(np.zeros((1, 6)), clearance=[0.4], tcp_xyz=np.zeros((1, 3)), valid=[True], within_bounds=[True])
     assert (m.length, m.smoothness, m.clearance_mean, m.clearance_min, m.tcp_length_m) == (
         0.0,
         0.0,
@@ -260,9 +256,7 @@ def test_shape_errors_state_received_and_expected_shapes():
     with pytest.raises(HrievalError, match=r"within_bounds has shape \(2,\); expected \(3,\) bool"):
         evaluate_path(q, clearance=[0, 0, 0], tcp_xyz=np.zeros((3, 3)), valid=ok, within_bounds=ok[:2])
     with pytest.raises(HrievalError, match=r"expected a path of at least one waypoint"):
-        evaluate_path(
-            np.zeros((0, 6)), clearance=[], tcp_xyz=np.zeros((0, 3)), valid=ok[:0], within_bounds=ok[:0]
-        )
+        evaluate_path(np.zeros((0, 6)), clearance=[], tcp_xyz=np.zeros((0, 3)), valid=ok[:0], within_bounds=ok[:0])
     with pytest.raises(HrievalError, match=r"q_b has shape \(2, 6\); expected the shape of q_a, \(3, 6\)"):
         pairwise_distance(q, np.zeros((2, 6)))
 
@@ -283,9 +277,7 @@ def test_non_finite_inputs_are_refused(where, n):
     target.flat[-1] = np.nan
     ok = np.ones(n, dtype=bool)
     with pytest.raises(HrievalError, match=rf"{where} of shape .* contains NaN"):
-        evaluate_path(
-            arrays["q"], clearance=arrays["clearance"], tcp_xyz=arrays["tcp_xyz"], valid=ok, within_bounds=ok
-        )
+        evaluate_path(arrays["q"], clearance=arrays["clearance"], tcp_xyz=arrays["tcp_xyz"], valid=ok, within_bounds=ok)
     with pytest.raises(HrievalError, match="contains NaN or inf"):
         path_length(np.array([[0.0, np.inf], [1.0, 1.0]]))
 
@@ -310,9 +302,7 @@ coords = st.floats(min_value=-4.0, max_value=4.0, allow_nan=False, allow_infinit
 
 def paths(min_n: int = 2, max_n: int = 12):
     return st.integers(1, 6).flatmap(
-        lambda dof: hnp.arrays(
-            np.float64, st.tuples(st.integers(min_n, max_n), st.just(dof)), elements=coords
-        )
+        lambda dof: hnp.arrays(np.float64, st.tuples(st.integers(min_n, max_n), st.just(dof)), elements=coords)
     )
 
 
@@ -327,9 +317,7 @@ def test_length_is_at_least_the_endpoint_distance(q, distance):
 @given(q=paths(), distance=st.sampled_from(["l2", "l1"]), variant=st.sampled_from(["moveit", "ompl"]))
 def test_reversing_keeps_length_and_smoothness(q, distance, variant):
     r = q[::-1]
-    assert path_length(r, distance=distance) == pytest.approx(
-        path_length(q, distance=distance), rel=1e-12, abs=1e-12
-    )
+    assert path_length(r, distance=distance) == pytest.approx(path_length(q, distance=distance), rel=1e-12, abs=1e-12)
     s = smoothness(q, variant=variant, distance=distance)
     assert smoothness(r, variant=variant, distance=distance) == pytest.approx(s, rel=1e-9, abs=1e-9)
 
@@ -401,9 +389,7 @@ def test_inserting_a_midpoint_changes_ompl_smoothness_and_l1_angles():
 @settings(max_examples=100, deadline=None)
 @given(
     start=hnp.arrays(np.float64, 4, elements=coords),
-    direction=hnp.arrays(np.float64, 4, elements=st.floats(-1.0, 1.0)).filter(
-        lambda d: float(np.abs(d).max()) > 0.5
-    ),
+    direction=hnp.arrays(np.float64, 4, elements=st.floats(-1.0, 1.0)).filter(lambda d: float(np.abs(d).max()) > 0.5),
     steps=hnp.arrays(np.float64, st.integers(2, 15), elements=st.floats(0.1, 1.0)),
     distance=st.sampled_from(["l2", "l1"]),
 )

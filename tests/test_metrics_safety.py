@@ -47,9 +47,7 @@ def test_protective_distance_by_hand():
 def test_protective_distance_rejects_bad_input():
     with pytest.raises(HrievalError, match="negative or non-finite"):
         protective_distance([0.1, -0.2])
-    with pytest.raises(
-        HrievalError, match=r"SSMParams.stopping_time_s is -0.1; expected a finite number >= 0"
-    ):
+    with pytest.raises(HrievalError, match=r"SSMParams.stopping_time_s is -0.1; expected a finite number >= 0"):
         SSMParams(stopping_time_s=-0.1)
     with pytest.raises(HrievalError, match="valid stopping models: constant_deceleration, constant_speed"):
         SSMParams(stopping="braking")
@@ -92,9 +90,7 @@ def test_safety_figures_by_hand():
 
 
 def test_safety_figures_violation_at_the_first_sample_counts_as_a_stop():
-    fig = safety_figures(
-        separation_m=[0.1, 0.1, 2.0], robot_speed_mps=[0.3, 0.3, 0.3], time_s=[0.0, 1.0, 2.0]
-    )
+    fig = safety_figures(separation_m=[0.1, 0.1, 2.0], robot_speed_mps=[0.3, 0.3, 0.3], time_s=[0.0, 1.0, 2.0])
     assert (fig.stops, fig.time_below_protective_s, fig.min_separation_m) == (1, 2.0, 0.1)
     safe = safety_figures(separation_m=[3.0, 2.0], robot_speed_mps=[1.0, 1.0], time_s=[0.0, 1.0])
     assert (safe.stops, safe.time_below_protective_s) == (0, 0.0)

@@ -121,9 +121,7 @@ planner_rows = st.fixed_dictionaries(
 
 @settings(max_examples=200, deadline=None)
 @given(
-    table=st.dictionaries(
-        st.sampled_from(["RRT", "PRM", "KPIECE", "SPARS", "EST"]), planner_rows, min_size=1
-    ),
+    table=st.dictionaries(st.sampled_from(["RRT", "PRM", "KPIECE", "SPARS", "EST"]), planner_rows, min_size=1),
     normalisation=st.sampled_from(["percent", "minmax"]),
 )
 def test_tpix_is_in_unit_interval(table, normalisation):

@@ -11,8 +11,14 @@ from hrieval.robot.ik import InverseKinematics, _wrap_into_limits, pose_matrix, 
 from hrieval.robot.kinematics import Kinematics
 from hrieval.robot.model import load_robot
 
-UR_JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
-             "wrist_3_joint")
+UR_JOINTS = (
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+)
 
 
 def test_ur3_joints_and_limits(ur3):

@@ -37,8 +37,12 @@ def test_spheres_and_capsules_contain_the_phone(ur3_spheres):
     assert (np.linalg.norm(pts[:, None] - c[None], axis=2) - r).min(axis=1).max() <= 1e-9
     k = ur3_spheres.bodies.index("phone")
     sel = ur3_spheres.capsule_body == k
-    caps = [Capsule("c", a, b, rr) for a, b, rr in zip(ur3_spheres.capsule_a[sel], ur3_spheres.capsule_b[sel],
-                                                        ur3_spheres.capsule_radius[sel], strict=True)]
+    caps = [
+        Capsule("c", a, b, rr)
+        for a, b, rr in zip(
+            ur3_spheres.capsule_a[sel], ur3_spheres.capsule_b[sel], ur3_spheres.capsule_radius[sel], strict=True
+        )
+    ]
     assert signed_distance(tuple(caps), pts).max() <= 1e-9
 
 
@@ -48,9 +52,12 @@ def test_capsules_contain_every_link_surface(ur3, ur3_spheres):
             continue
         mesh = trimesh.util.concatenate([_geometry_mesh(g) for g in ur3.collision[name]])
         sel = ur3_spheres.capsule_body == k
-        caps = tuple(Capsule("c", a, b, r) for a, b, r in zip(ur3_spheres.capsule_a[sel],
-                                                             ur3_spheres.capsule_b[sel],
-                                                             ur3_spheres.capsule_radius[sel], strict=True))
+        caps = tuple(
+            Capsule("c", a, b, r)
+            for a, b, r in zip(
+                ur3_spheres.capsule_a[sel], ur3_spheres.capsule_b[sel], ur3_spheres.capsule_radius[sel], strict=True
+            )
+        )
         assert signed_distance(caps, _surface_points(mesh)).max() <= 1e-9, name
 
 
@@ -80,8 +87,10 @@ def test_sphere_cache_round_trip(ur3, tmp_path, monkeypatch):
     assert a.body_pairs.tolist() == b.body_pairs.tolist()
 
 
-_SHAPES = (Capsule("arm", np.array([0.1, 0.0, 0.2]), np.array([0.5, 0.1, 0.3]), 0.05),
-           Box("box", np.array([-0.2, 0.2, 0.1]), np.array([0.1, 0.05, 0.1])))
+_SHAPES = (
+    Capsule("arm", np.array([0.1, 0.0, 0.2]), np.array([0.5, 0.1, 0.3]), 0.05),
+    Box("box", np.array([-0.2, 0.2, 0.1]), np.array([0.1, 0.05, 0.1])),
+)
 _SPEC = GridSpec.covering(np.array([-0.5, -0.5, -0.2]), np.array([0.7, 0.5, 0.6]), 0.02)
 _GRID = grid_from_sdf(_SPEC, lambda p: signed_distance(_SHAPES, p))
 

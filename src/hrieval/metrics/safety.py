@@ -101,9 +101,7 @@ def protective_distance(robot_speed_mps: ArrayLike, *, params: SSMParams = DEFAU
     """
     v_r = np.asarray(robot_speed_mps, dtype=np.float64)
     if not np.isfinite(v_r).all() or (v_r < 0.0).any():
-        raise HrievalError(
-            f"robot_speed_mps of shape {v_r.shape} has negative or non-finite values; expected >= 0"
-        )
+        raise HrievalError(f"robot_speed_mps of shape {v_r.shape} has negative or non-finite values; expected >= 0")
     p = params
     v_s_factor = 1.0 if p.stopping == "constant_speed" else 0.5
     constant = (

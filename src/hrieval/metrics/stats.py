@@ -37,9 +37,7 @@ def _sample(name: str, values: ArrayLike) -> tuple[NDArray, int]:
         raise HrievalError(f"{name} has shape {arr.shape}; expected (N,) float64")
     nan = np.isnan(arr)
     if np.isinf(arr).any():
-        raise HrievalError(
-            f"{name} of shape {arr.shape} contains inf; expected finite values (NaN = missing)"
-        )
+        raise HrievalError(f"{name} of shape {arr.shape} contains inf; expected finite values (NaN = missing)")
     return arr[~nan], int(nan.sum())
 
 
@@ -98,9 +96,7 @@ def summarize(values: ArrayLike, *, confidence: float = 0.95) -> Summary:
         lo, hi = mean - half, mean + half
     else:
         std = lo = hi = nan
-    return Summary(
-        n, missing, mean, std, median, lo, hi, p25, p75, float(x.min()), float(x.max()), confidence
-    )
+    return Summary(n, missing, mean, std, median, lo, hi, p25, p75, float(x.min()), float(x.max()), confidence)
 
 
 @dataclass(frozen=True, slots=True)
@@ -138,9 +134,7 @@ def success_rate(successes: int, n: int, *, confidence: float = 0.95) -> Success
     if not 0.0 < confidence < 1.0:
         raise HrievalError(f"confidence is {confidence}; expected a level in (0, 1), e.g. 0.95")
     if int(n) != n or int(successes) != successes or n < 0 or not 0 <= successes <= n:
-        raise HrievalError(
-            f"got {successes} successes of n = {n}; expected integers with 0 <= successes <= n"
-        )
+        raise HrievalError(f"got {successes} successes of n = {n}; expected integers with 0 <= successes <= n")
     k, n = int(successes), int(n)
     if n == 0:
         return SuccessRate(math.nan, math.nan, math.nan, 0, 0, confidence)
@@ -214,9 +208,7 @@ def compare(a: ArrayLike, b: ArrayLike) -> Comparison:
         raise HrievalError(f"samples have {x.size} and {y.size} values (NaN excluded); expected >= 1 each")
     res = sps.mannwhitneyu(x, y, alternative="two-sided")
     delta = _cliffs_delta(x, y)
-    return Comparison(
-        int(x.size), int(y.size), float(res.statistic), float(res.pvalue), delta, magnitude(delta)
-    )
+    return Comparison(int(x.size), int(y.size), float(res.statistic), float(res.pvalue), delta, magnitude(delta))
 
 
 @dataclass(frozen=True, slots=True)

@@ -40,9 +40,7 @@ Normalisation = Literal["percent", "minmax"]
 TpixInput = Literal["percent", "minmax", "none"]
 """As :data:`Normalisation`, plus ``"none"`` for values that are already percentage values in [0, 1]."""
 
-DEFAULT_POLARITY: Mapping[str, int] = MappingProxyType(
-    {"time": 1, "length": 1, "smoothness": 1, "clearance": 0}
-)
+DEFAULT_POLARITY: Mapping[str, int] = MappingProxyType({"time": 1, "length": 1, "smoothness": 1, "clearance": 0})
 """Polarity of the paper's four metrics: 1 = lower is better, 0 = higher is better."""
 
 SEPARATION_POLARITY: Mapping[str, int] = MappingProxyType({**DEFAULT_POLARITY, "min_separation": 0})
@@ -76,9 +74,7 @@ def _value(planner: str, metric: str, value: float) -> float:
     return x
 
 
-def percentage_values(
-    means: Table, *, normalisation: Normalisation = "percent"
-) -> dict[str, dict[str, float]]:
+def percentage_values(means: Table, *, normalisation: Normalisation = "percent") -> dict[str, dict[str, float]]:
     """Per-planner percentage values V of every metric, relative to the other planners.
 
     - ``"percent"``: ``V = x / max_planners x`` (Table 1's reading). Needs non-negative means; when the
