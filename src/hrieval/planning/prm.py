@@ -91,7 +91,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from hrieval.errors import PlanningError
-from hrieval.planning.query_states import query_states
+from hrieval.planning.roadmap import RoadmapPlanner
 
 Termination = Literal["none", "solved", "ptc", "max_iterations"]
 ValidFn = Callable[[np.ndarray], np.ndarray]
@@ -194,7 +194,7 @@ class PRMStats:
     """Which rule ended the last construction."""
 
 
-class PRM(ob.Planner):
+class PRM(RoadmapPlanner):
     """Probabilistic RoadMap (OMPL's ``PRM``, KStrategy) as a single-threaded Python OMPL planner.
 
     Use it like any OMPL planner (``ss.setPlanner(PRM(ss.getSpaceInformation(), seed=1))``). See the module
@@ -316,99 +316,32 @@ class PRM(ob.Planner):
         return self._att[: self._n].copy(), self._succ[: self._n].copy()
 
     # ------------------------------------------------------------------------------------ OMPL interface
-    def clear(self) -> None:
-        """Drop the roadmap, the query and the statistics."""
-        super().clear()
-        self._reset_roadmap()
-        self._reset_query()
+    # --------------------------------------------------------------------------- RoadmapPlanner hooks
+    _goal_samples = MAX_GOAL_SAMPLES
 
-    def clearQuery(self) -> None:  # noqa: N802 (OMPL's name)
-        """Forget the current query (and its solutions); the roadmap, start and goal nodes included, stays."""
-        # Not super().clearQuery(): OMPL's default implementation calls clear(), i.e. drops the roadmap.
-        self.getPlannerInputStates().restart()
-        pdef = self.getProblemDefinition()
-        if pdef is not None:
-            pdef.clearSolutionPaths()
-        self._reset_query()
-
-    def construct_roadmap(
-        self, ptc: ob.PlannerTerminationCondition | float, *, max_iterations: int | None = None
-    ) -> PRMStats:
-        """Grow the roadmap without a query until ``ptc`` (or a time limit in seconds) or ``max_iterations``
-        grow/expand iterations (OMPL's ``constructRoadmap(ptc)``)."""
-        self._ensure_setup()
-        if not isinstance(ptc, ob.PlannerTerminationCondition):
-            ptc = ob.timedPlannerTerminationCondition(float(ptc))
-        t0 = time.perf_counter()
-        self._last_termination = self._construct(ptc, check_solution=False, max_iterations=max_iterations)
-        self._last_construct = time.perf_counter() - t0
-        self._t_construct += self._last_construct
-        return self.stats()
-
-    def solve(self, ptc: ob.PlannerTerminationCondition) -> ob.PlannerStatus:
-        """Add the start and goal states as milestones, grow the roadmap until a start and a goal are
-        connected (and the objective, if it applies, is met) or ``ptc``, and add the shortest roadmap path."""
-        t0 = time.perf_counter()
-        self._ensure_setup()
-        self._last_construct = 0.0
-        self._last_termination = "none"
-        pdef = self.getProblemDefinition()
-        status = self._add_query_states(pdef)
-        if status is not None:
-            self._last_query = time.perf_counter() - t0
-            self._t_query += self._last_query
-            return ob.PlannerStatus(status)
-
-        self._best = None
+    def _begin_search(self, pdef: ob.ProblemDefinition) -> None:
         self._objective = None
         if not self._stop_on_first and pdef.hasOptimizationObjective():
             self._objective = pdef.getOptimizationObjective()
-        self._check_time = 0.0
         self._next_check = 0
-        if self._check_solution():
-            self._last_termination = "solved"
-        else:
-            t1 = time.perf_counter()
-            self._check_time = 0.0
-            self._last_termination = self._construct(ptc, check_solution=True, max_iterations=None)
-            # Solution checks inside the loop are query work, not construction.
-            self._last_construct = time.perf_counter() - t1 - self._check_time
+
+    def _finish_search(self) -> None:
         if self._connected() and self._best_nodes != self._n:
             self._update_best()  # the final roadmap's shortest path when construction went on
-        result = ob.PlannerStatus.TIMEOUT
-        if self._best is not None:
-            path = og.PathGeometric(self._si)
-            for v in self._best[1]:
-                path.append(self._state_of(v))
-            pdef.addSolutionPath(path, False, -1.0, self.getName())
-            result = ob.PlannerStatus.EXACT_SOLUTION
-        self._last_query = (time.perf_counter() - t0) - self._last_construct
-        self._t_construct += self._last_construct
-        self._t_query += self._last_query
-        return ob.PlannerStatus(result)
+
+    def _path_state(self, v: int) -> ob.State:
+        return self._state_of(v)
+
+    def _query_vertices(self, states: list[ob.State], *, goal: bool) -> list[int]:
+        return self._query_nodes(states)
 
     # ---------------------------------------------------------------------------------------------- setup
     def _ensure_setup(self) -> None:
         if self._ready:
             return
         si = self._si
-        space = si.getStateSpace()
-        if not isinstance(space, ob.RealVectorStateSpace):
-            raise PlanningError(
-                f"{self._name} supports RealVectorStateSpace only (L2 distance), got {type(space).__name__}"
-            )
-        self._dof = int(si.getStateDimension())
-        extent = float(si.getMaximumExtent())
-        if not math.isfinite(extent) or extent <= 0.0:
-            raise PlanningError(f"{self._name} needs finite state-space bounds; maximum extent is {extent!r}")
-        # OMPL's KStarStrategy: k(n) = ceil(kPRM log n) with kPRM = e (1 + 1/d).
-        self._k_const = math.e + math.e / self._dof
+        extent = self._setup_space()
         self._resolution = float(si.getStateValidityCheckingResolution()) * extent
-        bounds = space.getBounds()
-        self._low = np.asarray(list(bounds.low), dtype=np.float64)
-        self._high = np.asarray(list(bounds.high), dtype=np.float64)
-        self._work = si.allocState()
-        self._scratch = si.allocState()
         if self._X.shape[1] != self._dof:
             self._X = np.empty((64, self._dof))
         self._ready = True
@@ -452,21 +385,6 @@ class PRM(ob.Planner):
         self._check_time = 0.0
 
     # ---------------------------------------------------------------------------------------------- query
-    def _add_query_states(self, pdef: ob.ProblemDefinition) -> int | None:
-        """Turn the problem's start and goal states into milestones; an error status, or None when fine."""
-        found = query_states(self, pdef, self._si, max_samples=MAX_GOAL_SAMPLES)
-        if found is None:
-            return ob.PlannerStatus.UNRECOGNIZED_GOAL_TYPE
-        starts, goal_states = found
-
-        self._starts = self._query_nodes(starts)
-        if not self._starts:
-            return ob.PlannerStatus.INVALID_START
-        self._goals = self._query_nodes(goal_states)
-        if not self._goals:
-            return ob.PlannerStatus.INVALID_GOAL
-        return None
-
     def _query_nodes(self, states: list[ob.State]) -> list[int]:
         out: list[int] = []
         si = self._si

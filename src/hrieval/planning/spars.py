@@ -97,7 +97,7 @@ from ompl import base as ob
 from ompl import geometric as og
 
 from hrieval.errors import PlanningError
-from hrieval.planning.query_states import query_states
+from hrieval.planning.roadmap import RoadmapPlanner
 
 SamplerKind = Literal["auto", "numpy", "ompl"]
 Termination = Literal["none", "solved", "ptc", "max_failures", "max_iterations"]
@@ -179,12 +179,14 @@ class SparsStats:
     """Which rule ended the last construction."""
 
 
-class SPARS(ob.Planner):
+class SPARS(RoadmapPlanner):
     """Sparse Roadmap Spanner (Dobson, Krontiris & Bekris 2013) as a Python OMPL planner.
 
     Use it like any OMPL planner (``ss.setPlanner(SPARS(ss.getSpaceInformation()))``). See the module
     docstring for the algorithm and how it differs from OMPL's C++ version.
     """
+
+    _name = "SPARS"
 
     def __init__(
         self,
@@ -332,105 +334,48 @@ class SPARS(ob.Planner):
         return self._dX[: self._nd].copy()
 
     # ------------------------------------------------------------------------------------ OMPL interface
-    def clear(self) -> None:
-        """Drop the whole roadmap (both graphs), the query and the statistics."""
-        super().clear()
-        self._reset_roadmap()
-        self._reset_query()
-
-    def clearQuery(self) -> None:  # noqa: N802 (OMPL's name)
-        """Forget the start and goal guards of the current query; the roadmap (and those guards) stay."""
-        # Not super().clearQuery(): OMPL's default implementation calls clear(), i.e. drops the roadmap.
-        self.getPlannerInputStates().restart()
-        pdef = self.getProblemDefinition()
-        if pdef is not None:
-            pdef.clearSolutionPaths()
-        self._reset_query()
-
-    def construct_roadmap(
-        self, ptc: ob.PlannerTerminationCondition | float, *, max_iterations: int | None = None
-    ) -> SparsStats:
+    def construct_roadmap(self, ptc: ob.PlannerTerminationCondition | float, *, max_iterations: int | None = None):
         """Grow the roadmap without a query until ``max_failures`` consecutive failures, ``ptc`` (or a time
         limit in seconds) or ``max_iterations`` samples (OMPL's ``constructRoadmap(ptc, true)``).
 
         The failure count carries over from an interrupted call, so construction can be run in batches; it
         restarts from zero (as in OMPL) only after a call that ended on ``max_failures``."""
-        self._ensure_setup()
-        if not isinstance(ptc, ob.PlannerTerminationCondition):
-            ptc = ob.timedPlannerTerminationCondition(float(ptc))
+        return super().construct_roadmap(ptc, max_iterations=max_iterations)
+
+    # --------------------------------------------------------------------------- RoadmapPlanner hooks
+    def _before_construct(self) -> None:
         if self._last_termination == "max_failures":
             self._failures = 0
-        t0 = time.perf_counter()
-        self._last_termination = self._construct(ptc, check_solution=False, max_iterations=max_iterations)
-        self._last_construct = time.perf_counter() - t0
-        self._t_construct += self._last_construct
-        return self.stats()
 
-    def solve(self, ptc: ob.PlannerTerminationCondition) -> ob.PlannerStatus:
-        """Add the start and goal states as guards, grow the roadmap until they are connected in the sparse
-        graph (or ``ptc`` / ``max_failures``), and add the A* path on the sparse graph as the solution."""
-        t0 = time.perf_counter()
-        self._ensure_setup()
-        self._last_construct = 0.0
-        self._last_termination = "none"
-        pdef = self.getProblemDefinition()
-        status = self._add_query_states(pdef)
-        self._last_query = time.perf_counter() - t0
-        if status is not None:
-            self._t_query += self._last_query
-            return ob.PlannerStatus(status)
-
-        self._best = None
+    def _begin_search(self, pdef: ob.ProblemDefinition) -> None:
+        super()._begin_search(pdef)
         self._best_version = -1
-        self._objective = pdef.getOptimizationObjective() if pdef.hasOptimizationObjective() else None
-        self._check_time = 0.0
-        if self._check_solution():
-            self._last_termination = "solved"
-        else:
-            self._failures = 0
-            self._check_time = 0.0
-            t1 = time.perf_counter()
-            self._last_termination = self._construct(ptc, check_solution=True, max_iterations=None)
-            # Solution checks inside the loop are query work, not construction.
-            self._last_construct = time.perf_counter() - t1 - self._check_time
-        result = ob.PlannerStatus.TIMEOUT
-        if self._best is not None:
-            path = og.PathGeometric(self._si)
-            for v in self._best[1]:
-                path.append(self._s_states[v])
-            pdef.addSolutionPath(path, False, -1.0, self.getName())
-            result = ob.PlannerStatus.EXACT_SOLUTION
-        elif self._last_termination == "max_failures":
-            result = ob.PlannerStatus.INFEASIBLE
-        self._last_query = (time.perf_counter() - t0) - self._last_construct
-        self._t_construct += self._last_construct
-        self._t_query += self._last_query
-        return ob.PlannerStatus(result)
+
+    def _before_growing(self) -> None:
+        self._failures = 0
+
+    def _unsolved_status(self):
+        if self._last_termination == "max_failures":
+            return ob.PlannerStatus.INFEASIBLE
+        return ob.PlannerStatus.TIMEOUT
+
+    def _path_state(self, v: int) -> ob.State:
+        return self._s_states[v]
+
+    def _query_vertices(self, states: list[ob.State], *, goal: bool) -> list[int]:
+        return self._query_guards(states, GuardType.GOAL if goal else GuardType.START)
 
     # ---------------------------------------------------------------------------------------------- setup
     def _ensure_setup(self) -> None:
         if self._ready:
             return
         si = self._si
-        space = si.getStateSpace()
-        if not isinstance(space, ob.RealVectorStateSpace):
-            raise PlanningError(f"SPARS supports RealVectorStateSpace only (L2 distance), got {type(space).__name__}")
-        self._dof = int(si.getStateDimension())
-        extent = float(si.getMaximumExtent())
-        if not math.isfinite(extent) or extent <= 0.0:
-            raise PlanningError(f"SPARS needs finite state-space bounds; maximum extent is {extent!r}")
+        extent = self._setup_space()
         self._delta = self._sparse_fraction * extent
         self._ddelta = self._dense_fraction * extent
-        # OMPL's KStarStrategy: k(n) = ceil(kPRM log n) with kPRM = e (1 + 1/d).
-        self._k_const = math.e + math.e / self._dof
-        bounds = space.getBounds()
-        self._low = np.asarray(list(bounds.low), dtype=np.float64)
-        self._high = np.asarray(list(bounds.high), dtype=np.float64)
         self._ompl_sampler = si.allocStateSampler() if self._sampler_kind == "ompl" else None
         self._sample_buf = np.empty((0, self._dof))
         self._sample_pos = 0
-        self._work = si.allocState()
-        self._scratch = si.allocState()
         if self._dX.shape[1] != self._dof:
             self._dX = np.empty((64, self._dof))
             self._sX = np.empty((64, self._dof))
@@ -475,21 +420,6 @@ class SPARS(ob.Planner):
         self._check_time = 0.0
 
     # ---------------------------------------------------------------------------------------------- query
-    def _add_query_states(self, pdef: ob.ProblemDefinition) -> int | None:
-        """Turn the problem's start and goal states into guards; an error status, or None when fine."""
-        found = query_states(self, pdef, self._si, max_samples=100)
-        if found is None:
-            return ob.PlannerStatus.UNRECOGNIZED_GOAL_TYPE
-        starts, goal_states = found
-
-        self._starts = self._query_guards(starts, GuardType.START)
-        if not self._starts:
-            return ob.PlannerStatus.INVALID_START
-        self._goals = self._query_guards(goal_states, GuardType.GOAL)
-        if not self._goals:
-            return ob.PlannerStatus.INVALID_GOAL
-        return None
-
     def _query_guards(self, states: list[ob.State], kind: GuardType) -> list[int]:
         out: list[int] = []
         si = self._si
