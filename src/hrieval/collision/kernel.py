@@ -79,6 +79,30 @@ def _pose_capsules(R, p, first, end, cap_link, cap_a, cap_b, ends_a, ends_b, mid
 
 
 @njit(cache=True, inline="always")
+def _work_buffers(K, C, B):
+    """Per-call scratch: frame poses R (K, 3, 3), p and pg (K, 3); capsule ends and midpoints (C, 3); body
+    centres (B, 3); and, per body, the state whose capsule ends are posed (-1: none)."""
+    return (
+        np.empty((K, 3, 3)), np.empty((K, 3)), np.empty((K, 3)),
+        np.empty((C, 3)), np.empty((C, 3)), np.empty((C, 3)),
+        np.empty((B, 3)), np.full(B, -1, dtype=np.int64),
+    )  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def _inverse_rates(reach, dq):
+    """(n,) 1 / (reach[i] @ dq) for reach (n, dof): the inverse of how fast item i can approach along a
+    motion of |Δq| = dq; inf where it does not move."""
+    out = np.empty(reach.shape[0])
+    for i in range(reach.shape[0]):
+        acc = 0.0
+        for j in range(dq.shape[0]):
+            acc += reach[i, j] * dq[j]
+        out[i] = np.inf if acc <= 0.0 else 1.0 / acc
+    return out
+
+
+@njit(cache=True, inline="always")
 def _sphere_value(R, pg, link, c, grid, nx, ny, nz):
     """Grid value at the nearest cell centre of a sphere centre c (grid units, in frame ``link``)."""
     ix = int(pg[link, 0] + R[link, 0, 0] * c[0] + R[link, 0, 1] * c[1] + R[link, 0, 2] * c[2])
@@ -215,18 +239,9 @@ def check_states(Q, f64, i64, meta, grid, valid, clearance):
         pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b, env_reach, pair_reach,
     ) = _unpack(f64, i64, meta)  # fmt: skip
     N, dof = Q.shape
-    K = parent.shape[0]
-    R = np.empty((K, 3, 3))
-    p = np.empty((K, 3))
-    pg = np.empty((K, 3))
     nx, ny, nz = shape[0], shape[1], shape[2]
-    C = cap_link.shape[0]
     B = body_link.shape[0]
-    ends_a = np.empty((C, 3))
-    ends_b = np.empty((C, 3))
-    mids = np.empty((C, 3))
-    bc = np.empty((B, 3))
-    posed = np.full(B, -1, dtype=np.int64)  # the state whose capsule ends of body b are in ends_a/b
+    R, p, pg, ends_a, ends_b, mids, bc, posed = _work_buffers(parent.shape[0], cap_link.shape[0], B)
     for n in range(N):
         valid[n] = False
         clearance[n] = 0.0
@@ -329,31 +344,12 @@ def check_motion(qa, qb, min_margin, max_step, resolution, jump, f64, i64, meta,
     dq = np.empty(dof)
     for j in range(dof):
         dq[j] = abs(qb[j] - qa[j])
-    inv_ls = np.empty(S)  # 1 / L_s (inf where the sphere does not move)
-    for s in range(S):
-        acc = 0.0
-        for j in range(dof):
-            acc += env_reach[s, j] * dq[j]
-        inv_ls[s] = np.inf if acc <= 0.0 else 1.0 / acc
-    inv_lk = np.empty(P)
-    for k in range(P):
-        acc = 0.0
-        for j in range(dof):
-            acc += pair_reach[k, j] * dq[j]
-        inv_lk[k] = np.inf if acc <= 0.0 else 1.0 / acc
-    K = parent.shape[0]
-    R = np.empty((K, 3, 3))
-    p = np.empty((K, 3))
-    pg = np.empty((K, 3))
+    inv_ls = _inverse_rates(env_reach, dq)  # 1 / L_s
+    inv_lk = _inverse_rates(pair_reach, dq)  # 1 / L_k
     nx, ny, nz = shape[0], shape[1], shape[2]
-    C = cap_link.shape[0]
     B = body_link.shape[0]
     M = pair_cap_a.shape[0]
-    ends_a = np.empty((C, 3))
-    ends_b = np.empty((C, 3))
-    mids = np.empty((C, 3))
-    posed = np.full(B, -1, dtype=np.int64)  # the step whose capsule ends of body b are in ends_a/b
-    bc = np.empty((B, 3))
+    R, p, pg, ends_a, ends_b, mids, bc, posed = _work_buffers(parent.shape[0], cap_link.shape[0], B)
     centred = np.full(B, -1, dtype=np.int64)  # the step whose centre of body b is in bc
     # Horizons of the self pairs: pair i is certified free for every t' in [t_i, until_i]; it is measured
     # again only when its horizon would shorten the step the world spheres allow (body pairs by their
