@@ -814,34 +814,6 @@ class LiveBridge:
             loop.clock.sleep_until(t + period)
             self._tick(moving=False)
 
-    def _timed(self, path: np.ndarray) -> tuple[TimedTrajectory | None, float, str]:
-        """The validated time-parameterised trajectory of a path (subdivided x4, x16 when the spline cuts a
-        corner of the validated polyline), its compute time, and why not when None; as the loop does."""
-        from hrieval.live.loop import subdivide
-        from hrieval.live.trajectory import parameterize
-
-        loop = self.loop
-        cfg, model = loop.config, loop.model
-        total, reason = 0.0, ""
-        for factor in (1, 4, 16):
-            dense = path if factor == 1 else subdivide(path, factor)
-            traj = parameterize(
-                dense,
-                velocity_limit=model.velocity_limit,
-                acceleration_limit=model.acceleration_limit,
-                period_s=cfg.control_period_s,
-                velocity_scale=cfg.velocity_scale,
-                acceleration_scale=cfg.acceleration_scale,
-                gridpoints=max(100, min(400, len(dense))),
-            )
-            total += traj.compute_time_s
-            valid = loop.checker.check(traj.q).valid
-            if valid.all():
-                return traj, total, ""
-            bad = int(np.flatnonzero(~valid)[0])
-            reason = f"time-parameterised sample {bad} of {len(traj)} is invalid (path subdivided x{factor})"
-        return None, total, reason
-
     def _sample(self, s: _Samples, t: float, q: np.ndarray) -> None:
         loop = self.loop
         centres, tcp = loop.monitor.centres(q)
@@ -913,7 +885,7 @@ class LiveBridge:
             result = loop.context.plan(query, cfg.planner, time_limit=cfg.time_limit_s, seed=loop.seed * 100_003 + seq)
             traj, t_param, why = None, 0.0, ""
             if result.solved and result.metrics is not None and result.metrics.correct:
-                traj, t_param, why = self._timed(result.path)
+                traj, t_param, why = self.loop.timed_trajectory(result.path)
             elif result.solved and result.metrics is not None:
                 why = result.reason or "the plan is not correct"
             base = self._record_base(seq, t, wall_start, q, goal, result, t_param)

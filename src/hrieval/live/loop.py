@@ -494,7 +494,7 @@ class LiveLoop:
         result = self.context.plan(query, cfg.planner, time_limit=cfg.time_limit_s, seed=seed)
         traj, t_param, outcome_reason = None, 0.0, ""
         if result.solved and result.metrics is not None and result.metrics.correct:
-            traj, t_param, outcome_reason = self._timed(result.path)
+            traj, t_param, outcome_reason = self.timed_trajectory(result.path)
             if traj is not None:
                 _push(self.stats.frame_to_plan_s, time.perf_counter() - w_frame + self._last_update_cost())
         elif result.solved and result.metrics is not None:
@@ -530,7 +530,7 @@ class LiveLoop:
         self._set_state("executing", t)
         self._emit("execute", t, sequence=seq, duration_s=traj.duration_s, target=target.label)
 
-    def _timed(self, path: np.ndarray) -> tuple[TimedTrajectory | None, float, str]:
+    def timed_trajectory(self, path: np.ndarray) -> tuple[TimedTrajectory | None, float, str]:
         """The validated time-parameterised trajectory of a path, its compute time, and why not if None.
 
         The spline through the waypoints may cut a corner of the validated polyline (≈ 0.01 rad); when a
