@@ -12,61 +12,31 @@ import math
 import os
 import threading
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import pytest
 from ompl import base as ob
-from ompl import geometric as og
-from ompl import util as ou
 
+from _planar import RESOLUTION, RING, TWO_ROOMS, Box, PlanarProblem, path_xy, quiet_ompl, status_of  # noqa: F401
 from hrieval.errors import PlanningError
 from hrieval.planning.prm import PRM, PRMParameters, PRMstar, interpolated_motion_fn
 
-Box = tuple[float, float, float, float]  # x0, y0, x1, y1 (closed)
-
-TWO_ROOMS: list[Box] = [(0.48, 0.0, 0.52, 0.45), (0.48, 0.55, 0.52, 1.0)]  # a 0.1-wide door
 NARROW: list[Box] = [(0.48, 0.0, 0.52, 0.48), (0.48, 0.52, 0.52, 1.0)]  # a 0.04-wide door
-# A closed square ring (walls 0.02 thick) around (0.8, 0.8): whatever is inside cannot be reached.
-RING: list[Box] = [(0.7, 0.7, 0.9, 0.72), (0.7, 0.88, 0.9, 0.9), (0.7, 0.7, 0.72, 0.9), (0.88, 0.7, 0.9, 0.9)]
-RESOLUTION = 0.005
 START, GOAL = (0.2, 0.15), (0.8, 0.2)  # the straight line hits the wall
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _quiet_ompl() -> Iterator[None]:
-    previous = ou.getLogLevel()
-    ou.setLogLevel(ou.LOG_ERROR)
-    yield
-    ou.setLogLevel(previous)
-
-
-class Problem:
-    """A 2-D SimpleSetup over [0, 1]^2 with box obstacles, plus batched numpy checks of the same boxes."""
+class Problem(PlanarProblem):
+    """The planar problem, plus batched numpy checks of the same boxes and the threads that ran checks."""
 
     def __init__(self, boxes: Sequence[Box]) -> None:
-        self.boxes = np.array(boxes, dtype=np.float64).reshape(-1, 4)
-        self.space = ob.RealVectorStateSpace(2)
-        bounds = ob.RealVectorBounds(2)
-        bounds.setLow(0.0)
-        bounds.setHigh(1.0)
-        self.space.setBounds(bounds)
-        self.ss = og.SimpleSetup(self.space)
-        self.ss.setStateValidityChecker(self._valid)
-        self.si = self.ss.getSpaceInformation()
-        self.si.setStateValidityCheckingResolution(RESOLUTION)
-        self.si.setup()
         self.threads: set[int] = set()
         self.max_os_threads = 0
-        self._a = self.si.allocState()
-        self._b = self.si.allocState()
+        super().__init__(boxes)
 
     def _valid(self, s: ob.State) -> bool:
         self.threads.add(threading.get_ident())
-        return self.free_xy(s[0], s[1])
-
-    def free_xy(self, x: float, y: float) -> bool:
-        return not any(x0 <= x <= x1 and y0 <= y <= y1 for x0, y0, x1, y1 in self.boxes.tolist())
+        return super()._valid(s)
 
     def valid_fn(self, Q: np.ndarray) -> np.ndarray:
         """(N, 2) -> (N,) bool, the same test as _valid in one numpy call."""
@@ -82,16 +52,6 @@ class Problem:
         extent = float(self.si.getMaximumExtent())
         return interpolated_motion_fn(lambda P: bool(self.valid_fn(P).all()), RESOLUTION * extent)
 
-    def state(self, xy: Sequence[float]) -> ob.State:
-        s = self.si.allocState()
-        s[0], s[1] = float(xy[0]), float(xy[1])
-        return s
-
-    def sees(self, p: Sequence[float], q: Sequence[float]) -> bool:
-        self._a[0], self._a[1] = float(p[0]), float(p[1])
-        self._b[0], self._b[1] = float(q[0]), float(q[1])
-        return bool(self.si.checkMotion(self._a, self._b))
-
     def planner(self, cls: type[PRM] = PRM, *, batched: bool = True, **kwargs: object) -> PRM:
         if batched:
             kwargs.setdefault("valid_fn", self.valid_fn)
@@ -99,18 +59,6 @@ class Problem:
         planner = cls(self.si, **kwargs)
         self.ss.setPlanner(planner)
         return planner
-
-    def query(self, start: Sequence[float], goal: Sequence[float], time_s: float = 10.0) -> ob.PlannerStatus:
-        self.ss.setStartAndGoalStates(self.state(start), self.state(goal))
-        return self.ss.solve(time_s)
-
-
-def path_xy(path: og.PathGeometric) -> np.ndarray:
-    return np.array([[s[0], s[1]] for s in path.getStates()])
-
-
-def status_of(result: ob.PlannerStatus) -> ob.PlannerStatus.StatusType:
-    return result.getStatus()
 
 
 def assert_path_on_roadmap(planner: PRM, xy: np.ndarray) -> None:

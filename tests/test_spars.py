@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterator, Sequence
 from functools import cache
 
 import numpy as np
@@ -17,84 +16,27 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from ompl import base as ob
-from ompl import geometric as og
-from ompl import util as ou
 
+from _planar import RING, TWO_ROOMS, Box, PlanarProblem, path_xy, quiet_ompl, status_of  # noqa: F401
 from hrieval.errors import PlanningError
 from hrieval.planning.spars import SPARS, GuardType, SparsConfig
 
-Box = tuple[float, float, float, float]  # x0, y0, x1, y1 (closed)
-
-TWO_ROOMS: list[Box] = [(0.48, 0.0, 0.52, 0.45), (0.48, 0.55, 0.52, 1.0)]  # a 0.1-wide door
 TWO_GAPS: list[Box] = [(0.48, 0.0, 0.52, 0.15), (0.48, 0.25, 0.52, 0.75), (0.48, 0.85, 0.52, 1.0)]
-# A closed square ring (walls 0.02 thick) around (0.8, 0.8): whatever is inside cannot be reached.
-RING: list[Box] = [(0.7, 0.7, 0.9, 0.72), (0.7, 0.88, 0.9, 0.9), (0.7, 0.7, 0.72, 0.9), (0.88, 0.7, 0.9, 0.9)]
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _quiet_ompl() -> Iterator[None]:
-    previous = ou.getLogLevel()
-    ou.setLogLevel(ou.LOG_ERROR)
-    yield
-    ou.setLogLevel(previous)
-
-
-class Problem:
-    """A 2-D SimpleSetup over [0, 1]^2 with box obstacles."""
-
-    def __init__(self, boxes: Sequence[Box]) -> None:
-        self.boxes = [tuple(map(float, b)) for b in boxes]
-        self.space = ob.RealVectorStateSpace(2)
-        bounds = ob.RealVectorBounds(2)
-        bounds.setLow(0.0)
-        bounds.setHigh(1.0)
-        self.space.setBounds(bounds)
-        self.ss = og.SimpleSetup(self.space)
-        self.ss.setStateValidityChecker(self._valid)
-        self.si = self.ss.getSpaceInformation()
-        self.si.setStateValidityCheckingResolution(0.005)
-        self.si.setup()
-        self._a = self.si.allocState()
-        self._b = self.si.allocState()
-
-    def _valid(self, s: ob.State) -> bool:
-        return self.free_xy(s[0], s[1])
-
-    def free_xy(self, x: float, y: float) -> bool:
-        return not any(x0 <= x <= x1 and y0 <= y <= y1 for x0, y0, x1, y1 in self.boxes)
-
-    def state(self, xy: Sequence[float]) -> ob.State:
-        s = self.si.allocState()
-        s[0], s[1] = float(xy[0]), float(xy[1])
-        return s
-
-    def sees(self, p: Sequence[float], q: Sequence[float]) -> bool:
-        self._a[0], self._a[1] = float(p[0]), float(p[1])
-        self._b[0], self._b[1] = float(q[0]), float(q[1])
-        return bool(self.si.checkMotion(self._a, self._b))
+class Problem(PlanarProblem):
+    """The planar problem, with SPARS as its planner."""
 
     def planner(self, **kwargs: object) -> SPARS:
         planner = SPARS(self.si, **kwargs)
         self.ss.setPlanner(planner)
         return planner
 
-    def query(self, start: Sequence[float], goal: Sequence[float], time_s: float = 10.0) -> ob.PlannerStatus:
-        self.ss.setStartAndGoalStates(self.state(start), self.state(goal))
-        return self.ss.solve(time_s)
-
     def free_samples(self, n: int, seed: int) -> np.ndarray:
         rng = np.random.default_rng(seed)
         pts = rng.uniform(0.0, 1.0, size=(4 * n, 2))
         keep = np.array([self.free_xy(x, y) for x, y in pts])
         return pts[keep][:n]
-
-
-def path_xy(path: og.PathGeometric) -> np.ndarray:
-    return np.array([[s[0], s[1]] for s in path.getStates()])
-
-
-def status_of(result: ob.PlannerStatus) -> ob.PlannerStatus.StatusType:
-    return result.getStatus()
 
 
 def components(planner: SPARS) -> int:
