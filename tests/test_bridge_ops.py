@@ -239,7 +239,7 @@ def test_rosapi_services(bridge):
         ('{"op": "publish", "topic": "/a", "id": 4}', "needs field 'msg'"),
         ('{"op": "subscribe", "topic": 5}', "must be a string"),
         ('{"op": "subscribe", "topic": "/a b"}', "whitespace"),
-        ('{"op": "subscribe", "topic": "/a", "throttle_rate": -1}', ">= 0"),
+        ('{"op": "subscribe", "topic": "/a", "throttle_rate": -1}', "'throttle_rate' must be in 0.."),
         ('{"op": "subscribe", "topic": "/a", "compression": "cbor-raw"}', "not supported"),
         ('{"op": "publish", "topic": "/a", "msg": [1]}', "must be an object"),
         ('{"op": "set_level", "level": "debug"}', "valid levels"),

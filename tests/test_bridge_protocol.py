@@ -12,6 +12,14 @@ from hrieval.server import protocol, security
 from hrieval.server.static import StaticSite, content_type
 
 
+def _nested(levels: int) -> dict:
+    """An object ``levels`` deep: {"a": {"a": ... {} }}."""
+    value: dict = {}
+    for _ in range(levels - 1):
+        value = {"a": value}
+    return value
+
+
 @pytest.mark.parametrize(
     "message",
     [
@@ -59,8 +67,18 @@ def test_every_op_accepts_what_real_clients_send(message):
         ({"op": "publish", "topic": "/a", "msg": {}, "latch": 1}, "'latch' must be a boolean"),
         ({"op": "subscribe", "topic": "/a", "throttle_rate": True}, "must be an integer"),
         ({"op": "subscribe", "topic": "/a", "throttle_rate": 1.5}, "must be an integer"),
-        ({"op": "subscribe", "topic": "/a", "fragment_size": 0}, "> 0"),
-        ({"op": "subscribe", "topic": ""}, "1..1024"),
+        ({"op": "subscribe", "topic": "/a", "fragment_size": 0}, "'fragment_size' must be in 1.."),
+        ({"op": "subscribe", "topic": ""}, "1..256"),
+        ({"op": "subscribe", "topic": "/" + "a" * 256}, "1..256"),
+        ({"op": "advertise", "topic": "/a", "type": "t" * 129}, "'type' must be at most 128"),
+        ({"op": "subscribe", "topic": "/a", "queue_length": 2**63}, "'queue_length' must be in 0..10000"),
+        ({"op": "subscribe", "topic": "/a", "throttle_rate": 10**400}, "'throttle_rate' must be in 0..3600000"),
+        ({"op": "call_service", "service": "/s", "timeout": 10**400}, "'timeout' must be in 0..3600"),
+        ({"op": "call_service", "service": "/s", "timeout": -1.0}, "'timeout' must be in 0..3600"),
+        ({"op": "publish", "topic": "/a", "msg": {"x": 10**400}}, "'msg.x' is an integer outside"),
+        ({"op": "publish", "topic": "/a", "msg": {"v": [1, 2**64]}}, r"'msg.v\[1\]' is an integer outside"),
+        ({"op": "call_service", "service": "/s", "args": _nested(101)}, "'args' is nested"),
+        ({"op": "fragment", "id": "f", "data": "", "num": 2, "total": 2}, "'num' is 2, outside 0..total-1"),
         ({"op": "subscribe", "topic": "/a\n"}, "whitespace"),
         ({"op": "call_service", "service": "/s", "timeout": "soon"}, "must be an integer or a number"),
         ({"op": "fragment", "id": "f", "data": "", "num": 3, "total": 2}, "outside"),
@@ -70,6 +88,7 @@ def test_every_op_accepts_what_real_clients_send(message):
     ],
 )
 def test_validation_messages_say_what_is_wrong(message, fragment):
+    # (the num == total case catches the mutant `0 <= num <= total` that survived the earlier suite)
     with pytest.raises(protocol.ProtocolError, match=fragment):
         protocol.validate(message)
 
@@ -108,13 +127,29 @@ def test_fragments_split_and_reassemble_in_any_order():
 
 
 def test_fragment_buffer_is_bounded():
-    buffer = protocol.FragmentBuffer(max_bytes=50, max_pending=2)
-    with pytest.raises(protocol.ProtocolError, match="exceeds 50 bytes"):
-        buffer.add({"id": "a", "data": "x" * 60, "num": 0, "total": 2})
+    buffer = protocol.FragmentBuffer(max_bytes=200, max_pending=2)
+    with pytest.raises(protocol.ProtocolError, match="exceeds 200 bytes"):
+        buffer.add({"id": "a", "data": "x" * 140, "num": 0, "total": 2})
+    assert buffer.pending_bytes == 0
     buffer.add({"id": "b", "data": "x", "num": 0, "total": 2})
     buffer.add({"id": "c", "data": "x", "num": 0, "total": 2})
     with pytest.raises(protocol.ProtocolError, match="pending"):
         buffer.add({"id": "d", "data": "x", "num": 0, "total": 2})
+
+
+def test_fragment_data_counts_utf8_bytes_and_per_fragment_overhead():
+    overhead = protocol.FRAGMENT_OVERHEAD_BYTES
+    buffer = protocol.FragmentBuffer(max_bytes=10 * overhead)
+    buffer.add({"id": "u", "data": "é" * 10, "num": 0, "total": 3})  # 10 characters, 20 UTF-8 bytes
+    assert buffer.pending_bytes == 20 + overhead
+    buffer.add({"id": "u", "data": "é" * 5, "num": 0, "total": 3})  # a resent part replaces the old one
+    assert buffer.pending_bytes == 10 + overhead
+    # Empty fragments are not free: nine more exhaust a cap of ten overheads.
+    with pytest.raises(protocol.ProtocolError, match="exceeds"):
+        for i in range(9):
+            buffer.add({"id": f"e{i}", "data": "", "num": 0, "total": 2})
+    buffer.clear()
+    assert buffer.pending_bytes == 0
 
 
 def test_ros_time_conventions():

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import http.client
 import threading
+import time
 
 import pytest
 from websockets.exceptions import ConnectionClosed, InvalidStatus
@@ -191,8 +192,9 @@ def test_flood_is_rate_limited_while_another_client_keeps_receiving():
         assert bridge.stats().rate_limited >= 250
 
 
-def test_slow_client_is_dropped_and_others_keep_receiving():
-    limits = {"max_send_queue_messages": 40, "max_send_queue_bytes": 1 << 20}
+def test_slow_client_is_shed_then_dropped_when_stalled_and_others_keep_receiving():
+    stall_s = 1.0
+    limits = {"max_send_queue_messages": 40, "max_send_queue_bytes": 1 << 20, "send_stall_timeout_s": stall_s}
     with (
         running_bridge(**limits) as bridge,
         lazy_reader(bridge) as slow,
@@ -204,14 +206,20 @@ def test_slow_client_is_dropped_and_others_keep_receiving():
         fast.barrier()
         payload = "z" * 32_000
         sent = 0
-        # Loopback kernel buffers absorb a few MB before the bridge's own queue fills up.
-        while bridge.stats().dropped_clients == 0 and sent < 1000:
+        # Loopback kernel buffers absorb a few MB before the bridge's own queue fills up. Then the slow
+        # client's oldest messages are shed; it is dropped only once it took no frame for stall_s.
+        first_shed_s = None
+        while bridge.stats().dropped_clients == 0 and sent < 3000:
             for _ in range(10):
                 bridge.publish("/stream", {"i": sent, "data": payload})
                 sent += 1
             got = [fast.recv_op("publish")["msg"]["i"] for _ in range(10)]
             assert got == list(range(sent - 10, sent))  # the fast client is never held back
-        assert bridge.stats().dropped_clients == 1 and sent < 1000
+            if first_shed_s is None and bridge.stats().shed > 0:
+                first_shed_s = time.monotonic()
+            time.sleep(0.01)
+        assert bridge.stats().dropped_clients == 1 and first_shed_s is not None
+        assert time.monotonic() - first_shed_s >= stall_s * 0.5  # shed for a while before the drop
         bridge.publish("/stream", {"i": "after"})
         assert fast.recv_op("publish")["msg"]["i"] == "after"
         assert bridge.stats().clients == 1

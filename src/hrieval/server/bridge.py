@@ -38,7 +38,7 @@ from typing import Any, TypeVar
 
 from hrieval.errors import MissingDependencyError, ServerError
 from hrieval.server import protocol, security
-from hrieval.server.broker import Broker, LocalSubscription, ServiceHandler
+from hrieval.server.broker import Broker, Limits, LocalSubscription, ServiceHandler
 from hrieval.server.callbacks import CallbackThread
 from hrieval.server.config import BridgeConfig, BridgeStats
 from hrieval.server.handshake import HandshakeGate
@@ -157,6 +157,15 @@ class BridgeServer:
             self._executor,
             service_timeout_s=cfg.service_timeout_s,
             check_token=lambda mac: security.token_matches(mac, self._token),
+            limits=Limits(
+                subscriptions_per_client=cfg.max_subscriptions_per_client,
+                topics_per_client=cfg.max_topics_per_client,
+                services_per_client=cfg.max_services_per_client,
+                topics=cfg.max_topics,
+                services=cfg.max_services,
+                param_bytes=cfg.max_param_bytes,
+                params_total_bytes=cfg.max_params_total_bytes,
+            ),
         )
         try:
             sessions = Sessions(
@@ -345,6 +354,7 @@ class BridgeServer:
                 topics=len(broker.topic_types()),
                 services=len(broker.services),
                 published=broker.published,
+                shed=broker.shed(),
                 callback_dropped=self._callbacks.dropped if self._callbacks else 0,
                 **self._counts,
             )

@@ -82,6 +82,20 @@ class _Pending:
     provider: Client
     service: str
     timer: asyncio.TimerHandle
+    caller: Client | None = None
+
+
+@dataclass(frozen=True)
+class Limits:
+    """What one client, and all of them together, may register (see :class:`~hrieval.server.config.BridgeConfig`)."""
+
+    subscriptions_per_client: int = 1000
+    topics_per_client: int = 256
+    services_per_client: int = 256
+    topics: int = 2048
+    services: int = 2048
+    param_bytes: int = 64 << 10
+    params_total_bytes: int = 512 << 10
 
 
 class Broker:
@@ -94,18 +108,25 @@ class Broker:
         *,
         service_timeout_s: float,
         check_token: Callable[[str], bool],
+        limits: Limits | None = None,
     ) -> None:
+        self.limits = limits = limits or Limits()
         self._loop = loop
         self._executor = executor
         self._service_timeout_s = service_timeout_s
         self._check_token = check_token
         self.topics: dict[str, _Topic] = {}
         self.services: dict[str, _Service] = {}
-        self.params: dict[str, str] = {}
+        self.params = rosapi.ParamStore(max_value_bytes=limits.param_bytes, max_total_bytes=limits.params_total_bytes)
         self.clients: set[Client] = set()
         self._pending: dict[str, _Pending] = {}
         self._call_ids = itertools.count(1)
         self.published = 0
+        self._shed_by_gone = 0
+
+    def shed(self) -> int:
+        """Topic messages shed from full send queues, over every client so far."""
+        return self._shed_by_gone + sum(c.shed for c in self.clients)
 
     # --- registry views (rosapi.Registry) ----------------------------------------------------------------
 
@@ -127,9 +148,21 @@ class Broker:
         """The in-process side will publish ``name``: list it (with its type) from now on."""
         self._topic(name, type_).local_publisher = True
 
-    def _topic(self, name: str, type_: str = "", *, id: Any = None) -> _Topic:
-        topic = self.topics.setdefault(name, _Topic())
-        if type_:
+    def _topic(self, name: str, type_: str = "", *, id: Any = None, by_client: bool = False) -> _Topic:
+        """The topic ``name``, created if new (a client op may not create more than ``limits.topics``).
+
+        Raises :class:`~protocol.ProtocolError`, with nothing changed, on a type conflict or past the limit.
+        """
+        topic = self.topics.get(name)
+        if topic is None:
+            if by_client and len(self.topics) >= self.limits.topics:
+                raise protocol.ProtocolError(
+                    f"topic {name[:80]!r} refused: the bridge already has {len(self.topics)} topics "
+                    f"(limit {self.limits.topics})",
+                    id=id,
+                )
+            topic = self.topics[name] = _Topic(type=type_)
+        elif type_:
             if not protocol.same_type(topic.type, type_):
                 raise protocol.ProtocolError(f"topic {name!r} already has type {topic.type!r}, not {type_!r}", id=id)
             topic.type = topic.type or type_
@@ -142,7 +175,10 @@ class Broker:
 
     def publish(self, name: str, msg_json: str, *, latch: bool, owner: Client | None, type_: str = "") -> None:
         """Fan one message out to every subscriber of ``name`` (and keep it if ``latch``)."""
-        topic = self._topic(name, type_)
+        if owner is not None and not latch and name not in self.topics:
+            self.published += 1  # nobody listens, and an idle topic is not kept
+            return
+        topic = self._topic(name, type_, by_client=owner is not None)
         if owner is None:
             topic.local_publisher = True
         env = Envelope(name, msg_json)
@@ -179,7 +215,9 @@ class Broker:
         if name in self.services and self.services[name].kind == "local":
             del self.services[name]
 
-    def call(self, name: str, args: Any, reply: Reply, *, timeout_s: float | None = None) -> None:
+    def call(
+        self, name: str, args: Any, reply: Reply, *, timeout_s: float | None = None, caller: Client | None = None
+    ) -> None:
         """Call a service (rosapi, in-process or client-provided); ``reply`` is called exactly once."""
         timeout_s = self._service_timeout_s if timeout_s is None else timeout_s
         if args is None:
@@ -191,6 +229,8 @@ class Broker:
                 return
             try:
                 reply(True, rosapi.SERVICES[rosapi_name][1](self, args))
+            except rosapi.ParamError as exc:
+                reply(False, str(exc))
             except Exception as exc:  # a rosapi bug must not take the bridge down
                 log.exception("rosapi service %s failed", name)
                 reply(False, f"{name} failed: {exc}")
@@ -207,7 +247,7 @@ class Broker:
             assert service.provider is not None
             call_id = f"hrieval_call:{next(self._call_ids)}"
             timer = self._loop.call_later(timeout_s, self._expire, call_id, timeout_s)
-            self._pending[call_id] = _Pending(reply, service.provider, name, timer)
+            self._pending[call_id] = _Pending(reply, service.provider, name, timer, caller)
             service.provider.send(protocol.call_service_frame(name, args, id=call_id))
 
     async def _call_local(self, name: str, handler: ServiceHandler, args: Any, reply: Reply, timeout_s: float) -> None:
@@ -250,6 +290,8 @@ class Broker:
     def remove_client(self, client: Client) -> None:
         """Forget everything a disconnected client had: subscriptions, publishers, latches, services."""
         client.closed = True
+        if client in self.clients:
+            self._shed_by_gone += client.shed
         self.clients.discard(client)
         for name, delivery in client.subs.items():
             delivery.close()
@@ -265,9 +307,16 @@ class Broker:
                 topic.latched = topic.latched_owner = None
         for name in list(client.services):
             self._drop_service(name)
+        for call_id, pending in list(self._pending.items()):
+            if pending.caller is client:  # nobody is left to answer
+                pending.timer.cancel()
+                del self._pending[call_id]
         for name in list(client.subs) + list(client.advertised):
             self._forget_if_idle(name)
         client.subs.clear()
+        client.advertised.clear()
+        client.subscription_ids = 0
+        client.fragments.clear()
 
     def handle(self, client: Client, message: dict[str, Any]) -> None:
         """Apply one validated client message; raises :class:`~protocol.ProtocolError` on bad requests."""
@@ -295,7 +344,13 @@ class Broker:
         log.debug("client %d status: %s", client.id, m.get("msg"))
 
     def _op_advertise(self, client: Client, m: dict[str, Any]) -> None:
-        topic = self._topic(m["topic"], m["type"], id=m.get("id"))
+        if m["topic"] not in client.advertised and len(client.advertised) >= self.limits.topics_per_client:
+            raise protocol.ProtocolError(
+                f"advertise {m['topic'][:80]!r} refused: this client already advertises "
+                f"{len(client.advertised)} topics (limit {self.limits.topics_per_client})",
+                id=m.get("id"),
+            )
+        topic = self._topic(m["topic"], m["type"], id=m.get("id"), by_client=True)
         topic.publishers.add(client)
         client.advertised[m["topic"]] = bool(m.get("latch"))
 
@@ -315,19 +370,34 @@ class Broker:
         self.publish(name, protocol.encode_json(m["msg"]), latch=bool(latch), owner=client)
 
     def _op_subscribe(self, client: Client, m: dict[str, Any]) -> None:
-        name = m["topic"]
-        topic = self._topic(name, m.get("type") or "", id=m.get("id"))
+        name, sub_id = m["topic"], m.get("id")
+        delivery = client.subs.get(name)
+        limits = self.limits
+        if delivery is None and len(client.subs) >= limits.topics_per_client:
+            raise protocol.ProtocolError(
+                f"subscribe to {name[:80]!r} refused: this client already subscribes to {len(client.subs)} "
+                f"topics (limit {limits.topics_per_client})",
+                id=sub_id,
+            )
+        if (delivery is None or sub_id not in delivery.by_id) and client.subscription_ids >= (
+            limits.subscriptions_per_client
+        ):
+            raise protocol.ProtocolError(
+                f"subscribe to {name[:80]!r} refused: this client already holds {client.subscription_ids} "
+                f"subscription ids (limit {limits.subscriptions_per_client}); unsubscribe first",
+                id=sub_id,
+            )
+        topic = self._topic(name, m.get("type") or "", id=sub_id, by_client=True)
         options = SubOptions(
             throttle_rate_ms=m.get("throttle_rate") or 0,
             queue_length=m.get("queue_length") or 0,
             compression=m.get("compression") or "none",
             fragment_size=m.get("fragment_size"),
         )
-        delivery = client.subs.get(name)
         if delivery is None:
             delivery = client.subs[name] = TopicDelivery(client, name, self._loop)
             topic.sinks[client] = delivery
-        delivery.add(m.get("id"), options)
+        delivery.add(sub_id, options)
         if topic.latched is not None:
             delivery.deliver(topic.latched)
 
@@ -349,6 +419,19 @@ class Broker:
         name = m["service"]
         if rosapi.resolve(name) is not None or self.services.get(name, _Service("", "client")).kind == "local":
             raise protocol.ProtocolError(f"service {name!r} is provided by the bridge itself", id=m.get("id"))
+        if name not in client.services and len(client.services) >= self.limits.services_per_client:
+            raise protocol.ProtocolError(
+                f"advertise_service {name[:80]!r} refused: this client already provides {len(client.services)} "
+                f"services (limit {self.limits.services_per_client})",
+                id=m.get("id"),
+            )
+        clients_services = sum(s.kind == "client" for s in self.services.values())
+        if name not in self.services and clients_services >= self.limits.services:
+            raise protocol.ProtocolError(
+                f"advertise_service {name[:80]!r} refused: the bridge already has {clients_services} client "
+                f"services (limit {self.limits.services})",
+                id=m.get("id"),
+            )
         if name in self.services:
             log.info("service %s: client %d replaces its previous provider", name, client.id)
             self._drop_service(name)
@@ -373,8 +456,9 @@ class Broker:
                 frame = protocol.service_response_frame(name, f"unencodable response: {exc}", result=False, id=call_id)
             client.send(frame)
 
-        timeout = m.get("timeout")
-        self.call(name, m.get("args"), reply, timeout_s=timeout if timeout and timeout > 0 else None)
+        timeout = m.get("timeout")  # validated: a finite number in protocol.FIELD_RANGES["timeout"]
+        timeout_s = float(timeout) if timeout and timeout > 0 else None
+        self.call(name, m.get("args"), reply, timeout_s=timeout_s, caller=client)
 
     def _op_service_response(self, client: Client, m: dict[str, Any]) -> None:
         pending = self._pending.get(m["id"])

@@ -1,8 +1,11 @@
 """Per-client state of the bridge: the bounded outgoing queue and the per-topic delivery policy.
 
 Each WebSocket client owns one :class:`Client`: a FIFO of frames drained by its own writer task, so a slow
-client only ever delays itself. The queue is bounded by a message count and a byte size; past either bound
-the client is dropped (its connection aborted), not allowed to grow memory or stall the others.
+client only ever delays itself. The queue is bounded by a message count and a byte size. Past either bound
+the oldest waiting message of the same topic is shed (else of the topic with the most waiting), as
+rosbridge's ``queue_length`` does, so a client that falls behind a fast stream gets the newest messages and
+stays connected. Only when nothing can be shed (the queue holds service replies, status or fragments) is
+the client dropped (its connection aborted), never allowed to grow memory or stall the others.
 
 A client's subscriptions to one topic share one :class:`TopicDelivery` (as in rosbridge: one delivery per
 client and topic, whatever the number of ``subscribe`` ids), which applies ``throttle_rate`` and
@@ -25,7 +28,7 @@ from __future__ import annotations
 import asyncio
 import itertools
 import time
-from collections import deque
+from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -98,6 +101,8 @@ class QueueLimits:
     """Frames waiting to be written."""
     max_bytes: int
     """Bytes waiting to be written."""
+    stall_s: float = 10.0
+    """A full queue from which no frame was taken for this long drops the client."""
 
 
 @dataclass(eq=False)
@@ -137,6 +142,12 @@ class Client:
     queued_messages: int = 0
     queued_bytes: int = 0
     sent_messages: int = 0
+    shed: int = 0
+    """Topic messages shed because the send queue was full."""
+    subscription_ids: int = 0
+    """Subscription ids held over all topics (bounded by the broker)."""
+    progress_s: float = 0.0
+    """Monotonic time the writer last took a frame, or the queue last became non-empty."""
     _out: deque[_Entry] = field(default_factory=deque)
     _by_topic: dict[str, deque[_Entry]] = field(default_factory=dict)
 
@@ -152,30 +163,59 @@ class Client:
             entry = _Entry(frame.encode("utf-8"), True, topic)
         else:
             entry = _Entry(frame, isinstance(frame, TextFrame), topic)
-        if topic is not None and queue_length > 0:
-            waiting = self._by_topic.setdefault(topic, deque())
-            while len(waiting) >= queue_length:
-                old = waiting.popleft()
-                old.alive, old.data = False, None
-                self.queued_messages -= 1
-                self.queued_bytes -= old.size
+        if topic is not None:
+            waiting = self._by_topic.get(topic)
+            if waiting is None:
+                waiting = self._by_topic[topic] = deque()
+            if queue_length > 0:
+                while len(waiting) >= queue_length:
+                    self._discard(waiting.popleft())
             waiting.append(entry)
+        if self.queued_messages == 0:
+            self.progress_s = time.monotonic()
         self._out.append(entry)
         self.queued_messages += 1
         self.queued_bytes += entry.size
-        if self.queued_messages > self.limits.max_messages or self.queued_bytes > self.limits.max_bytes:
-            reason = (
-                f"send queue overflow ({self.queued_messages} messages, {self.queued_bytes} bytes; limits "
-                f"{self.limits.max_messages} messages, {self.limits.max_bytes} bytes)"
-            )
-            self.closed = True
-            self._out.clear()
-            self._by_topic.clear()
-            self.abort(reason, True)
-            return
-        if len(self._out) > 2 * self.limits.max_messages:  # entries dropped by queue_length pile up
+        limits = self.limits
+        if self.queued_messages > limits.max_messages or self.queued_bytes > limits.max_bytes:
+            stalled_s = time.monotonic() - self.progress_s
+            if stalled_s > limits.stall_s:
+                self._overflow(f"it took no frame for {stalled_s:.1f} s")
+                return
+        while self.queued_messages > limits.max_messages or self.queued_bytes > limits.max_bytes:
+            if not self._shed_one(topic):
+                self._overflow("no topic message is left to shed")
+                return
+        if len(self._out) > 2 * limits.max_messages:  # entries shed or dropped by queue_length pile up
             self._out = deque(e for e in self._out if e.alive)
         self.wakeup.set()
+
+    def _discard(self, old: _Entry) -> None:
+        old.alive, old.data = False, None
+        self.queued_messages -= 1
+        self.queued_bytes -= old.size
+
+    def _shed_one(self, topic: str | None) -> bool:
+        """Shed the oldest waiting message of ``topic`` if it has another one waiting (the newest stays),
+        else the oldest of the topic with the most waiting; ``False`` when no topic message waits."""
+        waiting = self._by_topic.get(topic) if topic is not None else None
+        if waiting is None or len(waiting) < 2:
+            waiting = max(self._by_topic.values(), key=len, default=None)
+        if not waiting:
+            return False
+        self._discard(waiting.popleft())
+        self.shed += 1
+        return True
+
+    def _overflow(self, why: str) -> None:
+        reason = (
+            f"send queue full ({self.queued_messages} messages, {self.queued_bytes} bytes; limits "
+            f"{self.limits.max_messages} messages, {self.limits.max_bytes} bytes) and {why}"
+        )
+        self.closed = True
+        self._out.clear()
+        self._by_topic.clear()
+        self.abort(reason, True)
 
     def pop(self) -> tuple[bytes, bool] | None:
         """Next frame to write as (data, is_text), or ``None`` when the queue is empty."""
@@ -183,10 +223,13 @@ class Client:
             entry = self._out.popleft()
             if not entry.alive or entry.data is None:
                 continue
+            self.progress_s = time.monotonic()
             if entry.topic is not None:
                 waiting = self._by_topic.get(entry.topic)
                 if waiting and waiting[0] is entry:
                     waiting.popleft()
+                    if not waiting:
+                        del self._by_topic[entry.topic]
             self.queued_messages -= 1
             self.queued_bytes -= entry.size
             return entry.data, entry.text
@@ -213,14 +256,23 @@ class SubOptions:
 
 
 class TopicDelivery:
-    """Delivery of one topic to one client: merged options, throttle state, throttle queue."""
+    """Delivery of one topic to one client: merged options, throttle state, throttle queue.
+
+    Adding or replacing a subscription id costs O(1) whatever the number of ids: the merged options are
+    kept from counts of each option value, and recomputed over the distinct values only when the extreme
+    one goes away.
+    """
 
     def __init__(self, client: Client, topic: str, loop: asyncio.AbstractEventLoop) -> None:
         self.client = client
         self.topic = topic
         self._loop = loop
         self.by_id: dict[Any, SubOptions] = {}
-        self._order: list[Any] = []
+        """Subscription id -> its options, oldest first (the latest one sets the compression)."""
+        self._throttles: Counter[int] = Counter()
+        self._queues: Counter[int] = Counter()
+        self._fragments: Counter[int] = Counter()
+        self._throttle_ms = 0
         self._throttle_s = 0.0
         self._queue_length = 0
         self._compression: Compression = "none"
@@ -231,27 +283,36 @@ class TopicDelivery:
 
     def add(self, sub_id: Any, options: SubOptions) -> None:
         """Add (or replace) the subscription ``sub_id``."""
-        if sub_id in self.by_id:
-            self._order.remove(sub_id)
+        old = self.by_id.pop(sub_id, None)
+        stale = False
+        if old is not None:
+            stale = self._count(old, -1)
+        else:
+            self.client.subscription_ids += 1
         self.by_id[sub_id] = options
-        self._order.append(sub_id)
-        self._merge()
+        self._count(options, +1)
+        self._merge(None if stale or len(self.by_id) == 1 else options)
 
     def remove(self, sub_id: Any) -> bool:
         """Remove one subscription; ``True`` when none is left (the delivery should be discarded)."""
-        if sub_id in self.by_id:
-            del self.by_id[sub_id]
-            self._order.remove(sub_id)
+        old = self.by_id.pop(sub_id, None)
+        if old is not None:
+            self.client.subscription_ids -= 1
+            if self._count(old, -1) and self.by_id:
+                self._merge(None)
         if self.by_id:
-            self._merge()
+            self._compression = next(reversed(self.by_id.values())).compression
             return False
         self.close()
         return True
 
     def remove_all(self) -> bool:
         """Remove every subscription (an ``unsubscribe`` without id); always ``True``."""
+        self.client.subscription_ids -= len(self.by_id)
         self.by_id.clear()
-        self._order.clear()
+        self._throttles.clear()
+        self._queues.clear()
+        self._fragments.clear()
         self.close()
         return True
 
@@ -262,14 +323,43 @@ class TopicDelivery:
             self._timer = None
         self._pending.clear()
 
-    def _merge(self) -> None:
-        opts = [self.by_id[i] for i in self._order]
-        self._throttle_s = min(o.throttle_rate_ms for o in opts) / 1000.0
-        self._queue_length = max(o.queue_length for o in opts)
-        self._compression = opts[-1].compression
-        sizes = [o.fragment_size for o in opts if o.fragment_size]
-        self._fragment_size = min(sizes) if sizes else None
-        self._pending = deque(self._pending, maxlen=self._queue_length or None)
+    def _count(self, options: SubOptions, sign: int) -> bool:
+        """Count ``options`` in (+1) or out (-1); ``True`` when a merged (extreme) value lost its last id."""
+        stale = False
+        for counter, value, merged in (
+            (self._throttles, options.throttle_rate_ms, self._throttle_ms),
+            (self._queues, options.queue_length, self._queue_length),
+            (self._fragments, options.fragment_size, self._fragment_size),
+        ):
+            if value is None:
+                continue
+            counter[value] += sign
+            if counter[value] <= 0:
+                del counter[value]
+                stale = stale or value == merged
+        return stale
+
+    def _merge(self, added: SubOptions | None) -> None:
+        """Smallest throttle, largest queue, smallest fragment size, the latest compression.
+
+        With ``added``, in O(1) from the current values; with ``None``, over the distinct values.
+        """
+        if added is None:
+            throttle_ms = _extreme(self._throttles, min, default=0)
+            queue_length = _extreme(self._queues, max, default=0)
+            fragment_size = _extreme(self._fragments, min, default=None)
+        else:
+            throttle_ms = min(self._throttle_ms, added.throttle_rate_ms)
+            queue_length = max(self._queue_length, added.queue_length)
+            fragment_size = self._fragment_size
+            if added.fragment_size is not None:
+                fragment_size = min(fragment_size or added.fragment_size, added.fragment_size)
+        self._throttle_ms, self._throttle_s = throttle_ms, throttle_ms / 1000.0
+        if queue_length != self._queue_length:
+            self._pending = deque(self._pending, maxlen=queue_length or None)
+        self._queue_length = queue_length
+        self._fragment_size = fragment_size
+        self._compression = next(reversed(self.by_id.values())).compression
 
     def deliver(self, env: Envelope) -> None:
         """Hand one message to the client, subject to throttle and queue length."""
@@ -305,3 +395,12 @@ class TopicDelivery:
                 self.client.send(part)
             return
         self.client.send(frame, topic=self.topic, queue_length=self._queue_length)
+
+
+def _extreme(counter: Counter[int], pick: Callable[..., int], *, default: int | None) -> Any:
+    """``pick`` (min or max) of the counted values; one value when all ids agree, as they usually do."""
+    if not counter:
+        return default
+    if len(counter) == 1:
+        return next(iter(counter))
+    return pick(counter)

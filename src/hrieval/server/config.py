@@ -33,9 +33,26 @@ class BridgeConfig:
     rate_burst: int = 4000
     """Inbound burst per client (token bucket size)."""
     max_send_queue_messages: int = 1000
-    """A client with more frames than this waiting to be written is dropped."""
+    """Frames waiting to be written to one client; past it the oldest waiting message of a topic is shed
+    (the client is dropped only when no topic message is left to shed)."""
     max_send_queue_bytes: int = 8 << 20
-    """A client with more bytes than this waiting to be written is dropped."""
+    """Bytes waiting to be written to one client; past it topic messages are shed as above."""
+    max_subscriptions_per_client: int = 1000
+    """Subscription ids one client may hold (over all topics); past it ``subscribe`` gets a status error."""
+    max_topics_per_client: int = 256
+    """Topics one client may advertise, and topics it may subscribe to (each); past it a status error."""
+    max_services_per_client: int = 256
+    """Services one client may provide; past it ``advertise_service`` gets a status error."""
+    max_topics: int = 2048
+    """Topics the bridge knows at once; a client op that would add one more gets a status error."""
+    max_services: int = 2048
+    """Client-provided services the bridge knows at once; past it ``advertise_service`` is refused."""
+    max_param_bytes: int = 64 << 10
+    """Largest ``/rosapi/set_param`` value (UTF-8 JSON bytes); a larger one fails the call."""
+    max_params_total_bytes: int = 512 << 10
+    """All parameter names and values together; a ``set_param`` beyond it fails the call."""
+    send_stall_timeout_s: float = 10.0
+    """A client whose send queue is full and that took no frame for this long is dropped (it stopped reading)."""
     service_timeout_s: float = 10.0
     """A service call not answered within this time fails (a caller's ``timeout`` overrides it)."""
     auth_timeout_s: float = 10.0
@@ -72,6 +89,14 @@ class BridgeConfig:
             "rate_burst",
             "max_send_queue_messages",
             "max_send_queue_bytes",
+            "max_subscriptions_per_client",
+            "max_topics_per_client",
+            "max_services_per_client",
+            "max_topics",
+            "max_services",
+            "max_param_bytes",
+            "max_params_total_bytes",
+            "send_stall_timeout_s",
             "service_timeout_s",
             "auth_timeout_s",
             "callback_queue_size",
@@ -104,5 +129,7 @@ class BridgeStats:
     """Inbound messages dropped by the rate limit."""
     dropped_clients: int
     """Clients dropped for a full send queue or failed authentication."""
+    shed: int
+    """Topic messages not sent to a client because its send queue was full (the oldest of a topic first)."""
     callback_dropped: int
     """Messages not delivered to in-process callbacks because their queue was full."""

@@ -72,7 +72,25 @@ _FIELDS: Final[dict[str, tuple[dict[str, tuple[type, ...]], dict[str, tuple[type
 #: Every op a client may send.
 OPS: Final = tuple(_FIELDS)
 _NAME_FIELDS: Final = ("topic", "service")
-_MAX_NAME_CHARS: Final = 1024
+#: Longest topic or service name, in characters.
+MAX_NAME_CHARS: Final = 256
+#: Longest message or service type name (``geometry_msgs/PoseStamped``), in characters.
+MAX_TYPE_CHARS: Final = 128
+#: Deepest nesting of objects and arrays in a message, its service args or its response values.
+MAX_DEPTH: Final = 100
+#: Integers in a message must fit a ROS integer type: int64 or uint64.
+INT_RANGE: Final = (-(1 << 63), (1 << 64) - 1)
+#: Inclusive bounds of the numeric fields (field -> (low, high)); the units are rosbridge's.
+FIELD_RANGES: Final[dict[str, tuple[float, float]]] = {
+    "throttle_rate": (0, 3_600_000),  # ms: one hour
+    "queue_length": (0, 10_000),
+    "queue_size": (0, 10_000),
+    "fragment_size": (1, 1 << 30),
+    "timeout": (0, 3600),  # s
+    "num": (0, 1 << 20),
+    "total": (1, 1 << 20),
+}
+_PAYLOAD_FIELDS: Final = {"publish": "msg", "call_service": "args", "service_response": "values"}
 
 
 class ProtocolError(ValueError):
@@ -120,12 +138,17 @@ def validate(message: Mapping[str, Any]) -> None:
     for name in _NAME_FIELDS:
         if name in message:
             check_name(op, name, message[name], msg_id)
-    for name in ("throttle_rate", "queue_length", "fragment_size", "queue_size"):
+    if isinstance(message.get("type"), str) and len(message["type"]) > MAX_TYPE_CHARS:
+        raise ProtocolError(f"op {op!r}: field 'type' must be at most {MAX_TYPE_CHARS} characters", id=msg_id)
+    for name, (low, high) in FIELD_RANGES.items():
         value = message.get(name)
-        if value is not None and value < 0:
-            raise ProtocolError(f"op {op!r}: field {name!r} must be >= 0, got {value}", id=msg_id)
-    if message.get("fragment_size") == 0:
-        raise ProtocolError(f"op {op!r}: field 'fragment_size' must be > 0", id=msg_id)
+        # Compared as Python numbers: an integer beyond float range is still ordered, never converted.
+        if value is not None and not low <= value <= high:
+            shown = value if len(str(value)) <= 24 else f"{str(value)[:20]}..."
+            raise ProtocolError(f"op {op!r}: field {name!r} must be in {low}..{high}, got {shown}", id=msg_id)
+    payload = _PAYLOAD_FIELDS.get(op)
+    if payload is not None and payload in message:
+        check_payload(op, payload, message[payload], msg_id)
     if op == "subscribe":
         compression = message.get("compression") or "none"
         if compression not in COMPRESSIONS:
@@ -136,7 +159,32 @@ def validate(message: Mapping[str, Any]) -> None:
     if op == "set_level" and message["level"] not in LEVELS:
         raise ProtocolError(f"unknown level {message['level']!r}; valid levels: {', '.join(LEVELS)}", id=msg_id)
     if op == "fragment" and not 0 <= message["num"] < message["total"]:
-        raise ProtocolError(f"fragment num {message['num']} outside [0, total={message['total']})", id=msg_id)
+        raise ProtocolError(
+            f"op 'fragment': field 'num' is {message['num']}, outside 0..total-1 (total={message['total']})", id=msg_id
+        )
+
+
+def check_payload(op: str, field: str, value: Any, msg_id: str | int | None = None) -> None:
+    """Reject a message body nested deeper than :data:`MAX_DEPTH` or holding an integer no ROS type holds.
+
+    Iterative, so a deep body cannot exhaust the stack here; the error names the field's path.
+    """
+    low, high = INT_RANGE
+    stack: list[tuple[Any, int, str]] = [(value, 1, field)]
+    while stack:
+        item, depth, path = stack.pop()
+        if isinstance(item, dict):
+            if depth > MAX_DEPTH:
+                raise ProtocolError(f"op {op!r}: field {field!r} is nested deeper than {MAX_DEPTH} levels", id=msg_id)
+            stack.extend((v, depth + 1, f"{path}.{k}") for k, v in item.items())
+        elif isinstance(item, list):
+            if depth > MAX_DEPTH:
+                raise ProtocolError(f"op {op!r}: field {field!r} is nested deeper than {MAX_DEPTH} levels", id=msg_id)
+            stack.extend((v, depth + 1, f"{path}[{i}]") for i, v in enumerate(item))
+        elif isinstance(item, int) and not isinstance(item, bool) and not low <= item <= high:
+            raise ProtocolError(
+                f"op {op!r}: field {path[:200]!r} is an integer outside the int64/uint64 range", id=msg_id
+            )
 
 
 def _check_type(op: str, name: str, value: Any, types: tuple[type, ...], msg_id: str | int | None) -> None:
@@ -164,11 +212,11 @@ def check_name(op: str, field: str, name: object, msg_id: str | int | None = Non
     if (
         not isinstance(name, str)
         or not name
-        or len(name) > _MAX_NAME_CHARS
+        or len(name) > MAX_NAME_CHARS
         or any(c.isspace() or not c.isprintable() for c in name)
     ):
         raise ProtocolError(
-            f"op {op!r}: {field} name {name!r} must be 1..{_MAX_NAME_CHARS} printable characters without whitespace",
+            f"op {op!r}: {field} name {name!r} must be 1..{MAX_NAME_CHARS} printable characters without whitespace",
             id=msg_id,
         )
 
@@ -303,38 +351,72 @@ def _short_type(name: str) -> str:
 
 
 class FragmentBuffer:
-    """Reassembles inbound ``fragment`` messages of one client, with a cap on the bytes it holds."""
+    """Reassembles inbound ``fragment`` messages of one client, with a cap on the bytes it holds.
+
+    Every fragment costs its data's UTF-8 size plus :data:`FRAGMENT_OVERHEAD_BYTES` (so empty fragments are
+    not free), against ``max_bytes`` for all the client's pending messages together: the same cap as one
+    whole message, so fragmenting a message never lets it past the size limit.
+    """
 
     def __init__(self, *, max_bytes: int, max_pending: int = 16) -> None:
         self._max_bytes = max_bytes
         self._max_pending = max_pending
         self._parts: dict[str | int, dict[int, str]] = {}
         self._totals: dict[str | int, int] = {}
+        self._costs: dict[str | int, int] = {}
         self._bytes = 0
 
+    @property
+    def pending_bytes(self) -> int:
+        """Bytes (as counted against the cap) held for messages not yet complete."""
+        return self._bytes
+
     def add(self, message: Mapping[str, Any]) -> str | None:
-        """Store one fragment; return the whole JSON text once every part arrived, else ``None``."""
+        """Store one fragment (validated: ``0 <= num < total``); return the whole JSON text once every part
+        arrived, else ``None``."""
         frag_id, num, total, data = message["id"], message["num"], message["total"], message["data"]
         if frag_id not in self._parts:
             if len(self._parts) >= self._max_pending:
                 raise ProtocolError(f"more than {self._max_pending} fragmented messages pending", id=frag_id)
-            self._parts[frag_id], self._totals[frag_id] = {}, total
+            self._parts[frag_id], self._totals[frag_id], self._costs[frag_id] = {}, total, 0
         if self._totals[frag_id] != total:
             self._drop(frag_id)
             raise ProtocolError(f"fragment total changed within message {frag_id!r}", id=frag_id)
         parts = self._parts[frag_id]
-        self._bytes += len(data) - len(parts.get(num, ""))
+        old = parts.get(num)
+        cost = _fragment_cost(data) - (_fragment_cost(old) if old is not None else 0)
         parts[num] = data
+        self._costs[frag_id] += cost
+        self._bytes += cost
         if self._bytes > self._max_bytes:
             self._drop(frag_id)
-            raise ProtocolError(f"fragmented message exceeds {self._max_bytes} bytes", id=frag_id)
+            raise ProtocolError(
+                f"fragmented message exceeds {self._max_bytes} bytes (all pending fragments of this client, "
+                f"{FRAGMENT_OVERHEAD_BYTES} bytes counted per fragment besides its data)",
+                id=frag_id,
+            )
         if len(parts) < total:
             return None
         whole = "".join(parts[i] for i in range(total))
         self._drop(frag_id)
         return whole
 
+    def clear(self) -> None:
+        """Forget every pending message (the client left)."""
+        self._parts.clear()
+        self._totals.clear()
+        self._costs.clear()
+        self._bytes = 0
+
     def _drop(self, frag_id: str | int) -> None:
-        parts = self._parts.pop(frag_id, {})
+        self._parts.pop(frag_id, None)
         self._totals.pop(frag_id, None)
-        self._bytes -= sum(len(p) for p in parts.values())
+        self._bytes -= self._costs.pop(frag_id, 0)
+
+
+#: Bytes each inbound fragment counts against the size cap besides its data (its bookkeeping).
+FRAGMENT_OVERHEAD_BYTES: Final = 64
+
+
+def _fragment_cost(data: str) -> int:
+    return len(data.encode("utf-8", "surrogatepass")) + FRAGMENT_OVERHEAD_BYTES

@@ -18,10 +18,58 @@ from hrieval.server.protocol import ros_time, same_type
 NODE_NAME: Final = "/hrieval_bridge"
 
 
+class ParamError(ValueError):
+    """A ``set_param`` the parameter store refuses (too large); the call fails with this message."""
+
+
+class ParamStore:
+    """The in-memory parameter server: name -> JSON string, bounded per value and in total.
+
+    Parameters are global, as on a ROS parameter server: they outlive the client that set them, which is why
+    the store is bounded. Sizes are UTF-8 bytes; the total counts every name and value.
+    """
+
+    def __init__(self, *, max_value_bytes: int, max_total_bytes: int) -> None:
+        self.max_value_bytes = max_value_bytes
+        self.max_total_bytes = max_total_bytes
+        self._values: dict[str, str] = {}
+        self._sizes: dict[str, int] = {}
+        self.total_bytes = 0
+        """Bytes held now (names and values)."""
+
+    def get(self, name: str, default: str) -> str:
+        return self._values.get(name, default)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._values
+
+    def names(self) -> list[str]:
+        return sorted(self._values)
+
+    def set(self, name: str, value: str) -> None:
+        """Store ``value`` under ``name``; :class:`ParamError` (nothing changed) when a bound is exceeded."""
+        value_bytes = len(value.encode("utf-8", "surrogatepass"))
+        if value_bytes > self.max_value_bytes:
+            raise ParamError(f"parameter {name[:80]!r}: value of {value_bytes} bytes exceeds {self.max_value_bytes}")
+        size = len(name.encode("utf-8", "surrogatepass")) + value_bytes
+        total = self.total_bytes - self._sizes.get(name, 0) + size
+        if total > self.max_total_bytes:
+            raise ParamError(
+                f"parameter {name[:80]!r}: the parameter store would hold {total} bytes, over its "
+                f"{self.max_total_bytes}-byte limit; delete parameters first"
+            )
+        self._values[name], self._sizes[name], self.total_bytes = value, size, total
+
+    def delete(self, name: str) -> None:
+        if name in self._values:
+            del self._values[name]
+            self.total_bytes -= self._sizes.pop(name)
+
+
 class Registry(Protocol):
     """What the rosapi services read: the bridge's topics and services, and the parameters."""
 
-    params: dict[str, str]
+    params: ParamStore
 
     def topic_types(self) -> dict[str, str]:
         """Active topic -> message type ("" when unknown)."""
@@ -73,14 +121,14 @@ def _get_time(reg: Registry, args: dict[str, Any]) -> dict[str, Any]:
 def _get_param(reg: Registry, args: dict[str, Any]) -> dict[str, Any]:
     name = str(args.get("name", ""))
     default = args.get("default") or "null"
-    return {"value": reg.params.get(name, default)}
+    return {"value": reg.params.get(name, str(default))}
 
 
 def _set_param(reg: Registry, args: dict[str, Any]) -> dict[str, Any]:
     value = args.get("value", "null")
     if not isinstance(value, str):
         value = json.dumps(value)
-    reg.params[str(args.get("name", ""))] = value
+    reg.params.set(str(args.get("name", "")), value)
     return {}
 
 
@@ -89,12 +137,12 @@ def _has_param(reg: Registry, args: dict[str, Any]) -> dict[str, Any]:
 
 
 def _delete_param(reg: Registry, args: dict[str, Any]) -> dict[str, Any]:
-    reg.params.pop(str(args.get("name", "")), None)
+    reg.params.delete(str(args.get("name", "")))
     return {}
 
 
 def _get_param_names(reg: Registry, args: dict[str, Any]) -> dict[str, Any]:
-    return {"names": sorted(reg.params)}
+    return {"names": reg.params.names()}
 
 
 def resolve(name: str) -> str | None:

@@ -54,7 +54,7 @@ class Sessions:
         client = Client(
             id=next(self._ids),
             peer=str(ws.remote_address),
-            limits=QueueLimits(cfg.max_send_queue_messages, cfg.max_send_queue_bytes),
+            limits=QueueLimits(cfg.max_send_queue_messages, cfg.max_send_queue_bytes, cfg.send_stall_timeout_s),
             bucket=security.TokenBucket(rate_per_s=cfg.rate_msgs_per_s, burst=cfg.rate_burst),
             fragments=protocol.FragmentBuffer(max_bytes=cfg.max_message_bytes),
             authenticated=not self._token_required or security.token_matches(presented, self._token),
