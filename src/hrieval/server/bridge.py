@@ -355,6 +355,8 @@ class BridgeServer:
                 services=len(broker.services),
                 published=broker.published,
                 shed=broker.shed(),
+                pending_calls=broker.pending_calls(),
+                params_bytes=broker.params.total_bytes,
                 callback_dropped=self._callbacks.dropped if self._callbacks else 0,
                 **self._counts,
             )

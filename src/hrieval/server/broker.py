@@ -124,6 +124,10 @@ class Broker:
         self.published = 0
         self._shed_by_gone = 0
 
+    def pending_calls(self) -> int:
+        """Service calls forwarded to a providing client and not answered yet."""
+        return len(self._pending)
+
     def shed(self) -> int:
         """Topic messages shed from full send queues, over every client so far."""
         return self._shed_by_gone + sum(c.shed for c in self.clients)

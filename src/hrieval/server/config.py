@@ -131,5 +131,9 @@ class BridgeStats:
     """Clients dropped for a full send queue or failed authentication."""
     shed: int
     """Topic messages not sent to a client because its send queue was full (the oldest of a topic first)."""
+    pending_calls: int
+    """Service calls forwarded to a client and not answered yet."""
+    params_bytes: int
+    """Bytes held by the parameter store (names and values)."""
     callback_dropped: int
     """Messages not delivered to in-process callbacks because their queue was full."""
