@@ -63,6 +63,35 @@ def test_static_pages_and_content_types(site):
             assert c.call("/rosapi/get_time")["result"] is True
 
 
+def _csp(response) -> dict[str, str]:
+    """The Content-Security-Policy header as directive -> sources."""
+    policy = response.getheader("Content-Security-Policy") or ""
+    return dict((part.strip().split(" ", 1) + [""])[:2] for part in policy.split(";") if part.strip())
+
+
+def test_every_reply_carries_strict_security_headers(site, tmp_path):
+    reports = tmp_path / "reports"
+    reports.mkdir()
+    (reports / "index.html").write_text("<style>h1{}</style><h1>report</h1>")
+    with running_bridge(static_dir=site, static_mounts=(("/reports", reports),)) as bridge:
+        page, report, missing = (http_get(bridge.port, p) for p in ("/app", "/reports/", "/missing"))
+        for response in (page, report, missing):
+            assert response.getheader("X-Frame-Options") == "DENY"
+            assert response.getheader("Referrer-Policy") == "no-referrer"  # page URLs may carry ?token=
+            assert response.getheader("X-Content-Type-Options") == "nosniff"
+            assert _csp(response)["frame-ancestors"] == "'none'"
+            assert _csp(response)["default-src"] == "'none'"
+        # The app and the dashboard load everything from this server, nothing inline.
+        assert _csp(page)["script-src"] == "'self'" and _csp(page)["style-src"] == "'self'"
+        assert _csp(page)["connect-src"] == "'self'"
+        # A report carries its CSS inline: inline styles there, still no inline script.
+        assert _csp(report)["style-src"] == "'self' 'unsafe-inline'" and _csp(report)["script-src"] == "'self'"
+        assert "script-src" not in _csp(missing)
+    with running_bridge(host="127.0.0.1", require_token=True, token="t0k", static_dir=site) as bridge:
+        refused = http_get(bridge.port, "/app")
+        assert refused.status == 401 and refused.getheader("X-Frame-Options") == "DENY"
+
+
 @pytest.mark.parametrize(
     "path",
     [

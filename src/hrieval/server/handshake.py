@@ -17,7 +17,7 @@ from typing import Any
 
 from hrieval.server import security
 from hrieval.server.config import BridgeConfig
-from hrieval.server.static import HttpReply, StaticSite, text_reply
+from hrieval.server.static import DENY_POLICY, SECURITY_HEADERS, HttpReply, StaticSite, text_reply
 
 log = logging.getLogger(__name__)
 
@@ -70,10 +70,15 @@ class HandshakeGate:
 
 
 def response(reply: HttpReply) -> Any:
-    """A websockets HTTP ``Response`` for ``reply`` (the connection closes after it)."""
+    """A websockets HTTP ``Response`` for ``reply`` (the connection closes after it), with the security
+    headers (:data:`~hrieval.server.static.SECURITY_HEADERS`, and a deny-all CSP when the reply has none)."""
     from websockets.datastructures import Headers
     from websockets.http11 import Response
 
+    names = {name.lower() for name, _ in reply.headers}
+    extra = [(n, v) for n, v in SECURITY_HEADERS if n.lower() not in names]
+    if "content-security-policy" not in names:
+        extra.append(("Content-Security-Policy", DENY_POLICY))
     headers = Headers(
         [
             ("Date", email.utils.formatdate(usegmt=True)),
@@ -81,6 +86,7 @@ def response(reply: HttpReply) -> Any:
             ("Content-Length", str(len(reply.body))),
             ("Content-Type", reply.content_type),
             *reply.headers,
+            *extra,
         ]
     )
     return Response(reply.status, HTTPStatus(reply.status).phrase, headers, reply.body)

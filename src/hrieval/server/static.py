@@ -7,6 +7,11 @@ symlinks pointing outside, encoded separators, NUL) are refused with 404 as if a
 
 Other directories can be mounted under a URL prefix: with ``("/reports", report_dir)``,
 ``/reports/E1/index.html`` is ``report_dir/E1/index.html``, under the same rules.
+
+Every file is sent with a strict ``Content-Security-Policy``: the app and the dashboard load scripts, styles,
+images and their WebSocket from this server only (:data:`PAGE_POLICY`); a mounted directory's pages (the
+HTML reports, which carry their CSS inline) may also use inline styles, never inline scripts
+(:data:`MOUNT_POLICY`). The other security headers are added to every reply by the handshake gate.
 """
 
 from __future__ import annotations
@@ -39,6 +44,24 @@ _TYPES: Final = {
     ".csv": "text/csv; charset=utf-8",
     ".woff2": "font/woff2",
 }
+
+
+#: CSP of the app and the dashboard: everything from this origin, nothing inline, no framing.
+PAGE_POLICY: Final = (
+    "default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' data:; connect-src 'self'; "
+    "manifest-src 'self'; font-src 'self'; base-uri 'none'; form-action 'none'; frame-ancestors 'none'"
+)
+#: CSP of a mounted directory (the reports): as :data:`PAGE_POLICY`, plus inline ``<style>``.
+MOUNT_POLICY: Final = PAGE_POLICY.replace("style-src 'self'", "style-src 'self' 'unsafe-inline'")
+#: CSP of every other reply (errors, refusals): nothing may load, nothing may frame it.
+DENY_POLICY: Final = "default-src 'none'; base-uri 'none'; form-action 'none'; frame-ancestors 'none'"
+#: Headers sent with every HTTP reply of the bridge, besides the Content-Security-Policy.
+SECURITY_HEADERS: Final = (
+    ("X-Frame-Options", "DENY"),
+    ("Referrer-Policy", "no-referrer"),  # a page URL may carry ?token=
+    ("X-Content-Type-Options", "nosniff"),
+    ("Cross-Origin-Opener-Policy", "same-origin"),
+)
 
 
 @dataclass(frozen=True)
@@ -82,16 +105,21 @@ class StaticSite:
 
     def resolve(self, url_path: str) -> Path | None:
         """The file a URL path maps to, or ``None`` if there is none inside the root (or its mount)."""
+        found = self._resolve(url_path)
+        return found[0] if found is not None else None
+
+    def _resolve(self, url_path: str) -> tuple[Path, bool] | None:
+        """(file, whether it is under a mount) for a URL path, or ``None``."""
         path = unquote(urlsplit(url_path).path, errors="strict")
         if "\x00" in path or "\\" in path or not path.startswith("/"):
             return None
         parts = [p for p in path.split("/") if p]
         if any(p in ("..", ".") or p.startswith(".") for p in parts):
             return None
-        root = self.root
+        root, mounted = self.root, False
         for prefix, directory in self.mounts:
             if prefix and tuple(parts[: len(prefix)]) == prefix:
-                root, parts = directory, parts[len(prefix) :]
+                root, parts, mounted = directory, parts[len(prefix) :], True
                 break
         if root is None:
             return None
@@ -100,16 +128,17 @@ class StaticSite:
             return None
         if candidate.is_dir():
             candidate = candidate / "index.html"
-        return candidate if candidate.is_file() else None
+        return (candidate, mounted) if candidate.is_file() else None
 
     def reply(self, url_path: str) -> HttpReply:
         """The reply to ``GET url_path``: the file with its type, or 404."""
         try:
-            path = self.resolve(url_path)
+            found = self._resolve(url_path)
         except (UnicodeDecodeError, ValueError, OSError):
-            path = None
-        if path is None:
+            found = None
+        if found is None:
             return text_reply(404, "not found\n")
+        path, mounted = found
         try:
             body = path.read_bytes()
             mtime = path.stat().st_mtime
@@ -118,6 +147,6 @@ class StaticSite:
         headers = (
             ("Cache-Control", "no-cache"),
             ("Last-Modified", email.utils.formatdate(mtime, usegmt=True)),
-            ("X-Content-Type-Options", "nosniff"),
+            ("Content-Security-Policy", MOUNT_POLICY if mounted else PAGE_POLICY),
         )
         return HttpReply(200, body, content_type(path), headers)
