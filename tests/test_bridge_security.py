@@ -7,8 +7,13 @@ started, with host 0.0.0.0); no traffic leaves the machine.
 from __future__ import annotations
 
 import http.client
+import re
+import socket
+import subprocess
+import sys
 import threading
 import time
+from urllib.parse import urlsplit
 
 import pytest
 from websockets.exceptions import ConnectionClosed, InvalidStatus
@@ -16,6 +21,7 @@ from websockets.exceptions import ConnectionClosed, InvalidStatus
 from _bridge_util import lazy_reader, ros_client, running_bridge, wait_until
 from hrieval.errors import ServerError
 from hrieval.server import security
+from hrieval.server.app import static_dir as app_static_dir
 from hrieval.server.bridge import BridgeServer
 
 
@@ -290,3 +296,39 @@ def test_bad_config_and_lifecycle():
     )
     with running_bridge(port=port) as again:  # the port was freed
         assert again.port == port
+
+
+def test_wildcard_bind_shows_the_lan_address_and_one_token():
+    bridge = BridgeServer(host="0.0.0.0", port=0, token="t0k")  # not started: nothing binds 0.0.0.0 here
+    address = security.lan_address()
+    assert address != "0.0.0.0"
+    assert bridge.page_url("/app") == f"http://{address}:0/app?token=t0k" and bridge.url == f"ws://{address}:0"
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind((address, 0))  # an address of this machine (binding fails for any other)
+
+
+def test_the_printed_page_urls_work_with_the_token():
+    with running_bridge(require_token=True, token="t0k", static_dir=app_static_dir()) as bridge:
+        for path in ("/", "/app"):
+            url = urlsplit(bridge.page_url(path))
+            assert url.query == "token=t0k"
+            assert http_get(bridge.port, f"{url.path}?{url.query}").status == 200
+
+
+def test_cli_serve_prints_urls_that_work(tmp_path):
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "hrieval.cli", "serve", "--host", "127.0.0.1", "--port", "0", "--report-dir",
+         str(tmp_path / "r"), "--db", str(tmp_path / "x.db")],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        line = proc.stdout.readline()
+        urls = re.findall(r"(?:ws|http)://\S+", line)
+        assert len(urls) == 3 and line.startswith("rosbridge v2 on ws://127.0.0.1:"), line
+        for url in urls[1:]:
+            parts = urlsplit(url)
+            assert parts.hostname == "127.0.0.1" and url.count("?") <= 1
+            assert http_get(parts.port, parts.path).status == 200
+    finally:
+        proc.terminate()
+        proc.communicate(timeout=10)  # waits, and closes the pipes

@@ -263,10 +263,8 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     with serve(host=args.host, port=args.port, db_path=args.db, report_dir=args.report_dir) as bridge:
-        token = f"?token={bridge.token}" if bridge.token_required else ""
         print(
-            f"rosbridge v2 on ws://{bridge.host}:{bridge.port}  dashboard {bridge.page_url('/')}{token}  "
-            f"app {bridge.page_url('/app')}{token}",
+            f"rosbridge v2 on {bridge.url}  dashboard {bridge.page_url('/')}  app {bridge.page_url('/app')}",
             flush=True,
         )
         if args.experiment:

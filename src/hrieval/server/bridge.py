@@ -225,18 +225,19 @@ class BridgeServer:
 
     @property
     def url(self) -> str:
-        """``ws://host:port`` of the endpoint (a wildcard bind address is shown as 127.0.0.1)."""
+        """``ws://host:port`` of the endpoint; a wildcard bind address (``0.0.0.0``) is shown as this
+        machine's LAN address (:func:`~hrieval.server.security.lan_address`), which other devices can use."""
         return f"ws://{self._display_host()}:{self._port}"
 
     def page_url(self, path: str = "/", *, host: str | None = None) -> str:
-        """``http://`` URL of a page, with ``?token=`` when the token is required."""
+        """``http://`` URL of a page (host as in :attr:`url`), with ``?token=`` once when the token is required."""
         query = f"?token={self._token}" if self._token_required else ""
         return f"http://{host or self._display_host()}:{self._port}{path}{query}"
 
     def _display_host(self) -> str:
         host = self.config.host
         if host in ("", "0.0.0.0", "::"):
-            return "127.0.0.1"
+            host = security.lan_address()
         return f"[{host}]" if ":" in host else host
 
     # --- in-process API -----------------------------------------------------------------------------------

@@ -17,6 +17,7 @@ import hmac
 import ipaddress
 import os
 import secrets
+import socket
 import time
 from collections.abc import Iterable
 from http.cookies import CookieError, SimpleCookie
@@ -50,6 +51,27 @@ def is_loopback_host(host: str) -> bool:
         return ipaddress.ip_address(host).is_loopback
     except ValueError:
         return False
+
+
+def lan_address() -> str:
+    """This machine's IPv4 address on its default route, for URLs shown to other devices; 127.0.0.1 if none.
+
+    A UDP ``connect`` only chooses the route and the source address: no packet is sent. Without a route
+    (an offline machine), the address the host name resolves to, if it is not a loopback one.
+    """
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+            probe.connect(("192.0.2.1", 9))  # TEST-NET-1 (RFC 5737): routed like any remote host, never used
+            address = probe.getsockname()[0]
+        if address and not address.startswith("0."):
+            return address
+    except OSError:
+        pass
+    try:
+        address = socket.gethostbyname(socket.gethostname())
+    except OSError:
+        return "127.0.0.1"
+    return "127.0.0.1" if is_loopback_host(address) else address
 
 
 def split_host_port(value: str, default_port: int | None) -> tuple[str, int | None]:
