@@ -1,6 +1,6 @@
 """Throughput and latency of the rosbridge endpoint: one publisher, 10 subscribers, loopback.
 
-    python benchmarks/bench_bridge.py [--messages 5000] [--rate 1000] [--subscribers 10] [--reps 3]
+    python benchmarks/bench_bridge.py [--messages 5000] [--rate 2000] [--subscribers 10] [--reps 3]
 
 The bridge runs in this process (its own loop thread, as in the real system). The clients run in a child
 process, so they do not share the bridge's GIL: one publisher and ``--subscribers`` plain ``websockets``
@@ -8,14 +8,18 @@ subscribers on one asyncio loop, plus one roslibpy subscriber (Twisted thread) w
 The publisher sends geometry_msgs/PoseStamped messages whose ``header.stamp`` is its monotonic clock; a
 subscriber's latency is its receive time minus that stamp (same machine, same clock).
 
-Two phases, each repeated ``--reps`` times (the median repetition is reported):
+Three phases, each repeated ``--reps`` times (the median repetition is reported):
 
-* ``paced``: ``--messages`` messages at ``--rate`` messages/s: the latency under the target load;
-* ``burst``: the same messages as fast as the publisher can send: the peak rate (the per-client rate limit
-  is raised for this run, since a burst is exactly what it would stop).
+* ``paced``: ``--messages`` messages at ``--rate`` messages/s with the bridge's default limits: the latency
+  under the target load (issue 11: >= 2,000 msgs/s to 10 clients, none dropped, p50 <= 5 ms when quiet);
+* ``overload``: the same messages as fast as the publisher can send, the per-client rate limit lifted but
+  the default send-queue bounds kept: what a client that falls behind gets (the oldest messages of the
+  topic are shed, the connection stays);
+* ``burst``: as ``overload`` with the send-queue bounds lifted too: the bridge's peak delivery rate.
 
-Reported per phase: published msgs/s, delivered msgs/s (every subscriber's copies), p50/p95 latency.
-Bounded: at most 5,000 messages at 1,000/s by default, well under 30 s in all.
+Reported per phase: published msgs/s, delivered msgs/s (every subscriber's copies), p50/p95 latency, the
+share of messages a subscriber did not get (shed), dropped clients, and the load average before the phase.
+Bounded: 5,000 messages per repetition by default, well under a minute in all.
 """
 
 from __future__ import annotations
@@ -23,6 +27,8 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import os
+import resource
 import subprocess
 import sys
 import threading
@@ -53,14 +59,18 @@ async def _barrier(ws) -> None:
         pass
 
 
-async def _subscriber(ws, n: int, latencies: list[float], done_at: list[float]) -> None:
+async def _subscriber(ws, n: int, latencies: list[float], done_at: list[float], counts: list[int]) -> None:
+    """Read until the last message (seq n - 1): the bridge may shed older ones, never the newest."""
     got = 0
-    while got < n:
+    while True:
         message = json.loads(await ws.recv())
         if message.get("op") != "publish":
             continue
         latencies.append(latency_s(message["msg"], time.monotonic_ns()))
         got += 1
+        if message["msg"]["header"]["seq"] == n - 1:
+            break
+    counts.append(got)
     done_at.append(time.monotonic())
 
 
@@ -106,7 +116,8 @@ async def _one_rep(port: int, n: int, rate: float | None, subscribers: int, with
             await asyncio.sleep(0.02)
     latencies: list[float] = []
     done_at: list[float] = []
-    readers = [asyncio.create_task(_subscriber(ws, n, latencies, done_at)) for ws in subs]
+    counts: list[int] = []
+    readers = [asyncio.create_task(_subscriber(ws, n, latencies, done_at, counts)) for ws in subs]
     start = time.monotonic()
     for i in range(n):
         if rate is not None:
@@ -116,7 +127,12 @@ async def _one_rep(port: int, n: int, rate: float | None, subscribers: int, with
         await pub.send(json.dumps({"op": "publish", "topic": PAYLOAD_TOPIC, "msg": pose(i)}))
     published_s = time.monotonic() - start
     await asyncio.wait_for(asyncio.gather(*readers), timeout=30)
-    result = {"published_s": published_s, "elapsed_s": max(done_at) - start, "latencies": latencies}
+    result = {
+        "published_s": published_s,
+        "elapsed_s": max(done_at) - start,
+        "latencies": latencies,
+        "received": counts,
+    }
     if rpy is not None:
         rlat, done, rdone_at, ros, topic = rpy
         done.wait(30)
@@ -142,25 +158,33 @@ def percentile(values: list[float], q: float) -> float:
     return ordered[min(len(ordered) - 1, int(q * len(ordered)))]
 
 
+#: Bridge settings of each phase: paced uses the defaults; overload lifts the inbound rate limit (a burst is
+#: what it is there to stop); burst also lifts the send-queue bounds, to measure the bridge's own peak rate.
+PHASE_LIMITS = {
+    "paced": {},
+    "overload": {"rate_msgs_per_s": 1e6, "rate_burst": 1e6},
+    "burst": {
+        "rate_msgs_per_s": 1e6,
+        "rate_burst": 1e6,
+        "max_send_queue_messages": 1_000_000,
+        "max_send_queue_bytes": 1 << 30,
+    },
+}
+
+
+def _cpu_s(who: int) -> float:
+    usage = resource.getrusage(who)
+    return usage.ru_utime + usage.ru_stime
+
+
 def run_phase(name: str, args, rate: float | None) -> dict:
     from hrieval.server.bridge import BridgeServer
 
     reps = []
     for _ in range(args.reps):
-        # The burst phase lifts the per-client rate limit (a burst is what it is there to stop).
-        # It also lifts the send-queue bound: Python subscribers in one process fall behind a burst, and
-        # the bridge would (rightly) drop them as slow clients instead of measuring its own peak rate.
-        limit = (
-            {}
-            if rate is not None and rate < 1500
-            else {
-                "rate_msgs_per_s": 1e6,
-                "rate_burst": 1e6,
-                "max_send_queue_messages": 1_000_000,
-                "max_send_queue_bytes": 1 << 30,
-            }
-        )
-        with BridgeServer(port=0, **limit) as bridge:
+        load = os.getloadavg()[0]
+        own0, kids0 = _cpu_s(resource.RUSAGE_SELF), _cpu_s(resource.RUSAGE_CHILDREN)
+        with BridgeServer(port=0, **PHASE_LIMITS[name]) as bridge:
             bridge.advertise_service(
                 "/bench/subs", "std_srvs/Trigger", lambda _: {"count": bridge.subscriber_count(PAYLOAD_TOPIC)}
             )
@@ -177,13 +201,19 @@ def run_phase(name: str, args, rate: float | None) -> dict:
             out = subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=True).stdout
             r = json.loads(out)
             stats = bridge.stats()
+        own_cpu, client_cpu = _cpu_s(resource.RUSAGE_SELF) - own0, _cpu_s(resource.RUSAGE_CHILDREN) - kids0
         lat = r["latencies"]
         rep = {
             "published_per_s": args.messages / r["published_s"],
             "delivered_per_s": len(lat) / r["elapsed_s"],
             "p50_ms": 1e3 * percentile(lat, 0.50),
             "p95_ms": 1e3 * percentile(lat, 0.95),
+            "lost_pct": 100.0 * (1.0 - sum(r["received"]) / (args.messages * args.subscribers)),
+            "shed": stats.shed,
             "dropped_clients": stats.dropped_clients,
+            "load": load,
+            "bridge_us_per_delivery": 1e6 * own_cpu / max(1, len(lat)),
+            "clients_us_per_delivery": 1e6 * client_cpu / max(1, len(lat)),
         }
         if "roslibpy_latencies" in r and r["roslibpy_latencies"]:
             rep["roslibpy_p50_ms"] = 1e3 * percentile(r["roslibpy_latencies"], 0.50)
@@ -200,7 +230,7 @@ def main() -> None:
         return
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--messages", type=int, default=5000)
-    parser.add_argument("--rate", type=float, default=1000.0, help="paced phase, messages/s")
+    parser.add_argument("--rate", type=float, default=2000.0, help="paced phase, messages/s")
     parser.add_argument("--subscribers", type=int, default=10)
     parser.add_argument("--reps", type=int, default=3)
     parser.add_argument("--no-roslibpy", dest="roslibpy", action="store_false")
@@ -213,9 +243,10 @@ def main() -> None:
     t0 = time.monotonic()
     print(
         f"bridge benchmark: {args.messages} PoseStamped, 1 publisher -> {args.subscribers} websockets subscribers"
-        f"{' + 1 roslibpy' if args.roslibpy else ''}, loopback, median of {args.reps}"
+        f"{' + 1 roslibpy' if args.roslibpy else ''}, loopback, median of {args.reps}, "
+        f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}"
     )
-    for name, rate in (("paced", args.rate), ("burst", None)):
+    for name, rate in (("paced", args.rate), ("overload", None), ("burst", None)):
         res = run_phase(name, args, rate)
         load = f"{rate:g} msgs/s" if rate else "max"
         m = res["median"]
@@ -226,10 +257,13 @@ def main() -> None:
             f"{name:>5} ({load:>11}): published {m['published_per_s']:6.0f} msgs/s, "
             f"delivered {m['delivered_per_s']:6.0f} msgs/s in all = {m['delivered_per_s'] / args.subscribers:5.0f}"
             f" msgs/s to each subscriber, p50 {m['p50_ms']:.2f} ms, p95 {m['p95_ms']:.2f} ms, "
-            f"dropped clients {m['dropped_clients']}{extra}"
+            f"lost (shed) {m['lost_pct']:.1f} %, dropped clients {m['dropped_clients']}{extra}; CPU per delivery: "
+            f"bridge {m['bridge_us_per_delivery']:.0f} us, clients {m['clients_us_per_delivery']:.0f} us"
         )
-        spread = ", ".join(f"{r['delivered_per_s']:.0f}/{r['p50_ms']:.2f}" for r in res["reps"])
-        print(f"        reps (delivered msgs/s / p50 ms): {spread}")
+        spread = ", ".join(
+            f"{r['delivered_per_s']:.0f}/{r['p50_ms']:.2f}/{r['lost_pct']:.1f}/{r['load']:.1f}" for r in res["reps"]
+        )
+        print(f"        reps (delivered msgs/s / p50 ms / lost % / load average): {spread}")
     print(f"total {time.monotonic() - t0:.1f} s")
 
 

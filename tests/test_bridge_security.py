@@ -127,7 +127,7 @@ def test_token_required_off_loopback_and_taken_from_the_environment(monkeypatch)
     monkeypatch.delenv(security.TOKEN_ENV, raising=False)
     exposed = BridgeServer(host="0.0.0.0", port=0)  # constructed only: never bound
     assert exposed.token_required and len(exposed.token) >= 16
-    assert exposed.page_url("/app") == f"http://127.0.0.1:0/app?token={exposed.token}"
+    assert exposed.page_url("/app") == f"http://{security.lan_address()}:0/app?token={exposed.token}"
     assert not BridgeServer(port=0).token_required
     assert not BridgeServer(host="localhost", port=0).token_required
     monkeypatch.setenv(security.TOKEN_ENV, "from-env-token")

@@ -217,6 +217,18 @@ class Client:
         self._by_topic.clear()
         self.abort(reason, True)
 
+    def pop_batch(self, *, max_frames: int, max_bytes: int) -> list[tuple[bytes, bool]]:
+        """Up to ``max_frames`` frames (stopping once ``max_bytes`` are taken) to write in one go."""
+        batch: list[tuple[bytes, bool]] = []
+        size = 0
+        while len(batch) < max_frames and size < max_bytes:
+            item = self.pop()
+            if item is None:
+                break
+            batch.append(item)
+            size += len(item[0])
+        return batch
+
     def pop(self) -> tuple[bytes, bool] | None:
         """Next frame to write as (data, is_text), or ``None`` when the queue is empty."""
         while self._out:

@@ -167,20 +167,43 @@ def validate(message: Mapping[str, Any]) -> None:
 def check_payload(op: str, field: str, value: Any, msg_id: str | int | None = None) -> None:
     """Reject a message body nested deeper than :data:`MAX_DEPTH` or holding an integer no ROS type holds.
 
-    Iterative, so a deep body cannot exhaust the stack here; the error names the field's path.
+    Iterative, so a deep body cannot exhaust the stack here; the error names the field's path. A fast scan
+    runs first; the paths are only built to describe a body it refused.
     """
+    if not _payload_ok(value):
+        _explain_payload(op, field, value, msg_id)
+
+
+def _payload_ok(value: Any) -> bool:
+    low, high = INT_RANGE
+    if type(value) is int:
+        return low <= value <= high
+    if type(value) not in (dict, list):
+        return True
+    stack: list[tuple[Any, int]] = [(value, 1)]
+    while stack:
+        item, depth = stack.pop()
+        if depth > MAX_DEPTH:
+            return False
+        for child in item.values() if type(item) is dict else item:
+            kind = type(child)
+            if kind is dict or kind is list:
+                stack.append((child, depth + 1))
+            elif kind is int and not low <= child <= high:
+                return False
+    return True
+
+
+def _explain_payload(op: str, field: str, value: Any, msg_id: str | int | None) -> None:
     low, high = INT_RANGE
     stack: list[tuple[Any, int, str]] = [(value, 1, field)]
     while stack:
         item, depth, path = stack.pop()
-        if isinstance(item, dict):
+        if isinstance(item, dict | list):
             if depth > MAX_DEPTH:
                 raise ProtocolError(f"op {op!r}: field {field!r} is nested deeper than {MAX_DEPTH} levels", id=msg_id)
-            stack.extend((v, depth + 1, f"{path}.{k}") for k, v in item.items())
-        elif isinstance(item, list):
-            if depth > MAX_DEPTH:
-                raise ProtocolError(f"op {op!r}: field {field!r} is nested deeper than {MAX_DEPTH} levels", id=msg_id)
-            stack.extend((v, depth + 1, f"{path}[{i}]") for i, v in enumerate(item))
+            pairs = item.items() if isinstance(item, dict) else enumerate(item)
+            stack.extend((v, depth + 1, f"{path}.{k}" if isinstance(item, dict) else f"{path}[{k}]") for k, v in pairs)
         elif isinstance(item, int) and not isinstance(item, bool) and not low <= item <= high:
             raise ProtocolError(
                 f"op {op!r}: field {path[:200]!r} is an integer outside the int64/uint64 range", id=msg_id

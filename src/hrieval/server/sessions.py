@@ -22,6 +22,9 @@ from hrieval.server.clients import Client, QueueLimits
 from hrieval.server.config import BridgeConfig
 
 log = logging.getLogger(__name__)
+#: At most this many frames, or about this many bytes, are written to a client in one flush.
+_BATCH_FRAMES = 256
+_BATCH_BYTES = 1 << 20
 
 
 class Sessions:
@@ -88,12 +91,15 @@ class Sessions:
             client.abort("authentication timed out", False)
 
     async def _write(self, ws: Any, client: Client) -> None:
+        """Drain the client's queue: the frames waiting are framed together and written with one flush
+        (websockets' ``send_context``), instead of one ``send`` (and one socket write) per frame."""
         from websockets.exceptions import ConnectionClosed
 
+        protocol_ = ws.protocol
         try:
             while True:
-                item = client.pop()
-                if item is None:
+                batch = client.pop_batch(max_frames=_BATCH_FRAMES, max_bytes=_BATCH_BYTES)
+                if not batch:
                     if client.closed:
                         if client.close_reason is not None:
                             await ws.close(1008, client.close_reason[:120])
@@ -101,9 +107,23 @@ class Sessions:
                     client.wakeup.clear()
                     await client.wakeup.wait()
                     continue
-                await ws.send(item[0], text=item[1])
-                client.sent_messages += 1
-                self._counts["sent"] += 1
+                async with ws.send_context():  # checks the state, then flushes and drains once
+                    for data, text in batch:
+                        if text:
+                            protocol_.send_text(data)
+                        else:
+                            protocol_.send_binary(data)
+                    chunks = protocol_.data_to_send()
+                    if all(chunks):  # one socket write for the batch (b"" would mean EOF: left to websockets)
+                        ws.transport.write(b"".join(chunks))
+                    else:
+                        for chunk in chunks:
+                            if chunk:
+                                ws.transport.write(chunk)
+                            else:
+                                ws.transport.write_eof()
+                client.sent_messages += len(batch)
+                self._counts["sent"] += len(batch)
         except ConnectionClosed:
             pass
 
