@@ -13,7 +13,7 @@ import threading
 
 import pytest
 
-from _bridge_util import TIMEOUT_S, ros_client, running_bridge, wait_until
+from _bridge_util import TIMEOUT_S, lazy_reader, ros_client, running_bridge, wait_until
 from hrieval.server import protocol
 
 
@@ -277,3 +277,36 @@ def test_fragment_data_counts_against_the_message_size_cap(no_internal_errors):
         for num in range(200):
             c.send(op="fragment", id="empty", data="", num=num, total=1000)
         assert any("exceeds" in s["msg"] for s in _statuses(c.barrier()))
+
+
+# --- issue 11: a steady stream faster than the clients read -------------------------------------------------------
+
+
+def test_clients_behind_a_fast_stream_are_shed_not_dropped():
+    # Ten subscribers that do not read while 3,000 messages are published (before: every one of them was
+    # dropped at its 41st waiting frame). Each then reads: the oldest messages were shed, the newest arrive
+    # in order, and a quiet topic's message is not shed for the fast one.
+    n, queue = 3000, 40
+    with running_bridge(max_send_queue_messages=queue) as bridge:
+        clients = [lazy_reader(bridge) for _ in range(10)]
+        readers = [cm.__enter__() for cm in clients]
+        try:
+            for r in readers:
+                r.send(op="subscribe", topic="/quiet")
+                r.send(op="subscribe", topic="/fast")
+                r.barrier()
+            bridge.publish("/quiet", {"i": -1})
+            for i in range(n):
+                bridge.publish("/fast", {"i": i, "pad": "p" * 2000})
+            wait_until(lambda: bridge.stats().published == n + 1, what="the stream to be queued")
+            for r in readers:
+                seen, quiet = [], []
+                while not seen or seen[-1] != n - 1:
+                    message = r.recv_op("publish")
+                    (quiet if message["topic"] == "/quiet" else seen).append(message["msg"]["i"])
+                assert quiet == [-1] and seen == sorted(seen) and len(seen) < n
+            stats = bridge.stats()
+            assert stats.dropped_clients == 0 and stats.clients == 10 and stats.shed > 0
+        finally:
+            for cm in clients:
+                cm.__exit__(None, None, None)
