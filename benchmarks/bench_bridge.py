@@ -85,7 +85,7 @@ def _roslibpy_subscriber(port: int, n: int):
 
     def on_message(msg):
         latencies.append(latency_s(msg, time.monotonic_ns()))
-        if len(latencies) == n:
+        if msg["header"]["seq"] == n - 1:  # the last one (older ones may have been shed)
             done_at.append(time.monotonic())
             done.set()
 
