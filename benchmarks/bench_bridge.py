@@ -61,15 +61,20 @@ async def _barrier(ws) -> None:
 
 async def _subscriber(ws, n: int, latencies: list[float], done_at: list[float], counts: list[int]) -> None:
     """Read until the last message (seq n - 1): the bridge may shed older ones, never the newest."""
+    from websockets.exceptions import ConnectionClosed
+
     got = 0
-    while True:
-        message = json.loads(await ws.recv())
-        if message.get("op") != "publish":
-            continue
-        latencies.append(latency_s(message["msg"], time.monotonic_ns()))
-        got += 1
-        if message["msg"]["header"]["seq"] == n - 1:
-            break
+    try:
+        while True:
+            message = json.loads(await ws.recv())
+            if message.get("op") != "publish":
+                continue
+            latencies.append(latency_s(message["msg"], time.monotonic_ns()))
+            got += 1
+            if message["msg"]["header"]["seq"] == n - 1:
+                break
+    except ConnectionClosed:  # dropped by the bridge: counted in its stats, its losses in lost %
+        pass
     counts.append(got)
     done_at.append(time.monotonic())
 
@@ -141,7 +146,7 @@ async def _one_rep(port: int, n: int, rate: float | None, subscribers: int, with
         topic.unsubscribe()
         ros.close()
     for ws in [*subs, pub]:
-        await ws.close()
+        await ws.close()  # a no-op for a connection the bridge dropped
     return result
 
 
@@ -209,7 +214,7 @@ def run_phase(name: str, args, rate: float | None) -> dict:
             "p50_ms": 1e3 * percentile(lat, 0.50),
             "p95_ms": 1e3 * percentile(lat, 0.95),
             "lost_pct": 100.0 * (1.0 - sum(r["received"]) / (args.messages * args.subscribers)),
-            "shed": stats.shed,
+            "shed": getattr(stats, "shed", 0),  # (not counted before the bridge shed)
             "dropped_clients": stats.dropped_clients,
             "load": load,
             "bridge_us_per_delivery": 1e6 * own_cpu / max(1, len(lat)),
