@@ -310,3 +310,43 @@ def test_clients_behind_a_fast_stream_are_shed_not_dropped():
         finally:
             for cm in clients:
                 cm.__exit__(None, None, None)
+
+
+def test_merged_subscription_options_follow_every_add_replace_and_remove():
+    import asyncio
+    import random
+
+    from hrieval.server.clients import Client, QueueLimits, SubOptions, TopicDelivery
+    from hrieval.server.security import TokenBucket
+
+    loop = asyncio.new_event_loop()
+    try:
+        client = Client(
+            id=1, peer="test", limits=QueueLimits(10, 1 << 20), bucket=TokenBucket(rate_per_s=1, burst=1),
+            fragments=protocol.FragmentBuffer(max_bytes=1), authenticated=True, abort=lambda reason, hard: None,
+        )  # fmt: skip
+        delivery = TopicDelivery(client, "/t", loop)
+        rng = random.Random(7)
+        live: dict[int, SubOptions] = {}
+        for _ in range(3000):  # against the definition, recomputed from scratch after every step
+            sub_id = rng.randrange(40)
+            if sub_id in live and rng.random() < 0.4:
+                del live[sub_id]
+                delivery.remove(sub_id)
+            else:
+                live.pop(sub_id, None)
+                live[sub_id] = SubOptions(
+                    throttle_rate_ms=rng.choice([0, 5, 50]), queue_length=rng.choice([0, 1, 3, 9]),
+                    compression=rng.choice(["none", "png", "cbor"]), fragment_size=rng.choice([None, 10, 99]),
+                )  # fmt: skip
+                delivery.add(sub_id, live[sub_id])
+            assert client.subscription_ids == len(live)
+            if live:
+                opts = list(live.values())
+                sizes = [o.fragment_size for o in opts if o.fragment_size]
+                assert delivery._throttle_s == min(o.throttle_rate_ms for o in opts) / 1000.0
+                assert delivery._queue_length == max(o.queue_length for o in opts)
+                assert delivery._fragment_size == (min(sizes) if sizes else None)
+                assert delivery._compression == opts[-1].compression
+    finally:
+        loop.close()
