@@ -7,7 +7,13 @@ started, with host 0.0.0.0); no traffic leaves the machine.
 from __future__ import annotations
 
 import http.client
+import re
+import socket
+import subprocess
+import sys
 import threading
+import time
+from urllib.parse import urlsplit
 
 import pytest
 from websockets.exceptions import ConnectionClosed, InvalidStatus
@@ -15,6 +21,7 @@ from websockets.exceptions import ConnectionClosed, InvalidStatus
 from _bridge_util import lazy_reader, ros_client, running_bridge, wait_until
 from hrieval.errors import ServerError
 from hrieval.server import security
+from hrieval.server.app import static_dir as app_static_dir
 from hrieval.server.bridge import BridgeServer
 
 
@@ -62,6 +69,35 @@ def test_static_pages_and_content_types(site):
             assert c.call("/rosapi/get_time")["result"] is True
 
 
+def _csp(response) -> dict[str, str]:
+    """The Content-Security-Policy header as directive -> sources."""
+    policy = response.getheader("Content-Security-Policy") or ""
+    return dict((part.strip().split(" ", 1) + [""])[:2] for part in policy.split(";") if part.strip())
+
+
+def test_every_reply_carries_strict_security_headers(site, tmp_path):
+    reports = tmp_path / "reports"
+    reports.mkdir()
+    (reports / "index.html").write_text("<style>h1{}</style><h1>report</h1>")
+    with running_bridge(static_dir=site, static_mounts=(("/reports", reports),)) as bridge:
+        page, report, missing = (http_get(bridge.port, p) for p in ("/app", "/reports/", "/missing"))
+        for response in (page, report, missing):
+            assert response.getheader("X-Frame-Options") == "DENY"
+            assert response.getheader("Referrer-Policy") == "no-referrer"  # page URLs may carry ?token=
+            assert response.getheader("X-Content-Type-Options") == "nosniff"
+            assert _csp(response)["frame-ancestors"] == "'none'"
+            assert _csp(response)["default-src"] == "'none'"
+        # The app and the dashboard load everything from this server, nothing inline.
+        assert _csp(page)["script-src"] == "'self'" and _csp(page)["style-src"] == "'self'"
+        assert _csp(page)["connect-src"] == "'self'"
+        # A report carries its CSS inline: inline styles there, still no inline script.
+        assert _csp(report)["style-src"] == "'self' 'unsafe-inline'" and _csp(report)["script-src"] == "'self'"
+        assert "script-src" not in _csp(missing)
+    with running_bridge(host="127.0.0.1", require_token=True, token="t0k", static_dir=site) as bridge:
+        refused = http_get(bridge.port, "/app")
+        assert refused.status == 401 and refused.getheader("X-Frame-Options") == "DENY"
+
+
 @pytest.mark.parametrize(
     "path",
     [
@@ -91,7 +127,7 @@ def test_token_required_off_loopback_and_taken_from_the_environment(monkeypatch)
     monkeypatch.delenv(security.TOKEN_ENV, raising=False)
     exposed = BridgeServer(host="0.0.0.0", port=0)  # constructed only: never bound
     assert exposed.token_required and len(exposed.token) >= 16
-    assert exposed.page_url("/app") == f"http://127.0.0.1:0/app?token={exposed.token}"
+    assert exposed.page_url("/app") == f"http://{security.lan_address()}:0/app?token={exposed.token}"
     assert not BridgeServer(port=0).token_required
     assert not BridgeServer(host="localhost", port=0).token_required
     monkeypatch.setenv(security.TOKEN_ENV, "from-env-token")
@@ -191,8 +227,9 @@ def test_flood_is_rate_limited_while_another_client_keeps_receiving():
         assert bridge.stats().rate_limited >= 250
 
 
-def test_slow_client_is_dropped_and_others_keep_receiving():
-    limits = {"max_send_queue_messages": 40, "max_send_queue_bytes": 1 << 20}
+def test_slow_client_is_shed_then_dropped_when_stalled_and_others_keep_receiving():
+    stall_s = 1.0
+    limits = {"max_send_queue_messages": 40, "max_send_queue_bytes": 1 << 20, "send_stall_timeout_s": stall_s}
     with (
         running_bridge(**limits) as bridge,
         lazy_reader(bridge) as slow,
@@ -204,14 +241,20 @@ def test_slow_client_is_dropped_and_others_keep_receiving():
         fast.barrier()
         payload = "z" * 32_000
         sent = 0
-        # Loopback kernel buffers absorb a few MB before the bridge's own queue fills up.
-        while bridge.stats().dropped_clients == 0 and sent < 1000:
+        # Loopback kernel buffers absorb a few MB before the bridge's own queue fills up. Then the slow
+        # client's oldest messages are shed; it is dropped only once it took no frame for stall_s.
+        first_shed_s = None
+        while bridge.stats().dropped_clients == 0 and sent < 3000:
             for _ in range(10):
                 bridge.publish("/stream", {"i": sent, "data": payload})
                 sent += 1
             got = [fast.recv_op("publish")["msg"]["i"] for _ in range(10)]
             assert got == list(range(sent - 10, sent))  # the fast client is never held back
-        assert bridge.stats().dropped_clients == 1 and sent < 1000
+            if first_shed_s is None and bridge.stats().shed > 0:
+                first_shed_s = time.monotonic()
+            time.sleep(0.01)
+        assert bridge.stats().dropped_clients == 1 and first_shed_s is not None
+        assert time.monotonic() - first_shed_s >= stall_s * 0.5  # shed for a while before the drop
         bridge.publish("/stream", {"i": "after"})
         assert fast.recv_op("publish")["msg"]["i"] == "after"
         assert bridge.stats().clients == 1
@@ -253,3 +296,39 @@ def test_bad_config_and_lifecycle():
     )
     with running_bridge(port=port) as again:  # the port was freed
         assert again.port == port
+
+
+def test_wildcard_bind_shows_the_lan_address_and_one_token():
+    bridge = BridgeServer(host="0.0.0.0", port=0, token="t0k")  # not started: nothing binds 0.0.0.0 here
+    address = security.lan_address()
+    assert address != "0.0.0.0"
+    assert bridge.page_url("/app") == f"http://{address}:0/app?token=t0k" and bridge.url == f"ws://{address}:0"
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind((address, 0))  # an address of this machine (binding fails for any other)
+
+
+def test_the_printed_page_urls_work_with_the_token():
+    with running_bridge(require_token=True, token="t0k", static_dir=app_static_dir()) as bridge:
+        for path in ("/", "/app"):
+            url = urlsplit(bridge.page_url(path))
+            assert url.query == "token=t0k"
+            assert http_get(bridge.port, f"{url.path}?{url.query}").status == 200
+
+
+def test_cli_serve_prints_urls_that_work(tmp_path):
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "hrieval.cli", "serve", "--host", "127.0.0.1", "--port", "0", "--report-dir",
+         str(tmp_path / "r"), "--db", str(tmp_path / "x.db")],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        line = proc.stdout.readline()
+        urls = re.findall(r"(?:ws|http)://\S+", line)
+        assert len(urls) == 3 and line.startswith("rosbridge v2 on ws://127.0.0.1:"), line
+        for url in urls[1:]:
+            parts = urlsplit(url)
+            assert parts.hostname == "127.0.0.1" and url.count("?") <= 1
+            assert http_get(parts.port, parts.path).status == 200
+    finally:
+        proc.terminate()
+        proc.communicate(timeout=10)  # waits, and closes the pipes

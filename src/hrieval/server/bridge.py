@@ -38,7 +38,7 @@ from typing import Any, TypeVar
 
 from hrieval.errors import MissingDependencyError, ServerError
 from hrieval.server import protocol, security
-from hrieval.server.broker import Broker, LocalSubscription, ServiceHandler
+from hrieval.server.broker import Broker, Limits, LocalSubscription, ServiceHandler
 from hrieval.server.callbacks import CallbackThread
 from hrieval.server.config import BridgeConfig, BridgeStats
 from hrieval.server.handshake import HandshakeGate
@@ -157,6 +157,15 @@ class BridgeServer:
             self._executor,
             service_timeout_s=cfg.service_timeout_s,
             check_token=lambda mac: security.token_matches(mac, self._token),
+            limits=Limits(
+                subscriptions_per_client=cfg.max_subscriptions_per_client,
+                topics_per_client=cfg.max_topics_per_client,
+                services_per_client=cfg.max_services_per_client,
+                topics=cfg.max_topics,
+                services=cfg.max_services,
+                param_bytes=cfg.max_param_bytes,
+                params_total_bytes=cfg.max_params_total_bytes,
+            ),
         )
         try:
             sessions = Sessions(
@@ -216,18 +225,19 @@ class BridgeServer:
 
     @property
     def url(self) -> str:
-        """``ws://host:port`` of the endpoint (a wildcard bind address is shown as 127.0.0.1)."""
+        """``ws://host:port`` of the endpoint; a wildcard bind address (``0.0.0.0``) is shown as this
+        machine's LAN address (:func:`~hrieval.server.security.lan_address`), which other devices can use."""
         return f"ws://{self._display_host()}:{self._port}"
 
     def page_url(self, path: str = "/", *, host: str | None = None) -> str:
-        """``http://`` URL of a page, with ``?token=`` when the token is required."""
+        """``http://`` URL of a page (host as in :attr:`url`), with ``?token=`` once when the token is required."""
         query = f"?token={self._token}" if self._token_required else ""
         return f"http://{host or self._display_host()}:{self._port}{path}{query}"
 
     def _display_host(self) -> str:
         host = self.config.host
         if host in ("", "0.0.0.0", "::"):
-            return "127.0.0.1"
+            host = security.lan_address()
         return f"[{host}]" if ":" in host else host
 
     # --- in-process API -----------------------------------------------------------------------------------
@@ -345,6 +355,9 @@ class BridgeServer:
                 topics=len(broker.topic_types()),
                 services=len(broker.services),
                 published=broker.published,
+                shed=broker.shed(),
+                pending_calls=broker.pending_calls(),
+                params_bytes=broker.params.total_bytes,
                 callback_dropped=self._callbacks.dropped if self._callbacks else 0,
                 **self._counts,
             )
