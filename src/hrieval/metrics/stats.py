@@ -8,6 +8,9 @@
 
 Planner metrics (time, length, ...) are skewed and heavy-tailed, hence the rank-based tests. NaN entries
 (e.g. the length of an unsolved run) are dropped and counted in ``n_missing``; ±inf is refused.
+
+``scipy.stats`` (≈ 1 s to import) is imported inside the functions that need it, so that importing
+:mod:`hrieval.metrics` on the planning path costs nothing of it.
 """
 
 from __future__ import annotations
@@ -20,7 +23,6 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import stats as sps
 
 from hrieval.errors import HrievalError
 
@@ -28,6 +30,13 @@ Magnitude = Literal["negligible", "small", "medium", "large"]
 """Cliff's delta magnitude (Romano et al. 2006): |δ| < 0.147, < 0.33, < 0.474, ≥ 0.474."""
 
 _MAGNITUDE_THRESHOLDS = ((0.147, "negligible"), (0.33, "small"), (0.474, "medium"))
+
+
+def _sps():
+    """``scipy.stats``, imported on first use (see the module docstring)."""
+    from scipy import stats
+
+    return stats
 
 
 def _sample(name: str, values: ArrayLike) -> tuple[NDArray, int]:
@@ -92,7 +101,7 @@ def summarize(values: ArrayLike, *, confidence: float = 0.95) -> Summary:
     p25, median, p75 = (float(v) for v in np.percentile(x, [25.0, 50.0, 75.0]))
     if n >= 2:
         std = float(x.std(ddof=1))
-        half = float(sps.t.ppf(0.5 + confidence / 2.0, n - 1)) * std / math.sqrt(n)
+        half = float(_sps().t.ppf(0.5 + confidence / 2.0, n - 1)) * std / math.sqrt(n)
         lo, hi = mean - half, mean + half
     else:
         std = lo = hi = nan
@@ -139,7 +148,7 @@ def success_rate(successes: int, n: int, *, confidence: float = 0.95) -> Success
     if n == 0:
         return SuccessRate(math.nan, math.nan, math.nan, 0, 0, confidence)
     p = k / n
-    z = float(sps.norm.ppf(0.5 + confidence / 2.0))
+    z = float(_sps().norm.ppf(0.5 + confidence / 2.0))
     z2n = z * z / n
     centre = (p + z2n / 2.0) / (1.0 + z2n)
     half = z / (1.0 + z2n) * math.sqrt(p * (1.0 - p) / n + z2n / (4.0 * n))
@@ -206,7 +215,7 @@ def compare(a: ArrayLike, b: ArrayLike) -> Comparison:
     y, _ = _sample("b", b)
     if x.size == 0 or y.size == 0:
         raise HrievalError(f"samples have {x.size} and {y.size} values (NaN excluded); expected >= 1 each")
-    res = sps.mannwhitneyu(x, y, alternative="two-sided")
+    res = _sps().mannwhitneyu(x, y, alternative="two-sided")
     delta = _cliffs_delta(x, y)
     return Comparison(int(x.size), int(y.size), float(res.statistic), float(res.pvalue), delta, magnitude(delta))
 
@@ -239,5 +248,5 @@ def kruskal(groups: Mapping[str, ArrayLike]) -> KruskalResult:
     pooled = np.concatenate(list(samples.values()))
     if np.all(pooled == pooled[0]):
         return KruskalResult(0.0, 1.0, sizes)
-    res = sps.kruskal(*samples.values())
+    res = _sps().kruskal(*samples.values())
     return KruskalResult(float(res.statistic), float(res.pvalue), sizes)

@@ -6,11 +6,20 @@ resolved against the ``share`` folder of the cmeel prefix and against ``package_
 
 Frames: the model's root is the URDF root link (``world`` for the UR3 files, with ``base_link`` on it).
 Units: metres, radians.
+
+Parsing needs ``yourdfpy`` (which imports trimesh, networkx and much of SciPy: about 1 s of a one-off
+``hrieval plan``), so a parsed model is pickled under ``$HRIEVAL_CACHE/robots`` (default
+``~/.cache/hrieval``), keyed by the bytes of the URDF and SRDF files, the package folders and
+:data:`MODEL_CACHE_VERSION`. A cached model is the same object graph as a parsed one (same arrays bit for
+bit), so kinematics give identical results; a changed file gives a new key, a missing mesh a re-parse.
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
+import os
+import pickle
 import site
 from dataclasses import dataclass, field
 from functools import cache
@@ -33,6 +42,14 @@ KNOWN_ROBOTS = {
 #: Joint acceleration limits (rad/s^2) used where a URDF states none. UR's own controller caps joint
 #: acceleration far higher; this is the conservative default of the ur_robot_driver MoveIt configs.
 DEFAULT_ACCELERATION_LIMIT = np.pi
+
+#: Bump when :class:`RobotModel` or the parsing below changes, so old cache files are not read.
+MODEL_CACHE_VERSION = 1
+
+
+def cache_dir() -> Path:
+    """``$HRIEVAL_CACHE`` (default ``~/.cache/hrieval``): robot models, sphere fits, distance grids."""
+    return Path(os.environ.get("HRIEVAL_CACHE", Path.home() / ".cache" / "hrieval"))
 
 
 @dataclass(frozen=True)
@@ -159,35 +176,88 @@ def _origin(matrix) -> np.ndarray:
     return np.eye(4) if matrix is None else np.asarray(matrix, dtype=np.float64)
 
 
-def _srdf_disabled(urdf_path: Path) -> set[frozenset[str]]:
-    """disable_collisions pairs of an SRDF next to the URDF (../srdf/<name>.srdf or the UR3 gripper SRDF)."""
-    import xml.etree.ElementTree as ET
-
+def _srdf_path(urdf_path: Path) -> Path | None:
+    """The SRDF next to the URDF (../srdf/<name>.srdf or the UR3 gripper SRDF), if there is one."""
     stem = urdf_path.stem.replace("_robot", "").replace("_joint_limited", "")
     srdf_dir = urdf_path.parent.parent / "srdf"
-    pairs: set[frozenset[str]] = set()
     for candidate in (srdf_dir / f"{stem}.srdf", srdf_dir / f"{stem}_gripper.srdf"):
         if candidate.is_file():
-            root = ET.parse(candidate).getroot()
-            for el in root.iter("disable_collisions"):
-                pairs.add(frozenset((el.get("link1"), el.get("link2"))))
-            break
-    return pairs
+            return candidate
+    return None
+
+
+def _srdf_disabled(urdf_path: Path) -> set[frozenset[str]]:
+    """disable_collisions pairs of the SRDF next to the URDF (see :func:`_srdf_path`)."""
+    import xml.etree.ElementTree as ET
+
+    srdf = _srdf_path(urdf_path)
+    if srdf is None:
+        return set()
+    root = ET.parse(srdf).getroot()
+    return {frozenset((el.get("link1"), el.get("link2"))) for el in root.iter("disable_collisions")}
+
+
+def _model_cache_path(robot: str | Path, path: Path, dirs: tuple[Path, ...]) -> Path:
+    h = hashlib.sha256()
+    h.update(repr((MODEL_CACHE_VERSION, str(robot), str(path.resolve()), [str(d) for d in dirs])).encode())
+    h.update(path.read_bytes())
+    srdf = _srdf_path(path)
+    if srdf is not None:
+        h.update(str(srdf).encode() + srdf.read_bytes())
+    return cache_dir() / "robots" / f"{path.stem}-{h.hexdigest()[:24]}.pkl"
+
+
+def _read_cached(cache: Path) -> RobotModel | None:
+    """The model pickled at ``cache``, or None when absent, unreadable or naming a mesh that is gone."""
+    try:
+        with cache.open("rb") as f:
+            model = pickle.load(f)
+    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, TypeError, ValueError):
+        return None
+    if not isinstance(model, RobotModel):
+        return None
+    meshes = (g.mesh_path for geoms in model.collision.values() for g in geoms if g.mesh_path is not None)
+    return model if all(m.is_file() for m in meshes) else None
+
+
+def _write_cached(cache: Path, model: RobotModel) -> None:
+    """Store ``model`` at ``cache`` atomically; a cache that cannot be written is skipped silently."""
+    with contextlib.suppress(OSError):
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        tmp = cache.with_name(f"{cache.stem}.{os.getpid()}.tmp")
+        with tmp.open("wb") as f:
+            pickle.dump(model, f, protocol=pickle.HIGHEST_PROTOCOL)
+        os.replace(tmp, cache)
 
 
 @cache
-def load_robot(robot: str | Path = "ur3", *, package_dirs: tuple[Path, ...] = ()) -> RobotModel:
+def load_robot(robot: str | Path = "ur3", *, package_dirs: tuple[Path, ...] = (), use_cache: bool = True) -> RobotModel:
     """Load a robot by known name or URDF path into a :class:`RobotModel`.
+
+    With ``use_cache`` the parsed model is read from / written to ``$HRIEVAL_CACHE/robots`` (see the module
+    docstring); ``use_cache=False`` always parses the URDF.
 
     Raises :class:`RobotModelError` naming the file and the problem when the URDF does not parse, has an
     unsupported joint type, or references meshes that do not exist.
     """
-    import yourdfpy
-
     path = resolve_robot_path(robot)
     dirs = tuple(Path(p) for p in package_dirs)
     with contextlib.suppress(RobotModelError):
         dirs = dirs + (share_dir(),)
+    if not use_cache:
+        return _parse_robot(robot, path, dirs)
+    cache = _model_cache_path(robot, path, dirs)
+    model = _read_cached(cache)
+    if model is None:
+        model = _parse_robot(robot, path, dirs)
+        _write_cached(cache, model)
+    return model
+
+
+def _parse_robot(robot: str | Path, path: Path, dirs: tuple[Path, ...]) -> RobotModel:
+    """Parse the URDF at ``path`` (with yourdfpy) into a :class:`RobotModel`."""
+    import yourdfpy
+
     try:
         urdf = yourdfpy.URDF.load(
             str(path),

@@ -28,12 +28,11 @@ import hashlib
 import json
 import os
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from hrieval.errors import RobotModelError
-from hrieval.robot.model import CollisionGeometry, RobotModel
+from hrieval.robot.model import CollisionGeometry, RobotModel, cache_dir
 
 SPHERES_VERSION = 4
 
@@ -118,6 +117,21 @@ def _geometry_mesh(geom: CollisionGeometry):
     return mesh
 
 
+def _body_meshes(model: RobotModel, attached: tuple[AttachedBox, ...]) -> list[tuple[str, int, object]]:
+    """(name, link index, trimesh) of every body: each link's collision geometry merged, then the boxes."""
+    import trimesh
+
+    bodies: list[tuple[str, int, object]] = []
+    for link, geoms in model.collision.items():
+        meshes = [_geometry_mesh(g) for g in geoms]
+        bodies.append((link, model.link_index(link), trimesh.util.concatenate(meshes)))
+    for a in attached:
+        box = trimesh.creation.box(extents=a.size)
+        box.apply_transform(a.link_T_box)
+        bodies.append((a.name, model.link_index(a.link), box))
+    return bodies
+
+
 def fit_spheres(
     vertices: np.ndarray,
     faces: np.ndarray,
@@ -173,10 +187,6 @@ def _cache_key(model: RobotModel, attached: tuple[AttachedBox, ...], params: dic
     return h.hexdigest()[:24]
 
 
-def cache_dir() -> Path:
-    return Path(os.environ.get("HRIEVAL_CACHE", Path.home() / ".cache" / "hrieval"))
-
-
 def robot_spheres(
     model: RobotModel,
     *,
@@ -187,9 +197,10 @@ def robot_spheres(
     bulge: float = 0.015,
     use_cache: bool = True,
 ) -> RobotSpheres:
-    """Fit (or load from the cache) the sphere model of ``model`` with ``attached`` bodies."""
-    import trimesh
+    """Fit (or load from the cache) the sphere model of ``model`` with ``attached`` bodies.
 
+    Meshes are loaded (with trimesh) only to fit; a cache hit reads the fit alone.
+    """
     params = {
         "fine": fine_spacing,
         "edge": max_edge,
@@ -198,15 +209,12 @@ def robot_spheres(
     }
     key = _cache_key(model, attached, params)
     path = cache_dir() / "spheres" / f"{model.name}-{key}.npz"
-    bodies: list[tuple[str, int, object]] = []
-    for link, geoms in model.collision.items():
-        meshes = [_geometry_mesh(g) for g in geoms]
-        bodies.append((link, model.link_index(link), trimesh.util.concatenate(meshes)))
-    for a in attached:
-        box = trimesh.creation.box(extents=a.size)
-        box.apply_transform(a.link_T_box)
-        bodies.append((a.name, model.link_index(a.link), box))
-    if not bodies:
+    body_names = (*model.collision, *(a.name for a in attached))
+    body_link = np.array(
+        [model.link_index(link) for link in model.collision] + [model.link_index(a.link) for a in attached],
+        dtype=np.int64,
+    )
+    if not body_names:
         raise RobotModelError(f"robot {model.name!r} has no collision geometry to fit spheres to")
 
     fine = None
@@ -217,6 +225,7 @@ def robot_spheres(
         )
         cap_body, cap_a, cap_b, cap_r = data["cap_body"], data["cap_a"], data["cap_b"], data["cap_r"]
     else:
+        bodies = _body_meshes(model, attached)
         caps = [
             (k, c)
             for k, (_, _, mesh) in enumerate(bodies)
@@ -264,8 +273,6 @@ def robot_spheres(
             )
             os.replace(tmp, path)
 
-    body_names = tuple(name for name, _, _ in bodies)
-    body_link = np.array([li for _, li, _ in bodies], dtype=np.int64)
     return RobotSpheres(
         fine=fine,
         bodies=body_names,
