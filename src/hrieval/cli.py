@@ -9,8 +9,11 @@ import argparse
 import contextlib
 import json
 import os
+import statistics
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
 
 from hrieval import __version__
 from hrieval.errors import HrievalError
@@ -21,7 +24,128 @@ def _quiet_native_leaks() -> None:
     os.environ.setdefault("NB_LEAK_CHECK", "0")
 
 
+@dataclass(frozen=True)
+class PlanColumn:
+    """One numeric column of the ``hrieval plan`` table: a field of a run, its unit and its format."""
+
+    label: str
+    """Header text, e.g. ``"ppt"``."""
+    unit: str
+    """Unit printed under the header, e.g. ``"ms"`` (``"-"`` for a count or a ratio)."""
+    value: Callable[[Any], float | None]
+    """The column's value of a :class:`~hrieval.planning.runs.RunRecord`; None when the run has none."""
+    digits: int = 2
+    """Decimals printed."""
+
+    @property
+    def width(self) -> int:
+        return max(len(self.label), len(self.unit), 5 + self.digits)
+
+    def cell(self, record: Any) -> str:
+        v = self.value(record)
+        return f"{'-' if v is None else f'{v:.{self.digits}f}':>{self.width}}"
+
+
+def _metric(name: str, scale: float = 1.0) -> Callable[[Any], float | None]:
+    def get(rec: Any) -> float | None:
+        m = rec.result.metrics
+        return None if m is None else float(getattr(m, name)) * scale
+
+    return get
+
+
+def _time(name: str) -> Callable[[Any], float | None]:
+    return lambda rec: float(getattr(rec.result.times, name)) * 1e3
+
+
+#: Unit of the smoothness per formula (SPEC §2): MoveIt's is a mean squared turn angle, OMPL's a squared
+#: turn per joint-space path length.
+SMOOTHNESS_UNITS = {"moveit": "rad^2", "ompl": "1/rad^2"}
+
+
+def plan_columns(*, smoothness: str = "moveit") -> tuple[PlanColumn, ...]:
+    """The numeric columns of ``hrieval plan``, each with its unit (times in ms, joint length in rad)."""
+    return (
+        PlanColumn("T", "ms", _time("total")),
+        PlanColumn("ppt", "ms", _time("plan")),
+        PlanColumn("it", "ms", _time("interpolate")),
+        PlanColumn("st", "ms", _time("simplify")),
+        PlanColumn("pt", "ms", _time("process")),
+        PlanColumn("length", "rad", _metric("length"), digits=3),
+        PlanColumn("smooth", SMOOTHNESS_UNITS[smoothness], _metric("smoothness"), digits=3),
+        PlanColumn("clr mean", "m", _metric("clearance_mean"), digits=4),
+        PlanColumn("clr min", "m", _metric("clearance_min"), digits=4),
+        PlanColumn("tcp", "m", _metric("tcp_length_m"), digits=3),
+    )
+
+
+_KEY_WIDTHS = (7, 3, 13)  # query, run, status
+
+
+def _plan_header(columns: Sequence[PlanColumn]) -> str:
+    q, r, st = _KEY_WIDTHS
+    names = f"{'query':<{q}} {'run':>{r}} {'status':<{st}} " + " ".join(f"{c.label:>{c.width}}" for c in columns)
+    units = f"{'':<{q}} {'':>{r}} {'':<{st}} " + " ".join(f"{c.unit:>{c.width}}" for c in columns)
+    return f"{names}\n{units}"
+
+
+def _plan_row(rec: Any, columns: Sequence[PlanColumn]) -> str:
+    q, r, st = _KEY_WIDTHS
+    res = rec.result
+    row = f"{rec.query.split('/')[-1]:<{q}} {rec.run:>{r}} {res.status.name:<{st}} "
+    row += " ".join(c.cell(rec) for c in columns)
+    if res.metrics is not None and not res.metrics.correct:
+        row += "  NOT CORRECT"
+    if res.reason:
+        row += f"  ({res.reason})"
+    return row
+
+
+def _plan_summary(records: Sequence[Any], columns: Sequence[PlanColumn]) -> str:
+    """Median of each column over the solved runs, and the solved count."""
+    q, r, st = _KEY_WIDTHS
+    solved = [rec for rec in records if rec.result.solved]
+    cells = []
+    for c in columns:
+        values = sorted(v for v in (c.value(rec) for rec in solved) if v is not None)
+        cells.append(f"{'-' if not values else f'{statistics.median(values):.{c.digits}f}':>{c.width}}")
+    head = f"{'median':<{q}} {'':>{r}} {f'{len(solved)}/{len(records)} solved':<{st}} "
+    return head + " ".join(cells)
+
+
+def check_plan_args(
+    *, experiment: str, planner: str, runs: int, manoeuvres: Sequence[str] | None, time_limit: float, robot: str
+) -> None:
+    """Reject bad ``hrieval plan`` arguments before anything heavy is imported (each check is milliseconds)."""
+    import math
+
+    from hrieval.errors import PlanningError, SceneError, unknown_name
+    from hrieval.planning.configs import resolve_planner
+    from hrieval.robot.model import resolve_robot_path
+    from hrieval.scene.experiments import get_experiment
+
+    exp = get_experiment(experiment)
+    resolve_planner(planner)
+    names = [m.name for m in exp.manoeuvres]
+    for m in manoeuvres or ():
+        if m not in names:
+            raise SceneError(unknown_name("manoeuvre", m, names))
+    if runs < 1:
+        raise PlanningError(f"--runs is {runs}; expected at least 1 run per manoeuvre")
+    if not (math.isfinite(time_limit) and time_limit > 0):
+        raise PlanningError(f"--time-limit is {time_limit}; expected a positive number of seconds, e.g. 5")
+    resolve_robot_path(robot)
+
+
 def _cmd_plan(args: argparse.Namespace) -> int:
+    check_plan_args(
+        experiment=args.experiment,
+        planner=args.planner,
+        runs=args.runs,
+        manoeuvres=args.manoeuvre,
+        time_limit=args.time_limit,
+        robot=args.robot,
+    )
     from hrieval.planning.backend import PipelineConfig
     from hrieval.planning.runs import plan_runs
 
@@ -31,13 +155,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         distance=args.distance,
         smoothness=args.smoothness,
     )
-    header = (
-        f"{'query':<7} {'run':>3} {'status':<13} {'T ms':>8} {'ppt':>7} {'it':>6} {'st':>7} {'pt':>6} "
-        f"{'length':>7} {'smooth':>7} {'clr mean':>8} {'clr min':>7} {'tcp m':>6}"
-    )
-    if not args.json:
-        print(f"experiment {args.experiment}, planner {args.planner}, {args.runs} run(s) per manoeuvre")
-        print(header)
+    columns = plan_columns(smoothness=args.smoothness)
+    records = []
     for rec in plan_runs(
         args.experiment,
         args.planner,
@@ -75,23 +194,18 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             }
             print(json.dumps(out))
             continue
-        ms = 1e3
-        row = (
-            f"{rec.query.split('/')[-1]:<7} {rec.run:>3} {r.status.name:<13} {t.total * ms:8.2f} {t.plan * ms:7.2f} "
-            f"{t.interpolate * ms:6.2f} {t.simplify * ms:7.2f} {t.process * ms:6.2f} "
-        )
-        if r.metrics is not None:
-            m = r.metrics
-            row += (
-                f"{m.length:7.3f} {m.smoothness:7.3f} {m.clearance_mean:8.4f} {m.clearance_min:7.4f} "
-                f"{m.tcp_length_m:6.3f}"
-            )
-            if not m.correct:
-                row += "  NOT CORRECT"
-        if r.reason:
-            row += f"  ({r.reason})"
-        print(row)
+        if not records:  # the header once the arguments proved valid (plan_runs checks lazily)
+            print(f"experiment {rec.experiment}, planner {r.planner}, {args.runs} run(s) per manoeuvre")
+            print(_plan_header(columns))
+        records.append(rec)
+        print(_plan_row(rec, columns), flush=True)
+    if records:
+        print(_plan_summary(records, columns))
     return 0
+
+
+#: Progress bars still drawn; closed (ending their line) before "interrupted" is printed.
+_OPEN_BARS: list[Any] = []
 
 
 def _tqdm_progress(desc: str):
@@ -102,6 +216,7 @@ def _tqdm_progress(desc: str):
     def update(p) -> None:
         if bar["bar"] is None:
             bar["bar"] = tqdm(total=p.total, desc=desc, unit="run", dynamic_ncols=True)
+            _OPEN_BARS.append(bar["bar"])
         b = bar["bar"]
         b.n = p.done
         b.set_postfix(failures=p.failures, skipped=p.skipped, refresh=False)
@@ -280,99 +395,163 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     return 0
 
 
+DESCRIPTION = (
+    "hrieval: evaluate robot motion planners (OMPL) in static and dynamic scenes shared with a person - "
+    "plans, static and dynamic campaigns stored in SQLite, Table 1, statistics and an HTML report."
+)
+
+EPILOG = "Run 'hrieval COMMAND --help' for the options of a command (defaults are shown there)."
+
+
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows '(default: X)' after every option whose default says something (not None, not a False flag)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        if action.default is None or action.default is False or action.default is argparse.SUPPRESS:
+            return action.help or ""
+        return super()._get_help_string(action) or ""
+
+
+class _EpilogHelpFormatter(_HelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """:class:`_HelpFormatter` that keeps the epilog's line breaks (a command to copy)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argparse parser whose usage errors are one line on stderr (exit 2), like every other bad input."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+def _scenario_epilog() -> str:
+    """The built-in scenarios and where they are, read from the package folder (nothing heavy imported)."""
+    from importlib import resources
+
+    folder = resources.files("hrieval") / "data" / "scenarios"
+    names = sorted(f.name for f in folder.iterdir() if f.name.endswith((".yaml", ".yml", ".toml")))
+    stems = ", ".join(n.rsplit(".", 1)[0] for n in names)
+    return (
+        f"built-in scenarios: {stems}.\nThey are in {folder}; to make your own, copy one and pass its path, e.g.\n"
+        f"  cp {folder / 'paper_static.yaml'} my.yaml && hrieval bench my.yaml\n"
+        "(docs/campaigns.md describes every field). An interrupted campaign resumes where it stopped."
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     from hrieval.planning.configs import PLANNERS
 
-    p = argparse.ArgumentParser(prog="hrieval", description=__doc__.splitlines()[0])
+    p = _Parser(prog="hrieval", description=DESCRIPTION, epilog=EPILOG)
     p.add_argument("--version", action="version", version=f"hrieval {__version__}")
-    sub = p.add_subparsers(dest="command", required=True)
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    plan = sub.add_parser("plan", help="plan an experiment's manoeuvres with one planner and print the metrics")
-    plan.add_argument("--experiment", "-e", default="E1", help="E1, E2 or E3 (default E1)")
+    def command(name: str, help: str, *, epilog: str | None = None) -> argparse.ArgumentParser:
+        fmt = _HelpFormatter if epilog is None else _EpilogHelpFormatter
+        return sub.add_parser(name, help=help, description=help, epilog=epilog, formatter_class=fmt)
+
+    plan = command(
+        "plan",
+        "plan an experiment's manoeuvres with one planner and print the metrics of every run, with units, "
+        "and their medians over the solved runs",
+    )
+    plan.add_argument("--experiment", "-e", default="E1", help="E1, E2 or E3")
     plan.add_argument("--planner", "-p", default="RRTConnect", help=f"one of {', '.join(PLANNERS)} (KPIECE too)")
-    plan.add_argument("--runs", "-n", type=int, default=5, help="runs per manoeuvre (default 5)")
+    plan.add_argument("--runs", "-n", type=int, default=5, help="runs per manoeuvre")
     plan.add_argument("--manoeuvre", "-m", action="append", help="M1 or M2 (repeatable; default both)")
-    plan.add_argument("--time-limit", type=float, default=5.0, help="seconds per plan (default 5)")
+    plan.add_argument("--time-limit", type=float, default=5.0, help="seconds per plan")
     plan.add_argument("--seed", type=int, default=0, help="seed of the first run; run k uses seed + k")
-    plan.add_argument("--robot", default="ur3", help="ur3 (default), ur3_full_range, ur5, ur10 or a URDF path")
+    plan.add_argument("--robot", default="ur3", help="ur3, ur3_full_range, ur5, ur10 or a URDF path")
     plan.add_argument("--distance", choices=("l2", "l1"), default="l2", help="joint distance of the metrics")
     plan.add_argument("--smoothness", choices=("moveit", "ompl"), default="moveit", help="smoothness formula")
     plan.add_argument("--no-simplify", action="store_true", help="skip path simplification")
     plan.add_argument("--no-interpolate", action="store_true", help="skip path interpolation")
     plan.add_argument("--reuse-roadmap", action="store_true", help="PRM/SPARS keep their roadmap across runs")
-    plan.add_argument("--json", action="store_true", help="one JSON object per run")
+    plan.add_argument("--json", action="store_true", help="one JSON object per run (times in s), no table")
     plan.set_defaults(func=_cmd_plan)
 
-    bench = sub.add_parser("bench", help="static campaign: E1-E3 x manoeuvres x planners x runs, stored + Table 1")
-    bench.add_argument("scenario", nargs="?", default="paper_static", help="scenario name or YAML/TOML file")
+    bench = command(
+        "bench", "static campaign: E1-E3 x manoeuvres x planners x runs, stored + Table 1", epilog=_scenario_epilog()
+    )
+    bench.add_argument("scenario", nargs="?", default="paper_static", help="built-in scenario name or YAML/TOML file")
     bench.add_argument("--quick", action="store_true", help="5 runs per series (the README's main job)")
     bench.add_argument("--runs", type=int, default=None, help="runs per series (default: the scenario's, 50)")
     bench.add_argument("--experiment", action="append", help="only these experiments (repeatable)")
     bench.add_argument("--planner", action="append", help="only these planners (repeatable)")
     bench.add_argument("--workers", type=int, default=None, help="parallel runs (default: one per core)")
-    bench.add_argument("--executor", choices=("local", "dask"), default="local")
+    bench.add_argument("--executor", choices=("local", "dask"), default="local", help="where the runs execute")
     bench.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786")
     bench.add_argument("--reuse-roadmap", action="store_true", help="PRM/SPARS keep their roadmap per scene")
     bench.add_argument("--seed", type=int, default=None, help="campaign seed (default: the scenario's)")
     bench.add_argument("--time-limit", type=float, default=None, help="seconds per run (default: the scenario's)")
-    bench.add_argument("--db", default="hrieval.db", help="SQLite result file (default ./hrieval.db)")
-    bench.add_argument("--report-dir", default="report", help="where the HTML report goes (default report/)")
+    bench.add_argument("--db", default="hrieval.db", help="SQLite result file")
+    bench.add_argument("--report-dir", default="report", help="folder the HTML report goes to")
     bench.add_argument("--no-report", action="store_true", help="do not write the report")
     bench.add_argument("--no-progress", action="store_true", help="no progress bar")
     bench.set_defaults(func=_cmd_bench)
 
-    report = sub.add_parser("report", help="Table 1, statistics, figures and an HTML page of a stored campaign")
-    report.add_argument("db", nargs="?", default="hrieval.db")
-    report.add_argument("--out", default="report")
+    report = command("report", "Table 1, statistics, figures and an HTML page of a stored campaign")
+    report.add_argument("db", nargs="?", default="hrieval.db", help="SQLite result file")
+    report.add_argument("--out", default="report", help="folder for index.html and the figures")
     report.add_argument("--campaign", default=None, help="campaign id or name (default: the last one)")
     report.set_defaults(func=_cmd_report)
 
-    migrate = sub.add_parser("migrate", help="migrate a result database to this hrieval's schema (lossless)")
-    migrate.add_argument("db", nargs="?", default="hrieval.db")
+    migrate = command("migrate", "migrate a result database to this hrieval's schema (lossless)")
+    migrate.add_argument("db", nargs="?", default="hrieval.db", help="SQLite result file, changed in place")
     migrate.set_defaults(func=_cmd_migrate)
 
-    export = sub.add_parser("export", help="export a campaign as OMPL benchmark logs, CSV or Parquet")
-    export.add_argument("db", nargs="?", default="hrieval.db")
-    export.add_argument("--format", choices=("ompl", "csv", "parquet"), default="ompl")
-    export.add_argument("--out", default="logs")
-    export.add_argument("--campaign", default=None)
+    export = command("export", "export a campaign as OMPL benchmark logs, CSV or Parquet")
+    export.add_argument("db", nargs="?", default="hrieval.db", help="SQLite result file")
+    export.add_argument(
+        "--format", choices=("ompl", "csv", "parquet"), default="ompl", help="OMPL .log files, or a metrics table"
+    )
+    export.add_argument("--out", default="logs", help="folder the files are written to")
+    export.add_argument("--campaign", default=None, help="campaign id or name (default: the last one)")
     export.set_defaults(func=_cmd_export)
 
-    sense = sub.add_parser("sense", help="perception: scene update rate and stage times (synthetic Kinect or bag)")
-    sense.add_argument("--experiment", "-e", default="E2")
-    sense.add_argument("--input", choices=("depth", "pointcloud"), default="depth")
-    sense.add_argument("--frames", type=int, default=300)
+    sense = command("sense", "perception: scene update rate and stage times (synthetic Kinect or bag)")
+    sense.add_argument("--experiment", "-e", default="E2", help="E1, E2 or E3: the person's posture")
+    sense.add_argument("--input", choices=("depth", "pointcloud"), default="depth", help="sensor stream")
+    sense.add_argument("--frames", type=int, default=300, help="frames to process (the first 3 are warm-up)")
     sense.add_argument("--bag", default=None, help="read frames from a ROS 1/2 bag instead of rendering")
     sense.add_argument("--write-bag", default=None, help="also write the rendered frames to this bag")
-    sense.add_argument("--seed", type=int, default=0)
+    sense.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
     sense.add_argument("--out", default="report", help="where the stage-time figure goes")
     sense.set_defaults(func=_cmd_sense)
 
-    live = sub.add_parser("live", help="the paper's Algorithm 1 in a dynamic scene, every plan evaluated and stored")
-    live.add_argument("--experiment", "-e", default="E1")
-    live.add_argument("--planner", "-p", default="RRTConnect")
-    live.add_argument("--input", choices=("depth", "pointcloud", "ground_truth"), default="depth")
-    live.add_argument("--iterations", type=int, default=100)
-    live.add_argument("--seed", type=int, default=0)
-    live.add_argument("--db", default="hrieval.db")
+    live = command("live", "the paper's Algorithm 1 in a dynamic scene, every plan evaluated and stored")
+    live.add_argument("--experiment", "-e", default="E1", help="E1, E2 or E3")
+    live.add_argument("--planner", "-p", default="RRTConnect", help=f"one of {', '.join(PLANNERS)}")
+    live.add_argument(
+        "--input", choices=("depth", "pointcloud", "ground_truth"), default="depth", help="what the scene is built from"
+    )
+    live.add_argument("--iterations", type=int, default=100, help="plans of the tracking + reaching task")
+    live.add_argument("--seed", type=int, default=0, help="seed of the person's motion, noise and planners")
+    live.add_argument("--db", default="hrieval.db", help="SQLite result file")
     live.add_argument("--realtime", action="store_true", help="wall clock instead of the simulated clock")
-    live.add_argument("--quiet", action="store_true")
+    live.add_argument("--quiet", action="store_true", help="print only the summary, not every plan")
     live.set_defaults(func=_cmd_live)
 
-    dyn = sub.add_parser("dynamic", help="dynamic campaign (paper Fig. 10): E1-E3 x planners x both inputs")
+    dyn = command("dynamic", "dynamic campaign (paper Fig. 10): E1-E3 x planners x both inputs")
     dyn.add_argument("--quick", action="store_true", help="fewer iterations")
-    dyn.add_argument("--db", default="hrieval.db")
-    dyn.add_argument("--out", default="report")
+    dyn.add_argument("--db", default="hrieval.db", help="SQLite result file")
+    dyn.add_argument("--out", default="report", help="folder for the dynamic report and figures")
     dyn.set_defaults(func=_cmd_dynamic)
 
-    srv = sub.add_parser("serve", help="rosbridge v2 endpoint + phone app (/app) + dashboard (/)")
-    srv.add_argument("--host", default="127.0.0.1", help="bind address (non-loopback requires the token)")
-    srv.add_argument("--port", type=int, default=9090)
-    srv.add_argument("--experiment", "-e", default=None, help="run the live loop for this experiment")
-    srv.add_argument("--planner", "-p", default="RRTConnect")
-    srv.add_argument("--input", choices=("depth", "pointcloud", "ground_truth"), default="depth")
-    srv.add_argument("--db", default="hrieval.db")
-    srv.add_argument("--report-dir", default="report")
+    srv = command("serve", "rosbridge v2 endpoint + phone app (/app) + dashboard (/)")
+    srv.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="bind address; any non-loopback address requires the access token ($HRIEVAL_TOKEN, else a random one "
+        "printed at start): open the printed URLs, which carry it as ?token=..., or add ?token=TOKEN to the "
+        "WebSocket URL (docs/rosbridge.md, Security)",
+    )
+    srv.add_argument("--port", type=int, default=9090, help="TCP port of the WebSocket and the pages")
+    srv.add_argument("--experiment", "-e", default=None, help="run the live loop for this experiment (E1, E2, E3)")
+    srv.add_argument("--planner", "-p", default="RRTConnect", help="planner of the live loop")
+    srv.add_argument(
+        "--input", choices=("depth", "pointcloud", "ground_truth"), default="depth", help="sensor of the live loop"
+    )
+    srv.add_argument("--db", default="hrieval.db", help="SQLite result file of the live loop and the dashboard")
+    srv.add_argument("--report-dir", default="report", help="report folder the dashboard links to")
     srv.set_defaults(func=_cmd_serve)
     return p
 
@@ -387,6 +566,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"hrieval: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
+        while _OPEN_BARS:  # end the bar's line so the message starts on its own
+            _OPEN_BARS.pop().close()
         print("hrieval: interrupted", file=sys.stderr)
         return 130
 
