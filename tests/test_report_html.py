@@ -28,7 +28,7 @@ def test_write_report_makes_a_self_contained_page_and_figures(tmp_path):
     assert page.count("data:image/png;base64,") == len(FIGURES)
     for needle in ("Table 1", "TPIx", "Wilson", "Mann–Whitney", "Cliff", "Provenance", "testhost", "TIMEOUT"):
         assert needle in page
-    assert "Time(%)" in paths.table1.read_text()
+    assert "Time(rel.)" in paths.table1.read_text()
 
 
 def test_report_of_an_empty_database_says_what_to_do(tmp_path):

@@ -69,7 +69,14 @@ def test_significance_has_effect_sizes_and_holm_adjusted_p(db):
 def test_format_table1_is_the_papers_layout(db):
     text = format_table1(db)
     header = next(line for line in text.splitlines() if line.startswith("Planner"))
-    assert header.split()[:6] == ["Planner", "Time(%)", "Length(%)", "Clearance(%)", "Smoothness(%)", "TPIx"]
+    assert header.split()[:6] == [
+        "Planner",
+        "Time(rel.)",
+        "Length(rel.)",
+        "Clearance(rel.)",
+        "Smoothness(rel.)",
+        "TPIx",
+    ]
     assert "Experiment E1" in text and "Experiment E2" in text and "Overall" in text
     assert "cannot be recomputed from its own percentage columns" in text
     kpiece = next(line for line in text.splitlines() if line.startswith("KPIECE1"))

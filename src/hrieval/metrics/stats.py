@@ -5,6 +5,8 @@
   normal-approximation interval).
 - :func:`compare`: two planners, Mann–Whitney U (two-sided) and Cliff's delta with its magnitude.
 - :func:`kruskal`: more than two planners, Kruskal–Wallis H.
+- :func:`bootstrap_mean_interval`: a percentile-bootstrap interval of the mean, within the data's range
+  (what the HTML report shows: a time's interval never goes below 0).
 
 Planner metrics (time, length, ...) are skewed and heavy-tailed, hence the rank-based tests. NaN entries
 (e.g. the length of an unsolved run) are dropped and counted in ``n_missing``; ±inf is refused.
@@ -250,3 +252,39 @@ def kruskal(groups: Mapping[str, ArrayLike]) -> KruskalResult:
         return KruskalResult(0.0, 1.0, sizes)
     res = _sps().kruskal(*samples.values())
     return KruskalResult(float(res.statistic), float(res.pvalue), sizes)
+
+
+def bootstrap_mean_interval(
+    values: ArrayLike, *, confidence: float = 0.95, resamples: int = 2000, seed: int = 0
+) -> tuple[float, float]:
+    """Percentile-bootstrap interval (low, high) of the mean of ``values`` (NaNs dropped); NaN, NaN if n < 2.
+
+    Every resampled mean lies between the sample's minimum and maximum, so the interval of a non-negative
+    quantity (a time, a length, a clearance) never goes below 0 — unlike the t-interval of :func:`summarize`,
+    which is symmetric about the mean and does for skewed times. ``seed`` makes it reproducible
+    (``scipy.stats.bootstrap``, ``method="percentile"``).
+
+    Args:
+        values: (N,) float64 sample.
+        confidence: level of the interval, in (0, 1).
+        resamples: bootstrap resamples.
+        seed: seed of the resampling.
+    """
+    if not 0.0 < confidence < 1.0:
+        raise HrievalError(f"confidence is {confidence}; expected a level in (0, 1), e.g. 0.95")
+    x, _ = _sample("values", values)
+    if x.size < 2:
+        return math.nan, math.nan
+    if np.all(x == x[0]):
+        return float(x[0]), float(x[0])
+    res = _sps().bootstrap(
+        (x,),
+        np.mean,
+        n_resamples=resamples,
+        confidence_level=confidence,
+        method="percentile",
+        random_state=np.random.default_rng(seed),
+        vectorized=True,
+    )
+    ci = res.confidence_interval
+    return float(ci.low), float(ci.high)

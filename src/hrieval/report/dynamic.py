@@ -174,6 +174,8 @@ def _figure(series: dict, path: Path, title: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from hrieval.report.figures import planner_color
+
     inputs = sorted(series)
     exps = sorted({e for s in series.values() for e in s})
     fig, axes = plt.subplots(len(inputs), len(exps), figsize=(4.2 * len(exps), 3.0 * len(inputs)), squeeze=False)
@@ -183,7 +185,9 @@ def _figure(series: dict, path: Path, title: str) -> None:
             drawn = False
             for planner, ys in sorted(series[inp].get(exp, {}).items()):
                 y = np.array([np.nan if v is None else v for v in ys], float)
-                ax.plot(np.arange(1, len(y) + 1), y, marker="o", ms=2.5, lw=1.0, label=planner)
+                ax.plot(
+                    np.arange(1, len(y) + 1), y, marker="o", ms=2.5, lw=1.0, label=planner, color=planner_color(planner)
+                )
                 drawn |= bool(np.isfinite(y).any())
             if not drawn:
                 msg = "no iteration with ≥ 2 solved plans"

@@ -7,6 +7,7 @@ caller's matplotlib backend and global state are untouched. Each figure is saved
 
 from __future__ import annotations
 
+import zlib
 from collections.abc import Callable
 from pathlib import Path
 
@@ -41,11 +42,51 @@ _PALETTE = (
     "#8C8C8C",
     "#CCB974",
     "#64B5CD",
+    "#1B3A6B",
+    "#8C4A14",
+    "#2E6B3A",
+    "#7A1F2B",
+    "#4B3F72",
+    "#B8860B",
+)
+
+#: One colour per planner name, the same in every report and figure (the paper's five first). A name not
+#: listed gets a colour from a hash of its name, so it too keeps its colour from report to report.
+PLANNER_COLORS: dict[str, str] = dict(
+    zip(
+        (
+            "RRT",
+            "KPIECE1",
+            "SPARS",
+            "PRM",
+            "RRTConnect",
+            "BKPIECE1",
+            "LBKPIECE1",
+            "RRTstar",
+            "InformedRRTstar",
+            "SORRTstar",
+            "BITstar",
+            "FMT",
+            "BFMT",
+            "PRMstar",
+            "AORRTC",
+        ),
+        _PALETTE,
+        strict=False,
+    )
 )
 
 
+def planner_color(name: str) -> str:
+    """The colour of planner ``name`` (case-insensitive), independent of which other planners are shown."""
+    for known, color in PLANNER_COLORS.items():
+        if known.lower() == name.lower():
+            return color
+    return _PALETTE[zlib.crc32(name.encode()) % len(_PALETTE)]
+
+
 def _colors(planners: tuple[str, ...]) -> dict[str, str]:
-    return {p: _PALETTE[i % len(_PALETTE)] for i, p in enumerate(planners)}
+    return {p: planner_color(p) for p in planners}
 
 
 def _figure(width: float, height: float):

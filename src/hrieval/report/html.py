@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from hrieval.metrics.stats import bootstrap_mean_interval
 from hrieval.report.analysis import (
     METRICS,
     OVERALL,
@@ -28,13 +29,15 @@ CSS = """
 body { font-family: system-ui, -apple-system, "Segoe UI", Roboto, sans-serif; margin: 2rem auto; max-width: 72rem;
        padding: 0 1rem; color: #222; line-height: 1.45; }
 h1 { font-size: 1.6rem; } h2 { margin-top: 2.2rem; border-bottom: 1px solid #ddd; } h3 { margin-top: 1.4rem; }
-table { border-collapse: collapse; margin: .6rem 0 1rem; font-size: .9rem; }
-th, td { border: 1px solid #ddd; padding: .25rem .55rem; text-align: right; }
+.scroll { overflow-x: auto; max-width: 100%; margin: .6rem 0 1rem; }
+table { border-collapse: collapse; font-size: .9rem; }
+th, td { border: 1px solid #ddd; padding: .25rem .55rem; text-align: right; white-space: nowrap; }
 th:first-child, td:first-child { text-align: left; }
 th { background: #f4f4f4; } tr:nth-child(even) td { background: #fafafa; }
 .note { background: #fff8e1; border-left: 4px solid #f0b400; padding: .5rem .8rem; font-size: .9rem; }
 figure { margin: 1rem 0 2rem; } figure img { max-width: 100%; } figcaption { font-size: .9rem; color: #555; }
-code { background: #f4f4f4; padding: 0 .25rem; } details { margin: .5rem 0; } summary { cursor: pointer; }
+pre { overflow-x: auto; } code { background: #f4f4f4; padding: 0 .25rem; overflow-wrap: anywhere; }
+details { margin: .5rem 0; } summary { cursor: pointer; }
 .small { font-size: .85rem; color: #555; }
 """
 
@@ -51,10 +54,35 @@ def _num(x: float, digits: int = 4) -> str:
     return f"{x:.{digits}g}"
 
 
+#: Metrics stored in seconds; the page shows them in milliseconds.
+TIME_METRICS = frozenset({"time", "ppt", "it", "st", "pt"})
+
+
+def _fixed(x: float | None, significant: int = 4) -> str:
+    """``x`` with about ``significant`` digits in positional notation (no e-notation): 0.01220, 26.40, 1278."""
+    if x is None or not math.isfinite(x):
+        return "–"
+    if x == 0:
+        return "0"
+    decimals = max(0, significant - 1 - math.floor(math.log10(abs(x))))
+    return f"{x:.{decimals}f}"
+
+
+def _label(metric: str) -> str:
+    """The metric's label as the page shows it (times in ms)."""
+    label = METRICS[metric][1]
+    return label.replace("(s)", "(ms)") if metric in TIME_METRICS else label
+
+
+def _ms(seconds: float | None) -> str:
+    return _fixed(None if seconds is None else 1e3 * seconds)
+
+
 def _table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
     head = "".join(f"<th>{_e(h)}</th>" for h in header)
     body = "".join("<tr>" + "".join(f"<td>{_e(c)}</td>" for c in row) + "</tr>" for row in rows)
-    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+    # A wide table scrolls sideways inside its own box instead of widening the page (phones, 420 px).
+    return f"<div class='scroll'><table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table></div>"
 
 
 def _table1(result: ExperimentResult) -> str:
@@ -67,24 +95,13 @@ def _table1(result: ExperimentResult) -> str:
 def _stats(result: ExperimentResult) -> str:
     rows = []
     for p, pd in result.planners.items():
-        for m, (_, label) in METRICS.items():
+        for m in METRICS:
             s = pd.summary(m)
             if s.n == 0:
                 continue
-            rows.append(
-                (
-                    p,
-                    label,
-                    s.n,
-                    _num(s.mean),
-                    _num(s.std),
-                    _num(s.median),
-                    _num(s.ci_low),
-                    _num(s.ci_high),
-                    _num(s.min),
-                    _num(s.max),
-                )
-            )
+            low, high = bootstrap_mean_interval(pd.values.get(m, np.zeros(0)))
+            fmt = _ms if m in TIME_METRICS else _num
+            rows.append((p, _label(m), s.n, *map(fmt, (s.mean, s.std, s.median, low, high, s.min, s.max))))
     return _table(("planner", "metric", "n", "mean", "std", "median", "95% CI low", "95% CI high", "min", "max"), rows)
 
 
@@ -101,7 +118,7 @@ def _success(result: ExperimentResult) -> str:
 def _significance(result: ExperimentResult) -> str:
     parts = []
     for sig in result.significance:
-        label = METRICS[sig.metric][1]
+        label = _label(sig.metric)
         kw = sig.kruskal
         head = (
             f"Kruskal–Wallis H = {_num(kw.statistic)}, p = {_num(kw.p_value)}"
@@ -126,10 +143,10 @@ def _significance(result: ExperimentResult) -> str:
     return "".join(parts)
 
 
-def _mean(a) -> str:
-    if a is None or not a.size or not np.isfinite(a).any():
+def _mean_ms(seconds) -> str:
+    if seconds is None or not seconds.size or not np.isfinite(seconds).any():
         return "–"
-    return _num(float(np.nanmean(a)))
+    return _ms(float(np.nanmean(seconds)))
 
 
 def _roadmaps(report: CampaignReport) -> str:
@@ -146,9 +163,9 @@ def _roadmaps(report: CampaignReport) -> str:
                         p,
                         "builds" if kind == "fresh" else "reuses",
                         t["ppt"].size,
-                        _mean(t["ppt"]),
-                        _mean(t["construction"]),
-                        _mean(t["query"]),
+                        _mean_ms(t["ppt"]),
+                        _mean_ms(t["construction"]),
+                        _mean_ms(t["query"]),
                     )
                 )
     if not rows:
@@ -159,7 +176,7 @@ def _roadmaps(report: CampaignReport) -> str:
         "whole plan call; construction and query are the planner's own split of it (growing the roadmap vs. "
         "connecting the query and extracting the path).</p>"
         + _table(
-            ("experiment", "planner", "roadmap", "runs", "mean ppt (s)", "mean construction (s)", "mean query (s)"),
+            ("experiment", "planner", "roadmap", "runs", "mean ppt (ms)", "mean construction (ms)", "mean query (ms)"),
             rows,
         )
     )
@@ -261,8 +278,10 @@ def render_html(report: CampaignReport, figures: dict[str, tuple[Path, Path]], d
     body += ["<h2>Figures</h2>", _figures(figures), _dynamic(dynamic)]
     body.append("<h2>Statistics per experiment</h2>")
     body.append(
-        "<p>Mean, standard deviation, median and the 95 % t-interval of the mean over the solved runs; success rate "
-        "with the Wilson interval.</p>"
+        "<p>Mean, standard deviation, median, the 95 % interval of the mean and the range over the solved runs; "
+        "times in ms. The interval is a percentile bootstrap (2,000 resamples, seed 0): it stays within the data's "
+        "range, so it never goes below 0 for a time, unlike a t-interval on skewed times. Success rate with the "
+        "Wilson interval.</p>"
     )
     for result in results:
         title = "All experiments pooled" if result.name == OVERALL else f"Experiment {result.name}"
@@ -290,7 +309,7 @@ def render_html(report: CampaignReport, figures: dict[str, tuple[Path, Path]], d
         "factor. The default is one worker per usable core.</p>",
         _provenance(report),
     ]
-    metrics_note = ", ".join(f"{m}: {METRICS[m][1]}" for m in TPIX_METRICS)
+    metrics_note = ", ".join(f"{m}: {_label(m)}" for m in TPIX_METRICS)
     body.append(f"<p class='small'>Table 1 metrics — {_e(metrics_note)}.</p>")
     return (
         "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"

@@ -7,11 +7,22 @@ from pathlib import Path
 
 from hrieval.report.analysis import OVERALL, TPIX_METRICS, CampaignReport, ExperimentResult, Table1Row, analyse
 
-TABLE1_HEADER = ("Planner", "Time(%)", "Length(%)", "Clearance(%)", "Smoothness(%)", "TPIx", "T mean (ms)", "success")
+#: The V columns are ratios in [0, 1] (mean / largest mean), marked "(rel.)"; the paper heads them "(%)".
+TABLE1_HEADER = (
+    "Planner",
+    "Time(rel.)",
+    "Length(rel.)",
+    "Clearance(rel.)",
+    "Smoothness(rel.)",
+    "TPIx",
+    "T mean (ms)",
+    "success",
+)
 
 TPIX_NOTE = (
     "TPIx = Eq. 5 on the percentage values V = mean / largest mean among the planners of an experiment "
-    "(time T, length, clearance, smoothness; polarity 1, 1, 0, 1). The paper's printed TPIx column cannot be "
+    "(time T, length, clearance, smoothness; polarity 1, 1, 0, 1), printed as ratios in [0, 1] (rel.). "
+    "The paper's printed TPIx column cannot be "
     "recomputed from its own percentage columns (KPIECE: 0.25 from its row, 0.40 printed); we implement Eq. 5 as "
     "printed."
 )
