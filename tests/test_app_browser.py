@@ -18,34 +18,22 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 import threading
 from pathlib import Path
 
 import pytest
 
+from _node_util import CHROMIUM, NODE_DIR, chromium_skip_reason
 from hrieval.live.bridge import attach_to_bridge
 from hrieval.live.loop import LoopConfig
 from hrieval.server.app import serve
 
-NODE_DIR = Path(__file__).parent / "node"
-CHROMIUM = os.environ.get("HRIEVAL_CHROMIUM", "/usr/bin/chromium")
 METRICS = "/hrieval/plan_metrics"
 LOOP = "/hrieval/loop_state"
 
 
-def _skip_reason() -> str | None:
-    if not Path(CHROMIUM).exists():
-        return f"no chromium at {CHROMIUM} (apt-get install chromium)"
-    if shutil.which("node") is None:
-        return "node is not installed"
-    if not (NODE_DIR / "node_modules" / "playwright-core").is_dir():
-        return "playwright-core is not installed (npm ci --prefix tests/node)"
-    return None
-
-
-pytestmark = pytest.mark.skipif(_skip_reason() is not None, reason=_skip_reason() or "")
+pytestmark = pytest.mark.skipif(chromium_skip_reason() is not None, reason=chromium_skip_reason() or "")
 
 
 # The pages' number formats (static/js/metrics.js), to compare what they show with what the loop sent.

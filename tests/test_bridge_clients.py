@@ -6,7 +6,6 @@ The node tests need ``node`` and ``npm ci --prefix tests/node`` (see tests/node/
 from __future__ import annotations
 
 import json
-import shutil
 import subprocess
 import threading
 import time
@@ -15,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from _bridge_util import running_bridge, wait_until
+from _node_util import node_skip_reason
 from hrieval.server import protocol
 
 NODE_DIR = Path(__file__).parent / "node"
@@ -114,11 +114,7 @@ def test_roslibpy_topics_services_and_rosapi(roslibpy_ros):
 
 
 def _node_ready() -> str | None:
-    if shutil.which("node") is None:
-        return "node is not installed"
-    if not (NODE_DIR / "node_modules" / "roslib1").is_dir() or not (NODE_DIR / "node_modules" / "roslib2").is_dir():
-        return "tests/node/node_modules missing: run `npm ci --prefix tests/node`"
-    return None
+    return node_skip_reason("roslib1", "roslib2")
 
 
 @pytest.mark.skipif(_node_ready() is not None, reason=_node_ready() or "")

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import re
-import shutil
 import sqlite3
 import subprocess
 import urllib.error
@@ -13,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from _node_util import node_skip_reason
 from hrieval.errors import ServerError
 from hrieval.server.app import serve, static_dir
 from hrieval.server.bridge import BridgeServer
@@ -196,7 +196,7 @@ def test_a_bad_mount_is_refused(tmp_path):
 # --- the pages' shared JS modules, under node (no browser) ---------------------------------------------
 
 
-@pytest.mark.skipif(shutil.which("node") is None, reason="node is not installed")
+@pytest.mark.skipif(node_skip_reason() is not None, reason=node_skip_reason() or "")
 def test_js_modules_under_node():
     script = Path(__file__).parent / "node" / "pages_unit.test.mjs"
     proc = subprocess.run(["node", "--test", str(script)], capture_output=True, text=True, timeout=60)

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import shutil
 import sqlite3
 import subprocess
 import threading
@@ -22,6 +21,7 @@ import numpy as np
 import pytest
 
 from _bridge_util import wait_until
+from _node_util import node_skip_reason
 from hrieval.live.bridge import attach_to_bridge, parse_pose_stamped, plan_metrics_message
 from hrieval.live.loop import LoopConfig
 from hrieval.server.app import serve
@@ -232,11 +232,7 @@ def test_plan_metrics_message_has_no_non_finite_numbers():
 
 
 def _node_ready() -> str | None:
-    if shutil.which("node") is None:
-        return "node is not installed"
-    if not (NODE_DIR / "node_modules" / "roslib1").is_dir() or not (NODE_DIR / "node_modules" / "roslib2").is_dir():
-        return "tests/node/node_modules missing: run `npm ci --prefix tests/node`"
-    return None
+    return node_skip_reason("roslib1", "roslib2")
 
 
 @pytest.mark.skipif(_node_ready() is not None, reason=_node_ready() or "")
