@@ -7,9 +7,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import os
-import statistics
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -103,6 +101,8 @@ def _plan_row(rec: Any, columns: Sequence[PlanColumn]) -> str:
 
 def _plan_summary(records: Sequence[Any], columns: Sequence[PlanColumn]) -> str:
     """Median of each column over the solved runs, and the solved count."""
+    import statistics
+
     q, r, st = _KEY_WIDTHS
     solved = [rec for rec in records if rec.result.solved]
     cells = []
@@ -116,24 +116,29 @@ def _plan_summary(records: Sequence[Any], columns: Sequence[PlanColumn]) -> str:
 def check_plan_args(
     *, experiment: str, planner: str, runs: int, manoeuvres: Sequence[str] | None, time_limit: float, robot: str
 ) -> None:
-    """Reject bad ``hrieval plan`` arguments before anything heavy is imported (each check is milliseconds)."""
+    """Reject bad ``hrieval plan`` arguments before anything heavy is imported (each check is milliseconds).
+
+    The checks that need no NumPy come first, so a mistyped planner is refused at interpreter start-up cost.
+    """
     import math
 
     from hrieval.errors import PlanningError, SceneError, unknown_name
     from hrieval.planning.configs import resolve_planner
-    from hrieval.robot.model import resolve_robot_path
-    from hrieval.scene.experiments import get_experiment
 
-    exp = get_experiment(experiment)
     resolve_planner(planner)
-    names = [m.name for m in exp.manoeuvres]
-    for m in manoeuvres or ():
-        if m not in names:
-            raise SceneError(unknown_name("manoeuvre", m, names))
     if runs < 1:
         raise PlanningError(f"--runs is {runs}; expected at least 1 run per manoeuvre")
     if not (math.isfinite(time_limit) and time_limit > 0):
         raise PlanningError(f"--time-limit is {time_limit}; expected a positive number of seconds, e.g. 5")
+
+    from hrieval.robot.model import resolve_robot_path
+    from hrieval.scene.experiments import get_experiment
+
+    exp = get_experiment(experiment)
+    names = [m.name for m in exp.manoeuvres]
+    for m in manoeuvres or ():
+        if m not in names:
+            raise SceneError(unknown_name("manoeuvre", m, names))
     resolve_robot_path(robot)
 
 
@@ -146,6 +151,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         time_limit=args.time_limit,
         robot=args.robot,
     )
+    import json
+
     from hrieval.planning.backend import PipelineConfig
     from hrieval.planning.runs import plan_runs
 
