@@ -57,6 +57,25 @@ def test_bad_plan_arguments_are_one_line_exit_2_before_the_header_and_before_hea
         assert BAD_PLAN_ARGS[name][1] in stderr, f"{name}: {stderr!r}"
 
 
+BAD_LIVE_ARGS = {
+    "planner": (["-p", "Foo"], "valid planners: "),
+    "experiment": (["-e", "E9"], "valid experiments: E1, E2, E3"),
+    "iterations": (["--iterations", "0"], "at least 1 plan"),
+}
+
+
+def test_bad_live_arguments_are_refused_before_the_live_stack_loads():
+    script = _REJECT_SCRIPT.replace('main(["plan", *argv])', 'main(["live", *argv])')
+    argvs = {k: v[0] for k, v in BAD_LIVE_ARGS.items()}
+    p = subprocess.run([sys.executable, "-c", script, json.dumps(argvs)], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    assert out.pop("_heavy") == []
+    for name, (rc, stdout, stderr) in out.items():
+        assert (rc, stdout, stderr.count("\n")) == (2, "", 1), f"{name}: {rc} {stdout!r} {stderr!r}"
+        assert BAD_LIVE_ARGS[name][1] in stderr, f"{name}: {stderr!r}"
+
+
 def _rec(query: str, run: int, status: str, *, total_s: float, length: float | None):
     metrics = None
     if length is not None:

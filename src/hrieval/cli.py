@@ -311,6 +311,15 @@ def _cmd_sense(args: argparse.Namespace) -> int:
 
 
 def _cmd_live(args: argparse.Namespace) -> int:
+    from hrieval.planning.configs import resolve_planner
+
+    # Names and counts refused before the live stack (NumPy, numba, OMPL, perception) loads.
+    resolve_planner(args.planner)
+    if args.iterations < 1:
+        raise HrievalError(f"--iterations is {args.iterations}; expected at least 1 plan")
+    from hrieval.scene.experiments import get_experiment
+
+    get_experiment(args.experiment)
     from hrieval.live import run_live
 
     def show(event) -> None:
