@@ -163,7 +163,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         smoothness=args.smoothness,
     )
     columns = plan_columns(smoothness=args.smoothness)
-    records = []
+    records: list[Any] = []
     for rec in plan_runs(
         args.experiment,
         args.planner,
