@@ -62,7 +62,11 @@ SMOOTHNESS_UNITS = {"moveit": "rad^2", "ompl": "1/rad^2"}
 
 
 def plan_columns(*, smoothness: str = "moveit") -> tuple[PlanColumn, ...]:
-    """The numeric columns of ``hrieval plan``, each with its unit (times in ms, joint length in rad)."""
+    """The numeric columns of ``hrieval plan``, each with its unit (times in ms, joint length in rad).
+
+    A new per-run figure is one more entry here (label, unit, how to read it from the run); the header, the
+    unit line, the rows and the median line follow.
+    """
     return (
         PlanColumn("T", "ms", _time("total")),
         PlanColumn("ppt", "ms", _time("plan")),
