@@ -530,10 +530,12 @@ def build_parser() -> argparse.ArgumentParser:
     sense = command("sense", "perception: scene update rate and stage times (synthetic Kinect or bag)")
     sense.add_argument("--experiment", "-e", default="E2", help="E1, E2 or E3: the person's posture")
     sense.add_argument("--input", choices=("depth", "pointcloud"), default="depth", help="sensor stream")
-    sense.add_argument("--frames", type=int, default=300, help="frames to process (the first 3 are warm-up)")
+    sense.add_argument(
+        "--frames", type=int, default=300, help="frames to process (the first 3 are warm-up, not in the figures)"
+    )
     sense.add_argument("--bag", default=None, help="read frames from a ROS 1/2 bag instead of rendering")
     sense.add_argument("--write-bag", default=None, help="also write the rendered frames to this bag")
-    sense.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
+    sense.add_argument("--seed", type=int, default=0, help="seed of the person's motion and the sensor noise")
     sense.add_argument("--out", default="report", help="where the stage-time figure goes")
     sense.set_defaults(func=_cmd_sense)
 
