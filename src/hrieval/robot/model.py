@@ -9,8 +9,8 @@ Units: metres, radians.
 
 Parsing needs ``yourdfpy`` (which imports trimesh, networkx and much of SciPy: about 1 s of a one-off
 ``hrieval plan``), so a parsed model is pickled under ``$HRIEVAL_CACHE/robots`` (default
-``~/.cache/hrieval``), keyed by the bytes of the URDF and SRDF files, the package folders and
-:data:`MODEL_CACHE_VERSION`. A cached model is the same object graph as a parsed one (same arrays bit for
+``~/.cache/hrieval``), keyed by the bytes of the URDF and SRDF files, the package folders, this module's
+source and :data:`MODEL_CACHE_VERSION`. A cached model is the same object graph as a parsed one (same arrays bit for
 bit), so kinematics give identical results; a changed file gives a new key, a missing mesh a re-parse.
 """
 
@@ -200,6 +200,7 @@ def _srdf_disabled(urdf_path: Path) -> set[frozenset[str]]:
 def _model_cache_path(robot: str | Path, path: Path, dirs: tuple[Path, ...]) -> Path:
     h = hashlib.sha256()
     h.update(repr((MODEL_CACHE_VERSION, str(robot), str(path.resolve()), [str(d) for d in dirs])).encode())
+    h.update(Path(__file__).read_bytes())  # a change of this module (the model's fields, the parsing) is a new key
     h.update(path.read_bytes())
     srdf = _srdf_path(path)
     if srdf is not None:
