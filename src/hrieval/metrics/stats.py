@@ -5,9 +5,14 @@
   normal-approximation interval).
 - :func:`compare`: two planners, Mann–Whitney U (two-sided) and Cliff's delta with its magnitude.
 - :func:`kruskal`: more than two planners, Kruskal–Wallis H.
+- :func:`bootstrap_mean_interval`: a percentile-bootstrap interval of the mean, within the data's range
+  (what the HTML report shows: a time's interval never goes below 0).
 
 Planner metrics (time, length, ...) are skewed and heavy-tailed, hence the rank-based tests. NaN entries
 (e.g. the length of an unsolved run) are dropped and counted in ``n_missing``; ±inf is refused.
+
+``scipy.stats`` (≈ 1 s to import) is imported inside the functions that need it, so that importing
+:mod:`hrieval.metrics` on the planning path costs nothing of it.
 """
 
 from __future__ import annotations
@@ -20,7 +25,6 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import stats as sps
 
 from hrieval.errors import HrievalError
 
@@ -28,6 +32,13 @@ Magnitude = Literal["negligible", "small", "medium", "large"]
 """Cliff's delta magnitude (Romano et al. 2006): |δ| < 0.147, < 0.33, < 0.474, ≥ 0.474."""
 
 _MAGNITUDE_THRESHOLDS = ((0.147, "negligible"), (0.33, "small"), (0.474, "medium"))
+
+
+def _sps():
+    """``scipy.stats``, imported on first use (see the module docstring)."""
+    from scipy import stats
+
+    return stats
 
 
 def _sample(name: str, values: ArrayLike) -> tuple[NDArray, int]:
@@ -92,7 +103,7 @@ def summarize(values: ArrayLike, *, confidence: float = 0.95) -> Summary:
     p25, median, p75 = (float(v) for v in np.percentile(x, [25.0, 50.0, 75.0]))
     if n >= 2:
         std = float(x.std(ddof=1))
-        half = float(sps.t.ppf(0.5 + confidence / 2.0, n - 1)) * std / math.sqrt(n)
+        half = float(_sps().t.ppf(0.5 + confidence / 2.0, n - 1)) * std / math.sqrt(n)
         lo, hi = mean - half, mean + half
     else:
         std = lo = hi = nan
@@ -139,7 +150,7 @@ def success_rate(successes: int, n: int, *, confidence: float = 0.95) -> Success
     if n == 0:
         return SuccessRate(math.nan, math.nan, math.nan, 0, 0, confidence)
     p = k / n
-    z = float(sps.norm.ppf(0.5 + confidence / 2.0))
+    z = float(_sps().norm.ppf(0.5 + confidence / 2.0))
     z2n = z * z / n
     centre = (p + z2n / 2.0) / (1.0 + z2n)
     half = z / (1.0 + z2n) * math.sqrt(p * (1.0 - p) / n + z2n / (4.0 * n))
@@ -206,7 +217,7 @@ def compare(a: ArrayLike, b: ArrayLike) -> Comparison:
     y, _ = _sample("b", b)
     if x.size == 0 or y.size == 0:
         raise HrievalError(f"samples have {x.size} and {y.size} values (NaN excluded); expected >= 1 each")
-    res = sps.mannwhitneyu(x, y, alternative="two-sided")
+    res = _sps().mannwhitneyu(x, y, alternative="two-sided")
     delta = _cliffs_delta(x, y)
     return Comparison(int(x.size), int(y.size), float(res.statistic), float(res.pvalue), delta, magnitude(delta))
 
@@ -239,5 +250,41 @@ def kruskal(groups: Mapping[str, ArrayLike]) -> KruskalResult:
     pooled = np.concatenate(list(samples.values()))
     if np.all(pooled == pooled[0]):
         return KruskalResult(0.0, 1.0, sizes)
-    res = sps.kruskal(*samples.values())
+    res = _sps().kruskal(*samples.values())
     return KruskalResult(float(res.statistic), float(res.pvalue), sizes)
+
+
+def bootstrap_mean_interval(
+    values: ArrayLike, *, confidence: float = 0.95, resamples: int = 2000, seed: int = 0
+) -> tuple[float, float]:
+    """Percentile-bootstrap interval (low, high) of the mean of ``values`` (NaNs dropped); NaN, NaN if n < 2.
+
+    Every resampled mean lies between the sample's minimum and maximum, so the interval of a non-negative
+    quantity (a time, a length, a clearance) never goes below 0 — unlike the t-interval of :func:`summarize`,
+    which is symmetric about the mean and does for skewed times. ``seed`` makes it reproducible
+    (``scipy.stats.bootstrap``, ``method="percentile"``).
+
+    Args:
+        values: (N,) float64 sample.
+        confidence: level of the interval, in (0, 1).
+        resamples: bootstrap resamples.
+        seed: seed of the resampling.
+    """
+    if not 0.0 < confidence < 1.0:
+        raise HrievalError(f"confidence is {confidence}; expected a level in (0, 1), e.g. 0.95")
+    x, _ = _sample("values", values)
+    if x.size < 2:
+        return math.nan, math.nan
+    if np.all(x == x[0]):
+        return float(x[0]), float(x[0])
+    res = _sps().bootstrap(
+        (x,),
+        np.mean,
+        n_resamples=resamples,
+        confidence_level=confidence,
+        method="percentile",
+        random_state=np.random.default_rng(seed),
+        vectorized=True,
+    )
+    ci = res.confidence_interval
+    return float(ci.low), float(ci.high)
