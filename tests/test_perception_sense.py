@@ -24,7 +24,7 @@ def test_synthetic_run_writes_a_bag_that_both_inputs_read(tmp_path):
     _check(rep, 6)
     assert rep.render_fps and rep.bag_written == str(bag)
     for kind in ("depth", "pointcloud"):
-        back = run_sense("E1", kind, 0, bag=bag, warmup=1)
+        back = run_sense("E1", kind, None, bag=bag, warmup=1)
         _check(back, 6)
         assert back.source.startswith("bag:") and back.render_fps is None
     pngs = write_stage_figure([rep, back], tmp_path / "fig9")

@@ -177,12 +177,26 @@ def _cmd_export(args: argparse.Namespace) -> int:
 def _cmd_sense(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from hrieval.errors import PerceptionError
     from hrieval.perception import run_sense, write_stage_figure
 
-    report = run_sense(args.experiment, args.input, args.frames, bag=args.bag, write_bag=args.write_bag, seed=args.seed)
-    print(report.table())
+    import os
+
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    base = next(p for p in (out.absolute(), *out.absolute().parents) if p.exists())
+    if not (base.is_dir() and os.access(base, os.W_OK | os.X_OK)):
+        raise PerceptionError(
+            f"cannot create the figure folder {out} ({base} is not a writable folder); give another --out"
+        )
+    frames = args.frames if args.frames is not None else (None if args.bag else 300)
+    report = run_sense(args.experiment, args.input, frames, bag=args.bag, write_bag=args.write_bag, seed=args.seed)
+    print(report.table())
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise PerceptionError(
+            f"cannot create the figure folder {out} ({exc.strerror}); give a writable --out"
+        ) from None
     for path in write_stage_figure([report], out / f"stage_times_{args.input}"):
         print(f"figure: {path}")
     return 0
@@ -341,7 +355,9 @@ def build_parser() -> argparse.ArgumentParser:
     sense = sub.add_parser("sense", help="perception: scene update rate and stage times (synthetic Kinect or bag)")
     sense.add_argument("--experiment", "-e", default="E2")
     sense.add_argument("--input", choices=("depth", "pointcloud"), default="depth")
-    sense.add_argument("--frames", type=int, default=300)
+    sense.add_argument(
+        "--frames", type=int, default=None, help="frames to process, >= 1 (default: 300 synthetic, all of a bag)"
+    )
     sense.add_argument("--bag", default=None, help="read frames from a ROS 1/2 bag instead of rendering")
     sense.add_argument("--write-bag", default=None, help="also write the rendered frames to this bag")
     sense.add_argument("--seed", type=int, default=0)

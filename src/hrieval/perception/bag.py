@@ -8,6 +8,11 @@ Write: the same topics under the Azure Kinect ROS driver's names (``/depth/image
 (``base_link`` -> ``depth_camera_link``). A path ending in ``.bag`` is ROS 1; anything else is a ROS 2 bag
 folder (sqlite3).
 
+A file or folder rosbags cannot read (random bytes, a fake or truncated header, a broken ``metadata.yaml``,
+a message that does not decode as its declared type), a topic of the wrong message type, a CameraInfo
+without a usable K and a JointState with fewer positions than names are each a one-line
+:class:`~hrieval.errors.PerceptionError` naming the bag and what is accepted.
+
 Gotchas handled: ROS 1 stores have no tf2_msgs (registered here), CameraInfo's K is ``K`` in ROS 1 and
 ``k`` in ROS 2, only ROS 1 headers have ``seq``, and rosbags refuses to overwrite (so do we).
 """
@@ -15,6 +20,7 @@ Gotchas handled: ROS 1 stores have no tf2_msgs (registered here), CameraInfo's K
 from __future__ import annotations
 
 from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -53,6 +59,28 @@ def _typestore(ros1: bool):
     if TF not in ts.types:
         ts.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", TF))
     return ts
+
+
+ACCEPTED = (
+    "a ROS 1 .bag file or a ROS 2 bag folder (metadata.yaml with .db3 or .mcap storage) holding "
+    f"{IMAGE} (16UC1/32FC1) with {INFO}, or {CLOUD}"
+)
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split()) or "no details"
+    return f"{type(exc).__name__}: {text[:200]}{'...' if len(text) > 200 else ''}"
+
+
+@contextmanager
+def _reading(path: Path, what: str) -> Iterator[None]:
+    """Turn what rosbags (or the OS) raises while reading ``path`` into one PerceptionError."""
+    try:
+        yield
+    except (PerceptionError, MissingDependencyError):
+        raise
+    except Exception as exc:  # rosbags raises many kinds (AnyReaderError, UnicodeDecodeError, struct, OSError)
+        raise PerceptionError(f"bag {path}: {what} ({_one_line(exc)}); accepted: {ACCEPTED}") from None
 
 
 # -- records -------------------------------------------------------------------------------------------------
@@ -160,9 +188,19 @@ def bag_contents(path: str | Path) -> BagContents:
 
     path = Path(path)
     if not path.exists():
-        raise PerceptionError(f"bag {path} does not exist")
+        raise PerceptionError(f"bag {path} does not exist; accepted: {ACCEPTED}")
     ros1 = path.suffix == ".bag"
-    with AnyReader([path], default_typestore=_typestore(ros1)) as reader:
+    if ros1 and not path.is_file():
+        raise PerceptionError(f"bag {path} is not a file (a .bag path is a ROS 1 bag file); accepted: {ACCEPTED}")
+    if not ros1 and not path.is_dir():
+        raise PerceptionError(
+            f"bag {path} is not a folder (a path not ending in .bag is a ROS 2 bag folder); accepted: {ACCEPTED}"
+        )
+    ts = _typestore(ros1)
+    with (
+        _reading(path, f"not a readable ROS {1 if ros1 else 2} bag"),
+        AnyReader([path], default_typestore=ts) as reader,
+    ):
         topics = {c.topic: c.msgtype for c in reader.connections}
         counts: dict[str, int] = {}
         for c in reader.connections:
@@ -204,8 +242,22 @@ def _cloud_frame(msg) -> CloudFrame:
 
 
 def _camera_info(msg, ros1: bool) -> tuple[np.ndarray, int, int]:
-    K = np.asarray(msg.K if ros1 else msg.k, dtype=float).reshape(3, 3)
-    return K, int(msg.width), int(msg.height)
+    K = np.asarray(msg.K if ros1 else msg.k, dtype=float)
+    if K.size != 9:
+        raise PerceptionError(f"CameraInfo's K has {K.size} values; accepted: 9 (3x3, row-major)")
+    return K.reshape(3, 3), int(msg.width), int(msg.height)
+
+
+def _joint_state(msg, stamp_s: float) -> tuple[np.ndarray, tuple[str, ...]]:
+    """(positions, names) of a JointState; one position per name, or PerceptionError."""
+    q = np.asarray(msg.position, dtype=float)
+    names = tuple(msg.name)
+    if q.shape != (len(names),):
+        raise PerceptionError(
+            f"JointState at {stamp_s:.3f} s has {len(names)} names but {q.size} positions; accepted: one "
+            "position per joint name"
+        )
+    return q, names
 
 
 class BagReader:
@@ -232,7 +284,9 @@ class BagReader:
         self.joints_topic = next((t for t, m in topics.items() if m == JOINTS), None)
         if self.depth_topic is None and self.cloud_topic is None:
             listing = ", ".join(f"{t} ({m})" for t, m in topics.items()) or "no topics"
-            raise PerceptionError(f"bag {self.path} has no depth image or PointCloud2 topic; it has {listing}")
+            raise PerceptionError(
+                f"bag {self.path} has no depth image ({IMAGE}) or {CLOUD} topic; it has {listing}; accepted: {ACCEPTED}"
+            )
 
     def frames(self) -> Iterator[BagFrame]:
         """Depth images (and clouds) in stamp order; a cloud without an image at its stamp comes alone."""
@@ -243,44 +297,72 @@ class BagReader:
         q, names = None, ()
         pending: list[BagFrame] = []
         wanted = {self.depth_topic, self.info_topic, self.cloud_topic, self.joints_topic, "/tf", "/tf_static"}
-        with AnyReader([self.path], default_typestore=_typestore(ros1)) as reader:
+        path = self.path
+        reader = AnyReader([path], default_typestore=_typestore(ros1))
+        with _reading(path, f"not a readable ROS {1 if ros1 else 2} bag"):
+            reader.open()
+        try:
             conns = [c for c in reader.connections if c.topic in wanted]
-            for conn, _t, raw in reader.messages(connections=conns):
-                msg = reader.deserialize(raw, conn.msgtype)
-                if conn.msgtype == TF:
-                    tf.add(msg)
-                elif conn.topic == self.info_topic and self.camera is None:
-                    K, w, h = _camera_info(msg, ros1)
-                    self._info = (K, w, h, msg.header.frame_id)
-                    if pending:  # images that came before their CameraInfo
-                        self.camera = CameraModel.from_camera_info(K, w, h, pending[0].depth.world_T_sensor)
-                        yield from pending
-                        pending = []
-                elif conn.topic == self.joints_topic:
-                    q = np.asarray(msg.position, dtype=float)
-                    names = tuple(msg.name)
-                elif conn.topic in (self.depth_topic, self.cloud_topic):
-                    frame_id = msg.header.frame_id
-                    pose = self._pose(tf, frame_id)
-                    if conn.topic == self.depth_topic:
-                        depth = _image_frame(msg)
-                        depth = DepthFrame(depth.image, depth.encoding, depth.stamp_s, pose)
-                        if self.camera is None and hasattr(self, "_info"):
-                            K, w, h, _ = self._info
-                            self.camera = CameraModel.from_camera_info(K, w, h, pose)
-                        if self.camera is None:
-                            pending.append(BagFrame(depth.stamp_s, depth, None, q, names))
-                            continue
-                        yield BagFrame(depth.stamp_s, depth, None, q, names)
-                    else:
-                        cloud = _cloud_frame(msg)
-                        cloud = CloudFrame(**{**cloud.__dict__, "world_T_sensor": pose})
-                        yield BagFrame(cloud.stamp_s, None, cloud, q, names)
+            for conn, t_ns, msg in _messages(reader, conns, path):
+                try:
+                    if conn.msgtype == TF:
+                        tf.add(msg)
+                    elif conn.topic == self.info_topic and self.camera is None:
+                        K, w, h = _camera_info(msg, ros1)
+                        self._info = (K, w, h, msg.header.frame_id)
+                        if pending:  # images that came before their CameraInfo
+                            self.camera = CameraModel.from_camera_info(K, w, h, pending[0].depth.world_T_sensor)
+                            yield from pending
+                            pending = []
+                    elif conn.topic == self.joints_topic:
+                        q, names = _joint_state(msg, t_ns * 1e-9)
+                    elif conn.topic in (self.depth_topic, self.cloud_topic):
+                        frame_id = msg.header.frame_id
+                        pose = self._pose(tf, frame_id)
+                        if conn.topic == self.depth_topic:
+                            depth = _image_frame(msg)
+                            depth = DepthFrame(depth.image, depth.encoding, depth.stamp_s, pose)
+                            if self.camera is None and hasattr(self, "_info"):
+                                K, w, h, _ = self._info
+                                self.camera = CameraModel.from_camera_info(K, w, h, pose)
+                            if self.camera is None:
+                                pending.append(BagFrame(depth.stamp_s, depth, None, q, names))
+                                continue
+                            yield BagFrame(depth.stamp_s, depth, None, q, names)
+                        else:
+                            cloud = _cloud_frame(msg)
+                            cloud = CloudFrame(**{**cloud.__dict__, "world_T_sensor": pose})
+                            yield BagFrame(cloud.stamp_s, None, cloud, q, names)
+                except PerceptionError as exc:
+                    raise PerceptionError(
+                        f"bag {path}, {conn.msgtype} on {conn.topic} at {t_ns * 1e-9:.3f} s: {exc}"
+                    ) from None
+                except (AttributeError, TypeError, ValueError, OverflowError) as exc:
+                    raise PerceptionError(
+                        f"bag {path}: a {conn.msgtype} message on {conn.topic} at {t_ns * 1e-9:.3f} s is malformed "
+                        f"({_one_line(exc)}); accepted: {ACCEPTED}"
+                    ) from None
+        finally:
+            reader.close()
 
     def _pose(self, tf: TfBuffer, frame_id: str) -> np.ndarray:
         if self.world_T_cam is not None:
             return np.asarray(self.world_T_cam, dtype=float)
         return tf.lookup(self.world_frame, frame_id)
+
+
+def _messages(reader, conns, path: Path) -> Iterator[tuple]:
+    """(connection, time ns, message) of a bag, read errors and undecodable messages as PerceptionError."""
+    it = reader.messages(connections=conns)
+    while True:
+        with _reading(path, "reading stopped (a truncated or corrupt bag?)"):
+            item = next(it, None)
+        if item is None:
+            return
+        conn, t_ns, raw = item
+        with _reading(path, f"a message on {conn.topic} does not decode as its declared type {conn.msgtype}"):
+            msg = reader.deserialize(raw, conn.msgtype)
+        yield conn, t_ns, msg
 
 
 # -- writing -------------------------------------------------------------------------------------------------
@@ -304,6 +386,12 @@ class BagWriter:
         self.path = Path(path)
         if self.path.exists():
             raise PerceptionError(f"bag {self.path} exists already; choose a new path (bags are never overwritten)")
+        parent = self.path.absolute().parent
+        if not parent.is_dir():
+            raise PerceptionError(
+                f"cannot write bag {self.path}: folder {parent} does not exist; accepted: a new path in an existing, "
+                "writable folder (.bag: ROS 1 file, else a ROS 2 folder)"
+            )
         self.ros1 = self.path.suffix == ".bag"
         self.ts = _typestore(self.ros1)
         self.camera = camera
@@ -321,7 +409,13 @@ class BagWriter:
         self.frames_written = 0
 
     def __enter__(self) -> BagWriter:
-        self._w.open()
+        try:
+            self._w.open()
+        except Exception as exc:  # OSError, rosbags' WriterError
+            raise PerceptionError(
+                f"cannot write bag {self.path} ({_one_line(exc)}); accepted: a new path in an existing, writable "
+                "folder (.bag: ROS 1 file, else a ROS 2 folder)"
+            ) from None
         return self
 
     def __exit__(self, *exc) -> None:
@@ -331,7 +425,10 @@ class BagWriter:
         if topic not in self._conns:
             self._conns[topic] = self._w.add_connection(topic, msgtype, typestore=self.ts)
         data = self.ts.serialize_ros1(msg, msgtype) if self.ros1 else self.ts.serialize_cdr(msg, msgtype)
-        self._w.write(self._conns[topic], int(round(stamp_s * 1e9)), data)
+        try:
+            self._w.write(self._conns[topic], int(round(stamp_s * 1e9)), data)
+        except OSError as exc:
+            raise PerceptionError(f"writing bag {self.path} failed ({_one_line(exc)})") from None
 
     def write_static(self, stamp_s: float = 0.0) -> None:
         """The camera's pose (base_link -> depth_camera_link) on /tf_static."""

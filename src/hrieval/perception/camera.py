@@ -91,6 +91,17 @@ class Intrinsics:
     """Principal point column, pixels (pixel centres at integers)."""
     cy: float
 
+    def __post_init__(self) -> None:
+        ok_size = all(isinstance(v, (int, np.integer)) and v > 0 for v in (self.width, self.height))
+        vals = (self.fx, self.fy, self.cx, self.cy)
+        ok_k = all(isinstance(v, (int, float, np.number)) and np.isfinite(v) for v in vals)
+        if not ok_size or not ok_k or not (self.fx > 0 and self.fy > 0):
+            raise PerceptionError(
+                f"camera intrinsics {self.width}x{self.height} px, fx={self.fx}, fy={self.fy}, cx={self.cx}, "
+                f"cy={self.cy} are not usable; accepted: width and height > 0 pixels, finite fx > 0, fy > 0, cx, cy "
+                "(a CameraInfo K of zeros or NaN, as an uncalibrated driver publishes, carries no camera)"
+            )
+
     @classmethod
     def from_fov(cls, width: int, height: int, hfov_deg: float, vfov_deg: float) -> Intrinsics:
         fx = (width / 2.0) / np.tan(np.radians(hfov_deg) / 2.0)
@@ -139,9 +150,14 @@ def default_world_T_cam() -> np.ndarray:
 
 
 def check_pose(world_T_cam: np.ndarray) -> np.ndarray:
-    T = np.asarray(world_T_cam, dtype=float)
+    try:
+        T = np.asarray(world_T_cam, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise PerceptionError(f"world_T_cam must be a (4, 4) homogeneous transform of numbers; {exc}") from None
     if T.shape != (4, 4) or not np.allclose(T[3], [0, 0, 0, 1]):
         raise PerceptionError(f"world_T_cam must be a (4, 4) homogeneous transform; got shape {T.shape}")
+    if not np.isfinite(T).all():
+        raise PerceptionError("world_T_cam must be finite; got NaN or inf in the pose")
     R = T[:3, :3]
     if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
         raise PerceptionError("world_T_cam's rotation part is not a rotation matrix")
@@ -163,7 +179,9 @@ class CameraModel:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "world_T_cam", check_pose(self.world_T_cam))
-        if not 0 < self.min_depth_m < self.max_depth_m:
+        if not (np.isfinite(self.fps) and self.fps > 0):
+            raise PerceptionError(f"camera frame rate must be a finite number > 0 frames/s; got {self.fps}")
+        if not (np.isfinite(self.max_depth_m) and 0 < self.min_depth_m < self.max_depth_m):
             raise PerceptionError(
                 f"camera depth range must satisfy 0 < min < max; got {self.min_depth_m}, {self.max_depth_m}"
             )
@@ -184,8 +202,15 @@ class CameraModel:
     def from_camera_info(
         cls, K: np.ndarray, width: int, height: int, world_T_cam: np.ndarray, *, max_depth_m: float = 3.86
     ) -> CameraModel:
-        """A camera from a CameraInfo's K (3x3 or 9 values) and image size (distortion is ignored)."""
-        K = np.asarray(K, dtype=float).reshape(3, 3)
+        """A camera from a CameraInfo's K (3x3 or 9 values) and image size (distortion is ignored).
+
+        Raises PerceptionError for a K that is not 9 finite numbers with fx, fy > 0 (zeros: uncalibrated)."""
+        try:
+            K = np.asarray(K, dtype=float).reshape(3, 3)
+        except (TypeError, ValueError):
+            raise PerceptionError(
+                f"camera matrix K must be 9 numbers (3x3, row-major); got {np.size(K)} values"
+            ) from None
         intr = Intrinsics(int(width), int(height), K[0, 0], K[1, 1], K[0, 2], K[1, 2])
         return cls(intr, world_T_cam, 0.25, max_depth_m, 30.0, "custom")
 

@@ -25,6 +25,9 @@ from hrieval.perception.frames import DepthFrame, depth_to_metres
 from hrieval.perception.occupancy import OccupancyGrid
 from hrieval.scene.field import GridSpec
 
+#: Camera poses whose precomputed rays and cell projections are kept.
+POSE_CACHE = 3
+
 
 class DepthMapInput:
     """Hits and free space of a depth image against a fixed grid."""
@@ -48,22 +51,28 @@ class DepthMapInput:
         self._shape = np.asarray(spec.shape, dtype=np.int64)
         self._depth = np.empty(camera.shape[0] * camera.shape[1], dtype=np.float32)
         self._pose_key: bytes | None = None
+        self._poses: dict[bytes, tuple] = {}
         self.set_camera(camera)
 
     def set_camera(self, camera: CameraModel) -> None:
-        """Precompute rays, crop intervals and cell projections for a camera pose (once per pose)."""
+        """Precompute rays, crop intervals and cell projections for a camera pose (once per pose; the last
+        ``POSE_CACHE`` poses are kept, so frames alternating between poses do not recompute)."""
         key = camera.world_T_cam.tobytes() + repr(camera.intrinsics).encode()
         if key == self._pose_key:
             return
-        self.camera = camera
-        self._rays = np.ascontiguousarray(camera.world_rays(), dtype=np.float32)
-        self._eye = camera.eye
-        self._tmin, self._tmax = camera.depth_interval(self.crop_lo, self.crop_hi)
-        rows, cols, z = camera.project(self.spec.centers())
-        ok = (rows >= 0) & (z >= camera.min_depth_m) & (z <= camera.max_depth_m)
-        self._cells = np.flatnonzero(ok).astype(np.int32)
-        self._pix = (rows[ok] * camera.intrinsics.width + cols[ok]).astype(np.int32)
-        self._zc = z[ok].astype(np.float32)
+        cached = self._poses.pop(key, None)
+        if cached is None:
+            rays = np.ascontiguousarray(camera.world_rays(), dtype=np.float32)
+            tmin, tmax = camera.depth_interval(self.crop_lo, self.crop_hi)
+            rows, cols, z = camera.project(self.spec.centers())
+            ok = (rows >= 0) & (z >= camera.min_depth_m) & (z <= camera.max_depth_m)
+            cells = np.flatnonzero(ok).astype(np.int32)
+            pix = (rows[ok] * camera.intrinsics.width + cols[ok]).astype(np.int32)
+            cached = (camera, rays, camera.eye, tmin, tmax, cells, pix, z[ok].astype(np.float32))
+        self._poses[key] = cached
+        while len(self._poses) > POSE_CACHE:
+            self._poses.pop(next(iter(self._poses)))
+        self.camera, self._rays, self._eye, self._tmin, self._tmax, self._cells, self._pix, self._zc = cached
         self._pose_key = key
 
     @property

@@ -11,13 +11,18 @@ Stages (the paper's Fig. 9 has crop box, type conversion and voxel grid of the P
 ``checker.check(q)`` reports validity and clearance against the table, any static obstacle and everything
 perceived. The occupancy update also sets the robot's own volume free and lets occupied cells that no frame
 observes decay to unknown over ``occupancy.decay_s`` seconds of frame stamps (see :mod:`.occupancy`).
-A frame that does not arrive (``update(None, q)``) is counted as dropped and changes nothing;
-a malformed frame raises :class:`~hrieval.errors.PerceptionError` saying what is accepted.
+A frame that does not arrive (``update(None, q)``) is counted as dropped and changes nothing; a frame whose
+stamp is not finite, goes backwards or jumps too far (:mod:`.stamps`) is counted as rejected and changes
+nothing; a malformed frame (or pose) raises :class:`~hrieval.errors.PerceptionError` saying what is accepted,
+and changes nothing either.
+
+A frame's ``world_T_sensor`` is the pose of that frame only: a frame without one is seen from the
+configured camera pose (``camera.world_T_cam``), whatever pose an earlier frame carried.
 """
 
 from __future__ import annotations
 
-import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -25,13 +30,14 @@ import numpy as np
 
 from hrieval.collision.checker import CollisionChecker
 from hrieval.errors import PerceptionError, unknown_name
-from hrieval.perception.camera import CameraModel
+from hrieval.perception.camera import CameraModel, check_pose
 from hrieval.perception.depthmap import DepthMapInput
 from hrieval.perception.distance import FAR_M, CheckerLink, DistanceField
 from hrieval.perception.frames import CloudFrame, DepthFrame
 from hrieval.perception.occupancy import OccupancyGrid, OccupancyParams
 from hrieval.perception.pointcloud import PointCloudInput
 from hrieval.perception.selffilter import SelfFilter
+from hrieval.perception.stamps import StampGuard, StampPolicy
 from hrieval.perception.timing import StageTimes, Stopwatch, TimingLog
 from hrieval.perception.workspace import crop_box, reach_box, workspace_spec
 from hrieval.scene.field import DistanceGrid, GridSpec
@@ -63,6 +69,8 @@ class PerceptionConfig:
     """Hand the distance field to the checker after every frame."""
     ray_cache: bool = True
     """PointCloud input: precompute the clear-only rays of a sensor that stays put (see ``pointcloud``)."""
+    stamps: StampPolicy = field(default_factory=StampPolicy)
+    """Which frame stamps are accepted (see :mod:`.stamps`)."""
 
 
 class PerceptionPipeline:
@@ -76,7 +84,9 @@ class PerceptionPipeline:
         input: InputKind = "depth",
         config: PerceptionConfig = PerceptionConfig(),
         spec: GridSpec | None = None,
+        clock: Callable[[], float] | None = None,
     ) -> None:
+        """``clock``: seconds, monotonic (default ``time.monotonic``); bounds how far stamps may jump."""
         if input not in INPUTS:
             raise PerceptionError(unknown_name("perception input", input, INPUTS))
         self.checker = checker
@@ -113,7 +123,7 @@ class PerceptionPipeline:
         self.log = TimingLog()
         self._frame = 0
         self._has_field = False
-        self._last_stamp: float | None = None
+        self.stamps = StampGuard(config.stamps) if clock is None else StampGuard(config.stamps, clock=clock)
 
     # -- results ------------------------------------------------------------------------------------
     @property
@@ -124,6 +134,16 @@ class PerceptionPipeline:
     @property
     def dropped(self) -> int:
         return self.log.dropped
+
+    @property
+    def rejected(self) -> int:
+        """Frames whose stamp was refused (the map was left as it was)."""
+        return self.log.rejected
+
+    @property
+    def last_stamp_s(self) -> float | None:
+        """Stamp of the latest accepted frame, seconds."""
+        return self.stamps.last_s
 
     def distance_grid(self) -> DistanceGrid:
         """The current distance field on the map's grid (a copy)."""
@@ -143,18 +163,31 @@ class PerceptionPipeline:
             raise PerceptionError(
                 f"the {self.input} input takes {expected.__name__} frames; got {type(frame).__name__}"
             )
+        q_robot = self._check_q(q_robot)
+        stamp = frame.stamp_s
+        guard = self.stamps
+        saved = guard.snapshot()
+        verdict = guard.check(stamp)
+        if not verdict.accepted:
+            st = StageTimes(index, _as_float(stamp), self.input, {}, rejected=verdict.reason)
+            self.log.add(st)
+            return st
         watch = Stopwatch()
-        counts = (
-            self._update_depth(frame, q_robot, watch)
-            if self.input == "depth"
-            else self._update_cloud(frame, q_robot, watch)
-        )
+        try:
+            counts = (
+                self._update_depth(frame, q_robot, watch)
+                if self.input == "depth"
+                else self._update_cloud(frame, q_robot, watch)
+            )
+        except BaseException:
+            # A malformed frame leaves the map and the stamp guard as they were.
+            guard.restore(saved)
+            self.occupancy.flags[:] = 0
+            raise
         grid = self.occupancy
-        stamp = float(frame.stamp_s)
-        # Decay runs on the sensor's clock: a frame stamped at or before the previous one decays nothing.
-        dt = 0.0 if self._last_stamp is None or not math.isfinite(stamp) else max(0.0, stamp - self._last_stamp)
-        if math.isfinite(stamp):
-            self._last_stamp = stamp if self._last_stamp is None else max(self._last_stamp, stamp)
+        dt = verdict.dt_s
+        if verdict.reason == "resync":
+            counts["stamp_resync"] = 1
         with watch.stage("occupancy"):
             updated, changed, decayed = grid.apply(dt)
         counts.update(updated=updated, changed=changed, decayed=decayed)
@@ -168,9 +201,24 @@ class PerceptionPipeline:
                 if changed or not self._has_field:
                     self.link.publish(self.field)
         self._has_field = True
-        st = StageTimes(index, float(frame.stamp_s), self.input, watch.stages, counts)
+        st = StageTimes(index, float(stamp), self.input, watch.stages, counts)
         self.log.add(st)
         return st
+
+    def _check_q(self, q_robot) -> np.ndarray | None:
+        if q_robot is None:
+            return None
+        dof = len(self.checker.model.joint_names)
+        try:
+            q = np.asarray(q_robot, dtype=np.float64)
+        except (TypeError, ValueError):
+            q = np.full(0, np.nan)
+        if q.shape != (dof,) or not np.isfinite(q).all():
+            raise PerceptionError(
+                f"the robot's joint state must be {dof} finite positions (rad), or None for no self filter; "
+                f"got {np.asarray(q_robot, dtype=object).tolist()!r}"[:300]
+            )
+        return q
 
     def _self_filter(self, q_robot: np.ndarray | None) -> None:
         if q_robot is None:
@@ -179,12 +227,16 @@ class PerceptionPipeline:
             self.self_filter.mark(self.spec, q_robot, self.occupancy.mask)
 
     def _pose(self, frame: DepthFrame | CloudFrame) -> np.ndarray:
-        return self.camera.world_T_cam if frame.world_T_sensor is None else np.asarray(frame.world_T_sensor, float)
+        """(4, 4) pose of this frame: its own, else the configured camera's."""
+        return self.camera.world_T_cam if frame.world_T_sensor is None else check_pose(frame.world_T_sensor)
 
     def _update_depth(self, frame: DepthFrame, q_robot, watch: Stopwatch) -> dict[str, int]:
         src, grid = self._depth, self.occupancy
-        if frame.world_T_sensor is not None and not np.array_equal(frame.world_T_sensor, src.camera.world_T_cam):
-            src.set_camera(CameraModel(**{**self.camera.__dict__, "world_T_cam": np.asarray(frame.world_T_sensor)}))
+        pose = self._pose(frame)
+        if pose is self.camera.world_T_cam or np.array_equal(pose, self.camera.world_T_cam):
+            src.set_camera(self.camera)
+        elif not np.array_equal(pose, src.camera.world_T_cam):
+            src.set_camera(CameraModel(**{**self.camera.__dict__, "world_T_cam": pose}))
         with watch.stage("convert"):
             depth = src.convert(frame)
         with watch.stage("self_filter"):
@@ -224,9 +276,16 @@ class PerceptionPipeline:
         self.occupancy.clear()
         self.field = DistanceField(self.spec, far_m=self.config.far_m)
         self._has_field = False
-        self._last_stamp = None
+        self.stamps.reset()
         if self.link is not None:
             self.link.clear()
+
+
+def _as_float(v) -> float:
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return float("nan")
 
 
 #: The name in the issue; both spellings work.

@@ -10,7 +10,12 @@ static world is the table only: the person is known to the checker only through 
 
 Recorded run: depth images (or PointCloud2) of a bag, with the camera from CameraInfo and TF and the
 robot's joint state from JointState (no self filter if the bag has none). Frames missing from a bag's
-stream (a stamp gap of more than 1.5 periods) are counted as dropped.
+stream (a stamp gap of more than 1.5 periods, up to ``MAX_DROP_GAP_S``) are counted as dropped; a longer
+gap (a paused recording, bags joined together) is reported as a gap, not as frames. Frames whose stamp the
+pipeline refuses (:mod:`.stamps`) are counted as rejected.
+
+The first ``warmup`` processed frames (numba compilation, caches) are left out of the statistics; a run with
+no more processed frames than that keeps them in and says so in its notes.
 """
 
 from __future__ import annotations
@@ -35,6 +40,10 @@ from hrieval.scene.shapes import Box
 from hrieval.scene.world import Table, World
 
 SENSE_REPORT_VERSION = 1
+#: Longest stamp gap of a bag counted as dropped frames, seconds; a longer one is reported as a gap.
+MAX_DROP_GAP_S = 1.0
+#: Gaps listed in a report (all are counted).
+MAX_GAPS_LISTED = 20
 
 
 class SenseScene:
@@ -129,6 +138,14 @@ class SenseReport:
     config: dict = field(default_factory=dict)
     bag_written: str | None = None
     version: int = SENSE_REPORT_VERSION
+    rejected: int = 0
+    """Frames whose stamp was refused (not finite, backwards, or a jump beyond the bound): nothing updated."""
+    gaps: int = 0
+    """Stamp jumps of a bag longer than ``MAX_DROP_GAP_S`` (or backwards), not counted as dropped frames."""
+    gap_list: tuple[tuple[float, float], ...] = ()
+    """(stamp before the gap, jump) in seconds, the first ``MAX_GAPS_LISTED`` gaps."""
+    notes: tuple[str, ...] = ()
+    """What the reader of the table should know (warm-up frames kept in the statistics, ...)."""
 
     def stage(self, name: str) -> StageSummary:
         for s in self.stages:
@@ -140,12 +157,17 @@ class SenseReport:
         """The text ``hrieval sense`` prints: update rate, frames, then median and p95 of every stage."""
         lines = [
             f"{self.source}  input={self.input}  frames={self.frames} processed={self.processed} "
-            f"dropped={self.dropped}",
+            f"dropped={self.dropped}" + (f" rejected={self.rejected}" if self.rejected else ""),
             f"scene update rate {self.update_rate_hz:.1f} Hz"
             + (f"   synthetic rendering {self.render_fps:.0f} frames/s" if self.render_fps else ""),
             f"{'stage':14s}{'median ms':>11s}{'p95 ms':>9s}",
         ]
         lines += [f"{s.stage:14s}{s.median_ms:11.2f}{s.p95_ms:9.2f}" for s in self.stages]
+        if self.gaps:
+            shown = ", ".join(f"{j:+.3f} s after {t:.3f} s" for t, j in self.gap_list)
+            more = f" (first {len(self.gap_list)} listed)" if self.gaps > len(self.gap_list) else ""
+            lines.append(f"{self.gaps} stamp gap(s) in the bag, not counted as dropped frames{more}: {shown}")
+        lines += [f"note: {n}" for n in self.notes]
         if self.bag_written:
             lines.append(f"frames written to {self.bag_written}")
         return "\n".join(lines)
@@ -156,8 +178,33 @@ class SenseReport:
         return d
 
 
-def _report(pipe: PerceptionPipeline, source: str, render_fps, bag_written, warmup: int) -> SenseReport:
-    stages = tuple(pipe.log.summary(skip=warmup))
+def _report(
+    pipe: PerceptionPipeline,
+    source: str,
+    render_fps,
+    bag_written,
+    warmup: int,
+    *,
+    missing: int = 0,
+    gaps: list[tuple[float, float]] | None = None,
+    gap_count: int = 0,
+) -> SenseReport:
+    processed = pipe.frames - pipe.dropped - pipe.rejected
+    notes = []
+    skip = warmup
+    if processed == 0:
+        notes.append(f"no frame was processed ({pipe.dropped + missing} dropped, {pipe.rejected} rejected): no times")
+    elif processed <= warmup:
+        skip = 0
+        notes.append(
+            f"only {processed} frame(s) processed, not more than the {warmup} warm-up frames: the statistics "
+            "include them (the first frames include compilation); run more frames for steady-state times"
+        )
+    if pipe.rejected:
+        notes.append(
+            f"{pipe.rejected} frame(s) rejected for their stamp (not finite, backwards or a jump); map unchanged"
+        )
+    stages = tuple(pipe.log.summary(skip=skip))
     total = next((s for s in stages if s.stage == "total"), None)
     rate = 1e3 / total.median_ms if total and total.median_ms > 0 else 0.0
     cfg = asdict(pipe.config)
@@ -165,22 +212,33 @@ def _report(pipe: PerceptionPipeline, source: str, render_fps, bag_written, warm
     return SenseReport(
         source,
         pipe.input,
-        pipe.frames,
-        pipe.frames - pipe.dropped,
-        pipe.dropped,
+        pipe.frames + missing,
+        processed,
+        pipe.dropped + missing,
         rate,
         stages,
         render_fps,
         tuple(pipe.log.records()),
         cfg,
         bag_written,
+        rejected=pipe.rejected,
+        gaps=gap_count,
+        gap_list=tuple(gaps or ()),
+        notes=tuple(notes),
     )
+
+
+def _check_counts(frames: int | None, warmup: int) -> None:
+    if frames is not None and (isinstance(frames, bool) or not isinstance(frames, (int, np.integer)) or frames < 1):
+        raise PerceptionError(f"frames must be a whole number >= 1 (None: every frame of a bag); got {frames!r}")
+    if isinstance(warmup, bool) or not isinstance(warmup, (int, np.integer)) or warmup < 0:
+        raise PerceptionError(f"warmup must be a whole number of frames >= 0; got {warmup!r}")
 
 
 def run_sense(
     experiment: str = "E2",
     input: str = "depth",
-    frames: int = 300,
+    frames: int | None = 300,
     *,
     bag: str | Path | None = None,
     write_bag: str | Path | None = None,
@@ -196,14 +254,17 @@ def run_sense(
 
     ``write_bag``: also write the rendered frames (depth, camera info, TF, joint states) to this new bag
     (``.bag``: ROS 1, else a ROS 2 folder). ``warmup`` frames are left out of the statistics (compilation,
-    caches). ``frames`` limits a bag run too (0: all). For a bag, the camera's pose comes from TF
+    caches) unless no more than that were processed (the report's notes say so). ``frames`` (>= 1) limits a
+    bag run too (None: all; a synthetic run: 300). For a bag, the camera's pose comes from TF
     (``world_frame`` to the image's frame, e.g. a calibrated ``base_link -> depth_camera_link``) or, for a
     recording without that link, from ``world_T_cam`` (4, 4).
     """
     if input not in INPUTS:
         raise PerceptionError(f"unknown input {input!r}; valid inputs: {', '.join(INPUTS)}")
+    _check_counts(frames, warmup)
     if bag is not None:
         return _run_bag(Path(bag), input, frames, config, warmup, experiment, world_frame, world_T_cam)
+    frames = 300 if frames is None else int(frames)
     scene = SenseScene(experiment, seed=seed, noise=noise, drop_rate=drop_rate, resolution_m=config.resolution_m)
     pipe = PerceptionPipeline(scene.checker, scene.camera, input=input, config=config)
     writer = None
@@ -233,7 +294,7 @@ def run_sense(
 def _run_bag(
     path: Path,
     input: str,
-    frames: int,
+    frames: int | None,
     config: PerceptionConfig,
     warmup: int,
     experiment: str,
@@ -249,8 +310,8 @@ def _run_bag(
     checker = CollisionChecker(setup.model, setup.spheres, World((Table().shape(),)), resolution=config.resolution_m)
     names = setup.model.joint_names
     pipe = None
-    last_stamp = None
-    count = 0
+    count = missing = gap_count = 0
+    gaps: list[tuple[float, float]] = []
     for bf in reader.frames():
         if input == "depth" and bf.depth is None:
             continue
@@ -264,10 +325,6 @@ def _run_bag(
                 camera = CameraModel.azure_kinect(world_T_cam=bf.cloud.world_T_sensor)
             pipe = PerceptionPipeline(checker, camera, input=input, config=config)
         period = 1.0 / pipe.camera.fps
-        if last_stamp is not None and bf.stamp_s - last_stamp > 1.5 * period:
-            for _ in range(int(round((bf.stamp_s - last_stamp) / period)) - 1):
-                pipe.update(None, None)
-        last_stamp = bf.stamp_s
         q = None
         if bf.q is not None and bf.joint_names:
             try:
@@ -278,10 +335,20 @@ def _run_bag(
             frame = bf.depth
         else:
             frame = bf.cloud if bf.cloud is not None else cloud_of_depth(bf.depth, pipe.camera)
-        pipe.update(frame, q)
+        before = pipe.last_stamp_s
+        st = pipe.update(frame, q)
+        if not st.rejected and before is not None:
+            # Counted, never materialised: a gap of 1e5 s is one number, not 3 million dropped-frame records.
+            jump = st.stamp_s - before
+            if 1.5 * period < jump <= MAX_DROP_GAP_S:
+                missing += int(round(jump / period)) - 1
+            elif jump > MAX_DROP_GAP_S or jump < 0:
+                gap_count += 1
+                if len(gaps) < MAX_GAPS_LISTED:
+                    gaps.append((before, jump))
         count += 1
         if frames and count >= frames:
             break
     if pipe is None:
         raise PerceptionError(f"bag {path} has no frames for the {input} input")
-    return _report(pipe, f"bag:{path}", None, None, warmup)
+    return _report(pipe, f"bag:{path}", None, None, warmup, missing=missing, gaps=gaps, gap_count=gap_count)

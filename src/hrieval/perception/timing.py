@@ -30,6 +30,9 @@ class StageTimes:
     """Sizes seen by the stages (points in the crop box, hits, occupied cells, ...)."""
     dropped: bool = False
     """True when no frame arrived (nothing was updated)."""
+    rejected: str = ""
+    """Why the frame was refused ("" when it was not): its stamp was not finite, went backwards or jumped
+    too far (see :mod:`hrieval.perception.stamps`); nothing was updated."""
 
     @property
     def total_s(self) -> float:
@@ -74,8 +77,12 @@ class TimingLog:
         return sum(1 for f in self.frames if f.dropped)
 
     @property
+    def rejected(self) -> int:
+        return sum(1 for f in self.frames if f.rejected)
+
+    @property
     def processed(self) -> list[StageTimes]:
-        return [f for f in self.frames if not f.dropped]
+        return [f for f in self.frames if not f.dropped and not f.rejected]
 
     def stage_names(self) -> list[str]:
         names: dict[str, None] = {}
@@ -98,13 +105,13 @@ class TimingLog:
         return out
 
     def records(self) -> list[dict]:
-        """Long-format rows: frame, stamp_s, input, stage, seconds (dropped frames: stage "dropped", 0 s)."""
+        """Long-format rows: frame, stamp_s, input, stage, seconds (dropped frames: stage "dropped", rejected
+        ones: stage "rejected", 0 s)."""
         rows = []
         for f in self.frames:
-            if f.dropped:
-                rows.append(
-                    {"frame": f.frame, "stamp_s": f.stamp_s, "input": f.input, "stage": "dropped", "seconds": 0.0}
-                )
+            if f.dropped or f.rejected:
+                stage = "dropped" if f.dropped else "rejected"
+                rows.append({"frame": f.frame, "stamp_s": f.stamp_s, "input": f.input, "stage": stage, "seconds": 0.0})
                 continue
             for name, sec in f.stages.items():
                 rows.append({"frame": f.frame, "stamp_s": f.stamp_s, "input": f.input, "stage": name, "seconds": sec})
