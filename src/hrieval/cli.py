@@ -175,12 +175,11 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 
 def _cmd_sense(args: argparse.Namespace) -> int:
+    import os
     from pathlib import Path
 
     from hrieval.errors import PerceptionError
     from hrieval.perception import run_sense, write_stage_figure
-
-    import os
 
     out = Path(args.out)
     base = next(p for p in (out.absolute(), *out.absolute().parents) if p.exists())
