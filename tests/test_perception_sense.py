@@ -47,3 +47,27 @@ def test_bad_input_name():
 @pytest.mark.parametrize("kind", ["depth", "pointcloud"])
 def test_every_experiment_and_input(experiment, kind):
     _check(run_sense(experiment, kind, 30), 30)
+
+
+@pytest.mark.parametrize("frames", [0, -5, 2.5, True])
+def test_frame_counts_below_one_are_refused(frames, capsys):
+    with pytest.raises(PerceptionError, match="frames must be a whole number >= 1"):
+        run_sense("E1", "depth", frames)
+    if isinstance(frames, int) and not isinstance(frames, bool):
+        from hrieval.cli import main
+
+        assert main(["sense", "--frames", str(frames)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err == [f"hrieval: error: frames must be a whole number >= 1 (None: every frame of a bag); got {frames}"]
+    with pytest.raises(PerceptionError, match="warmup"):
+        run_sense("E1", "depth", 3, warmup=-1)
+
+
+def test_warmup_that_eats_every_frame_is_said_and_kept():
+    """Main: --frames 3 printed an empty table (the 3 warm-up frames were dropped silently)."""
+    rep = run_sense("E1", "depth", 3)
+    assert rep.processed == 3 and rep.stage("total").frames == 3 and rep.update_rate_hz > 0
+    assert rep.notes and "not more than the 3 warm-up frames" in rep.notes[0]
+    assert "note: only 3 frame(s) processed" in rep.table()
+    rep = run_sense("E1", "depth", 5)
+    assert rep.stage("total").frames == 2 and not rep.notes
