@@ -152,7 +152,7 @@ def test_a_1e5_s_gap_is_reported_not_materialised(tmp_path):
     rep = run_sense("E2", "depth", None, bag=path, warmup=0)
     assert rep.dropped == 2 and rep.rejected == 2 and rep.processed == 8
     assert rep.frames == 12 and rep.gaps == 1
-    (before, jump), = rep.gap_list
+    ((before, jump),) = rep.gap_list
     assert before == pytest.approx(6 / 30) and jump == pytest.approx(1e5 - 6 / 30 + 2 / 30, rel=1e-9)
     assert len(rep.records) < 100
     table = rep.table()
