@@ -176,3 +176,23 @@ def test_sense_on_a_bag_via_the_installed_cli(tmp_path, good_bag):
     )
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1, bad.stderr
     assert "not a readable ROS 1 bag" in bad.stderr
+
+
+def test_a_bag_corrupt_after_its_index(tmp_path, good_bag):
+    """The index reads, the records after it do not (or do not decode): both are one-line errors. Four bytes
+    0x7fffffff are written at offsets through the records of the first chunk until both kinds were seen."""
+    data = good_bag.read_bytes()
+    seen = set()
+    for i in range(5000, 8000, 7):
+        bad = bytearray(data)
+        bad[i : i + 4] = b"\xff\xff\xff\x7f"
+        path = tmp_path / "c.bag"
+        path.write_bytes(bytes(bad))
+        try:
+            list(BagReader(path).frames())
+        except PerceptionError as exc:
+            assert "\n" not in str(exc) and str(path) in str(exc)
+            seen |= {k for k in ("reading stopped", "does not decode") if k in str(exc)}
+        if len(seen) == 2:
+            break
+    assert seen == {"reading stopped", "does not decode"}

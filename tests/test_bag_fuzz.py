@@ -91,8 +91,10 @@ def ros1_files(draw):
     data = bytearray(valid("ros1"))
     if kind == "truncated":
         return bytes(data[: draw(st.integers(0, len(data) - 1))])
+    # Half the time inside the first 8 kB (headers, connections, small messages), not in the image data.
+    top = 8000 if draw(st.booleans()) else len(data) - 1
     for _ in range(draw(st.integers(1, 8))):
-        i = draw(st.integers(0, len(data) - 1))
+        i = draw(st.integers(0, top))
         data[i] = draw(st.integers(0, 255))
     return bytes(data)
 
@@ -158,8 +160,10 @@ def test_fuzzed_ros2_bags_many(damage):
 def odd_messages(draw):
     """What the depth topic carries: another type, or an Image of another encoding / size / step."""
     kind = draw(st.sampled_from(["String", "JointState", "encoding", "size"]))
-    return kind, draw(st.sampled_from(["rgb8", "mono16", "16UC3", "", "32FC1", "16UC1"])), draw(
-        st.tuples(st.integers(0, 400), st.integers(0, 400), st.integers(0, 2000))
+    return (
+        kind,
+        draw(st.sampled_from(["rgb8", "mono16", "16UC3", "", "32FC1", "16UC1"])),
+        draw(st.tuples(st.integers(0, 400), st.integers(0, 400), st.integers(0, 2000))),
     )
 
 
