@@ -123,6 +123,7 @@ class PerceptionPipeline:
         self.log = TimingLog()
         self._frame = 0
         self._has_field = False
+        self._last_pose: np.ndarray | None = None
         self.stamps = StampGuard(config.stamps) if clock is None else StampGuard(config.stamps, clock=clock)
 
     # -- results ------------------------------------------------------------------------------------
@@ -227,8 +228,18 @@ class PerceptionPipeline:
             self.self_filter.mark(self.spec, q_robot, self.occupancy.mask)
 
     def _pose(self, frame: DepthFrame | CloudFrame) -> np.ndarray:
-        """(4, 4) pose of this frame: its own, else the configured camera's."""
-        return self.camera.world_T_cam if frame.world_T_sensor is None else check_pose(frame.world_T_sensor)
+        """(4, 4) pose of this frame: its own (validated; the last one is remembered), else the camera's."""
+        T = frame.world_T_sensor
+        configured = self.camera.world_T_cam
+        if T is None or T is configured:
+            return configured
+        if isinstance(T, np.ndarray) and T.shape == (4, 4):
+            if np.array_equal(T, configured):
+                return configured
+            if self._last_pose is not None and np.array_equal(T, self._last_pose):
+                return self._last_pose
+        self._last_pose = check_pose(T).copy()
+        return self._last_pose
 
     def _update_depth(self, frame: DepthFrame, q_robot, watch: Stopwatch) -> dict[str, int]:
         src, grid = self._depth, self.occupancy
