@@ -238,8 +238,15 @@ def check_non_finite_points(pair):
         a.update(CloudFrame.from_points(marked, stamp_s=k / 30), None)
         b.update(CloudFrame.from_points(pts[~bad], stamp_s=k / 30), None)
     np.testing.assert_array_equal(a.occupancy.log_odds, b.occupancy.log_odds)
-    if (~bad).sum() > 50:
-        assert (b.occupancy.log_odds != 0).sum() > 0  # the finite points did reach the map
+    return int((b.occupancy.log_odds != 0).sum())
+
+
+def test_non_finite_points_in_a_cloud_through_the_workspace():
+    """The property above on one cloud that surely reaches the map (the fuzzed ones may all miss it)."""
+    rng = np.random.default_rng(3)
+    pts = CAM.to_camera(rng.uniform([0.1, -0.3, 0.1], [0.6, 0.3, 0.5], (3000, 3))).astype(np.float32)
+    bad = rng.random(3000) < 0.3
+    assert check_non_finite_points((pts, bad, 1, np.nan)) > 100
 
 
 @fuzz(FEW)
