@@ -230,7 +230,9 @@ def _report(
 
 def _check_counts(frames: int | None, warmup: int) -> None:
     if frames is not None and (isinstance(frames, bool) or not isinstance(frames, (int, np.integer)) or frames < 1):
-        raise PerceptionError(f"frames must be a whole number >= 1 (None: every frame of a bag); got {frames!r}")
+        raise PerceptionError(
+            f"frames must be a whole number >= 1; got {frames!r} (without a count a bag is read to its end)"
+        )
     if isinstance(warmup, bool) or not isinstance(warmup, (int, np.integer)) or warmup < 0:
         raise PerceptionError(f"warmup must be a whole number of frames >= 0; got {warmup!r}")
 
