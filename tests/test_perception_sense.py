@@ -58,9 +58,8 @@ def test_frame_counts_below_one_are_refused(frames, capsys):
 
         assert main(["sense", "--frames", str(frames)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
-        assert err == [
-            f"hrieval: error: frames must be a whole number >= 1; got {frames} (without a count a bag is read to its end)"
-        ]
+        msg = f"frames must be a whole number >= 1; got {frames} (without a count a bag is read to its end)"
+        assert err == [f"hrieval: error: {msg}"]
     with pytest.raises(PerceptionError, match="warmup"):
         run_sense("E1", "depth", 3, warmup=-1)
 
