@@ -33,7 +33,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     )
     header = (
         f"{'query':<7} {'run':>3} {'status':<13} {'T ms':>8} {'ppt':>7} {'it':>6} {'st':>7} {'pt':>6} "
-        f"{'length':>7} {'smooth':>7} {'clr mean':>8} {'clr min':>7} {'tcp m':>6}"
+        f"{'length':>7} {'smooth':>7} {'clr mean':>8} {'clr min':>7} {'person':>7} {'bound':>7} {'tcp m':>6}"
     )
     if not args.json:
         print(f"experiment {args.experiment}, planner {args.planner}, {args.runs} run(s) per manoeuvre")
@@ -61,17 +61,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
                 "status": r.status.name,
                 "reason": r.reason,
                 "times_s": {"T": t.total, "ppt": t.plan, "it": t.interpolate, "st": t.simplify, "pt": t.process},
-                "metrics": None
-                if r.metrics is None
-                else {
-                    "length": r.metrics.length,
-                    "smoothness": r.metrics.smoothness,
-                    "clearance_mean": r.metrics.clearance_mean,
-                    "clearance_min": r.metrics.clearance_min,
-                    "tcp_length_m": r.metrics.tcp_length_m,
-                    "correct": r.metrics.correct,
-                    "waypoints": r.metrics.waypoints,
-                },
+                "metrics": rec.metrics_row(),
             }
             print(json.dumps(out))
             continue
@@ -80,13 +70,15 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             f"{rec.query.split('/')[-1]:<7} {rec.run:>3} {r.status.name:<13} {t.total * ms:8.2f} {t.plan * ms:7.2f} "
             f"{t.interpolate * ms:6.2f} {t.simplify * ms:7.2f} {t.process * ms:6.2f} "
         )
-        if r.metrics is not None:
-            m = r.metrics
+        m = rec.metrics_row()
+        if m is not None:
+            nan = float("nan")
             row += (
-                f"{m.length:7.3f} {m.smoothness:7.3f} {m.clearance_mean:8.4f} {m.clearance_min:7.4f} "
-                f"{m.tcp_length_m:6.3f}"
+                f"{m['length']:7.3f} {m['smoothness']:7.3f} {m.get('clearance_mean', nan):8.4f} "
+                f"{m.get('clearance_min', nan):7.4f} {m.get('clearance_person_min', nan):7.4f} "
+                f"{m['clearance_bound_min']:7.4f} {m['tcp_length_m']:6.3f}"
             )
-            if not m.correct:
+            if not m["correct"]:
                 row += "  NOT CORRECT"
         if r.reason:
             row += f"  ({r.reason})"

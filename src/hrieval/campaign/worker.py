@@ -12,6 +12,7 @@ last few it built (:data:`MAX_SCENES`); the distance grids are also cached on di
 
 from __future__ import annotations
 
+import math
 import os
 import pickle
 import signal
@@ -50,6 +51,24 @@ class Scene:
     """Query name -> :class:`hrieval.planning.result.Query`."""
     resolved: list[dict[str, Any]]
     """JSON-able description of each query with its start as a joint state (what the store keeps)."""
+    exact: Any = None
+    """:class:`hrieval.collision.clearance.ExactClearance` of the scene (coal), built on the first plan."""
+
+    def clearance(self, path: np.ndarray) -> tuple[Any, float]:
+        """The labelled clearances (:class:`hrieval.metrics.ClearanceMetrics`) of a final path, and the
+        seconds they took (the exact distances on the meshes, the bound from the planner's checker)."""
+        from hrieval.collision.clearance import ExactClearance
+
+        setup = self.setup
+        if self.exact is None:
+            self.exact = ExactClearance(
+                setup.model, setup.spheres, setup.world, clearance_ignore=setup.checker.clearance_ignore
+            )
+        t0 = time.perf_counter()
+        context = setup.context
+        resolution = context.pipeline.longest_valid_segment_fraction * context.extent
+        metrics = self.exact.metrics(path, bound=setup.checker.check(path).clearance, resolution_rad=resolution)
+        return metrics, time.perf_counter() - t0
 
 
 _SCENES: OrderedDict[str, Scene] = OrderedDict()
@@ -204,9 +223,21 @@ def failure_record(spec: RunSpec, status: int, reason: str, *, roadmap: str | No
 
 
 def record_from_result(
-    spec: RunSpec, result: Any, *, roadmap: str | None, started_at: float, wall_s: float
+    spec: RunSpec,
+    result: Any,
+    *,
+    roadmap: str | None,
+    started_at: float,
+    wall_s: float,
+    clearance: Any = None,
+    clearance_s: float = 0.0,
 ) -> RunRecord:
-    """A :class:`RunRecord` from a :class:`hrieval.planning.result.PlanResult`."""
+    """A :class:`RunRecord` from a :class:`hrieval.planning.result.PlanResult`.
+
+    ``clearance`` (:class:`hrieval.metrics.ClearanceMetrics`) gives the exact clearances; its cost
+    ``clearance_s`` is part of pt (computing the metrics). Without it the record's clearance is the
+    planner's bound, stored under the bound's names only (``clearance`` / ``clearance_min`` stay NaN).
+    """
     m = result.metrics
     t = result.times
     path = np.asarray(result.path, dtype=np.float64)
@@ -220,7 +251,7 @@ def record_from_result(
         time_plan_s=float(t.plan),
         time_interpolate_s=float(t.interpolate),
         time_simplify_s=float(t.simplify),
-        time_process_s=float(t.process),
+        time_process_s=float(t.process) + float(clearance_s),
         joint_path=path,
         tcp_path=tcp,
         roadmap=roadmap,
@@ -231,12 +262,20 @@ def record_from_result(
     )
     if m is None:
         return RunRecord(**common)
+    if clearance is None:
+        mean, low = math.nan, math.nan
+        parts = {"clearance_bound": float(m.clearance_mean), "clearance_bound_min": float(m.clearance_min)}
+    else:
+        named = clearance.named()
+        mean, low = named.pop("clearance"), named.pop("clearance_min")
+        parts = named
     return RunRecord(
         **common,
         length=float(m.length),
         smoothness=float(m.smoothness),
-        clearance_mean=float(m.clearance_mean),
-        clearance_min=float(m.clearance_min),
+        clearance_mean=mean,
+        clearance_min=low,
+        clearance_parts=parts,
         tcp_length_m=float(m.tcp_length_m),
         correct=bool(m.correct),
         waypoints=int(m.waypoints),
@@ -283,7 +322,20 @@ def execute_job(job: Job, emit: Callable[[RunRecord], None], *, on_ready: Callab
                 )
             )
             continue
-        emit(record_from_result(spec, result, roadmap=roadmap, started_at=started, wall_s=time.perf_counter() - t0))
+        clearance, clearance_s = (None, 0.0)
+        if result.metrics is not None and len(result.path):
+            clearance, clearance_s = sc.clearance(result.path)
+        emit(
+            record_from_result(
+                spec,
+                result,
+                roadmap=roadmap,
+                started_at=started,
+                wall_s=time.perf_counter() - t0,
+                clearance=clearance,
+                clearance_s=clearance_s,
+            )
+        )
 
 
 def _faults() -> list[tuple[str, str, int, str | None]]:

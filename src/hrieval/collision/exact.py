@@ -5,7 +5,7 @@ and the world's analytic shapes coal primitives (``Capsule``, ``Box``, ``Sphere`
 sphere model approximates: the exact distance from the moving robot (and the phone) to the world, and
 whether any self-collision pair that the sphere model tests (the same body pairs) is in contact.
 
-Optional dependency: ``pip install hrieval[exact]``.
+coal is a core dependency (the exact clearance metrics of every plan use it, :mod:`hrieval.collision.clearance`).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ def _coal():
     try:
         import coal
     except ImportError as exc:  # pragma: no cover - exercised only without the extra
-        raise MissingDependencyError("the exact reference checker needs coal: pip install 'hrieval[exact]'") from exc
+        raise MissingDependencyError("the exact checker needs coal: pip install coal") from exc
     return coal
 
 

@@ -1,8 +1,10 @@
 """Metrics stage of hrieval: per-path metrics, TPIx, statistics and human–robot safety figures.
 
-Pure NumPy/SciPy; the caller supplies per-waypoint clearance and validity from the collision checker.
+Pure NumPy/SciPy; the caller supplies per-waypoint clearance and validity from the collision checker (and the
+exact distances from :mod:`hrieval.collision.clearance`).
 """
 
+from hrieval.metrics.clearance import CLEARANCE_METRICS, ClearanceMetrics, clearance_metrics
 from hrieval.metrics.path import (
     Distance,
     PathMetrics,
@@ -35,6 +37,7 @@ from hrieval.metrics.stats import (
     success_rate,
     summarize,
 )
+from hrieval.metrics.tolerance import SMOOTHNESS_TOLERANCE, ZERO_TOLERANCE
 from hrieval.metrics.tpix import (
     DEFAULT_POLARITY,
     SEPARATION_POLARITY,
@@ -46,6 +49,11 @@ from hrieval.metrics.tpix import (
 )
 
 __all__ = [
+    "CLEARANCE_METRICS",
+    "SMOOTHNESS_TOLERANCE",
+    "ZERO_TOLERANCE",
+    "ClearanceMetrics",
+    "clearance_metrics",
     "DEFAULT_POLARITY",
     "DEFAULT_SSM",
     "SEPARATION_POLARITY",

@@ -25,6 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from hrieval.errors import HrievalError
 from hrieval.metrics import _validate
+from hrieval.metrics.tolerance import SMOOTHNESS_TOLERANCE, snap
 
 Distance = Literal["l2", "l1"]
 """Joint-space metric: ``"l2"`` = √Σ Δq_j² (OMPL), ``"l1"`` = Σ |Δq_j| (MoveIt)."""
@@ -79,8 +80,8 @@ def _length_smoothness(q: NDArray, distance: Distance, variant: SmoothnessVarian
         turn = np.pi - np.arccos(cos[keep])  # π − θ; the factor 2 is applied to the sum (×4 on squares)
         if variant == "ompl":
             turn = turn / (a + b)[keep]
-            return length, 4.0 * float(np.dot(turn, turn))
-        return length, 4.0 * float(np.dot(turn, turn)) / n
+            return length, snap(4.0 * float(np.dot(turn, turn)), SMOOTHNESS_TOLERANCE)
+        return length, snap(4.0 * float(np.dot(turn, turn)) / n, SMOOTHNESS_TOLERANCE)
 
 
 def _tcp_length(tcp_xyz: NDArray) -> float:
@@ -151,7 +152,9 @@ def smoothness(q: ArrayLike, *, variant: SmoothnessVariant = "moveit", distance:
     N_old / N_new. The OMPL variant divides each turn by the lengths a + b of the two segments next to it;
     shortening those segments raises it (it estimates curvature, turn per path length). With L1 the
     law-of-cosines "angle" is not scale-invariant, so neither variant keeps its sum. Only a straight
-    line stays at exactly 0 under every variant and distance.
+    line stays at exactly 0 under every variant and distance: a value below
+    :data:`hrieval.metrics.tolerance.SMOOTHNESS_TOLERANCE` (1e-9; a straight line's rounding gives 1e-16) is
+    returned as 0.
 
     Args:
         q: (N, dof) float64 waypoints, radians.

@@ -33,6 +33,7 @@ from typing import Literal
 
 from hrieval.errors import HrievalError
 from hrieval.metrics import _validate
+from hrieval.metrics.tolerance import ZERO_TOLERANCE
 
 Normalisation = Literal["percent", "minmax"]
 """How per-planner means become percentage values V: mean / max, or (x − min) / (max − min)."""
@@ -74,16 +75,24 @@ def _value(planner: str, metric: str, value: float) -> float:
     return x
 
 
-def percentage_values(means: Table, *, normalisation: Normalisation = "percent") -> dict[str, dict[str, float]]:
+def percentage_values(
+    means: Table, *, normalisation: Normalisation = "percent", tolerance: Mapping[str, float] = ZERO_TOLERANCE
+) -> dict[str, dict[str, float]]:
     """Per-planner percentage values V of every metric, relative to the other planners.
 
-    - ``"percent"``: ``V = x / max_planners x`` (Table 1's reading). Needs non-negative means; when the
-      largest mean is 0 every planner has 0 and V = 0 for all.
-    - ``"minmax"``: ``V = (x − min) / (max − min)``, and 0 for all planners when max = min.
+    - ``"percent"``: ``V = x / max_planners x`` (Table 1's reading). Needs non-negative means. When the
+      largest mean is 0 — below the metric's ``tolerance`` — every planner has the same value (0) and
+      V = 1.0 for all: all equal, none divided by noise (a straight path's 1e-16 smoothness is 0).
+    - ``"minmax"``: ``V = (x − min) / (max − min)``, and 0 for all planners when max − min is below the
+      metric's tolerance.
+
+    A mean below its metric's tolerance counts as 0 in both.
 
     Args:
         means: planner → metric → mean over the runs of that planner (every planner the same metrics).
         normalisation: ``"percent"`` or ``"minmax"``.
+        tolerance: metric → numerical tolerance (:data:`hrieval.metrics.tolerance.ZERO_TOLERANCE`; a
+            metric not listed: 0).
 
     Returns:
         planner → metric → V ∈ [0, 1].
@@ -92,7 +101,9 @@ def percentage_values(means: Table, *, normalisation: Normalisation = "percent")
     names = _metric_names(means)
     out: dict[str, dict[str, float]] = {planner: {} for planner in means}
     for metric in names:
+        tol = float(tolerance.get(metric, 0.0))
         column = {planner: _value(planner, metric, row[metric]) for planner, row in means.items()}
+        column = {planner: 0.0 if abs(x) < tol else x for planner, x in column.items()}
         hi = max(column.values())
         lo = min(column.values())
         if normalisation == "percent":
@@ -102,10 +113,10 @@ def percentage_values(means: Table, *, normalisation: Normalisation = "percent")
                     "use normalisation='minmax'"
                 )
             for planner, x in column.items():
-                out[planner][metric] = x / hi if hi > 0.0 else 0.0
+                out[planner][metric] = x / hi if hi > 0.0 else 1.0
         else:
             for planner, x in column.items():
-                out[planner][metric] = (x - lo) / (hi - lo) if hi > lo else 0.0
+                out[planner][metric] = (x - lo) / (hi - lo) if hi - lo > tol else 0.0
     return out
 
 

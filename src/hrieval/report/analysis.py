@@ -7,8 +7,11 @@ Conventions (stated in the report too):
 - Table 1 (paper §5.1): per experiment, each metric's percentage value V is the planner's mean divided by
   the largest mean among the planners on that experiment (:func:`hrieval.metrics.percentage_values`), and
   TPIx is Eq. 5 on the four metrics time (T), length, clearance (mean) and smoothness
-  (:func:`hrieval.metrics.tpix`). The overall row of a planner averages its per-experiment V and TPIx (Eq. 5
-  is linear in V, so both readings agree). A planner without a solved run on an experiment has no TPIx
+  (:func:`hrieval.metrics.tpix`). Clearance is the exact distance (robot meshes + phone vs every shape, coal);
+  the clearance to the person alone has its own column (its percentage value, the means of its mean and
+  minimum) and is not part of TPIx. A column whose largest mean is 0 (below the metric's tolerance) is all
+  1.0 (:func:`hrieval.metrics.percentage_values`). The overall row of a planner averages its per-experiment V
+  and TPIx (Eq. 5 is linear in V, so both readings agree). A planner without a solved run on an experiment has no TPIx
   there.
 - Significance: Kruskal–Wallis over the planners of an experiment, and pairwise two-sided Mann–Whitney U
   with Cliff's delta as the effect size, p-values Holm-adjusted over the pairs of one metric.
@@ -38,6 +41,7 @@ from hrieval.metrics import (
     tpix,
 )
 from hrieval.store.db import CampaignInfo, ExperimentInfo, open_store
+from hrieval.store.records import CLEARANCE_PARTS
 
 #: metric name -> (runs column, label with unit)
 METRICS: dict[str, tuple[str, str]] = {
@@ -48,10 +52,18 @@ METRICS: dict[str, tuple[str, str]] = {
     "pt": ("time_process", "pt, process (s)"),
     "length": ("length", "path length (rad)"),
     "smoothness": ("smoothness", "smoothness"),
-    "clearance": ("clearance_mean", "mean clearance (m)"),
-    "clearance_min": ("clearance_min", "minimum clearance (m)"),
+    "clearance": ("clearance_mean", "mean exact clearance (m)"),
+    "clearance_min": ("clearance_min", "minimum exact clearance (m)"),
     "tcp_length": ("tcp_length", "tool0 path length (m)"),
+    "clearance_person": ("clearance_person", "mean clearance to the person (m)"),
+    "clearance_person_min": ("clearance_person_min", "minimum clearance to the person (m)"),
+    "clearance_static": ("clearance_static", "mean clearance to the static scene (m)"),
+    "clearance_static_min": ("clearance_static_min", "minimum clearance to the static scene (m)"),
+    "clearance_bound": ("clearance_bound", "mean clearance bound of the planner (m)"),
+    "clearance_bound_min": ("clearance_bound_min", "minimum clearance bound of the planner (m)"),
 }
+#: Metrics read from the long table (a run row's ``clearance_parts``), not from a ``runs`` column.
+PART_METRICS = frozenset(CLEARANCE_PARTS)
 #: The four metrics of Table 1 and TPIx, in the paper's column order.
 TPIX_METRICS = ("time", "length", "clearance", "smoothness")
 OVERALL = "overall"
@@ -91,6 +103,10 @@ class Table1Row:
     success: SuccessRate
     experiments: int = 1
     """Experiments averaged into this row."""
+    person: dict[str, float] = field(default_factory=dict)
+    """Clearance to the person alone: ``"v"`` its percentage value (mean / largest mean, higher is farther),
+    ``"mean"`` and ``"min"`` the means over the solved runs of the mean and minimum person clearance (m);
+    NaN when the runs have none (a database from before the exact clearances)."""
 
 
 @dataclass(frozen=True)
@@ -142,10 +158,7 @@ class CampaignReport:
 
 def _planner_data(name: str, rows: list[dict]) -> PlannerData:
     solved = [r for r in rows if r["solved"]]
-    values = {
-        m: np.array([np.nan if r[col] is None else float(r[col]) for r in solved], dtype=np.float64)
-        for m, (col, _) in METRICS.items()
-    }
+    values = {m: np.array([_value(r, m, col) for r in solved], dtype=np.float64) for m, (col, _) in METRICS.items()}
     statuses: dict[str, int] = defaultdict(int)
     for r in rows:
         statuses[r["status_name"]] += 1
@@ -169,6 +182,11 @@ def _planner_data(name: str, rows: list[dict]) -> PlannerData:
     )
 
 
+def _value(row: dict, metric: str, col: str) -> float:
+    x = row.get("clearance_parts", {}).get(metric) if metric in PART_METRICS else row[col]
+    return np.nan if x is None else float(x)
+
+
 def _num(x: object) -> float:
     return float(x) if isinstance(x, int | float) and not isinstance(x, bool) else math.nan
 
@@ -189,10 +207,31 @@ def _table1(planners: dict[str, PlannerData]) -> tuple[tuple[Table1Row, ...], tu
         return (), tuple(excluded)
     v = percentage_values(means)
     index = tpix(means)
+    person = _person(planners, list(means))
     rows = tuple(
-        Table1Row(name, v[name], index[name], means[name], planners[name].success) for name in planners if name in means
+        Table1Row(name, v[name], index[name], means[name], planners[name].success, person=person[name])
+        for name in planners
+        if name in means
     )
     return rows, tuple(excluded)
+
+
+def _person(planners: dict[str, PlannerData], names: list[str]) -> dict[str, dict[str, float]]:
+    """Per planner: percentage value, mean and min of the person clearance (NaN where not stored)."""
+    out = {}
+    for name in names:
+        pd = planners[name]
+        mean = pd.values["clearance_person"]
+        low = pd.values["clearance_person_min"]
+        out[name] = {
+            "mean": float(np.nanmean(mean)) if np.isfinite(mean).any() else math.nan,
+            "min": float(np.nanmean(low)) if np.isfinite(low).any() else math.nan,
+        }
+    finite = {n: {"clearance_person": d["mean"]} for n, d in out.items() if math.isfinite(d["mean"])}
+    v = percentage_values(finite) if finite else {}
+    for name, d in out.items():
+        d["v"] = v[name]["clearance_person"] if name in v else math.nan
+    return out
 
 
 def _holm(p: list[float]) -> list[float]:
@@ -208,7 +247,7 @@ def _holm(p: list[float]) -> list[float]:
 
 def _significance(planners: dict[str, PlannerData]) -> tuple[Significance, ...]:
     out = []
-    for metric in TPIX_METRICS + ("clearance_min",):
+    for metric in TPIX_METRICS + ("clearance_min", "clearance_person_min"):
         groups = {n: pd.values[metric][~np.isnan(pd.values[metric])] for n, pd in planners.items()}
         groups = {n: g for n, g in groups.items() if g.size}
         kw = kruskal(groups) if len(groups) >= 2 else None
@@ -232,8 +271,18 @@ def _overall_table1(experiments: list[ExperimentResult], planners: tuple[str, ..
             continue
         v = {m: float(np.mean([r.v[m] for r in per])) for m in TPIX_METRICS}
         means = {m: float(np.mean([r.means[m] for r in per])) for m in TPIX_METRICS}
-        rows.append(Table1Row(name, v, float(np.mean([r.tpix for r in per])), means, pooled[name].success, len(per)))
+        person = {k: _nanmean([r.person.get(k, math.nan) for r in per]) for k in ("v", "mean", "min")}
+        rows.append(
+            Table1Row(
+                name, v, float(np.mean([r.tpix for r in per])), means, pooled[name].success, len(per), person=person
+            )
+        )
     return tuple(rows)
+
+
+def _nanmean(xs: list[float]) -> float:
+    a = np.asarray(xs, dtype=np.float64)
+    return float(np.nanmean(a)) if np.isfinite(a).any() else math.nan
 
 
 def analyse(db_path: str | Path, *, campaign: int | str | None = None) -> CampaignReport:

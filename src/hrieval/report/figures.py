@@ -1,5 +1,6 @@
 """The report's figures, like the paper's: Fig. 6 (mean clearance), Fig. 7 (relative performance), Fig. 8
-(mean smoothness), plus TPIx per experiment and box plots of planning time and path length.
+(mean smoothness), plus the minimum clearance to the person, TPIx per experiment and box plots of planning time
+and path length.
 
 Drawn on :class:`matplotlib.figure.Figure` objects with the Agg canvas, never through ``pyplot``, so the
 caller's matplotlib backend and global state are untouched. Each figure is saved as PNG and SVG.
@@ -18,7 +19,13 @@ from hrieval.report.analysis import METRICS, OVERALL, TPIX_METRICS, CampaignRepo
 FIGURES: dict[str, tuple[str, str]] = {
     "fig6_clearance": (
         "Mean clearance per planner and experiment",
-        "like the paper's Fig. 6; bars: mean over the solved runs, whiskers: 95 % interval of the mean",
+        "like the paper's Fig. 6, exact distance (robot meshes + phone vs every shape); bars: mean over the solved "
+        "runs, whiskers: 95 % interval of the mean",
+    ),
+    "fig6_person_clearance": (
+        "Minimum clearance to the person per planner and experiment",
+        "the closest approach of the robot and phone to the person along each path (exact, waypoints and segment "
+        "samples); bars: mean over the solved runs, whiskers: 95 % interval of the mean",
     ),
     "fig7_relative": (
         "Relative performance of the planners",
@@ -96,6 +103,10 @@ def _grouped_bars(report: CampaignReport, metric: str, ylabel: str):
 
 def fig6_clearance(report: CampaignReport):
     return _grouped_bars(report, "clearance", METRICS["clearance"][1])
+
+
+def fig6_person_clearance(report: CampaignReport):
+    return _grouped_bars(report, "clearance_person_min", METRICS["clearance_person_min"][1])
 
 
 def fig8_smoothness(report: CampaignReport):
@@ -191,6 +202,7 @@ def box_length(report: CampaignReport):
 
 BUILDERS: dict[str, Callable] = {
     "fig6_clearance": fig6_clearance,
+    "fig6_person_clearance": fig6_person_clearance,
     "fig7_relative": fig7_relative,
     "fig8_smoothness": fig8_smoothness,
     "tpix": tpix_figure,

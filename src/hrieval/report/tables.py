@@ -7,18 +7,35 @@ from pathlib import Path
 
 from hrieval.report.analysis import OVERALL, TPIX_METRICS, CampaignReport, ExperimentResult, Table1Row, analyse
 
-TABLE1_HEADER = ("Planner", "Time(%)", "Length(%)", "Clearance(%)", "Smoothness(%)", "TPIx", "T mean (ms)", "success")
+TABLE1_HEADER = (
+    "Planner",
+    "Time(%)",
+    "Length(%)",
+    "Clearance(%)",
+    "Smoothness(%)",
+    "TPIx",
+    "T mean (ms)",
+    "Person(%)",
+    "person min (cm)",
+    "success",
+)
 
 TPIX_NOTE = (
     "TPIx = Eq. 5 on the percentage values V = mean / largest mean among the planners of an experiment "
-    "(time T, length, clearance, smoothness; polarity 1, 1, 0, 1). The paper's printed TPIx column cannot be "
-    "recomputed from its own percentage columns (KPIECE: 0.25 from its row, 0.40 printed); we implement Eq. 5 as "
-    "printed."
+    "(time T, length, clearance, smoothness; polarity 1, 1, 0, 1); clearance is the exact distance (coal, robot "
+    "meshes + phone vs every shape). A column whose largest mean is 0 is all 1.00. Person(%) is the same "
+    "percentage value for the exact clearance to the person alone and person min the mean of the runs' minimum "
+    "person clearance; neither enters TPIx. The paper's printed TPIx column cannot be recomputed from its own "
+    "percentage columns (KPIECE: 0.25 from its row, 0.40 printed); we implement Eq. 5 as printed."
 )
 
 
 def _pct(x: float) -> str:
     return "-" if not math.isfinite(x) else f"{x:.2f}"
+
+
+def _cm(x: float) -> str:
+    return "-" if not math.isfinite(x) else f"{100 * x:.1f}"
 
 
 def success_text(row: Table1Row) -> str:
@@ -36,6 +53,8 @@ def table1_rows(result: ExperimentResult) -> list[tuple[str, ...]]:
             *(_pct(r.v[m]) for m in TPIX_METRICS),
             f"{r.tpix:.2f}",
             f"{1e3 * r.means['time']:.1f}",
+            _pct(r.person.get("v", math.nan)),
+            _cm(r.person.get("min", math.nan)),
             success_text(r),
         )
         for r in result.table1

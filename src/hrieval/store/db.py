@@ -8,6 +8,7 @@ together, so a run is either fully stored or absent, whenever the writer is kill
 from __future__ import annotations
 
 import json
+import math
 import socket
 import sqlite3
 from collections.abc import Iterable, Iterator
@@ -19,7 +20,7 @@ from hrieval.errors import StoreError
 from hrieval.store import dynamic
 from hrieval.store.dynamic import DynamicPlan, DynamicRunInfo
 from hrieval.store.provenance import config_hash
-from hrieval.store.records import RunKey, RunRecord
+from hrieval.store.records import CLEARANCE_PARTS, RunKey, RunRecord
 from hrieval.store.rows import insert_run, json_text, last_rowid, run_record, run_row_dict
 from hrieval.store.schema import connect, now_iso, schema_version, transaction
 
@@ -329,6 +330,16 @@ class ResultStore:
             d = dict(row)
             d["extra"] = json.loads(d["extra"])
             out.append(d)
+        parts: dict[int, dict[str, float]] = {}
+        marks = ", ".join("?" for _ in CLEARANCE_PARTS)
+        for run_id, metric, value in self.conn.execute(
+            "SELECT m.run_id, m.metric, m.value FROM metrics m JOIN runs r ON r.id = m.run_id "
+            f"WHERE r.campaign_id = ? AND m.metric IN ({marks})",
+            (campaign_id, *CLEARANCE_PARTS),
+        ):
+            parts.setdefault(run_id, {})[metric] = math.nan if value is None else float(value)
+        for d in out:
+            d["clearance_parts"] = parts.get(d["id"], {})
         return out
 
     def records(self, campaign_id: int) -> list[RunRecord]:

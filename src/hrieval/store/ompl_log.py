@@ -13,7 +13,9 @@ problem — named ``<campaign>_<experiment>_<query>.log``. The format follows OM
 Experiment properties: ``scene_type`` (static), ``person_posture`` (E1..E3), the query, the campaign, the
 robot and the person's placement. Run properties mirror OMPL's (``time`` is the planner's solve time ppt,
 ``simplification time`` st — Planner Arena adds the two), plus the rest of T (``interpolation time`` it,
-``process time`` pt, ``total time`` T, as MoveIt names it) and the path metrics.
+``process time`` pt, ``total time`` T, as MoveIt names it) and the path metrics. ``solution clearance`` is
+the exact distance (meshes, every shape); ``solution clearance person`` / ``static`` the exact distance to the
+person / the static scene alone, ``solution clearance bound`` the planner's sphere-model bound.
 """
 
 from __future__ import annotations
@@ -43,7 +45,13 @@ RUN_PROPERTIES: tuple[tuple[str, str, Any], ...] = (
     ("seed", "INTEGER", lambda r: r["seed"]),
     ("simplification time", "REAL", lambda r: r["time_simplify"]),
     ("solution clearance", "REAL", lambda r: r["clearance_mean"]),
+    ("solution clearance bound", "REAL", lambda r: r["clearance_parts"].get("clearance_bound")),
+    ("solution clearance bound min", "REAL", lambda r: r["clearance_parts"].get("clearance_bound_min")),
     ("solution clearance min", "REAL", lambda r: r["clearance_min"]),
+    ("solution clearance person", "REAL", lambda r: r["clearance_parts"].get("clearance_person")),
+    ("solution clearance person min", "REAL", lambda r: r["clearance_parts"].get("clearance_person_min")),
+    ("solution clearance static", "REAL", lambda r: r["clearance_parts"].get("clearance_static")),
+    ("solution clearance static min", "REAL", lambda r: r["clearance_parts"].get("clearance_static_min")),
     ("solution length", "REAL", lambda r: r["length"]),
     ("solution segments", "INTEGER", lambda r: r["waypoints"] - 1 if r["waypoints"] else None),
     ("solution smoothness", "REAL", lambda r: r["smoothness"]),

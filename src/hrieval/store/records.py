@@ -17,6 +17,16 @@ Roadmap = Literal["fresh", "reused"]
 #: Metric names of the long table, in the order a run writes them; the time parts are the paper's Eq. 1.
 TIME_METRICS = ("time", "ppt", "it", "st", "pt")
 PATH_METRICS = ("length", "smoothness", "clearance", "clearance_min", "tcp_length", "waypoints")
+#: The labelled clearances beside ``clearance`` / ``clearance_min`` (the exact distance to everything):
+#: exact to the person alone, exact to the static scene alone, the planner's conservative bound.
+CLEARANCE_PARTS = (
+    "clearance_person",
+    "clearance_person_min",
+    "clearance_static",
+    "clearance_static_min",
+    "clearance_bound",
+    "clearance_bound_min",
+)
 FLAG_METRICS = ("solved", "correct")
 ROADMAP_METRICS = ("roadmap_fresh", "construction_time", "query_time")
 
@@ -57,11 +67,15 @@ class RunRecord:
     """Joint-space length of the final path (rad, in the scenario's distance)."""
     smoothness: float = math.nan
     clearance_mean: float = math.nan
-    """Mean clearance over the waypoints, metres."""
+    """Mean exact clearance (robot meshes + phone vs every shape) over the waypoints, metres; NaN when it was
+    not computed (the bound is then in ``clearance_bound_mean``)."""
     clearance_min: float = math.nan
+    """Minimum exact clearance over the waypoints and the segment samples, metres."""
     tcp_length_m: float = math.nan
     correct: bool = False
     waypoints: int = 0
+    clearance_parts: dict[str, float] = field(default_factory=dict)
+    """:data:`CLEARANCE_PARTS` name → metres: the person and static-scene clearances and the bound."""
     joint_path: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     """(N, dof) float64 final path, rad."""
     tcp_path: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
@@ -107,6 +121,7 @@ class RunRecord:
                 tcp_length=self.tcp_length_m,
                 waypoints=float(self.waypoints),
             )
+            out.update({k: float(v) for k, v in self.clearance_parts.items() if k in CLEARANCE_PARTS})
         if self.roadmap is not None:
             out["roadmap_fresh"] = float(self.roadmap == "fresh")
             for name, key in (("construction_time", "last_construction_time_s"), ("query_time", "last_query_time_s")):
@@ -131,6 +146,7 @@ class RunRecord:
             num(self.clearance_mean),
             num(self.clearance_min),
             num(self.tcp_length_m),
+            tuple(sorted((k, num(v)) for k, v in self.clearance_parts.items())),
             self.correct,
             self.waypoints,
             self.joint_path.tobytes(),

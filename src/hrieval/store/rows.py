@@ -135,6 +135,7 @@ def run_record(d: dict[str, Any]) -> RunRecord:
         tcp_length_m=_nan(d["tcp_length"]),
         correct=bool(d["correct"]),
         waypoints=d["waypoints"],
+        clearance_parts=dict(d.get("clearance_parts", {})),
         joint_path=d["joint_path"],
         tcp_path=d["tcp_path"],
         roadmap=d["roadmap"],
