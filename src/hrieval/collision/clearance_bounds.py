@@ -1,0 +1,76 @@
+"""Compiled lower bounds for :mod:`hrieval.collision.clearance`: sphere centres against the world's shapes.
+
+For states n, bodies b and shapes w: ``lb[n, b, w] = max(min_{s in b} (sd_w(c_ns) − r_s), sd_w(o_nb) − R_b)``,
+the smaller of two lower bounds of the distance of body b to shape w — its covering spheres (centre c,
+radius r) and its bounding sphere (centre o, radius R) — where ``sd_w`` is the shape's exact signed distance
+(capsule: distance to the axis segment minus the radius; box: the box SDF). numba, compiled once (cached).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from hrieval.scene.shapes import Box, Capsule, Sphere
+
+CAPSULE, BOX = 0, 1
+
+
+def shape_table(shapes) -> tuple[np.ndarray, np.ndarray]:
+    """(W,) int64 kinds and (W, 16) float64 parameters of capsules / spheres / boxes for :func:`bounds`."""
+    kind = np.zeros(len(shapes), dtype=np.int64)
+    par = np.zeros((len(shapes), 16))
+    for w, s in enumerate(shapes):
+        if isinstance(s, Capsule):
+            par[w, 0:3], par[w, 3:6], par[w, 6] = s.a, s.b, s.radius
+        elif isinstance(s, Sphere):
+            par[w, 0:3], par[w, 3:6], par[w, 6] = s.center, s.center, s.radius
+        elif isinstance(s, Box):
+            kind[w] = BOX
+            par[w, 0:3], par[w, 3:6], par[w, 6:15] = s.center, s.half_extents, np.asarray(s.rotation).ravel()
+        else:  # pragma: no cover - World holds only these
+            raise TypeError(f"unsupported shape {type(s).__name__}")
+    return kind, par
+
+
+@njit(cache=True, inline="always")
+def _sd(kind, par, x, y, z):
+    if kind == CAPSULE:
+        abx, aby, abz = par[3] - par[0], par[4] - par[1], par[5] - par[2]
+        apx, apy, apz = x - par[0], y - par[1], z - par[2]
+        den = abx * abx + aby * aby + abz * abz
+        t = 0.0 if den == 0.0 else min(1.0, max(0.0, (apx * abx + apy * aby + apz * abz) / den))
+        dx, dy, dz = apx - t * abx, apy - t * aby, apz - t * abz
+        return math.sqrt(dx * dx + dy * dy + dz * dz) - par[6]
+    # box: local = R^T (p - c)
+    px, py, pz = x - par[0], y - par[1], z - par[2]
+    lx = par[6] * px + par[9] * py + par[12] * pz
+    ly = par[7] * px + par[10] * py + par[13] * pz
+    lz = par[8] * px + par[11] * py + par[14] * pz
+    qx, qy, qz = abs(lx) - par[3], abs(ly) - par[4], abs(lz) - par[5]
+    ox, oy, oz = max(qx, 0.0), max(qy, 0.0), max(qz, 0.0)
+    return math.sqrt(ox * ox + oy * oy + oz * oz) + min(max(qx, max(qy, qz)), 0.0)
+
+
+@njit(cache=True, nogil=True)
+def bounds(centres, radius, starts, pieces, piece_radius, kind, par):  # pragma: no cover - compiled
+    """(N, B, W) lower bounds from sphere centres (N, S, 3) (sorted by body, body b's first at starts[b]),
+    radii (S,), bounding-sphere centres (N, B, 3) and radii (B,), shape kinds (W,) and parameters (W, 16)."""
+    n, s_count = centres.shape[0], centres.shape[1]
+    b_count, w_count = pieces.shape[1], kind.shape[0]
+    out = np.empty((n, b_count, w_count))
+    for i in range(n):
+        for b in range(b_count):
+            lo = starts[b]
+            hi = starts[b + 1] if b + 1 < b_count else s_count
+            for w in range(w_count):
+                best = np.inf
+                for s in range(lo, hi):
+                    d = _sd(kind[w], par[w], centres[i, s, 0], centres[i, s, 1], centres[i, s, 2]) - radius[s]
+                    if d < best:
+                        best = d
+                o = _sd(kind[w], par[w], pieces[i, b, 0], pieces[i, b, 1], pieces[i, b, 2]) - piece_radius[b]
+                out[i, b, w] = max(best, o)
+    return out
