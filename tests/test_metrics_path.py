@@ -410,3 +410,22 @@ def test_two_or_fewer_waypoints_have_zero_smoothness(q, variant):
     assert smoothness(q, variant=variant) == 0.0
     if len(q) <= 1:
         assert path_length(q) == 0.0
+
+
+def test_straight_paths_have_smoothness_exactly_zero():
+    """Rounding leaves 1e-16..1e-12 on a straight line; below SMOOTHNESS_TOLERANCE it is stored as 0."""
+    from hrieval.metrics import SMOOTHNESS_TOLERANCE
+
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        a, b = rng.uniform(-3, 3, 6), rng.uniform(-3, 3, 6)
+        q = a + np.linspace(0.0, 1.0, 37)[:, None] * (b - a)
+        for variant in ("moveit", "ompl"):
+            for distance in ("l2", "l1"):
+                assert smoothness(q, variant=variant, distance=distance) == 0.0
+        ok = np.ones(len(q), dtype=bool)
+        m = evaluate_path(q, clearance=np.ones(len(q)), tcp_xyz=np.zeros((len(q), 3)), valid=ok, within_bounds=ok)
+        assert m.smoothness == 0.0
+    # a real turn above the tolerance is kept
+    bent = np.array([[0.0] * 6, [1.0] + [0.0] * 5, [1.0, 1e-3] + [0.0] * 4])
+    assert smoothness(bent) > SMOOTHNESS_TOLERANCE

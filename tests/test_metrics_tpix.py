@@ -129,3 +129,20 @@ def test_tpix_is_in_unit_interval(table, normalisation):
     assert set(result) == set(table)
     for value in result.values():
         assert 0.0 <= value <= 1.0
+
+
+def test_sub_tolerance_means_are_zero_and_an_all_zero_column_is_all_equal():
+    """E1's straight paths: smoothness means of 1e-16 must not become 0.33 / 1.00 (noise over noise)."""
+    means = {
+        "A": {"time": 1.0, "length": 2.0, "clearance": 0.1, "smoothness": 3e-16},
+        "B": {"time": 2.0, "length": 2.0, "clearance": 0.2, "smoothness": 1e-16},
+    }
+    v = percentage_values(means)
+    assert v["A"]["smoothness"] == v["B"]["smoothness"] == 1.0
+    assert v["A"]["time"] == 0.5 and v["B"]["clearance"] == 1.0
+    # TPIx then ranks on the other metrics only: the smoothness term is the same for both
+    index = tpix(means)
+    assert index["A"] - index["B"] == pytest.approx(((1 - 0.5) - (1 - 1.0) + 0.5 - 1.0) / 4)
+    # a real smoothness difference is still a difference
+    means["A"]["smoothness"] = 0.2
+    assert percentage_values(means)["B"]["smoothness"] == 0.0  # 1e-16 is 0, A has 0.2
