@@ -217,4 +217,3 @@ def test_stored_runs_carry_exact_person_static_and_bound_clearances(tmp_path, ur
     if max(smooth.values()) == 0.0:  # every E1 path straight: the column is defined, all equal
         assert all(row.v["smoothness"] == 1.0 for row in t1.values())
     assert all(math.isfinite(row.person["min"]) and row.person["min"] > 0 for row in t1.values())
-
