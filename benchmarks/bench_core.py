@@ -6,7 +6,8 @@ Prints, with medians, against the goals and the paper's reference figures side b
    coal's exact mesh distance on the same states for the ratio;
 2. planning time medians of RRTConnect, RRT and KPIECE1 on the six manoeuvres (30 runs each): ppt (the
    planner's solve) and T = ppt + it + st + pt;
-3. all metrics of one plan on its interpolated path (the checker call for clearance included).
+3. all metrics of one plan on its interpolated path (the checker call for clearance included), and the exact
+   clearance metrics (coal) per plan beside the bound's cost.
 
 "states" is the median number of robot states the motion checks of one plan evaluated (simplification
 included).
@@ -129,17 +130,64 @@ def bench_metrics(setups) -> None:
         f"\n3. All metrics of one plan ({len(path)} interpolated waypoints, clearance via the checker): "
         f"median {t * 1e3:.3f} ms (goal <= 0.2 ms; paper 2.11 ms) -> {2.11e-3 / t:.0f}x the paper"
     )
+    bench_exact_metrics(setups)
+
+
+def bench_exact_metrics(setups, plans_per_query: int = 3) -> None:
+    """Exact clearance metrics (person, static scene, segment samples) per plan beside the bound's cost."""
+    from hrieval.collision.clearance import ExactClearance
+
+    bound_t, exact_t, cpu_t, waypoints, queries = [], [], [], [], np.zeros(3)
+    for s in setups:
+        exact = ExactClearance(s.model, s.spheres, s.world, clearance_ignore=s.checker.clearance_ignore)
+        resolution = s.context.pipeline.longest_valid_segment_fraction * s.context.extent
+        for q in s.queries:
+            for planner in ("RRTConnect", "KPIECE1"):
+                for k in range(plans_per_query):
+                    r = s.context.plan(q, planner, seed=100 + k, time_limit=5.0)
+                    if r.metrics is None:
+                        continue
+                    path = r.path
+                    exact.metrics(path, bound=s.checker.check(path).clearance, resolution_rad=resolution)  # warm
+                    bound_t.append(_median_time(lambda p=path, c=s.context: c.evaluate(p), 20))
+                    exact_t.append(
+                        _median_time(
+                            lambda p=path, e=exact, c=s.checker, res=resolution: e.metrics(
+                                p, bound=c.check(p).clearance, resolution_rad=res
+                            ),
+                            5,
+                        )
+                    )
+                    c0 = time.process_time()
+                    pc = exact.path(path, resolution_rad=resolution)
+                    cpu_t.append(time.process_time() - c0)
+                    queries += pc.queries
+                    waypoints.append(len(path))
+    n = len(exact_t)
+    print(
+        f"   exact clearance metrics (coal: person, static scene, segment samples) over {n} plans of RRTConnect and "
+        f"KPIECE1 on E1-E3 ({np.median(waypoints):.0f} waypoints median):\n"
+        f"   median {np.median(exact_t) * 1e3:.2f} ms per plan (CPU {np.median(cpu_t) * 1e3:.2f} ms; goal <= 2 ms) "
+        f"beside the bound's {np.median(bound_t) * 1e3:.3f} ms; coal queries per plan: "
+        f"{queries[0] / n:.0f} hull, {queries[1] / n:.0f} hull witnesses on the mesh, {queries[2] / n:.0f} mesh"
+    )
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=30, help="runs per manoeuvre and planner (default 30)")
     ap.add_argument("--batches", type=int, default=200, help="checker batches of 1,000 states (default 200)")
+    ap.add_argument("--exact-only", action="store_true", help="only the exact clearance metrics line (section 3)")
     args = ap.parse_args()
     print(
         f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
         f"Python {platform.python_version()}, one process, load average {os.getloadavg()[0]:.2f} at start"
     )
+    if args.exact_only:
+        from hrieval.planning.experiment import setup_experiment
+
+        bench_exact_metrics([setup_experiment(e) for e in ("E1", "E2", "E3")])
+        return
     bench_checker(args.batches)
     out = bench_planning(args.runs, "certified")
     bench_planning(args.runs, "discrete")
