@@ -41,6 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hrieval.collision.clearance_bounds import bounds, shape_table
+from hrieval.collision.clearance_bounds import on_mesh as _on_mesh
 from hrieval.collision.exact import _coal, _segment_frame, _transform
 from hrieval.metrics.clearance import ClearanceMetrics, clearance_metrics
 from hrieval.robot.kinematics import Kinematics
@@ -360,7 +361,6 @@ class _HullFaces:
 
     def __init__(self, hull, mesh) -> None:
         self.points = np.asarray(hull.points(), dtype=np.float64)
-        self.points2 = np.einsum("ij,ij->i", self.points, self.points)
         self.last: dict[int, tuple[int, int]] = {}
         tri = np.array([[t[0], t[1], t[2]] for t in (hull.polygons(i) for i in range(hull.num_polygons))])
         index = {tuple(np.round(v, 12)): i for i, v in enumerate(np.asarray(mesh.vertices))}
@@ -378,8 +378,8 @@ class _HullFaces:
         d11 = np.einsum("ij,ij->i", self.e1, self.e1)
         d12 = np.einsum("ij,ij->i", self.e1, self.e2)
         d22 = np.einsum("ij,ij->i", self.e2, self.e2)
-        self.gram = np.stack([d11, d12, d22], axis=1).tolist()
-        self.slack = (_ON_MESH_M / np.maximum(1e-9, np.sqrt(np.minimum(d11, d22)))).tolist()
+        self.gram = np.ascontiguousarray(np.stack([d11, d12, d22], axis=1))
+        self.slack = _ON_MESH_M / np.maximum(1e-9, np.sqrt(np.minimum(d11, d22)))
 
     def on_mesh(self, x: np.ndarray, key: int) -> bool:
         """Whether the point x (3,) on the hull (mesh frame) is a mesh vertex or on a mesh-triangle facet.
@@ -387,35 +387,22 @@ class _HullFaces:
         The vertex and facet found last for ``key`` (the shape) are tried first: along a path the closest
         feature to a shape rarely changes."""
         vertex, facet = self.last.get(key, (0, 0))
-        px, py, pz = self.points[vertex]
-        if (px - x[0]) ** 2 + (py - x[1]) ** 2 + (pz - x[2]) ** 2 <= _ON_MESH_M**2:
-            return True
-        if len(self.normal) and self._in_facet(facet, x):
-            return True
-        d2 = self.points2 - 2.0 * (self.points @ x)
-        k = int(np.argmin(d2))
-        if float(d2[k]) + float(x @ x) <= _ON_MESH_M**2:
-            self.last[key] = (k, facet)
-            return True
-        cand = np.flatnonzero(np.abs(self.normal @ x - self.offset) <= _ON_MESH_M)
-        for f in cand.tolist():
-            if self._in_facet(f, x):
-                self.last[key] = (vertex, f)
-                return True
-        return False
-
-    def _in_facet(self, f: int, x: np.ndarray) -> bool:
-        """Whether x lies in mesh-triangle facet f (plane and barycentric coordinates, within _ON_MESH_M)."""
-        if abs(float(self.normal[f] @ x) - float(self.offset[f])) > _ON_MESH_M:
-            return False
-        e1, e2, w = self.e1[f], self.e2[f], x - self.a[f]
-        d11, d12, d22 = self.gram[f]
-        w1, w2 = float(w @ e1), float(w @ e2)
-        det = d11 * d22 - d12 * d12
-        u = (d22 * w1 - d12 * w2) / det
-        v = (d11 * w2 - d12 * w1) / det
-        slack = self.slack[f]
-        return u >= -slack and v >= -slack and u + v <= 1.0 + slack
+        found, vertex, facet = _on_mesh(
+            self.points,
+            self.normal,
+            self.offset,
+            self.a,
+            self.e1,
+            self.e2,
+            self.gram,
+            self.slack,
+            np.ascontiguousarray(x),
+            _ON_MESH_M,
+            vertex,
+            facet,
+        )
+        self.last[key] = (vertex, facet)
+        return bool(found)
 
 
 def _mesh(coal, vertices: np.ndarray, faces: np.ndarray):

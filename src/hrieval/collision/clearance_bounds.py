@@ -74,3 +74,36 @@ def bounds(centres, radius, starts, pieces, piece_radius, kind, par):  # pragma:
                 o = _sd(kind[w], par[w], pieces[i, b, 0], pieces[i, b, 1], pieces[i, b, 2]) - piece_radius[b]
                 out[i, b, w] = max(best, o)
     return out
+
+
+@njit(cache=True, nogil=True)
+def on_mesh(points, normal, offset, a, e1, e2, gram, slack, x, tol, start_vertex, start_facet):  # pragma: no cover
+    """Whether x (3,) is within ``tol`` of a hull vertex (P, 3) or inside a mesh-triangle facet (plane
+    normal·p = offset, corner a, edges e1, e2; gram = (e1·e1, e1·e2, e2·e2)); tries the hints first.
+
+    Returns (found, vertex, facet): the vertex / facet that matched (or the hints)."""
+    tol2 = tol * tol
+    for k in range(-1, points.shape[0]):
+        i = start_vertex if k < 0 else k
+        if k == start_vertex:
+            continue
+        dx, dy, dz = points[i, 0] - x[0], points[i, 1] - x[1], points[i, 2] - x[2]
+        if dx * dx + dy * dy + dz * dz <= tol2:
+            return True, i, start_facet
+    for k in range(-1, normal.shape[0]):
+        f = start_facet if k < 0 else k
+        if f >= normal.shape[0] or (k >= 0 and k == start_facet):
+            continue
+        if abs(normal[f, 0] * x[0] + normal[f, 1] * x[1] + normal[f, 2] * x[2] - offset[f]) > tol:
+            continue
+        wx, wy, wz = x[0] - a[f, 0], x[1] - a[f, 1], x[2] - a[f, 2]
+        w1 = wx * e1[f, 0] + wy * e1[f, 1] + wz * e1[f, 2]
+        w2 = wx * e2[f, 0] + wy * e2[f, 1] + wz * e2[f, 2]
+        d11, d12, d22 = gram[f, 0], gram[f, 1], gram[f, 2]
+        det = d11 * d22 - d12 * d12
+        u = (d22 * w1 - d12 * w2) / det
+        v = (d11 * w2 - d12 * w1) / det
+        s = slack[f]
+        if u >= -s and v >= -s and u + v <= 1.0 + s:
+            return True, start_vertex, f
+    return False, start_vertex, start_facet
