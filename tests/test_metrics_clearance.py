@@ -209,6 +209,13 @@ def test_stored_runs_carry_exact_person_static_and_bound_clearances(tmp_path, ur
             assert ours.person[k] == pytest.approx(ref.distance(path[k], person), abs=MM)
             assert ours.static[k] == pytest.approx(ref.distance(path[k], static), abs=MM)
         assert parts["clearance_person_min"] <= ref.distance(path[int(np.argmin(ours.person))], person) + MM
+    assert all(r["extra"]["exact_clearance_s"] > 0 for r in rows)  # kept out of T
+    # the new names flow to the CSV export (the paper's long format)
+    from hrieval.store.export import export
+
+    (csv_path,) = export(db, fmt="csv", out=tmp_path / "m.csv")
+    names = {line.split(",")[5] for line in csv_path.read_text().splitlines()[1:]}
+    assert set(CLEARANCE_METRICS) <= names
     e1 = [r for r in rows if r["experiment"] == "E1" and r["planner"] == "RRTConnect"]
     assert e1 and all(r["smoothness"] == 0.0 for r in e1)
     report = analyse(db)

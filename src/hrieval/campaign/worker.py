@@ -234,9 +234,10 @@ def record_from_result(
 ) -> RunRecord:
     """A :class:`RunRecord` from a :class:`hrieval.planning.result.PlanResult`.
 
-    ``clearance`` (:class:`hrieval.metrics.ClearanceMetrics`) gives the exact clearances; its cost
-    ``clearance_s`` is part of pt (computing the metrics). Without it the record's clearance is the
-    planner's bound, stored under the bound's names only (``clearance`` / ``clearance_min`` stay NaN).
+    ``clearance`` (:class:`hrieval.metrics.ClearanceMetrics`) gives the exact clearances; their cost
+    ``clearance_s`` is kept in ``extra["exact_clearance_s"]``, not in pt: T stays the plan pipeline's time
+    (what the planners are compared on). Without it the record's clearance is the planner's bound, stored
+    under the bound's names only (``clearance`` / ``clearance_min`` stay NaN).
     """
     m = result.metrics
     t = result.times
@@ -251,11 +252,11 @@ def record_from_result(
         time_plan_s=float(t.plan),
         time_interpolate_s=float(t.interpolate),
         time_simplify_s=float(t.simplify),
-        time_process_s=float(t.process) + float(clearance_s),
+        time_process_s=float(t.process),
         joint_path=path,
         tcp_path=tcp,
         roadmap=roadmap,
-        extra=_jsonable(dict(result.extra)),
+        extra=_jsonable({**result.extra, **({"exact_clearance_s": float(clearance_s)} if clearance else {})}),
         worker=worker_id(),
         started_at=started_at,
         wall_s=wall_s,
