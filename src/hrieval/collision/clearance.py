@@ -172,13 +172,14 @@ class ExactClearance:
         #: per shape: the shape, its coal primitive, the primitive's pose, its mesh form (world frame), the
         #: distance to subtract from the mesh form's (a capsule's radius)
         self._world: list[tuple[object, object, object, object, float]] = []
-        person_idx, static_idx = [], []
+        person_idx: list[int] = []
+        static_idx: list[int] = []
         for s in world.shapes:
             if isinstance(s, Capsule):
-                a, b = np.asarray(s.a, dtype=np.float64), np.asarray(s.b, dtype=np.float64)
-                geom = coal.Capsule(float(s.radius), float(np.linalg.norm(b - a)))
-                T = _segment_frame(a, b)
-                form, offset = _segment_mesh(coal, a, b), float(s.radius)
+                end_a, end_b = np.asarray(s.a, dtype=np.float64), np.asarray(s.b, dtype=np.float64)
+                geom = coal.Capsule(float(s.radius), float(np.linalg.norm(end_b - end_a)))
+                T = _segment_frame(end_a, end_b)
+                form, offset = _segment_mesh(coal, end_a, end_b), float(s.radius)
             elif isinstance(s, Box):
                 geom = coal.Box(*(2 * np.asarray(s.half_extents, dtype=float)))
                 T = np.eye(4)
