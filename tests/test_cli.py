@@ -91,7 +91,18 @@ def _rec(query: str, run: int, status: str, *, total_s: float, length: float | N
     result = SimpleNamespace(
         status=SimpleNamespace(name=status), solved=status == "EXACT", times=times, metrics=metrics, reason=""
     )
-    return SimpleNamespace(query=f"E1/{query}", run=run, result=result)
+    row = None
+    if metrics is not None:
+        row = {
+            "length": length,
+            "smoothness": 0.1,
+            "clearance_mean": 0.05,
+            "clearance_min": 0.01,
+            "clearance_person_min": 0.2,
+            "clearance_bound_min": 0.005,
+            "tcp_length_m": 0.8,
+        }
+    return SimpleNamespace(query=f"E1/{query}", run=run, result=result, metrics_row=lambda: row)
 
 
 def test_table_columns_have_units_and_the_summary_is_the_median_of_solved_runs():
@@ -107,6 +118,8 @@ def test_table_columns_have_units_and_the_summary_is_the_median_of_solved_runs()
         "smooth": "rad^2",
         "clr mean": "m",
         "clr min": "m",
+        "person": "m",
+        "bound": "m",
         "tcp": "m",
     }
     assert {c.label: c.unit for c in cli.plan_columns(smoothness="ompl")}["smooth"] == "1/rad^2"

@@ -45,9 +45,11 @@ class PlanColumn:
 
 
 def _metric(name: str, scale: float = 1.0) -> Callable[[Any], float | None]:
+    """A figure of the run's metrics row (:meth:`hrieval.planning.runs.RunRecord.metrics_row`), None without it."""
+
     def get(rec: Any) -> float | None:
-        m = rec.result.metrics
-        return None if m is None else float(getattr(m, name)) * scale
+        m = rec.metrics_row()
+        return None if m is None or name not in m else float(m[name]) * scale
 
     return get
 
@@ -77,6 +79,8 @@ def plan_columns(*, smoothness: str = "moveit") -> tuple[PlanColumn, ...]:
         PlanColumn("smooth", SMOOTHNESS_UNITS[smoothness], _metric("smoothness"), digits=3),
         PlanColumn("clr mean", "m", _metric("clearance_mean"), digits=4),
         PlanColumn("clr min", "m", _metric("clearance_min"), digits=4),
+        PlanColumn("person", "m", _metric("clearance_person_min"), digits=4),
+        PlanColumn("bound", "m", _metric("clearance_bound_min"), digits=4),
         PlanColumn("tcp", "m", _metric("tcp_length_m"), digits=3),
     )
 
@@ -191,17 +195,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
                 "status": r.status.name,
                 "reason": r.reason,
                 "times_s": {"T": t.total, "ppt": t.plan, "it": t.interpolate, "st": t.simplify, "pt": t.process},
-                "metrics": None
-                if r.metrics is None
-                else {
-                    "length": r.metrics.length,
-                    "smoothness": r.metrics.smoothness,
-                    "clearance_mean": r.metrics.clearance_mean,
-                    "clearance_min": r.metrics.clearance_min,
-                    "tcp_length_m": r.metrics.tcp_length_m,
-                    "correct": r.metrics.correct,
-                    "waypoints": r.metrics.waypoints,
-                },
+                "metrics": rec.metrics_row(),
             }
             print(json.dumps(out))
             continue
