@@ -413,6 +413,7 @@ class PlanningContext:
                 sparse_delta_fraction=config.sparse_delta_fraction,
                 dense_delta_fraction=config.dense_delta_fraction,
                 max_failures=config.max_failures,
+                stop_on_first_solution=config.termination == "first_solution",
                 seed=seed,
             )
         if isinstance(config, PRMConfig | PRMstarConfig):

@@ -109,6 +109,8 @@ class SPARSConfig(PlannerConfig):
     """Dense-graph interface distance, as a fraction of the max extent."""
     max_failures: int = 1000
     """Consecutive samples that add nothing before construction stops."""
+    termination: Termination = "first_solution"
+    """``time_limit``: build on until the time limit or ``max_failures`` (OMPL 2.x and MoveIt; the paper's ~10 s)."""
 
 
 @dataclass(frozen=True)
