@@ -53,7 +53,7 @@ def test_ompl_logs_parse_into_a_planner_arena_database(tmp_path):
     assert failed == [(None, 4, 5.0)]
     # Scene type and person posture are experiment parameters; Planner Arena reads columns 12 onwards.
     cols = [c[1] for c in conn.execute("PRAGMA table_info(experiments)")]
-    assert {"scene_type", "person_posture", "query"} <= set(cols[12:])
+    assert {"scene_type", "person_posture", "query", "hrieval_experiment"} <= set(cols[12:])
     assert {r[0] for r in conn.execute("SELECT DISTINCT person_posture FROM experiments")} == set(EXPERIMENTS)
     assert {r[0] for r in conn.execute("SELECT name FROM plannerConfigs")} == {f"geometric_{p}" for p in PLANNERS}
     run_cols = {c[1] for c in conn.execute("PRAGMA table_info(runs)")}
@@ -62,6 +62,29 @@ def test_ompl_logs_parse_into_a_planner_arena_database(tmp_path):
         "Exact solution",
     )
     conn.close()
+
+
+def test_planner_arena_loads_the_database_of_the_export(tmp_path):
+    """export -> OMPL's ompl_benchmark_statistics.py -> Planner Arena's own loader (PyPI plannerarena)."""
+    database = pytest.importorskip("plannerarena.database")
+    db = make_db(tmp_path / "r.db", runs=RUNS)
+    logs = export(db, fmt="ompl", out=tmp_path / "logs")
+    arena = tmp_path / "arena.db"
+    proc = subprocess.run(
+        [sys.executable, _stats_script(), *map(str, logs), "-d", str(arena)], capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode == 0, proc.stderr
+    data = database.load_database(arena)
+    runs = data["runs"]
+    assert runs.height == len(EXPERIMENTS) * len(QUERIES) * len(PLANNERS) * RUNS
+    assert sorted(data["problem_names"]) == sorted(f"synthetic_{e}_{q}" for e in EXPERIMENTS for q in QUERIES)
+    assert set(runs["planner"].cast(str).unique()) == set(PLANNERS)  # geometric_ stripped by Planner Arena
+    assert set(runs["experiment"].unique()) == set(data["problem_names"])
+    assert {"hrieval experiment", "person posture", "scene type", "query"} <= set(data["parameters"])
+    assert set(runs["hrieval experiment"].unique()) == set(EXPERIMENTS)
+    assert {"time", "solution length", "solution clearance", "solved", "status"} <= set(data["attributes"])
+    per_planner = runs.group_by("planner").len()
+    assert set(per_planner["len"]) == {len(EXPERIMENTS) * len(QUERIES) * RUNS}
 
 
 def test_csv_is_the_long_metrics_table(tmp_path):

@@ -10,7 +10,8 @@ problem — named ``<campaign>_<experiment>_<query>.log``. The format follows OM
 - the counts (experiment properties, run properties, runs) are exact;
 - names carry no spaces where the parser keeps only the last token (experiment name, host name).
 
-Experiment properties: ``scene_type`` (static), ``person_posture`` (E1..E3), the query, the campaign, the
+Experiment properties: ``scene_type`` (static), ``person_posture`` (E1..E3), the query, the campaign,
+``hrieval_experiment`` (E1..E3; not ``experiment``, the column Planner Arena makes from the log's name), the
 robot and the person's placement. Run properties mirror OMPL's (``time`` is the planner's solve time ppt,
 ``simplification time`` st — Planner Arena adds the two), plus the rest of T (``interpolation time`` it,
 ``process time`` pt, ``total time`` T, as MoveIt names it) and the path metrics.
@@ -133,7 +134,8 @@ def _log_text(name, info, exp, query, rows, planners, sessions, ompl_version) ->
         ("person_posture", "TEXT", exp.posture),
         ("query", "TEXT", query),
         ("campaign", "TEXT", info.name),
-        ("experiment", "TEXT", exp.name),
+        # Not "experiment": Planner Arena renames the log's experiment name (column ``name``) to that.
+        ("hrieval_experiment", "TEXT", exp.name),
         ("robot", "TEXT", Path(exp.robot).name),
         ("person_x", "REAL", person.get("x")),
         ("person_y", "REAL", person.get("y")),
