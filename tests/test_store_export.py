@@ -71,7 +71,10 @@ def test_planner_arena_loads_the_database_of_the_export(tmp_path):
     logs = export(db, fmt="ompl", out=tmp_path / "logs")
     arena = tmp_path / "arena.db"
     proc = subprocess.run(
-        [sys.executable, _stats_script(), *map(str, logs), "-d", str(arena)], capture_output=True, text=True, timeout=120
+        [sys.executable, _stats_script(), *map(str, logs), "-d", str(arena)],
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert proc.returncode == 0, proc.stderr
     data = database.load_database(arena)
