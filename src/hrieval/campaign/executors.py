@@ -19,6 +19,7 @@ closest to an idle machine. Every session stores its executor and worker count.
 
 from __future__ import annotations
 
+import contextlib
 import select
 import threading
 import time
@@ -27,18 +28,28 @@ from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
 from hrieval.campaign.jobs import Job
-from hrieval.campaign.sandbox import WATCH_INTERVAL_S, JobExecution, Sandbox, new_sandbox
+from hrieval.campaign.sandbox import WARM_TIMEOUT_S, WATCH_INTERVAL_S, JobExecution, Sandbox, new_sandbox
 from hrieval.campaign.scenario import Scenario
+from hrieval.campaign.warmup import TASKS, kernels_cached, share
 from hrieval.campaign.worker import scene_key
 from hrieval.errors import CampaignError, MissingDependencyError
 from hrieval.store.records import RunRecord
 
 Emit = Callable[[RunRecord], None]
+#: The ``on_slow`` callback of :meth:`Executor.warm` (the CLI prints "compiling kernels") is called at once when
+#: numba's cache has no index of the kernels (:func:`~hrieval.campaign.warmup.kernels_cached`), else when the
+#: warm-up is still running after this many seconds (a stale cache: the kernels' source changed).
+WARM_NOTICE_S = 5.0
 
 
 class Executor(Protocol):
     name: str
     workers: int
+
+    def warm(self, scenario: Scenario, *, on_slow: Callable[[], None] | None = None) -> None:
+        """Compile the kernels and fit the spheres in every worker before any run (:mod:`~hrieval.campaign.warmup`);
+        ``on_slow()`` once if that takes longer than :data:`WARM_NOTICE_S` (it compiles, the first time)."""
+        ...
 
     def scenes(self, scenario: Scenario, experiments: Sequence[str]) -> dict[str, list[dict]]:
         """Build every experiment's scene on the workers; its resolved queries, or CampaignError."""
@@ -67,9 +78,11 @@ class LocalExecutor:
         self.workers = workers
         self._env = env
         self._pool: list[Sandbox] = []
+        self._warm_for: Scenario | None = None
 
     def _make(self) -> Sandbox:
-        return new_sandbox(self._env)
+        """A replacement worker (after a kill), warmed like the pool was (the caches make that quick)."""
+        return new_sandbox(self._env, warm=self._warm_for)
 
     def _ensure_pool(self) -> None:
         if self._pool:
@@ -85,6 +98,44 @@ class LocalExecutor:
                 s.kill()
             raise
         self._pool = pool
+
+    def warm(self, scenario: Scenario, *, on_slow: Callable[[], None] | None = None) -> None:
+        """Two passes: the tasks shared out over the workers (what is not cached is built once, in parallel),
+        then every worker loads every task from the caches."""
+        self._ensure_pool()
+        self._warm_for = scenario
+        t0 = time.monotonic()
+        noticed = not kernels_cached()
+        if noticed and on_slow is not None:
+            on_slow()
+        passes = [share(len(self._pool))] + ([[list(TASKS)] * len(self._pool)] if len(self._pool) > 1 else [])
+        try:
+            for tasks in passes:
+                waiting = {}
+                for sandbox, mine in zip(self._pool, tasks, strict=True):
+                    if mine and not sandbox.start_warm(scenario, mine):
+                        raise CampaignError(f"a campaign worker died before its warm-up ({sandbox.describe_death()})")
+                    if mine:
+                        waiting[sandbox.fileno] = sandbox
+                while waiting:
+                    elapsed = time.monotonic() - t0
+                    if elapsed > WARM_TIMEOUT_S:
+                        raise CampaignError(f"compiling the kernels took longer than {WARM_TIMEOUT_S:g} s")
+                    wait = 5.0 if noticed else max(0.0, WARM_NOTICE_S - elapsed)
+                    ready, _, _ = select.select(list(waiting), [], [], wait)
+                    for fd in ready:
+                        waiting.pop(fd).finish_warm(0.0)
+                    if waiting and not noticed and time.monotonic() - t0 >= WARM_NOTICE_S:
+                        noticed = True
+                        if on_slow is not None:
+                            on_slow()
+        except BaseException:
+            for sandbox in self._pool:
+                sandbox.kill()
+            self._pool = []
+            raise
+        for sandbox in self._pool:
+            sandbox.warmed = True
 
     def scenes(self, scenario: Scenario, experiments: Sequence[str]) -> dict[str, list[dict]]:
         self._ensure_pool()
@@ -209,17 +260,25 @@ class LocalExecutor:
 _LOCAL = threading.local()
 
 
-def _dask_sandbox() -> Sandbox:
+def _dask_sandbox(scenario: Scenario) -> Sandbox:
+    """This Dask worker thread's sandbox, started and warmed (kernels compiled) for ``scenario`` if new."""
     sandbox = getattr(_LOCAL, "sandbox", None)
     if sandbox is None or sandbox.proc is None or sandbox.proc.poll() is not None:
-        sandbox = new_sandbox()
+        sandbox = new_sandbox(warm=scenario)
         _LOCAL.sandbox = sandbox
+    elif not sandbox.warmed:
+        sandbox.warm(scenario)
     return sandbox
+
+
+def _dask_warm(scenario: Scenario) -> bool:
+    """Dask task: start and warm this Dask worker's sandbox."""
+    return _dask_sandbox(scenario).warmed
 
 
 def _dask_scene(scenario: Scenario, experiment: str) -> tuple[str, Any]:
     """Dask task: build a scene in this Dask worker's sandbox."""
-    sandbox = _dask_sandbox()
+    sandbox = _dask_sandbox(scenario)
     if not sandbox.send(("scene", scenario, experiment)):
         return "scene_error", f"worker died ({sandbox.describe_death()})"
     try:
@@ -243,13 +302,13 @@ def _dask_job(job: Job, grace_s: float) -> list[RunRecord]:
     records: list[RunRecord] = []
 
     def make() -> Sandbox:
-        s = new_sandbox()
+        s = new_sandbox(warm=job.scenario)
         _LOCAL.sandbox = s
         return s
 
     ex = JobExecution(
         job,
-        _dask_sandbox(),
+        _dask_sandbox(job.scenario),
         records.append,
         grace_s=grace_s,
         scene_key=scene_key(job.scenario, job.experiment),
@@ -301,6 +360,19 @@ class DaskExecutor:
         threads = self.client.nthreads()
         self.workers = max(1, sum(threads.values()))
         self._distributed = distributed
+
+    def warm(self, scenario: Scenario, *, on_slow: Callable[[], None] | None = None) -> None:
+        """One warm-up task per worker thread (a worker a task misses warms before its first scene or job)."""
+        futures = [self.client.submit(_dask_warm, scenario, pure=False) for _ in range(self.workers)]
+        with contextlib.suppress(TimeoutError):
+            self._distributed.wait(futures, timeout=WARM_NOTICE_S)
+        if not all(f.done() for f in futures) and on_slow is not None:
+            on_slow()  # the workers' caches are theirs (other machines): only the timer says they compile
+        for fut in futures:
+            try:
+                fut.result()
+            except Exception as exc:
+                raise CampaignError(f"a Dask worker could not compile its kernels: {exc}") from exc
 
     def scenes(self, scenario: Scenario, experiments: Sequence[str]) -> dict[str, list[dict]]:
         futures = {name: self.client.submit(_dask_scene, scenario, name, pure=False) for name in experiments}

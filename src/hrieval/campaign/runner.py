@@ -24,7 +24,8 @@ from typing import Literal
 from hrieval.campaign.executors import Executor, make_executor
 from hrieval.campaign.jobs import make_jobs
 from hrieval.campaign.scenario import Scenario, load_scenario
-from hrieval.errors import CampaignError
+from hrieval.errors import CampaignError, HrievalError
+from hrieval.planning.configs import WorkBudget
 from hrieval.store.db import open_store
 from hrieval.store.provenance import config_hash, provenance, usable_cpus
 from hrieval.store.records import RunRecord
@@ -51,6 +52,10 @@ class Progress:
     """Estimated seconds to go (None before the first run)."""
     last: RunRecord | None = None
     status_counts: Mapping[str, int] = field(default_factory=dict)
+    stage: Literal["compiling", "runs"] = "runs"
+    """``"compiling"``: sent once, before the first ``"runs"`` one, when the workers' warm-up (compiling the
+    collision kernels, fitting the sphere model: the first campaign after an install) takes more than a
+    second; ``"runs"``: the runs (before the first one and after every recorded run)."""
 
 
 @dataclass(frozen=True)
@@ -75,8 +80,15 @@ class CampaignSummary:
     session_id: int | None
 
 
-def _apply_overrides(scenario: Scenario, *, seed: int | None, time_limit: float | None) -> Scenario:
+def _apply_overrides(
+    scenario: Scenario, *, seed: int | None, time_limit: float | None, budget_states: int | None = None
+) -> Scenario:
     changes: dict = {}
+    if budget_states is not None:
+        try:
+            changes["budget"] = WorkBudget(states=budget_states)
+        except HrievalError as exc:
+            raise CampaignError(str(exc)) from exc
     if seed is not None:
         if seed < 0:
             raise CampaignError(f"seed must be >= 0; got {seed}")
@@ -120,6 +132,7 @@ def run_campaign(
     seed: int | None = None,
     time_limit: float | None = None,
     grace_s: float = DEFAULT_GRACE_S,
+    budget_states: int | None = None,
 ) -> CampaignSummary:
     """Run (or resume) a static evaluation campaign and store every run in ``db_path``.
 
@@ -132,19 +145,24 @@ def run_campaign(
             per usable core — see :mod:`hrieval.campaign.executors` on timing fairness.
         executor: ``"local"`` (a process pool) or ``"dask"``.
         scheduler: a Dask scheduler address (``tcp://host:8786``); None with dask starts a LocalCluster.
-        progress: called with a :class:`Progress` before the first run and after every recorded run.
+        progress: called with a :class:`Progress` before the first run and after every recorded run; first
+            with ``stage="compiling"`` if the workers compile their kernels (outside every run's timing).
         reuse_roadmap: PRM / SPARS / PRMstar keep their roadmap across the queries of a scene (one job per
             run index over all queries; records say whether they built or reused the roadmap).
         experiments, planners: run only these (names / labels); the campaign stays the same.
         seed, time_limit: override the scenario's (this makes a different campaign).
         grace_s: seconds beyond ``time_limit`` a run may take before its worker is killed (TIMEOUT).
+        budget_states: a work budget per planner run, states checked (the scenario's ``budget: {states: N}``;
+            this makes a different campaign): the same plans under any machine load.
     """
     t_start = time.perf_counter()
     if executor not in ("local", "dask"):
         raise CampaignError(f"unknown executor {executor!r}; valid executors: dask, local")
     if grace_s <= 0:
         raise CampaignError(f"grace_s must be > 0; got {grace_s}")
-    full = _apply_overrides(load_scenario(scenario_or_path), seed=seed, time_limit=time_limit)
+    full = _apply_overrides(
+        load_scenario(scenario_or_path), seed=seed, time_limit=time_limit, budget_states=budget_states
+    )
     selected = full.select(experiments=experiments, planners=planners)
     n_runs = QUICK_RUNS if quick else (full.runs if runs is None else int(runs))
     if n_runs < 1:
@@ -171,17 +189,20 @@ def run_campaign(
         skipped = runs_total - new_runs
         counts: Counter[str] = Counter()
         state = {"done": 0, "failures": 0}
+        runs_started: list[float] = []  # when the first run was handed out: the ETA leaves out warm-up and scenes
 
         def report(last: RunRecord | None) -> None:
             if progress is None:
                 return
             elapsed = time.perf_counter() - t_start
             done = state["done"]
-            eta = elapsed / done * (new_runs - done) if done else None
+            if not runs_started:
+                runs_started.append(time.perf_counter())
+            eta = (time.perf_counter() - runs_started[0]) / done * (new_runs - done) if done else None
             progress(Progress(done, new_runs, state["failures"], skipped, elapsed, eta, last, dict(counts)))
 
-        report(None)
         if not jobs:
+            report(None)
             return CampaignSummary(
                 campaign_id,
                 full.name,
@@ -215,6 +236,13 @@ def run_campaign(
             session_id = store.begin_session(
                 executor=executor, workers=ex.workers, provenance=prov, campaign_id=campaign_id
             )
+
+            def compiling() -> None:
+                if progress is not None:
+                    elapsed = time.perf_counter() - t_start
+                    progress(Progress(0, new_runs, 0, skipped, elapsed, None, None, {}, stage="compiling"))
+
+            ex.warm(selected, on_slow=compiling)  # before any timed run, outside the run watchdog
             known = {e.name: e for e in store.experiments(campaign_id)}
             missing = [e.name for e in selected.experiments if e.name not in known]
             resolved = ex.scenes(selected, missing) if missing else {}
@@ -251,6 +279,7 @@ def run_campaign(
                     state["failures"] += 1
                 report(record)
 
+            report(None)
             ex.run(jobs, emit, grace_s=grace_s)
             session_state = "finished"
         except KeyboardInterrupt:

@@ -10,7 +10,14 @@ worker that dies (segfault, abort, out of memory) has its run recorded as CRASH,
 the tail of its stderr, the same way.
 
 Runs killed this way restart a multi-query planner's roadmap: the next run of the job builds a fresh one
-(its record says ``roadmap = "fresh"``).
+(its record says ``roadmap = "fresh"``). A killed run's record keeps the time its run started (``started_at``)
+and how long it ran until the kill (``wall_s``).
+
+Before its first job a worker is warmed (:meth:`Sandbox.warm`, :mod:`hrieval.campaign.warmup`): the collision
+kernels compiled or loaded from numba's cache and the sphere model fitted or loaded, with its own time budget
+(:data:`WARM_TIMEOUT_S`), so no compilation lands inside a timed run or its watchdog. Every record also gets
+the machine's 1-minute load average when it arrived (``extra["load_avg_1m"]``) and the usable cores
+(``extra["cpus"]``): a run timed on an overloaded machine is visible as such.
 """
 
 from __future__ import annotations
@@ -28,14 +35,18 @@ from dataclasses import replace
 from typing import Any
 
 from hrieval.campaign.jobs import Job
+from hrieval.campaign.warmup import TASKS
 from hrieval.campaign.worker import failure_record, read_frame, write_frame
 from hrieval.errors import CampaignError
+from hrieval.store.provenance import usable_cpus
 from hrieval.store.records import RunRecord
 
 #: Seconds a fresh worker may take to import hrieval and answer.
 START_TIMEOUT_S = 120.0
 #: Seconds a worker may take to build a scene (robot, spheres, distance grid, IK) before it is a hang.
 SCENE_TIMEOUT_S = 600.0
+#: Seconds a worker may take to compile the kernels and fit the spheres (a fresh install, a loaded machine).
+WARM_TIMEOUT_S = 900.0
 #: A run whose worker uses no CPU for this long is deadlocked (a planner thread and the Python GIL waiting
 #: on each other): it is killed before its time budget runs out. Planners are CPU-bound, so a live run
 #: never idles this long.
@@ -61,6 +72,8 @@ class Sandbox:
         self.scenes: set[str] = set()
         """Scene keys this worker has built (its cache)."""
         self.pid: int | None = None
+        self.warmed = False
+        """The worker compiled / loaded every kernel (:meth:`warm`)."""
 
     def start(self) -> None:
         self._stderr = tempfile.TemporaryFile()  # noqa: SIM115 (lives as long as the worker)
@@ -77,6 +90,7 @@ class Sandbox:
         )
         self.pid = self.proc.pid
         self.scenes = set()
+        self.warmed = False
 
     def wait_hello(self, timeout: float = START_TIMEOUT_S) -> None:
         msg = self.recv(timeout)
@@ -84,6 +98,31 @@ class Sandbox:
             detail = self.describe_death()
             self.kill()
             raise CampaignError(f"a campaign worker did not start within {timeout:g} s ({detail})")
+
+    def start_warm(self, scenario: Any, tasks: tuple[str, ...] | list[str] = TASKS) -> bool:
+        """Ask the worker to do warm-up ``tasks`` (:mod:`hrieval.campaign.warmup`); False if it is gone."""
+        return self.send(("warm", scenario, tuple(tasks)))
+
+    def finish_warm(self, timeout: float | None = WARM_TIMEOUT_S) -> dict:
+        """The reply to :meth:`start_warm` (per task: seconds, built); CampaignError if the worker failed."""
+        try:
+            msg = self.recv(timeout)
+        except (EOFError, OSError):
+            msg = ("warm_error", f"worker died ({self.describe_death()})")
+        if msg is None:
+            self.kill()
+            msg = ("warm_error", f"compiling the kernels took longer than {timeout:g} s")
+        if msg[0] != "warm_ok":
+            self.kill()
+            raise CampaignError(f"a campaign worker could not compile its kernels: {msg[1]}")
+        self.warmed = True
+        return msg[1]
+
+    def warm(self, scenario: Any, tasks: tuple[str, ...] | list[str] = TASKS) -> dict:
+        """Warm-up ``tasks`` in the worker, blocking (outside any run's watchdog)."""
+        if not self.start_warm(scenario, tasks):
+            raise CampaignError(f"a campaign worker died before its warm-up ({self.describe_death()})")
+        return self.finish_warm()
 
     @property
     def fileno(self) -> int:
@@ -214,8 +253,12 @@ class JobExecution:
         self.deadline = 0.0
         self._current = job
         self._ready = False
+        self._run_started = time.time()
         self.idle_timeout_s = IDLE_TIMEOUT_S
         self._cpu: tuple[float | None, float] = (None, 0.0)  # (cpu seconds, monotonic time they last changed)
+        self._run_started = time.time()
+        """Wall-clock time (Unix seconds) the current run started: a killed run's ``started_at``."""
+        self._cpus = usable_cpus()
 
     @property
     def run_budget_s(self) -> float:
@@ -239,17 +282,28 @@ class JobExecution:
             self.sandbox.scenes.add(self.scene_key)
             self.deadline = time.monotonic() + self.run_budget_s
             self._cpu = (None, time.monotonic())
+            self._run_started = time.time()
         elif kind == "record":
             self.received += 1
             self.deadline = time.monotonic() + self.run_budget_s
             self._cpu = (None, time.monotonic())
-            self.emit(msg[2])
+            self._run_started = time.time()
+            self.emit(self._with_load(msg[2]))
         elif kind == "done":
             self.finished = True
         elif kind == "job_error":
             for spec in self._remaining():
-                self.emit(failure_record(spec, CRASH, f"worker could not run the job: {msg[2]}"))
+                reason = f"worker could not run the job: {msg[2]}"
+                self.emit(failure_record(spec, CRASH, reason, started_at=time.time()))
             self.finished = True
+
+    def _with_load(self, record: RunRecord) -> RunRecord:
+        """``record`` with the machine's 1-minute load average and usable cores in its ``extra``."""
+        try:
+            load = os.getloadavg()[0]
+        except (AttributeError, OSError):
+            return record
+        return replace(record, extra={**record.extra, "load_avg_1m": round(load, 3), "cpus": self._cpus})
 
     def _remaining(self):
         return self.job.runs[self.received :]
@@ -298,7 +352,9 @@ class JobExecution:
         if self.job.roadmap_job:
             roadmap = "reused" if spec.reuse_roadmap else "fresh"
         self.received += 1
-        self.emit(failure_record(spec, status, reason, roadmap=roadmap))
+        started = self._run_started
+        record = failure_record(spec, status, reason, roadmap=roadmap, started_at=started, wall_s=time.time() - started)
+        self.emit(self._with_load(record))
         self.sandbox = self._replace_sandbox()
         rest = remaining[1:]
         if not rest:
@@ -326,8 +382,11 @@ class JobExecution:
                 self.on_message(msg)
 
 
-def new_sandbox(env: dict[str, str] | None = None) -> Sandbox:
+def new_sandbox(env: dict[str, str] | None = None, *, warm: Any = None) -> Sandbox:
+    """A started worker; warmed (every :data:`~hrieval.campaign.warmup.TASKS`) for scenario ``warm`` if given."""
     s = Sandbox(env=env)
     s.start()
     s.wait_hello()
+    if warm is not None:
+        s.warm(warm)
     return s

@@ -268,6 +268,7 @@ def execute_job(job: Job, emit: Callable[[RunRecord], None], *, on_ready: Callab
                 time_limit=job.time_limit,
                 seed=spec.seed,
                 reuse_roadmap=spec.reuse_roadmap,
+                budget=job.scenario.budget,
             )
         except Exception as exc:  # a failing plan is a recorded run; the campaign goes on
             tb = traceback.format_exception_only(type(exc), exc)[-1].strip()
@@ -357,6 +358,15 @@ def main() -> None:
         kind = msg[0]
         if kind == "exit":
             return
+        if kind == "warm":  # compile the kernels / fit the spheres before any timed run (campaign.warmup)
+            _, scenario, tasks = msg
+            try:
+                from hrieval.campaign.warmup import warm
+
+                write_frame(out, ("warm_ok", warm(scenario, tasks)))
+            except Exception as exc:
+                write_frame(out, ("warm_error", _message(exc)))
+            continue
         if kind == "scene":
             _, scenario, experiment = msg
             try:

@@ -1,0 +1,54 @@
+"""The first campaign after an install is like every later one: the workers compile the collision kernels and
+fit the sphere model before any timed run (hrieval.campaign.warmup), outside the run watchdog."""
+
+from __future__ import annotations
+
+import json
+import statistics
+import time
+
+from hrieval.campaign import loads_scenario, run_campaign
+from hrieval.campaign.warmup import TASKS, share
+from hrieval.store import open_store
+from test_campaign_runner import TINY
+
+
+def test_warm_up_tasks_are_shared_out_longest_first():
+    assert [sorted(ts) for ts in share(1)] == [sorted(TASKS)]
+    assert share(2) == [["check_states"], ["spheres", "check_motion"]]
+    assert share(4)[3] == [] and sorted(t for ts in share(4) for t in ts) == sorted(TASKS)
+
+
+def test_a_campaign_on_empty_caches_times_no_compilation(tmp_path, monkeypatch):
+    """Empty NUMBA_CACHE_DIR and HRIEVAL_CACHE (a fresh install): no run is TIMEOUT / APPROXIMATE / CRASH and the
+    first run of every worker takes no longer than 3 x its planner's median (compiling check_motion inside the
+    first solve() took 4-10 s; a run here takes milliseconds)."""
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "numba"))
+    monkeypatch.setenv("HRIEVAL_CACHE", str(tmp_path / "cache"))
+    db = tmp_path / "r.db"
+    seen = []
+    t0 = time.time()
+    s = run_campaign(loads_scenario(TINY, filename="tiny.yaml"), db_path=db, runs=3, workers=2, progress=seen.append)
+    assert s.runs_recorded == 12
+    stages = [p.stage for p in seen]
+    assert stages[0] == "compiling" and stages.count("compiling") == 1 and set(stages[1:]) == {"runs"}
+    assert seen[1].done == 0  # the bar starts after the warm-up
+    with open_store(db, readonly=True) as store:
+        rows = store.run_rows(store.campaign().id)
+    assert {r["status_name"] for r in rows} == {"EXACT"}
+    by_planner: dict[str, list[float]] = {}
+    for r in rows:
+        by_planner.setdefault(r["planner"], []).append(r["time_total"])
+    first: dict[str, dict] = {}
+    for r in rows:
+        if r["worker"] not in first or r["started_at"] < first[r["worker"]]["started_at"]:
+            first[r["worker"]] = r
+    assert len(first) == 2
+    for r in first.values():
+        median = statistics.median(by_planner[r["planner"]])
+        # 3 x the median, plus 50 ms for the scheduling noise of a loaded 2-core machine on millisecond runs
+        assert r["time_total"] <= 3.0 * median + 0.05, (r["planner"], r["time_total"], median)
+    for r in rows:  # every run carries the machine load it ran under, and its real start time
+        extra = json.loads(r["extra"]) if isinstance(r["extra"], str) else r["extra"]
+        assert extra["load_avg_1m"] >= 0.0 and extra["cpus"] >= 1
+        assert t0 - 1.0 <= r["started_at"] <= time.time()
