@@ -73,3 +73,29 @@ def test_same_campaign_same_seed_stores_the_same_plans(tmp_path):
     assert len(a) > 4 * 20  # every plan has its rows
     assert {r[6] for r in a} >= {"length", "smoothness", "clearance", "min_separation", "mode"}
     assert a == b
+
+
+def test_the_update_rate_line_prints_the_stored_median():
+    """The line ``hrieval dynamic`` prints per input, from the update rates a real ``--quick`` run stored
+    (it printed "median 0.0 ms": it read a key the report does not write)."""
+    from pathlib import Path
+
+    from hrieval.cli import update_rate_line
+
+    rates = json.loads((Path(__file__).parent / "data" / "dynamic_quick_update_rates.json").read_text())["update_rates"]
+    line = update_rate_line("depth", rates["depth"])
+    assert line.startswith("scene update (depth): 54.2 Hz, mean 18.5 ms, median 14.0 ms")
+    assert "median 65.5 ms" in update_rate_line("pointcloud", rates["pointcloud"])
+
+
+def test_hrieval_dynamic_prints_a_non_zero_median(tmp_path, monkeypatch, capsys):
+    """``hrieval dynamic --quick`` end to end on a smaller grid (the real --quick grid takes minutes)."""
+    import re
+
+    from hrieval.cli import main
+
+    tiny = DynamicCampaign(experiments=("E1",), planners=("RRTConnect",), inputs=("depth",), iterations=2)
+    monkeypatch.setattr("hrieval.live.dynamic.quick_campaign", lambda: tiny)
+    assert main(["dynamic", "--quick", "--db", str(tmp_path / "d.db"), "--out", str(tmp_path / "rep")]) == 0
+    medians = [float(m) for m in re.findall(r"scene update \(depth\): .* median ([0-9.]+) ms", capsys.readouterr().out)]
+    assert len(medians) == 1 and medians[0] > 0.0

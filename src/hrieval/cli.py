@@ -48,6 +48,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         pipeline=pipeline,
         robot=args.robot,
         reuse_roadmap=args.reuse_roadmap,
+        budget=_budget(args.budget_states),
     ):
         r = rec.result
         t = r.times
@@ -94,12 +95,24 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
+_BUDGET_HELP = "work budget per plan: stop after N checked states (same plans under any load)"
+
+
+def _budget(states: int | None):
+    from hrieval.planning.configs import WorkBudget
+
+    return None if states is None else WorkBudget(states=states)
+
+
 def _tqdm_progress(desc: str):
     from tqdm import tqdm
 
     bar = {"bar": None}
 
     def update(p) -> None:
+        if p.stage == "compiling":
+            print("compiling kernels (first run only) ...", file=sys.stderr, flush=True)
+            return
         if bar["bar"] is None:
             bar["bar"] = tqdm(total=p.total, desc=desc, unit="run", dynamic_ncols=True)
         b = bar["bar"]
@@ -131,6 +144,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         planners=args.planner or None,
         seed=args.seed,
         time_limit=args.time_limit,
+        budget_states=args.budget_states,
     )
     print(
         f"campaign {summary.name!r} (id {summary.campaign_id}): {summary.runs_recorded} runs recorded, "
@@ -234,6 +248,15 @@ def _cmd_live(args: argparse.Namespace) -> int:
     return 0
 
 
+def update_rate_line(inp: str, rate: dict[str, float]) -> str:
+    """One input's scene update line of ``hrieval dynamic``, from :func:`hrieval.report.dynamic.update_rates`."""
+    nan = float("nan")
+    return (
+        f"scene update ({inp}): {rate.get('hz', nan):.1f} Hz, mean {rate.get('mean_ms', nan):.1f} ms, "
+        f"median {rate.get('median_run_ms', nan):.1f} ms (median of the runs' means)"
+    )
+
+
 def _cmd_dynamic(args: argparse.Namespace) -> int:
     from hrieval.live import run_dynamic
 
@@ -242,7 +265,7 @@ def _cmd_dynamic(args: argparse.Namespace) -> int:
 
     summary = run_dynamic(quick=args.quick, db_path=args.db, progress=progress, out_dir=args.out)
     for inp, rate in summary.update_rates.items():
-        print(f"scene update ({inp}): {rate.get('hz', float('nan')):.1f} Hz, median {rate.get('median_ms', 0):.1f} ms")
+        print(update_rate_line(inp, rate))
     for run in summary.runs:
         print(
             f"{run.experiment} {run.input} {run.planner}: {run.solved}/{run.plans} solved, "
@@ -301,6 +324,7 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--no-interpolate", action="store_true", help="skip path interpolation")
     plan.add_argument("--reuse-roadmap", action="store_true", help="PRM/SPARS keep their roadmap across runs")
     plan.add_argument("--json", action="store_true", help="one JSON object per run")
+    plan.add_argument("--budget-states", type=int, default=None, metavar="N", help=_BUDGET_HELP)
     plan.set_defaults(func=_cmd_plan)
 
     bench = sub.add_parser("bench", help="static campaign: E1-E3 x manoeuvres x planners x runs, stored + Table 1")
@@ -315,6 +339,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--reuse-roadmap", action="store_true", help="PRM/SPARS keep their roadmap per scene")
     bench.add_argument("--seed", type=int, default=None, help="campaign seed (default: the scenario's)")
     bench.add_argument("--time-limit", type=float, default=None, help="seconds per run (default: the scenario's)")
+    bench.add_argument("--budget-states", type=int, default=None, metavar="N", help=_BUDGET_HELP)
     bench.add_argument("--db", default="hrieval.db", help="SQLite result file (default ./hrieval.db)")
     bench.add_argument("--report-dir", default="report", help="where the HTML report goes (default report/)")
     bench.add_argument("--no-report", action="store_true", help="do not write the report")

@@ -52,7 +52,7 @@ class DynamicSummary:
     tpix: dict[str, dict[str, dict[str, list[float | None]]]] = field(repr=False, default_factory=dict)
     """input → experiment → planner → TPIx per iteration (None where the planner had no solved plan)."""
     update_rates: dict[str, dict[str, float]] = field(default_factory=dict)
-    """input → {updates, mean_ms, median_ms, hz, frames_received, frames_dropped}."""
+    """input → {updates, mean_ms, median_run_ms, hz, frames_received, frames_dropped}."""
 
     def as_dict(self) -> dict[str, Any]:
         d = asdict(self)
