@@ -32,7 +32,7 @@ import yaml  # type: ignore[import-untyped]
 
 from hrieval.errors import CampaignError, HrievalError
 from hrieval.planning.backend import PipelineConfig
-from hrieval.planning.configs import PlannerConfig, planner_config, resolve_planner
+from hrieval.planning.configs import PlannerConfig, WorkBudget, planner_config, resolve_planner
 from hrieval.scene.person import POSTURES, Placement
 
 FORMAT_VERSION = 1
@@ -145,6 +145,8 @@ class Scenario:
     resolution: float = 0.015
     """Distance grid cell, metres."""
     pipeline: PipelineConfig = PipelineConfig()
+    budget: WorkBudget | None = None
+    """Work budget per planner run (``budget: {states: N}``): repeatable plans under any load; None: time only."""
     description: str = ""
     source: str = ""
     """Where it was loaded from: a file path or ``builtin:<name>``."""
@@ -161,6 +163,7 @@ class Scenario:
             "seed": self.seed,
             "resolution": self.resolution,
             "pipeline": dataclasses.asdict(self.pipeline),
+            **({"budget": self.budget.to_dict()} if self.budget is not None else {}),  # absent: hashes unchanged
             "planners": [{"label": p.label, **p.config.settings()} for p in self.planners],
             "experiments": [
                 {
@@ -421,6 +424,7 @@ _TOP = (
     "seed",
     "resolution",
     "pipeline",
+    "budget",
     "planners",
     "queries",
     "experiments",
@@ -454,10 +458,20 @@ def _build(data: Any, path: Path, file: str) -> Scenario:
         seed=top.integer("seed", 0, minimum=0),
         resolution=top.number("resolution", 0.015, positive=True),
         pipeline=pipeline,
+        budget=_budget(top, file),
         planners=planners,
         experiments=experiments,
         source=file,
     )
+
+
+def _budget(top: _Fields, file: str) -> WorkBudget | None:
+    if not top.has("budget"):
+        return None
+    f = _Fields(file, "budget", top.data["budget"], ("states",))
+    if not f.has("states"):
+        f.fail("expected {states: N}: N >= 1 states checked per planner run")
+    return WorkBudget(states=f.integer("states", 1, minimum=1))
 
 
 def _resolve_robot(robot: str, path: Path, file: str) -> str:

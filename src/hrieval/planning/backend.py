@@ -45,6 +45,7 @@ from hrieval.planning.configs import (
     PRMstarConfig,
     RRTstarConfig,
     SPARSConfig,
+    WorkBudget,
     planner_config,
 )
 from hrieval.planning.result import JointGoal, PlanResult, PlanStatus, PlanTimes, PoseGoal, Query
@@ -93,8 +94,11 @@ class _ValidityChecker(ob.StateValidityChecker):
         super().__init__(si)
         self._checker = checker
         self._read = _reader(dof)
+        self.calls = 0
+        """isValid calls so far (a :class:`WorkBudget` counts them)."""
 
     def isValid(self, state) -> bool:
+        self.calls += 1
         return self._checker.valid_one(self._read(state))
 
     def clearance(self, state) -> float:
@@ -196,8 +200,10 @@ class PlanningContext:
         time_limit: float = 5.0,
         seed: int | None = None,
         reuse_roadmap: bool = False,
+        budget: WorkBudget | None = None,
     ) -> PlanResult:
-        """Plan ``query`` with ``config`` (a config or a planner name) within ``time_limit`` seconds."""
+        """Plan ``query`` with ``config`` (a config or a planner name) within ``time_limit`` seconds, and within
+        ``budget`` (states checked) if given: the same seed and budget then give the same plan under any load."""
         if isinstance(config, str):
             config = planner_config(config)
         if time_limit <= 0 or not math.isfinite(time_limit):
@@ -231,17 +237,21 @@ class PlanningContext:
             goal.addState(gs)
         self.ss.setGoal(goal)
         self.ss.setOptimizationObjective(self._objective(config))
-        calls0, states0 = self._mv.calls, self._mv.states
+        calls0, states0, valid0 = self._mv.calls, self._mv.states, self._svc.calls
+        work0 = self._work()
         try:
-            status = PlanStatus(int(self.ss.solve(float(time_limit)).getStatus().value))
+            status = PlanStatus(int(self.ss.solve(self._termination(time_limit, budget)).getStatus().value))
         except Exception as exc:  # a planner that throws is a crashed run, recorded, not raised
             return self._failure(config, PlanStatus.CRASH, f"planner raised {type(exc).__name__}: {exc}", t0, seed)
         t_plan = time.perf_counter() - t0
         extra = {
             "motion_checks": self._mv.calls - calls0,
             "motion_states": self._mv.states - states0,
+            "state_checks": self._svc.calls - valid0,
             "goal_states": len(goals),
         }
+        if budget is not None:
+            extra["budget_states"] = budget.states
         if hasattr(planner, "stats"):
             st = planner.stats()
             extra.update(
@@ -253,6 +263,8 @@ class PlanningContext:
             )
         if status not in (PlanStatus.EXACT, PlanStatus.APPROXIMATE) or not self.ss.haveSolutionPath():
             reason = {PlanStatus.TIMEOUT: f"no solution within {time_limit:g} s"}.get(status, status.ompl_string)
+            if status == PlanStatus.TIMEOUT and budget is not None and self._work() - work0 >= budget.states:
+                reason = f"no solution within the budget of {budget.states} checked states"
             return self._failure(config, status, reason, t0, seed, plan_time=t_plan, extra=extra)
         path = self.ss.getSolutionPath()
         raw = self._path_array(path)
@@ -279,6 +291,19 @@ class PlanningContext:
         t_proc = time.perf_counter() - t1
         times = PlanTimes(plan=t_plan, interpolate=t_interp, simplify=t_simp, process=t_proc)
         return replace(result, times=times, extra={**extra, **result.extra})
+
+    def _work(self) -> int:
+        """States checked so far: single validity checks plus the states of the motion checks."""
+        return self._svc.calls + self._mv.states
+
+    def _termination(self, time_limit: float, budget: WorkBudget | None):
+        """OMPL's wall-clock limit, or-ed with the work budget (a condition on :meth:`_work`) if there is one."""
+        timed = ob.timedPlannerTerminationCondition(float(time_limit))
+        if budget is None:
+            return timed
+        limit = self._work() + budget.states
+        spent = ob.PlannerTerminationCondition(lambda: self._work() >= limit)
+        return ob.plannerOrTerminationCondition(timed, spent)
 
     def evaluate(self, path: np.ndarray) -> dict:
         """Validity (N,), clearance (N,), tool0 positions (N, 3) and metrics of an (N, dof) path."""

@@ -21,6 +21,29 @@ Termination = Literal["first_solution", "time_limit"]
 
 
 @dataclass(frozen=True)
+class WorkBudget:
+    """A planner run's work budget: repeatable plans under any machine load.
+
+    OMPL stops a planner by wall clock (the time limit), so a planner that grows until its limit (PRM with
+    ``termination = "time_limit"``, RRT* ...) or one that fails to solve does a different amount of work, and
+    gives a different plan, on a loaded machine. With a budget the planner also stops after ``states``
+    states checked by the collision checker (single validity checks plus the states of every motion check):
+    the same seed and budget give the same plan under any load, as long as the budget is reached before
+    the time limit (which stays a safety cap).
+    """
+
+    states: int
+    """States checked (validity + motion) per planner solve, >= 1."""
+
+    def __post_init__(self) -> None:
+        if isinstance(self.states, bool) or not isinstance(self.states, int) or self.states < 1:
+            raise PlanningError(f"budget states must be an integer >= 1; got {self.states!r}")
+
+    def to_dict(self) -> dict[str, int]:
+        return {"states": self.states}
+
+
+@dataclass(frozen=True)
 class PlannerConfig:
     """Base of the planner configs. ``settings()`` is what gets stored with every run."""
 

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 from hrieval.errors import SceneError, unknown_name
 from hrieval.planning.backend import PipelineConfig
-from hrieval.planning.configs import PlannerConfig, planner_config
+from hrieval.planning.configs import PlannerConfig, WorkBudget, planner_config
 from hrieval.planning.experiment import ExperimentSetup, setup_experiment
 from hrieval.planning.result import PlanResult
 
@@ -36,8 +36,10 @@ def plan_runs(
     reuse_roadmap: bool = False,
     setup: ExperimentSetup | None = None,
     on_result: Callable[[RunRecord], None] | None = None,
+    budget: WorkBudget | None = None,
 ) -> Iterator[RunRecord]:
-    """Plan every chosen manoeuvre of ``experiment`` ``runs`` times; run k uses seed ``seed + k``."""
+    """Plan every chosen manoeuvre of ``experiment`` ``runs`` times; run k uses seed ``seed + k``; ``budget``: a
+    work budget per plan (:class:`~hrieval.planning.configs.WorkBudget`)."""
     config = planner_config(planner) if isinstance(planner, str) else planner
     if runs < 1:
         raise SceneError(f"runs must be at least 1; got {runs}")
@@ -51,7 +53,7 @@ def plan_runs(
         query = names[m]
         for k in range(runs):
             result = setup.context.plan(
-                query, config, time_limit=time_limit, seed=seed + k, reuse_roadmap=reuse_roadmap
+                query, config, time_limit=time_limit, seed=seed + k, reuse_roadmap=reuse_roadmap, budget=budget
             )
             record = RunRecord(setup.experiment.name, query.name, k, seed + k, result)
             if on_result is not None:
