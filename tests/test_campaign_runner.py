@@ -3,6 +3,8 @@ bad scene before any run starts."""
 
 from __future__ import annotations
 
+import time
+
 import pytest
 
 from hrieval.campaign import load_scenario, loads_scenario, run_campaign
@@ -60,9 +62,12 @@ def test_campaign_records_every_run_and_resumes(tmp_path):
 def test_hanging_and_crashing_runs_are_recorded_and_the_campaign_goes_on(tmp_path, monkeypatch):
     monkeypatch.setenv(FAULT_ENV, "crash:RRT:0:M1,hang:RRTConnect:0:M2,raise:RRT:0:M2,spin:RRTConnect:0:M1")
     db = tmp_path / "r.db"
+    t0 = time.time()
     s = run_campaign(loads_scenario(TINY, filename="tiny.yaml"), db_path=db, runs=1, workers=2, grace_s=3.0)
     assert s.runs_recorded == 4 and s.failures == 4
     _, rows = _keys(db)
+    for r in rows:  # a killed run keeps its real start (it was stored with started_at 0: 1970) and duration
+        assert t0 <= r["started_at"] <= time.time() and r["wall_s"] > 0.0, (r["status_name"], r["started_at"])
     by = {(r["query"], r["planner"]): r for r in rows}
     assert by[("M1", "RRT")]["status_name"] == "CRASH"
     assert "killed by SIGKILL" in by[("M1", "RRT")]["reason"]

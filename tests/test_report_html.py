@@ -36,3 +36,27 @@ def test_report_of_an_empty_database_says_what_to_do(tmp_path):
     open_store(db).close()
     with pytest.raises(StoreError, match="hrieval bench"):
         write_report(db, tmp_path / "report")
+
+
+def test_the_report_warns_when_runs_were_timed_on_an_overloaded_machine(tmp_path):
+    """Every run records the 1-minute load average and the usable cores; load > cores puts a warning on top."""
+    import json
+
+    from hrieval.report.analysis import analyse
+    from hrieval.report.html import load_warning
+
+    db = make_db(tmp_path / "r.db", runs=3)
+    assert load_warning(analyse(db)) == ""  # no run recorded a load: no warning
+    with open_store(db) as store:
+        ids = [r[0] for r in store.conn.execute("SELECT id FROM runs ORDER BY id")]
+        for k, run_id in enumerate(ids):
+            load = 5.25 if k < 4 else 0.5
+            store.conn.execute(
+                "UPDATE runs SET extra = ? WHERE id = ?", (json.dumps({"load_avg_1m": load, "cpus": 2}), run_id)
+            )
+        store.conn.commit()
+    warning = load_warning(analyse(db))
+    assert warning.startswith(f"Machine overloaded: 4 of {len(ids)} runs were timed while the 1-minute load average")
+    assert "up to 5.2 on 2 cores" in warning and "--budget-states" in warning
+    page = write_report(db, tmp_path / "report").html.read_text()
+    assert "id='load-warning'" in page and "Machine overloaded: 4 of" in page

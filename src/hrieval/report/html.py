@@ -23,6 +23,7 @@ from hrieval.report.analysis import (
 )
 from hrieval.report.figures import FIGURES
 from hrieval.report.tables import TABLE1_HEADER, TPIX_NOTE, table1_rows
+from hrieval.store.db import open_store
 
 CSS = """
 body { font-family: system-ui, -apple-system, "Segoe UI", Roboto, sans-serif; margin: 2rem auto; max-width: 72rem;
@@ -228,6 +229,30 @@ def _dynamic(files: tuple[Path, ...]) -> str:
     return "".join(parts)
 
 
+def load_warning(report: CampaignReport) -> str:
+    """A warning when runs were timed on an overloaded machine: a 1-minute load average above the usable cores
+    (recorded with every run, ``extra.load_avg_1m`` / ``extra.cpus``); "" when none was (or none recorded it)."""
+    try:
+        with open_store(report.db_path, readonly=True) as store:
+            rows = store.conn.execute(
+                "SELECT json_extract(extra, '$.load_avg_1m'), json_extract(extra, '$.cpus') FROM runs "
+                "WHERE campaign_id = ? AND json_extract(extra, '$.load_avg_1m') IS NOT NULL",
+                (report.campaign.id,),
+            ).fetchall()
+    except Exception:  # an old database without the column layout: no warning rather than no report
+        return ""
+    over = [(load, cpus) for load, cpus in rows if cpus and load > cpus]
+    if not over:
+        return ""
+    worst = max(over, key=lambda lc: lc[0] / lc[1])
+    return (
+        f"Machine overloaded: {len(over)} of {len(rows)} runs were timed while the 1-minute load average exceeded "
+        f"the usable cores (up to {worst[0]:.1f} on {worst[1]} cores). Their planning times (T) are inflated and a "
+        "planner stopped by the clock does less work; re-run on a quieter machine, or give the runs a work budget "
+        "(scenario budget: {states: N}, hrieval bench --budget-states N) for plans that do not depend on the load."
+    )
+
+
 def render_html(report: CampaignReport, figures: dict[str, tuple[Path, Path]], dynamic: tuple[Path, ...] = ()) -> str:
     c = report.campaign
     sc = c.scenario
@@ -251,6 +276,7 @@ def render_html(report: CampaignReport, figures: dict[str, tuple[Path, Path]], d
                 ("database", str(report.db_path)),
             ],
         ),
+        *([f"<p class='note' id='load-warning'><b>Warning.</b> {_e(w)}</p>"] if (w := load_warning(report)) else []),
         "<h2>Table 1 — percentage values and TPIx</h2>",
         f"<p class='note'>{_e(TPIX_NOTE)} Means are over the solved runs; the success column gives their share "
         "with its 95 % Wilson interval.</p>",
