@@ -67,7 +67,11 @@ def test_hanging_and_crashing_runs_are_recorded_and_the_campaign_goes_on(tmp_pat
     assert s.runs_recorded == 4 and s.failures == 4
     _, rows = _keys(db)
     for r in rows:  # a killed run keeps its real start (it was stored with started_at 0: 1970) and duration
-        assert t0 <= r["started_at"] <= time.time() and r["wall_s"] > 0.0, (r["status_name"], r["started_at"])
+        assert t0 <= r["started_at"] <= time.time(), (r["status_name"], r["started_at"])
+        if r["status_name"] == "TIMEOUT":
+            assert r["wall_s"] > 2.0  # it ran until the watchdog killed it (3 s idle, or 5 s)
+        elif "SIGKILL" in r["reason"]:
+            assert r["wall_s"] > 0.0
     by = {(r["query"], r["planner"]): r for r in rows}
     assert by[("M1", "RRT")]["status_name"] == "CRASH"
     assert "killed by SIGKILL" in by[("M1", "RRT")]["reason"]

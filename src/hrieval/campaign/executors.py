@@ -137,8 +137,13 @@ class LocalExecutor:
         for sandbox in self._pool:
             sandbox.warmed = True
 
-    def scenes(self, scenario: Scenario, experiments: Sequence[str]) -> dict[str, list[dict]]:
+    def _ensure_warm(self, scenario: Scenario) -> None:
         self._ensure_pool()
+        if not all(s.warmed for s in self._pool):  # a caller that skipped warm(): still no compiling in a run
+            self.warm(scenario)
+
+    def scenes(self, scenario: Scenario, experiments: Sequence[str]) -> dict[str, list[dict]]:
+        self._ensure_warm(scenario)
         todo = deque(experiments)
         busy: dict[int, tuple[Sandbox, str]] = {}
         msg: Any
@@ -188,7 +193,8 @@ class LocalExecutor:
         return out
 
     def run(self, jobs: Sequence[Job], emit: Emit, *, grace_s: float) -> None:
-        self._ensure_pool()
+        if jobs:
+            self._ensure_warm(jobs[0].scenario)
         pending: deque[Job] = deque(jobs)
         active: dict[int, JobExecution] = {}
         keys: dict[tuple[str, str], str] = {}
