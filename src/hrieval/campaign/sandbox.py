@@ -105,6 +105,7 @@ class Sandbox:
 
     def finish_warm(self, timeout: float | None = WARM_TIMEOUT_S) -> dict:
         """The reply to :meth:`start_warm` (per task: seconds, built); CampaignError if the worker failed."""
+        msg: Any
         try:
             msg = self.recv(timeout)
         except (EOFError, OSError):
