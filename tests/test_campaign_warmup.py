@@ -52,3 +52,24 @@ def test_a_campaign_on_empty_caches_times_no_compilation(tmp_path, monkeypatch):
         extra = json.loads(r["extra"]) if isinstance(r["extra"], str) else r["extra"]
         assert extra["load_avg_1m"] >= 0.0 and extra["cpus"] >= 1
         assert t0 - 1.0 <= r["started_at"] <= time.time()
+
+
+def test_kernels_cached_reads_numba_s_cache_index(tmp_path):
+    """What decides the "compiling kernels (first run only)" line before any worker has started."""
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "from hrieval.campaign.warmup import kernels_cached, warm\n"
+        "from hrieval.campaign.scenario import load_scenario\n"
+        "before = kernels_cached()\n"
+        "done = warm(load_scenario('paper_static', check_reach=False), ('check_motion',))\n"
+        "print(before, done['check_motion']['built'])\n"
+    )
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba"), "HRIEVAL_CACHE": str(tmp_path / "cache")}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["False", "True"]  # empty cache: not cached, compiled
+    again = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
+    assert again.stdout.split() == ["False", "False"]  # check_states still missing; check_motion loaded
