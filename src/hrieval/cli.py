@@ -31,6 +31,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         distance=args.distance,
         smoothness=args.smoothness,
     )
+    budget = _budget(args.budget_states)  # a bad budget fails before anything is printed
     header = (
         f"{'query':<7} {'run':>3} {'status':<13} {'T ms':>8} {'ppt':>7} {'it':>6} {'st':>7} {'pt':>6} "
         f"{'length':>7} {'smooth':>7} {'clr mean':>8} {'clr min':>7} {'tcp m':>6}"
@@ -48,7 +49,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         pipeline=pipeline,
         robot=args.robot,
         reuse_roadmap=args.reuse_roadmap,
-        budget=_budget(args.budget_states),
+        budget=budget,
     ):
         r = rec.result
         t = r.times
