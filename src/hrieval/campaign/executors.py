@@ -38,8 +38,9 @@ from hrieval.store.records import RunRecord
 Emit = Callable[[RunRecord], None]
 #: The ``on_slow`` callback of :meth:`Executor.warm` (the CLI prints "compiling kernels") is called at once when
 #: numba's cache has no index of the kernels (:func:`~hrieval.campaign.warmup.kernels_cached`), else when the
-#: warm-up is still running after this many seconds (a stale cache: the kernels' source changed).
-WARM_NOTICE_S = 5.0
+#: warm-up is still running after this many seconds (a cache numba finds stale for another reason; loading the
+#: cached kernels takes about a second on an idle machine).
+WARM_NOTICE_S = 30.0
 
 
 class Executor(Protocol):
@@ -48,7 +49,7 @@ class Executor(Protocol):
 
     def warm(self, scenario: Scenario, *, on_slow: Callable[[], None] | None = None) -> None:
         """Compile the kernels and fit the spheres in every worker before any run (:mod:`~hrieval.campaign.warmup`);
-        ``on_slow()`` once if that takes longer than :data:`WARM_NOTICE_S` (it compiles, the first time)."""
+        ``on_slow()`` once if it compiles (see :data:`WARM_NOTICE_S`)."""
         ...
 
     def scenes(self, scenario: Scenario, experiments: Sequence[str]) -> dict[str, list[dict]]:

@@ -53,9 +53,9 @@ class Progress:
     last: RunRecord | None = None
     status_counts: Mapping[str, int] = field(default_factory=dict)
     stage: Literal["compiling", "runs"] = "runs"
-    """``"compiling"``: sent once, before the first ``"runs"`` one, when the workers' warm-up (compiling the
-    collision kernels, fitting the sphere model: the first campaign after an install) takes more than a
-    second; ``"runs"``: the runs (before the first one and after every recorded run)."""
+    """``"compiling"``: sent once, before the first ``"runs"`` one, when the workers' warm-up compiles the
+    collision kernels (the first campaign after an install; :meth:`Executor.warm`); ``"runs"``: the runs
+    (before the first one and after every recorded run)."""
 
 
 @dataclass(frozen=True)

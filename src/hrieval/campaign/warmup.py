@@ -16,8 +16,11 @@ worker loads all of them from the caches.
 
 from __future__ import annotations
 
+import hashlib
+import os
 import time
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from hrieval.errors import CampaignError
@@ -66,20 +69,30 @@ def _spheres(scenario: Any) -> bool:
     return bool(set(folder.glob("*.npz")) - before) if folder.is_dir() else False
 
 
-def kernels_cached() -> bool:
-    """True when numba's cache (``NUMBA_CACHE_DIR`` or ``__pycache__``) holds an index of every kernel of
-    :data:`TASKS` for this source: a warm-up then loads them (about a second) instead of compiling (tens)."""
-    from pathlib import Path
+def _cache_folder(dispatcher: Any) -> Path:
+    """Where numba caches ``dispatcher``: ``NUMBA_CACHE_DIR`` as it is now (numba itself read it at import), laid
+    out as numba's ``_UserProvidedCacheLocator`` does (``<folder>_<sha1 of the source folder>``), else the
+    dispatcher's own cache path (``__pycache__`` next to the source)."""
+    env = os.environ.get("NUMBA_CACHE_DIR")
+    if env:
+        src = os.path.dirname(os.path.abspath(dispatcher.py_func.__code__.co_filename))
+        return Path(env) / f"{os.path.basename(src)}_{hashlib.sha1(src.encode()).hexdigest()}"
+    return Path(dispatcher.stats.cache_path)
 
+
+def kernels_cached() -> bool:
+    """True when numba's cache holds an index of every kernel of :data:`TASKS`, newer than the kernels' source:
+    a warm-up then loads them (about a second) instead of compiling them (tens of seconds)."""
     from hrieval.collision import kernel
 
+    source_mtime = Path(kernel.__file__).stat().st_mtime
     for name in TASKS:
         dispatcher = getattr(kernel, name, None)
         if dispatcher is None or not hasattr(dispatcher, "stats"):
             continue  # not a kernel (the spheres)
-        folder = Path(dispatcher.stats.cache_path)
         line = dispatcher.py_func.__code__.co_firstlineno
-        if not any(folder.glob(f"*.{name}-{line}.py*.nbi")):
+        index = list(_cache_folder(dispatcher).glob(f"*.{name}-{line}.py*.nbi"))
+        if not any(f.stat().st_mtime >= source_mtime for f in index):
             return False
     return True
 
