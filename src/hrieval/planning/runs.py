@@ -10,7 +10,7 @@ from hrieval.collision.clearance import ExactClearance
 from hrieval.errors import SceneError, unknown_name
 from hrieval.metrics import ClearanceMetrics
 from hrieval.planning.backend import PipelineConfig
-from hrieval.planning.configs import PlannerConfig, planner_config
+from hrieval.planning.configs import PlannerConfig, WorkBudget, planner_config
 from hrieval.planning.experiment import ExperimentSetup, setup_experiment
 from hrieval.planning.result import PlanResult
 
@@ -65,11 +65,13 @@ def plan_runs(
     setup: ExperimentSetup | None = None,
     on_result: Callable[[RunRecord], None] | None = None,
     exact_clearance: bool = True,
+    budget: WorkBudget | None = None,
 ) -> Iterator[RunRecord]:
     """Plan every chosen manoeuvre of ``experiment`` ``runs`` times; run k uses seed ``seed + k``.
 
     With ``exact_clearance`` every plan with a path gets its exact clearances
-    (:class:`hrieval.collision.clearance.ExactClearance`, built once for the scene).
+    (:class:`hrieval.collision.clearance.ExactClearance`, built once for the scene); ``budget``: a work budget
+    per plan (:class:`~hrieval.planning.configs.WorkBudget`).
     """
     config = planner_config(planner) if isinstance(planner, str) else planner
     if runs < 1:
@@ -86,7 +88,9 @@ def plan_runs(
     for m in chosen:
         query = names[m]
         for k in range(runs):
-            result = context.plan(query, config, time_limit=time_limit, seed=seed + k, reuse_roadmap=reuse_roadmap)
+            result = context.plan(
+                query, config, time_limit=time_limit, seed=seed + k, reuse_roadmap=reuse_roadmap, budget=budget
+            )
             clearance, spent = None, 0.0
             if exact_clearance and result.metrics is not None and len(result.path):
                 if exact is None:
