@@ -25,14 +25,14 @@ topic                           direction  what happens
 loop, planning, executing, publishing — happens on the worker thread, so the loop is never touched from
 two threads.
 
-**Goals from ``huro_move_robot_metric``.** The loop plans only to targets it computes itself (Eqs. 6–7), so
-an external goal takes a separate path on the same worker thread: it waits until the loop is between moves
-(not executing or stopping, not waiting for the person to clear), which pauses the loop while it runs;
-updates the scene; plans with the loop's :class:`~hrieval.planning.backend.PlanningContext` and planner from
-the robot's current joint state; time-parameterises and validates the trajectory as the loop does; executes
-it on the loop's driver sample by sample, re-validating the rest of it on every new frame and stopping along
-the path when the person steps into it (no automatic replan: the client sends the goal again); and stores
-and publishes the record with the loop's next execution sequence, ``target: "external"``. Frames
+**Goals from ``huro_move_robot_metric``.** The loop plans to targets it computes itself (Eqs. 6–7); an
+external goal goes through the loop's one public entry for them, :meth:`LiveLoop.handle_goal`, on the same
+worker thread: it waits until the loop is between moves (not executing or stopping, not waiting for the
+person to clear), which pauses the loop while it runs. The loop updates the scene, plans with its planner
+from the robot's current joint state, time-parameterises and validates the trajectory, executes it with its
+own execution steps (re-validating the rest of it on every new frame, stopping along the path when the
+person steps into it; no automatic replan: the client sends the goal again), and stores the record with its
+next execution sequence, ``target: "external"``; this module publishes it. Frames
 ``base_link``, ``world`` and ``""`` are accepted (they coincide here); others are rejected with a
 ``/rosout`` warning. A goal that arrives while another waits replaces it (newest wins).
 
@@ -54,7 +54,6 @@ import threading
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
-from types import SimpleNamespace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -65,9 +64,6 @@ from hrieval.live.clock import SimClock
 if TYPE_CHECKING:  # the loop and what it needs are imported on the worker thread (a second or so)
     from hrieval.live.loop import LiveEvent, LiveLoop, LoopConfig
     from hrieval.live.records import LivePlanRecord, RecordSink
-    from hrieval.live.trajectory import TimedTrajectory
-    from hrieval.planning.result import PlanResult
-    from hrieval.scene.field import DistanceGrid
 
 log = logging.getLogger(__name__)
 
@@ -273,14 +269,6 @@ def _string(data: Mapping[str, Any]) -> dict[str, str]:
 # -- the bridge -------------------------------------------------------------------------------------------
 
 
-@dataclass
-class _Samples:
-    t: list[float] = field(default_factory=list)
-    tcp: list[np.ndarray] = field(default_factory=list)
-    true: list[float] = field(default_factory=list)
-    measured: list[float] = field(default_factory=list)
-
-
 class LiveBridge:
     """The live loop of one experiment wired to a :class:`~hrieval.server.bridge.BridgeServer`.
 
@@ -344,7 +332,6 @@ class LiveBridge:
         self._activity = ""  # what an external goal is doing, for the loop state
         self._awaiting: str | None = None  # in mode 2, the robot waits for the exercise (at this target)
         self._scene_goal: list[float] | None = None
-        self._field: DistanceGrid | None = None  # the newest dynamic field of a goal's own scene updates
         self._last_state: dict[str, Any] | None = None
         self._joint_seq = 0
         self._next_joints = 0.0
@@ -548,7 +535,7 @@ class LiveBridge:
                 elif self._steppable():
                     if self._needs_warmup:
                         self._needs_warmup = False
-                        self._warm_up()
+                        loop.warm_up(should_stop=self._stopping, on_tick=lambda: self._tick(moving=False))
                     loop.step()
                 else:
                     self._drain(0.02)
@@ -611,7 +598,7 @@ class LiveBridge:
 
     def _on_event(self, e: LiveEvent) -> None:
         if e.kind == "plan":
-            self._publish_plan(e.data["record"])
+            self._publish_plan(e.data["record"], e.data.get("extra"))
         elif e.kind == "exercise_ready":
             self._awaiting = str(e.data.get("target", ""))
             pos = e.data.get("position")
@@ -620,7 +607,7 @@ class LiveBridge:
         elif e.kind == "mode":
             # Mode 2 begins with the person at the phone: the first exercise is theirs to do.
             self._awaiting = "" if e.data.get("mode") == 2 else None
-        elif e.kind == "execute":
+        elif e.kind == "execute" and not e.data.get("external"):
             self._awaiting = None
 
     def _shutdown(self) -> None:
@@ -785,167 +772,35 @@ class LiveBridge:
         self.bridge.publish(TOPIC_SCENE, _string(self.scene_message()), type="std_msgs/String", latch=True)
 
     # -- goals from huro_move_robot_metric ------------------------------------------------------------------
-    def _update_scene(self) -> None:
-        """The newest frame into the checker (as the loop's scene update does), counted in the loop's stats."""
-        loop = self.loop
-        t = loop.clock.now()
-        upd = loop.scene.update(t, loop.driver.state().q)
-        if not upd.published:
-            loop.checker.set_dynamic_field(upd.grid)
-        self._field = upd.grid
-        stats = loop.stats
-        stats.scene_updates += 1
-        stats.scene_update_s.append(upd.process_time_s)
-        if len(stats.scene_update_s) > 20_000:
-            del stats.scene_update_s[:-20_000]
-
-    def _warm_up(self) -> None:
-        """Scene updates over the loop's warm-up time, when the loop has not been perceiving (not started or
-        paused): an occupancy map needs a few frames to mark the person."""
-        loop = self.loop
-        cfg = loop.config
-        t_end = loop.clock.now() + cfg.warmup_s
-        period = 1.0 / cfg.frame_rate_hz
-        while not self._stopping():
-            self._update_scene()
-            t = loop.clock.now()
-            if t >= t_end:
-                return
-            loop.clock.sleep_until(t + period)
-            self._tick(moving=False)
-
-    def _sample(self, s: _Samples, t: float, q: np.ndarray) -> None:
-        loop = self.loop
-        centres, tcp = loop.monitor.centres(q)
-        s.t.append(t)
-        s.tcp.append(tcp)
-        shapes = loop.person_shapes(t) if loop.person_shapes is not None else ()
-        s.true.append(loop.monitor.true_separation(centres, shapes) if shapes else np.inf)
-        s.measured.append(loop.monitor.measured_separation(centres, self._field))
-
-    def _execute(self, traj: TimedTrajectory, s: _Samples) -> tuple[str, float, int, int]:
-        """Stream the trajectory to the driver in (scene) time; stop along the path when the rest of it
-        becomes invalid in a newer scene, or when the bridge stops. (outcome, executed s, updates, stops)."""
-        loop = self.loop
-        clock, driver = loop.clock, loop.driver
-        dt = loop.config.control_period_s
-        frame_period = 1.0 / loop.config.frame_rate_hz
-        t0 = clock.now()
-        self._sample(s, t0, traj.q[0])
-        active, start_t, index = traj, t0, 0
-        last_update, updates, stopping = t0, 0, False
-        while index < len(active) - 1:
-            t = clock.now()
-            if not stopping:
-                blocked = self._stopping()
-                if not blocked and t - last_update >= frame_period:
-                    self._update_scene()
-                    updates += 1
-                    last_update = t
-                    rest = traj.q[index + 1 :]
-                    blocked = len(rest) > 0 and not bool(loop.checker.check(rest).valid.all())
-                if blocked:
-                    active, start_t, index, stopping = traj.stop_from(index), t, 0, True
-                    self._activity = "stopping (goal)"
-                    continue
-            due = int(round((t + dt - start_t) / dt))
-            index = min(len(active) - 1, max(index + 1, due))
-            driver.command(active.q[index], active.qd[index], t + dt)
-            self._sample(s, t + dt, active.q[index])
-            self._tick(moving=True)
-            clock.sleep_until(t + dt)
-        if stopping:
-            driver.stop(float(np.max(active.acceleration_limit)))
-        return ("stopped" if stopping else "completed"), clock.now() - t0, updates, int(stopping)
-
     def _move_to(self, goal: GoalRequest) -> None:
-        """Plan, evaluate, execute and publish one goal from ``huro_move_robot_metric`` (the loop paused)."""
-        from hrieval.live.records import LivePlanRecord
-        from hrieval.live.safety import plan_safety
-        from hrieval.planning.result import PoseGoal, Query
-
+        """Plan, evaluate, execute and publish one goal from ``huro_move_robot_metric`` (the loop paused):
+        :meth:`LiveLoop.handle_goal`, which stores it and emits the ``plan`` event this module publishes."""
         loop = self.loop
-        cfg = loop.config
         self._scene_goal = [round(float(x), 4) for x in goal.position]
         self._activity = "planning (goal)"
         self._tick(moving=False)
+
+        def tick() -> None:
+            if loop.state == "executing":
+                self._activity = "executing (goal)"
+            elif loop.state == "stopping":
+                self._activity = "stopping (goal)"
+            self._tick(moving=loop.state in ("executing", "stopping"))
+
         try:
             perceiving = self._started and not self._paused and loop.state != "waiting"
-            if perceiving:
-                self._update_scene()
-            else:
-                self._warm_up()
-            t = loop.clock.now()
-            q = loop.driver.state().q.copy()
-            seq = loop.sequence
-            loop.sequence += 1
-            wall_start = time.time()
-            pose = PoseGoal(position=goal.position.copy(), orientation_xyzw=goal.orientation_xyzw.copy())
-            query = Query(start=q, goal=pose, name=f"{loop.experiment}/external/{seq}")
-            result = loop.context.plan(query, cfg.planner, time_limit=cfg.time_limit_s, seed=loop.seed * 100_003 + seq)
-            traj, t_param, why = None, 0.0, ""
-            if result.solved and result.metrics is not None and result.metrics.correct:
-                traj, t_param, why = self.loop.timed_trajectory(result.path)
-            elif result.solved and result.metrics is not None:
-                why = result.reason or "the plan is not correct"
-            base = self._record_base(seq, t, wall_start, q, goal, result, t_param)
             extra = {"goal_frame": goal.frame_id, "goal_stamp": goal.stamp or None, "goal_seq": goal.seq}
-            if traj is not None and self._stopping():
-                traj, why = None, "the server stopped before the move"
-            if traj is None:
-                reason = "; ".join(r for r in (result.reason, why) if r)
-                failed = LivePlanRecord(**{**base, "reason": reason}, outcome="not_executed", wall_end=time.time())
-                self._store(failed, extra)
-                return
-            self._activity = "executing (goal)"
-            samples = _Samples()
-            outcome, executed, updates, stops = self._execute(traj, samples)
-            safety = plan_safety(
-                time_s=np.asarray(samples.t),
-                tcp_m=np.asarray(samples.tcp),
-                separation_true_m=np.asarray(samples.true),
-                separation_measured_m=np.asarray(samples.measured),
-                stops=stops,
-                replans=0,
-                params=cfg.ssm,
+            loop.handle_goal(
+                goal.position,
+                goal.orientation_xyzw,
+                perceive=perceiving,
+                should_stop=self._stopping,
+                on_tick=tick,
+                extra=extra,
             )
-            record = LivePlanRecord(
-                **base,
-                outcome=outcome,
-                trajectory_s=traj.duration_s,
-                executed_s=float(executed),
-                scene_updates=updates,
-                safety=safety,
-                wall_end=time.time(),
-            )
-            self._store(record, extra)
         finally:
             self._activity = ""
             self._tick(moving=False)
-
-    def _record_base(
-        self,
-        seq: int,
-        t: float,
-        wall_start: float,
-        q: np.ndarray,
-        goal: GoalRequest,
-        result: PlanResult,
-        t_param: float,
-    ) -> dict[str, Any]:
-        """The loop's record of a plan, for an external goal (target "external", no replan)."""
-        target = SimpleNamespace(label="external", position=goal.position, orientation_xyzw=goal.orientation_xyzw)
-        record = self.loop._record_base(seq, t, wall_start, q, target, result, None, t_param)
-        record.pop("trajectory_s", None)  # set by the caller once the move is timed
-        return record
-
-    def _store(self, record: LivePlanRecord, extra: Mapping[str, Any]) -> None:
-        loop = self.loop
-        loop.records.append(record)
-        if len(loop.records) > 20_000:
-            del loop.records[:-20_000]
-        self.sink.write(record)
-        self._publish_plan(record, extra)
 
 
 def attach_to_bridge(

@@ -146,6 +146,20 @@ class _Execution:
     sep_measured: list[float] = field(default_factory=list)
     updates: int = 0
     stops: int = 0
+    external: bool = False
+    """A goal of :meth:`LiveLoop.handle_goal` (no replan after a stop, the task's target unchanged)."""
+    extra: dict[str, Any] | None = None
+
+
+@dataclass(frozen=True)
+class ExternalTarget:
+    """A goal from outside the loop (the app's ``huro_move_robot_metric``, a ROS client): a tool0 pose."""
+
+    position: np.ndarray
+    """(3,) float64 world position of tool0, metres."""
+    orientation_xyzw: np.ndarray
+    """(4,) float64 unit quaternion."""
+    label: str = "external"
 
 
 @dataclass
@@ -320,8 +334,18 @@ class LiveLoop:
         if frame is None:
             return
         _, t_frame = frame
+        self.update_scene(t, frame_time_s=t_frame)
+
+    def update_scene(self, t: float | None = None, *, frame_time_s: float | None = None) -> SceneUpdate:
+        """Take the scene source's frame of ``frame_time_s`` (default: now) into the checker, counted in the stats.
+
+        The loop calls it for the frames of its own timer; a caller that serves goals (:meth:`handle_goal`) or
+        feeds frames from outside (a ROS node) calls it when a new frame is there. While a trajectory
+        executes, the next :meth:`step` re-validates the rest of it against this scene.
+        """
+        t = self.clock.now() if t is None else float(t)
         w0 = time.perf_counter()
-        upd: SceneUpdate = self.scene.update(t_frame, self.driver.state().q)
+        upd: SceneUpdate = self.scene.update(t if frame_time_s is None else frame_time_s, self.driver.state().q)
         w1 = time.perf_counter()
         if not upd.published:
             self.checker.set_dynamic_field(upd.grid)
@@ -338,6 +362,24 @@ class LiveLoop:
         if self.stats.scene_updates % 30 == 0:
             rate = 1.0 / max(float(np.mean(self.stats.scene_update_s[-30:])), 1e-9)
             self._emit("scene", t, updates=self.stats.scene_updates, rate_hz=rate, dropped=self.frames.stats.dropped)
+        return upd
+
+    def warm_up(
+        self, *, should_stop: Callable[[], bool] | None = None, on_tick: Callable[[], None] | None = None
+    ) -> None:
+        """Scene updates at the frame rate over ``warmup_s`` of (scene) time, when the loop has not been
+        perceiving (not started, paused): an occupancy map needs a few frames to mark the person."""
+        cfg = self.config
+        t_end = self.clock.now() + cfg.warmup_s
+        period = 1.0 / cfg.frame_rate_hz
+        while not (should_stop is not None and should_stop()):
+            self.update_scene()
+            t = self.clock.now()
+            if t >= t_end:
+                return
+            self.clock.sleep_until(t + period)
+            if on_tick is not None:
+                on_tick()
 
     # -- deciding what to plan ------------------------------------------------------------------------
     def _phone_screen(self, q: np.ndarray) -> np.ndarray:
@@ -485,20 +527,9 @@ class LiveLoop:
         self._clear_since = None
         w_frame = time.perf_counter()
         target = self.resolve(target)
-        seq = self.sequence
-        self.sequence += 1
-        seed = self.seed * 100_003 + seq
-        goal = PoseGoal(position=target.position, orientation_xyzw=target.orientation_xyzw)
-        query = Query(start=q.copy(), goal=goal, name=f"{self.experiment}/{target.label}/{seq}")
-        wall_start = time.time()
-        result = self.context.plan(query, cfg.planner, time_limit=cfg.time_limit_s, seed=seed)
-        traj, t_param, outcome_reason = None, 0.0, ""
-        if result.solved and result.metrics is not None and result.metrics.correct:
-            traj, t_param, outcome_reason = self.timed_trajectory(result.path)
-            if traj is not None:
-                _push(self.stats.frame_to_plan_s, time.perf_counter() - w_frame + self._last_update_cost())
-        elif result.solved and result.metrics is not None:
-            outcome_reason = result.reason or "the plan is not correct"
+        seq, wall_start, result, traj, t_param, outcome_reason = self._plan(q, target)
+        if traj is not None:
+            _push(self.stats.frame_to_plan_s, time.perf_counter() - w_frame + self._last_update_cost())
         rec = self._record_base(seq, t, wall_start, q, target, result, replan_of, t_param)
         if replan_of is not None:
             self.stats.replans += 1
@@ -528,7 +559,113 @@ class LiveLoop:
         t = max(t, self.clock.now())
         self._exec = _Execution(record=rec, traj=traj, t0=t)
         self._set_state("executing", t)
-        self._emit("execute", t, sequence=seq, duration_s=traj.duration_s, target=target.label)
+        self._emit("execute", t, sequence=seq, duration_s=traj.duration_s, target=target.label, trajectory=traj)
+
+    def _plan(self, q: np.ndarray, target: ReachTarget | ExternalTarget) -> tuple:
+        """Plan from q to target with the next execution sequence: (seq, wall start, result, validated
+        trajectory or None, its compute time, why not)."""
+        cfg = self.config
+        seq = self.sequence
+        self.sequence += 1
+        goal = PoseGoal(position=target.position, orientation_xyzw=target.orientation_xyzw)
+        query = Query(start=q.copy(), goal=goal, name=f"{self.experiment}/{target.label}/{seq}")
+        wall_start = time.time()
+        result = self.context.plan(query, cfg.planner, time_limit=cfg.time_limit_s, seed=self.seed * 100_003 + seq)
+        traj, t_param, why = None, 0.0, ""
+        if result.solved and result.metrics is not None and result.metrics.correct:
+            traj, t_param, why = self.timed_trajectory(result.path)
+        elif result.solved and result.metrics is not None:
+            why = result.reason or "the plan is not correct"
+        return seq, wall_start, result, traj, t_param, why
+
+    def handle_goal(
+        self,
+        position: np.ndarray,
+        orientation_xyzw: np.ndarray,
+        *,
+        perceive: bool = True,
+        should_stop: Callable[[], bool] | None = None,
+        on_tick: Callable[[], None] | None = None,
+        extra: dict[str, Any] | None = None,
+    ) -> LivePlanRecord:
+        """Plan to an external tool0 pose from the current joint state, evaluate, execute, store (blocking).
+
+        The one entry for goals that do not come from the loop's own targets (the app's
+        ``huro_move_robot_metric``, a ROS client). Call it between moves (not executing or stopping). The scene
+        is updated first (``perceive=False``: :meth:`warm_up` first, for a loop that has not been perceiving);
+        the trajectory is executed on the driver sample by sample with the loop's own execution steps: the
+        rest of it is re-validated against every new frame (at the frame rate) and the robot stops along the
+        path when the person steps into it, or when ``should_stop()`` turns true. No automatic replan; the
+        task's target and mode are unchanged. The record (target ``"external"``) is stored and emitted as a
+        ``plan`` event with ``extra`` (extra fields for the published message). ``on_tick`` is called every
+        control period.
+        """
+        if self._exec is not None:
+            raise HrievalError("a goal can be served only between moves (the loop is executing one)")
+        prior = self.state
+        if perceive:
+            self.update_scene()
+        else:
+            self.warm_up(should_stop=should_stop, on_tick=on_tick)
+        target = ExternalTarget(
+            np.asarray(position, dtype=np.float64).copy(), np.asarray(orientation_xyzw, dtype=np.float64).copy()
+        )
+        t = self.clock.now()
+        q = np.asarray(self.driver.state().q, dtype=np.float64).copy()
+        seq, wall_start, result, traj, t_param, why = self._plan(q, target)
+        rec = self._record_base(seq, t, wall_start, q, target, result, None, t_param)
+        if traj is not None and should_stop is not None and should_stop():
+            traj, why = None, "stopped before the move"
+        if traj is None:
+            reason = "; ".join(r for r in (result.reason, why) if r)
+            record = LivePlanRecord(
+                **{**rec, "reason": reason}, outcome="not_executed", safety=None, wall_end=time.time()
+            )
+            self._store(record, extra)
+            return record
+        t = max(t, self.clock.now())
+        self._exec = _Execution(record=rec, traj=traj, t0=t, external=True, extra=extra)
+        self._set_state("executing", t)
+        self._emit(
+            "execute", t, sequence=seq, duration_s=traj.duration_s, target=target.label, external=True, trajectory=traj
+        )
+        frame_period = 1.0 / self.config.frame_rate_hz
+        last_update = t
+        try:
+            while self._exec is not None:
+                t = self.clock.now()
+                if self.state == "executing":
+                    if should_stop is not None and should_stop():
+                        self._begin_stop(t, min(self._exec.index + 1, len(traj) - 1), reason="stop requested")
+                    else:
+                        if t - last_update >= frame_period:
+                            self.update_scene(t)
+                            last_update = t
+                        self._execute_step(t)
+                else:
+                    self._stop_step(t)
+                if on_tick is not None:
+                    on_tick()
+                self.clock.sleep_until(t + self._dt)
+        finally:
+            self._exec = None
+            self._set_state(prior, self.clock.now())
+        return self.records[-1]
+
+    def halt(self, reason: str) -> LivePlanRecord | None:
+        """Stop now, without a stop along the path (the robot is held where it is by the caller: a ROS node's
+        safety stop on stale data); the move is recorded as stopped and, for the loop's own targets, replanned
+        from where the robot is once the loop is stepped again. Returns the stored record, None when idle."""
+        ex = self._exec
+        if ex is None:
+            return None
+        t = self.clock.now()
+        ex.stops += 1
+        self.stats.stops += 1
+        self._emit("stop", t, sequence=ex.record["sequence"], reason=reason, hold=True)
+        self.driver.stop(float(np.max(self.model.acceleration_limit)))
+        self._end_execution(t, "stopped")
+        return self.records[-1]
 
     def timed_trajectory(self, path: np.ndarray) -> tuple[TimedTrajectory | None, float, str]:
         """The validated time-parameterised trajectory of a path, its compute time, and why not if None.
@@ -657,7 +794,7 @@ class LiveLoop:
         if ex.index == len(traj) - 1:
             self._end_execution(t + self._dt, "completed")
 
-    def _begin_stop(self, t: float, blocked_index: int) -> None:
+    def _begin_stop(self, t: float, blocked_index: int, *, reason: str = "the person stepped into it") -> None:
         ex = self._exec
         ex.stopping = ex.traj.stop_from(ex.index)
         ex.stops += 1
@@ -671,6 +808,8 @@ class LiveLoop:
             sequence=ex.record["sequence"],
             blocked_at_s=float(ex.traj.time_s[blocked_index]),
             stop_duration_s=ex.stopping.duration_s,
+            reason=reason,
+            trajectory=ex.stopping,
         )
         self._stop_step(t)
 
@@ -709,8 +848,11 @@ class LiveLoop:
                 scene_updates=ex.updates,
                 safety=safety,
                 wall_end=time.time(),
-            )
+            ),
+            ex.extra,
         )
+        if ex.external:
+            return  # handle_goal restores the state; the task's target and mode are unchanged
         if outcome == "stopped":
             # Replan to the same target from where the robot stopped.
             self._pending = (self._target, ex.record["sequence"])
@@ -721,13 +863,13 @@ class LiveLoop:
         if self.mode == 2:
             self._emit("exercise_ready", t, target=self._target.label, position=self._target.position.tolist())
 
-    def _store(self, record: LivePlanRecord) -> None:
+    def _store(self, record: LivePlanRecord, extra: dict[str, Any] | None = None) -> None:
         self.records.append(record)
         if len(self.records) > _WINDOW:
             del self.records[: len(self.records) - _WINDOW]
         if self.sink is not None:
             self.sink.write(record)
-        self._emit("plan", record.scene_time_s, record=record)
+        self._emit("plan", record.scene_time_s, record=record, extra=extra)
 
     def config_dict(self) -> dict[str, Any]:
         d = asdict(self.config)
