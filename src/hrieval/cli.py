@@ -280,6 +280,33 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_ros(args: argparse.Namespace) -> int:
+    import signal
+    import threading
+
+    from hrieval.ros.config import load_config
+    from hrieval.ros.node import run_node
+
+    config = load_config(
+        args.config, remaps=tuple(args.topic or ()), input=args.input, wait_for_app=args.wait_for_app or None
+    )
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    node = run_node(
+        experiment=args.experiment,
+        planner=args.planner,
+        config=config,
+        db_path=args.db,
+        stop=stop,
+        iterations=args.iterations,
+        time_limit_s=args.time_limit,
+        seed=args.seed,
+    )
+    loop = node.loop
+    print(f"hrieval ros: {len(loop.records)} plan(s), {loop.stats.stops} stop(s), run {loop.run_id} -> {args.db}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from hrieval.planning.configs import PLANNERS
 
@@ -374,6 +401,19 @@ def build_parser() -> argparse.ArgumentParser:
     srv.add_argument("--db", default="hrieval.db")
     srv.add_argument("--report-dir", default="report")
     srv.set_defaults(func=_cmd_serve)
+
+    ros = sub.add_parser("ros", help="the live loop as a ROS 1 node on a real cell (docs/ros.md)")
+    ros.add_argument("--experiment", "-e", default="E1", help="E1, E2 or E3: the person's posture (a label)")
+    ros.add_argument("--planner", "-p", default="RRTConnect")
+    ros.add_argument("--config", default=None, help="YAML file of topics, frames, input and stop rules")
+    ros.add_argument("--topic", action="append", metavar="KEY:=/NAME", help="remap a topic (repeatable)")
+    ros.add_argument("--input", choices=("depth", "pointcloud", "body"), default=None, help="default: depth")
+    ros.add_argument("--wait-for-app", action="store_true", help="wait for the app's /hu_app_user_tracking")
+    ros.add_argument("--iterations", type=int, default=1_000_000, help="plans to make, then stop")
+    ros.add_argument("--time-limit", type=float, default=1.0, help="planning time limit, seconds")
+    ros.add_argument("--seed", type=int, default=0)
+    ros.add_argument("--db", default="hrieval.db")
+    ros.set_defaults(func=_cmd_ros)
     return p
 
 

@@ -222,6 +222,7 @@ class LiveLoop:
         run_id: str = "live",
         seed: int = 0,
         spheres=None,
+        frame_timer: bool = True,
     ) -> None:
         if config.iterations < 1:
             raise HrievalError(f"iterations must be >= 1; got {config.iterations}")
@@ -245,7 +246,9 @@ class LiveLoop:
         """(dof,) the joint state the run starts in (the ready pose): the reach search's IK branch reference,
         so a resolved target depends on the scene only, not on where a planner's last path left the arm."""
         self.frames: Mailbox[tuple[int, float]] = Mailbox(1)
-        self._timer = FrameTimer(config.frame_rate_hz)
+        self._timer = FrameTimer(config.frame_rate_hz) if frame_timer else None
+        """Frames at the configured rate (simulation); without it, frames are what a caller puts into
+        :attr:`frames` as ``(index, capture time)`` (a ROS node, when a depth frame arrives)."""
         self.state: LoopState = "waiting" if config.wait_for_start else "idle"
         self.mode = 1
         self.sequence = 0
@@ -289,7 +292,7 @@ class LiveLoop:
         cfg = self.config
         t = self.clock.now()
         self.stats.steps += 1
-        for frame in self._timer.due(t):
+        for frame in self._timer.due(t) if self._timer is not None else ():
             self.frames.put(frame)
         if self.state == "waiting":
             if self._start_tracking.is_set() or not cfg.wait_for_start:
@@ -664,7 +667,7 @@ class LiveLoop:
         self.stats.stops += 1
         self._emit("stop", t, sequence=ex.record["sequence"], reason=reason, hold=True)
         self.driver.stop(float(np.max(self.model.acceleration_limit)))
-        self._end_execution(t, "stopped")
+        self._end_execution(t, "stopped", reason=reason)
         return self.records[-1]
 
     def timed_trajectory(self, path: np.ndarray) -> tuple[TimedTrajectory | None, float, str]:
@@ -827,7 +830,7 @@ class LiveLoop:
             self.driver.stop(float(np.max(stop.acceleration_limit)))
             self._end_execution(t + self._dt, "stopped")
 
-    def _end_execution(self, t: float, outcome: str) -> None:
+    def _end_execution(self, t: float, outcome: str, *, reason: str | None = None) -> None:
         ex = self._exec
         self._exec = None
         safety: PlanSafety = plan_safety(
@@ -840,6 +843,8 @@ class LiveLoop:
             params=self.config.ssm,
         )
         rec = {**ex.record, "trajectory_s": ex.traj.duration_s}
+        if reason:
+            rec["reason"] = "; ".join(r for r in (rec["reason"], f"halted: {reason}") if r)
         self._store(
             LivePlanRecord(
                 **rec,

@@ -67,6 +67,15 @@ def _robot(robot: str, resolution: float, pipeline: PipelineConfig) -> _Robot:
     return r
 
 
+def planning_setup(
+    robot: str = "ur3", *, resolution: float = 0.015, pipeline: PipelineConfig = PipelineConfig()
+) -> tuple[RobotModel, RobotSpheres, CollisionChecker, PlanningContext]:
+    """Robot model (with the phone), its spheres, the checker on the table-only world and the planning
+    context of a live run (what :func:`build_live` uses; for a loop assembled elsewhere, e.g. the ROS node)."""
+    r = _robot(robot, resolution, pipeline)
+    return r.model, r.spheres, r.checker, r.context
+
+
 @dataclass(frozen=True)
 class LiveSummary:
     """What a live run did."""
