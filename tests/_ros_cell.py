@@ -4,7 +4,7 @@ process) that is the robot driver, the depth camera and the body tracker.
 - :class:`Roscore`: ``roscore -p PORT`` with its own ``ROS_MASTER_URI``, ``ROS_HOME`` and log directory;
   stopped by the PIDs of roscore, rosmaster and rosout.
 - :class:`Cell`: follows ``trajectory_msgs/JointTrajectory`` commands as ros_control's joint trajectory
-  controller does (a new message replaces the current one; header stamp 0 = start now; linear interpolation
+  controller does (a new message replaces the current one; it starts at its header stamp, 0 = now; linear interpolation
   between points, from the current position to the first) and publishes ``/joint_states`` at 125 Hz; renders
   depth frames of the simulated person and the robot at its current joint state with the synthetic Azure
   Kinect (16UC1, with CameraInfo and the camera pose on /tf_static); publishes the person's skeleton as the
@@ -222,11 +222,13 @@ class Cell:
     # -- driver -----------------------------------------------------------------------------------
     def _on_command(self, msg) -> None:
         now = time.monotonic()
+        stamp = msg.header.stamp.to_sec()
+        start = now - max(0.0, self.rospy.get_time() - stamp) if stamp > 0 else now  # stamp 0: start now
         idx = [list(msg.joint_names).index(n) for n in self.joint_names]
         times = np.array([p.time_from_start.to_sec() for p in msg.points])
         Q = np.array([[p.positions[i] for i in idx] for p in msg.points])
         with self._lock:
-            self._traj = (now, times, Q, self.q.copy())
+            self._traj = (start, times, Q, self.q.copy())
             self.commands.append((now, msg))
 
     def _advance(self, now: float) -> None:

@@ -36,6 +36,10 @@ pytestmark = [
 
 GOALS = ((0.25, 0.0, 0.40), (0.20, -0.20, 0.35))
 FACING_XYZW = (0.0, 0.7071068, 0.0, 0.7071068)
+MAX_FRAME_AGE_S = 0.4
+"""The depth-age rule of these tests (default 0.2 s): the cell renders its frames in this process, and on a
+loaded 2-core machine a frame now and then comes more than 200 ms after the last. For the same reason the
+divergence rule allows 0.4 s for a trajectory to reach the driver (default 0.15 s)."""
 INTRUSION_TO_STOP_BOUND_S = 1.0
 """Generous: the occupancy map marks a cell after a few frames (15 Hz here), on a loaded 2-core machine."""
 
@@ -57,6 +61,7 @@ class Session:
         self.plans: list[dict] = []
         self.safety: list[dict] = []
         self.warnings: list[str] = []
+        self.marker_ns: dict[str, int] = {}
         self.lock = threading.Lock()
 
     def plans_where(self, **kv) -> list[dict]:
@@ -100,9 +105,22 @@ def _start(tmp):
     cell = node = None
     try:
         cell = Cell()
+        config = tmp / "ros.yaml"
+        config.write_text(f"stop: {{max_depth_age_s: {MAX_FRAME_AGE_S}, max_body_gap_s: 1.0, divergence_lag_s: 0.4}}\n")
         with open(tmp / "node.log", "w") as out:
             node = subprocess.Popen(
-                [sys.executable, "-m", "hrieval.cli", "ros", "--db", str(tmp / "ros.db"), "--time-limit", "0.5"],
+                [
+                    sys.executable,
+                    "-m",
+                    "hrieval.cli",
+                    "ros",
+                    "--db",
+                    str(tmp / "ros.db"),
+                    "--time-limit",
+                    "0.5",
+                    "--config",
+                    str(config),
+                ],  # fmt: skip
                 env=dict(os.environ),
                 stdout=out,
                 stderr=subprocess.STDOUT,
@@ -111,6 +129,7 @@ def _start(tmp):
         from geometry_msgs.msg import PoseStamped
         from rosgraph_msgs.msg import Log
         from std_msgs.msg import String
+        from visualization_msgs.msg import MarkerArray
 
         rospy = cell.rospy
 
@@ -122,6 +141,11 @@ def _start(tmp):
             with s.lock:
                 s.safety.append({**json.loads(m.data), "_received": time.monotonic()})
 
+        def on_markers(m):
+            with s.lock:
+                for mk in m.markers:
+                    s.marker_ns[mk.ns] = max(s.marker_ns.get(mk.ns, 0), len(mk.points) or 1)
+
         def on_log(m):
             if m.name == "/hrieval" and m.level >= Log.WARN:
                 with s.lock:
@@ -131,6 +155,7 @@ def _start(tmp):
             rospy.Subscriber("/hrieval/plan_metrics", String, on_plan),
             rospy.Subscriber("/hrieval/safety_events", String, on_safety),
             rospy.Subscriber("/rosout_agg", Log, on_log),
+            rospy.Subscriber("/hrieval/markers", MarkerArray, on_markers),
         ]
         s.goal_pub = rospy.Publisher("huro_move_robot_metric", PoseStamped, queue_size=5)
         return s
@@ -178,6 +203,13 @@ def test_plans_from_the_topics_are_executed_by_the_driver(session):
     for key in ("planning_time_s", "length", "smoothness", "clearance_mean_m", "min_separation_measured_m"):
         assert key in done, key
     assert done["input"] == "depth" and done["experiment"] == "E1" and done["planner"] == "RRTConnect"
+    # RViz: occupied cells (the person seen), the person's capsules, the tool path and the target.
+    ns = wait_until(
+        lambda: s.marker_ns.get("occupied", 0) > 50 and len(s.marker_ns) >= 4 and dict(s.marker_ns),
+        timeout_s=20,
+        what="the RViz markers",
+    )
+    assert set(ns) == {"occupied", "person", "tool_path", "target"} and ns["occupied"] > 50, ns
 
 
 def test_the_person_stepping_into_the_path_stops_the_robot(session):
@@ -196,13 +228,25 @@ def test_the_person_stepping_into_the_path_stops_the_robot(session):
         frame = wait_until(
             lambda: next((f for f in list(cell.frames) if f[1] >= t_intrude), None), timeout_s=5, what="a frame"
         )
-        stop = wait_until(
-            lambda: len(cell.commands) > k + 1 and cell.commands[k + 1], timeout_s=10, what="the stop command"
-        )
+        q_goal = q
+
+        def stop_along_path():
+            # The first command after the goal's that starts at a sample of the goal's trajectory and has more
+            # than one point: the loop's stop along the path (a hold of a stop rule has one; a new plan starts
+            # where the robot is, between samples).
+            for c in list(cell.commands)[k + 1 :]:
+                first = np.array(c[1].points[0].positions)
+                if len(c[1].points) > 1 and np.min(np.max(np.abs(q_goal - first), axis=1)) < 1e-6:
+                    return c
+            return None
+
+        stop = wait_until(stop_along_path, timeout_s=10, what="the stop along the path")
         latency = stop[0] - frame[0]
         print(f"intrusion frame -> stop command: {latency * 1e3:.0f} ms")
         assert latency < INTRUSION_TO_STOP_BOUND_S
         stop_q = np.array([p.positions for p in stop[1].points])
+        off_path = [float(np.min(np.max(np.abs(q - x), axis=1))) for x in stop_q]
+        assert max(off_path) < 0.03, max(off_path)  # it stays on the goal's path
         assert np.allclose([p.velocities for p in stop[1].points][-1], 0.0, atol=1e-6)  # ends at rest
         assert np.linalg.norm(cell.tcp(stop_q[-1]) - np.asarray(goal)) > 0.02  # short of the goal
         rec = wait_until(lambda: s.plans_where(target="external", outcome="stopped"), timeout_s=10, what="record")
@@ -229,7 +273,7 @@ def test_silencing_the_camera_stops_the_robot(session):
             timeout_s=5,
             what="the hold command",
         )
-        assert hold[0] - t_last < 0.2 + 0.5  # the 200 ms rule, checked every control period
+        assert hold[0] - t_last < MAX_FRAME_AGE_S + 0.5  # the frame-age rule, checked every control period
         q_hold = np.array(hold[1].points[0].positions)
         assert np.allclose(q_hold, cell.joints(), atol=0.02)  # hold where the robot is
         ev = wait_until(lambda: [e for e in s.safety if e["kind"] == "stop"], timeout_s=5, what="the event")

@@ -45,6 +45,9 @@ class StopRules:
     """No tracked body for longer than this (the Azure Kinect driver's markers live 0.25 s)."""
     max_divergence_rad: float = 0.1
     """/joint_states differ from the commanded trajectory sample by more than this (any joint)."""
+    divergence_lag_s: float = 0.15
+    """... from every sample commanded for the joint state's stamp or up to this long before it (the
+    controller starts a move when its message has arrived)."""
     hold_time_s: float = 0.05
     """``time_from_start`` of the single point of the hold command."""
 

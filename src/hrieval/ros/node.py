@@ -125,7 +125,7 @@ class RosNode:
         self._tf_listener = tf2_ros.TransformListener(self.tf)
         self.person = TrackedPerson()
         self.scene = TopicScene(checker, input=cfg.input, person=self.person)
-        self.driver = TopicDriver(tuple(model.joint_names))
+        self.driver = TopicDriver(tuple(model.joint_names), lag_s=cfg.stop.divergence_lag_s)
         self.watchdog = Watchdog(cfg.stop, self.scene, self.person, self.driver, needs_frames=cfg.input != "body")
         t = cfg.topics
         self._pubs = {
@@ -179,6 +179,7 @@ class RosNode:
             spheres=spheres,
             frame_timer=False,
         )
+        self.driver.loop_clock = self.loop.clock
         sink.begin_run(
             run_id,
             {
@@ -234,7 +235,7 @@ class RosNode:
         return transform_matrix(tr.transform.translation, tr.transform.rotation)
 
     def _on_joints(self, msg) -> None:
-        self.driver.put(msg.name, msg.position, msg.velocity)
+        self.driver.put(msg.name, msg.position, msg.velocity, stamp_s=msg.header.stamp.to_sec())
 
     def _on_info(self, msg) -> None:
         self.scene.put_camera_info(np.asarray(msg.K, dtype=float), msg.width, msg.height)
@@ -409,10 +410,10 @@ class RosNode:
         if e.kind == "execute":
             traj = e.data["trajectory"]
             self.tool_path_q = traj.q
-            self._publish_trajectory(traj.q, traj.qd, traj.time_s)
+            self._publish_trajectory(traj.q, traj.qd, traj.time_s, start_s=self._unix(e.time_s))
         elif e.kind == "stop" and "trajectory" in e.data:
             stop = e.data["trajectory"]
-            self._publish_trajectory(stop.q, stop.qd, stop.time_s)
+            self._publish_trajectory(stop.q, stop.qd, stop.time_s, start_s=self._unix(e.time_s))
             self._event("person_stop", e.data.get("reason", ""), sequence=e.data.get("sequence"))
             self.rospy.loginfo(f"hrieval: stop along the path: {e.data.get('reason', '')}")
         elif e.kind == "plan":
@@ -428,13 +429,27 @@ class RosNode:
 
         self._pubs[key].publish(String(data=json.dumps(data, allow_nan=False, default=_json_default)))
 
-    def _publish_trajectory(self, q: np.ndarray, qd: np.ndarray, time_s: np.ndarray, *, offset_s: float = 0.0) -> None:
-        """``q``/``qd`` (N, dof) at ``time_s`` (N,) as one JointTrajectory starting now (header stamp 0)."""
+    def _unix(self, t_loop: float) -> float:
+        """Unix time of loop time ``t_loop`` (the loop runs on the wall clock)."""
+        return time.time() - (self.loop.clock.now() - t_loop)
+
+    def _publish_trajectory(
+        self,
+        q: np.ndarray,
+        qd: np.ndarray,
+        time_s: np.ndarray,
+        *,
+        offset_s: float = 0.0,
+        start_s: float | None = None,
+    ) -> None:
+        """``q``/``qd`` (N, dof) at ``time_s`` (N,) as one JointTrajectory; its header stamp is ``start_s``
+        (unix; default now): when the loop started the move, so a controller skips the time the message took
+        to build and travel, and the robot is where the loop's samples say."""
         from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
         rospy = self.rospy
         msg = JointTrajectory()
-        msg.header.stamp = rospy.Time(0)  # start now
+        msg.header.stamp = rospy.Time.now() if start_s is None else rospy.Time.from_sec(start_s)
         msg.joint_names = list(self.driver.joint_names)
         t0 = float(time_s[0])
         points = []

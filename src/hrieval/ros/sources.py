@@ -131,26 +131,48 @@ class TopicScene:
 
 
 class TopicDriver:
-    """The robot as /joint_states report it; commands are kept (the node publishes the trajectories)."""
+    """The robot as /joint_states report it; commands are kept (the node publishes the trajectories).
+
+    :meth:`divergence` compares the newest measured state with the sample that was commanded for the
+    measurement's time (its header stamp; the arrival time when it has none), so the transport delay of
+    the joint states does not count as divergence.
+    """
 
     realtime = True
 
-    def __init__(self, joint_names: tuple[str, ...], *, lag_samples: int = 6) -> None:
+    def __init__(
+        self,
+        joint_names: tuple[str, ...],
+        *,
+        period_s: float = 0.008,
+        lag_s: float = 0.0,
+        keep_s: float = 1.0,
+        clock=time.time,
+    ) -> None:
         self.joint_names = tuple(joint_names)
-        self.lag_samples = int(lag_samples)
-        """Commanded samples kept for :meth:`divergence` (the loop commands one control period ahead, the
-        state arrives a few ms late: the measured state is compared with the nearest of these)."""
+        self.lag_s = float(lag_s)
+        """A measurement also matches the samples commanded up to this long before it: the controller starts
+        a move when the message has arrived (a 250-point trajectory takes a while to build and deliver)."""
+        self.clock = clock
+        """Unix time now (the joint states' stamps are ROS time: the same clock on one machine)."""
         self.dof = len(self.joint_names)
+        self.period_s = float(period_s)
+        """The loop commands the sample due one control period ahead."""
+        self.keep_s = float(keep_s)
+        self.loop_clock = None
+        """The loop's clock (wall time), once the loop is built: maps a sample's loop time to unix time."""
         self._lock = threading.Lock()
         self._q: np.ndarray | None = None
         self._qd = np.zeros(self.dof)
+        self._stamp = 0.0
         self.last_wall = -np.inf
-        self._commanded: list[np.ndarray] = []
+        self._commanded: list[tuple[float, np.ndarray]] = []  # (unix time the sample is due, q)
         self._got = threading.Event()
         self.rejected = 0
         """Joint state messages without all of the robot's joints."""
 
-    def put(self, names, position, velocity=()) -> None:
+    def put(self, names, position, velocity=(), *, stamp_s: float = 0.0) -> None:
+        """A joint state (by joint name); ``stamp_s``: its header stamp, unix seconds (0: now)."""
         index = {str(n): i for i, n in enumerate(names)}
         try:
             idx = [index[n] for n in self.joint_names]
@@ -162,6 +184,7 @@ class TopicDriver:
         with self._lock:
             self._q = pos[idx]
             self._qd = vel[idx] if len(vel) == len(pos) else np.zeros(self.dof)
+            self._stamp = float(stamp_s) if stamp_s > 0 else self.clock()
             self.last_wall = time.monotonic()
         self._got.set()
 
@@ -176,21 +199,30 @@ class TopicDriver:
             return JointState(self._q.copy(), self._qd.copy(), self.last_wall)
 
     def command(self, q: np.ndarray, qd: np.ndarray, time_s: float) -> None:
+        """Keep sample q (the loop's sample of loop time ``time_s``; with :attr:`loop_clock` set, it is due at
+        that time, else one period from now)."""
+        now = self.clock()
+        due = now + self.period_s if self.loop_clock is None else now - (self.loop_clock.now() - time_s)
         with self._lock:
-            self._commanded.append(np.asarray(q, dtype=np.float64).copy())
-            del self._commanded[: -self.lag_samples]
+            self._commanded.append((due, np.asarray(q, dtype=np.float64).copy()))
+            while len(self._commanded) > 1 and self._commanded[0][0] < now - self.keep_s:
+                self._commanded.pop(0)
 
     def stop(self, deceleration_rad_s2: float) -> None:
         with self._lock:
             self._commanded = []
 
     def divergence(self) -> float:
-        """Largest |measured − commanded| joint difference, rad, against the nearest of the last commanded
-        samples (0 when nothing is commanded)."""
+        """Largest |measured − commanded| joint difference, rad, against the best of the samples commanded for
+        the measurement's time or up to ``lag_s`` before it (0 when nothing is commanded, or the measurement
+        is older than every command)."""
         with self._lock:
-            if not self._commanded or self._q is None:
+            if not self._commanded or self._q is None or self._stamp < self._commanded[0][0] - self.period_s:
                 return 0.0
-            return float(min(np.max(np.abs(self._q - c)) for c in self._commanded))
+            due = np.array([t for t, _ in self._commanded])
+            near = int(np.argmin(np.abs(due - self._stamp)))
+            window = [k for k in range(len(due)) if self._stamp - self.lag_s <= due[k] <= self._stamp]
+            return float(min(np.max(np.abs(self._q - self._commanded[k][1])) for k in [near, *window]))
 
     def close(self) -> None:
         pass

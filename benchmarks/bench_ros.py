@@ -1,0 +1,136 @@
+"""``hrieval ros`` through a real roscore: frame → JointTrajectory at the driver, and intrusion → stop command.
+
+The cell of the tests (``tests/_ros_cell.py``: a 125 Hz driver node following JointTrajectory, the synthetic
+Azure Kinect at ``--fps`` / ``--mode``, body-tracking markers) and ``hrieval ros`` as its own process, on a
+private roscore.
+
+1. frame → trajectory: a goal on ``huro_move_robot_metric`` is sent right after frame k is published; the
+   node updates its scene with the newest frame and plans. Measured: frame k published → the goal's
+   JointTrajectory received by the driver node (includes perception, planning, metrics, time
+   parameterisation, validation and two ROS hops; if the node used frame k+1 the figure is an overestimate).
+2. intrusion → stop: while a goal's move executes, the person's hand appears (from one frame to the next) on
+   the rest of its path. Measured: the first frame showing it published → the stop command received.
+
+Beside it, the in-process figure of ``hrieval live`` (``LiveSummary.frame_to_plan_ms_p50``: frame taken →
+evaluated, validated plan, no ROS). Run: python benchmarks/bench_ros.py [--trials 12] [--fps 30]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+GOALS = ((0.25, 0.0, 0.40), (0.20, -0.20, 0.35))
+FACING_XYZW = (0.0, 0.7071068, 0.0, 0.7071068)
+
+
+def wait_until(cond, timeout_s: float):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        v = cond()
+        if v:
+            return v
+        time.sleep(0.002)
+    return None
+
+
+def pct(xs: list[float]) -> str:
+    if not xs:
+        return "n/a"
+    a = np.asarray(xs) * 1e3
+    return f"p50 {np.percentile(a, 50):6.1f} ms  p95 {np.percentile(a, 95):6.1f} ms  (n={len(a)})"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--trials", type=int, default=12)
+    ap.add_argument("--fps", type=float, default=30.0)
+    ap.add_argument("--mode", default="NFOV_UNBINNED")
+    ap.add_argument("--no-in-process", action="store_true")
+    args = ap.parse_args()
+
+    from geometry_msgs.msg import PoseStamped
+
+    from _ros_cell import Cell, Roscore
+
+    tmp = Path(tempfile.mkdtemp(prefix="bench_ros_"))
+    with Roscore(tmp / "home") as core:
+        for k in ("ROS_MASTER_URI", "ROS_IP", "ROS_HOME", "ROS_LOG_DIR"):
+            os.environ[k] = core.env[k]
+        cell = Cell(fps=args.fps, mode=args.mode)
+        # The person holds still (no reaching in the way of the measurement): the loop's own task waits.
+        with open(tmp / "node.log", "w") as out:
+            node = subprocess.Popen(
+                [sys.executable, "-m", "hrieval.cli", "ros", "--db", str(tmp / "ros.db"), "--wait-for-app",
+                 "--time-limit", "0.5"],
+                env=dict(os.environ), stdout=out, stderr=subprocess.STDOUT,
+            )  # fmt: skip
+        rospy = cell.rospy
+        pub = rospy.Publisher("huro_move_robot_metric", PoseStamped, queue_size=5)
+        frame_to_cmd: list[float] = []
+        intrusion_to_stop: list[float] = []
+        try:
+            from std_msgs.msg import String
+
+            ready: list[str] = []
+            rospy.Subscriber("/hrieval/loop_state", String, lambda m: ready.append(m.data))
+            if not wait_until(lambda: any("waiting for the app" in s for s in ready), 180):
+                raise SystemExit("the node did not come up: " + (tmp / "node.log").read_text()[-2000:])
+            for trial in range(args.trials):
+                wait_until(lambda: not cell.moving(), 10)
+                time.sleep(0.3)
+                tcp = cell.phone_position()
+                goal = max(GOALS, key=lambda g: float(np.linalg.norm(np.asarray(g) - tcp)))
+                n_frames, n_cmds = len(cell.frames), len(cell.commands)
+                wait_until(lambda n=n_frames: len(cell.frames) > n, 2)
+                t_frame = cell.frames[-1][0]
+                msg = PoseStamped()
+                msg.header.frame_id = "base_link"
+                msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = goal
+                o = msg.pose.orientation
+                o.x, o.y, o.z, o.w = FACING_XYZW
+                pub.publish(msg)
+                got = wait_until(lambda n=n_cmds: len(cell.commands) > n and cell.commands[n], 10)
+                if not got:
+                    continue
+                frame_to_cmd.append(got[0] - t_frame)
+                if trial % 2 == 0:  # every other move: the hand steps into it
+                    q = np.array([p.positions for p in got[1].points])
+                    if len(q) < 40:
+                        continue
+                    t_in = cell.scene_time()
+                    cell.operator.intrude(t_in, cell.tcp(q[int(0.85 * (len(q) - 1))]), duration_s=0.001)
+                    fr = wait_until(lambda t=t_in: next((f for f in list(cell.frames) if f[1] >= t), None), 2)
+                    stop = wait_until(lambda n=n_cmds: len(cell.commands) > n + 1 and cell.commands[n + 1], 5)
+                    if fr and stop and len(stop[1].points) > 1:
+                        intrusion_to_stop.append(stop[0] - fr[0])
+                    cell.operator.release(cell.scene_time())
+                    time.sleep(1.2)
+        finally:
+            node.send_signal(signal.SIGTERM)
+            node.wait(60)
+            cell.close()
+    with open("/proc/loadavg") as f:
+        load = f.read().split()[:3]
+    print(f"hrieval ros through roscore, depth {args.mode} at {args.fps:g} Hz, load {' '.join(load)}")
+    print(f"  frame published -> JointTrajectory at the driver: {pct(frame_to_cmd)}")
+    print(f"  intrusion frame -> stop command at the driver:    {pct(intrusion_to_stop)}")
+    if not args.no_in_process:
+        from hrieval.live.session import run_live
+
+        s = run_live("E1", "RRTConnect", input="depth", iterations=8, db_path=None)
+        print(f"  in process (hrieval live, no ROS): frame -> plan p50 {s.frame_to_plan_ms_p50:.1f} ms")
+
+
+if __name__ == "__main__":
+    main()
