@@ -59,6 +59,9 @@ def main() -> None:
     ap.add_argument("--no-in-process", action="store_true")
     args = ap.parse_args()
 
+    from hrieval.ros import import_rospy
+
+    import_rospy()  # Debian's ROS 1 packages on sys.path
     from geometry_msgs.msg import PoseStamped
 
     from _ros_cell import Cell, Roscore

@@ -76,6 +76,7 @@ def test_halt_records_the_move_as_stopped_and_replans_its_target():
     q = loop.driver.state().q.copy()
     rec = loop.halt("joint states are stale")
     assert rec.sequence == seq and rec.outcome == "stopped" and rec.safety.stops == 1
+    assert rec.reason.endswith("halted: joint states are stale")
     assert loop.state == "idle" and loop._exec is None
     assert np.array_equal(loop.driver.state().q, q)  # held where it was
     stops = [e for e in events if e.kind == "stop"]
