@@ -109,13 +109,21 @@ def main() -> None:
                 frame_to_cmd.append(got[0] - t_frame)
                 if trial % 2 == 0:  # every other move: the hand steps into it
                     q = np.array([p.positions for p in got[1].points])
-                    if len(q) < 40:
+                    if len(q) < 60:  # a move of 0.5 s at least: the hand lands well before its end
                         continue
                     t_in = cell.scene_time()
-                    cell.operator.intrude(t_in, cell.tcp(q[int(0.85 * (len(q) - 1))]), duration_s=0.001)
+                    cell.operator.intrude(t_in, cell.tcp(q[int(0.9 * (len(q) - 1))]), duration_s=0.001)
                     fr = wait_until(lambda t=t_in: next((f for f in list(cell.frames) if f[1] >= t), None), 2)
-                    stop = wait_until(lambda n=n_cmds: len(cell.commands) > n + 1 and cell.commands[n + 1], 5)
-                    if fr and stop and len(stop[1].points) > 1:
+
+                    def along_path(n=n_cmds, q=q):  # the loop's stop: starts at a sample of the move
+                        for c in list(cell.commands)[n + 1 :]:
+                            first = np.array(c[1].points[0].positions)
+                            if len(c[1].points) > 1 and np.min(np.max(np.abs(q - first), axis=1)) < 1e-6:
+                                return c
+                        return None
+
+                    stop = wait_until(along_path, 5)
+                    if fr and stop:
                         intrusion_to_stop.append(stop[0] - fr[0])
                     cell.operator.release(cell.scene_time())
                     time.sleep(1.2)
