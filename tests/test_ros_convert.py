@@ -3,6 +3,7 @@ remaps, the stop rules (message objects are plain namespaces with the fields of 
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from types import SimpleNamespace as Msg
@@ -149,3 +150,16 @@ def test_the_stop_rules_name_what_is_stale_or_diverging(monkeypatch):
     driver.stop(1.0)
     assert dog.check(now) is None
     assert Watchdog(lax, scene, person, driver, needs_frames=False).check(now + 0.25) is None
+
+
+def test_without_rospy_the_command_exits_2_saying_what_to_install(tmp_path):
+    db = str(tmp_path / "x.db")
+    code = (
+        "import hrieval.ros as r; r.DEBIAN_DIST_PACKAGES = '/nonexistent'; "
+        f"from hrieval.cli import main; raise SystemExit(main(['ros', '--db', {db!r}]))"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "HRIEVAL_ROS_PYTHONPATH"}
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env)
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.count("\n") == 1 and "apt-get install ros-core python3-rospy" in r.stderr
+    assert not (tmp_path / "x.db").exists()  # nothing stored
