@@ -145,6 +145,8 @@ def test_the_stop_rules_name_what_is_stale_or_diverging(monkeypatch):
     assert "diverge from the commanded trajectory by 0.400 rad" in dog.check(now)
     drv.put(["a", "b"], [5.0, 2.0], stamp_s=99.0)  # older than every command: nothing to compare with
     assert drv.divergence() == 0.0
+    drv.put(["a", "b"], [5.0, 2.0], stamp_s=100.5)  # newer than the last command (the loop was busy)
+    assert drv.divergence() == 0.0
     drv.put(["a", "b"], [0.3, 2.0], stamp_s=100.081)
     driver = drv
     driver.stop(1.0)

@@ -276,8 +276,11 @@ def test_silencing_the_camera_stops_the_robot(session):
         assert hold[0] - t_last < MAX_FRAME_AGE_S + 0.5  # the frame-age rule, checked every control period
         q_hold = np.array(hold[1].points[0].positions)
         assert np.allclose(q_hold, cell.joints(), atol=0.02)  # hold where the robot is
-        ev = wait_until(lambda: [e for e in s.safety if e["kind"] == "stop"], timeout_s=5, what="the event")
-        assert "no depth frame" in ev[-1]["reason"]
+        wait_until(
+            lambda: [e for e in s.safety if e["kind"] == "stop" and "no depth frame" in e["reason"]],
+            timeout_s=5,
+            what="the safety event",
+        )
         wait_until(lambda: any("safety stop" in w for w in s.warnings), timeout_s=5, what="the /rosout warning")
         n = len(cell.commands)
         time.sleep(1.0)

@@ -323,7 +323,7 @@ class RosNode:
                 if self._goal is not None and loop.state in ("waiting", "idle", "clearing", "done"):
                     pos, quat, extra = self._goal
                     self._goal = None
-                    loop.handle_goal(pos, quat, should_stop=self._must_stop, on_tick=self._tick, extra=extra)
+                    loop.handle_goal(pos, quat, should_stop=self._halt.is_set, on_tick=self._goal_tick, extra=extra)
                 elif self._steppable():
                     loop.step()
                 else:
@@ -336,8 +336,13 @@ class RosNode:
         finally:
             self._shutdown()
 
-    def _must_stop(self) -> bool:
-        return self._halt.is_set() or self.watchdog.check() is not None
+    def _goal_tick(self) -> None:
+        """Every control period of a goal's move: the stop rules hold the robot at once (the loop's
+        :meth:`~hrieval.live.loop.LiveLoop.halt` ends the move), then publish."""
+        reason = self.watchdog.check()
+        if reason is not None:
+            self._safety_stop(reason)
+        self._tick()
 
     def _steppable(self) -> bool:
         state = self.loop.state

@@ -215,11 +215,13 @@ class TopicDriver:
     def divergence(self) -> float:
         """Largest |measured − commanded| joint difference, rad, against the best of the samples commanded for
         the measurement's time or up to ``lag_s`` before it (0 when nothing is commanded, or the measurement
-        is older than every command)."""
+        is older than every command or newer than the last one)."""
         with self._lock:
             if not self._commanded or self._q is None or self._stamp < self._commanded[0][0] - self.period_s:
                 return 0.0
             due = np.array([t for t, _ in self._commanded])
+            if self._stamp > due[-1] + self.period_s:
+                return 0.0  # the loop has not commanded that far yet (it was busy): nothing to compare with
             near = int(np.argmin(np.abs(due - self._stamp)))
             window = [k for k in range(len(due)) if self._stamp - self.lag_s <= due[k] <= self._stamp]
             return float(min(np.max(np.abs(self._q - self._commanded[k][1])) for k in [near, *window]))
