@@ -282,6 +282,26 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_recommend(args: argparse.Namespace) -> int:
+    import json
+
+    from hrieval.report.recommend import format_recommendation, recommend
+
+    rec = recommend(
+        args.db,
+        objective=args.objective,
+        weights=args.weights,
+        requirements=args.require or (),
+        experiments=args.experiment or None,
+        campaign=args.campaign,
+        resamples=args.resamples,
+        seed=args.seed,
+        alpha=args.alpha,
+    )
+    print(json.dumps(rec.to_dict(), indent=1) if args.json else format_recommendation(rec))
+    return 0
+
+
 def _cmd_migrate(args: argparse.Namespace) -> int:
     from hrieval.store import open_store
 
@@ -511,6 +531,38 @@ def build_parser() -> argparse.ArgumentParser:
     report.add_argument("--out", default="report", help="folder for index.html and the figures")
     report.add_argument("--campaign", default=None, help="campaign id or name (default: the last one)")
     report.set_defaults(func=_cmd_report)
+
+    rec = command(
+        "recommend",
+        "rank the planner configs of every stored scene: score, how often each is first over bootstrap resamples, "
+        "success rate with its 95 % Wilson interval, Holm-corrected ties, one line of advice (docs/decisions.md)",
+    )
+    rec.add_argument("db", nargs="?", default="hrieval.db", help="SQLite result file")
+    rec.add_argument("--experiment", "-e", action="append", help="only these experiments (repeatable)")
+    rec.add_argument("--campaign", default=None, help="campaign id or name (default: every static campaign)")
+    rec.add_argument(
+        "--objective",
+        default="tpix",
+        choices=("tpix", "time", "length", "clearance", "person-clearance", "smoothness"),
+        help="what 'best' means: TPIx of the four paper metrics, or one metric (lower time/length/smoothness, "
+        "higher clearance)",
+    )
+    rec.add_argument(
+        "--weights", default=None, help="weighted TPIx instead of --objective, e.g. time=2,clearance=1 (stored names)"
+    )
+    rec.add_argument(
+        "--require",
+        nargs="+",
+        action="extend",
+        metavar="NAME>=X",
+        help="constraints, e.g. success>=0.99 clearance_min>=0.05 (success: rate 0-1; metrics: mean over solved "
+        "runs, in s / rad / m)",
+    )
+    rec.add_argument("--resamples", type=int, default=2000, help="bootstrap resamples over the runs")
+    rec.add_argument("--seed", type=int, default=0, help="seed of the bootstrap")
+    rec.add_argument("--alpha", type=float, default=0.05, help="significance level after Holm correction")
+    rec.add_argument("--json", action="store_true", help="the recommendation as JSON (times in s), no table")
+    rec.set_defaults(func=_cmd_recommend)
 
     migrate = command("migrate", "migrate a result database to this hrieval's schema (lossless)")
     migrate.add_argument("db", nargs="?", default="hrieval.db", help="SQLite result file, changed in place")

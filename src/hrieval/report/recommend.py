@@ -1,0 +1,601 @@
+"""Which planner config for this scene, and how sure are we: a ranking with its bootstrap uncertainty.
+
+For each scene (a campaign's experiment) and each planner config (a planner label) the solved runs give
+per-run metric values ``x_{im}``. An **objective** is a set of metric weights ``w_m`` (``tpix`` = the paper's
+four metrics, weight 1 each; ``time`` = planning time alone; ``--weights time=2,clearance=1`` = any mix).
+A config's **score** is the weighted TPIx (paper Eq. 5 with weights):
+
+.. math::
+
+    S_c = \\frac{\\sum_m w_m \\big((1 - p_m) V_{cm} + p_m (1 - V_{cm})\\big)}{\\sum_m w_m},
+    \\qquad V_{cm} = \\bar x_{cm} / \\max_{c'} \\bar x_{c'm}
+
+with polarity ``p_m = 1`` when lower is better (times, lengths, smoothness) and 0 when higher is better
+(every metric whose name holds ``clearance``, ``separation`` or ``margin``). Higher S is better; with equal
+weights on the four metrics S is TPIx. The score is linear in the means, so a run's own score
+``s_{ic}`` (the same formula with ``x_{im}`` for ``\\bar x_{cm}``, the normaliser kept) averages to ``S_c``:
+the significance tests compare these per-run scores.
+
+- **Constraints** (``success>=0.99``, ``clearance_min>=0.05``) remove configs before ranking: ``success``
+  is the success rate (solved / runs), ``success_low`` its Wilson lower bound, any other name a metric's
+  mean over the solved runs.
+- **Rank uncertainty:** the solved runs are resampled with replacement within each query (a stratified
+  bootstrap, ``resamples`` times, seeded), the scores recomputed (normaliser included) and the configs ranked;
+  ``first`` is the fraction of resamples in which a config ranks first, ``rank_low``/``rank_high`` the 2.5 and
+  97.5 % quantiles of its rank. Vectorised: the resamples of a config and query are a (B, n) array of
+  multinomial counts, their means one matrix product.
+- **Significance:** two-sided Mann–Whitney U on the per-run scores of every pair, Cliff's δ as effect size,
+  p-values Holm-adjusted over the pairs of the scene (:mod:`hrieval.report.analysis`); a pair with adjusted
+  p ≥ ``alpha`` is *not distinguishable*.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections import defaultdict
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from itertools import combinations
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from hrieval.errors import HrievalError, StoreError
+from hrieval.metrics import SuccessRate, compare, success_rate
+from hrieval.report.analysis import _holm
+from hrieval.store.db import open_store
+
+Objective = Literal["tpix", "time", "length", "clearance", "person-clearance", "smoothness"]
+OBJECTIVES: tuple[str, ...] = ("tpix", "time", "length", "clearance", "person-clearance", "smoothness")
+#: Person-clearance metric names, preferred first; ``person-clearance`` maps to the first one stored.
+PERSON_METRICS = ("person_clearance_min", "person_clearance", "person_clearance_mean", "min_separation")
+_HIGHER_IS_BETTER = ("clearance", "separation", "margin")
+_OPS = {">=": np.greater_equal, "<=": np.less_equal, ">": np.greater, "<": np.less}
+_REQ = re.compile(r"^\s*([A-Za-z_][\w-]*)\s*(>=|<=|>|<)\s*([-+0-9.eE]+)\s*$")
+_NO_METRIC = {"solved", "correct", "roadmap_fresh", "waypoints"}
+
+
+class RecommendError(HrievalError):
+    """An objective, weight or requirement names no stored metric, or is malformed."""
+
+
+@dataclass(frozen=True)
+class Requirement:
+    """One constraint ``name op value``, e.g. ``success >= 0.99``."""
+
+    name: str
+    """``success`` (rate), ``success_low`` (Wilson lower bound) or a metric name (its mean over solved runs)."""
+    op: str
+    """``>=``, ``<=``, ``>`` or ``<``."""
+    value: float
+
+    def __str__(self) -> str:
+        return f"{self.name}{self.op}{self.value:g}"
+
+
+@dataclass(frozen=True)
+class Standing:
+    """One planner config on one scene."""
+
+    config: str
+    """Planner label (e.g. ``RRTConnect`` or ``RRTConnect[range=0.1]``)."""
+    rank: int
+    """1 = best score on the measured runs; 0 for an excluded config."""
+    score: float
+    """Weighted TPIx S on the measured runs, in [0, 1], higher is better (NaN when excluded)."""
+    first: float
+    """Fraction of bootstrap resamples in which this config ranks first (0 when excluded)."""
+    rank_low: float
+    """2.5 % quantile of the bootstrap rank."""
+    rank_high: float
+    """97.5 % quantile of the bootstrap rank."""
+    success: SuccessRate
+    """Solved / runs with its 95 % Wilson interval."""
+    means: Mapping[str, float]
+    """Objective metric -> mean over the solved runs (s, rad, m as stored)."""
+    excluded: str = ""
+    """Why the config is not ranked (a failed requirement, no solved run); empty when ranked."""
+
+
+@dataclass(frozen=True)
+class PairDifference:
+    a: str
+    b: str
+    p_holm: float
+    """Holm-adjusted two-sided Mann–Whitney p-value of the per-run scores."""
+    cliffs_delta: float
+    """Cliff's δ of a's per-run scores over b's (> 0: a scores higher)."""
+    significant: bool
+
+
+@dataclass(frozen=True)
+class SceneRecommendation:
+    campaign: str
+    experiment: str
+    posture: str
+    standings: tuple[Standing, ...]
+    """Ranked configs first (best first), then the excluded ones."""
+    pairs: tuple[PairDifference, ...]
+    advice: str
+
+    @property
+    def best(self) -> Standing | None:
+        return self.standings[0] if self.standings and not self.standings[0].excluded else None
+
+
+@dataclass(frozen=True)
+class Recommendation:
+    db_path: Path
+    objective: str
+    weights: Mapping[str, float]
+    """Stored metric name -> weight (the resolved objective)."""
+    polarity: Mapping[str, int]
+    """Stored metric name -> 1 (lower is better) or 0 (higher is better)."""
+    requirements: tuple[Requirement, ...]
+    resamples: int
+    seed: int
+    alpha: float
+    scenes: tuple[SceneRecommendation, ...]
+    metrics_available: tuple[str, ...]
+
+    def to_dict(self) -> dict:
+        def num(x: float) -> float | None:
+            return None if not math.isfinite(x) else round(float(x), 6)
+
+        return {
+            "db": str(self.db_path),
+            "objective": self.objective,
+            "weights": dict(self.weights),
+            "requirements": [str(r) for r in self.requirements],
+            "resamples": self.resamples,
+            "seed": self.seed,
+            "alpha": self.alpha,
+            "scenes": [
+                {
+                    "campaign": s.campaign,
+                    "experiment": s.experiment,
+                    "advice": s.advice,
+                    "ranking": [
+                        {
+                            "config": t.config,
+                            "rank": t.rank,
+                            "score": num(t.score),
+                            "first": num(t.first),
+                            "rank_interval": [num(t.rank_low), num(t.rank_high)],
+                            "success": {
+                                "rate": num(t.success.rate),
+                                "low": num(t.success.low),
+                                "high": num(t.success.high),
+                                "n": t.success.n,
+                            },
+                            "means": {k: num(v) for k, v in t.means.items()},
+                            "excluded": t.excluded,
+                        }
+                        for t in s.standings
+                    ],
+                    "pairs": [
+                        {
+                            "a": p.a,
+                            "b": p.b,
+                            "p_holm": num(p.p_holm),
+                            "cliffs_delta": num(p.cliffs_delta),
+                            "significant": p.significant,
+                        }
+                        for p in s.pairs
+                    ],
+                }
+                for s in self.scenes
+            ],
+        }
+
+
+def polarity_of(metric: str) -> int:
+    """1 when lower is better, 0 when higher is better (names with clearance / separation / margin)."""
+    return 0 if any(word in metric for word in _HIGHER_IS_BETTER) else 1
+
+
+def parse_weights(text: str | Mapping[str, float] | None) -> dict[str, float]:
+    """``"time=2,clearance=1"`` -> ``{"time": 2.0, "clearance": 1.0}`` (weights > 0)."""
+    if text is None:
+        return {}
+    if isinstance(text, Mapping):
+        items = list(text.items())
+    else:
+        items = []
+        for part in (p for p in text.split(",") if p.strip()):
+            name, sep, value = part.partition("=")
+            if not sep:
+                raise RecommendError(f"weight {part!r}: expected NAME=NUMBER, e.g. time=2,clearance=1")
+            items.append((name.strip(), value.strip()))
+    out = {}
+    for name, value in items:
+        try:
+            w = float(value)
+        except ValueError:
+            raise RecommendError(f"weight of {name!r} is {value!r}; expected a number > 0") from None
+        if not (math.isfinite(w) and w > 0):
+            raise RecommendError(f"weight of {name!r} is {value!r}; expected a number > 0")
+        out[name] = w
+    if not out:
+        raise RecommendError("no weights given; expected NAME=NUMBER[,NAME=NUMBER...], e.g. time=2,clearance=1")
+    return out
+
+
+def parse_requirements(items: Sequence[str] | None) -> tuple[Requirement, ...]:
+    """``["success>=0.99", "clearance_min>=0.05"]`` -> requirements (each item may hold several, space-separated)."""
+    out = []
+    for item in items or ():
+        for part in item.split():
+            m = _REQ.match(part)
+            if m is None:
+                raise RecommendError(
+                    f"requirement {part!r}: expected NAME OP NUMBER with OP one of >=, <=, >, <, e.g. success>=0.99"
+                )
+            try:
+                value = float(m.group(3))
+            except ValueError:
+                raise RecommendError(f"requirement {part!r}: {m.group(3)!r} is not a number") from None
+            out.append(Requirement(m.group(1).replace("-", "_"), m.group(2), value))
+    return tuple(out)
+
+
+def _resolve(name: str, available: Sequence[str]) -> str:
+    """A metric name as stored for an objective/weight/requirement name (``person-clearance`` included)."""
+    listing = ", ".join(sorted(available))
+    if name in ("person-clearance", "person_clearance") and name not in available:
+        for candidate in PERSON_METRICS:
+            if candidate in available:
+                return candidate
+        person = sorted(m for m in available if m.startswith("person"))
+        if person:
+            return person[0]
+        raise RecommendError(
+            f"objective person-clearance: no person-clearance metric is stored (looked for "
+            f"{', '.join(PERSON_METRICS)}); available metrics: {listing}"
+        )
+    if name not in available:
+        raise RecommendError(f"unknown metric {name!r}; available metrics: {listing}")
+    return name
+
+
+def objective_weights(
+    objective: str, weights: Mapping[str, float] | None, available: Sequence[str]
+) -> dict[str, float]:
+    """Stored metric -> weight for an objective name, or for explicit ``weights`` (which take precedence)."""
+    if weights:
+        return {_resolve(k, available): float(v) for k, v in weights.items()}
+    if objective not in OBJECTIVES:
+        raise RecommendError(f"unknown objective {objective!r}; valid objectives: {', '.join(OBJECTIVES)}")
+    if objective == "tpix":
+        return {_resolve(m, available): 1.0 for m in ("time", "length", "clearance", "smoothness")}
+    return {_resolve(objective, available): 1.0}
+
+
+@dataclass(frozen=True)
+class _Config:
+    label: str
+    runs: int
+    solved: int
+    values: np.ndarray
+    """(n_solved, M) objective metrics of the solved runs with every objective metric defined."""
+    groups: tuple[np.ndarray, ...]
+    """Row indices of ``values`` per query (the bootstrap strata)."""
+    all_means: dict[str, float]
+    """Every stored metric's mean over the solved runs (for requirements)."""
+
+
+def _scores(means: np.ndarray, w: np.ndarray, p: np.ndarray, top: np.ndarray | None = None) -> np.ndarray:
+    """Weighted TPIx of (..., C, M) means; normaliser = the max over configs (axis -2) unless ``top`` given."""
+    if top is None:
+        top = means.max(axis=-2, keepdims=True)
+    v = np.divide(means, top, out=np.zeros_like(means), where=top > 0)
+    return ((1 - p) * v + p * (1 - v)) @ w / w.sum()
+
+
+def _bootstrap(configs: list[_Config], w, p, resamples: int, rng: np.random.Generator) -> np.ndarray:
+    """(B, C) ranks (1 = best) over resamples."""
+    means = np.empty((resamples, len(configs), w.size))
+    for c, cfg in enumerate(configs):
+        total = np.zeros((resamples, w.size))
+        for rows in cfg.groups:
+            # a resample of n rows = multinomial counts over them; its sum is counts @ values (one matmul)
+            counts = rng.multinomial(rows.size, np.full(rows.size, 1.0 / rows.size), size=resamples)
+            total += counts @ cfg.values[rows]
+        means[:, c, :] = total / cfg.values.shape[0]
+    scores = _scores(means, w, p)
+    order = np.argsort(-scores, axis=1, kind="stable")
+    ranks = np.empty_like(order)
+    np.put_along_axis(ranks, order, np.arange(1, len(configs) + 1)[None, :].repeat(resamples, 0), axis=1)
+    return ranks
+
+
+def _check(req: Requirement, cfg: _Config, sr: SuccessRate) -> str:
+    if req.name == "success":
+        value = sr.rate
+    elif req.name == "success_low":
+        value = sr.low
+    else:
+        value = cfg.all_means.get(req.name, math.nan)
+    if not math.isfinite(value) or not bool(_OPS[req.op](value, req.value)):
+        return f"{req.name} {value:.4g} fails {req}"
+    return ""
+
+
+def _fmt_pct(x: float) -> str:
+    return f"{100 * x:.0f} %"
+
+
+def _advice(label: str, ranked: list[Standing], pairs: list[PairDifference], excluded: list[Standing]) -> str:
+    if not ranked:
+        why = "; ".join(f"{s.config}: {s.excluded}" for s in excluded)
+        return f"no config meets the requirements ({why})" if why else "no config has a solved run"
+    best = ranked[0]
+    text = f"{best.config}: best {label} in {_fmt_pct(best.first)} of resamples"
+    ties = [q for q in pairs if not q.significant]
+    with_best = [q.b if q.a == best.config else q.a for q in ties if best.config in (q.a, q.b)]
+    if with_best:
+        text += f", not distinguishable from {' and '.join(with_best)}"
+    others = [f"{q.a} and {q.b}" for q in ties if best.config not in (q.a, q.b)]
+    if others:
+        text += "; " + ", ".join(others) + " not distinguishable"
+    if excluded:
+        text += "; excluded: " + ", ".join(s.config for s in excluded)
+    return text
+
+
+def _scene(
+    campaign: str,
+    experiment: str,
+    posture: str,
+    configs: list[_Config],
+    metrics: list[str],
+    *,
+    label: str,
+    polarity: np.ndarray,
+    weights: np.ndarray,
+    requirements: Sequence[Requirement],
+    resamples: int,
+    rng: np.random.Generator,
+    alpha: float,
+) -> SceneRecommendation:
+    excluded: list[Standing] = []
+    eligible: list[_Config] = []
+    for cfg in configs:
+        sr = success_rate(cfg.solved, cfg.runs)
+        why = "no solved run with every objective metric" if cfg.values.shape[0] == 0 else ""
+        for req in requirements:
+            why = why or _check(req, cfg, sr)
+        means = {m: float(cfg.values[:, j].mean()) if cfg.values.size else math.nan for j, m in enumerate(metrics)}
+        if why:
+            excluded.append(Standing(cfg.label, 0, math.nan, 0.0, math.nan, math.nan, sr, means, why))
+        else:
+            eligible.append(cfg)
+    ranked: list[Standing] = []
+    pairs: list[PairDifference] = []
+    if eligible:
+        point = np.stack([c.values.mean(axis=0) for c in eligible])
+        top = point.max(axis=0, keepdims=True)
+        score = _scores(point, weights, polarity)
+        ranks = _bootstrap(eligible, weights, polarity, resamples, rng)
+        per_run = {c.label: _scores(c.values, weights, polarity, top) for c in eligible}
+        tests = [(a.label, b.label, compare(per_run[a.label], per_run[b.label])) for a, b in combinations(eligible, 2)]
+        adjusted = _holm([t.p_value for _, _, t in tests]) if tests else []
+        pairs = [
+            PairDifference(a, b, p, t.cliffs_delta, p < alpha) for (a, b, t), p in zip(tests, adjusted, strict=True)
+        ]
+        order = sorted(range(len(eligible)), key=lambda i: -score[i])
+        for r, i in enumerate(order, start=1):
+            cfg = eligible[i]
+            lo, hi = np.percentile(ranks[:, i], [2.5, 97.5])
+            ranked.append(
+                Standing(
+                    cfg.label,
+                    r,
+                    float(score[i]),
+                    float(np.mean(ranks[:, i] == 1)),
+                    float(lo),
+                    float(hi),
+                    success_rate(cfg.solved, cfg.runs),
+                    {m: float(point[i, j]) for j, m in enumerate(metrics)},
+                )
+            )
+    return SceneRecommendation(
+        campaign, experiment, posture, tuple(ranked + excluded), tuple(pairs), _advice(label, ranked, pairs, excluded)
+    )
+
+
+def _load(store, campaign_id: int) -> tuple[dict[str, dict[str, list[tuple[dict, dict]]]], set[str]]:
+    """experiment -> planner -> [(run row, metric -> value)]; and every stored metric name."""
+    rows = store.run_rows(campaign_id)
+    values: dict[int, dict[str, float]] = defaultdict(dict)
+    for _c, _e, _q, _s, _p, metric, value, run_id in store.metrics_long(campaign_id):
+        values[run_id][metric] = math.nan if value is None else float(value)
+    names: set[str] = set()
+    out: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
+    for r in rows:
+        v = values.get(r["id"], {})
+        if r["solved"]:
+            names.update(k for k in v if k not in _NO_METRIC)
+        out[r["experiment"]][r["planner"]].append((r, v))
+    return out, names
+
+
+def recommend(
+    db_path: str | Path,
+    *,
+    objective: str = "tpix",
+    weights: Mapping[str, float] | str | None = None,
+    requirements: Sequence[str] | Sequence[Requirement] = (),
+    experiments: Sequence[str] | None = None,
+    campaign: int | str | None = None,
+    resamples: int = 2000,
+    seed: int = 0,
+    alpha: float = 0.05,
+) -> Recommendation:
+    """Rank the planner configs of every scene (campaign × experiment) of a result database.
+
+    Args:
+        db_path: result database.
+        objective: one of :data:`OBJECTIVES` (ignored when ``weights`` are given).
+        weights: metric -> weight > 0, or ``"time=2,clearance=1"``; the objective becomes this mix.
+        requirements: constraints, ``"success>=0.99"`` strings or :class:`Requirement`.
+        experiments: only these experiment names (default all).
+        campaign: only this campaign (id, name or hash; default: every static campaign of the file).
+        resamples: bootstrap resamples B.
+        seed: seed of the bootstrap.
+        alpha: significance level of the Holm-adjusted pairwise tests.
+    """
+    if resamples < 10:
+        raise RecommendError(f"resamples is {resamples}; expected >= 10 (default 2000)")
+    if not 0 < alpha < 1:
+        raise RecommendError(f"alpha is {alpha}; expected a level in (0, 1), e.g. 0.05")
+    parsed_w = parse_weights(weights) if weights is not None else {}
+    reqs = tuple(r for r in requirements if isinstance(r, Requirement)) + parse_requirements(
+        [r for r in requirements if isinstance(r, str)]
+    )
+    path = Path(db_path)
+    if not path.exists():
+        raise StoreError(f"no result database {path}; run a campaign first (hrieval bench --db {path})")
+    rng = np.random.default_rng(seed)
+    with open_store(path, readonly=True) as store:
+        infos = (
+            [store.campaign(campaign)] if campaign is not None else [c for c in store.campaigns() if c.kind == "static"]
+        )
+        loaded = []
+        available: set[str] = set()
+        for info in infos:
+            data, names = _load(store, info.id)
+            available |= names
+            loaded.append((info, store.experiments(info.id), data))
+    if not available:
+        raise StoreError(f"{path} holds no solved static run to recommend from; run a campaign first (hrieval bench)")
+    avail = sorted(available)
+    w_map = objective_weights(objective, parsed_w, avail)
+    for req in reqs:
+        if req.name not in ("success", "success_low"):
+            req_name = _resolve(req.name, avail)
+            if req_name != req.name:
+                reqs = tuple(Requirement(req_name, q.op, q.value) if q is req else q for q in reqs)
+    metrics = list(w_map)
+    w = np.array([w_map[m] for m in metrics], dtype=np.float64)
+    pol = np.array([polarity_of(m) for m in metrics], dtype=np.float64)
+    label = "score" if parsed_w else ("TPIx" if objective == "tpix" else objective)
+    wanted = set(experiments) if experiments else None
+    scenes = []
+    seen_exps: set[str] = set()
+    for info, exps, data in loaded:
+        seen_exps.update(e.name for e in exps)
+        for e in exps:
+            if (wanted is not None and e.name not in wanted) or e.name not in data:
+                continue
+            configs = []
+            for planner, runs in data[e.name].items():
+                solved = [(r, v) for r, v in runs if r["solved"]]
+                keep = [(r, v) for r, v in solved if all(math.isfinite(v.get(m, math.nan)) for m in metrics)]
+                vals = np.array([[v[m] for m in metrics] for _, v in keep], dtype=np.float64).reshape(-1, len(metrics))
+                by_query: dict[str, list[int]] = defaultdict(list)
+                for i, (r, _) in enumerate(keep):
+                    by_query[r["query"]].append(i)
+                all_means: dict[str, list[float]] = defaultdict(list)
+                for _, v in solved:
+                    for k, x in v.items():
+                        if math.isfinite(x):
+                            all_means[k].append(x)
+                configs.append(
+                    _Config(
+                        planner,
+                        len(runs),
+                        len(solved),
+                        vals,
+                        tuple(np.array(ix, dtype=np.intp) for ix in by_query.values()),
+                        {k: float(np.mean(x)) for k, x in all_means.items()},
+                    )
+                )
+            scenes.append(
+                _scene(
+                    info.name,
+                    e.name,
+                    e.posture,
+                    configs,
+                    metrics,
+                    label=label,
+                    polarity=pol,
+                    weights=w,
+                    requirements=reqs,
+                    resamples=resamples,
+                    rng=rng,
+                    alpha=alpha,
+                )
+            )
+    if wanted is not None and not wanted & seen_exps:
+        raise RecommendError(
+            f"no experiment {', '.join(sorted(wanted))} in {path}; experiments: {', '.join(sorted(seen_exps))}"
+        )
+    return Recommendation(
+        path,
+        "weights" if parsed_w else objective,
+        w_map,
+        {m: polarity_of(m) for m in metrics},
+        reqs,
+        resamples,
+        seed,
+        alpha,
+        tuple(scenes),
+        tuple(avail),
+    )
+
+
+def format_recommendation(rec: Recommendation) -> str:
+    """The plain-text tables ``hrieval recommend`` prints (times in ms, clearances in m)."""
+    lines = [
+        f"objective: {rec.objective} (weights {', '.join(f'{k}={v:g}' for k, v in rec.weights.items())}); "
+        f"{rec.resamples} bootstrap resamples, seed {rec.seed}; Holm-adjusted Mann-Whitney at alpha = {rec.alpha:g}"
+        + (f"; requirements: {' '.join(map(str, rec.requirements))}" if rec.requirements else "")
+    ]
+    for s in rec.scenes:
+        lines += ["", f"{s.campaign} / {s.experiment}" + (f" (posture {s.posture})" if s.posture else "")]
+        heads = ["rank", "config", "score", "first", "rank 95 %", "success [95 % CI]"] + [
+            f"{m} ({_unit(m)})" for m in rec.weights
+        ]
+        table = []
+        for t in s.standings:
+            sr = t.success
+            succ = f"{sr.rate:.2f} [{sr.low:.2f}, {sr.high:.2f}]" if sr.n else "-"
+            if t.excluded:
+                row = ["-", t.config, "-", "-", "-", succ] + [_cell(m, t.means.get(m)) for m in rec.weights]
+            else:
+                row = [
+                    str(t.rank),
+                    t.config,
+                    f"{t.score:.3f}",
+                    _fmt_pct(t.first),
+                    f"{t.rank_low:.0f}-{t.rank_high:.0f}",
+                    succ,
+                ] + [_cell(m, t.means.get(m)) for m in rec.weights]
+            table.append(row)
+        widths = [max(len(h), *(len(r[i]) for r in table)) for i, h in enumerate(heads)]
+        lines.append("  ".join(h.ljust(wd) for h, wd in zip(heads, widths, strict=True)))
+        lines += ["  ".join(c.ljust(wd) for c, wd in zip(r, widths, strict=True)) for r in table]
+        for t in s.standings:
+            if t.excluded:
+                lines.append(f"  excluded {t.config}: {t.excluded}")
+        lines.append(f"advice: {s.advice}")
+    return "\n".join(lines)
+
+
+def _unit(metric: str) -> str:
+    if metric in ("time", "ppt", "it", "st", "pt") or metric.endswith("_time"):
+        return "ms"
+    if "clearance" in metric or "separation" in metric or metric.endswith("_length") or "margin" in metric:
+        return "m"
+    if metric == "length":
+        return "rad"
+    return "-"
+
+
+def _cell(metric: str, value: float | None) -> str:
+    if value is None or not math.isfinite(value):
+        return "-"
+    return f"{value * 1e3:.1f}" if _unit(metric) == "ms" else f"{value:.3f}"
