@@ -182,3 +182,13 @@ def test_cli_recommend_json_and_errors(db, tmp_path):
         [sys.executable, "-m", "hrieval.cli", "recommend", str(tmp_path / "none.db")], capture_output=True, text=True
     )
     assert missing.returncode == 2 and "no result database" in missing.stderr
+
+
+def test_html_report_has_the_recommendation(db, tmp_path):
+    from hrieval.report import write_report
+
+    paths = write_report(db, tmp_path / "report")
+    page = Path(getattr(paths, "html", tmp_path / "report" / "index.html")).read_text(encoding="utf-8")
+    section = page.split("<h2>Recommendation</h2>", 1)[1].split("<h2>", 1)[0]
+    assert section.count("<h3>Experiment") == 2
+    assert "<b>Advice:</b> Best: best TPIx in" in section

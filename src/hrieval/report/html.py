@@ -245,6 +245,42 @@ def _dynamic(files: tuple[Path, ...]) -> str:
     return "".join(parts)
 
 
+def _recommendation(report: CampaignReport) -> str:
+    """The recommend section: TPIx ranking per experiment with its bootstrap uncertainty (docs/decisions.md)."""
+    from hrieval.errors import HrievalError
+    from hrieval.report.recommend import recommend
+
+    try:
+        rec = recommend(report.db_path, campaign=report.campaign.id, resamples=2000, seed=0)
+    except HrievalError as exc:
+        return f"<h2>Recommendation</h2><p class='small'>not available: {_e(exc)}</p>"
+    parts = [
+        "<h2>Recommendation</h2>",
+        "<p class='small'>Configs ranked by TPIx per experiment; <i>first</i> is the share of 2,000 bootstrap "
+        "resamples of the runs (stratified by query, seed 0) in which the config ranks first, <i>rank 95 %</i> the "
+        "2.5–97.5 % range of its rank; pairs not distinguishable after Holm correction are named in the advice "
+        "(<code>hrieval recommend</code>, docs/decisions.md).</p>",
+    ]
+    for scene in rec.scenes:
+        rows = [
+            (
+                t.rank or "-",
+                t.config,
+                "-" if t.excluded else f"{t.score:.3f}",
+                "-" if t.excluded else f"{100 * t.first:.0f} %",
+                "-" if t.excluded else f"{t.rank_low:.0f}–{t.rank_high:.0f}",
+                f"{t.success.rate:.2f} [{t.success.low:.2f}, {t.success.high:.2f}]" if t.success.n else "-",
+            )
+            for t in scene.standings
+        ]
+        parts += [
+            f"<h3>Experiment {_e(scene.experiment)}</h3>",
+            _table(("rank", "config", "TPIx", "first", "rank 95 %", "success [95 % CI]"), rows),
+            f"<p><b>Advice:</b> {_e(scene.advice)}</p>",
+        ]
+    return "".join(parts)
+
+
 def render_html(report: CampaignReport, figures: dict[str, tuple[Path, Path]], dynamic: tuple[Path, ...] = ()) -> str:
     c = report.campaign
     sc = c.scenario
@@ -275,6 +311,7 @@ def render_html(report: CampaignReport, figures: dict[str, tuple[Path, Path]], d
     for result in results:
         title = "Overall (mean of the experiments)" if result.name == OVERALL else f"Experiment {result.name}"
         body += [f"<h3>{_e(title)}</h3>", _table1(result)]
+    body.append(_recommendation(report))
     body += ["<h2>Figures</h2>", _figures(figures), _dynamic(dynamic)]
     body.append("<h2>Statistics per experiment</h2>")
     body.append(
