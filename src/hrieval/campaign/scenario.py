@@ -540,8 +540,10 @@ def _planners(top: _Fields, file: str) -> tuple[PlannerSpec, ...]:
 
     valid = ", ".join(list(PLANNERS) + list(ALIASES))
     out: list[PlannerSpec] = []
-    for i, item in enumerate(top.sequence("planners", f"planner names or {{planner: NAME, ...parameters}}; {valid}")):
-        where = f"planners[{i}]"
+    from hrieval.campaign.sweep import expand_sweeps
+
+    items = top.sequence("planners", f"planner names or {{planner: NAME, ...parameters}}; {valid}")
+    for where, item in expand_sweeps(items, file):  # a swept parameter -> one entry per value (campaign/sweep.py)
         if isinstance(item, str):
             name, label, params = item, None, {}
         elif isinstance(item, Mapping):

@@ -7,6 +7,7 @@ caller's matplotlib backend and global state are untouched. Each figure is saved
 
 from __future__ import annotations
 
+import re
 import zlib
 from collections.abc import Callable
 from pathlib import Path
@@ -30,6 +31,15 @@ FIGURES: dict[str, tuple[str, str]] = {
     "box_time": ("Planning time T", "box plots over the solved runs (log scale); T = ppt + it + st + pt"),
     "box_length": ("Path length", "box plots over the solved runs, joint space (rad)"),
 }
+#: Figures drawn only when the campaign has what they show (name -> title, what it shows).
+OPTIONAL_FIGURES: dict[str, tuple[str, str]] = {
+    "sweep": (
+        "Metrics against the swept planner parameters",
+        "median over the solved runs of each config of a sweep (labels like RRTConnect[range=0.1]), one line per "
+        "experiment",
+    ),
+}
+CAPTIONS: dict[str, tuple[str, str]] = {**FIGURES, **OPTIONAL_FIGURES}
 
 _PALETTE = (
     "#4C72B0",
@@ -230,6 +240,50 @@ def box_length(report: CampaignReport):
     return _boxes(report, "length", METRICS["length"][1], log=False)
 
 
+_SWEEP_LABEL = re.compile(r"^(?P<base>.+)\[(?P<param>\w+)=(?P<value>[-+0-9.eE]+)\]$")
+
+
+def sweep_series(planners: tuple[str, ...]) -> dict[tuple[str, str], list[tuple[float, str]]]:
+    """(base label, parameter) -> [(value, config label)] sorted by value, for sweeps of one parameter with >= 2
+    values (labels as :mod:`hrieval.campaign.sweep` writes them)."""
+    out: dict[tuple[str, str], list[tuple[float, str]]] = {}
+    for label in planners:
+        m = _SWEEP_LABEL.match(label)
+        if m is not None:
+            out.setdefault((m["base"], m["param"]), []).append((float(m["value"]), label))
+    return {k: sorted(v) for k, v in out.items() if len(v) >= 2}
+
+
+def sweep_figure(report: CampaignReport):
+    """One row per swept (planner, parameter), one column per Table 1 metric; None without a sweep."""
+    series = sweep_series(report.planners)
+    if not series:
+        return None
+    fig = _figure(3.0 * len(TPIX_METRICS), 2.6 * len(series))
+    axes = fig.subplots(len(series), len(TPIX_METRICS), squeeze=False)
+    for row, ((base, param), points) in enumerate(series.items()):
+        x = np.array([v for v, _ in points])
+        for col, metric in enumerate(TPIX_METRICS):
+            ax = axes[row][col]
+            for e in report.experiments:
+                y = [
+                    float(np.nanmedian(e.planners[lab].values[metric]))
+                    if lab in e.planners and np.isfinite(e.planners[lab].values[metric]).any()
+                    else np.nan
+                    for _, lab in points
+                ]
+                ax.plot(x, y, marker="o", label=e.name)
+            if x.min() > 0 and x.max() / x.min() >= 10:
+                ax.set_xscale("log")
+            if metric == "time":
+                ax.set_yscale("log")
+            ax.set_xlabel(f"{base} {param}")
+            ax.set_ylabel(METRICS[metric][1])
+            ax.grid(alpha=0.3)
+        axes[row][0].legend(fontsize="small", frameon=False)
+    return fig
+
+
 BUILDERS: dict[str, Callable] = {
     "fig6_clearance": fig6_clearance,
     "fig7_relative": fig7_relative,
@@ -237,6 +291,7 @@ BUILDERS: dict[str, Callable] = {
     "tpix": tpix_figure,
     "box_time": box_time,
     "box_length": box_length,
+    "sweep": sweep_figure,
 }
 
 
@@ -246,6 +301,8 @@ def save_figures(report: CampaignReport, out_dir: Path) -> dict[str, tuple[Path,
     paths = {}
     for name, build in BUILDERS.items():
         fig = build(report)
+        if fig is None:  # a figure that does not apply to this campaign (e.g. no sweep)
+            continue
         png, svg = out_dir / f"{name}.png", out_dir / f"{name}.svg"
         fig.savefig(png, dpi=130, metadata={"Software": None})
         fig.savefig(svg, metadata={"Date": None})

@@ -22,7 +22,7 @@ from hrieval.report.analysis import (
     CampaignReport,
     ExperimentResult,
 )
-from hrieval.report.figures import FIGURES
+from hrieval.report.figures import CAPTIONS
 from hrieval.report.tables import TABLE1_HEADER, TPIX_NOTE, table1_rows
 
 CSS = """
@@ -211,7 +211,7 @@ def _provenance(report: CampaignReport) -> str:
 def _figures(paths: dict[str, tuple[Path, Path]]) -> str:
     parts = []
     for name, (png, svg) in paths.items():
-        title, caption = FIGURES[name]
+        title, caption = CAPTIONS[name]
         data = base64.b64encode(png.read_bytes()).decode("ascii")
         parts.append(
             f"<figure id='{_e(name)}'><img alt='{_e(title)}' src='data:image/png;base64,{data}'>"
