@@ -241,7 +241,7 @@ def parse_requirements(items: Sequence[str] | None) -> tuple[Requirement, ...]:
     return tuple(out)
 
 
-def _resolve(name: str, available: Sequence[str]) -> str:
+def resolve_metric(name: str, available: Sequence[str]) -> str:
     """A metric name as stored for an objective/weight/requirement name (``person-clearance`` included)."""
     listing = ", ".join(sorted(available))
     if name in ("person-clearance", "person_clearance") and name not in available:
@@ -265,12 +265,12 @@ def objective_weights(
 ) -> dict[str, float]:
     """Stored metric -> weight for an objective name, or for explicit ``weights`` (which take precedence)."""
     if weights:
-        return {_resolve(k, available): float(v) for k, v in weights.items()}
+        return {resolve_metric(k, available): float(v) for k, v in weights.items()}
     if objective not in OBJECTIVES:
         raise RecommendError(f"unknown objective {objective!r}; valid objectives: {', '.join(OBJECTIVES)}")
     if objective == "tpix":
-        return {_resolve(m, available): 1.0 for m in ("time", "length", "clearance", "smoothness")}
-    return {_resolve(objective, available): 1.0}
+        return {resolve_metric(m, available): 1.0 for m in ("time", "length", "clearance", "smoothness")}
+    return {resolve_metric(objective, available): 1.0}
 
 
 @dataclass(frozen=True)
@@ -475,7 +475,7 @@ def recommend(
     w_map = objective_weights(objective, parsed_w, avail)
     for req in reqs:
         if req.name not in ("success", "success_low"):
-            req_name = _resolve(req.name, avail)
+            req_name = resolve_metric(req.name, avail)
             if req_name != req.name:
                 reqs = tuple(Requirement(req_name, q.op, q.value) if q is req else q for q in reqs)
     metrics = list(w_map)
