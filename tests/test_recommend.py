@@ -46,20 +46,22 @@ def _record(exp: str, query: str, planner: str, run: int, rng: np.random.Generat
     )
 
 
-def make_db(path: Path, *, runs: int = 25, experiments=("E1", "E2")) -> Path:
+def make_db(
+    path: Path, *, runs: int = 25, experiments=("E1", "E2"), configs=tuple(CONFIGS), name="synthetic", digest="feedbeef"
+) -> Path:
     """One campaign; every experiment × 2 queries × CONFIGS × runs, written through the store API."""
     rng = np.random.default_rng(7)
     with open_store(path) as store:
         cid = store.ensure_campaign(
-            name="synthetic",
-            config_hash="feedbeef",
+            name=name,
+            config_hash=digest,
             scenario={"name": "synthetic"},
             source="test",
             seed=0,
             reuse_roadmap=False,
             runs_requested=runs,
         )
-        pids = {p: store.ensure_planner("RRT", {"planner": "RRT", "label": p}) for p in CONFIGS}
+        pids = {p: store.ensure_planner("RRT", {"planner": "RRT", "label": p}) for p in configs}
         for e in experiments:
             eid = store.ensure_experiment(
                 cid,
@@ -72,7 +74,7 @@ def make_db(path: Path, *, runs: int = 25, experiments=("E1", "E2")) -> Path:
                 provenance={},
             )
             for q in ("M1", "M2"):
-                for p in CONFIGS:
+                for p in configs:
                     for k in range(runs):
                         store.add_run(
                             _record(e, q, p, k, rng),
@@ -192,3 +194,16 @@ def test_html_report_has_the_recommendation(db, tmp_path):
     section = page.split("<h2>Recommendation</h2>", 1)[1].split("<h2>", 1)[0]
     assert section.count("<h3>Experiment") == 2
     assert "<b>Advice:</b> Best: best TPIx in" in section
+
+
+def test_campaigns_of_the_same_scene_are_pooled(tmp_path):
+    db = tmp_path / "two.db"
+    make_db(db, experiments=("E1",), configs=("TwinA", "Flaky"), name="first", digest="aaaa")
+    make_db(db, experiments=("E1",), configs=("Best", "TwinB"), name="second", digest="bbbb")
+    (scene,) = recommend(db, objective="time", resamples=300).scenes
+    assert scene.campaign == "first+second"
+    assert {s.config for s in scene.standings} == set(CONFIGS)
+    assert scene.best.config == "Best"
+    # a campaign alone is its own scene
+    (only,) = recommend(db, objective="time", resamples=300, campaign="first").scenes
+    assert {s.config for s in only.standings} == {"TwinA", "Flaky"}

@@ -485,50 +485,64 @@ def recommend(
     wanted = set(experiments) if experiments else None
     scenes = []
     seen_exps: set[str] = set()
+    # One scene = one experiment config hash (scene, queries, time limit, robot): the campaigns that measured the
+    # same scene (e.g. the trials of hrieval tune, or a rerun with more planners) are pooled.
+    pooled: dict[str, dict] = {}
     for info, exps, data in loaded:
         seen_exps.update(e.name for e in exps)
         for e in exps:
             if (wanted is not None and e.name not in wanted) or e.name not in data:
                 continue
-            configs = []
+            scene = pooled.setdefault(e.config_hash, {"campaigns": [], "exp": e, "runs": defaultdict(list), "ids": {}})
+            scene["campaigns"].append(info.name)
             for planner, runs in data[e.name].items():
-                solved = [(r, v) for r, v in runs if r["solved"]]
-                keep = [(r, v) for r, v in solved if all(math.isfinite(v.get(m, math.nan)) for m in metrics)]
-                vals = np.array([[v[m] for m in metrics] for _, v in keep], dtype=np.float64).reshape(-1, len(metrics))
-                by_query: dict[str, list[int]] = defaultdict(list)
-                for i, (r, _) in enumerate(keep):
-                    by_query[r["query"]].append(i)
-                all_means: dict[str, list[float]] = defaultdict(list)
-                for _, v in solved:
-                    for k, x in v.items():
-                        if math.isfinite(x):
-                            all_means[k].append(x)
-                configs.append(
-                    _Config(
-                        planner,
-                        len(runs),
-                        len(solved),
-                        vals,
-                        tuple(np.array(ix, dtype=np.intp) for ix in by_query.values()),
-                        {k: float(np.mean(x)) for k, x in all_means.items()},
-                    )
-                )
-            scenes.append(
-                _scene(
-                    info.name,
-                    e.name,
-                    e.posture,
-                    configs,
-                    metrics,
-                    label=label,
-                    polarity=pol,
-                    weights=w,
-                    requirements=reqs,
-                    resamples=resamples,
-                    rng=rng,
-                    alpha=alpha,
+                cfg_ids = {r["planner_config_id"] for r, _ in runs}
+                name = planner
+                if scene["ids"].get(name, cfg_ids) != cfg_ids:  # same label, other settings, other campaign
+                    name = f"{planner} ({info.name})"
+                scene["ids"].setdefault(name, cfg_ids)
+                scene["runs"][name].extend(runs)
+    for scene in pooled.values():
+        e = scene["exp"]
+        configs = []
+        for planner, runs in scene["runs"].items():
+            solved = [(r, v) for r, v in runs if r["solved"]]
+            keep = [(r, v) for r, v in solved if all(math.isfinite(v.get(m, math.nan)) for m in metrics)]
+            vals = np.array([[v[m] for m in metrics] for _, v in keep], dtype=np.float64).reshape(-1, len(metrics))
+            by_query: dict[str, list[int]] = defaultdict(list)
+            for i, (r, _) in enumerate(keep):
+                by_query[r["query"]].append(i)
+            all_means: dict[str, list[float]] = defaultdict(list)
+            for _, v in solved:
+                for k, x in v.items():
+                    if math.isfinite(x):
+                        all_means[k].append(x)
+            configs.append(
+                _Config(
+                    planner,
+                    len(runs),
+                    len(solved),
+                    vals,
+                    tuple(np.array(ix, dtype=np.intp) for ix in by_query.values()),
+                    {k: float(np.mean(x)) for k, x in all_means.items()},
                 )
             )
+        scenes.append(
+            _scene(
+                "+".join(dict.fromkeys(scene["campaigns"])),
+                e.name,
+                e.posture,
+                configs,
+                metrics,
+                label=label,
+                polarity=pol,
+                weights=w,
+                requirements=reqs,
+                resamples=resamples,
+                rng=rng,
+                alpha=alpha,
+            )
+        )
     if wanted is not None and not wanted & seen_exps:
         raise RecommendError(
             f"no experiment {', '.join(sorted(wanted))} in {path}; experiments: {', '.join(sorted(seen_exps))}"
