@@ -111,3 +111,13 @@ def test_tune_e2_stores_trials_whose_best_beats_the_default(tmp_path):
     with open_store(db, readonly=True) as store:
         t = [r["time_total"] for r in store.run_rows(default.campaign_id)]
     assert res.best[0].values[0] < float(np.median(t))
+
+
+def test_cli_tune_refuses_bad_input_before_running(tmp_path):
+    db = tmp_path / "t.db"
+    base = [sys.executable, "-m", "hrieval.cli", "tune", "--db", str(db), "--trials", "1"]
+    bad = subprocess.run([*base, "--objective", "speed"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "unknown metric 'speed'; available metrics: clearance" in bad.stderr
+    none = subprocess.run([*base, "--planner", "PRMstar"], capture_output=True, text=True)
+    assert none.returncode == 2 and "no tunable parameter; tunable: border_fraction" in none.stderr
+    assert not db.exists()

@@ -302,6 +302,50 @@ def _cmd_recommend(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from hrieval.campaign.tune import tune
+
+    objectives = tuple(o.strip() for o in (args.multi or args.objective).split(",") if o.strip())
+
+    def show(t) -> None:
+        vals = ", ".join(f"{o} {_objective_text(o, v)}" for o, v in zip(objectives, t.values, strict=True))
+        print(f"{t.label}: {vals}", flush=True)
+
+    res = tune(
+        args.scenario,
+        planner=args.planner,
+        trials=args.trials,
+        objectives=objectives,
+        runs=args.runs,
+        db_path=args.db,
+        experiments=args.experiment or None,
+        seed=args.seed,
+        workers=args.workers,
+        progress=None if args.quiet else show,
+    )
+    print(
+        f"study {res.study_name} in {res.storage}: {len(res.trials)} trials ({res.ran} run now), "
+        f"{'best' if len(objectives) == 1 else 'Pareto front'}:"
+    )
+    for t in res.best:
+        vals = ", ".join(f"{o} {_objective_text(o, v)}" for o, v in zip(objectives, t.values, strict=True))
+        params = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in t.params.items())
+        print(f"  {t.label}: {vals} ({params})")
+    if len(objectives) == 2 and args.plot:
+        from hrieval.report.figures import pareto_figure
+
+        fig = pareto_figure(
+            [t.values for t in res.trials], [t.values for t in res.best], objectives, directions=res.directions
+        )
+        fig.savefig(args.plot, dpi=130)
+        print(f"Pareto front: {args.plot}")
+    return 0
+
+
+def _objective_text(name: str, value: float) -> str:
+    return f"{value * 1e3:.1f} ms" if name == "time" else f"{value:.4g}"
+
+
 def _cmd_migrate(args: argparse.Namespace) -> int:
     from hrieval.store import open_store
 
@@ -563,6 +607,30 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--alpha", type=float, default=0.05, help="significance level after Holm correction")
     rec.add_argument("--json", action="store_true", help="the recommendation as JSON (times in s), no table")
     rec.set_defaults(func=_cmd_recommend)
+
+    tn = command(
+        "tune",
+        "search a planner's parameters for a scenario with Optuna (TPE; NSGA-II for --multi); every trial's runs are "
+        "stored like a campaign's, a killed study resumes (docs/decisions.md)",
+    )
+    tn.add_argument("--scenario", default="paper_static", help="built-in scenario name or YAML/TOML file")
+    tn.add_argument("--planner", "-p", default="RRTConnect", help=f"one of {', '.join(PLANNERS)}")
+    tn.add_argument("--trials", type=int, default=100, help="completed trials wanted in the study")
+    tn.add_argument("--runs", type=int, default=5, help="runs per query per trial")
+    tn.add_argument(
+        "--objective",
+        default="time",
+        help="metric to optimise: time (median T over all runs, s), or a stored metric's mean (clearance, "
+        "person-clearance, length, ...; clearances maximised)",
+    )
+    tn.add_argument("--multi", default=None, help="several objectives, e.g. time,person-clearance (NSGA-II)")
+    tn.add_argument("--experiment", "-e", action="append", help="only these experiments (repeatable)")
+    tn.add_argument("--seed", type=int, default=0, help="seed of the sampler")
+    tn.add_argument("--workers", type=int, default=1, help="parallel runs of a trial")
+    tn.add_argument("--db", default="hrieval.db", help="SQLite result file (the study goes to <db>.optuna.sqlite3)")
+    tn.add_argument("--plot", default=None, help="with two objectives: write the Pareto front figure to this PNG")
+    tn.add_argument("--quiet", action="store_true", help="print only the result, not every trial")
+    tn.set_defaults(func=_cmd_tune)
 
     migrate = command("migrate", "migrate a result database to this hrieval's schema (lossless)")
     migrate.add_argument("db", nargs="?", default="hrieval.db", help="SQLite result file, changed in place")

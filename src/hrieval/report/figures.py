@@ -284,6 +284,30 @@ def sweep_figure(report: CampaignReport):
     return fig
 
 
+def pareto_figure(values, front, objectives, *, directions):
+    """Two objectives of every trial (grey) and the Pareto front (red, joined), e.g. time vs. person clearance.
+
+    Args:
+        values: (N, 2) objective values of every trial (time in s).
+        front: (K, 2) values of the Pareto-optimal trials.
+        objectives: the two objective names (axis labels).
+        directions: ``minimize`` / ``maximize`` per objective (in the axis labels).
+    """
+    v = np.asarray(values, dtype=np.float64).reshape(-1, 2)
+    f = np.asarray(front, dtype=np.float64).reshape(-1, 2)
+    f = f[np.argsort(f[:, 0])]
+    fig = _figure(5.0, 3.8)
+    ax = fig.add_subplot()
+    ax.scatter(v[:, 0], v[:, 1], s=14, color="#8C8C8C", label="trials")
+    ax.plot(f[:, 0], f[:, 1], marker="o", color="#C44E52", label="Pareto front")
+    for i, (name, d) in enumerate(zip(objectives, directions, strict=True)):
+        text = f"{name} ({'lower' if d == 'minimize' else 'higher'} is better)"
+        (ax.set_xlabel if i == 0 else ax.set_ylabel)(text)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize="small", frameon=False)
+    return fig
+
+
 BUILDERS: dict[str, Callable] = {
     "fig6_clearance": fig6_clearance,
     "fig7_relative": fig7_relative,
