@@ -287,8 +287,13 @@ def _cmd_recommend(args: argparse.Namespace) -> int:
 
     from hrieval.report.recommend import format_recommendation, recommend
 
+    dbs = args.db or ["hrieval.db"]
+    if args.for_scene:
+        return _recommend_for_scene(args, dbs)
+    if len(dbs) > 1:
+        raise HrievalError(f"{len(dbs)} databases given; several databases only with --for-scene SCENARIO")
     rec = recommend(
-        args.db,
+        dbs[0],
         objective=args.objective,
         weights=args.weights,
         requirements=args.require or (),
@@ -299,6 +304,54 @@ def _cmd_recommend(args: argparse.Namespace) -> int:
         alpha=args.alpha,
     )
     print(json.dumps(rec.to_dict(), indent=1) if args.json else format_recommendation(rec))
+    return 0
+
+
+def _recommend_for_scene(args: argparse.Namespace, dbs: list[str]) -> int:
+    import json
+
+    from hrieval.campaign import load_scenario
+    from hrieval.report.history import recommend_for_scene
+    from hrieval.report.recommend import format_recommendation
+
+    scenario = load_scenario(args.for_scene).to_dict()
+    names = [e["name"] for e in scenario["experiments"]]
+    wanted = (args.experiment or names[:1])[0]
+    if wanted not in names:
+        raise HrievalError(f"scenario {args.for_scene} has no experiment {wanted!r}; experiments: {', '.join(names)}")
+    exp = next(e for e in scenario["experiments"] if e["name"] == wanted)
+    scene = {"robot": scenario["robot"], **exp}
+    res = recommend_for_scene(
+        scene,
+        dbs,
+        objective=args.objective,
+        weights=args.weights,
+        requirements=args.require or (),
+        resamples=args.resamples,
+        seed=args.seed,
+        alpha=args.alpha,
+    )
+    if args.json:
+        out = res.recommendation.to_dict() | {
+            "advice": res.advice,
+            "nearest": [
+                {
+                    "db": str(d.db_path),
+                    "campaign": d.campaign,
+                    "experiment": d.experiment,
+                    "distance_m": d.distance_m,
+                    "parts": dict(d.parts),
+                }
+                for d in res.nearest[:5]
+            ],
+        }
+        print(json.dumps(out, indent=1))
+        return 0
+    print(f"scene {wanted} of {args.for_scene}; nearest measured scenes (distance, m):")
+    for d in res.nearest[:5]:
+        print(f"  {d.distance_m:6.2f}  {d.campaign}/{d.experiment}  ({d.db_path})")
+    print(format_recommendation(res.recommendation))
+    print(f"advice for the new scene: {res.advice}")
     return 0
 
 
@@ -581,7 +634,14 @@ def build_parser() -> argparse.ArgumentParser:
         "rank the planner configs of every stored scene: score, how often each is first over bootstrap resamples, "
         "success rate with its 95 % Wilson interval, Holm-corrected ties, one line of advice (docs/decisions.md)",
     )
-    rec.add_argument("db", nargs="?", default="hrieval.db", help="SQLite result file")
+    rec.add_argument("db", nargs="*", help="SQLite result file (default hrieval.db); several with --for-scene")
+    rec.add_argument(
+        "--for-scene",
+        default=None,
+        metavar="SCENARIO",
+        help="recommend for this scenario's experiment (--experiment, default its first) from the nearest measured "
+        "scene of the databases, and say how far it is (m)",
+    )
     rec.add_argument("--experiment", "-e", action="append", help="only these experiments (repeatable)")
     rec.add_argument("--campaign", default=None, help="campaign id or name (default: every static campaign)")
     rec.add_argument(

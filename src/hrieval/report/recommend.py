@@ -334,12 +334,19 @@ def _advice(label: str, ranked: list[Standing], pairs: list[PairDifference], exc
     best = ranked[0]
     text = f"{best.config}: best {label} in {_fmt_pct(best.first)} of resamples"
     ties = [q for q in pairs if not q.significant]
+    if len(ranked) > 1 and len(ties) == len(pairs):
+        return (
+            text
+            + "; but no difference between the configs is significant after Holm correction"
+            + ("; excluded: " + ", ".join(s.config for s in excluded) if excluded else "")
+        )
     with_best = [q.b if q.a == best.config else q.a for q in ties if best.config in (q.a, q.b)]
     if with_best:
         text += f", not distinguishable from {' and '.join(with_best)}"
     others = [f"{q.a} and {q.b}" for q in ties if best.config not in (q.a, q.b)]
     if others:
-        text += "; " + ", ".join(others) + " not distinguishable"
+        more = f" and {len(others) - 3} more pairs" if len(others) > 3 else ""
+        text += "; " + ", ".join(others[:3]) + more + " not distinguishable"
     if excluded:
         text += "; excluded: " + ", ".join(s.config for s in excluded)
     return text
