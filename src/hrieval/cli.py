@@ -551,6 +551,15 @@ class _EpilogHelpFormatter(_HelpFormatter, argparse.RawDescriptionHelpFormatter)
     """:class:`_HelpFormatter` that keeps the epilog's line breaks (a command to copy)."""
 
 
+class _TopHelpFormatter(argparse.HelpFormatter):
+    """The top-level help: the command column is wide enough for the longest command name (``recommend``) —
+    argparse measures sub-commands 2 columns less indented than it prints them."""
+
+    def __init__(self, prog: str) -> None:
+        super().__init__(prog)
+        self._action_max_length = 4 + len("recommend")
+
+
 class _Parser(argparse.ArgumentParser):
     """An argparse parser whose usage errors are one line on stderr (exit 2), like every other bad input."""
 
@@ -575,7 +584,7 @@ def _scenario_epilog() -> str:
 def build_parser() -> argparse.ArgumentParser:
     from hrieval.planning.configs import PLANNERS
 
-    p = _Parser(prog="hrieval", description=DESCRIPTION, epilog=EPILOG)
+    p = _Parser(prog="hrieval", description=DESCRIPTION, epilog=EPILOG, formatter_class=_TopHelpFormatter)
     p.add_argument("--version", action="version", version=f"hrieval {__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
@@ -632,7 +641,7 @@ def build_parser() -> argparse.ArgumentParser:
     rec = command(
         "recommend",
         "rank the planner configs of every stored scene: score, how often each is first over bootstrap resamples, "
-        "success rate with its 95 % Wilson interval, Holm-corrected ties, one line of advice (docs/decisions.md)",
+        "success rate with its 95 %% Wilson interval, Holm-corrected ties, one line of advice (docs/decisions.md)",
     )
     rec.add_argument("db", nargs="*", help="SQLite result file (default hrieval.db); several with --for-scene")
     rec.add_argument(

@@ -38,7 +38,7 @@ def _numeric_fields(planner: str) -> dict[str, type]:
         cls = CONFIGS[resolve_planner(planner)]
     except HrievalError:
         return {}  # the planner parsing reports an unknown planner with the list of valid ones
-    out = {}
+    out: dict[str, type] = {}
     for f in dataclasses.fields(cls):
         d = f.default
         if isinstance(d, bool) or not isinstance(d, int | float):

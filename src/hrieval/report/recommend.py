@@ -38,7 +38,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from itertools import combinations
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -200,6 +200,7 @@ def parse_weights(text: str | Mapping[str, float] | None) -> dict[str, float]:
     """``"time=2,clearance=1"`` -> ``{"time": 2.0, "clearance": 1.0}`` (weights > 0)."""
     if text is None:
         return {}
+    items: list[tuple[str, Any]]
     if isinstance(text, Mapping):
         items = list(text.items())
     else:
@@ -209,14 +210,14 @@ def parse_weights(text: str | Mapping[str, float] | None) -> dict[str, float]:
             if not sep:
                 raise RecommendError(f"weight {part!r}: expected NAME=NUMBER, e.g. time=2,clearance=1")
             items.append((name.strip(), value.strip()))
-    out = {}
-    for name, value in items:
+    out: dict[str, float] = {}
+    for name, raw in items:
         try:
-            w = float(value)
+            w = float(raw)
         except ValueError:
-            raise RecommendError(f"weight of {name!r} is {value!r}; expected a number > 0") from None
+            raise RecommendError(f"weight of {name!r} is {raw!r}; expected a number > 0") from None
         if not (math.isfinite(w) and w > 0):
-            raise RecommendError(f"weight of {name!r} is {value!r}; expected a number > 0")
+            raise RecommendError(f"weight of {name!r} is {raw!r}; expected a number > 0")
         out[name] = w
     if not out:
         raise RecommendError("no weights given; expected NAME=NUMBER[,NAME=NUMBER...], e.g. time=2,clearance=1")
