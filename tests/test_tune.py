@@ -23,16 +23,16 @@ def toy(label, p):
 
 
 def test_toy_objective_finds_the_known_optimum(tmp_path):
-    res = run_study(toy, space=SPACE, trials=60, directions=["minimize"], storage=tmp_path / "s.db", study_name="t")
+    res = run_study(toy, space=SPACE, trials=40, directions=["minimize"], storage=tmp_path / "s.db", study_name="t")
     (best,) = res.best
     assert best.params["k"] == 7 and abs(best.params["x"] - 1.5) < 0.5
-    assert len(res.trials) == 60 and res.ran == 60
+    assert len(res.trials) == 40 and res.ran == 40
     # seeded: the same study again gives the same trials
-    again = run_study(toy, space=SPACE, trials=60, directions=["minimize"], storage=tmp_path / "s2.db", study_name="t")
+    again = run_study(toy, space=SPACE, trials=40, directions=["minimize"], storage=tmp_path / "s2.db", study_name="t")
     assert [t.params for t in again.trials] == [t.params for t in res.trials]
     # asking for trials the study holds already runs none
-    more = run_study(toy, space=SPACE, trials=60, directions=["minimize"], storage=tmp_path / "s.db", study_name="t")
-    assert more.ran == 0 and len(more.trials) == 60
+    more = run_study(toy, space=SPACE, trials=40, directions=["minimize"], storage=tmp_path / "s.db", study_name="t")
+    assert more.ran == 0 and len(more.trials) == 40
 
 
 def test_two_objectives_give_a_pareto_front(tmp_path):
