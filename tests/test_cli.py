@@ -193,7 +193,7 @@ def test_top_level_help_is_plain_text_and_lists_the_commands():
 
 def test_bench_help_names_the_built_in_scenarios_and_where_to_copy_one_from():
     text = _commands()["bench"].format_help()
-    assert "built-in scenarios: example_joint_goals, paper_static." in text
+    assert "built-in scenarios: example_joint_goals, paper_moveit, paper_static." in text
     copy = next(line for line in text.splitlines() if line.strip().startswith("cp "))
     src = Path(copy.split()[1])
     assert src.is_file() and src.name == "paper_static.yaml"

@@ -291,6 +291,123 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_recommend(args: argparse.Namespace) -> int:
+    import json
+
+    from hrieval.report.recommend import format_recommendation, recommend
+
+    dbs = args.db or ["hrieval.db"]
+    if args.for_scene:
+        return _recommend_for_scene(args, dbs)
+    if len(dbs) > 1:
+        raise HrievalError(f"{len(dbs)} databases given; several databases only with --for-scene SCENARIO")
+    rec = recommend(
+        dbs[0],
+        objective=args.objective,
+        weights=args.weights,
+        requirements=args.require or (),
+        experiments=args.experiment or None,
+        campaign=args.campaign,
+        resamples=args.resamples,
+        seed=args.seed,
+        alpha=args.alpha,
+    )
+    print(json.dumps(rec.to_dict(), indent=1) if args.json else format_recommendation(rec))
+    return 0
+
+
+def _recommend_for_scene(args: argparse.Namespace, dbs: list[str]) -> int:
+    import json
+
+    from hrieval.campaign import load_scenario
+    from hrieval.report.history import recommend_for_scene
+    from hrieval.report.recommend import format_recommendation
+
+    scenario = load_scenario(args.for_scene).to_dict()
+    names = [e["name"] for e in scenario["experiments"]]
+    wanted = (args.experiment or names[:1])[0]
+    if wanted not in names:
+        raise HrievalError(f"scenario {args.for_scene} has no experiment {wanted!r}; experiments: {', '.join(names)}")
+    exp = next(e for e in scenario["experiments"] if e["name"] == wanted)
+    scene = {"robot": scenario["robot"], **exp}
+    res = recommend_for_scene(
+        scene,
+        dbs,
+        objective=args.objective,
+        weights=args.weights,
+        requirements=args.require or (),
+        resamples=args.resamples,
+        seed=args.seed,
+        alpha=args.alpha,
+    )
+    if args.json:
+        out = res.recommendation.to_dict() | {
+            "advice": res.advice,
+            "nearest": [
+                {
+                    "db": str(d.db_path),
+                    "campaign": d.campaign,
+                    "experiment": d.experiment,
+                    "distance_m": d.distance_m,
+                    "parts": dict(d.parts),
+                }
+                for d in res.nearest[:5]
+            ],
+        }
+        print(json.dumps(out, indent=1))
+        return 0
+    print(f"scene {wanted} of {args.for_scene}; nearest measured scenes (distance, m):")
+    for d in res.nearest[:5]:
+        print(f"  {d.distance_m:6.2f}  {d.campaign}/{d.experiment}  ({d.db_path})")
+    print(format_recommendation(res.recommendation))
+    print(f"advice for the new scene: {res.advice}")
+    return 0
+
+
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from hrieval.campaign.tune import tune
+
+    objectives = tuple(o.strip() for o in (args.multi or args.objective).split(",") if o.strip())
+
+    def show(t) -> None:
+        vals = ", ".join(f"{o} {_objective_text(o, v)}" for o, v in zip(objectives, t.values, strict=True))
+        print(f"{t.label}: {vals}", flush=True)
+
+    res = tune(
+        args.scenario,
+        planner=args.planner,
+        trials=args.trials,
+        objectives=objectives,
+        runs=args.runs,
+        db_path=args.db,
+        experiments=args.experiment or None,
+        seed=args.seed,
+        workers=args.workers,
+        progress=None if args.quiet else show,
+    )
+    print(
+        f"study {res.study_name} in {res.storage}: {len(res.trials)} trials ({res.ran} run now), "
+        f"{'best' if len(objectives) == 1 else 'Pareto front'}:"
+    )
+    for t in res.best:
+        vals = ", ".join(f"{o} {_objective_text(o, v)}" for o, v in zip(objectives, t.values, strict=True))
+        params = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in t.params.items())
+        print(f"  {t.label}: {vals} ({params})")
+    if len(objectives) == 2 and args.plot:
+        from hrieval.report.figures import pareto_figure
+
+        fig = pareto_figure(
+            [t.values for t in res.trials], [t.values for t in res.best], objectives, directions=res.directions
+        )
+        fig.savefig(args.plot, dpi=130)
+        print(f"Pareto front: {args.plot}")
+    return 0
+
+
+def _objective_text(name: str, value: float) -> str:
+    return f"{value * 1e3:.1f} ms" if name == "time" else f"{value:.4g}"
+
+
 def _cmd_migrate(args: argparse.Namespace) -> int:
     from hrieval.store import open_store
 
@@ -492,6 +609,15 @@ class _EpilogHelpFormatter(_HelpFormatter, argparse.RawDescriptionHelpFormatter)
     """:class:`_HelpFormatter` that keeps the epilog's line breaks (a command to copy)."""
 
 
+class _TopHelpFormatter(argparse.HelpFormatter):
+    """The top-level help: the command column is wide enough for the longest command name (``recommend``) —
+    argparse measures sub-commands 2 columns less indented than it prints them."""
+
+    def __init__(self, prog: str) -> None:
+        super().__init__(prog)
+        self._action_max_length = 4 + len("recommend")
+
+
 class _Parser(argparse.ArgumentParser):
     """An argparse parser whose usage errors are one line on stderr (exit 2), like every other bad input."""
 
@@ -516,7 +642,7 @@ def _scenario_epilog() -> str:
 def build_parser() -> argparse.ArgumentParser:
     from hrieval.planning.configs import PLANNERS
 
-    p = _Parser(prog="hrieval", description=DESCRIPTION, epilog=EPILOG)
+    p = _Parser(prog="hrieval", description=DESCRIPTION, epilog=EPILOG, formatter_class=_TopHelpFormatter)
     p.add_argument("--version", action="version", version=f"hrieval {__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
@@ -571,6 +697,69 @@ def build_parser() -> argparse.ArgumentParser:
     report.add_argument("--out", default="report", help="folder for index.html and the figures")
     report.add_argument("--campaign", default=None, help="campaign id or name (default: the last one)")
     report.set_defaults(func=_cmd_report)
+
+    rec = command(
+        "recommend",
+        "rank the planner configs of every stored scene: score, how often each is first over bootstrap resamples, "
+        "success rate with its 95 %% Wilson interval, Holm-corrected ties, one line of advice (docs/decisions.md)",
+    )
+    rec.add_argument("db", nargs="*", help="SQLite result file (default hrieval.db); several with --for-scene")
+    rec.add_argument(
+        "--for-scene",
+        default=None,
+        metavar="SCENARIO",
+        help="recommend for this scenario's experiment (--experiment, default its first) from the nearest measured "
+        "scene of the databases, and say how far it is (m)",
+    )
+    rec.add_argument("--experiment", "-e", action="append", help="only these experiments (repeatable)")
+    rec.add_argument("--campaign", default=None, help="campaign id or name (default: every static campaign)")
+    rec.add_argument(
+        "--objective",
+        default="tpix",
+        choices=("tpix", "time", "length", "clearance", "person-clearance", "smoothness"),
+        help="what 'best' means: TPIx of the four paper metrics, or one metric (lower time/length/smoothness, "
+        "higher clearance)",
+    )
+    rec.add_argument(
+        "--weights", default=None, help="weighted TPIx instead of --objective, e.g. time=2,clearance=1 (stored names)"
+    )
+    rec.add_argument(
+        "--require",
+        nargs="+",
+        action="extend",
+        metavar="NAME>=X",
+        help="constraints, e.g. success>=0.99 clearance_min>=0.05 (success: rate 0-1; metrics: mean over solved "
+        "runs, in s / rad / m)",
+    )
+    rec.add_argument("--resamples", type=int, default=2000, help="bootstrap resamples over the runs")
+    rec.add_argument("--seed", type=int, default=0, help="seed of the bootstrap")
+    rec.add_argument("--alpha", type=float, default=0.05, help="significance level after Holm correction")
+    rec.add_argument("--json", action="store_true", help="the recommendation as JSON (times in s), no table")
+    rec.set_defaults(func=_cmd_recommend)
+
+    tn = command(
+        "tune",
+        "search a planner's parameters for a scenario with Optuna (TPE; NSGA-II for --multi); every trial's runs are "
+        "stored like a campaign's, a killed study resumes (docs/decisions.md)",
+    )
+    tn.add_argument("--scenario", default="paper_static", help="built-in scenario name or YAML/TOML file")
+    tn.add_argument("--planner", "-p", default="RRTConnect", help=f"one of {', '.join(PLANNERS)}")
+    tn.add_argument("--trials", type=int, default=100, help="completed trials wanted in the study")
+    tn.add_argument("--runs", type=int, default=5, help="runs per query per trial")
+    tn.add_argument(
+        "--objective",
+        default="time",
+        help="metric to optimise: time (median T over all runs, s), or a stored metric's mean (clearance, "
+        "person-clearance, length, ...; clearances maximised)",
+    )
+    tn.add_argument("--multi", default=None, help="several objectives, e.g. time,person-clearance (NSGA-II)")
+    tn.add_argument("--experiment", "-e", action="append", help="only these experiments (repeatable)")
+    tn.add_argument("--seed", type=int, default=0, help="seed of the sampler")
+    tn.add_argument("--workers", type=int, default=1, help="parallel runs of a trial")
+    tn.add_argument("--db", default="hrieval.db", help="SQLite result file (the study goes to <db>.optuna.sqlite3)")
+    tn.add_argument("--plot", default=None, help="with two objectives: write the Pareto front figure to this PNG")
+    tn.add_argument("--quiet", action="store_true", help="print only the result, not every trial")
+    tn.set_defaults(func=_cmd_tune)
 
     migrate = command("migrate", "migrate a result database to this hrieval's schema (lossless)")
     migrate.add_argument("db", nargs="?", default="hrieval.db", help="SQLite result file, changed in place")
