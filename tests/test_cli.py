@@ -207,7 +207,7 @@ def test_serve_host_help_says_how_to_pass_the_token():
 def test_interrupted_starts_on_its_own_line_after_a_progress_bar(monkeypatch, capsys):
     def interrupted_bench(args):
         update = cli._tqdm_progress("campaign")
-        update(SimpleNamespace(total=10, done=3, failures=0, skipped=0))
+        update(SimpleNamespace(total=10, done=3, failures=0, skipped=0, stage="runs"))
         raise KeyboardInterrupt
 
     monkeypatch.setattr(cli, "_cmd_bench", interrupted_bench)
