@@ -142,7 +142,7 @@ def test_certified_motion_is_free_between_its_states(posture, ur3, ur3_spheres):
     accepted = rejected_touching = 0
     t = np.linspace(0.0, 1.0, 400)[:, None]
     for a, b in _random_motions(checker, ur3, 300, rng, length=2.5):
-        ok, states = checker.check_motion(a, b, resolution=0.05)
+        ok, states = checker.check_motion(a, b)
         dense = a + t * (b - a)
         free = checker.exact_free(dense)
         if ok:
@@ -164,6 +164,6 @@ def test_certified_motion_catches_self_collision_between_states(ur3, ur3_spheres
         dense = a + t * (b - a)
         R, p = checker._kin.forward(dense, dtype=np.float32)
         if checker._self_collision(R, p).any():
-            assert not checker.check_motion(a, b, max_step=1.0, resolution=1.0)[0]
+            assert not checker.check_motion(a, b, max_step=1.0)[0]
             caught += 1
     assert caught > 10

@@ -289,25 +289,24 @@ class CollisionChecker:
         qa: np.ndarray,
         qb: np.ndarray,
         *,
-        resolution: float = 1.0,
         max_step: float = 1.0,
         min_margin: float = 0.002,
     ) -> tuple[bool, int]:
         """Certified check of the straight motion qa -> qb (dof,): (free, states checked).
 
-        Conservative advancement (see :func:`hrieval.collision.kernel.check_motion`): no state between the
-        checked ones touches the world or the robot itself, in the sphere and capsule models, unlike a
-        fixed-resolution check. World margins and self gaps at or below ``min_margin`` (metres) count as
-        contact. ``max_step`` caps each step as a fraction of the motion; ``resolution`` (a fraction of the
-        motion, e.g. MoveIt's longest valid segment over the motion's length) is the sampling density used
-        within a grid cell's error of obstacles, so every state in between also passes :meth:`check`.
+        Conservative advancement (see :func:`hrieval.collision.kernel.check_motion`): when it passes, every
+        state between qa and qb passes :meth:`check` (so a path interpolated along certified motions is valid
+        at every waypoint), and none touches the world or the robot itself in the sphere and capsule models,
+        unlike a fixed-resolution check. World margins and self gaps at or below ``min_margin`` (metres) at
+        the states it checks, and a sphere centre within 0.1 mm of a grid cell that reads as contact, count
+        as contact.
+        ``max_step`` caps each step as a fraction of the motion.
         """
         ok, n = _check_motion(
             np.ascontiguousarray(qa, dtype=np.float64),
             np.ascontiguousarray(qb, dtype=np.float64),
             float(min_margin),
             float(max_step),
-            float(resolution),
             2.0 * self._static.error_bound,
             *self._kernel_args,
             self._flat,
@@ -336,8 +335,9 @@ class CollisionChecker:
         signed distance (no grid): within the joint limits, every environment sphere clear of the world by
         more than its radius plus ``padding``, no self-collision.
 
-        This is what the certified motion check guarantees for every state between the ones it checks;
-        :meth:`check` is more conservative by up to the grid's error (h·sqrt(3)/2) per sphere.
+        :meth:`check` is more conservative by up to the grid's error (h·sqrt(3)/2) per sphere: a state that
+        passes :meth:`check` is free here, and the certified motion check guarantees both for every state
+        between the ones it checks.
         """
         q = self.model.check_joint_array(q)
         centres = self.sphere_centres_world(q)  # (N, S, 3)

@@ -114,6 +114,46 @@ def _sphere_value(R, pg, link, c, grid, nx, ny, nz):
     return grid[(ix * ny + iy) * nz + iz]
 
 
+@njit(cache=True, inline="always")
+def _free_radius(R, pg, link, c, grid, nx, ny, nz, limit, cap):
+    """How far (grid units, at most ``cap`` < 1) the centre c (grid units, in frame ``link``) of a sphere may
+    move while every nearest-cell lookup on the way reads more than ``limit``: the distance from the centre
+    to the nearest cell of its 3 x 3 x 3 neighbourhood whose value is <= ``limit`` (a ball of radius < 1 cell
+    around the centre lies in that neighbourhood). Indices are clamped as in :func:`_sphere_value`."""
+    gx = pg[link, 0] + R[link, 0, 0] * c[0] + R[link, 0, 1] * c[1] + R[link, 0, 2] * c[2]
+    gy = pg[link, 1] + R[link, 1, 0] * c[0] + R[link, 1, 1] * c[1] + R[link, 1, 2] * c[2]
+    gz = pg[link, 2] + R[link, 2, 0] * c[0] + R[link, 2, 1] * c[1] + R[link, 2, 2] * c[2]
+    ix, iy, iz = int(gx), int(gy), int(gz)
+    fx, fy, fz = gx - ix, gy - iy, gz - iz  # position inside the own cell, [0, 1) per axis
+    r2 = cap * cap
+    for ox in range(-1, 2):
+        ex = fx if ox < 0 else (1.0 - fx if ox > 0 else 0.0)  # distance to the neighbour's face
+        if ex * ex >= r2:
+            continue
+        jx = min(max(ix + ox, 0), nx - 1)
+        for oy in range(-1, 2):
+            ey = fy if oy < 0 else (1.0 - fy if oy > 0 else 0.0)
+            exy = ex * ex + ey * ey
+            if exy >= r2:
+                continue
+            jy = min(max(iy + oy, 0), ny - 1)
+            for oz in range(-1, 2):
+                if ox == 0 and oy == 0 and oz == 0:
+                    continue
+                ez = fz if oz < 0 else (1.0 - fz if oz > 0 else 0.0)
+                e2 = exy + ez * ez
+                if e2 >= r2:
+                    continue
+                jz = min(max(iz + oz, 0), nz - 1)
+                if grid[(jx * ny + jy) * nz + jz] <= limit:
+                    r2 = e2
+    return np.sqrt(r2)
+
+
+#: A motion whose sphere centre comes this close (metres) to a grid cell that reads as contact is rejected
+#: (conservative advancement towards a cell face would otherwise take ever smaller steps).
+NEAR_CELL_M = 1e-4
+
 #: Order of the float64 and int64 arrays in the packed buffers (``pack``); the kernel unpacks them in it.
 F64_FIELDS = (
     "lower", "upper", "R0", "t0", "env_center", "env_margin", "origin", "inv_res",
@@ -305,26 +345,33 @@ def check_states(Q, f64, i64, meta, grid, valid, clearance):
 
 
 @njit(cache=True, nogil=True)
-def check_motion(qa, qb, min_margin, max_step, resolution, jump, f64, i64, meta, grid):
+def check_motion(qa, qb, min_margin, max_step, jump, f64, i64, meta, grid):
     """Certified check of the straight joint motion qa -> qb (conservative advancement); returns (ok, states).
 
     Along the motion q(t) = qa + t (qb - qa), t in [0, 1], sphere s's centre moves at most
     ``L_s = env_reach[s] @ |qb - qa|`` and the gap of self pair k shrinks at most
-    ``L_k = pair_reach[k] @ |qb - qa|`` (:func:`hrieval.collision.layout.motion_bounds`). From a state whose
-    sphere margins are d_s (lower bounds of the true gaps: the spheres contain the links, the grid term is a
-    lower bound of a centre's distance) and whose pair gaps are g_k, the motion is therefore free for a
-    further ``min(min_s d_s / L_s, min_k g_k / L_k)`` of t: nothing between the checked states touches the
-    world or itself, in the sphere and capsule models. Margins and gaps at or below ``min_margin`` count as
-    contact, which bounds the number of steps; ``max_step`` caps a step (a fraction of the motion).
+    ``L_k = pair_reach[k] @ |qb - qa|`` (:func:`hrieval.collision.layout.motion_bounds`). A motion that
+    passes guarantees that **every** state q(t) in between passes :func:`check_states` (not only the ones
+    checked), with every world margin above ``min_margin``, which implies it is free in the sphere and
+    capsule models against the exact world:
 
-    Certified is not the same as "every state in between passes :func:`check_states`": the grid value at the
-    nearest cell centre jumps by up to ``jump`` (2 · h·sqrt(3)/2) between cells, so a state the sphere model
-    proves free can read as touching within that band. A sphere whose margin d exceeds ``jump`` steps by
-    (d - jump) / L_s, which keeps every state in between valid in the checker's terms too, when that is at
-    least ``resolution`` (MoveIt's longest valid segment, as a fraction of the motion). Nearer obstacles it
-    steps by d / L_s (certified) but never more than ``resolution`` nor half a grid cell of its centre's
-    motion, so the checked states see every cell the centre passes through, as densely as the discrete
-    check or more.
+    - world, far from obstacles: from a state whose sphere margin (grid value - radius - grid error) is d,
+      the grid value at the nearest cell centre is 1-Lipschitz in the centre's position up to the two
+      lookups' error ``jump`` (2 · h·sqrt(3)/2), so the margin stays above ``min_margin`` for a further
+      (d - jump - min_margin) / L_s;
+    - world, near obstacles (within ``jump``, where that step vanishes): the centre may move by r, the
+      distance to the nearest cell of its 3 x 3 x 3 neighbourhood whose margin is <= ``min_margin``
+      (:func:`_free_radius`, at most 0.9 cell): every lookup on the way reads one of the cells within r.
+      The sphere steps by the larger of the two;
+    - self: from pair gaps g_k (exact capsule distances), g_k / L_k (the gap stays positive).
+
+    A piece of a passed motion passes again unless one of its ends has a self gap in (0, min_margin] or a
+    centre within ``NEAR_CELL_M`` of a cell whose margin is <= ``min_margin`` (a step must not shrink to 0
+    towards such a limit, so the limit a checked state must keep cannot be one the states in between keep).
+
+    Margins and gaps at or below ``min_margin`` at a checked state, and a centre within ``NEAR_CELL_M``
+    (0.1 mm) of a cell whose margin is at most ``min_margin``, count as contact, which bounds the number of
+    steps; ``max_step`` caps a step (a fraction of the motion).
 
     The world spheres are measured at every state. A self pair keeps the horizon up to which it is certified
     free and is measured again only when that horizon would shorten the step the spheres allow: a body pair
@@ -337,7 +384,8 @@ def check_motion(qa, qb, min_margin, max_step, resolution, jump, f64, i64, meta,
         cap_link, cap_a, cap_b, cap_r, cap_bound, body_link, body_center, body_radius, body_cap_start,
         pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b, env_reach, pair_reach,
     ) = _unpack(f64, i64, meta)  # fmt: skip
-    half_cell = 0.5 / inv_res
+    cell = 1.0 / inv_res  # metres
+    near_cap = 0.9 * cell  # the longest centre motion the neighbourhood test certifies
     dof = qa.shape[0]
     S = env_link.shape[0]
     P = pair_body_a.shape[0]
@@ -374,11 +422,17 @@ def check_motion(qa, qb, min_margin, max_step, resolution, jump, f64, i64, meta,
             d = _sphere_value(R, pg, env_link[s], env_center[s], grid, nx, ny, nz) - env_margin[s]
             if d <= min_margin:
                 return False, states
-            # Free in the sphere model for d / L_s; valid *in the checker's own terms* (a positive grid
-            # margin at every state in between, which may jump by ``jump`` between cells) for (d - jump) / L_s.
-            # Nearer the obstacles: the former, but at most the resolution step and half a cell of the centre's
-            # motion, so the states checked see every cell the centre passes through.
-            ts = t + max((d - jump) * inv_ls[s], min(min(d, half_cell) * inv_ls[s], resolution))
+            # Every state in between keeps a margin > min_margin for (d - jump - min_margin) / L_s (the grid
+            # is 1-Lipschitz up to the lookup error); within the band, for as far as the centre stays clear of
+            # the cells that read min_margin or less (at most 0.9 cell). Only a sphere that may limit the step
+            # looks around.
+            ts = t + (d - jump - min_margin) * inv_ls[s]
+            if ts < nxt and d - jump - min_margin < near_cap:
+                r = _free_radius(R, pg, env_link[s], env_center[s], grid, nx, ny, nz, env_margin[s] + min_margin, 0.9)
+                r = r * cell - 1e-9  # metres, minus the rounding of the states interpolated along the motion
+                if r <= NEAR_CELL_M:
+                    return False, states
+                ts = max(ts, t + r * inv_ls[s])
             if ts < nxt:
                 nxt = ts
         for k in range(P):
