@@ -44,6 +44,30 @@ def test_outside_joint_limits_is_invalid(checker, ur3):
     assert checker.check(np.stack([ok, out])).valid.tolist() == [True, False]
 
 
+@pytest.mark.parametrize("side", ["lower", "upper"])
+def test_every_joint_limit_is_checked_by_check_and_check_motion(checker, ur3, side):
+    """For every joint that has valid states at its limit: a state 1e-3 rad inside the limit is valid, the same
+    state 1e-3 rad beyond it is not, and a motion to it is rejected (both bounds of the kernel's limit tests)."""
+    rng = np.random.default_rng(9)
+    q = rng.uniform(ur3.lower, ur3.upper, (4000, 6))
+    tested = 0
+    for j in range(ur3.dof):
+        limit, inward = (ur3.lower[j], 1.0) if side == "lower" else (ur3.upper[j], -1.0)
+        near = q.copy()
+        near[:, j] = limit + inward * 1e-3
+        ok = near[checker.check(near).valid]
+        if not len(ok):  # the shoulder lift at +-pi lays the arm on the table: no valid state there
+            continue
+        tested += 1
+        inside = ok[0]
+        beyond = inside.copy()
+        beyond[j] = limit - inward * 1e-3
+        assert checker.check(np.stack([inside, beyond])).valid.tolist() == [True, False], (side, j)
+        assert checker.check_reference(np.stack([inside, beyond])).valid.tolist() == [True, False], (side, j)
+        assert not checker.check_motion(inside, beyond)[0], (side, j)
+    assert tested >= 4
+
+
 def test_rejects_wrong_shape(checker):
     with pytest.raises(RobotModelError, match="shape"):
         checker.check(np.zeros((4, 7)))
