@@ -119,22 +119,19 @@ def test_same_seed_same_roadmap_and_path() -> None:
 
 
 # ---------------------------------------------------------------------------------------- multi-query
-def test_second_query_reuses_the_roadmap_and_is_faster() -> None:
+def test_second_query_reuses_the_roadmap() -> None:
+    """Less work the second time (its wall time is in benchmarks/bench_timing.py, not asserted here)."""
     problem = Problem(NARROW)
     planner = problem.planner(seed=2)
     assert status_of(problem.query(START, GOAL)) == ob.PlannerStatus.EXACT_SOLUTION
     first = planner.stats()
-    t_first = problem.ss.getLastPlanComputationTime()
     assert first.grow_iterations > 50  # this seed has to find the narrow door
 
     planner.clearQuery()
     assert status_of(problem.query((0.2, 0.85), (0.8, 0.15))) == ob.PlannerStatus.EXACT_SOLUTION
     second = planner.stats()
-    t_second = problem.ss.getLastPlanComputationTime()
     assert second.nodes >= first.nodes + 2  # the old roadmap plus the new start and goal
     assert second.grow_iterations - first.grow_iterations < first.grow_iterations
-    assert t_second < t_first
-    assert second.last_construction_time_s < first.last_construction_time_s
     assert second.construction_time_s == pytest.approx(first.construction_time_s + second.last_construction_time_s)
     xy = path_xy(problem.ss.getSolutionPath())
     np.testing.assert_allclose(xy[0], (0.2, 0.85))

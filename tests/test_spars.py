@@ -200,22 +200,19 @@ def test_sparse_graph_is_small_and_guard_rate_decreases() -> None:
 
 
 # ------------------------------------------------------------------------------------------- 6. multi-query
-def test_second_query_reuses_the_roadmap_and_is_faster() -> None:
+def test_second_query_reuses_the_roadmap() -> None:
+    """Less work the second time (its wall time is in benchmarks/bench_timing.py, not asserted here)."""
     problem = Problem(TWO_ROOMS)
     planner = problem.planner(seed=2)
     assert status_of(problem.query((0.15, 0.2), (0.85, 0.8))) == ob.PlannerStatus.EXACT_SOLUTION
     first = planner.stats()
-    t_first = problem.ss.getLastPlanComputationTime()
     assert first.iterations > 100  # this seed has to find the door
 
     assert status_of(problem.query((0.2, 0.85), (0.8, 0.15))) == ob.PlannerStatus.EXACT_SOLUTION
     second = planner.stats()
-    t_second = problem.ss.getLastPlanComputationTime()
     assert second.dense_nodes >= first.dense_nodes
     assert second.sparse_nodes >= first.sparse_nodes
     assert second.iterations - first.iterations < first.iterations
-    assert t_second < t_first
-    assert second.last_construction_time_s < first.last_construction_time_s
     assert second.construction_time_s == pytest.approx(first.construction_time_s + second.last_construction_time_s)
     xy = path_xy(problem.ss.getSolutionPath())
     np.testing.assert_allclose(xy[0], (0.2, 0.85))

@@ -106,8 +106,19 @@ def test_grid_lookup_is_within_its_error_bound(p):
 
 
 def test_grid_gradient_matches_finite_differences_of_the_sdf():
-    # Interior of the grid, away from the medial axis: central differences of the sampled field are unit length.
+    """The sampled field's central differences (cell spacing) agree with the SDF's own gradient at the cell
+    centres (central differences 1e-5 m apart): the grid samples the SDF where its cells are, axes in order."""
     v = _GRID.values.astype(np.float64)
-    gx, gy, gz = np.gradient(v, _SPEC.resolution)
-    norm = np.sqrt(gx**2 + gy**2 + gz**2)[5:-5, 5:-5, 5:-5]
-    assert np.median(norm) == np.float64(np.median(norm)) and abs(np.median(norm) - 1.0) < 0.02
+    grid_grad = np.stack(np.gradient(v, _SPEC.resolution), axis=-1)[5:-5, 5:-5, 5:-5].reshape(-1, 3)
+    centres = _SPEC.centers().reshape(*_SPEC.shape, 3)[5:-5, 5:-5, 5:-5].reshape(-1, 3)
+    eps = 1e-5
+    sdf_grad = np.stack(
+        [
+            (signed_distance(_SHAPES, centres + eps * e) - signed_distance(_SHAPES, centres - eps * e)) / (2 * eps)
+            for e in np.eye(3)
+        ],
+        axis=1,
+    )
+    err = np.linalg.norm(grid_grad - sdf_grad, axis=1)
+    assert np.median(err) < 0.01 and np.quantile(err, 0.9) < 0.05  # off only at kinks (medial axis, edges)
+    assert abs(np.median(np.linalg.norm(grid_grad, axis=1)) - 1.0) < 0.02  # a distance field: unit gradient
