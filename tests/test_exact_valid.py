@@ -95,3 +95,19 @@ def test_certified_motions_near_the_person_keep_every_state_valid(posture, ur3, 
         assert checker.check(dense).valid.all(), "a certified motion has a state that fails check()"
         assert checker.exact_free(dense[::16]).all()
     assert accepted > 250  # most of these motions are free, and they are certified
+
+
+def test_straight_joint_motion_is_as_the_docs_state(setups):
+    """docs/conventions.md (from scripts/straight_motion.py): in the sphere model the straight joint motion to
+    the nearest IK goal is free in E1 and blocked in E2 and E3, but E2/M2 has another IK goal reachable in a
+    straight line; E3 has none."""
+    free = {}
+    for name in ("E1", "E2", "E3"):
+        s = setups(name)
+        for q in s.queries:
+            goals = s.context.goal_states(q.goal, q.start)
+            goals = goals[np.argsort(np.linalg.norm(goals - q.start, axis=1))]
+            free[q.name] = [s.checker.check_motion(q.start, g)[0] for g in goals]
+    assert free["E1/M1"][0] and free["E1/M2"][0]
+    assert not any(free["E2/M1"]) and free["E2/M2"] == [False, False, True, False]
+    assert not any(free["E3/M1"]) and not any(free["E3/M2"])
