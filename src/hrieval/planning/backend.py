@@ -12,8 +12,10 @@ A plan follows MoveIt's OMPL pipeline, each stage timed on its own (T = ppt + it
 4. **pt** — one batched validity + clearance call on the final waypoints, tool0 FK and the metrics.
 
 Motion checking is certified rather than discrete: conservative advancement steps along the motion by the
-distance the robot may move before it could touch anything (clearance / the joints' reach), and never by
-more than the longest valid segment (``longest_valid_segment_fraction`` × the max extent, MoveIt's 0.005).
+distance the robot may move before it could touch anything (clearance / the joints' reach), so that every
+state on a certified motion passes the state check and the waypoints interpolated in step 3 are valid
+(docs/conventions.md, "Motion checking"). ``motion_check="discrete"`` checks every longest valid segment
+(``longest_valid_segment_fraction`` × the max extent, MoveIt's 0.005) instead.
 """
 
 from __future__ import annotations
