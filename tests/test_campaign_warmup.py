@@ -73,3 +73,15 @@ def test_kernels_cached_reads_numba_s_cache_index(tmp_path):
     assert out.stdout.split() == ["False", "True"]  # empty cache: not cached, compiled
     again = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
     assert again.stdout.split() == ["False", "False"]  # check_states still missing; check_motion loaded
+
+
+def test_warm_up_signatures_match_the_kernels_parameters():
+    """The warm-up compiles the kernels for explicit signatures: one per parameter of each kernel."""
+    import inspect
+
+    from hrieval.campaign import warmup
+    from hrieval.collision import kernel
+
+    for name, signature in warmup.kernel_signatures().items():
+        params = inspect.signature(getattr(kernel, name).py_func).parameters
+        assert len(signature) == len(params), name

@@ -31,7 +31,7 @@ TASKS: tuple[str, ...] = ("check_states", "check_motion", "spheres")
 COST_S: dict[str, float] = {"check_states": 10.0, "check_motion": 4.0, "spheres": 4.5}
 
 
-def _signatures() -> dict[str, tuple]:
+def kernel_signatures() -> dict[str, tuple]:
     """The numba signatures of the kernels as :class:`~hrieval.collision.checker.CollisionChecker` calls them."""
     from numba import types
 
@@ -43,8 +43,8 @@ def _signatures() -> dict[str, tuple]:
     return {
         # check_states(Q (N, dof), f64, i64, meta, grid, valid (N,) out, clearance (N,) out)
         "check_states": (f64_2d, *model, grid, types.Array(types.boolean, 1, "C"), f64_1d),
-        # check_motion(qa, qb, min_margin, max_step, resolution, jump, f64, i64, meta, grid)
-        "check_motion": (f64_1d, f64_1d, types.float64, types.float64, types.float64, types.float64, *model, grid),
+        # check_motion(qa, qb, min_margin, max_step, jump, f64, i64, meta, grid)
+        "check_motion": (f64_1d, f64_1d, types.float64, types.float64, types.float64, *model, grid),
     }
 
 
@@ -54,7 +54,7 @@ def _compile(name: str) -> bool:
 
     dispatcher = getattr(kernel, name)
     misses = sum(dispatcher.stats.cache_misses.values())
-    dispatcher.compile(_signatures()[name])
+    dispatcher.compile(kernel_signatures()[name])
     return sum(dispatcher.stats.cache_misses.values()) > misses
 
 
