@@ -18,7 +18,7 @@ from hrieval.errors import MissingDependencyError
 from hrieval.robot.kinematics import Kinematics
 from hrieval.robot.model import RobotModel
 from hrieval.robot.spheres import RobotSpheres, _geometry_mesh, static_links
-from hrieval.scene.shapes import Box, Capsule, Sphere
+from hrieval.scene.shapes import Box, Capsule, Cylinder, Mesh, Sphere
 from hrieval.scene.world import World
 
 
@@ -117,6 +117,18 @@ class ExactChecker:
                 geom = coal.Capsule(float(s.radius), 0.0)
                 T = np.eye(4)
                 T[:3, 3] = s.center
+            elif isinstance(s, Cylinder):
+                geom = coal.Cylinder(float(s.radius), float(s.height))
+                T = np.eye(4)
+                T[:3, :3] = s.rotation
+                T[:3, 3] = s.center
+            elif isinstance(s, Mesh):
+                geom = coal.BVHModelOBBRSS()
+                geom.beginModel(len(s.faces), len(s.vertices))
+                geom.addVertices(np.ascontiguousarray(s.vertices, dtype=np.float64))
+                geom.addTriangles(np.ascontiguousarray(s.faces, dtype=np.int64))
+                geom.endModel()
+                T = np.eye(4)
             else:  # pragma: no cover
                 continue
             self._world.append((s.name, geom, _transform(coal, T)))

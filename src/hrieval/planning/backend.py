@@ -182,8 +182,8 @@ class PlanningContext:
         )
         self.si.setMotionValidator(self._mv)
         self.si.setup()  # not ss.setup(): with no goal yet, it would pick a default planner for a null goal
-        self._ik = InverseKinematics(self.model)
-        self._tcp = Kinematics(self.model, ["tool0"])
+        self._ik = InverseKinematics(self.model, link=self.model.tip_link)
+        self._tcp = Kinematics(self.model, [self.model.tip_link])
         self._projections: dict[tuple[int, ...], object] = {}
         self._reusable: dict[str, object] = {}
 
@@ -283,7 +283,7 @@ class PlanningContext:
     def evaluate(self, path: np.ndarray) -> dict:
         """Validity (N,), clearance (N,), tool0 positions (N, 3) and metrics of an (N, dof) path."""
         check = self.checker.check(path)
-        tcp = self._tcp.poses(path, ["tool0"])[:, 0, :3, 3]
+        tcp = self._tcp.poses(path, [self.model.tip_link])[:, 0, :3, 3]
         metrics = evaluate_path(
             path,
             clearance=check.clearance,
@@ -371,7 +371,7 @@ class PlanningContext:
             bad = self._diagnose(q)
             return (np.zeros((0, self.dof)), f"goal state invalid: {bad}") if bad else (q, "")
         if isinstance(goal, PoseGoal):
-            ik = self._ik if goal.link == "tool0" else InverseKinematics(self.model, link=goal.link)
+            ik = self._ik if goal.link == self.model.tip_link else InverseKinematics(self.model, link=goal.link)
             target = pose_matrix(np.asarray(goal.position, float), np.asarray(goal.orientation_xyzw, float))
             sol = ik.solve(target, reference=reference)
             if len(sol.q) == 0:

@@ -81,6 +81,9 @@ class InverseKinematics:
 
             variant = model.name.split("_")[0]
             self._analytic = getattr(ur_analytic_ik, variant, None)
+            # The solver's frame is base_link's; a URDF may place base_link off its root (MBM's UR5: 0.9144 m up).
+            base = Kinematics(model, ["base_link"]).poses(np.zeros((1, model.dof)), ["base_link"])[0, 0]
+            self._root_to_dh = _BASE_FLIP @ np.linalg.inv(base)
 
     @property
     def analytic(self) -> bool:
@@ -90,7 +93,7 @@ class InverseKinematics:
         """All solutions for ``root_T_link`` = target (4, 4), sorted by L2 distance to ``reference`` (dof,)."""
         target = np.asarray(target, dtype=np.float64)
         if self._analytic is not None:
-            raw = self._analytic.inverse_kinematics(_BASE_FLIP @ target)
+            raw = self._analytic.inverse_kinematics(self._root_to_dh @ target)
             q, dp = self._accept(
                 np.array([np.asarray(s, dtype=float) for s in raw]).reshape(-1, self.model.dof), target, tol
             )

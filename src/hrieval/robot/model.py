@@ -87,6 +87,14 @@ class RobotModel:
     """Collision geometry per link name (links without geometry are absent)."""
     disabled_pairs: frozenset[frozenset[str]] = frozenset()
     """Link pairs never checked for self-collision (adjacent links, SRDF ``disable_collisions``)."""
+    fixed_joint_names: tuple[str, ...] = ()
+    """URDF joints that do not move: fixed joints and actuated joints frozen by :mod:`hrieval.robot.srdf`."""
+    frozen_positions: dict[str, float] = field(default_factory=dict)
+    """Position of each actuated URDF joint frozen out of the joint vector (a gripper held open), rad or m."""
+    tip_link: str = "tool0"
+    """The link whose pose goals and TCP metrics refer to (SRDF end effector parent, or ``tool0``)."""
+    group: str = ""
+    """SRDF planning group the joint vector belongs to ("" for a URDF without SRDF)."""
 
     @property
     def dof(self) -> int:
@@ -303,4 +311,5 @@ def load_robot(robot: str | Path = "ur3", *, package_dirs: tuple[Path, ...] = ()
         joint_prismatic=joint_prismatic,
         collision=collision,
         disabled_pairs=frozenset(disabled),
+        fixed_joint_names=tuple(j.name for j in joints if j.type == "fixed"),
     )

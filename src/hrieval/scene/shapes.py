@@ -63,12 +63,54 @@ class Sphere:
         return np.linalg.norm(points - self.center, axis=1) - self.radius
 
 
-Shape = Capsule | Box | Sphere
-
-
 def signed_distance(shapes: tuple[Shape, ...], points: np.ndarray) -> np.ndarray:
     """(M,) minimum signed distance of points (M, 3) to a set of shapes (+inf when there are none)."""
     out = np.full(len(points), np.inf)
     for shape in shapes:
         np.minimum(out, shape.signed_distance(points), out=out)
     return out
+
+
+@dataclass(frozen=True)
+class Cylinder:
+    """Solid cylinder along its local z axis (a MoveIt ``cylinder`` primitive: height, radius)."""
+
+    name: str
+    center: np.ndarray
+    """(3,) float64 centre, world frame."""
+    radius: float
+    height: float
+    rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
+    """(3, 3) float64 world_R_cylinder (the axis is its third column)."""
+
+    def signed_distance(self, points: np.ndarray) -> np.ndarray:
+        """(M,) exact signed distance: radial and axial excess combined as for a box in (r, z)."""
+        local = (points - self.center) @ self.rotation
+        dr = np.hypot(local[:, 0], local[:, 1]) - self.radius
+        dz = np.abs(local[:, 2]) - self.height / 2.0
+        outside = np.hypot(np.maximum(dr, 0.0), np.maximum(dz, 0.0))
+        return outside + np.minimum(np.maximum(dr, dz), 0.0)
+
+
+@dataclass(frozen=True)
+class Mesh:
+    """Triangle mesh obstacle (a MoveIt ``mesh``), world-frame vertices; closed meshes have a sign inside."""
+
+    name: str
+    vertices: np.ndarray
+    """(V, 3) float64 world positions."""
+    faces: np.ndarray
+    """(F, 3) int64 vertex indices."""
+
+    def signed_distance(self, points: np.ndarray) -> np.ndarray:
+        """(M,) distance to the surface, negative inside a watertight mesh (trimesh's sign convention flipped)."""
+        import trimesh
+
+        mesh = trimesh.Trimesh(self.vertices, self.faces, process=False)
+        if mesh.is_watertight:
+            return -trimesh.proximity.signed_distance(mesh, points)
+        _, dist, _ = trimesh.proximity.closest_point(mesh, points)
+        return dist
+
+
+Shape = Capsule | Box | Sphere | Cylinder | Mesh
