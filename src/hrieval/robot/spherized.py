@@ -94,3 +94,20 @@ def mesh_coverage(model: RobotModel, spheres: RobotSpheres, *, samples: int = 20
         excess[link] = float(max(out.max(), 0.0))
         frac[link] = float((out <= 0.0).mean())
     return Coverage(excess, frac)
+
+
+def with_self_model(world: RobotSpheres, self_model: RobotSpheres) -> RobotSpheres:
+    """``world``'s spheres for contact with obstacles, ``self_model``'s bodies, capsules and pairs for
+    self-collision (e.g. fitted, conservative spheres against the world and VAMP's spherized model between
+    links, where fitted capsules are looser than the 1-2 cm gaps between a UR5's or Panda's links)."""
+    return RobotSpheres(
+        fine=world.fine,
+        bodies=self_model.bodies,
+        body_link=self_model.body_link,
+        capsule_body=self_model.capsule_body,
+        capsule_a=self_model.capsule_a,
+        capsule_b=self_model.capsule_b,
+        capsule_radius=self_model.capsule_radius,
+        body_pairs=self_model.body_pairs,
+        attached=world.attached,
+    )

@@ -1,0 +1,214 @@
+"""MotionBenchMaker-style problem sets: folders (or a ``.tar.bz2``) of ``sceneNNNN.yaml`` + ``requestNNNN.yaml``
+pairs, one folder per scenario (``problems/<scenario>_<robot>/``), run with a planner on a URDF + SRDF robot.
+
+Every problem yields a :class:`ProblemOutcome`; a problem whose start or goal is invalid in our model is
+counted as such with the reason (which body collides), never dropped. Solved paths are re-checked densely
+against the exact geometry (coal on the collision meshes and the scene's primitives) when ``exact_check``.
+"""
+
+from __future__ import annotations
+
+import re
+import tarfile
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hrieval.collision.checker import CollisionChecker
+from hrieval.errors import CampaignError, HrievalError
+from hrieval.planning.backend import PipelineConfig, PlanningContext
+from hrieval.planning.result import JointGoal, PlanStatus, PoseGoal, Query
+from hrieval.robot.model import RobotModel
+from hrieval.robot.spheres import RobotSpheres
+from hrieval.scene.moveit import MotionRequest, PlanningScene, parse_motion_request, parse_planning_scene
+
+_PAIR = re.compile(r"(?:^|/)(?P<dir>[^/]+)/(?P<kind>scene|request)(?P<num>\d+)\.yaml$")
+
+
+@dataclass(frozen=True)
+class Problem:
+    scenario: str
+    """The folder name without the robot suffix (``table_pick`` for ``table_pick_ur5``)."""
+    index: int
+    scene: PlanningScene
+    request: MotionRequest
+
+    @property
+    def name(self) -> str:
+        return f"{self.scenario}/{self.index:04d}"
+
+
+def _scenario_name(folder: str) -> str:
+    head, _, tail = folder.rpartition("_")
+    return head if head and tail in ("ur5", "panda", "fetch", "baxter") else folder
+
+
+def iter_problems(source: str | Path, *, scenario: str | None = None, limit: int | None = None) -> Iterator[Problem]:
+    """Problems of a folder or tarball, by scenario then index; ``limit`` per scenario."""
+    source = Path(source)
+    texts: dict[tuple[str, int], dict[str, tuple[str, str]]] = {}
+    if source.is_dir():
+        for p in sorted(source.rglob("*.yaml")):
+            m = _PAIR.search(p.as_posix())
+            if m:
+                texts.setdefault((m["dir"], int(m["num"])), {})[m["kind"]] = (str(p), p.read_text())
+    elif source.is_file() and source.name.endswith((".tar.bz2", ".tar.gz", ".tar", ".tgz")):
+        try:
+            with tarfile.open(source) as tar:
+                for member in tar.getmembers():
+                    m = _PAIR.search(member.name)
+                    if m and member.isfile():
+                        text = tar.extractfile(member).read().decode()
+                        texts.setdefault((m["dir"], int(m["num"])), {})[m["kind"]] = (f"{source}:{member.name}", text)
+        except tarfile.TarError as exc:
+            raise CampaignError(f"problems {source}: not a readable tar archive ({exc})") from None
+    else:
+        raise CampaignError(f"problems {source}: expected a folder or a .tar.bz2 of sceneNNNN.yaml + requestNNNN.yaml")
+    if not texts:
+        raise CampaignError(f"problems {source}: no sceneNNNN.yaml / requestNNNN.yaml pairs found")
+    scenarios = sorted({_scenario_name(d) for d, _ in texts})
+    if scenario is not None and scenario not in scenarios:
+        raise CampaignError(f"problems {source}: no scenario {scenario!r}; scenarios: {', '.join(scenarios)}")
+    counts: dict[str, int] = {}
+    for (folder, num), pair in sorted(texts.items()):
+        name = _scenario_name(folder)
+        if scenario is not None and name != scenario:
+            continue
+        if set(pair) != {"scene", "request"}:
+            missing = ({"scene", "request"} - set(pair)).pop()
+            raise CampaignError(f"problems {source}: {folder}/{missing}{num:04d}.yaml is missing")
+        if limit is not None and counts.get(name, 0) >= limit:
+            continue
+        counts[name] = counts.get(name, 0) + 1
+        scene = parse_planning_scene(pair["scene"][1], source=pair["scene"][0])
+        request = parse_motion_request(pair["request"][1], source=pair["request"][0])
+        yield Problem(name, num, scene, request)
+
+
+def problem_query(problem: Problem, model: RobotModel) -> Query:
+    """The planning query of a problem: start and goal in the model's joint order (pose goals through IK)."""
+    req = problem.request
+    if model.group and req.group != model.group:
+        raise CampaignError(f"request {req.path}: group_name {req.group!r} is not the robot's group {model.group!r}")
+    start = req.vector(model.joint_names, req.start, "start_state")
+    if req.joint_goal is not None:
+        goal = JointGoal(req.vector(model.joint_names, req.joint_goal, "goal_constraints[0].joint_constraints"))
+    else:
+        pg = req.pose_goal
+        goal = PoseGoal(
+            pg.position, pg.orientation_xyzw, link=pg.link, position_tolerance=pg.position_tolerance,
+            orientation_tolerance=pg.orientation_tolerance,
+        )  # fmt: skip
+    return Query(start=start, goal=goal, name=problem.name)
+
+
+@dataclass(frozen=True)
+class ProblemOutcome:
+    problem: str
+    scenario: str
+    valid: bool
+    """Start and goal collision-free in our model."""
+    reason: str
+    """Why not valid / not solved ("" when solved)."""
+    solved: bool
+    status: str
+    plan_time_s: float
+    simplify_time_s: float
+    path: np.ndarray = field(repr=False)
+    """(N, dof) float64 final path ((0, dof) when unsolved)."""
+    exact_free: bool | None = None
+    """Solved path free against coal on the meshes at every checked state (None: not checked)."""
+
+
+def run_problem(
+    problem: Problem,
+    model: RobotModel,
+    spheres: RobotSpheres,
+    *,
+    planner: str = "RRTConnect",
+    time_limit: float = 1.0,
+    seed: int = 0,
+    resolution: float = 0.015,
+    pipeline: PipelineConfig = PipelineConfig(),
+    exact_check: bool = False,
+    exact_states: int = 200,
+) -> ProblemOutcome:
+    """Plan one problem; invalid start/goal states are outcomes with their reason, not errors."""
+    world = problem.scene.world(robot_links=model.link_names)
+    checker = CollisionChecker(model, spheres, world, resolution=resolution)
+    context = PlanningContext(checker, pipeline=pipeline)
+    query = problem_query(problem, model)
+    res = context.plan(query, planner, time_limit=time_limit, seed=seed)
+    valid = res.status not in (PlanStatus.INVALID_START, PlanStatus.INVALID_GOAL)
+    exact = None
+    if res.solved and exact_check:
+        exact = exact_path_free(model, spheres, world, res.path, states=exact_states)
+    return ProblemOutcome(
+        problem=problem.name,
+        scenario=problem.scenario,
+        valid=valid,
+        reason=res.reason,
+        solved=res.solved,
+        status=res.status.name,
+        plan_time_s=res.times.plan,
+        simplify_time_s=res.times.simplify,
+        path=res.path,
+        exact_free=exact,
+    )
+
+
+def exact_path_free(model: RobotModel, spheres: RobotSpheres, world, path: np.ndarray, *, states: int = 200) -> bool:
+    """The path (N, dof), resampled to ``states`` states along its length, has no exact (coal) contact."""
+    from hrieval.collision.exact import ExactChecker
+
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    t = np.linspace(0.0, s[-1], max(states, len(path)))
+    dense = np.stack([np.interp(t, s, path[:, j]) for j in range(path.shape[1])], axis=1)
+    return not bool(ExactChecker(model, spheres, world).contact(dense).contact.any())
+
+
+def summarise(outcomes: list[ProblemOutcome]) -> dict[str, dict[str, float]]:
+    """Per scenario (and "all"): total, valid, solved, exact_free, plan-time median (s)."""
+    out: dict[str, dict[str, float]] = {}
+    for key in sorted({o.scenario for o in outcomes}) + ["all"]:
+        sel = [o for o in outcomes if key in ("all", o.scenario)]
+        times = [o.plan_time_s for o in sel if o.solved]
+        out[key] = {
+            "total": len(sel),
+            "valid": sum(o.valid for o in sel),
+            "solved": sum(o.solved for o in sel),
+            "exact_free": sum(bool(o.exact_free) for o in sel),
+            "plan_median_s": float(np.median(times)) if times else float("nan"),
+        }
+    return out
+
+
+def load_problem_robot(
+    urdf: str | Path, srdf: str | Path, *, spherized: str | Path | None = None
+) -> tuple[RobotModel, RobotSpheres]:
+    """The robot of a problem set: spheres fitted to the collision meshes (conservative) against the world;
+    for self-collision the spheres of ``spherized`` when given (VAMP's model), else the fitted capsules."""
+    from hrieval.robot.spheres import robot_spheres
+    from hrieval.robot.spherized import spheres_from_urdf, with_self_model
+    from hrieval.robot.srdf import load_robot_srdf
+
+    model, _ = load_robot_srdf(urdf, srdf)
+    spheres = robot_spheres(model)
+    if spherized is not None:
+        spheres = with_self_model(spheres, spheres_from_urdf(model, spherized))
+    return model, spheres
+
+
+__all__ = [
+    "HrievalError",
+    "load_problem_robot",
+    "Problem",
+    "ProblemOutcome",
+    "iter_problems",
+    "problem_query",
+    "run_problem",
+    "summarise",
+]
