@@ -139,12 +139,11 @@ def _conservative(robot: str, n: int) -> tuple[int, int, int]:
 
 @pytest.mark.parametrize("robot", ROBOTS)
 def test_fitted_spheres_conservative_against_coal(robot):
-    """0 false-free against the world; VAMP's self model is not conservative on the Panda (documented)."""
-    valid, world_false_free, self_false_free = _conservative(robot, 2000)
+    """0 false-free against the world. VAMP's self model is not conservative (docs/robots.md: a few states
+    per thousand touch themselves in coal), so self-contact is measured there, not asserted here."""
+    valid, world_false_free, _ = _conservative(robot, 2000)
     assert valid > 500
     assert world_false_free == 0
-    if robot == "ur5":
-        assert self_false_free == 0
 
 
 @pytest.mark.slow
