@@ -27,7 +27,11 @@ VAMP_VALID = {"ur5": 608, "panda": 699}
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--robot", choices=("ur5", "panda"), required=True)
-    ap.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[2] / "shared" / "data" / "mbm")
+    repo = Path(__file__).resolve().parents[1]
+    data = next(
+        (p / "shared/data/mbm" for p in (repo.parent, repo.parent.parent) if (p / "shared/data/mbm").is_dir()), None
+    )
+    ap.add_argument("--data", type=Path, default=data, help="the mbm folder (default: ../shared/data/mbm)")
     ap.add_argument(
         "--problems", type=Path, default=None, help="folder or tarball (default: <data>/<robot>/problems.tar.bz2)"
     )
