@@ -23,7 +23,7 @@ import select
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any, Protocol
 
 from hrieval.campaign.jobs import Job
@@ -34,6 +34,8 @@ from hrieval.errors import CampaignError, MissingDependencyError
 from hrieval.store.records import RunRecord
 
 Emit = Callable[[RunRecord], None]
+_LOOKAHEAD = 256
+"""Pending jobs a worker looks through for one whose scene it built."""
 
 
 class Executor(Protocol):
@@ -44,8 +46,11 @@ class Executor(Protocol):
         """Build every experiment's scene on the workers; its resolved queries, or CampaignError."""
         ...
 
-    def run(self, jobs: Sequence[Job], emit: Emit, *, grace_s: float) -> None:
-        """Run every job, handing each record to ``emit`` (in the calling thread) as it arrives."""
+    def run(self, jobs: Iterable[Job], emit: Emit, *, grace_s: float) -> None:
+        """Run every job, handing each record to ``emit`` (in the calling thread) as it arrives.
+
+        ``jobs`` may be a lazy iterator (:func:`hrieval.campaign.jobs.iter_jobs`): it is drawn from as
+        workers free up, never materialised whole."""
         ...
 
     def close(self) -> None: ...
@@ -136,9 +141,20 @@ class LocalExecutor:
             raise _scene_errors(errors)
         return out
 
-    def run(self, jobs: Sequence[Job], emit: Emit, *, grace_s: float) -> None:
+    def run(self, jobs: Iterable[Job], emit: Emit, *, grace_s: float) -> None:
         self._ensure_pool()
-        pending: deque[Job] = deque(jobs)
+        source = iter(jobs)
+        pending: deque[Job] = deque()
+        window = _LOOKAHEAD + 2 * len(self._pool)  # jobs drawn ahead of the workers (a bounded window)
+
+        def refill() -> None:
+            while len(pending) < window:
+                job = next(source, None)
+                if job is None:
+                    return
+                pending.append(job)
+
+        refill()
         active: dict[int, JobExecution] = {}
         keys: dict[tuple[str, str], str] = {}
 
@@ -153,12 +169,13 @@ class LocalExecutor:
                 if key_of(job) in sandbox.scenes:
                     del pending[idx]
                     return job
-                if idx > 256:
+                if idx > _LOOKAHEAD:
                     break
             return pending.popleft()
 
         try:
             while pending or active:
+                refill()
                 for i, sandbox in enumerate(self._pool):
                     if i not in active and pending:
                         job = pick(sandbox)
@@ -319,22 +336,37 @@ class DaskExecutor:
             raise _scene_errors(errors)
         return out
 
-    def run(self, jobs: Sequence[Job], emit: Emit, *, grace_s: float) -> None:
-        futures = [self.client.submit(_dask_job, job, grace_s, pure=False) for job in jobs]
-        by_key = {f.key: job for f, job in zip(futures, jobs, strict=True)}
+    def run(self, jobs: Iterable[Job], emit: Emit, *, grace_s: float) -> None:
+        source = iter(jobs)
+        by_key: dict[str, Job] = {}
+        window = _LOOKAHEAD + 4 * self.workers  # tasks submitted ahead (a bounded window, for any job count)
+
+        def submit() -> Any:
+            job = next(source, None)
+            if job is None:
+                return None
+            fut = self.client.submit(_dask_job, job, grace_s, pure=False)
+            by_key[fut.key] = job
+            return fut
+
+        first = [f for f in (submit() for _ in range(window)) if f is not None]
+        queue = self._distributed.as_completed(first)
         try:
-            for fut in self._distributed.as_completed(futures):
+            for fut in queue:
+                job = by_key.pop(fut.key)
                 try:
                     records = fut.result()
                 except Exception as exc:  # the Dask worker itself was lost too often
                     from hrieval.campaign.worker import failure_record
 
-                    job = by_key[fut.key]
                     records = [failure_record(spec, 7, f"Dask task failed: {exc}") for spec in job.runs]
                 for rec in records:
                     emit(rec)
+                nxt = submit()
+                if nxt is not None:
+                    queue.add(nxt)
         except BaseException:
-            self.client.cancel(futures)
+            self.client.cancel(list(queue.futures))
             raise
 
     def close(self) -> None:

@@ -13,7 +13,7 @@ and only its missing records are stored, so every stored record is the one of an
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
 from hrieval.campaign.scenario import Scenario
@@ -55,41 +55,50 @@ class Job:
         return self.scenario.time_limit
 
 
-def make_jobs(
-    scenario: Scenario,
-    *,
-    runs: int,
-    reuse_roadmap: bool = False,
-    skip: Iterable[RunKey] = (),
-) -> tuple[list[Job], int]:
-    """The jobs still to run and how many of their runs are new (not in ``skip``).
+#: Stored(experiment, query, planner label, start, stop) -> the run indices in [start, stop) already stored.
+Stored = Callable[[str, str, str, int, int], set[int]]
 
-    Jobs are ordered by experiment (a worker reuses the scene it built), then run index, then planner,
-    so a campaign cut short has an even sample of every planner.
+#: Run indices looked up in the store at once per experiment (bounds what job generation holds in memory).
+CHUNK_RUNS = 512
+
+
+def iter_jobs(
+    scenario: Scenario, *, runs: int, reuse_roadmap: bool = False, stored: Stored | None = None
+) -> Iterator[Job]:
+    """The jobs still to run, generated lazily (memory bounded for any ``runs``).
+
+    ``stored`` tells which run indices of a series are already stored; it is asked one chunk of
+    :data:`CHUNK_RUNS` run indices at a time, so resuming a campaign never loads all its keys. Jobs are
+    ordered by experiment (a worker reuses the scene it built), then run index, then planner, so a
+    campaign cut short has an even sample of every planner.
     """
-    done = set(skip)
-    jobs: list[Job] = []
-    new_runs = 0
+    job_id = 0
     for e in scenario.experiments:
-        for k in range(runs):
-            for p in scenario.planners:
-                keys = [RunKey(e.name, q.name, p.label, k) for q in e.queries]
-                pending = [key for key in keys if key not in done]
-                if not pending:
-                    continue
-                new_runs += len(pending)
-                if reuse_roadmap and p.config.multi_query and len(keys) > 1:
-                    specs = tuple(
-                        RunSpec(key, run_seed(scenario.seed, e.name, key.query, p.label, k), i > 0)
-                        for i, key in enumerate(keys)
-                    )
-                    jobs.append(Job(len(jobs), scenario, e.name, p.label, p.config, specs, roadmap_job=True))
-                    continue
-                for key in pending:
-                    spec = RunSpec(key, run_seed(scenario.seed, e.name, key.query, p.label, k), False)
-                    jobs.append(
-                        Job(
-                            len(jobs),
+        for start in range(0, runs, CHUNK_RUNS):
+            stop = min(runs, start + CHUNK_RUNS)
+            done = {
+                (q.name, p.label): stored(e.name, q.name, p.label, start, stop) if stored is not None else set()
+                for q in e.queries
+                for p in scenario.planners
+            }
+            for k in range(start, stop):
+                for p in scenario.planners:
+                    keys = [RunKey(e.name, q.name, p.label, k) for q in e.queries]
+                    pending = [key for key in keys if k not in done[(key.query, p.label)]]
+                    if not pending:
+                        continue
+                    if reuse_roadmap and p.config.multi_query and len(keys) > 1:
+                        specs = tuple(
+                            RunSpec(key, run_seed(scenario.seed, e.name, key.query, p.label, k), i > 0)
+                            for i, key in enumerate(keys)
+                        )
+                        yield Job(job_id, scenario, e.name, p.label, p.config, specs, roadmap_job=True)
+                        job_id += 1
+                        continue
+                    for key in pending:
+                        spec = RunSpec(key, run_seed(scenario.seed, e.name, key.query, p.label, k), False)
+                        yield Job(
+                            job_id,
                             scenario,
                             e.name,
                             p.label,
@@ -97,5 +106,23 @@ def make_jobs(
                             (spec,),
                             roadmap_job=reuse_roadmap and p.config.multi_query,
                         )
-                    )
+                        job_id += 1
+
+
+def make_jobs(
+    scenario: Scenario,
+    *,
+    runs: int,
+    reuse_roadmap: bool = False,
+    skip: Iterable[RunKey] = (),
+) -> tuple[list[Job], int]:
+    """The jobs still to run, as a list, and how many of their runs are new (not in ``skip``); for small
+    campaigns and tests — a campaign uses :func:`iter_jobs`."""
+    done = set(skip)
+
+    def stored(experiment: str, query: str, planner: str, start: int, stop: int) -> set[int]:
+        return {k for k in range(start, stop) if RunKey(experiment, query, planner, k) in done}
+
+    jobs = list(iter_jobs(scenario, runs=runs, reuse_roadmap=reuse_roadmap, stored=stored))
+    new_runs = sum(1 for j in jobs for spec in j.runs if spec.key not in done)
     return jobs, new_runs

@@ -13,19 +13,22 @@ count do not change it, so ``--quick`` then a full run share their first five ru
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import os
 import time
 from collections import Counter
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
 from hrieval.campaign.executors import Executor, make_executor
-from hrieval.campaign.jobs import make_jobs
+from hrieval.campaign.jobs import iter_jobs
 from hrieval.campaign.scenario import Scenario, load_scenario
-from hrieval.errors import CampaignError
-from hrieval.store.db import open_store
+from hrieval.errors import CampaignError, StoreError
+from hrieval.store.db import ResultStore, open_store
+from hrieval.store.lock import campaign_lock
 from hrieval.store.provenance import config_hash, provenance, usable_cpus
 from hrieval.store.records import RunRecord
 
@@ -86,6 +89,29 @@ def _apply_overrides(scenario: Scenario, *, seed: int | None, time_limit: float 
             raise CampaignError(f"time_limit must be > 0 seconds; got {time_limit}")
         changes["time_limit"] = float(time_limit)
     return dataclasses.replace(scenario, **changes) if changes else scenario
+
+
+@contextlib.contextmanager
+def _kept_first_error(session_state: str) -> Iterator[None]:
+    """Ending the session of a failed or interrupted campaign must not hide why it ended."""
+    try:
+        yield
+    except StoreError:
+        if session_state == "finished":
+            raise
+
+
+def _read_back(db_path: Path, session_id: int | None, recorded: int) -> None:
+    """Count this session's runs through a new connection: what the summary reports is what the file holds."""
+    if session_id is None:
+        return
+    with open_store(db_path, readonly=True) as check:
+        stored = check.session_run_count(session_id)
+    if stored != recorded:
+        raise StoreError(
+            f"result database {db_path} holds {stored} runs of session {session_id}, not the {recorded} it wrote; "
+            "the file was changed or lost during the campaign — run the command again to record the missing runs"
+        )
 
 
 def campaign_hash(scenario: Scenario, *, reuse_roadmap: bool) -> str:
@@ -165,115 +191,184 @@ def run_campaign(
             reuse_roadmap=reuse_roadmap,
             runs_requested=n_runs,
         )
-        jobs, new_runs = make_jobs(
-            selected, runs=n_runs, reuse_roadmap=reuse_roadmap, skip=store.finished_keys(campaign_id)
-        )
-        skipped = runs_total - new_runs
-        counts: Counter[str] = Counter()
-        state = {"done": 0, "failures": 0}
-
-        def report(last: RunRecord | None) -> None:
-            if progress is None:
-                return
-            elapsed = time.perf_counter() - t_start
-            done = state["done"]
-            eta = elapsed / done * (new_runs - done) if done else None
-            progress(Progress(done, new_runs, state["failures"], skipped, elapsed, eta, last, dict(counts)))
-
-        report(None)
-        if not jobs:
-            return CampaignSummary(
+        with campaign_lock(db_path, campaign_id, holder=lambda: _holder(store, campaign_id)):
+            store.mark_stale_sessions(campaign_id)  # we hold the lock: no live process owns them
+            return _run_session(
+                store,
                 campaign_id,
-                full.name,
-                digest,
-                Path(db_path),
-                full.source,
-                n_runs,
-                runs_total,
-                0,
-                skipped,
-                0,
-                {},
-                time.perf_counter() - t_start,
-                executor,
-                n_workers,
-                None,
+                full=full,
+                selected=selected,
+                digest=digest,
+                db_path=Path(db_path),
+                n_runs=n_runs,
+                runs_total=runs_total,
+                quick=quick,
+                n_workers=n_workers,
+                executor=executor,
+                scheduler=scheduler,
+                progress=progress,
+                reuse_roadmap=reuse_roadmap,
+                grace_s=grace_s,
+                t_start=t_start,
             )
 
-        ex: Executor = make_executor(executor, workers=n_workers, scheduler=scheduler)
-        session_id = None
-        session_state = "failed"
-        try:
-            prov = provenance() | {
-                "executor": executor,
-                "workers": ex.workers,
-                "scheduler": getattr(ex, "scheduler", None),
-                "grace_s": grace_s,
-                "runs": n_runs,
-                "quick": quick,
-            }
-            session_id = store.begin_session(
-                executor=executor, workers=ex.workers, provenance=prov, campaign_id=campaign_id
-            )
-            known = {e.name: e for e in store.experiments(campaign_id)}
-            missing = [e.name for e in selected.experiments if e.name not in known]
-            resolved = ex.scenes(selected, missing) if missing else {}
-            experiment_ids = {name: known[name].id for name in known}
-            for name in missing:
-                experiment_ids[name] = store.ensure_experiment(
-                    campaign_id,
-                    name=name,
-                    posture=selected.experiment(name).person.posture,
-                    robot=selected.robot,
-                    time_limit=selected.time_limit,
-                    scene=_scene_dict(selected, name),
-                    queries=resolved[name],
-                    provenance=prov,
-                )
-            planner_ids = {
-                p.label: store.ensure_planner(p.config.planner, {"label": p.label, **p.config.settings()})
-                for p in selected.planners
-            }
 
-            def emit(record: RunRecord) -> None:
-                run_id = store.add_run(
-                    record,
-                    campaign_id=campaign_id,
-                    experiment_id=experiment_ids[record.key.experiment],
-                    planner_config_id=planner_ids[record.key.planner],
-                    session_id=session_id,
-                )
-                if run_id is None:
-                    return  # a re-run job's record of a run already stored
-                state["done"] += 1
-                counts[record.status_name] += 1
-                if not record.solved:
-                    state["failures"] += 1
-                report(record)
+def _holder(store: ResultStore, campaign_id: int) -> str:
+    """Who runs the campaign, from its ``running`` session (for the refusal message)."""
+    running = store.running_sessions(campaign_id)
+    if not running:
+        return "another process"
+    s = running[0]
+    pid = f"pid {s['pid']} on " if s["pid"] else ""
+    return f"session {s['id']} ({pid}{s['hostname']}, started {s['started_at']})"
 
-            ex.run(jobs, emit, grace_s=grace_s)
-            session_state = "finished"
-        except KeyboardInterrupt:
-            session_state = "interrupted"
-            raise
-        finally:
-            ex.close()
-            if session_id is not None:
-                store.end_session(session_id, state=session_state, runs_recorded=state["done"])
+
+def _run_session(
+    store: ResultStore,
+    campaign_id: int,
+    *,
+    full: Scenario,
+    selected: Scenario,
+    digest: str,
+    db_path: Path,
+    n_runs: int,
+    runs_total: int,
+    quick: bool,
+    n_workers: int,
+    executor: ExecutorKind,
+    scheduler: str | None,
+    progress: Callable[[Progress], None] | None,
+    reuse_roadmap: bool,
+    grace_s: float,
+    t_start: float,
+) -> CampaignSummary:
+    """One session of a campaign whose lock the caller holds: the missing runs, generated lazily."""
+    known_ids = {e.name: e.id for e in store.experiments(campaign_id)}
+    stored_before = sum(
+        store.count_stored(known_ids[e.name], q.name, p.label, n_runs)
+        for e in selected.experiments
+        if e.name in known_ids
+        for q in e.queries
+        for p in selected.planners
+    )
+    new_runs = runs_total - stored_before
+    skipped = stored_before
+    counts: Counter[str] = Counter()
+    state = {"done": 0, "failures": 0}
+
+    def report(last: RunRecord | None) -> None:
+        if progress is None:
+            return
+        elapsed = time.perf_counter() - t_start
+        done = state["done"]
+        eta = elapsed / done * (new_runs - done) if done else None
+        progress(Progress(done, new_runs, state["failures"], skipped, elapsed, eta, last, dict(counts)))
+
+    report(None)
+    if new_runs <= 0:
         return CampaignSummary(
-            campaign_id=campaign_id,
-            name=full.name,
-            config_hash=digest,
-            db_path=Path(db_path),
-            source=full.source,
-            runs_per_series=n_runs,
-            runs_total=runs_total,
-            runs_recorded=state["done"],
-            runs_skipped=skipped,
-            failures=state["failures"],
-            status_counts=dict(counts),
-            wall_time_s=time.perf_counter() - t_start,
-            executor=executor,
-            workers=ex.workers,
-            session_id=session_id,
+            campaign_id,
+            full.name,
+            digest,
+            Path(db_path),
+            full.source,
+            n_runs,
+            runs_total,
+            0,
+            skipped,
+            0,
+            {},
+            time.perf_counter() - t_start,
+            executor,
+            n_workers,
+            None,
         )
+
+    ex: Executor = make_executor(executor, workers=n_workers, scheduler=scheduler)
+    session_id = None
+    session_state = "failed"
+    try:
+        prov = provenance() | {
+            "executor": executor,
+            "workers": ex.workers,
+            "scheduler": getattr(ex, "scheduler", None),
+            "grace_s": grace_s,
+            "runs": n_runs,
+            "quick": quick,
+            "pid": os.getpid(),
+        }
+        session_id = store.begin_session(
+            executor=executor, workers=ex.workers, provenance=prov, campaign_id=campaign_id
+        )
+        known = {e.name: e for e in store.experiments(campaign_id)}
+        missing = [e.name for e in selected.experiments if e.name not in known]
+        resolved = ex.scenes(selected, missing) if missing else {}
+        experiment_ids = {name: known[name].id for name in known}
+        for name in missing:
+            experiment_ids[name] = store.ensure_experiment(
+                campaign_id,
+                name=name,
+                posture=selected.experiment(name).person.posture,
+                robot=selected.robot,
+                time_limit=selected.time_limit,
+                scene=_scene_dict(selected, name),
+                queries=resolved[name],
+                provenance=prov,
+            )
+        planner_ids = {
+            p.label: store.ensure_planner(p.config.planner, {"label": p.label, **p.config.settings()})
+            for p in selected.planners
+        }
+
+        def stored(experiment: str, query: str, planner: str, start: int, stop: int) -> set[int]:
+            if experiment not in known_ids:  # registered by this session: nothing of it is stored
+                return set()
+            return store.stored_run_indices(experiment_ids[experiment], query, planner, start, stop)
+
+        jobs = iter_jobs(selected, runs=n_runs, reuse_roadmap=reuse_roadmap, stored=stored)
+
+        def emit(record: RunRecord) -> None:
+            run_id = store.add_run(
+                record,
+                campaign_id=campaign_id,
+                experiment_id=experiment_ids[record.key.experiment],
+                planner_config_id=planner_ids[record.key.planner],
+                session_id=session_id,
+            )
+            store.check_file()  # a deleted or replaced file stops the campaign at once
+            if run_id is None:
+                return  # a re-run job's record of a run already stored
+            state["done"] += 1
+            counts[record.status_name] += 1
+            if not record.solved:
+                state["failures"] += 1
+            report(record)
+
+        ex.run(jobs, emit, grace_s=grace_s)
+        session_state = "finished"
+    except KeyboardInterrupt:
+        session_state = "interrupted"
+        raise
+    finally:
+        ex.close()
+        if session_id is not None:
+            with _kept_first_error(session_state):
+                store.end_session(session_id, state=session_state, runs_recorded=state["done"])
+    _read_back(db_path, session_id, state["done"])
+    return CampaignSummary(
+        campaign_id=campaign_id,
+        name=full.name,
+        config_hash=digest,
+        db_path=Path(db_path),
+        source=full.source,
+        runs_per_series=n_runs,
+        runs_total=runs_total,
+        runs_recorded=state["done"],
+        runs_skipped=skipped,
+        failures=state["failures"],
+        status_counts=dict(counts),
+        wall_time_s=time.perf_counter() - t_start,
+        executor=executor,
+        workers=ex.workers,
+        session_id=session_id,
+    )

@@ -8,6 +8,7 @@ together, so a run is either fully stored or absent, whenever the writer is kill
 from __future__ import annotations
 
 import json
+import os
 import socket
 import sqlite3
 from collections.abc import Iterable, Iterator
@@ -21,7 +22,7 @@ from hrieval.store.dynamic import DynamicPlan, DynamicRunInfo
 from hrieval.store.provenance import config_hash
 from hrieval.store.records import RunKey, RunRecord
 from hrieval.store.rows import insert_run, json_text, last_rowid, run_record, run_row_dict
-from hrieval.store.schema import connect, now_iso, schema_version, transaction
+from hrieval.store.schema import close, connect, now_iso, peek_version, schema_version, transaction
 
 
 @dataclass(frozen=True)
@@ -62,6 +63,8 @@ class ResultStore:
         self.path = Path(path)
         self.readonly = readonly
         self.conn = connect(self.path, readonly=readonly, shared=shared)
+        st = os.stat(self.path)
+        self._identity = (st.st_dev, st.st_ino)
 
     def __enter__(self) -> ResultStore:
         return self
@@ -70,7 +73,28 @@ class ResultStore:
         self.close()
 
     def close(self) -> None:
-        self.conn.close()
+        """Close the connection (a writer checkpoints first: no ``-wal`` / ``-shm`` file is left behind)."""
+        close(self.conn, checkpoint=not self.readonly)
+
+    def check_file(self) -> None:
+        """Raise :class:`StoreError` unless ``path`` is still the file this store opened.
+
+        On Linux a deleted or replaced database file stays writable through the open connection, so writes
+        would go on succeeding into a file nobody can open again; a campaign calls this after every write.
+        """
+        try:
+            st = os.stat(self.path)
+        except OSError as exc:
+            raise StoreError(
+                f"result database {self.path} was deleted (or its folder was) while hrieval was writing to it "
+                f"({exc.strerror}); the runs written since are lost — stopped; run the command again with a --db "
+                "in a folder that stays"
+            ) from exc
+        if (st.st_dev, st.st_ino) != self._identity:
+            raise StoreError(
+                f"result database {self.path} was replaced by another file while hrieval was writing to it; "
+                "the runs written since went to the old file — stopped; run the command again"
+            )
 
     @property
     def schema_version(self) -> int:
@@ -85,6 +109,33 @@ class ResultStore:
                 (campaign_id, now_iso(), executor, workers, socket.gethostname(), json_text(provenance)),
             )
             return last_rowid(cur)
+
+    def mark_stale_sessions(self, campaign_id: int) -> int:
+        """Mark the campaign's sessions still ``running`` as ``interrupted`` (call holding its lock, see
+        :mod:`hrieval.store.lock`: no live process can own them); how many there were."""
+        with transaction(self.conn) as c:
+            cur = c.execute(
+                "UPDATE sessions SET state = 'interrupted', finished_at = ? "
+                "WHERE campaign_id = ? AND state = 'running'",
+                (now_iso(), campaign_id),
+            )
+            return int(cur.rowcount)
+
+    def running_sessions(self, campaign_id: int) -> list[dict[str, Any]]:
+        """Sessions of the campaign marked ``running`` (id, started_at, hostname, pid), newest first."""
+        rows = self.conn.execute(
+            "SELECT id, started_at, hostname, provenance FROM sessions WHERE campaign_id = ? AND state = 'running' "
+            "ORDER BY id DESC",
+            (campaign_id,),
+        ).fetchall()
+        out = []
+        for r in rows:
+            try:
+                pid = json.loads(r["provenance"]).get("pid")
+            except (ValueError, AttributeError):
+                pid = None
+            out.append({"id": r["id"], "started_at": r["started_at"], "hostname": r["hostname"], "pid": pid})
+        return out
 
     def end_session(self, session_id: int, *, state: str, runs_recorded: int) -> None:
         with transaction(self.conn) as c:
@@ -305,6 +356,27 @@ class ResultStore:
         rows = self.conn.execute("SELECT id, planner, settings FROM planner_configs").fetchall()
         return {r["id"]: (r["planner"], json.loads(r["settings"])) for r in rows}
 
+    def stored_run_indices(self, experiment_id: int, query: str, planner: str, start: int, stop: int) -> set[int]:
+        """Run indices in ``[start, stop)`` stored for one series (a range scan of the runs' unique index)."""
+        rows = self.conn.execute(
+            "SELECT run_index FROM runs WHERE experiment_id = ? AND query = ? AND planner = ? "
+            "AND run_index >= ? AND run_index < ?",
+            (experiment_id, query, planner, start, stop),
+        )
+        return {int(r[0]) for r in rows}
+
+    def count_stored(self, experiment_id: int, query: str, planner: str, runs: int) -> int:
+        """How many of the run indices ``0 .. runs - 1`` of one series are stored."""
+        row = self.conn.execute(
+            "SELECT COUNT(*) FROM runs WHERE experiment_id = ? AND query = ? AND planner = ? AND run_index < ?",
+            (experiment_id, query, planner, runs),
+        ).fetchone()
+        return int(row[0])
+
+    def session_run_count(self, session_id: int) -> int:
+        """Runs stored by one session."""
+        return int(self.conn.execute("SELECT COUNT(*) FROM runs WHERE session_id = ?", (session_id,)).fetchone()[0])
+
     def finished_keys(self, campaign_id: int) -> set[RunKey]:
         rows = self.conn.execute(
             "SELECT e.name, r.query, r.planner, r.run_index FROM runs r JOIN experiments e ON e.id = r.experiment_id "
@@ -398,3 +470,20 @@ def open_store(path: str | Path, *, readonly: bool = False, shared: bool = False
         return ResultStore(path, readonly=readonly, shared=shared)
     except sqlite3.Error as exc:
         raise StoreError(f"cannot open result database {path}: {exc}") from exc
+    except OSError as exc:
+        raise StoreError(f"cannot open result database {path}: {exc.strerror or exc}") from exc
+
+
+def migrate_store(path: str | Path) -> tuple[int, int]:
+    """Migrate an existing result database to this hrieval's schema; its versions before and after.
+
+    An empty SQLite file (schema version 0) gets the schema. A missing file is refused (``migrate`` never
+    creates one), as are files ``open_store`` refuses (foreign, damaged, newer).
+    """
+    path = Path(path)
+    if not path.is_file():
+        what = "is a folder" if path.is_dir() else "does not exist"
+        raise StoreError(f"{path} {what}; hrieval migrate takes an existing result database file")
+    before = peek_version(path)
+    with open_store(path) as store:
+        return before, store.schema_version

@@ -24,10 +24,12 @@ joint path and ``(waypoints, 3)`` for the ``tool0`` path (``np.frombuffer(blob, 
 from __future__ import annotations
 
 import contextlib
+import os
 import sqlite3
 from collections.abc import Callable, Iterator
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import Any
 
 from hrieval.errors import StoreError
 
@@ -211,36 +213,170 @@ def now_iso() -> str:
     return datetime.now(UTC).isoformat(timespec="microseconds")
 
 
+class _Cursor(sqlite3.Cursor):
+    """A cursor whose SQLite errors are :class:`StoreError` naming the file (a damaged file is bad input)."""
+
+    def execute(self, *args: Any) -> _Cursor:
+        with translated(self.connection):
+            return super().execute(*args)
+
+    def executemany(self, *args: Any) -> _Cursor:
+        with translated(self.connection):
+            return super().executemany(*args)
+
+    def fetchone(self) -> Any:
+        with translated(self.connection):
+            return super().fetchone()
+
+    def fetchmany(self, *args: Any) -> list[Any]:
+        with translated(self.connection):
+            return super().fetchmany(*args)
+
+    def fetchall(self) -> list[Any]:
+        with translated(self.connection):
+            return super().fetchall()
+
+    def __next__(self) -> Any:
+        with translated(self.connection):
+            return super().__next__()
+
+
+class _Connection(sqlite3.Connection):
+    """The store's connection: every statement through :class:`_Cursor`; ``db_path`` names the file."""
+
+    db_path: Path = Path("?")
+
+    def cursor(self, factory: Any = _Cursor) -> Any:  # noqa: D102 - sqlite3's signature
+        return super().cursor(factory)
+
+    def execute(self, *args: Any) -> Any:
+        return self.cursor().execute(*args)
+
+    def executemany(self, *args: Any) -> Any:
+        return self.cursor().executemany(*args)
+
+
+def _hint(exc: sqlite3.Error) -> str:
+    name = getattr(exc, "sqlite_errorname", "")
+    text = str(exc)
+    if name.startswith(("SQLITE_CORRUPT", "SQLITE_NOTADB")) or "malformed" in text:
+        return "the file is damaged or not a result database; restore it from a copy (hrieval never repairs it)"
+    if name.startswith("SQLITE_READONLY") or "readonly" in text:
+        return (
+            "the file cannot be written (permissions, immutable flag or read-only mount); make it writable, "
+            "or read it with hrieval report / export"
+        )
+    if name.startswith("SQLITE_FULL"):
+        return "the disk is full; free some space and run the command again (stored runs are kept)"
+    if name.startswith(("SQLITE_BUSY", "SQLITE_LOCKED")):
+        return "another process holds the database locked for longer than 30 s; try again when it is done"
+    if name.startswith(("SQLITE_IOERR", "SQLITE_CANTOPEN")):
+        return "the file or its folder is not accessible (deleted, moved, or a disk error)"
+    return "the file does not hold what this hrieval expects; restore it from a copy"
+
+
+@contextlib.contextmanager
+def translated(conn: Any) -> Iterator[None]:
+    """Turn an ``sqlite3.Error`` into a one-line :class:`StoreError` naming the file and what to do."""
+    try:
+        yield
+    except sqlite3.Error as exc:
+        path = getattr(conn, "db_path", "the result database")
+        raise StoreError(f"result database {path}: {exc} ({_hint(exc)})") from exc
+
+
+def _check_header(path: Path) -> None:
+    """Refuse a file that is not SQLite, or is shorter than its header says (a truncated copy), before SQLite
+    reads it: a damaged file is reported, never written to."""
+    try:
+        size = path.stat().st_size
+        with path.open("rb") as f:
+            head = f.read(100)
+    except OSError as exc:
+        raise StoreError(f"cannot read result database {path}: {exc.strerror or exc}") from exc
+    if size == 0:
+        return  # an empty file is an empty SQLite database
+    if size < 100 or not head.startswith(b"SQLite format 3\x00"):
+        raise StoreError(
+            f"{path} is not an SQLite database (its first bytes are not the SQLite header); "
+            "give an hrieval result database (.db written by hrieval bench, live or dynamic)"
+        )
+    page_size = int.from_bytes(head[16:18], "big")
+    page_size = 65536 if page_size == 1 else page_size
+    pages = int.from_bytes(head[28:32], "big")
+    valid_for, changes = head[92:96], head[24:28]
+    if valid_for == changes and pages and size < pages * page_size:
+        raise StoreError(
+            f"result database {path} is truncated ({size} bytes; its header says {pages * page_size}); "
+            "restore it from a copy (hrieval never repairs it)"
+        )
+
+
+def _check_access(path: Path, *, readonly: bool) -> None:
+    if path.is_dir():
+        raise StoreError(
+            f"{path} is a folder, not a result database; give the path of a .db file (e.g. {path}/hrieval.db)"
+        )
+    if readonly:
+        if not path.exists():
+            raise StoreError(f"result database {path} does not exist; give the path of a file hrieval bench wrote")
+        return
+    folder = path.parent
+    if not folder.exists():
+        raise StoreError(f"cannot create result database {path}: folder {folder} does not exist; create it first")
+    if not folder.is_dir():
+        raise StoreError(f"cannot create result database {path}: {folder} is not a folder")
+    if path.exists() and not os.access(path, os.W_OK):
+        raise StoreError(
+            f"cannot write result database {path}: the file is read-only (permissions, immutable flag or read-only "
+            "mount); make it writable, use another --db, or read it with hrieval report / export"
+        )
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise StoreError(
+            f"cannot write result database {path}: folder {folder} is not writable (SQLite keeps its -wal and "
+            "-shm files next to the database); use a --db in a writable folder"
+        )
+
+
 def connect(path: str | Path, *, readonly: bool = False, shared: bool = False) -> sqlite3.Connection:
     """Open (and create or migrate, unless ``readonly``) the result database at ``path``.
 
     WAL journal: readers (a report, the dashboard) never block the campaign's single writer, and a
     committed run survives the writer being killed, even with SIGKILL. A file of an older version opened
     ``readonly`` is read as it is (nothing is written to it; what a later version added reads as absent).
-    ``shared``: the connection may be used from other threads than the one that opened it (the caller
-    serialises the calls).
+    A reader of a writable file opens it read-write with ``PRAGMA query_only`` so that, as the last
+    connection, it removes the ``-wal`` and ``-shm`` files on close (SQLite's ``mode=ro`` leaves them).
+    A file that is not SQLite, truncated, foreign, or of a newer schema version is refused with a
+    :class:`StoreError` before anything is written to it. ``shared``: the connection may be used from other
+    threads than the one that opened it (the caller serialises the calls).
     """
     path = Path(path)
-    if readonly and not path.is_file():
-        raise StoreError(f"result database {path} does not exist")
-    if not readonly and path.parent and not path.parent.exists():
-        raise StoreError(f"cannot create result database {path}: folder {path.parent} does not exist")
+    _check_access(path, readonly=readonly)
+    if path.exists():
+        _check_header(path)
+    query_only = readonly and os.access(path, os.W_OK) and os.access(path.parent, os.W_OK | os.X_OK)
     try:
-        if readonly:
+        if readonly and not query_only:
             conn = sqlite3.connect(
-                f"{path.resolve().as_uri()}?mode=ro", uri=True, timeout=30.0, check_same_thread=not shared
+                f"{path.resolve().as_uri()}?mode=ro",
+                uri=True,
+                timeout=30.0,
+                check_same_thread=not shared,
+                factory=_Connection,
             )
-            conn.isolation_level = None
         else:
-            conn = sqlite3.connect(path, timeout=30.0, check_same_thread=not shared)
-        conn.isolation_level = None  # autocommit; every write goes through transaction()
+            conn = sqlite3.connect(path, timeout=30.0, check_same_thread=not shared, factory=_Connection)
+    except sqlite3.Error as exc:
+        raise StoreError(f"cannot open result database {path}: {exc} ({_hint(exc)})") from exc
+    conn.db_path = path
+    conn.isolation_level = None  # autocommit; every write goes through transaction()
+    try:
+        if query_only:
+            conn.execute("PRAGMA query_only = ON")
         conn.execute("PRAGMA foreign_keys = ON")
         conn.execute("PRAGMA busy_timeout = 30000")
         version = conn.execute("PRAGMA user_version").fetchone()[0]
-    except sqlite3.DatabaseError as exc:
-        raise StoreError(f"{path} is not an SQLite database ({exc})") from exc
-    conn.row_factory = sqlite3.Row
-    try:
+        conn.row_factory = sqlite3.Row
         _check_application(conn, path, version)
         if version > SCHEMA_VERSION:
             raise StoreError(
@@ -250,8 +386,8 @@ def connect(path: str | Path, *, readonly: bool = False, shared: bool = False) -
             if readonly:
                 if version == 0:
                     raise StoreError(
-                        f"{path} holds no hrieval results yet (schema version 0); open it writable once to "
-                        f"create the schema (version {SCHEMA_VERSION})"
+                        f"{path} holds no hrieval results yet (an empty database); run hrieval bench --db {path}, "
+                        f"or hrieval migrate {path} to create the schema (version {SCHEMA_VERSION})"
                     )
             else:
                 _migrate(conn, version)
@@ -264,6 +400,30 @@ def connect(path: str | Path, *, readonly: bool = False, shared: bool = False) -
     return conn
 
 
+def peek_version(path: str | Path) -> int:
+    """The schema version of an existing SQLite file (0 for an empty one), read without writing anything."""
+    path = Path(path)
+    _check_access(path, readonly=True)
+    _check_header(path)
+    try:
+        conn = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True, timeout=30.0, factory=_Connection)
+    except sqlite3.Error as exc:
+        raise StoreError(f"cannot open result database {path}: {exc} ({_hint(exc)})") from exc
+    conn.db_path = path
+    try:
+        return schema_version(conn)
+    finally:
+        conn.close()
+
+
+def close(conn: sqlite3.Connection, *, checkpoint: bool) -> None:
+    """Close ``conn``; a writer first checkpoints the WAL into the file, so that nothing is left in ``-wal``."""
+    if checkpoint:
+        with contextlib.suppress(sqlite3.Error, StoreError):
+            conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+    conn.close()
+
+
 @contextlib.contextmanager
 def transaction(conn: sqlite3.Connection) -> Iterator[sqlite3.Connection]:
     """``BEGIN IMMEDIATE`` ... ``COMMIT``, or ``ROLLBACK`` on any exception."""
@@ -271,7 +431,9 @@ def transaction(conn: sqlite3.Connection) -> Iterator[sqlite3.Connection]:
     try:
         yield conn
     except BaseException:
-        conn.execute("ROLLBACK")
+        if conn.in_transaction:  # SQLite may have rolled back already (a full disk, an I/O error)
+            with contextlib.suppress(sqlite3.Error, StoreError):
+                conn.execute("ROLLBACK")
         raise
     conn.execute("COMMIT")
 
@@ -320,5 +482,7 @@ def _migrate(conn: sqlite3.Connection, version: int) -> None:
         )
         conn.execute("COMMIT")
     except (sqlite3.Error, StoreError, ValueError, KeyError, TypeError) as exc:
-        conn.execute("ROLLBACK")
+        if conn.in_transaction:
+            with contextlib.suppress(sqlite3.Error, StoreError):
+                conn.execute("ROLLBACK")
         raise StoreError(f"cannot migrate the result database to schema version {SCHEMA_VERSION}: {exc}") from exc
