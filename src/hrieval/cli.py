@@ -157,12 +157,10 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _cmd_migrate(args: argparse.Namespace) -> int:
-    from hrieval.store import open_store
+    from hrieval.store.db import migrate_store
 
-    with open_store(args.db, readonly=True) as store:
-        before = store.schema_version
-    with open_store(args.db) as store:
-        print(f"{args.db}: schema version {before} -> {store.schema_version}")
+    before, after = migrate_store(args.db)
+    print(f"{args.db}: schema version {before} -> {after}")
     return 0
 
 

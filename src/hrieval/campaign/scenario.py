@@ -573,6 +573,53 @@ def _planners(top: _Fields, file: str) -> tuple[PlannerSpec, ...]:
     return tuple(out)
 
 
+#: The accepted range of each numeric planner parameter: (low, high, low inclusive, high inclusive), as OMPL
+#: documents them (``range`` 0 is OMPL's default extension length).
+_PARAMETER_RANGES: dict[str, tuple[float, float, bool, bool]] = {
+    "range": (0.0, math.inf, True, False),
+    "goal_bias": (0.0, 1.0, True, True),
+    "border_fraction": (0.0, 1.0, False, True),
+    "failed_expansion_score_factor": (0.0, 1.0, False, True),
+    "min_valid_path_fraction": (0.0, 1.0, False, True),
+    "max_nearest_neighbors": (1, math.inf, True, False),
+    "stretch_factor": (1.0, math.inf, False, False),
+    "sparse_delta_fraction": (0.0, 1.0, False, True),
+    "dense_delta_fraction": (0.0, 1.0, False, True),
+    "max_failures": (1, math.inf, True, False),
+    "rewire_factor": (1.0, math.inf, True, False),
+    "max_resample_attempts": (1, math.inf, True, False),
+    "max_internal_vertices": (1, math.inf, True, False),
+    "max_internal_samples": (1, math.inf, True, False),
+    "samples_per_batch": (1, math.inf, True, False),
+    "num_samples": (1, math.inf, True, False),
+    "radius_multiplier": (0.0, math.inf, False, False),
+}
+
+
+def _interval(lo: float, hi: float, lo_in: bool, hi_in: bool) -> str:
+    if math.isinf(hi):
+        return f"{'>=' if lo_in else '>'} {lo:g}"
+    return f"{'[' if lo_in else '('}{lo:g}, {hi:g}{']' if hi_in else ')'}"
+
+
+def _check_range(config: PlannerConfig, name: str, value: Any) -> None:
+    if name == "projection":
+        if not value or len(set(value)) != len(value) or not all(isinstance(j, int) and 0 <= j < 6 for j in value):
+            raise CampaignError(
+                f"parameter projection of {config.planner}: expected distinct joint indices in 0..5; got {value!r}"
+            )
+        return
+    bounds = _PARAMETER_RANGES.get(name)
+    if bounds is None or isinstance(value, bool) or not isinstance(value, int | float):
+        return
+    lo, hi, lo_in, hi_in = bounds
+    inside = math.isfinite(value) and (value >= lo if lo_in else value > lo) and (value <= hi if hi_in else value < hi)
+    if not inside:
+        raise CampaignError(
+            f"parameter {name} of {config.planner}: expected a finite number {_interval(*bounds)}; got {value!r}"
+        )
+
+
 def _check_config_types(config: PlannerConfig) -> None:
     for fl in dataclasses.fields(config):
         value = getattr(config, fl.name)
@@ -591,6 +638,7 @@ def _check_config_types(config: PlannerConfig) -> None:
             raise CampaignError(
                 f"parameter termination of {config.planner}: expected first_solution or time_limit; got {value!r}"
             )
+        _check_range(config, fl.name, value)
 
 
 def _state(f: _Fields, key: str, *, goal: bool) -> JointState | PoseSpec:

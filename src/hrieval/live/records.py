@@ -123,7 +123,9 @@ class RecordSink(Protocol):
 
     def write(self, record: LivePlanRecord) -> None: ...
 
-    def end_run(self, run_id: str, summary: dict[str, Any]) -> None: ...
+    def end_run(self, run_id: str, summary: dict[str, Any], *, state: str = "finished") -> None:
+        """The run ended: ``state`` finished, interrupted (Ctrl-C, stop) or failed (an exception)."""
+        ...
 
     def close(self) -> None: ...
 
@@ -141,8 +143,8 @@ class MemorySink:
     def write(self, record: LivePlanRecord) -> None:
         self.records.append(record)
 
-    def end_run(self, run_id: str, summary: dict[str, Any]) -> None:
-        self.runs.setdefault(run_id, {})["summary"] = summary
+    def end_run(self, run_id: str, summary: dict[str, Any], *, state: str = "finished") -> None:
+        self.runs.setdefault(run_id, {}).update(summary=summary, state=state)
 
     def close(self) -> None:
         pass

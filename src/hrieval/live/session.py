@@ -7,6 +7,7 @@ running it (tests, the server, the dynamic campaign).
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
@@ -15,7 +16,7 @@ from typing import Any, Literal
 import numpy as np
 
 from hrieval.collision.checker import CollisionChecker
-from hrieval.errors import HrievalError, unknown_name
+from hrieval.errors import HrievalError, PlanningError, unknown_name
 from hrieval.live.clock import SimClock, WallClock
 from hrieval.live.driver import Driver, SimulatedUR3
 from hrieval.live.loop import LiveEvent, LiveLoop, LoopConfig
@@ -159,6 +160,9 @@ def build_live(
     noise: bool = True,
 ) -> tuple[LiveLoop, SimulatedOperator]:
     """The loop of one live run and its simulated operator, not yet run."""
+    limit = (config or LoopConfig()).time_limit_s
+    if not (isinstance(limit, int | float) and math.isfinite(limit) and limit > 0):
+        raise PlanningError(f"the live loop's time_limit_s must be a finite number of seconds > 0; got {limit!r}")
     exp = get_experiment(experiment)
     name = resolve_planner(planner)
     r = _robot(robot, resolution, pipeline)
@@ -276,12 +280,17 @@ def run_live(
     }
     sink.begin_run(loop.run_id, info)
     t0 = time.perf_counter()
+    state = "failed"  # what the store says of a run that raised
     try:
         loop.run()
+        state = "finished"
+    except KeyboardInterrupt:
+        state = "interrupted"
+        raise
     finally:
         wall = time.perf_counter() - t0
         summary = summarize(loop, wall_time_s=wall, db_path=str(db_path or ""))
-        sink.end_run(loop.run_id, summary.as_dict())
+        sink.end_run(loop.run_id, summary.as_dict(), state=state)
         sink.close()
         loop.driver.close()
     return summary

@@ -173,6 +173,11 @@ class StoreSink:
         if kind not in ("live", "dynamic"):
             raise StoreError(f"unknown live campaign kind {kind!r}; valid: live, dynamic")
         self.db_path = Path(db_path)
+        folder = self.db_path.parent
+        if not folder.is_dir():  # as hrieval bench: a mistyped --db is reported, not created, before the run
+            raise StoreError(
+                f"cannot create result database {self.db_path}: folder {folder} does not exist; create it first"
+            )
         self.kind = kind
         self.campaign = campaign
         self.campaign_key = campaign_key
@@ -183,15 +188,14 @@ class StoreSink:
         self._store: ResultStore | None = None
         self._sessions: dict[int, int] = {}  # campaign id -> session id
         self._runs: dict[str, DynamicRunInfo] = {}
+        self._ended: dict[str, str] = {}  # run key -> end state
         self._campaign_id: int | None = None
         self._prov: dict[str, Any] | None = None
 
     @property
     def store(self) -> ResultStore:
         if self._store is None:
-            if self.db_path.parent and not self.db_path.parent.exists():
-                self.db_path.parent.mkdir(parents=True, exist_ok=True)
-            self._store = ResultStore(self.db_path, shared=True)
+            self._store = open_store(self.db_path, shared=True)
         return self._store
 
     def _provenance(self) -> dict[str, Any]:
@@ -290,11 +294,15 @@ class StoreSink:
                 )
             self.store.add_dynamic_plan(run, to_dynamic_plan(record, worker=self.worker))
 
-    def end_run(self, run_id: str, summary: dict[str, Any]) -> None:
+    def end_run(self, run_id: str, summary: dict[str, Any], *, state: str = "finished") -> None:
+        """Store the run's summary and how it ended (finished, interrupted or failed)."""
+        if state not in ("finished", "interrupted", "failed"):
+            raise StoreError(f"unknown end state {state!r} of live run {run_id}; valid: failed, finished, interrupted")
         with self._lock:
             run = self._runs.get(run_id)
             if run is not None:
-                self.store.end_dynamic_run(run.id, summary=summary, state="finished")
+                self.store.end_dynamic_run(run.id, summary=summary, state=state)
+                self._ended[run_id] = state
 
     def close(self) -> None:
         with self._lock:
@@ -308,7 +316,10 @@ class StoreSink:
                     ).fetchone()[0]
                     for r in runs
                 )
-                self._store.end_session(sid, state="finished", runs_recorded=int(plans))
+                # The session ends as its worst run: a run never ended was cut short.
+                states = {self._ended.get(r.run_key, "interrupted") for r in runs}
+                state = next((s for s in ("failed", "interrupted") if s in states), "finished")
+                self._store.end_session(sid, state=state, runs_recorded=int(plans))
             self._store.close()
             self._store = None
 

@@ -382,6 +382,8 @@ def connect(path: str | Path, *, readonly: bool = False, shared: bool = False) -
             raise StoreError(
                 f"{path} has schema version {version}, newer than this hrieval's {SCHEMA_VERSION}; upgrade hrieval"
             )
+        if not readonly and version > 0:
+            _quick_check(conn, path)  # a writer never starts writing into a damaged file
         if version < SCHEMA_VERSION:
             if readonly:
                 if version == 0:
@@ -454,6 +456,17 @@ def _check_application(conn: sqlite3.Connection, path: Path, version: int) -> No
         row = conn.execute("SELECT value FROM meta WHERE key = 'application'").fetchone() if "meta" in tables else None
         if row is None or row[0] != APPLICATION:
             raise StoreError(f"{path} has user_version {version} but is not an hrieval result database")
+
+
+def _quick_check(conn: sqlite3.Connection, path: Path) -> None:
+    """``PRAGMA quick_check``: every page readable and well formed (seconds per GB; readers skip it and report
+    a damaged page when they reach it)."""
+    problems = [r[0] for r in conn.execute("PRAGMA quick_check(3)").fetchall()]
+    if problems != ["ok"]:
+        raise StoreError(
+            f"result database {path} is damaged ({'; '.join(problems)}); restore it from a copy (hrieval never "
+            "writes to a damaged file)"
+        )
 
 
 def _migrate(conn: sqlite3.Connection, version: int) -> None:
