@@ -318,7 +318,7 @@ def _parse_text(text: str, fmt: str, filename: str) -> Any:
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-        problem = getattr(exc, "problem", None) or str(exc)
+        problem = " ".join(str(getattr(exc, "problem", None) or exc).split())  # one line (a ReaderError has two)
         raise CampaignError(f"{filename}: malformed YAML{where}: {problem}") from exc
 
 
