@@ -88,9 +88,9 @@ def test_a_second_runner_of_a_campaign_is_refused_and_a_killed_ones_session_is_m
 def test_the_lock_is_per_campaign_and_released_on_exit(tmp_path):
     db = tmp_path / "r.db"
     with campaign_lock(db, 1):
-        with pytest.raises(StoreError, match="being run by session 7"):
-            with campaign_lock(db, 1, holder=lambda: "session 7"):
-                pass
+        refused = pytest.raises(StoreError, match="being run by session 7")
+        with refused, campaign_lock(db, 1, holder=lambda: "session 7"):
+            pass
         with campaign_lock(db, 2):  # another campaign of the same file may run
             pass
     with campaign_lock(db, 1):
