@@ -42,7 +42,7 @@ def test_the_sink_stores_how_a_run_ended(tmp_path, ended, session):
     if ended is not None:
         sink.end_run("run-1", {"plans": 0}, state=ended)
     sink.close()
-    assert _states(db) == ([ended or "running"], [session])
+    assert _states(db) == ([ended or "interrupted"], [session])
     with pytest.raises(StoreError, match="valid: failed, finished, interrupted"):
         StoreSink(db).end_run("x", {}, state="done")
 

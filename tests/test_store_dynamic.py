@@ -164,7 +164,8 @@ def test_runs_of_a_campaign_share_it_and_a_run_key_is_never_overwritten(tmp_path
         assert [r.planner for r in store.dynamic_runs(info.id)] == ["RRT", "PRM"]
         assert len(store.run_rows(info.id)) == 2
         (session,) = store.sessions(info.id)
-        assert session["state"] == "finished" and session["runs_recorded"] == 2
+        # Closed without end_run: the runs were cut short, and so was the session.
+        assert session["state"] == "interrupted" and session["runs_recorded"] == 2
 
 
 def test_a_killed_live_run_keeps_every_plan_it_stored(tmp_path):

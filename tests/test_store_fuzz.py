@@ -18,7 +18,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from _store_util import make_db
-from hrieval.campaign import loads_scenario, run_campaign
+from hrieval.campaign import loads_scenario
+from hrieval.campaign.runner import campaign_hash
 from hrieval.errors import HrievalError
 from hrieval.store import SCHEMA_VERSION, export, open_store
 from hrieval.store.db import migrate_store
@@ -182,7 +183,24 @@ def _operations(db: Path, out: Path):
     yield "export csv", lambda: export(db, fmt="csv", out=out)
     yield "export ompl", lambda: export(db, fmt="ompl", out=out)
     yield "migrate", lambda: migrate_store(db)
-    yield "bench", lambda: run_campaign(_TINY_SCENARIO[0], db_path=db, runs=1, workers=1)
+
+    def bench_store_steps():  # what hrieval bench does with the file before it starts a worker
+        with open_store(db) as store:
+            cid = store.ensure_campaign(
+                name="tiny",
+                config_hash=campaign_hash(_TINY_SCENARIO[0], reuse_roadmap=False),
+                scenario=_TINY_SCENARIO[0].to_dict(),
+                source="tiny.yaml",
+                seed=0,
+                reuse_roadmap=False,
+                runs_requested=1,
+            )
+            store.mark_stale_sessions(cid)
+            for e in store.experiments(cid):
+                store.count_stored(e.id, "M1", "RRT", 1)
+            store.check_file()
+
+    yield "bench", bench_store_steps
 
 
 def _check_database(kind: str, value) -> None:

@@ -18,10 +18,11 @@ YAML anchors).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import tomllib
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -280,20 +281,34 @@ def load_scenario(name_or_path: str | Path | Scenario, *, check_reach: bool = Tr
     path = scenario_path(name_or_path)
     builtin = path.parent.resolve() == scenario_dir().resolve()
     label = f"builtin:{path.stem}" if builtin else str(path)
-    data = _parse(path)
-    scenario = _build(data, path, label)
-    if check_reach:
-        check_scenario_reach(scenario)
+    with _one_line_errors():
+        data = _parse(path)
+        scenario = _build(data, path, label)
+        if check_reach:
+            check_scenario_reach(scenario)
     return scenario
 
 
 def loads_scenario(text: str, *, fmt: str = "yaml", filename: str = "<string>", check_reach: bool = True) -> Scenario:
     """A scenario from the text of a YAML or TOML file (``fmt`` "yaml" or "toml")."""
-    data = _parse_text(text, fmt, filename)
-    scenario = _build(data, Path(filename), filename)
-    if check_reach:
-        check_scenario_reach(scenario)
+    with _one_line_errors():
+        data = _parse_text(text, fmt, filename)
+        scenario = _build(data, Path(filename), filename)
+        if check_reach:
+            check_scenario_reach(scenario)
     return scenario
+
+
+@contextlib.contextmanager
+def _one_line_errors() -> Iterator[None]:
+    """A message quoting the file's own text (a key with a line break) stays one line: breaks shown as \\n."""
+    try:
+        yield
+    except CampaignError as exc:
+        text = str(exc)
+        if "\n" not in text and "\r" not in text:
+            raise
+        raise CampaignError(text.replace("\r", "\\r").replace("\n", "\\n")) from exc
 
 
 def _parse(path: Path) -> Any:
@@ -333,7 +348,8 @@ class _Fields:
         self.data = {k: v for k, v in data.items() if not (isinstance(k, str) and k.startswith("x-"))}
         unknown = sorted(str(k) for k in self.data if k not in allowed)
         if unknown:
-            self.fail(f"unknown field(s) {', '.join(unknown)}; accepted fields: {', '.join(allowed)}")
+            names = ", ".join(k if k.isprintable() else repr(k) for k in unknown)
+            self.fail(f"unknown field(s) {names}; accepted fields: {', '.join(allowed)}")
 
     def at(self, key: str | int) -> str:
         if isinstance(key, int):

@@ -316,7 +316,10 @@ class StoreSink:
                     ).fetchone()[0]
                     for r in runs
                 )
-                # The session ends as its worst run: a run never ended was cut short.
+                for r in runs:  # a run never ended was cut short
+                    if r.run_key not in self._ended:
+                        self._store.end_dynamic_run(r.id, summary=None, state="interrupted")
+                # The session ends as its worst run.
                 states = {self._ended.get(r.run_key, "interrupted") for r in runs}
                 state = next((s for s in ("failed", "interrupted") if s in states), "finished")
                 self._store.end_session(sid, state=state, runs_recorded=int(plans))

@@ -7,14 +7,15 @@ together, so a run is either fully stored or absent, whenever the writer is kill
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import socket
 import sqlite3
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from hrieval.errors import StoreError
 from hrieval.store import dynamic
@@ -22,7 +23,32 @@ from hrieval.store.dynamic import DynamicPlan, DynamicRunInfo
 from hrieval.store.provenance import config_hash
 from hrieval.store.records import RunKey, RunRecord
 from hrieval.store.rows import insert_run, json_text, last_rowid, run_record, run_row_dict
-from hrieval.store.schema import close, connect, now_iso, peek_version, schema_version, transaction
+from hrieval.store.schema import (
+    close,
+    connect,
+    now_iso,
+    peek_version,
+    schema_version,
+    store_error,
+    transaction,
+)
+
+_R = TypeVar("_R")
+_DECODE_ERRORS = (ValueError, TypeError, KeyError, IndexError, UnicodeDecodeError)
+
+
+def _reading(method: Callable[..., _R]) -> Callable[..., _R]:
+    """A read of stored values: one that does not decode (bad JSON, a path blob of the wrong size, a value
+    of another type in a damaged file) is a :class:`StoreError` naming the file, not a traceback."""
+
+    @functools.wraps(method)
+    def read(self: ResultStore, *args: Any, **kwargs: Any) -> _R:
+        try:
+            return method(self, *args, **kwargs)
+        except _DECODE_ERRORS as exc:
+            raise store_error(self.conn, exc) from None
+
+    return read
 
 
 @dataclass(frozen=True)
@@ -121,6 +147,7 @@ class ResultStore:
             )
             return int(cur.rowcount)
 
+    @_reading
     def running_sessions(self, campaign_id: int) -> list[dict[str, Any]]:
         """Sessions of the campaign marked ``running`` (id, started_at, hostname, pid), newest first."""
         rows = self.conn.execute(
@@ -280,24 +307,28 @@ class ResultStore:
         with transaction(self.conn) as c:
             return dynamic.insert_dynamic_plan(c, run, plan)
 
-    def end_dynamic_run(self, run_id: int, *, summary: dict[str, Any], state: str = "finished") -> None:
+    def end_dynamic_run(self, run_id: int, *, summary: dict[str, Any] | None, state: str = "finished") -> None:
         with transaction(self.conn) as c:
             dynamic.finish_dynamic_run(c, run_id, summary=summary, state=state)
 
+    @_reading
     def dynamic_run(self, run_id: int) -> DynamicRunInfo:
         return dynamic.read_dynamic_run(self.conn, run_id)
 
+    @_reading
     def dynamic_runs(self, campaign_id: int) -> list[DynamicRunInfo]:
         """The live runs of a campaign, in the order they began (none in a v1 file opened read-only)."""
         if self.schema_version < 2:
             return []
         return dynamic.read_dynamic_runs(self.conn, campaign_id)
 
+    @_reading
     def dynamic_plans(self, run_id: int) -> list[DynamicPlan]:
         """The stored plans of a live run, by execution sequence (joint paths included)."""
         return dynamic.read_dynamic_plans(self.conn, run_id)
 
     # -- reading ------------------------------------------------------------------------------------
+    @_reading
     def campaigns(self) -> list[CampaignInfo]:
         """All campaigns, oldest first."""
         rows = self.conn.execute("SELECT * FROM campaigns ORDER BY id").fetchall()
@@ -318,6 +349,7 @@ class ResultStore:
             for r in rows
         ]
 
+    @_reading
     def campaign(self, which: int | str | None = None) -> CampaignInfo:
         """A campaign by id, name or config hash; ``None``: the one updated last."""
         found = self.campaigns()
@@ -331,6 +363,7 @@ class ResultStore:
         listing = ", ".join(f"{c.id} ({c.name}, {c.config_hash})" for c in found)
         raise StoreError(f"no campaign {which!r} in {self.path}; campaigns: {listing}")
 
+    @_reading
     def experiments(self, campaign_id: int) -> list[ExperimentInfo]:
         rows = self.conn.execute(
             "SELECT * FROM experiments WHERE campaign_id = ? ORDER BY id", (campaign_id,)
@@ -352,6 +385,7 @@ class ResultStore:
             for r in rows
         ]
 
+    @_reading
     def planner_settings(self) -> dict[int, tuple[str, dict]]:
         rows = self.conn.execute("SELECT id, planner, settings FROM planner_configs").fetchall()
         return {r["id"]: (r["planner"], json.loads(r["settings"])) for r in rows}
@@ -377,6 +411,7 @@ class ResultStore:
         """Runs stored by one session."""
         return int(self.conn.execute("SELECT COUNT(*) FROM runs WHERE session_id = ?", (session_id,)).fetchone()[0])
 
+    @_reading
     def finished_keys(self, campaign_id: int) -> set[RunKey]:
         rows = self.conn.execute(
             "SELECT e.name, r.query, r.planner, r.run_index FROM runs r JOIN experiments e ON e.id = r.experiment_id "
@@ -385,6 +420,7 @@ class ResultStore:
         )
         return {RunKey(*row) for row in rows}
 
+    @_reading
     def run_rows(self, campaign_id: int, *, paths: bool = False) -> list[dict[str, Any]]:
         """The runs of a campaign as dicts (experiment name included), ordered by experiment, query, planner, run."""
         cols = "r.*" if paths else ", ".join(f"r.{c}" for c in _RUN_COLUMNS_NO_PATHS)
@@ -403,6 +439,7 @@ class ResultStore:
             out.append(d)
         return out
 
+    @_reading
     def records(self, campaign_id: int) -> list[RunRecord]:
         """The stored runs of a campaign as :class:`RunRecord` (paths included)."""
         return [run_record(d) for d in self.run_rows(campaign_id, paths=True)]
@@ -414,8 +451,13 @@ class ResultStore:
         if campaign_id is not None:
             sql += " WHERE campaign_id = ?"
             args = (campaign_id,)
-        yield from self.conn.execute(sql + " ORDER BY run_id, metric", tuple(args))
+        cur = self.conn.execute(sql + " ORDER BY run_id, metric", tuple(args))
+        try:
+            yield from cur
+        finally:  # a reader stopped early (or failed) must not keep the statement, and the file, open
+            cur.close()
 
+    @_reading
     def sessions(self, campaign_id: int) -> list[dict[str, Any]]:
         rows = self.conn.execute("SELECT * FROM sessions WHERE campaign_id = ? ORDER BY id", (campaign_id,))
         out = []

@@ -218,10 +218,11 @@ def insert_dynamic_plan(c: sqlite3.Connection, run: DynamicRunInfo, plan: Dynami
     return run_id
 
 
-def finish_dynamic_run(c: sqlite3.Connection, run_id: int, *, summary: dict[str, Any], state: str) -> None:
+def finish_dynamic_run(c: sqlite3.Connection, run_id: int, *, summary: dict[str, Any] | None, state: str) -> None:
+    """End a live run: its state, end time and summary (``None``: none, e.g. a run cut short)."""
     c.execute(
-        "UPDATE dynamic_runs SET state = ?, finished_at = ?, summary = ? WHERE id = ?",
-        (state, now_iso(), record_json(summary), run_id),
+        "UPDATE dynamic_runs SET state = ?, finished_at = ?, summary = COALESCE(?, summary) WHERE id = ?",
+        (state, now_iso(), None if summary is None else record_json(summary), run_id),
     )
 
 

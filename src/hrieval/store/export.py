@@ -24,6 +24,7 @@ from typing import Any, Literal
 from hrieval.errors import MissingDependencyError, StoreError
 from hrieval.store.db import METRICS_LONG_COLUMNS, open_store
 from hrieval.store.ompl_log import write_ompl_logs
+from hrieval.store.schema import store_error
 
 ExportFormat = Literal["ompl", "csv", "parquet"]
 FORMATS: tuple[str, ...] = ("ompl", "csv", "parquet")
@@ -63,7 +64,10 @@ def export(
                     "planning problem, and each plan of a live run solves another (its own start, target and "
                     "scene); export it with --format csv or --format parquet"
                 )
-            return write_ompl_logs(store, out, campaign=info.id)
+            try:
+                return write_ompl_logs(store, out, campaign=info.id)
+            except (ValueError, TypeError, KeyError, IndexError) as exc:  # a stored value of a damaged file
+                raise store_error(store.conn, exc) from None
         rows = list(store.metrics_long(info.id))
     if fmt == "csv":
         path = _target(out, ".csv", f"{info.name}_metrics")

@@ -24,6 +24,7 @@ joint path and ``(waypoints, 3)`` for the ``tool0`` path (``np.frombuffer(blob, 
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import sqlite3
 from collections.abc import Callable, Iterator
@@ -214,31 +215,37 @@ def now_iso() -> str:
 
 
 class _Cursor(sqlite3.Cursor):
-    """A cursor whose SQLite errors are :class:`StoreError` naming the file (a damaged file is bad input)."""
+    """A cursor whose SQLite errors are :class:`StoreError` naming the file (a damaged file is bad input).
+
+    A cursor that failed closes itself: a statement left open would keep the connection alive past its
+    ``close()`` (SQLite's deferred close), and with it the ``-wal`` / ``-shm`` files.
+    """
+
+    def _guard(self, method: Callable[..., Any], *args: Any) -> Any:
+        try:
+            return method(*args)
+        except (sqlite3.Error, UnicodeDecodeError) as exc:
+            with contextlib.suppress(sqlite3.Error):
+                self.close()
+            raise store_error(self.connection, exc) from None
 
     def execute(self, *args: Any) -> _Cursor:
-        with translated(self.connection):
-            return super().execute(*args)
+        return self._guard(super().execute, *args)
 
     def executemany(self, *args: Any) -> _Cursor:
-        with translated(self.connection):
-            return super().executemany(*args)
+        return self._guard(super().executemany, *args)
 
     def fetchone(self) -> Any:
-        with translated(self.connection):
-            return super().fetchone()
+        return self._guard(super().fetchone)
 
     def fetchmany(self, *args: Any) -> list[Any]:
-        with translated(self.connection):
-            return super().fetchmany(*args)
+        return self._guard(super().fetchmany, *args)
 
     def fetchall(self) -> list[Any]:
-        with translated(self.connection):
-            return super().fetchall()
+        return self._guard(super().fetchall)
 
     def __next__(self) -> Any:
-        with translated(self.connection):
-            return super().__next__()
+        return self._guard(super().__next__)
 
 
 class _Connection(sqlite3.Connection):
@@ -275,14 +282,20 @@ def _hint(exc: sqlite3.Error) -> str:
     return "the file does not hold what this hrieval expects; restore it from a copy"
 
 
-@contextlib.contextmanager
-def translated(conn: Any) -> Iterator[None]:
-    """Turn an ``sqlite3.Error`` into a one-line :class:`StoreError` naming the file and what to do."""
-    try:
-        yield
-    except sqlite3.Error as exc:
-        path = getattr(conn, "db_path", "the result database")
-        raise StoreError(f"result database {path}: {exc} ({_hint(exc)})") from exc
+def one_line(text: object) -> str:
+    """``text`` with its line breaks and runs of blanks as single spaces (SQLite's messages have several)."""
+    return " ".join(str(text).split())
+
+
+def store_error(conn: Any, exc: BaseException) -> StoreError:
+    """The one-line :class:`StoreError` for an error reading or writing the database of ``conn``."""
+    path = getattr(conn, "db_path", "the result database")
+    if isinstance(exc, sqlite3.Error):
+        return StoreError(f"result database {path}: {one_line(exc)} ({_hint(exc)})")
+    return StoreError(
+        f"result database {path} holds a value this hrieval cannot read ({type(exc).__name__}: {one_line(exc)}); "
+        "the file is damaged or was written by something else — restore it from a copy"
+    )
 
 
 def _check_header(path: Path) -> None:
@@ -367,7 +380,7 @@ def connect(path: str | Path, *, readonly: bool = False, shared: bool = False) -
         else:
             conn = sqlite3.connect(path, timeout=30.0, check_same_thread=not shared, factory=_Connection)
     except sqlite3.Error as exc:
-        raise StoreError(f"cannot open result database {path}: {exc} ({_hint(exc)})") from exc
+        raise StoreError(f"cannot open result database {path}: {one_line(exc)} ({_hint(exc)})") from exc
     conn.db_path = path
     conn.isolation_level = None  # autocommit; every write goes through transaction()
     try:
@@ -382,6 +395,8 @@ def connect(path: str | Path, *, readonly: bool = False, shared: bool = False) -
             raise StoreError(
                 f"{path} has schema version {version}, newer than this hrieval's {SCHEMA_VERSION}; upgrade hrieval"
             )
+        if 0 < version <= SCHEMA_VERSION:
+            _check_tables(conn, path, version)
         if not readonly and version > 0:
             _quick_check(conn, path)  # a writer never starts writing into a damaged file
         if version < SCHEMA_VERSION:
@@ -410,7 +425,7 @@ def peek_version(path: str | Path) -> int:
     try:
         conn = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True, timeout=30.0, factory=_Connection)
     except sqlite3.Error as exc:
-        raise StoreError(f"cannot open result database {path}: {exc} ({_hint(exc)})") from exc
+        raise StoreError(f"cannot open result database {path}: {one_line(exc)} ({_hint(exc)})") from exc
     conn.db_path = path
     try:
         return schema_version(conn)
@@ -458,10 +473,41 @@ def _check_application(conn: sqlite3.Connection, path: Path, version: int) -> No
             raise StoreError(f"{path} has user_version {version} but is not an hrieval result database")
 
 
+@functools.cache
+def _expected_columns(version: int) -> dict[str, tuple[str, ...]]:
+    """Each table's columns in a file of schema ``version`` (from the migrations, in memory)."""
+    mem = sqlite3.connect(":memory:")
+    try:
+        for v in range(1, version + 1):
+            for statement in MIGRATIONS[v]:
+                statement(mem) if callable(statement) else mem.execute(statement)
+        return _columns(mem)
+    finally:
+        mem.close()
+
+
+def _columns(conn: sqlite3.Connection) -> dict[str, tuple[str, ...]]:
+    names = [r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table' ORDER BY name")]
+    return {n: tuple(r[1] for r in conn.execute(f'PRAGMA table_info("{n}")')) for n in names}
+
+
+def _check_tables(conn: sqlite3.Connection, path: Path, version: int) -> None:
+    """The hrieval tables of the file have the columns of its schema version (a damaged schema is refused
+    before anything is written: SQLite reads the schema as text, and ``quick_check`` does not judge it)."""
+    actual = _columns(conn)
+    for table, columns in _expected_columns(version).items():
+        if actual.get(table) != columns:
+            found = ", ".join(actual.get(table, ())) or "missing"
+            raise StoreError(
+                f"result database {path} has a damaged schema (table {table}: {found}; schema version {version} "
+                f"has {', '.join(columns)}); restore it from a copy"
+            )
+
+
 def _quick_check(conn: sqlite3.Connection, path: Path) -> None:
     """``PRAGMA quick_check``: every page readable and well formed (seconds per GB; readers skip it and report
     a damaged page when they reach it)."""
-    problems = [r[0] for r in conn.execute("PRAGMA quick_check(3)").fetchall()]
+    problems = [one_line(r[0]) for r in conn.execute("PRAGMA quick_check(3)").fetchall()]
     if problems != ["ok"]:
         raise StoreError(
             f"result database {path} is damaged ({'; '.join(problems)}); restore it from a copy (hrieval never "
