@@ -18,10 +18,11 @@ YAML anchors).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import tomllib
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -283,20 +284,34 @@ def load_scenario(name_or_path: str | Path | Scenario, *, check_reach: bool = Tr
     path = scenario_path(name_or_path)
     builtin = path.parent.resolve() == scenario_dir().resolve()
     label = f"builtin:{path.stem}" if builtin else str(path)
-    data = _parse(path)
-    scenario = _build(data, path, label)
-    if check_reach:
-        check_scenario_reach(scenario)
+    with _one_line_errors():
+        data = _parse(path)
+        scenario = _build(data, path, label)
+        if check_reach:
+            check_scenario_reach(scenario)
     return scenario
 
 
 def loads_scenario(text: str, *, fmt: str = "yaml", filename: str = "<string>", check_reach: bool = True) -> Scenario:
     """A scenario from the text of a YAML or TOML file (``fmt`` "yaml" or "toml")."""
-    data = _parse_text(text, fmt, filename)
-    scenario = _build(data, Path(filename), filename)
-    if check_reach:
-        check_scenario_reach(scenario)
+    with _one_line_errors():
+        data = _parse_text(text, fmt, filename)
+        scenario = _build(data, Path(filename), filename)
+        if check_reach:
+            check_scenario_reach(scenario)
     return scenario
+
+
+@contextlib.contextmanager
+def _one_line_errors() -> Iterator[None]:
+    """A message quoting the file's own text (a key with a line break) stays one line: breaks shown as \\n."""
+    try:
+        yield
+    except CampaignError as exc:
+        text = str(exc)
+        if "\n" not in text and "\r" not in text:
+            raise
+        raise CampaignError(text.replace("\r", "\\r").replace("\n", "\\n")) from exc
 
 
 def _parse(path: Path) -> Any:
@@ -321,7 +336,7 @@ def _parse_text(text: str, fmt: str, filename: str) -> Any:
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-        problem = getattr(exc, "problem", None) or str(exc)
+        problem = " ".join(str(getattr(exc, "problem", None) or exc).split())  # one line (a ReaderError has two)
         raise CampaignError(f"{filename}: malformed YAML{where}: {problem}") from exc
 
 
@@ -336,7 +351,8 @@ class _Fields:
         self.data = {k: v for k, v in data.items() if not (isinstance(k, str) and k.startswith("x-"))}
         unknown = sorted(str(k) for k in self.data if k not in allowed)
         if unknown:
-            self.fail(f"unknown field(s) {', '.join(unknown)}; accepted fields: {', '.join(allowed)}")
+            names = ", ".join(k if k.isprintable() else repr(k) for k in unknown)
+            self.fail(f"unknown field(s) {names}; accepted fields: {', '.join(allowed)}")
 
     def at(self, key: str | int) -> str:
         if isinstance(key, int):
@@ -589,6 +605,53 @@ def _planners(top: _Fields, file: str) -> tuple[PlannerSpec, ...]:
     return tuple(out)
 
 
+#: The accepted range of each numeric planner parameter: (low, high, low inclusive, high inclusive), as OMPL
+#: documents them (``range`` 0 is OMPL's default extension length).
+_PARAMETER_RANGES: dict[str, tuple[float, float, bool, bool]] = {
+    "range": (0.0, math.inf, True, False),
+    "goal_bias": (0.0, 1.0, True, True),
+    "border_fraction": (0.0, 1.0, False, True),
+    "failed_expansion_score_factor": (0.0, 1.0, False, True),
+    "min_valid_path_fraction": (0.0, 1.0, False, True),
+    "max_nearest_neighbors": (1, math.inf, True, False),
+    "stretch_factor": (1.0, math.inf, False, False),
+    "sparse_delta_fraction": (0.0, 1.0, False, True),
+    "dense_delta_fraction": (0.0, 1.0, False, True),
+    "max_failures": (1, math.inf, True, False),
+    "rewire_factor": (1.0, math.inf, True, False),
+    "max_resample_attempts": (1, math.inf, True, False),
+    "max_internal_vertices": (1, math.inf, True, False),
+    "max_internal_samples": (1, math.inf, True, False),
+    "samples_per_batch": (1, math.inf, True, False),
+    "num_samples": (1, math.inf, True, False),
+    "radius_multiplier": (0.0, math.inf, False, False),
+}
+
+
+def _interval(lo: float, hi: float, lo_in: bool, hi_in: bool) -> str:
+    if math.isinf(hi):
+        return f"{'>=' if lo_in else '>'} {lo:g}"
+    return f"{'[' if lo_in else '('}{lo:g}, {hi:g}{']' if hi_in else ')'}"
+
+
+def _check_range(config: PlannerConfig, name: str, value: Any) -> None:
+    if name == "projection":
+        if not value or len(set(value)) != len(value) or not all(isinstance(j, int) and 0 <= j < 6 for j in value):
+            raise CampaignError(
+                f"parameter projection of {config.planner}: expected distinct joint indices in 0..5; got {value!r}"
+            )
+        return
+    bounds = _PARAMETER_RANGES.get(name)
+    if bounds is None or isinstance(value, bool) or not isinstance(value, int | float):
+        return
+    lo, hi, lo_in, hi_in = bounds
+    inside = math.isfinite(value) and (value >= lo if lo_in else value > lo) and (value <= hi if hi_in else value < hi)
+    if not inside:
+        raise CampaignError(
+            f"parameter {name} of {config.planner}: expected a finite number {_interval(*bounds)}; got {value!r}"
+        )
+
+
 def _check_config_types(config: PlannerConfig) -> None:
     for fl in dataclasses.fields(config):
         value = getattr(config, fl.name)
@@ -607,6 +670,7 @@ def _check_config_types(config: PlannerConfig) -> None:
             raise CampaignError(
                 f"parameter termination of {config.planner}: expected first_solution or time_limit; got {value!r}"
             )
+        _check_range(config, fl.name, value)
 
 
 def _state(f: _Fields, key: str, *, goal: bool) -> JointState | PoseSpec:

@@ -7,14 +7,16 @@ together, so a run is either fully stored or absent, whenever the writer is kill
 
 from __future__ import annotations
 
+import functools
 import json
 import math
+import os
 import socket
 import sqlite3
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from hrieval.errors import StoreError
 from hrieval.store import dynamic
@@ -22,7 +24,32 @@ from hrieval.store.dynamic import DynamicPlan, DynamicRunInfo
 from hrieval.store.provenance import config_hash
 from hrieval.store.records import CLEARANCE_PARTS, RunKey, RunRecord
 from hrieval.store.rows import insert_run, json_text, last_rowid, run_record, run_row_dict
-from hrieval.store.schema import connect, now_iso, schema_version, transaction
+from hrieval.store.schema import (
+    close,
+    connect,
+    now_iso,
+    peek_version,
+    schema_version,
+    store_error,
+    transaction,
+)
+
+_R = TypeVar("_R")
+_DECODE_ERRORS = (ValueError, TypeError, KeyError, IndexError, UnicodeDecodeError)
+
+
+def _reading(method: Callable[..., _R]) -> Callable[..., _R]:
+    """A read of stored values: one that does not decode (bad JSON, a path blob of the wrong size, a value
+    of another type in a damaged file) is a :class:`StoreError` naming the file, not a traceback."""
+
+    @functools.wraps(method)
+    def read(self: ResultStore, *args: Any, **kwargs: Any) -> _R:
+        try:
+            return method(self, *args, **kwargs)
+        except _DECODE_ERRORS as exc:
+            raise store_error(self.conn, exc) from None
+
+    return read
 
 
 @dataclass(frozen=True)
@@ -63,6 +90,8 @@ class ResultStore:
         self.path = Path(path)
         self.readonly = readonly
         self.conn = connect(self.path, readonly=readonly, shared=shared)
+        st = os.stat(self.path)
+        self._identity = (st.st_dev, st.st_ino)
 
     def __enter__(self) -> ResultStore:
         return self
@@ -71,7 +100,28 @@ class ResultStore:
         self.close()
 
     def close(self) -> None:
-        self.conn.close()
+        """Close the connection (a writer checkpoints first: no ``-wal`` / ``-shm`` file is left behind)."""
+        close(self.conn, checkpoint=not self.readonly)
+
+    def check_file(self) -> None:
+        """Raise :class:`StoreError` unless ``path`` is still the file this store opened.
+
+        On Linux a deleted or replaced database file stays writable through the open connection, so writes
+        would go on succeeding into a file nobody can open again; a campaign calls this after every write.
+        """
+        try:
+            st = os.stat(self.path)
+        except OSError as exc:
+            raise StoreError(
+                f"result database {self.path} was deleted (or its folder was) while hrieval was writing to it "
+                f"({exc.strerror}); the runs written since are lost — stopped; run the command again with a --db "
+                "in a folder that stays"
+            ) from exc
+        if (st.st_dev, st.st_ino) != self._identity:
+            raise StoreError(
+                f"result database {self.path} was replaced by another file while hrieval was writing to it; "
+                "the runs written since went to the old file — stopped; run the command again"
+            )
 
     @property
     def schema_version(self) -> int:
@@ -86,6 +136,34 @@ class ResultStore:
                 (campaign_id, now_iso(), executor, workers, socket.gethostname(), json_text(provenance)),
             )
             return last_rowid(cur)
+
+    def mark_stale_sessions(self, campaign_id: int) -> int:
+        """Mark the campaign's sessions still ``running`` as ``interrupted`` (call holding its lock, see
+        :mod:`hrieval.store.lock`: no live process can own them); how many there were."""
+        with transaction(self.conn) as c:
+            cur = c.execute(
+                "UPDATE sessions SET state = 'interrupted', finished_at = ? "
+                "WHERE campaign_id = ? AND state = 'running'",
+                (now_iso(), campaign_id),
+            )
+            return int(cur.rowcount)
+
+    @_reading
+    def running_sessions(self, campaign_id: int) -> list[dict[str, Any]]:
+        """Sessions of the campaign marked ``running`` (id, started_at, hostname, pid), newest first."""
+        rows = self.conn.execute(
+            "SELECT id, started_at, hostname, provenance FROM sessions WHERE campaign_id = ? AND state = 'running' "
+            "ORDER BY id DESC",
+            (campaign_id,),
+        ).fetchall()
+        out = []
+        for r in rows:
+            try:
+                pid = json.loads(r["provenance"]).get("pid")
+            except (ValueError, AttributeError):
+                pid = None
+            out.append({"id": r["id"], "started_at": r["started_at"], "hostname": r["hostname"], "pid": pid})
+        return out
 
     def end_session(self, session_id: int, *, state: str, runs_recorded: int) -> None:
         with transaction(self.conn) as c:
@@ -230,24 +308,28 @@ class ResultStore:
         with transaction(self.conn) as c:
             return dynamic.insert_dynamic_plan(c, run, plan)
 
-    def end_dynamic_run(self, run_id: int, *, summary: dict[str, Any], state: str = "finished") -> None:
+    def end_dynamic_run(self, run_id: int, *, summary: dict[str, Any] | None, state: str = "finished") -> None:
         with transaction(self.conn) as c:
             dynamic.finish_dynamic_run(c, run_id, summary=summary, state=state)
 
+    @_reading
     def dynamic_run(self, run_id: int) -> DynamicRunInfo:
         return dynamic.read_dynamic_run(self.conn, run_id)
 
+    @_reading
     def dynamic_runs(self, campaign_id: int) -> list[DynamicRunInfo]:
         """The live runs of a campaign, in the order they began (none in a v1 file opened read-only)."""
         if self.schema_version < 2:
             return []
         return dynamic.read_dynamic_runs(self.conn, campaign_id)
 
+    @_reading
     def dynamic_plans(self, run_id: int) -> list[DynamicPlan]:
         """The stored plans of a live run, by execution sequence (joint paths included)."""
         return dynamic.read_dynamic_plans(self.conn, run_id)
 
     # -- reading ------------------------------------------------------------------------------------
+    @_reading
     def campaigns(self) -> list[CampaignInfo]:
         """All campaigns, oldest first."""
         rows = self.conn.execute("SELECT * FROM campaigns ORDER BY id").fetchall()
@@ -268,6 +350,7 @@ class ResultStore:
             for r in rows
         ]
 
+    @_reading
     def campaign(self, which: int | str | None = None) -> CampaignInfo:
         """A campaign by id, name or config hash; ``None``: the one updated last."""
         found = self.campaigns()
@@ -281,6 +364,7 @@ class ResultStore:
         listing = ", ".join(f"{c.id} ({c.name}, {c.config_hash})" for c in found)
         raise StoreError(f"no campaign {which!r} in {self.path}; campaigns: {listing}")
 
+    @_reading
     def experiments(self, campaign_id: int) -> list[ExperimentInfo]:
         rows = self.conn.execute(
             "SELECT * FROM experiments WHERE campaign_id = ? ORDER BY id", (campaign_id,)
@@ -302,10 +386,33 @@ class ResultStore:
             for r in rows
         ]
 
+    @_reading
     def planner_settings(self) -> dict[int, tuple[str, dict]]:
         rows = self.conn.execute("SELECT id, planner, settings FROM planner_configs").fetchall()
         return {r["id"]: (r["planner"], json.loads(r["settings"])) for r in rows}
 
+    def stored_run_indices(self, experiment_id: int, query: str, planner: str, start: int, stop: int) -> set[int]:
+        """Run indices in ``[start, stop)`` stored for one series (a range scan of the runs' unique index)."""
+        rows = self.conn.execute(
+            "SELECT run_index FROM runs WHERE experiment_id = ? AND query = ? AND planner = ? "
+            "AND run_index >= ? AND run_index < ?",
+            (experiment_id, query, planner, start, stop),
+        )
+        return {int(r[0]) for r in rows}
+
+    def count_stored(self, experiment_id: int, query: str, planner: str, runs: int) -> int:
+        """How many of the run indices ``0 .. runs - 1`` of one series are stored."""
+        row = self.conn.execute(
+            "SELECT COUNT(*) FROM runs WHERE experiment_id = ? AND query = ? AND planner = ? AND run_index < ?",
+            (experiment_id, query, planner, runs),
+        ).fetchone()
+        return int(row[0])
+
+    def session_run_count(self, session_id: int) -> int:
+        """Runs stored by one session."""
+        return int(self.conn.execute("SELECT COUNT(*) FROM runs WHERE session_id = ?", (session_id,)).fetchone()[0])
+
+    @_reading
     def finished_keys(self, campaign_id: int) -> set[RunKey]:
         rows = self.conn.execute(
             "SELECT e.name, r.query, r.planner, r.run_index FROM runs r JOIN experiments e ON e.id = r.experiment_id "
@@ -314,6 +421,7 @@ class ResultStore:
         )
         return {RunKey(*row) for row in rows}
 
+    @_reading
     def run_rows(self, campaign_id: int, *, paths: bool = False) -> list[dict[str, Any]]:
         """The runs of a campaign as dicts (experiment name included), ordered by experiment, query, planner, run."""
         cols = "r.*" if paths else ", ".join(f"r.{c}" for c in _RUN_COLUMNS_NO_PATHS)
@@ -342,6 +450,7 @@ class ResultStore:
             d["clearance_parts"] = parts.get(d["id"], {})
         return out
 
+    @_reading
     def records(self, campaign_id: int) -> list[RunRecord]:
         """The stored runs of a campaign as :class:`RunRecord` (paths included)."""
         return [run_record(d) for d in self.run_rows(campaign_id, paths=True)]
@@ -353,8 +462,13 @@ class ResultStore:
         if campaign_id is not None:
             sql += " WHERE campaign_id = ?"
             args = (campaign_id,)
-        yield from self.conn.execute(sql + " ORDER BY run_id, metric", tuple(args))
+        cur = self.conn.execute(sql + " ORDER BY run_id, metric", tuple(args))
+        try:
+            yield from cur
+        finally:  # a reader stopped early (or failed) must not keep the statement, and the file, open
+            cur.close()
 
+    @_reading
     def sessions(self, campaign_id: int) -> list[dict[str, Any]]:
         rows = self.conn.execute("SELECT * FROM sessions WHERE campaign_id = ? ORDER BY id", (campaign_id,))
         out = []
@@ -409,3 +523,20 @@ def open_store(path: str | Path, *, readonly: bool = False, shared: bool = False
         return ResultStore(path, readonly=readonly, shared=shared)
     except sqlite3.Error as exc:
         raise StoreError(f"cannot open result database {path}: {exc}") from exc
+    except OSError as exc:
+        raise StoreError(f"cannot open result database {path}: {exc.strerror or exc}") from exc
+
+
+def migrate_store(path: str | Path) -> tuple[int, int]:
+    """Migrate an existing result database to this hrieval's schema; its versions before and after.
+
+    An empty SQLite file (schema version 0) gets the schema. A missing file is refused (``migrate`` never
+    creates one), as are files ``open_store`` refuses (foreign, damaged, newer).
+    """
+    path = Path(path)
+    if not path.is_file():
+        what = "is a folder" if path.is_dir() else "does not exist"
+        raise StoreError(f"{path} {what}; hrieval migrate takes an existing result database file")
+    before = peek_version(path)
+    with open_store(path) as store:
+        return before, store.schema_version

@@ -24,10 +24,13 @@ joint path and ``(waypoints, 3)`` for the ``tool0`` path (``np.frombuffer(blob, 
 from __future__ import annotations
 
 import contextlib
+import functools
+import os
 import sqlite3
 from collections.abc import Callable, Iterator
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import Any
 
 from hrieval.errors import StoreError
 
@@ -211,47 +214,197 @@ def now_iso() -> str:
     return datetime.now(UTC).isoformat(timespec="microseconds")
 
 
+class _Cursor(sqlite3.Cursor):
+    """A cursor whose SQLite errors are :class:`StoreError` naming the file (a damaged file is bad input).
+
+    A cursor that failed closes itself: a statement left open would keep the connection alive past its
+    ``close()`` (SQLite's deferred close), and with it the ``-wal`` / ``-shm`` files.
+    """
+
+    def _guard(self, method: Callable[..., Any], *args: Any) -> Any:
+        try:
+            return method(*args)
+        except (sqlite3.Error, UnicodeDecodeError) as exc:
+            with contextlib.suppress(sqlite3.Error):
+                self.close()
+            raise store_error(self.connection, exc) from None
+
+    def execute(self, *args: Any) -> _Cursor:
+        return self._guard(super().execute, *args)
+
+    def executemany(self, *args: Any) -> _Cursor:
+        return self._guard(super().executemany, *args)
+
+    def fetchone(self) -> Any:
+        return self._guard(super().fetchone)
+
+    def fetchmany(self, *args: Any) -> list[Any]:
+        return self._guard(super().fetchmany, *args)
+
+    def fetchall(self) -> list[Any]:
+        return self._guard(super().fetchall)
+
+    def __next__(self) -> Any:
+        return self._guard(super().__next__)
+
+
+class _Connection(sqlite3.Connection):
+    """The store's connection: every statement through :class:`_Cursor`; ``db_path`` names the file."""
+
+    db_path: Path = Path("?")
+
+    def cursor(self, factory: Any = _Cursor) -> Any:  # noqa: D102 - sqlite3's signature
+        return super().cursor(factory)
+
+    def execute(self, *args: Any) -> Any:
+        return self.cursor().execute(*args)
+
+    def executemany(self, *args: Any) -> Any:
+        return self.cursor().executemany(*args)
+
+
+def _hint(exc: sqlite3.Error) -> str:
+    name = getattr(exc, "sqlite_errorname", "")
+    text = str(exc)
+    if name.startswith(("SQLITE_CORRUPT", "SQLITE_NOTADB")) or "malformed" in text:
+        return "the file is damaged or not a result database; restore it from a copy (hrieval never repairs it)"
+    if name.startswith("SQLITE_READONLY") or "readonly" in text:
+        return (
+            "the file cannot be written (permissions, immutable flag or read-only mount); make it writable, "
+            "or read it with hrieval report / export"
+        )
+    if name.startswith("SQLITE_FULL"):
+        return "the disk is full; free some space and run the command again (stored runs are kept)"
+    if name.startswith(("SQLITE_BUSY", "SQLITE_LOCKED")):
+        return "another process holds the database locked for longer than 30 s; try again when it is done"
+    if name.startswith(("SQLITE_IOERR", "SQLITE_CANTOPEN")):
+        return "the file or its folder is not accessible (deleted, moved, or a disk error)"
+    return "the file does not hold what this hrieval expects; restore it from a copy"
+
+
+def one_line(text: object) -> str:
+    """``text`` with its line breaks and runs of blanks as single spaces (SQLite's messages have several)."""
+    return " ".join(str(text).split())
+
+
+def store_error(conn: Any, exc: BaseException) -> StoreError:
+    """The one-line :class:`StoreError` for an error reading or writing the database of ``conn``."""
+    path = getattr(conn, "db_path", "the result database")
+    if isinstance(exc, sqlite3.Error):
+        return StoreError(f"result database {path}: {one_line(exc)} ({_hint(exc)})")
+    return StoreError(
+        f"result database {path} holds a value this hrieval cannot read ({type(exc).__name__}: {one_line(exc)}); "
+        "the file is damaged or was written by something else — restore it from a copy"
+    )
+
+
+def _check_header(path: Path) -> None:
+    """Refuse a file that is not SQLite, or is shorter than its header says (a truncated copy), before SQLite
+    reads it: a damaged file is reported, never written to."""
+    try:
+        size = path.stat().st_size
+        with path.open("rb") as f:
+            head = f.read(100)
+    except OSError as exc:
+        raise StoreError(f"cannot read result database {path}: {exc.strerror or exc}") from exc
+    if size == 0:
+        return  # an empty file is an empty SQLite database
+    if size < 100 or not head.startswith(b"SQLite format 3\x00"):
+        raise StoreError(
+            f"{path} is not an SQLite database (its first bytes are not the SQLite header); "
+            "give an hrieval result database (.db written by hrieval bench, live or dynamic)"
+        )
+    page_size = int.from_bytes(head[16:18], "big")
+    page_size = 65536 if page_size == 1 else page_size
+    pages = int.from_bytes(head[28:32], "big")
+    valid_for, changes = head[92:96], head[24:28]
+    if valid_for == changes and pages and size < pages * page_size:
+        raise StoreError(
+            f"result database {path} is truncated ({size} bytes; its header says {pages * page_size}); "
+            "restore it from a copy (hrieval never repairs it)"
+        )
+
+
+def _check_access(path: Path, *, readonly: bool) -> None:
+    if path.is_dir():
+        raise StoreError(
+            f"{path} is a folder, not a result database; give the path of a .db file (e.g. {path}/hrieval.db)"
+        )
+    if readonly:
+        if not path.exists():
+            raise StoreError(f"result database {path} does not exist; give the path of a file hrieval bench wrote")
+        return
+    folder = path.parent
+    if not folder.exists():
+        raise StoreError(f"cannot create result database {path}: folder {folder} does not exist; create it first")
+    if not folder.is_dir():
+        raise StoreError(f"cannot create result database {path}: {folder} is not a folder")
+    if path.exists() and not os.access(path, os.W_OK):
+        raise StoreError(
+            f"cannot write result database {path}: the file is read-only (permissions, immutable flag or read-only "
+            "mount); make it writable, use another --db, or read it with hrieval report / export"
+        )
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise StoreError(
+            f"cannot write result database {path}: folder {folder} is not writable (SQLite keeps its -wal and "
+            "-shm files next to the database); use a --db in a writable folder"
+        )
+
+
 def connect(path: str | Path, *, readonly: bool = False, shared: bool = False) -> sqlite3.Connection:
     """Open (and create or migrate, unless ``readonly``) the result database at ``path``.
 
     WAL journal: readers (a report, the dashboard) never block the campaign's single writer, and a
     committed run survives the writer being killed, even with SIGKILL. A file of an older version opened
     ``readonly`` is read as it is (nothing is written to it; what a later version added reads as absent).
-    ``shared``: the connection may be used from other threads than the one that opened it (the caller
-    serialises the calls).
+    A reader of a writable file opens it read-write with ``PRAGMA query_only`` so that, as the last
+    connection, it removes the ``-wal`` and ``-shm`` files on close (SQLite's ``mode=ro`` leaves them).
+    A file that is not SQLite, truncated, foreign, or of a newer schema version is refused with a
+    :class:`StoreError` before anything is written to it. ``shared``: the connection may be used from other
+    threads than the one that opened it (the caller serialises the calls).
     """
     path = Path(path)
-    if readonly and not path.is_file():
-        raise StoreError(f"result database {path} does not exist")
-    if not readonly and path.parent and not path.parent.exists():
-        raise StoreError(f"cannot create result database {path}: folder {path.parent} does not exist")
+    _check_access(path, readonly=readonly)
+    if path.exists():
+        _check_header(path)
+    query_only = readonly and os.access(path, os.W_OK) and os.access(path.parent, os.W_OK | os.X_OK)
     try:
-        if readonly:
+        if readonly and not query_only:
             conn = sqlite3.connect(
-                f"{path.resolve().as_uri()}?mode=ro", uri=True, timeout=30.0, check_same_thread=not shared
+                f"{path.resolve().as_uri()}?mode=ro",
+                uri=True,
+                timeout=30.0,
+                check_same_thread=not shared,
+                factory=_Connection,
             )
-            conn.isolation_level = None
         else:
-            conn = sqlite3.connect(path, timeout=30.0, check_same_thread=not shared)
-        conn.isolation_level = None  # autocommit; every write goes through transaction()
+            conn = sqlite3.connect(path, timeout=30.0, check_same_thread=not shared, factory=_Connection)
+    except sqlite3.Error as exc:
+        raise StoreError(f"cannot open result database {path}: {one_line(exc)} ({_hint(exc)})") from exc
+    conn.db_path = path
+    conn.isolation_level = None  # autocommit; every write goes through transaction()
+    try:
+        if query_only:
+            conn.execute("PRAGMA query_only = ON")
         conn.execute("PRAGMA foreign_keys = ON")
         conn.execute("PRAGMA busy_timeout = 30000")
         version = conn.execute("PRAGMA user_version").fetchone()[0]
-    except sqlite3.DatabaseError as exc:
-        raise StoreError(f"{path} is not an SQLite database ({exc})") from exc
-    conn.row_factory = sqlite3.Row
-    try:
+        conn.row_factory = sqlite3.Row
         _check_application(conn, path, version)
         if version > SCHEMA_VERSION:
             raise StoreError(
                 f"{path} has schema version {version}, newer than this hrieval's {SCHEMA_VERSION}; upgrade hrieval"
             )
+        if 0 < version <= SCHEMA_VERSION:
+            _check_tables(conn, path, version)
+        if not readonly and version > 0:
+            _quick_check(conn, path)  # a writer never starts writing into a damaged file
         if version < SCHEMA_VERSION:
             if readonly:
                 if version == 0:
                     raise StoreError(
-                        f"{path} holds no hrieval results yet (schema version 0); open it writable once to "
-                        f"create the schema (version {SCHEMA_VERSION})"
+                        f"{path} holds no hrieval results yet (an empty database); run hrieval bench --db {path}, "
+                        f"or hrieval migrate {path} to create the schema (version {SCHEMA_VERSION})"
                     )
             else:
                 _migrate(conn, version)
@@ -264,6 +417,30 @@ def connect(path: str | Path, *, readonly: bool = False, shared: bool = False) -
     return conn
 
 
+def peek_version(path: str | Path) -> int:
+    """The schema version of an existing SQLite file (0 for an empty one), read without writing anything."""
+    path = Path(path)
+    _check_access(path, readonly=True)
+    _check_header(path)
+    try:
+        conn = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True, timeout=30.0, factory=_Connection)
+    except sqlite3.Error as exc:
+        raise StoreError(f"cannot open result database {path}: {one_line(exc)} ({_hint(exc)})") from exc
+    conn.db_path = path
+    try:
+        return schema_version(conn)
+    finally:
+        conn.close()
+
+
+def close(conn: sqlite3.Connection, *, checkpoint: bool) -> None:
+    """Close ``conn``; a writer first checkpoints the WAL into the file, so that nothing is left in ``-wal``."""
+    if checkpoint:
+        with contextlib.suppress(sqlite3.Error, StoreError):
+            conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+    conn.close()
+
+
 @contextlib.contextmanager
 def transaction(conn: sqlite3.Connection) -> Iterator[sqlite3.Connection]:
     """``BEGIN IMMEDIATE`` ... ``COMMIT``, or ``ROLLBACK`` on any exception."""
@@ -271,7 +448,9 @@ def transaction(conn: sqlite3.Connection) -> Iterator[sqlite3.Connection]:
     try:
         yield conn
     except BaseException:
-        conn.execute("ROLLBACK")
+        if conn.in_transaction:  # SQLite may have rolled back already (a full disk, an I/O error)
+            with contextlib.suppress(sqlite3.Error, StoreError):
+                conn.execute("ROLLBACK")
         raise
     conn.execute("COMMIT")
 
@@ -292,6 +471,48 @@ def _check_application(conn: sqlite3.Connection, path: Path, version: int) -> No
         row = conn.execute("SELECT value FROM meta WHERE key = 'application'").fetchone() if "meta" in tables else None
         if row is None or row[0] != APPLICATION:
             raise StoreError(f"{path} has user_version {version} but is not an hrieval result database")
+
+
+@functools.cache
+def _expected_columns(version: int) -> dict[str, tuple[str, ...]]:
+    """Each table's columns in a file of schema ``version`` (from the migrations, in memory)."""
+    mem = sqlite3.connect(":memory:")
+    try:
+        for v in range(1, version + 1):
+            for statement in MIGRATIONS[v]:
+                statement(mem) if callable(statement) else mem.execute(statement)
+        return _columns(mem)
+    finally:
+        mem.close()
+
+
+def _columns(conn: sqlite3.Connection) -> dict[str, tuple[str, ...]]:
+    names = [r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table' ORDER BY name")]
+    return {n: tuple(r[1] for r in conn.execute(f'PRAGMA table_info("{n}")')) for n in names}
+
+
+def _check_tables(conn: sqlite3.Connection, path: Path, version: int) -> None:
+    """The hrieval tables of the file have the columns of its schema version (a damaged schema is refused
+    before anything is written: SQLite reads the schema as text, and ``quick_check`` does not judge it)."""
+    actual = _columns(conn)
+    for table, columns in _expected_columns(version).items():
+        if actual.get(table) != columns:
+            found = ", ".join(actual.get(table, ())) or "missing"
+            raise StoreError(
+                f"result database {path} has a damaged schema (table {table}: {found}; schema version {version} "
+                f"has {', '.join(columns)}); restore it from a copy"
+            )
+
+
+def _quick_check(conn: sqlite3.Connection, path: Path) -> None:
+    """``PRAGMA quick_check``: every page readable and well formed (seconds per GB; readers skip it and report
+    a damaged page when they reach it)."""
+    problems = [one_line(r[0]) for r in conn.execute("PRAGMA quick_check(3)").fetchall()]
+    if problems != ["ok"]:
+        raise StoreError(
+            f"result database {path} is damaged ({'; '.join(problems)}); restore it from a copy (hrieval never "
+            "writes to a damaged file)"
+        )
 
 
 def _migrate(conn: sqlite3.Connection, version: int) -> None:
@@ -320,5 +541,7 @@ def _migrate(conn: sqlite3.Connection, version: int) -> None:
         )
         conn.execute("COMMIT")
     except (sqlite3.Error, StoreError, ValueError, KeyError, TypeError) as exc:
-        conn.execute("ROLLBACK")
+        if conn.in_transaction:
+            with contextlib.suppress(sqlite3.Error, StoreError):
+                conn.execute("ROLLBACK")
         raise StoreError(f"cannot migrate the result database to schema version {SCHEMA_VERSION}: {exc}") from exc
