@@ -306,3 +306,6 @@ def test_every_plan_and_event_is_stored(session):
     kinds = [e["kind"] for e in events]
     assert "person_stop" in kinds and "stop" in kinds and "resume" in kinds
     assert any("no depth frame" in e["reason"] for e in events if e["kind"] == "stop")
+    from hrieval.live.storage import read_events
+
+    assert read_events(s.db, run.run_id) == events  # stored as they happened, the same as in the summary

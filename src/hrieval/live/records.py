@@ -141,6 +141,9 @@ class MemorySink:
     def write(self, record: LivePlanRecord) -> None:
         self.records.append(record)
 
+    def event(self, run_id: str, event: dict[str, Any]) -> None:
+        self.runs.setdefault(run_id, {}).setdefault("events", []).append(dict(event))
+
     def end_run(self, run_id: str, summary: dict[str, Any]) -> None:
         self.runs.setdefault(run_id, {})["summary"] = summary
 

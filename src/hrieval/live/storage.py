@@ -290,6 +290,14 @@ class StoreSink:
                 )
             self.store.add_dynamic_plan(run, to_dynamic_plan(record, worker=self.worker))
 
+    def event(self, run_id: str, event: dict[str, Any]) -> None:
+        """Store a safety / stop event of run ``run_id`` now (its own transaction): a killed run keeps it."""
+        with self._lock:
+            run = self._runs.get(run_id)
+            if run is None:
+                raise StoreError(f"live run {run_id!r} was not begun; begin_run before storing its events")
+            self.store.add_dynamic_event(run.id, event)
+
     def end_run(self, run_id: str, summary: dict[str, Any]) -> None:
         with self._lock:
             run = self._runs.get(run_id)
@@ -331,6 +339,15 @@ def read_records(db_path: str | Path, run_key: str) -> list[LivePlanRecord]:
         if row is None:
             raise StoreError(f"no live run {run_key!r} in {db_path}")
         return [from_dynamic_plan(p) for p in store.dynamic_plans(int(row[0]))]
+
+
+def read_events(db_path: str | Path, run_key: str) -> list[dict[str, Any]]:
+    """The safety / stop events of live run ``run_key`` as they were stored, oldest first."""
+    with open_store(db_path, readonly=True) as store:
+        row = store.conn.execute("SELECT id FROM dynamic_runs WHERE run_key = ?", (run_key,)).fetchone()
+        if row is None:
+            raise StoreError(f"no live run {run_key!r} in {db_path}")
+        return [e.data for e in store.dynamic_events(int(row[0]))]
 
 
 def read_runs(db_path: str | Path, *, campaign: int | str | None = None) -> list[LiveSummary]:

@@ -27,7 +27,9 @@ stop rules and publishes.
 ``max_*_age_s``, no tracked body for ``max_body_gap_s``, or /joint_states away from the commanded sample by
 ``max_divergence_rad`` → the node publishes a hold (one trajectory point at the measured position), the loop
 ends the move as stopped (:meth:`LiveLoop.halt`) and nothing is planned until the data are fresh again; the
-event goes to /rosout (WARN), to the safety topic and into the run's stored summary. The person stepping into
+event goes to /rosout (WARN), to the safety topic, into the result database as it happens (a
+``dynamic_events`` row, :func:`hrieval.live.storage.read_events`; a killed node keeps it) and into the run's
+stored summary. The person stepping into
 the rest of a trajectory stops the robot along its path and replans, as in the simulated loop.
 """
 
@@ -389,6 +391,12 @@ class RosNode:
         ev = {"time": time.time(), "kind": kind, "reason": reason, **data}
         self.events.append(ev)
         del self.events[:-10_000]
+        store_event = getattr(getattr(self, "sink", None), "event", None)
+        if store_event is not None and self.loop is not None:
+            try:  # stored as it happens (its own transaction): a killed node keeps its stop events
+                store_event(self.loop.run_id, ev)
+            except Exception:
+                log.exception("a safety event could not be stored")
         self._string("safety", ev)
 
     def _shutdown(self) -> None:

@@ -234,6 +234,14 @@ class ResultStore:
         with transaction(self.conn) as c:
             dynamic.finish_dynamic_run(c, run_id, summary=summary, state=state)
 
+    def add_dynamic_event(self, run_id: int, event: dict[str, Any]) -> int:
+        """Store one safety / stop event of a live run as it happens (one transaction)."""
+        with transaction(self.conn) as c:
+            return dynamic.insert_dynamic_event(c, run_id, event)
+
+    def dynamic_events(self, run_id: int) -> list[dynamic.DynamicEvent]:
+        return dynamic.read_dynamic_events(self.conn, run_id)
+
     def dynamic_run(self, run_id: int) -> DynamicRunInfo:
         return dynamic.read_dynamic_run(self.conn, run_id)
 

@@ -28,6 +28,7 @@ from __future__ import annotations
 import json
 import math
 import sqlite3
+import time
 from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
@@ -223,6 +224,64 @@ def finish_dynamic_run(c: sqlite3.Connection, run_id: int, *, summary: dict[str,
         "UPDATE dynamic_runs SET state = ?, finished_at = ?, summary = ? WHERE id = ?",
         (state, now_iso(), record_json(summary), run_id),
     )
+
+
+#: Safety and stop events of a live run, stored as they happen (a killed run keeps them): one row per event.
+#: Created on the first event (``IF NOT EXISTS``), so a database without events is unchanged and older
+#: readers ignore the table.
+EVENTS_TABLE = """CREATE TABLE IF NOT EXISTS dynamic_events (
+    id INTEGER PRIMARY KEY,
+    dynamic_run_id INTEGER NOT NULL REFERENCES dynamic_runs(id) ON DELETE CASCADE,
+    time REAL NOT NULL,                       -- Unix time of the event
+    kind TEXT NOT NULL,                       -- stop | resume | person_stop | ...
+    reason TEXT NOT NULL,
+    sequence INTEGER,                         -- the plan it stopped, if any
+    data TEXT NOT NULL                        -- JSON: the whole event
+)"""
+
+
+@dataclass(frozen=True)
+class DynamicEvent:
+    """A safety / stop event of a live run (``dynamic_events`` row)."""
+
+    time: float
+    """Unix time, seconds."""
+    kind: str
+    reason: str
+    sequence: int | None
+    data: dict[str, Any]
+    """The whole event as it was given (time, kind and reason included)."""
+
+
+def insert_dynamic_event(c: sqlite3.Connection, run_id: int, event: dict[str, Any]) -> int:
+    """INSERT one event of live run ``run_id`` (a dict with at least ``kind``; ``time`` defaults to now)."""
+    if not event.get("kind"):
+        raise StoreError(f"a live run's event needs a kind; got {event!r}")
+    c.execute(EVENTS_TABLE)
+    seq = event.get("sequence")
+    cur = c.execute(
+        "INSERT INTO dynamic_events (dynamic_run_id, time, kind, reason, sequence, data) VALUES (?, ?, ?, ?, ?, ?)",
+        (
+            run_id,
+            float(event.get("time", time.time())),
+            str(event["kind"]),
+            str(event.get("reason", "")),
+            None if seq is None else int(seq),
+            record_json(event),
+        ),
+    )
+    return last_rowid(cur)
+
+
+def read_dynamic_events(c: sqlite3.Connection, run_id: int) -> list[DynamicEvent]:
+    """The events of live run ``run_id`` in the order they were stored (none: the table may not exist)."""
+    if c.execute("SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = 'dynamic_events'").fetchone() is None:
+        return []
+    rows = c.execute(
+        "SELECT time, kind, reason, sequence, data FROM dynamic_events WHERE dynamic_run_id = ? ORDER BY id",
+        (run_id,),
+    ).fetchall()
+    return [DynamicEvent(float(r[0]), r[1], r[2], r[3], json.loads(r[4])) for r in rows]
 
 
 def record_json(obj: Any) -> str:
