@@ -1,11 +1,8 @@
 """What the loop reads on a real cell, fed by the node's subscriber callbacks (no rospy here).
 
-- :class:`TopicScene`: the loop's :class:`~hrieval.live.scene.SceneSource` over the newest depth image (or
-  cloud) that arrived: the perception pipeline of :mod:`hrieval.perception`, built when the first frame and
-  its CameraInfo are there (intrinsics from CameraInfo, pose from TF per frame); input "body" turns the tracked
-  body's capsules into the field instead (no depth needed).
-- :class:`TrackedPerson`: the newest tracked skeleton (world frame): the loop's person points (the monitored
-  point of Eqs. 6–7, the hand) and the person model's capsules.
+- :class:`TopicScene` and :class:`TrackedPerson` (:mod:`hrieval.live.topic_sources`, shared with the bag
+  replay): the loop's scene source over the newest depth image (or cloud) that arrived, and the newest
+  tracked skeleton (world frame).
 - :class:`TopicDriver`: the loop's :class:`~hrieval.live.driver.Driver` over /joint_states; it keeps the
   commanded sample so the node can tell when the robot does not follow.
 - :class:`Watchdog`: the stop rules (:class:`~hrieval.ros.config.StopRules`) over the arrival times.
@@ -23,111 +20,8 @@ import numpy as np
 
 from hrieval.errors import HrievalError
 from hrieval.live.driver import JointState
-from hrieval.live.scene import GroundTruthScene, SceneUpdate
-from hrieval.perception.camera import CameraModel
-from hrieval.perception.frames import CloudFrame, DepthFrame
+from hrieval.live.topic_sources import TopicScene, TrackedPerson
 from hrieval.ros.config import StopRules
-from hrieval.scene.field import DistanceGrid
-from hrieval.scene.person import body_shapes
-from hrieval.scene.shapes import Capsule, Sphere
-
-
-class TrackedPerson:
-    """The newest tracked skeleton, world frame; ``points(t)`` / ``shapes(t)`` for the loop (t is ignored)."""
-
-    def __init__(self) -> None:
-        self._lock = threading.Lock()
-        self._points: dict[str, np.ndarray] = {}
-        self._shapes: tuple[Capsule | Sphere, ...] = ()
-        self.last_wall = -np.inf
-        """time.monotonic() of the last body seen."""
-        self.body_id: int | None = None
-        self.messages = 0
-
-    def put(self, points: dict[str, np.ndarray], *, body_id: int, complete: bool) -> None:
-        shapes = body_shapes(points) if complete else ()
-        with self._lock:
-            self._points = {k: np.asarray(v, dtype=np.float64) for k, v in points.items()}
-            self._shapes = shapes
-            self.body_id = body_id
-            self.last_wall = time.monotonic()
-            self.messages += 1
-
-    def points(self, t_s: float = 0.0) -> dict[str, np.ndarray]:
-        with self._lock:
-            return dict(self._points)
-
-    def shapes(self, t_s: float = 0.0) -> tuple[Capsule | Sphere, ...]:
-        with self._lock:
-            return self._shapes
-
-
-class TopicScene:
-    """The loop's scene source over the frames the node received (newest first, older ones dropped)."""
-
-    def __init__(self, checker, *, input: str = "depth", person: TrackedPerson | None = None) -> None:
-        self.input = input
-        self.checker = checker
-        self.pipeline = None
-        self._lock = threading.Lock()
-        self._frame: DepthFrame | CloudFrame | None = None
-        self._info: tuple[np.ndarray, int, int] | None = None
-        self.last_wall = -np.inf
-        """time.monotonic() of the last frame that arrived."""
-        self.frames_received = 0
-        self._body = GroundTruthScene(checker.spec, person.shapes) if input == "body" and person else None
-        self._empty = DistanceGrid(checker.spec, np.full(checker.spec.shape, 0.25, dtype=np.float32))
-
-    def put_camera_info(self, K: np.ndarray, width: int, height: int) -> None:
-        with self._lock:
-            self._info = (np.asarray(K, dtype=float).reshape(3, 3), int(width), int(height))
-
-    def put(self, frame: DepthFrame | CloudFrame) -> None:
-        with self._lock:
-            self._frame = frame
-            self.last_wall = time.monotonic()
-            self.frames_received += 1
-
-    @property
-    def ready(self) -> bool:
-        """A frame can be perceived (and, for depth, its camera is known)."""
-        if self._body is not None:
-            return True
-        with self._lock:
-            return self._frame is not None and (self.input != "depth" or self._info is not None)
-
-    def _build(self, frame: DepthFrame | CloudFrame) -> None:
-        from hrieval.perception.pipeline import PerceptionPipeline
-
-        pose = frame.world_T_sensor
-        if pose is None:
-            raise HrievalError("a frame arrived without a camera pose (no TF from the planning frame?)")
-        if self.input == "depth":
-            K, w, h = self._info
-            camera = CameraModel.from_camera_info(K, w, h, pose)
-        else:
-            camera = CameraModel.azure_kinect(world_T_cam=pose)
-        self.pipeline = PerceptionPipeline(self.checker, camera, input=self.input)
-
-    def update(self, t_s: float, q_robot: np.ndarray) -> SceneUpdate:
-        if self._body is not None:
-            return self._body.update(t_s, q_robot)
-        with self._lock:
-            frame = self._frame
-        if frame is None or (self.input == "depth" and self._info is None):
-            return SceneUpdate(self._empty, float(t_s), 0.0)
-        if self.pipeline is None:
-            self._build(frame)
-        st = self.pipeline.update(frame, q_robot)
-        f = self.pipeline.field
-        return SceneUpdate(
-            grid=DistanceGrid(f.spec, f.values),
-            frame_time_s=float(frame.stamp_s),
-            process_time_s=float(st.total_s),
-            stages_s=dict(st.stages),
-            points=int(st.counts.get("points_in_crop", 0)),
-            published=True,
-        )
 
 
 class TopicDriver:
@@ -264,3 +158,6 @@ class Watchdog:
 
 def _age(age_s: float) -> str:
     return "ever" if not np.isfinite(age_s) else f"{age_s * 1e3:.0f} ms"
+
+
+__all__ = ["TopicDriver", "TopicScene", "TrackedPerson", "Watchdog"]
