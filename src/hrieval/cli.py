@@ -346,6 +346,10 @@ def _cmd_live(args: argparse.Namespace) -> int:
     from hrieval.scene.experiments import get_experiment
 
     get_experiment(args.experiment)
+    if args.bag is not None and args.input == "ground_truth":
+        raise HrievalError("--bag replays recorded frames: --input depth or pointcloud (ground_truth: simulation only)")
+    if args.bag is not None and args.realtime:
+        raise HrievalError("--bag replays in bag time; --realtime is for the simulated scene only")
     from hrieval.live import run_live
 
     def show(event) -> None:
@@ -364,12 +368,33 @@ def _cmd_live(args: argparse.Namespace) -> int:
             )
             print(line + (f" ({rec.reason})" if rec.reason else ""))
         elif event.kind in ("mode", "stop"):
-            print(f"t={event.time_s:7.2f}s {event.kind}: {event.data}")
+            data = {k: v for k, v in event.data.items() if k != "trajectory"}
+            print(f"t={event.time_s:7.2f}s {event.kind}: {data}")
         elif event.kind == "scene" and int(event.time_s) % 10 == 0:
             rate = event.data.get("rate_hz") or event.data.get("rate")
             if rate:
                 print(f"t={event.time_s:7.2f}s scene update rate {float(rate):.1f} Hz")
 
+    if args.bag is not None:
+        from hrieval.live.replay import replay_bag
+
+        result = replay_bag(
+            args.bag,
+            experiment=args.experiment,
+            planner=args.planner,
+            input=args.input,
+            iterations=args.iterations,
+            seed=args.seed,
+            db_path=args.db,
+            on_event=None if args.quiet else show,
+        )
+        s = result.summary
+        print(
+            f"{args.bag}: {result.frames} frames, {result.goals} goals replayed; {s.plans} plans ({s.solved} solved, "
+            f"{s.completed} executed), {s.stops} stops, {s.replans} replans; scene update {s.scene_update_hz:.1f} Hz; "
+            f"min separation {s.min_separation_m:.3f} m -> {s.db_path}"
+        )
+        return 0
     summary = run_live(
         args.experiment,
         args.planner,
@@ -611,6 +636,9 @@ def build_parser() -> argparse.ArgumentParser:
     live.add_argument("--db", default="hrieval.db", help="SQLite result file")
     live.add_argument("--realtime", action="store_true", help="wall clock instead of the simulated clock")
     live.add_argument("--quiet", action="store_true", help="print only the summary, not every plan")
+    live.add_argument(
+        "--bag", default=None, help="replay a recorded session (ROS 1 .bag or ROS 2 folder of the node's topics)"
+    )
     live.set_defaults(func=_cmd_live)
 
     dyn = command("dynamic", "dynamic campaign (paper Fig. 10): E1-E3 x planners x both inputs")

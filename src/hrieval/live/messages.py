@@ -14,6 +14,7 @@ the fields of its ROS type works: rospy's, a bag reader's).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -172,3 +173,26 @@ def to_world(body: TrackedBody, world_T_frame: np.ndarray) -> dict[str, np.ndarr
     """The body's points in the world (planning) frame."""
     R, t = world_T_frame[:3, :3], world_T_frame[:3, 3]
     return {k: R @ v + t for k, v in body.points.items()}
+
+
+def nearest_body(
+    bodies: list[TrackedBody], pose_of: Callable[[str], np.ndarray | None], *, body_id: int | None = None
+) -> tuple[TrackedBody, np.ndarray] | None:
+    """The body to track and world_T_frame of its frame: ``body_id`` if given (None when it is not there),
+    else the one whose pelvis is nearest the robot's base (the world origin); None without a pose."""
+    if body_id is not None:
+        bodies = [b for b in bodies if b.body_id == body_id]
+    poses: dict[str, np.ndarray | None] = {}
+    best, chosen = np.inf, None
+    for b in bodies:
+        if b.frame_id not in poses:
+            poses[b.frame_id] = pose_of(b.frame_id)
+        pose = poses[b.frame_id]
+        if pose is None or "pelvis" not in b.points:
+            continue
+        d = float(np.linalg.norm(pose[:3, :3] @ b.points["pelvis"] + pose[:3, 3]))
+        if d < best:
+            best, chosen = d, b
+    if chosen is None:
+        return None
+    return chosen, poses[chosen.frame_id]

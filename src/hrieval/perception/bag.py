@@ -365,6 +365,24 @@ def _messages(reader, conns, path: Path) -> Iterator[tuple]:
         yield conn, t_ns, msg
 
 
+def read_messages(path: str | Path, topics: Iterable[str] | None = None) -> Iterator[tuple[str, str, float, object]]:
+    """(topic, message type, log time s, message) of a bag in log-time order, for ``topics`` (None: all); a bag
+    rosbags cannot read or a message that does not decode is a one-line PerceptionError."""
+    from rosbags.highlevel import AnyReader
+
+    contents = bag_contents(path)
+    wanted = None if topics is None else set(topics)
+    reader = AnyReader([contents.path], default_typestore=_typestore(contents.ros1))
+    with _reading(contents.path, f"not a readable ROS {1 if contents.ros1 else 2} bag"):
+        reader.open()
+    try:
+        conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
+        for conn, t_ns, msg in _messages(reader, conns, contents.path):
+            yield conn.topic, conn.msgtype, t_ns * 1e-9, msg
+    finally:
+        reader.close()
+
+
 # -- writing -------------------------------------------------------------------------------------------------
 def _time(ts, stamp_s: float):
     sec = int(np.floor(stamp_s))

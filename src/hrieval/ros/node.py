@@ -45,9 +45,17 @@ from typing import Any
 import numpy as np
 
 from hrieval.errors import HrievalError
+from hrieval.live.messages import (
+    cloud_frame,
+    depth_frame,
+    nearest_body,
+    quaternion_xyzw,
+    to_world,
+    tracked_bodies,
+    transform_matrix,
+)
 from hrieval.ros import import_rospy
 from hrieval.ros.config import RosConfig
-from hrieval.ros.convert import cloud_frame, depth_frame, quaternion_xyzw, to_world, tracked_bodies, transform_matrix
 
 log = logging.getLogger(__name__)
 NODE_NAME = "hrieval"
@@ -266,25 +274,10 @@ class RosNode:
         bodies = tracked_bodies(msg)
         if not bodies:
             return
-        chosen = None
-        if self.config.body_id is not None:
-            chosen = next((b for b in bodies if b.body_id == self.config.body_id), None)
-            if chosen is None:
-                return
-        poses = {}
-        best = np.inf
-        for b in bodies if chosen is None else [chosen]:
-            if b.frame_id not in poses:
-                poses[b.frame_id] = self._pose(b.frame_id)
-            pose = poses[b.frame_id]
-            if pose is None or "pelvis" not in b.points:
-                continue
-            d = float(np.linalg.norm(pose[:3, :3] @ b.points["pelvis"] + pose[:3, 3]))
-            if d < best:
-                best, chosen = d, b
-        if chosen is None or poses.get(chosen.frame_id) is None:
-            return
-        self.person.put(to_world(chosen, poses[chosen.frame_id]), body_id=chosen.body_id, complete=chosen.complete())
+        got = nearest_body(bodies, self._pose, body_id=self.config.body_id)
+        if got is not None:
+            body, pose = got
+            self.person.put(to_world(body, pose), body_id=body.body_id, complete=body.complete())
 
     def _on_goal(self, msg) -> None:
         p, o = msg.pose.position, msg.pose.orientation
