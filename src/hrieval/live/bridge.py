@@ -13,6 +13,9 @@ topic                           direction  what happens
                                            pause (the loop is not stepped once its current move ended; the
                                            robot holds still; goals are still served)
 ``huro_move_robot_metric``      in         plan to that ``tool0`` pose, evaluate, execute (below)
+``/hrieval/goal_planner``       in         the planner (and time limit) of the goals that follow:
+                                           ``std_msgs/String`` "RRTConnect", or JSON ``{"planner": "PRM",
+                                           "time_limit": 0.5}``; "" (or ``{}``) back to the loop's own
 ``/hrieval/plan_metrics``       out        every plan's record (latched)
 ``/hrieval/loop_state``         out        mode, iteration, planner, experiment, status (latched, on change)
 ``/joint_states``               out        ~30 Hz while the robot moves, 1 Hz otherwise
@@ -70,6 +73,7 @@ log = logging.getLogger(__name__)
 TOPIC_CIRCLE = "/huro_app_circle"
 TOPIC_TRACKING = "/hu_app_user_tracking"
 TOPIC_GOAL = "huro_move_robot_metric"
+TOPIC_GOAL_PLANNER = "/hrieval/goal_planner"
 TOPIC_METRICS = "/hrieval/plan_metrics"
 TOPIC_LOOP = "/hrieval/loop_state"
 TOPIC_SCENE = "/hrieval/scene"
@@ -146,6 +150,60 @@ class GoalRequest:
     frame_id: str = ""
     stamp: dict[str, int] = field(default_factory=dict)
     seq: int | None = None
+    planner: str | None = None
+    """This goal's planner (OMPL name); None: the loop's."""
+    time_limit_s: float | None = None
+    """This goal's planning time limit, seconds; None: the loop's."""
+
+
+@dataclass(frozen=True)
+class GoalPlanner:
+    """What ``/hrieval/goal_planner`` set for the goals that follow (None: the loop's own)."""
+
+    planner: str | None = None
+    time_limit_s: float | None = None
+
+
+def parse_goal_planner(data: str) -> GoalPlanner:
+    """The setting of a ``/hrieval/goal_planner`` message's ``data``: a planner name ("RRTConnect", an alias),
+    or JSON ``{"planner": name, "time_limit": seconds}`` (both keys optional); "" or ``{}`` resets.
+
+    Raises:
+        ValueError: not a string, bad JSON, an unknown planner (the message lists the valid ones), unknown
+            keys, or a time limit that is not a positive number of seconds (at most 600).
+    """
+    from hrieval.errors import PlanningError
+    from hrieval.planning.configs import resolve_planner
+
+    if not isinstance(data, str):
+        raise ValueError(f"data must be a string (std_msgs/String); got {type(data).__name__}")
+    text = data.strip()
+    spec: dict[str, Any]
+    if text.startswith("{"):
+        try:
+            spec = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"not JSON: {exc}") from None
+        if not isinstance(spec, dict):
+            raise ValueError("JSON must be an object {planner, time_limit}")
+        unknown = sorted(set(spec) - {"planner", "time_limit"})
+        if unknown:
+            raise ValueError(f"unknown key(s) {', '.join(unknown)}; accepted: planner, time_limit")
+    else:
+        spec = {"planner": text} if text else {}
+    planner = spec.get("planner")
+    if planner is not None and not isinstance(planner, str):
+        raise ValueError(f"planner must be a string; got {planner!r}")
+    try:
+        name = resolve_planner(planner) if planner else None
+    except PlanningError as exc:
+        raise ValueError(str(exc)) from None
+    limit = spec.get("time_limit")
+    if limit is not None:
+        if isinstance(limit, bool) or not isinstance(limit, int | float) or not (0 < float(limit) <= 600):
+            raise ValueError(f"time_limit must be a number of seconds in (0, 600]; got {limit!r}")
+        limit = float(limit)
+    return GoalPlanner(name, limit)
 
 
 def parse_pose_stamped(msg: Mapping[str, Any]) -> GoalRequest:
@@ -329,6 +387,7 @@ class LiveBridge:
         self._started = False  # the app asked to start tracking
         self._paused = False  # ... and then to stop
         self._goal: GoalRequest | None = None
+        self._goal_planner = GoalPlanner()  # what /hrieval/goal_planner set for the goals that follow
         self._activity = ""  # what an external goal is doing, for the loop state
         self._awaiting: str | None = None  # in mode 2, the robot waits for the exercise (at this target)
         self._scene_goal: list[float] | None = None
@@ -378,6 +437,7 @@ class LiveBridge:
                 (TOPIC_CIRCLE, "std_msgs/Bool", self._on_circle),
                 (TOPIC_TRACKING, "std_msgs/Bool", self._on_tracking),
                 (TOPIC_GOAL, "geometry_msgs/PoseStamped", self._on_goal),
+                (TOPIC_GOAL_PLANNER, "std_msgs/String", self._on_goal_planner),
             ):
                 sub = self.bridge.subscribe(topic, callback, type=type_)
                 with self._subs_lock:
@@ -444,6 +504,14 @@ class LiveBridge:
             self._warn(f"{TOPIC_GOAL}: goal rejected: {exc}")
             return
         self._put(("goal", goal))
+
+    def _on_goal_planner(self, msg: dict[str, Any]) -> None:
+        try:
+            setting = parse_goal_planner(msg.get("data"))
+        except ValueError as exc:
+            self._warn(f"{TOPIC_GOAL_PLANNER}: rejected (the goals keep the planner set before): {exc}")
+            return
+        self._put(("goal_planner", setting))
 
     def _warn(self, text: str) -> None:
         log.warning("%s", text)
@@ -590,11 +658,14 @@ class LiveBridge:
                 self._started, self._paused = True, False
             elif self._started:
                 self._paused = True
+        elif kind == "goal_planner":
+            self._goal_planner = value
         elif kind == "goal":
             self.goals_received += 1
             if self._goal is not None:
                 log.info("%s: a newer goal replaces the waiting one", TOPIC_GOAL)
-            self._goal = value
+            gp = self._goal_planner
+            self._goal = replace(value, planner=gp.planner, time_limit_s=gp.time_limit_s)
 
     def _on_event(self, e: LiveEvent) -> None:
         if e.kind == "plan":
@@ -790,6 +861,8 @@ class LiveBridge:
         try:
             perceiving = self._started and not self._paused and loop.state != "waiting"
             extra = {"goal_frame": goal.frame_id, "goal_stamp": goal.stamp or None, "goal_seq": goal.seq}
+            if goal.time_limit_s is not None:
+                extra["goal_time_limit_s"] = goal.time_limit_s
             loop.handle_goal(
                 goal.position,
                 goal.orientation_xyzw,
@@ -797,6 +870,8 @@ class LiveBridge:
                 should_stop=self._stopping,
                 on_tick=tick,
                 extra=extra,
+                planner=goal.planner,
+                time_limit_s=goal.time_limit_s,
             )
         finally:
             self._activity = ""

@@ -564,16 +564,28 @@ class LiveLoop:
         self._set_state("executing", t)
         self._emit("execute", t, sequence=seq, duration_s=traj.duration_s, target=target.label, trajectory=traj)
 
-    def _plan(self, q: np.ndarray, target: ReachTarget | ExternalTarget) -> tuple:
-        """Plan from q to target with the next execution sequence: (seq, wall start, result, validated
-        trajectory or None, its compute time, why not)."""
+    def _plan(
+        self,
+        q: np.ndarray,
+        target: ReachTarget | ExternalTarget,
+        *,
+        planner: str | None = None,
+        time_limit_s: float | None = None,
+    ) -> tuple:
+        """Plan from q to target with the next execution sequence (the loop's planner and time limit unless
+        given): (seq, wall start, result, validated trajectory or None, its compute time, why not)."""
         cfg = self.config
         seq = self.sequence
         self.sequence += 1
         goal = PoseGoal(position=target.position, orientation_xyzw=target.orientation_xyzw)
         query = Query(start=q.copy(), goal=goal, name=f"{self.experiment}/{target.label}/{seq}")
         wall_start = time.time()
-        result = self.context.plan(query, cfg.planner, time_limit=cfg.time_limit_s, seed=self.seed * 100_003 + seq)
+        result = self.context.plan(
+            query,
+            planner or cfg.planner,
+            time_limit=cfg.time_limit_s if time_limit_s is None else time_limit_s,
+            seed=self.seed * 100_003 + seq,
+        )
         traj, t_param, why = None, 0.0, ""
         if result.solved and result.metrics is not None and result.metrics.correct:
             traj, t_param, why = self.timed_trajectory(result.path)
@@ -590,8 +602,13 @@ class LiveLoop:
         should_stop: Callable[[], bool] | None = None,
         on_tick: Callable[[], None] | None = None,
         extra: dict[str, Any] | None = None,
+        planner: str | None = None,
+        time_limit_s: float | None = None,
     ) -> LivePlanRecord:
         """Plan to an external tool0 pose from the current joint state, evaluate, execute, store (blocking).
+
+        ``planner`` / ``time_limit_s``: this goal's planner (an OMPL name or alias) and planning time limit,
+        seconds, instead of the loop's (issue 17: an app or script compares planners in one session).
 
         The one entry for goals that do not come from the loop's own targets (the app's
         ``huro_move_robot_metric``, a ROS client). Call it between moves (not executing or stopping). The scene
@@ -605,6 +622,12 @@ class LiveLoop:
         """
         if self._exec is not None:
             raise HrievalError("a goal can be served only between moves (the loop is executing one)")
+        if planner is not None:
+            from hrieval.planning.configs import resolve_planner
+
+            planner = resolve_planner(planner)
+        if time_limit_s is not None and not (np.isfinite(time_limit_s) and time_limit_s > 0):
+            raise HrievalError(f"a goal's time limit must be a positive number of seconds; got {time_limit_s!r}")
         prior = self.state
         if perceive:
             self.update_scene()
@@ -615,7 +638,7 @@ class LiveLoop:
         )
         t = self.clock.now()
         q = np.asarray(self.driver.state().q, dtype=np.float64).copy()
-        seq, wall_start, result, traj, t_param, why = self._plan(q, target)
+        seq, wall_start, result, traj, t_param, why = self._plan(q, target, planner=planner, time_limit_s=time_limit_s)
         rec = self._record_base(seq, t, wall_start, q, target, result, None, t_param)
         if traj is not None and should_stop is not None and should_stop():
             traj, why = None, "stopped before the move"

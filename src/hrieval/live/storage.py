@@ -288,6 +288,9 @@ class StoreSink:
                         "seed": record.seed,
                     },
                 )
+            if record.planner and record.planner != run.planner:  # a goal's own planner (handle_goal(planner=))
+                pid = self.store.ensure_planner(record.planner, _planner_settings(record.planner))
+                run = dataclasses.replace(run, planner_config_id=pid)
             self.store.add_dynamic_plan(run, to_dynamic_plan(record, worker=self.worker))
 
     def event(self, run_id: str, event: dict[str, Any]) -> None:

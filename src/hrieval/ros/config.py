@@ -24,6 +24,7 @@ DEFAULT_TOPICS: dict[str, str] = {
     "circle": "/huro_app_circle",
     "tracking": "/hu_app_user_tracking",
     "goal": "huro_move_robot_metric",
+    "goal_planner": "/hrieval/goal_planner",
     "command": "/scaled_pos_joint_traj_controller/command",
     "plan_metrics": "/hrieval/plan_metrics",
     "loop_state": "/hrieval/loop_state",

@@ -12,6 +12,7 @@ joint_states           sensor_msgs/JointState           in   the robot's state (
 body                   visualization_msgs/MarkerArray   in   Azure Kinect body tracking → person model
 circle / tracking      std_msgs/Bool                    in   the app (as ``hrieval serve``)
 goal                   geometry_msgs/PoseStamped        in   :meth:`LiveLoop.handle_goal`
+goal_planner           std_msgs/String                  in   planner (and time limit) of the goals that follow
 command                trajectory_msgs/JointTrajectory  out  each move whole; a stop along the path; a hold
 plan_metrics           std_msgs/String (JSON)           out  every plan (latched), as ``docs/topics.md``
 loop_state             std_msgs/String (JSON)           out  mode, iteration, status (latched, on change)
@@ -92,6 +93,9 @@ class RosNode:
         self._halt = threading.Event()
         self._commands: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=1000)
         self._goal: tuple[np.ndarray, np.ndarray, dict] | None = None
+        from hrieval.live.bridge import GoalPlanner
+
+        self._goal_planner = GoalPlanner()
         self._halted: str | None = None
         self._fresh_once = False
         self._started = not config.wait_for_app
@@ -151,6 +155,7 @@ class RosNode:
             rospy.Subscriber(t["circle"], Bool, lambda m: self._put(("circle", bool(m.data)))),
             rospy.Subscriber(t["tracking"], Bool, lambda m: self._put(("tracking", bool(m.data)))),
             rospy.Subscriber(t["goal"], PoseStamped, self._on_goal, queue_size=5),
+            rospy.Subscriber(t["goal_planner"], String, self._on_goal_planner, queue_size=5),
         ]
         if cfg.input == "depth":
             self._subs += [
@@ -279,6 +284,16 @@ class RosNode:
             body, pose = got
             self.person.put(to_world(body, pose), body_id=body.body_id, complete=body.complete())
 
+    def _on_goal_planner(self, msg) -> None:
+        from hrieval.live.bridge import parse_goal_planner
+
+        try:
+            self._put(("goal_planner", parse_goal_planner(msg.data)))
+        except ValueError as exc:
+            self.rospy.logwarn(
+                f"hrieval: {self.config.topics['goal_planner']} rejected (the planner set before stays): {exc}"
+            )
+
     def _on_goal(self, msg) -> None:
         p, o = msg.pose.position, msg.pose.orientation
         pos = np.array([p.x, p.y, p.z], dtype=float)
@@ -318,7 +333,18 @@ class RosNode:
                 if self._goal is not None and loop.state in ("waiting", "idle", "clearing", "done"):
                     pos, quat, extra = self._goal
                     self._goal = None
-                    loop.handle_goal(pos, quat, should_stop=self._halt.is_set, on_tick=self._goal_tick, extra=extra)
+                    planner, limit = extra.pop("goal_planner", None), extra.get("goal_time_limit_s")
+                    if limit is None:
+                        extra.pop("goal_time_limit_s", None)
+                    loop.handle_goal(
+                        pos,
+                        quat,
+                        should_stop=self._halt.is_set,
+                        on_tick=self._goal_tick,
+                        extra=extra,
+                        planner=planner,
+                        time_limit_s=limit,
+                    )
                 elif self._steppable():
                     loop.step()
                 else:
@@ -360,8 +386,12 @@ class RosNode:
                     self._started, self._paused = True, False
                 elif self._started:
                     self._paused = True
+            elif kind == "goal_planner":
+                self._goal_planner = value
             elif kind == "goal":
-                self._goal = value
+                pos, quat, extra = value
+                gp = self._goal_planner
+                self._goal = (pos, quat, {**extra, "goal_planner": gp.planner, "goal_time_limit_s": gp.time_limit_s})
 
     def _safety_stop(self, reason: str) -> None:
         if self._halted is not None:
