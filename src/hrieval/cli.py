@@ -346,6 +346,25 @@ def _cmd_live(args: argparse.Namespace) -> int:
     from hrieval.scene.experiments import get_experiment
 
     get_experiment(args.experiment)
+    from hrieval.live.robot import describe, parse_robot
+
+    robot = parse_robot(args.robot, speed_scale=args.speed_scale)
+    if args.bag is not None and (robot.real or args.speed_scale is not None):
+        raise HrievalError(
+            "--bag replays with the simulated robot: --robot ur-rtde:HOST and --speed-scale do not apply"
+        )
+    if args.dry_run:
+        print(
+            describe(
+                robot,
+                experiment=args.experiment,
+                planner=resolve_planner(args.planner),
+                input=args.input,
+                iterations=args.iterations,
+                db_path=args.db,
+            )
+        )
+        return 0
     if args.bag is not None and args.input == "ground_truth":
         raise HrievalError("--bag replays recorded frames: --input depth or pointcloud (ground_truth: simulation only)")
     if args.bag is not None and args.realtime:
@@ -395,6 +414,15 @@ def _cmd_live(args: argparse.Namespace) -> int:
             f"min separation {s.min_separation_m:.3f} m -> {s.db_path}"
         )
         return 0
+    options: dict = {}
+    if robot.speed_scale != 1.0:
+        from hrieval.live.loop import LoopConfig
+
+        options["config"] = LoopConfig(velocity_scale=robot.speed_scale, acceleration_scale=robot.speed_scale)
+    if robot.real:
+        from hrieval.live.robot import make_driver
+
+        options["driver"] = make_driver(robot)  # connects; the loop starts from the robot's joint state
     summary = run_live(
         args.experiment,
         args.planner,
@@ -403,7 +431,8 @@ def _cmd_live(args: argparse.Namespace) -> int:
         seed=args.seed,
         db_path=args.db,
         on_event=None if args.quiet else show,
-        realtime=args.realtime,
+        realtime=args.realtime or robot.real,
+        **options,
     )
     print(
         f"{summary.plans} plans ({summary.solved} solved, {summary.completed} executed), {summary.stops} stops, "
@@ -636,6 +665,18 @@ def build_parser() -> argparse.ArgumentParser:
     live.add_argument("--db", default="hrieval.db", help="SQLite result file")
     live.add_argument("--realtime", action="store_true", help="wall clock instead of the simulated clock")
     live.add_argument("--quiet", action="store_true", help="print only the summary, not every plan")
+    live.add_argument(
+        "--robot",
+        default="sim",
+        help="sim (the simulated UR3), or ur-rtde:HOST: a real UR over RTDE (wall clock, from its joint state)",
+    )
+    live.add_argument(
+        "--speed-scale",
+        type=float,
+        default=None,
+        help="fraction of the joint velocity/acceleration limits, (0, 1] (default: 0.25 for ur-rtde, 1 for sim)",
+    )
+    live.add_argument("--dry-run", action="store_true", help="validate the settings, print what would run, exit")
     live.add_argument(
         "--bag", default=None, help="replay a recorded session (ROS 1 .bag or ROS 2 folder of the node's topics)"
     )

@@ -140,8 +140,15 @@ class RTDEDriver:
             if not host:
                 raise HrievalError("RTDEDriver needs the robot's host name or IP address")
             rtde_control, rtde_receive = _rtde_modules()
-            control = control or rtde_control.RTDEControlInterface(host, frequency_hz)
-            receive = receive or rtde_receive.RTDEReceiveInterface(host, frequency_hz)
+            try:
+                control = control or rtde_control.RTDEControlInterface(host, frequency_hz)
+                receive = receive or rtde_receive.RTDEReceiveInterface(host, frequency_hz)
+            except Exception as exc:  # ur-rtde raises RuntimeError for an unreachable or busy robot
+                text = " ".join(str(exc).split())[:200]
+                raise HrievalError(
+                    f"cannot connect to the UR at {host} over RTDE ({type(exc).__name__}: {text}); check the host, "
+                    "that the robot is on and in remote control, and that no other RTDE client holds it"
+                ) from None
         self._c = control
         self._r = receive
         self.period_s = 1.0 / frequency_hz
