@@ -510,6 +510,24 @@ def _cmd_ros(args: argparse.Namespace) -> int:
     )
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    if args.rosbridge is not None:
+        from hrieval.ros.rosbridge_client import parse_url, run_rosbridge
+
+        parse_url(args.rosbridge)
+        node = run_rosbridge(
+            args.rosbridge,
+            stop=stop,
+            experiment=args.experiment,
+            planner=args.planner,
+            config=config,
+            db_path=args.db,
+            iterations=args.iterations,
+            time_limit_s=args.time_limit,
+            seed=args.seed,
+        )
+        loop = node.loop
+        print(f"hrieval ros: {len(loop.records)} plan(s), {loop.stats.stops} stop(s), run {loop.run_id} -> {args.db}")
+        return 0
     node = run_node(
         experiment=args.experiment,
         planner=args.planner,
@@ -719,6 +737,12 @@ def build_parser() -> argparse.ArgumentParser:
     ros.add_argument("--time-limit", type=float, default=1.0, help="planning time limit, seconds")
     ros.add_argument("--seed", type=int, default=0, help="seed of the planners")
     ros.add_argument("--db", default="hrieval.db", help="SQLite result file (a live campaign)")
+    ros.add_argument(
+        "--rosbridge",
+        default=None,
+        metavar="ws://HOST:PORT",
+        help="no ROS here: subscribe and publish the same topics through the cell's rosbridge_server (roslibpy)",
+    )
     ros.set_defaults(func=_cmd_ros)
     return p
 
