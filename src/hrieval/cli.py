@@ -461,6 +461,29 @@ def _cmd_live(args: argparse.Namespace) -> int:
     from hrieval.scene.experiments import get_experiment
 
     get_experiment(args.experiment)
+    from hrieval.live.robot import describe, parse_robot
+
+    robot = parse_robot(args.robot, speed_scale=args.speed_scale)
+    if args.bag is not None and (robot.real or args.speed_scale is not None):
+        raise HrievalError(
+            "--bag replays with the simulated robot: --robot ur-rtde:HOST and --speed-scale do not apply"
+        )
+    if args.dry_run:
+        print(
+            describe(
+                robot,
+                experiment=args.experiment,
+                planner=resolve_planner(args.planner),
+                input=args.input,
+                iterations=args.iterations,
+                db_path=args.db,
+            )
+        )
+        return 0
+    if args.bag is not None and args.input == "ground_truth":
+        raise HrievalError("--bag replays recorded frames: --input depth or pointcloud (ground_truth: simulation only)")
+    if args.bag is not None and args.realtime:
+        raise HrievalError("--bag replays in bag time; --realtime is for the simulated scene only")
     from hrieval.live import run_live
 
     def show(event) -> None:
@@ -479,12 +502,42 @@ def _cmd_live(args: argparse.Namespace) -> int:
             )
             print(line + (f" ({rec.reason})" if rec.reason else ""))
         elif event.kind in ("mode", "stop"):
-            print(f"t={event.time_s:7.2f}s {event.kind}: {event.data}")
+            data = {k: v for k, v in event.data.items() if k != "trajectory"}
+            print(f"t={event.time_s:7.2f}s {event.kind}: {data}")
         elif event.kind == "scene" and int(event.time_s) % 10 == 0:
             rate = event.data.get("rate_hz") or event.data.get("rate")
             if rate:
                 print(f"t={event.time_s:7.2f}s scene update rate {float(rate):.1f} Hz")
 
+    if args.bag is not None:
+        from hrieval.live.replay import replay_bag
+
+        result = replay_bag(
+            args.bag,
+            experiment=args.experiment,
+            planner=args.planner,
+            input=args.input,
+            iterations=args.iterations,
+            seed=args.seed,
+            db_path=args.db,
+            on_event=None if args.quiet else show,
+        )
+        s = result.summary
+        print(
+            f"{args.bag}: {result.frames} frames, {result.goals} goals replayed; {s.plans} plans ({s.solved} solved, "
+            f"{s.completed} executed), {s.stops} stops, {s.replans} replans; scene update {s.scene_update_hz:.1f} Hz; "
+            f"min separation {s.min_separation_m:.3f} m -> {s.db_path}"
+        )
+        return 0
+    options: dict = {}
+    if robot.speed_scale != 1.0:
+        from hrieval.live.loop import LoopConfig
+
+        options["config"] = LoopConfig(velocity_scale=robot.speed_scale, acceleration_scale=robot.speed_scale)
+    if robot.real:
+        from hrieval.live.robot import make_driver
+
+        options["driver"] = make_driver(robot)  # connects; the loop starts from the robot's joint state
     summary = run_live(
         args.experiment,
         args.planner,
@@ -493,7 +546,8 @@ def _cmd_live(args: argparse.Namespace) -> int:
         seed=args.seed,
         db_path=args.db,
         on_event=None if args.quiet else show,
-        realtime=args.realtime,
+        realtime=args.realtime or robot.real,
+        **options,
     )
     print(
         f"{summary.plans} plans ({summary.solved} solved, {summary.completed} executed), {summary.stops} stops, "
@@ -571,6 +625,24 @@ def _cmd_ros(args: argparse.Namespace) -> int:
     )
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    if args.rosbridge is not None:
+        from hrieval.ros.rosbridge_client import parse_url, run_rosbridge
+
+        parse_url(args.rosbridge)
+        node = run_rosbridge(
+            args.rosbridge,
+            stop=stop,
+            experiment=args.experiment,
+            planner=args.planner,
+            config=config,
+            db_path=args.db,
+            iterations=args.iterations,
+            time_limit_s=args.time_limit,
+            seed=args.seed,
+        )
+        loop = node.loop
+        print(f"hrieval ros: {len(loop.records)} plan(s), {loop.stats.stops} stop(s), run {loop.run_id} -> {args.db}")
+        return 0
     node = run_node(
         experiment=args.experiment,
         planner=args.planner,
@@ -798,6 +870,21 @@ def build_parser() -> argparse.ArgumentParser:
     live.add_argument("--db", default="hrieval.db", help="SQLite result file")
     live.add_argument("--realtime", action="store_true", help="wall clock instead of the simulated clock")
     live.add_argument("--quiet", action="store_true", help="print only the summary, not every plan")
+    live.add_argument(
+        "--robot",
+        default="sim",
+        help="sim (the simulated UR3), or ur-rtde:HOST: a real UR over RTDE (wall clock, from its joint state)",
+    )
+    live.add_argument(
+        "--speed-scale",
+        type=float,
+        default=None,
+        help="fraction of the joint velocity/acceleration limits, (0, 1] (default: 0.25 for ur-rtde, 1 for sim)",
+    )
+    live.add_argument("--dry-run", action="store_true", help="validate the settings, print what would run, exit")
+    live.add_argument(
+        "--bag", default=None, help="replay a recorded session (ROS 1 .bag or ROS 2 folder of the node's topics)"
+    )
     live.set_defaults(func=_cmd_live)
 
     dyn = command("dynamic", "dynamic campaign (paper Fig. 10): E1-E3 x planners x both inputs")
@@ -837,6 +924,12 @@ def build_parser() -> argparse.ArgumentParser:
     ros.add_argument("--time-limit", type=float, default=1.0, help="planning time limit, seconds")
     ros.add_argument("--seed", type=int, default=0, help="seed of the planners")
     ros.add_argument("--db", default="hrieval.db", help="SQLite result file (a live campaign)")
+    ros.add_argument(
+        "--rosbridge",
+        default=None,
+        metavar="ws://HOST:PORT",
+        help="no ROS here: subscribe and publish the same topics through the cell's rosbridge_server (roslibpy)",
+    )
     ros.set_defaults(func=_cmd_ros)
     return p
 

@@ -12,6 +12,7 @@ joint_states           sensor_msgs/JointState           in   the robot's state (
 body                   visualization_msgs/MarkerArray   in   Azure Kinect body tracking → person model
 circle / tracking      std_msgs/Bool                    in   the app (as ``hrieval serve``)
 goal                   geometry_msgs/PoseStamped        in   :meth:`LiveLoop.handle_goal`
+goal_planner           std_msgs/String                  in   planner (and time limit) of the goals that follow
 command                trajectory_msgs/JointTrajectory  out  each move whole; a stop along the path; a hold
 plan_metrics           std_msgs/String (JSON)           out  every plan (latched), as ``docs/topics.md``
 loop_state             std_msgs/String (JSON)           out  mode, iteration, status (latched, on change)
@@ -27,7 +28,9 @@ stop rules and publishes.
 ``max_*_age_s``, no tracked body for ``max_body_gap_s``, or /joint_states away from the commanded sample by
 ``max_divergence_rad`` → the node publishes a hold (one trajectory point at the measured position), the loop
 ends the move as stopped (:meth:`LiveLoop.halt`) and nothing is planned until the data are fresh again; the
-event goes to /rosout (WARN), to the safety topic and into the run's stored summary. The person stepping into
+event goes to /rosout (WARN), to the safety topic, into the result database as it happens (a
+``dynamic_events`` row, :func:`hrieval.live.storage.read_events`; a killed node keeps it) and into the run's
+stored summary. The person stepping into
 the rest of a trajectory stops the robot along its path and replans, as in the simulated loop.
 """
 
@@ -43,9 +46,17 @@ from typing import Any
 import numpy as np
 
 from hrieval.errors import HrievalError
+from hrieval.live.messages import (
+    cloud_frame,
+    depth_frame,
+    nearest_body,
+    quaternion_xyzw,
+    to_world,
+    tracked_bodies,
+    transform_matrix,
+)
 from hrieval.ros import import_rospy
 from hrieval.ros.config import RosConfig
-from hrieval.ros.convert import cloud_frame, depth_frame, quaternion_xyzw, to_world, tracked_bodies, transform_matrix
 
 log = logging.getLogger(__name__)
 NODE_NAME = "hrieval"
@@ -82,6 +93,9 @@ class RosNode:
         self._halt = threading.Event()
         self._commands: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=1000)
         self._goal: tuple[np.ndarray, np.ndarray, dict] | None = None
+        from hrieval.live.bridge import GoalPlanner
+
+        self._goal_planner = GoalPlanner()
         self._halted: str | None = None
         self._fresh_once = False
         self._started = not config.wait_for_app
@@ -141,6 +155,7 @@ class RosNode:
             rospy.Subscriber(t["circle"], Bool, lambda m: self._put(("circle", bool(m.data)))),
             rospy.Subscriber(t["tracking"], Bool, lambda m: self._put(("tracking", bool(m.data)))),
             rospy.Subscriber(t["goal"], PoseStamped, self._on_goal, queue_size=5),
+            rospy.Subscriber(t["goal_planner"], String, self._on_goal_planner, queue_size=5),
         ]
         if cfg.input == "depth":
             self._subs += [
@@ -264,25 +279,20 @@ class RosNode:
         bodies = tracked_bodies(msg)
         if not bodies:
             return
-        chosen = None
-        if self.config.body_id is not None:
-            chosen = next((b for b in bodies if b.body_id == self.config.body_id), None)
-            if chosen is None:
-                return
-        poses = {}
-        best = np.inf
-        for b in bodies if chosen is None else [chosen]:
-            if b.frame_id not in poses:
-                poses[b.frame_id] = self._pose(b.frame_id)
-            pose = poses[b.frame_id]
-            if pose is None or "pelvis" not in b.points:
-                continue
-            d = float(np.linalg.norm(pose[:3, :3] @ b.points["pelvis"] + pose[:3, 3]))
-            if d < best:
-                best, chosen = d, b
-        if chosen is None or poses.get(chosen.frame_id) is None:
-            return
-        self.person.put(to_world(chosen, poses[chosen.frame_id]), body_id=chosen.body_id, complete=chosen.complete())
+        got = nearest_body(bodies, self._pose, body_id=self.config.body_id)
+        if got is not None:
+            body, pose = got
+            self.person.put(to_world(body, pose), body_id=body.body_id, complete=body.complete())
+
+    def _on_goal_planner(self, msg) -> None:
+        from hrieval.live.bridge import parse_goal_planner
+
+        try:
+            self._put(("goal_planner", parse_goal_planner(msg.data)))
+        except ValueError as exc:
+            self.rospy.logwarn(
+                f"hrieval: {self.config.topics['goal_planner']} rejected (the planner set before stays): {exc}"
+            )
 
     def _on_goal(self, msg) -> None:
         p, o = msg.pose.position, msg.pose.orientation
@@ -323,7 +333,18 @@ class RosNode:
                 if self._goal is not None and loop.state in ("waiting", "idle", "clearing", "done"):
                     pos, quat, extra = self._goal
                     self._goal = None
-                    loop.handle_goal(pos, quat, should_stop=self._halt.is_set, on_tick=self._goal_tick, extra=extra)
+                    planner, limit = extra.pop("goal_planner", None), extra.get("goal_time_limit_s")
+                    if limit is None:
+                        extra.pop("goal_time_limit_s", None)
+                    loop.handle_goal(
+                        pos,
+                        quat,
+                        should_stop=self._halt.is_set,
+                        on_tick=self._goal_tick,
+                        extra=extra,
+                        planner=planner,
+                        time_limit_s=limit,
+                    )
                 elif self._steppable():
                     loop.step()
                 else:
@@ -365,8 +386,12 @@ class RosNode:
                     self._started, self._paused = True, False
                 elif self._started:
                     self._paused = True
+            elif kind == "goal_planner":
+                self._goal_planner = value
             elif kind == "goal":
-                self._goal = value
+                pos, quat, extra = value
+                gp = self._goal_planner
+                self._goal = (pos, quat, {**extra, "goal_planner": gp.planner, "goal_time_limit_s": gp.time_limit_s})
 
     def _safety_stop(self, reason: str) -> None:
         if self._halted is not None:
@@ -389,6 +414,12 @@ class RosNode:
         ev = {"time": time.time(), "kind": kind, "reason": reason, **data}
         self.events.append(ev)
         del self.events[:-10_000]
+        store_event = getattr(getattr(self, "sink", None), "event", None)
+        if store_event is not None and self.loop is not None:
+            try:  # stored as it happens (its own transaction): a killed node keeps its stop events
+                store_event(self.loop.run_id, ev)
+            except Exception:
+                log.exception("a safety event could not be stored")
         self._string("safety", ev)
 
     def _shutdown(self) -> None:
