@@ -4,7 +4,14 @@ import numpy as np
 import pytest
 
 from hrieval.errors import SceneError
-from hrieval.live.reach import Workspace, lateral_target, person_left_axis, reach_point, track_target
+from hrieval.live.reach import (
+    Workspace,
+    displacement_fields,
+    lateral_target,
+    person_left_axis,
+    reach_point,
+    track_target,
+)
 from hrieval.scene.person import Placement
 
 
@@ -45,19 +52,83 @@ def test_person_left_is_world_minus_y_for_the_default_placement():
     np.testing.assert_allclose(person_left_axis(Placement(yaw=0.0)), (0.0, 1.0, 0.0), atol=1e-12)
 
 
-def test_lateral_targets_aim_30cm_beside_the_person():
+def test_lateral_targets_move_the_phone_30cm_along_the_sphere():
     head = np.array([1.05, 0.0, 0.45])
+    ref = reach_point(head)
     left = lateral_target(head, "left")
     right = lateral_target(head, "right")
-    np.testing.assert_allclose(left.monitored_m, (1.05, -0.30, 0.45))
-    np.testing.assert_allclose(right.monitored_m, (1.05, 0.30, 0.45))
     for t in (left, right):
-        assert np.isclose(np.linalg.norm(t.position), 0.5)
-    assert left.position[1] < 0 < right.position[1]
-    np.testing.assert_allclose(left.position, reach_point(np.array([1.05, -0.30, 0.45])))
+        assert np.isclose(np.linalg.norm(t.position), 0.5)  # on the workspace sphere
+        assert np.isclose(t.position[2], ref[2])  # turned about the vertical: same height
+        np.testing.assert_allclose(t.reference_m, ref)
+        f = displacement_fields(t)
+        assert abs(f["goal_displacement_m"] - 0.30) <= 0.01, f
+        assert f["goal_displacement_reason"] == ""
+    assert left.position[1] < 0 < right.position[1]  # the person's left is world -y
+    np.testing.assert_allclose(
+        np.linalg.norm(left.position - right.position), 2 * 0.30 * np.sqrt(1 - 0.15**2 / np.hypot(*ref[:2]) ** 2)
+    )
     assert track_target(head).label == "track"
+    assert displacement_fields(track_target(head)) == {"goal_displacement_m": None, "goal_displacement_reason": ""}
     with pytest.raises(SceneError, match="left"):
         lateral_target(head, "up")  # type: ignore[arg-type]
+    with pytest.raises(SceneError, match="chord"):
+        lateral_target(head, "left", lateral="sideways")  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+@pytest.mark.parametrize("head", [(1.05, 0.0, 0.45), (0.6, 0.4, 0.1), (0.8, 0.3, 0.6), (0.9, -0.2, -0.3)])
+def test_the_chord_rule_moves_30cm_wherever_the_reach_point_is(head, side):
+    """Persons in front of the base (x > 0), wherever their head is."""
+    t = lateral_target(np.array(head), side, placement=Placement())
+    assert abs(np.linalg.norm(t.position - t.reference_m) - 0.30) <= 1e-9
+    axis = person_left_axis(Placement()) * (1 if side == "left" else -1)
+    assert float((t.position - t.reference_m) @ axis) > 0  # towards the side asked for
+
+
+def test_no_30cm_chord_near_the_vertical_is_reported_with_the_reason():
+    t = lateral_target(np.array([0.05, 0.0, 1.0]), "left")  # reach point 0.025 m from the base's vertical
+    f = displacement_fields(t)
+    assert f["goal_displacement_m"] < 0.29
+    assert "vertical through the base" in f["goal_displacement_reason"]
+
+
+def test_the_aim_shift_rule_is_kept_as_an_option_and_moves_0_128m():
+    head = np.array([1.05, 0.0, 0.45])
+    left = lateral_target(head, "left", lateral="aim_shift")
+    np.testing.assert_allclose(left.monitored_m, (1.05, -0.30, 0.45))
+    np.testing.assert_allclose(left.position, reach_point(np.array([1.05, -0.30, 0.45])))
+    f = displacement_fields(left)
+    assert abs(f["goal_displacement_m"] - 0.128) < 0.001
+    assert "aim_shift" in f["goal_displacement_reason"]
+
+
+def test_a_blocked_30cm_point_records_the_displacement_used_and_why():
+    from hrieval.live.reach import resolve_target
+
+    head = np.array([1.05, 0.0, 0.45])
+    nominal = lateral_target(head, "left")
+    blocked_near = lambda pos, _o: np.where(np.linalg.norm(pos - nominal.position, axis=1) < 0.05, -np.inf, 1.0)  # noqa: E731
+    t = resolve_target(nominal, blocked_near)
+    assert t.rule == "nearest_valid"
+    f = displacement_fields(t)
+    assert np.isclose(f["goal_displacement_m"], np.linalg.norm(t.position - reach_point(head)))
+    assert "blocked" in f["goal_displacement_reason"]
+
+
+def test_the_record_stores_the_displacement_as_a_metric():
+    from hrieval.live.records import LivePlanRecord
+
+    head = np.array([1.05, 0.0, 0.45])
+    fields = displacement_fields(lateral_target(head, "right"))
+    rec = LivePlanRecord(
+        run_id="r", sequence=0, mode=2, target="right", experiment="E1", planner="RRTConnect", input="depth",
+        seed=1, scene_time_s=0.0, wall_start=0.0, wall_end=0.0, start=(0.0,) * 6, goal_position=(0.0, 0.0, 0.0),
+        goal_orientation_xyzw=(0.0, 0.0, 0.0, 1.0), status="EXACT", reason="", times_s={}, metrics={},
+        metrics_time_s=0.0, outcome="completed", **fields,
+    )  # fmt: skip
+    assert dict(rec.metric_rows())["goal_displacement"] == pytest.approx(0.30, abs=0.01)
+    assert rec.run_row()["goal_displacement_reason"] == ""
 
 
 def test_reach_targets_of_the_default_scene_are_reachable_and_valid():
@@ -175,7 +246,7 @@ def _scene_score(posture):
     [
         ("E1", "track", False, 0.0),
         ("E1", "left", False, 0.0),
-        ("E1", "right", False, 0.0),
+        ("E1", "right", True, 10.0),  # the 30 cm chord to the right has no IK solution near the ready state
         ("E2", "left", False, 0.0),
         ("E2", "right", True, 25.0),  # 30 cm to the right: beside the extended right forearm
         ("E3", "track", True, 25.0),  # the head's reach point lies between the two extended forearms
@@ -198,6 +269,12 @@ def test_reach_rule_in_the_experiments_static_postures(posture, label, moved, ma
         assert 0.0 < t.offset_deg <= max_offset if moved else t.offset_deg == 0.0
         assert np.isclose(np.linalg.norm(t.position), 0.5)
         assert abs(_angle_deg(t.position, t.nominal) - t.offset_deg) < 1e-6
+        if label != "track":  # the mode-2 move: 0.30 m where reachable, else the reason recorded
+            f = displacement_fields(t)
+            if moved:
+                assert "blocked" in f["goal_displacement_reason"], f
+            else:
+                assert abs(f["goal_displacement_m"] - 0.30) <= 0.01 and f["goal_displacement_reason"] == "", f
         # What the planner is given: a valid goal state on the ready pose's branch, 6 cm from the person.
         goals = r.context.goal_states(PoseGoal(t.position, t.orientation_xyzw), score.reference)
         near = goals[np.linalg.norm(goals - score.reference, axis=1) <= search.max_joint_distance_rad]

@@ -17,10 +17,25 @@ go towards the person:
 
 **Mode 2 (reaching task).** "Move the end effector 30 cm to the left / right of the operator". A point
 30 cm beside the reach point lies outside the workspace sphere by construction (it is already at the
-maximum radius; IK finds no solution there for the UR3), and Algorithm 1 (line 5) computes Eqs. 6–7 again
-in mode 2. So the mode-2 target is the reach point of the monitored point moved 0.30 m along the person's
-left (or right) axis: the line from the base aims 30 cm beside the person and the phone stays on the
-workspace sphere. With the person 1.05 m in front of the base this moves the phone about 0.13 m sideways.
+maximum radius; IK finds no solution there for the UR3). The default rule (``lateral="chord"``) keeps the
+phone on the sphere and moves it 30 cm: the mode-2 target is the mode-1 reach point **r** of the monitored
+point turned about the vertical through the base by the angle whose chord is 0.30 m,
+
+.. code-block:: text
+
+    φ = 2 asin(0.15 m / ρ),   ρ = horizontal distance of r from the vertical through the base c,
+
+towards the person's left (right), so ‖target − **r**‖ = 0.30 m exactly, at the same height. When ρ < 0.15 m
+(the reach point almost straight above or below the base) no such chord exists: the target is turned by π
+(displacement 2ρ) and :attr:`ReachTarget.displacement_note` says why. The displacement is measured from the
+mode-1 reach point of the same monitored point (:attr:`ReachTarget.reference_m`), the point the phone
+presents in mode 1: left and right are each 30 cm from it (60 cm from each other), as in the paper's task.
+:func:`displacement_fields` gives the achieved displacement of the point planned to (after
+:func:`resolve_target`) and, when it is not 0.30 m, the reason — the loop stores both with the plan.
+
+The earlier rule stays available as ``lateral="aim_shift"``: the reach point of the monitored point moved
+0.30 m along the person's left (or right) axis (the line from the base aims 30 cm beside the person). With
+the person 1.05 m in front of the base it moves the phone only about 0.13 m sideways.
 
 **When the nominal point is blocked: the nearest reachable point on the sphere.** Eqs. 6–7 say where the
 phone should go, not whether the robot can put it there. With the person's arms extended (E3, and E2 on
@@ -78,6 +93,14 @@ from hrieval.scene.person import Placement
 
 Side = Literal["left", "right"]
 ReachRule = Literal["nominal", "nearest_valid", "blocked"]
+LateralRule = Literal["chord", "aim_shift"]
+"""How a mode-2 target is placed: "chord" (default: the end effector moves ``offset_m`` along the sphere about
+the vertical through the base) or "aim_shift" (the line of Eq. 7 aims ``offset_m`` beside the person)."""
+
+#: The paper's mode-2 move (§4.2): "Move end effector 30 cm to the left / right of the operator", metres.
+MODE2_OFFSET_M = 0.30
+DISPLACEMENT_TOLERANCE_M = 0.01
+"""An achieved mode-2 displacement this close to the requested one needs no reason, metres."""
 
 #: The UR3's rated reach (Universal Robots UR3 technical specifications: 500 mm), the r of Eq. 6.
 UR3_REACH_M = 0.5
@@ -112,6 +135,12 @@ class ReachTarget:
     rule: ReachRule = "nominal"
     """How ``position`` was chosen: the nominal point, the nearest acceptable point on the sphere, or the
     nominal point kept because none within the search's maximum offset was acceptable."""
+    reference_m: np.ndarray | None = None
+    """(3,) float64 mode 2: the mode-1 reach point the move is measured from; None: not a mode-2 move."""
+    requested_m: float = 0.0
+    """Mode 2: the displacement asked for (``offset_m``), metres; 0 when not a mode-2 move."""
+    displacement_note: str = ""
+    """Mode 2: why the nominal target is not ``requested_m`` from ``reference_m`` (empty when it is)."""
 
     @property
     def nominal(self) -> np.ndarray:
@@ -184,17 +213,75 @@ def lateral_target(
     monitored_m: np.ndarray,
     side: Side,
     *,
-    offset_m: float = 0.30,
+    offset_m: float = MODE2_OFFSET_M,
+    lateral: LateralRule = "chord",
     placement: Placement = Placement(),
     workspace: Workspace = Workspace(),
     orientation_xyzw: tuple[float, float, float, float] = FACING_PERSON_XYZW,
 ) -> ReachTarget:
-    """Mode 2: the reach point of the monitored point moved ``offset_m`` to the person's ``side``."""
+    """Mode 2: the target ``offset_m`` to the person's ``side`` (see the module docstring for the two rules)."""
     if side not in ("left", "right"):
         raise SceneError(f"side must be 'left' or 'right'; got {side!r}")
+    if lateral not in ("chord", "aim_shift"):
+        raise SceneError(f"lateral must be 'chord' or 'aim_shift'; got {lateral!r}")
+    if not (np.isfinite(offset_m) and offset_m > 0):
+        raise SceneError(f"offset_m must be a finite distance > 0 m; got {offset_m!r}")
     sign = 1.0 if side == "left" else -1.0
-    aim = np.asarray(monitored_m, dtype=np.float64) + sign * offset_m * person_left_axis(placement)
-    return ReachTarget(reach_point(aim, workspace=workspace), np.asarray(orientation_xyzw, float), aim, side)
+    p = np.asarray(monitored_m, dtype=np.float64)
+    axis = sign * person_left_axis(placement)
+    reference = reach_point(p, workspace=workspace)
+    orientation = np.asarray(orientation_xyzw, float)
+    if lateral == "aim_shift":
+        aim = p + offset_m * axis
+        position = reach_point(aim, workspace=workspace)
+        note = f"aim_shift rule: the line of Eq. 7 aims {offset_m:.2f} m beside the person"
+        return ReachTarget(position, orientation, aim, side, reference_m=reference, requested_m=offset_m,
+                           displacement_note=note)  # fmt: skip
+    c = np.asarray(workspace.center, dtype=np.float64)
+    d = reference - c
+    rho = float(np.hypot(d[0], d[1]))
+    note = ""
+    if rho < offset_m / 2.0:
+        phi = np.pi
+        note = (
+            f"the reach point is {rho:.3f} m from the vertical through the base: the largest move about it is "
+            f"{2 * rho:.3f} m < {offset_m:.2f} m"
+        )
+    else:
+        phi = 2.0 * float(np.arcsin(offset_m / (2.0 * rho)))
+    # of the two turns by ±φ, the one that moves the phone farther towards the person's side
+    turned = [c + np.array([np.cos(a) * d[0] - np.sin(a) * d[1], np.sin(a) * d[0] + np.cos(a) * d[1], d[2]])
+              for a in (phi, -phi)]  # fmt: skip
+    position = max(turned, key=lambda x: float((x - reference) @ axis))
+    return ReachTarget(position, orientation, p.copy(), side, reference_m=reference, requested_m=offset_m,
+                       displacement_note=note)  # fmt: skip
+
+
+def displacement_fields(target: object) -> dict[str, float | str | None]:
+    """The ``goal_displacement_m`` / ``goal_displacement_reason`` fields of a plan's record
+    (:class:`hrieval.live.records.LivePlanRecord`): how far the point planned to is from the mode-1 reach
+    point of a mode-2 move, metres, and why it may not be the requested distance: the reach rule's note when
+    off by more than :data:`DISPLACEMENT_TOLERANCE_M`, and always when :func:`resolve_target` moved the point
+    (empty for a nominal point within the tolerance). None and "" for any other goal (mode 1, an external goal)."""
+    reference = getattr(target, "reference_m", None)
+    if reference is None:
+        return {"goal_displacement_m": None, "goal_displacement_reason": ""}
+    position = np.asarray(target.position, dtype=np.float64)
+    achieved = float(np.linalg.norm(position - np.asarray(reference, dtype=np.float64)))
+    requested = float(getattr(target, "requested_m", MODE2_OFFSET_M))
+    reasons = []
+    rule = getattr(target, "rule", "nominal")
+    if rule == "nearest_valid":
+        reasons.append(
+            f"the {requested:.2f} m point was blocked: the nearest acceptable point on the sphere, "
+            f"{float(getattr(target, 'offset_deg', 0.0)):.1f} deg from it, was used"
+        )
+    elif rule == "blocked":
+        reasons.append(f"no acceptable point near the {requested:.2f} m point: the blocked point was kept")
+    note = str(getattr(target, "displacement_note", ""))
+    if abs(achieved - requested) > DISPLACEMENT_TOLERANCE_M and note:
+        reasons.insert(0, note)
+    return {"goal_displacement_m": achieved, "goal_displacement_reason": "; ".join(reasons)}
 
 
 def sphere_rings(

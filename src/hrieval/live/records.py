@@ -76,6 +76,11 @@ class LivePlanRecord:
     """Angle at the workspace centre between the nominal point and the point used, degrees."""
     goal_rule: str = "nominal"
     """"nominal", "nearest_valid" (the nominal point was blocked) or "blocked" (no acceptable point found)."""
+    goal_displacement_m: float | None = None
+    """Mode 2: distance from the mode-1 reach point to the point planned to, metres (the paper's 30 cm move);
+    None for other plans. Computed by :func:`hrieval.live.reach.displacement_fields`."""
+    goal_displacement_reason: str = ""
+    """Mode 2: why ``goal_displacement_m`` is not the requested 0.30 m (empty when it is, ±1 cm)."""
     path: np.ndarray | None = field(default=None, repr=False, compare=False)
     """(N, dof) final path (not stored as metrics)."""
 
@@ -92,6 +97,8 @@ class LivePlanRecord:
             ("scene_updates", float(self.scene_updates)),
             ("goal_offset_deg", float(self.goal_offset_deg)),
         ]
+        if self.goal_displacement_m is not None:
+            rows.append(("goal_displacement", float(self.goal_displacement_m)))
         s = self.safety
         if s is not None:
             rows += [("stops", float(s.stops)), ("replans", float(s.replans)), ("collisions", float(s.collisions))]
