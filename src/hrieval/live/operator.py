@@ -77,6 +77,9 @@ class OperatorScript:
     """Largest upper-body offset along world x, y, z."""
     touch_standoff_m: float = 0.06
     """The hand tip stops this far in front of the phone's screen (hand radius 0.045 + a few mm)."""
+    lean_margin_m: float = 0.03
+    """A phone farther from the shoulder than the arm's reach minus this makes the person lean (see
+    :meth:`SimulatedOperator._lean`), metres."""
     touch_tolerance_m: float = 0.08
     """A hand tip this close to the phone's screen centre touches it."""
     monitored: str = "head"
@@ -186,23 +189,52 @@ class SimulatedOperator:
         # The torso leans: the neck moves, the pelvis stays.
         return pts
 
-    def _scripted_hand(self, t_s: float, rest: np.ndarray) -> np.ndarray | None:
+    def _reach_phase(self, t_s: float) -> float | None:
+        """0 → 1 while the hand reaches, 1 while it holds the touch, 1 → 0 while it retracts (min-jerk);
+        None outside a reach."""
         _, _, tau = self.slot(t_s)
         s = self.script
         t_reach, t_hold = s.reach_start_s, s.reach_start_s + s.reach_s
         t_back, t_done = t_hold + s.hold_s, t_hold + s.hold_s + s.retract_s
         if tau < t_reach or tau >= t_done:
             return None
-        touch = self._latched_touch(t_s)
         if tau < t_hold:
-            return rest + (touch - rest) * min_jerk((tau - t_reach) / s.reach_s)
+            return min_jerk((tau - t_reach) / s.reach_s)
         if tau < t_back:
-            return touch
-        return touch + (rest - touch) * min_jerk((tau - t_back) / s.retract_s)
+            return 1.0
+        return 1.0 - min_jerk((tau - t_back) / s.retract_s)
+
+    def _scripted_hand(self, t_s: float, rest: np.ndarray) -> np.ndarray | None:
+        w = self._reach_phase(t_s)
+        if w is None:
+            return None
+        touch = self._latched_touch(t_s)
+        return rest + (touch - rest) * w
+
+    def _lean(self, t_s: float, shoulder: np.ndarray) -> np.ndarray:
+        """(3,) the upper body's lean towards a phone beyond the arm's reach: horizontal, as far as the arm
+        is short of the touch point (plus ``lean_margin_m``), in the reach's min-jerk phase; zero otherwise.
+        A seated person leans to touch a phone 30 cm beside them (the mode-2 targets of E1: 0.86 m from the
+        right shoulder, the arm reaches 0.75 m)."""
+        w = self._reach_phase(t_s)
+        if w is None:
+            return np.zeros(3)
+        d = self._latched_touch(t_s) - shoulder
+        d[2] = 0.0
+        horizontal = float(np.linalg.norm(d))
+        full = np.linalg.norm(self._latched_touch(t_s) - shoulder)
+        short = float(full) - (UPPER_ARM + FOREARM + HAND - self.script.lean_margin_m)
+        if short <= 0.0 or horizontal < 1e-9:
+            return np.zeros(3)
+        return d / horizontal * short * w
 
     def points(self, t_s: float) -> dict[str, np.ndarray]:
         """World positions (3,) of the skeleton points at time ``t_s`` (what a body tracker publishes)."""
         pts = self._points_no_arm(t_s)
+        lean = self._lean(t_s, pts["shoulder_right"])
+        if lean.any():
+            for name in UPPER_BODY:
+                pts[name] = pts[name] + lean
         rest = pts["hand_tip_right"]
         hand = self._scripted_hand(t_s, rest)
         if self._intrusion is not None:

@@ -55,7 +55,7 @@ class PerceptionScene:
         k = int(round(t_s * self.fps))
         w0 = time.perf_counter()
         frame = self.sensor.depth_frame(k, q_robot, self.shapes_at(t_s))
-        if frame is not None and self.input == "pointcloud":
+        if frame is not None and self.input in ("pointcloud", "raw_pointcloud"):
             frame = self.sensor.cloud_frame(frame)
         w1 = time.perf_counter()
         self.render_s = w1 - w0  # the sensor's work, not the perception's

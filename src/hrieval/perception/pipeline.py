@@ -6,6 +6,8 @@ Stages (the paper's Fig. 9 has crop box, type conversion and voxel grid of the P
 - ``depth``:      convert -> self_filter -> project (hits) -> free_space -> occupancy -> distance -> publish
 - ``pointcloud``: convert -> crop -> voxel -> self_filter -> insert (hits + rays) -> occupancy -> distance
   -> publish
+- ``raw_pointcloud``: convert -> transform -> self_filter -> insert (a ray per point) -> occupancy -> distance
+  -> publish: the unfiltered cloud, no crop box, no voxel grid (:mod:`.rawcloud`; the paper's 0.4 Hz row)
 
 ``publish`` hands the distance field to the checker (``checker.set_dynamic_field``), after which
 ``checker.check(q)`` reports validity and clearance against the table, any static obstacle and everything
@@ -36,14 +38,15 @@ from hrieval.perception.distance import FAR_M, CheckerLink, DistanceField
 from hrieval.perception.frames import CloudFrame, DepthFrame
 from hrieval.perception.occupancy import OccupancyGrid, OccupancyParams
 from hrieval.perception.pointcloud import PointCloudInput
+from hrieval.perception.rawcloud import RawCloudInput
 from hrieval.perception.selffilter import SelfFilter
 from hrieval.perception.stamps import StampGuard, StampPolicy
 from hrieval.perception.timing import StageTimes, Stopwatch, TimingLog
 from hrieval.perception.workspace import crop_box, reach_box, workspace_spec
 from hrieval.scene.field import DistanceGrid, GridSpec
 
-InputKind = Literal["depth", "pointcloud"]
-INPUTS = ("depth", "pointcloud")
+InputKind = Literal["depth", "pointcloud", "raw_pointcloud"]
+INPUTS = ("depth", "pointcloud", "raw_pointcloud")
 
 
 @dataclass(frozen=True)
@@ -118,6 +121,8 @@ class PerceptionPipeline:
             self._depth = DepthMapInput(
                 camera, self.spec, self.crop_lo, self.crop_hi, free_margin_m=config.free_margin_m
             )
+        elif input == "raw_pointcloud":
+            self._raw = RawCloudInput(self.spec)
         else:
             self._cloud = PointCloudInput(self.spec, self.crop_lo, self.crop_hi, ray_cache=config.ray_cache)
         self.log = TimingLog()
@@ -175,11 +180,12 @@ class PerceptionPipeline:
             return st
         watch = Stopwatch()
         try:
-            counts = (
-                self._update_depth(frame, q_robot, watch)
-                if self.input == "depth"
-                else self._update_cloud(frame, q_robot, watch)
-            )
+            if self.input == "depth":
+                counts = self._update_depth(frame, q_robot, watch)
+            elif self.input == "raw_pointcloud":
+                counts = self._update_raw(frame, q_robot, watch)
+            else:
+                counts = self._update_cloud(frame, q_robot, watch)
         except BaseException:
             # A malformed frame leaves the map and the stamp guard as they were.
             guard.restore(saved)
@@ -279,6 +285,28 @@ class PerceptionPipeline:
             "voxels": int(len(cells)),
             "self_filtered": int(len(cells) - keep.sum()),
             "clear_rays": int(len(ends)),
+            "ray_visits": visits,
+        }
+
+    def _update_raw(self, frame: CloudFrame, q_robot, watch: Stopwatch) -> dict[str, int]:
+        src, grid = self._raw, self.occupancy
+        pose = self._pose(frame)
+        with watch.stage("convert"):
+            xyz = src.convert(frame)
+        with watch.stage("transform"):
+            world, cells, inside = src.transform(xyz, pose)
+        with watch.stage("self_filter"):
+            self._self_filter(q_robot)
+            keep = np.zeros(len(cells), dtype=np.bool_)
+            keep[inside] = grid.mask[cells[inside]] == 0
+        with watch.stage("insert"):
+            visits = src.insert(grid, pose[:3, 3], world, cells, keep)
+        return {
+            "points": int(xyz.shape[0]),
+            "points_in_crop": int(inside.sum()),  # no crop: the returns inside the map
+            "returns": int(len(world)),
+            "self_filtered": int(inside.sum() - keep.sum()),
+            "clear_rays": int(len(world)),
             "ray_visits": visits,
         }
 
