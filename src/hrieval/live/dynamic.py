@@ -39,6 +39,10 @@ class DynamicCampaign:
     seed: int = 0
     scenario_seed: int = 0
     config: LoopConfig = field(default_factory=lambda: replace(LoopConfig(), idle_update_period_s=0.5))
+    rate_comparison_s: float = 0.0
+    """Scene time per input of the three-input update-rate comparison (raw cloud, filtered cloud, depth map;
+    :func:`hrieval.perception.rates.measure_update_rates`), seconds; 0: not measured (``hrieval dynamic``:
+    20 s, ``--quick``: 5 s)."""
 
 
 @dataclass(frozen=True)
@@ -62,7 +66,9 @@ class DynamicSummary:
 
 def quick_campaign() -> DynamicCampaign:
     """``--quick``: the same grid, 3 iterations each, shorter planning limits."""
-    return DynamicCampaign(iterations=3, config=replace(DynamicCampaign().config, time_limit_s=0.5))
+    return DynamicCampaign(
+        iterations=3, config=replace(DynamicCampaign().config, time_limit_s=0.5), rate_comparison_s=5.0
+    )
 
 
 def run_dynamic(
@@ -79,7 +85,7 @@ def run_dynamic(
     """
     from hrieval.report.dynamic import write_dynamic_report
 
-    c = campaign or (quick_campaign() if quick else DynamicCampaign())
+    c = campaign or (quick_campaign() if quick else DynamicCampaign(rate_comparison_s=20.0))
     grid = [(e, p, i) for i in c.inputs for e in c.experiments for p in c.planners]
     total = len(grid)
     if progress is not None:
@@ -136,7 +142,12 @@ def run_dynamic(
                 progress(f"{exp} {loop.config.planner} {inp}", k + 1, total)
     finally:
         sink.close()
-    report = write_dynamic_report(runs, out_dir=out_dir)
+    comparison = []
+    if c.rate_comparison_s > 0:
+        from hrieval.perception.rates import measure_update_rates
+
+        comparison = [r.as_dict() for r in measure_update_rates(duration_s=c.rate_comparison_s, seed=c.seed)]
+    report = write_dynamic_report(runs, out_dir=out_dir, comparison=comparison)
     return DynamicSummary(
         runs=tuple(runs),
         db_path=db_path,

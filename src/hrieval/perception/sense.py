@@ -280,7 +280,7 @@ def run_sense(
             t0 = time.perf_counter()
             t, q, _shapes, depth = scene.frame(k)
             frame: DepthFrame | CloudFrame | None = depth
-            if depth is not None and input == "pointcloud":
+            if depth is not None and input in ("pointcloud", "raw_pointcloud"):
                 frame = scene.sensor.cloud_frame(depth)
             render_s.append(time.perf_counter() - t0)
             pipe.update(frame, q)
@@ -317,7 +317,7 @@ def _run_bag(
     for bf in reader.frames():
         if input == "depth" and bf.depth is None:
             continue
-        if input == "pointcloud" and bf.cloud is None and reader.cloud_topic is not None:
+        if input in ("pointcloud", "raw_pointcloud") and bf.cloud is None and reader.cloud_topic is not None:
             continue
         if pipe is None:
             camera = reader.camera

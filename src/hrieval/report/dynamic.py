@@ -19,6 +19,7 @@ import csv
 import json
 import math
 from collections import defaultdict
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -78,11 +79,18 @@ def tpix_per_iteration(runs) -> tuple[dict, dict]:
 
 
 def update_rates(runs) -> dict[str, dict[str, float]]:
-    """Per input: scene updates, mean / median update time (ms), rate (Hz = 1 / mean), frames, drops."""
-    acc: dict[str, dict[str, Any]] = defaultdict(lambda: {"updates": 0, "ms": [], "received": 0, "dropped": 0})
+    """Per input: scene updates, mean / median update time (ms), the capacity (``hz`` = 1 / mean), the
+    observed rate of the loop (``observed_hz``: updates per second of scene time, summed over the runs),
+    frames, drops. In a simulated-clock run computation costs no scene time, so ``observed_hz`` is the loop's
+    update schedule (every control step while executing, ``idle_update_period_s`` otherwise); in a wall-clock
+    run (``--realtime``) it is what the loop achieved."""
+    acc: dict[str, dict[str, Any]] = defaultdict(
+        lambda: {"updates": 0, "ms": [], "received": 0, "dropped": 0, "scene_s": 0.0}
+    )
     for run in runs:
         a = acc[run.input]
         a["updates"] += run.scene_updates
+        a["scene_s"] += float(getattr(run, "scene_time_s", 0.0) or 0.0)
         a["ms"].append((run.scene_update_ms_mean, run.scene_updates))
         a["received"] += run.frames_received
         a["dropped"] += run.frames_dropped
@@ -96,6 +104,8 @@ def update_rates(runs) -> dict[str, dict[str, float]]:
             "mean_ms": mean,
             "median_run_ms": float(np.median(m)) if len(m) else math.nan,
             "hz": 1e3 / mean if mean > 0 else math.nan,
+            "observed_hz": a["updates"] / a["scene_s"] if a["scene_s"] > 0 else math.nan,
+            "scene_time_s": a["scene_s"],
             "frames_received": a["received"],
             "frames_dropped": a["dropped"],
         }
@@ -206,6 +216,42 @@ def _figure(series: dict, path: Path, title: str) -> None:
     plt.close(fig)
 
 
+def _comparison_markdown(rows: Sequence[dict[str, Any]]) -> str:
+    lines = [
+        "| input | updates | scene time (s) | observed (Hz) | capacity (Hz) | mean (ms) | frames skipped "
+        "| paper (Hz) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        paper = r.get("paper_hz")
+        lines.append(
+            f"| {r['input']} | {r['updates']} | {r['duration_s']:g} | {r['observed_hz']:.2f} | "
+            f"{r['capacity_hz']:.2f} | {r['mean_ms']:.1f} | {r['frames_skipped']} | "
+            f"{'–' if paper is None else f'{paper:g}'} |"
+        )
+    lines += [
+        "",
+        "One worker takes the newest frame of a 30 Hz sensor whenever it is free; each frame's measured "
+        "processing time advances scene time (perception alone, no planning). raw_pointcloud: no crop, no "
+        "voxel grid, a ray per point; pointcloud: crop + voxel grid; depth: the depth map.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def write_rate_comparison(rows: Sequence[dict[str, Any]], *, out_dir: str | Path) -> list[str]:
+    """``dynamic_rate_comparison.csv/.md`` of the three-input comparison rows (nothing when there are none);
+    returns the files written."""
+    if not rows:
+        return []
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    fc = out / "dynamic_rate_comparison.csv"
+    _write_csv(fc, [dict(r) for r in rows])
+    fm = out / "dynamic_rate_comparison.md"
+    fm.write_text(_comparison_markdown(rows))
+    return [str(fc), str(fm)]
+
+
 def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
     if not rows:
         path.write_text("")
@@ -216,9 +262,15 @@ def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
         w.writerows(rows)
 
 
-def write_dynamic_report(runs, *, out_dir: str | Path = "report") -> DynamicReport:
+def write_dynamic_report(
+    runs, *, out_dir: str | Path = "report", comparison: Sequence[dict[str, Any]] = ()
+) -> DynamicReport:
     """Write ``dynamic_tpix.png``, ``dynamic_tpix_separation.png``, ``dynamic_update_rates.md/.csv``,
-    ``dynamic_safety.csv/.md`` and ``dynamic_summary.json`` to ``out_dir``."""
+    ``dynamic_safety.csv/.md`` and ``dynamic_summary.json`` to ``out_dir``.
+
+    ``comparison``: rows of the three-input rate comparison (raw cloud, filtered cloud, depth map;
+    :func:`hrieval.perception.rates.measure_update_rates` as dicts), written to
+    ``dynamic_rate_comparison.md/.csv`` and the summary when given."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     tp, tp_sep = tpix_per_iteration(runs)
@@ -233,18 +285,25 @@ def write_dynamic_report(runs, *, out_dir: str | Path = "report") -> DynamicRepo
     f3 = out / "dynamic_update_rates.csv"
     _write_csv(f3, rate_rows)
     lines = [
-        "| input | scene updates | mean update (ms) | rate (Hz) | frames received | frames dropped |",
-        "|---|---:|---:|---:|---:|---:|",
+        "| input | scene updates | mean update (ms) | capacity (Hz) | observed in the loop (Hz) | frames received "
+        "| frames dropped |",
+        "|---|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rate_rows:
         lines.append(
-            f"| {r['input']} | {r['updates']} | {r['mean_ms']:.2f} | {r['hz']:.1f} | {r['frames_received']} "
-            f"| {r['frames_dropped']} |"
+            f"| {r['input']} | {r['updates']} | {r['mean_ms']:.2f} | {r['hz']:.1f} | {r['observed_hz']:.2f} "
+            f"| {r['frames_received']} | {r['frames_dropped']} |"
         )
     lines.append("")
+    lines.append(
+        "Capacity: 1 / mean update time. Observed: updates per second of scene time while the loop ran (with the "
+        "simulated clock, the loop's update schedule; computation costs no scene time)."
+    )
     lines.append("Paper (§5.2): PointCloud 0.4 Hz raw, 0.7 Hz after PCL filtering; DepthMap 1.96 Hz.")
     f4 = out / "dynamic_update_rates.md"
     f4.write_text("\n".join(lines) + "\n")
+    comparison = [dict(r) for r in comparison]
+    files += write_rate_comparison(comparison, out_dir=out)
     safety = _safety_rows(runs)
     f5 = out / "dynamic_safety.csv"
     _write_csv(f5, safety)
@@ -255,6 +314,7 @@ def write_dynamic_report(runs, *, out_dir: str | Path = "report") -> DynamicRepo
     summary = {
         "version": 1,
         "update_rates": rates,
+        "rate_comparison": comparison,
         "metric_computation_ms": {
             "mean": float(np.mean(metrics_ms)) if metrics_ms else None,
             "median": float(np.median(metrics_ms)) if metrics_ms else None,
