@@ -313,6 +313,8 @@ def _cmd_sense(args: argparse.Namespace) -> int:
         raise PerceptionError(
             f"cannot create the figure folder {out} ({base} is not a writable folder); give another --out"
         )
+    if args.figure and args.bag:
+        raise PerceptionError("--figure draws a frame of the synthetic scene; leave out --bag (or --figure)")
     frames = args.frames if args.frames is not None else (None if args.bag else 300)
     report = run_sense(args.experiment, args.input, frames, bag=args.bag, write_bag=args.write_bag, seed=args.seed)
     print(report.table())
@@ -324,6 +326,12 @@ def _cmd_sense(args: argparse.Namespace) -> int:
         ) from None
     for path in write_stage_figure([report], out / f"stage_times_{args.input}"):
         print(f"figure: {path}")
+    if args.figure:
+        from hrieval.perception.fig11 import sense_figure
+
+        fig = sense_figure(out / f"fig11_{args.input}", experiment=args.experiment, input=args.input,
+                           frames=min(frames or 15, 15), seed=args.seed)  # fmt: skip
+        print(f"figure: {fig.path} (Fig. 11: depth image, occupancy map, overlay; {fig.occupied_cells} cells)")
     return 0
 
 
@@ -551,6 +559,9 @@ def build_parser() -> argparse.ArgumentParser:
     sense.add_argument("--write-bag", default=None, help="also write the rendered frames to this bag")
     sense.add_argument("--seed", type=int, default=0, help="seed of the person's motion and the sensor noise")
     sense.add_argument("--out", default="report", help="where the stage-time figure goes")
+    sense.add_argument(
+        "--figure", action="store_true", help="also write Fig. 11 (depth image, occupancy map, overlay) of a frame"
+    )
     sense.set_defaults(func=_cmd_sense)
 
     live = command("live", "the paper's Algorithm 1 in a dynamic scene, every plan evaluated and stored")

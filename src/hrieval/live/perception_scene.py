@@ -50,11 +50,25 @@ class PerceptionScene:
         self.pipeline = PerceptionPipeline(checker, camera, input=input)
         self.fps = float(camera.fps)
         self.render_s = 0.0
+        self.last_depth = None
+        """The depth frame of the latest update (None before the first), for :meth:`write_figure`."""
+
+    def write_figure(self, path):
+        """Fig. 11 of the latest frame (:func:`hrieval.perception.fig11.write_frame_figure`); None before the
+        first frame."""
+        from hrieval.perception.fig11 import write_frame_figure
+
+        if self.last_depth is None:
+            return None
+        title = f"live run, {self.input}: frame at {self.last_depth.stamp_s:.2f} s (Fig. 11)"
+        return write_frame_figure(self.pipeline.camera, self.last_depth, self.pipeline.occupancy, path, title=title)
 
     def update(self, t_s: float, q_robot: np.ndarray) -> SceneUpdate:
         k = int(round(t_s * self.fps))
         w0 = time.perf_counter()
         frame = self.sensor.depth_frame(k, q_robot, self.shapes_at(t_s))
+        if frame is not None:
+            self.last_depth = frame
         if frame is not None and self.input in ("pointcloud", "raw_pointcloud"):
             frame = self.sensor.cloud_frame(frame)
         w1 = time.perf_counter()
