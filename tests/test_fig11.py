@@ -18,9 +18,14 @@ def test_projection_puts_a_point_on_the_optical_axis_at_the_principal_point():
     T = cam.world_T_cam
     ahead = T[:3, 3] + 1.5 * T[:3, 2]  # 1.5 m along the optical axis
     behind = T[:3, 3] - 1.0 * T[:3, 2]
-    uvz = project(cam, np.stack([ahead, behind]))
-    np.testing.assert_allclose(uvz[0], (cam.intrinsics.cx, cam.intrinsics.cy, 1.5), atol=1e-9)
+    right = ahead + 0.1 * T[:3, 0]  # 0.1 m along the camera's x (image right)
+    down = ahead + 0.2 * T[:3, 1]  # 0.2 m along the camera's y (image down)
+    uvz = project(cam, np.stack([ahead, behind, right, down]))
+    k = cam.intrinsics
+    np.testing.assert_allclose(uvz[0], (k.cx, k.cy, 1.5), atol=1e-9)
     assert uvz[1, 2] < 0
+    np.testing.assert_allclose(uvz[2], (k.cx + k.fx * 0.1 / 1.5, k.cy, 1.5), atol=1e-9)
+    np.testing.assert_allclose(uvz[3], (k.cx, k.cy + k.fy * 0.2 / 1.5, 1.5), atol=1e-9)
 
 
 def test_sense_figure_draws_the_perceived_person(tmp_path):
