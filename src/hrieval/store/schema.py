@@ -31,7 +31,7 @@ from pathlib import Path
 
 from hrieval.errors import StoreError
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 APPLICATION = "hrieval"
 
 _V1 = (
@@ -201,9 +201,32 @@ _V2: tuple[str | Callable[[sqlite3.Connection], None], ...] = (
     _import_live_tables,
 )
 
+# v3: the person's side of a study, from the phone app (hrieval.store.app): one row per app session of an
+# anonymous participant, one per repetition of an exercise, next to the plans of the same time.
+_V3: tuple[str | Callable[[sqlite3.Connection], None], ...] = (
+    """CREATE TABLE app_sessions (
+        id INTEGER PRIMARY KEY,
+        session_key TEXT NOT NULL UNIQUE,         -- the app's session id
+        participant TEXT NOT NULL,                -- anonymous participant id (no name, no e-mail)
+        campaign_id INTEGER REFERENCES campaigns(id) ON DELETE SET NULL,  -- the live campaign it ran beside
+        started_at REAL NOT NULL,                 -- Unix time
+        ended_at REAL,                            -- Unix time; NULL while it runs
+        info TEXT NOT NULL DEFAULT '{}'           -- JSON: app version, device, ...
+    )""",
+    """CREATE TABLE app_repetitions (
+        id INTEGER PRIMARY KEY,
+        app_session_id INTEGER NOT NULL REFERENCES app_sessions(id) ON DELETE CASCADE,
+        exercise TEXT NOT NULL,                   -- e.g. track, left, right
+        count INTEGER NOT NULL,                   -- 1, 2, ...: the repetition's number within the exercise
+        at REAL NOT NULL,                         -- Unix time the repetition was reported done
+        UNIQUE (app_session_id, exercise, count)
+    )""",
+    "CREATE INDEX app_sessions_by_participant ON app_sessions (participant, started_at)",
+)
+
 #: migrations[v] takes a database of version v - 1 to version v: SQL statements, or functions of the
 #: connection (inside the migration's transaction) for what SQL alone cannot do.
-MIGRATIONS: dict[int, tuple[str | Callable[[sqlite3.Connection], None], ...]] = {1: _V1, 2: _V2}
+MIGRATIONS: dict[int, tuple[str | Callable[[sqlite3.Connection], None], ...]] = {1: _V1, 2: _V2, 3: _V3}
 
 
 def now_iso() -> str:
