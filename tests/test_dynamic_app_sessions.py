@@ -68,3 +68,29 @@ def test_a_v2_database_is_migrated_keeping_its_plans(tmp_path):
     with open_store(db, readonly=True) as store:
         assert store.schema_version == SCHEMA_VERSION == 3
     assert read_app_sessions(db)[0].participant == "P1"
+
+
+def test_the_dashboard_listing_shows_the_app_sessions(tmp_path):
+    from pathlib import Path
+
+    from hrieval.server.dashboard import campaigns_listing
+
+    db = tmp_path / "r.db"
+    start_app_session(db, session_key="s-1", participant="P07", started_at=1000.0)
+    for n in (1, 2):
+        add_repetition(db, session_key="s-1", exercise="left", count=n, at=1000.0 + n)
+    add_repetition(db, session_key="s-1", exercise="right", count=1, at=1005.0)
+    start_app_session(db, session_key="s-2", participant="P08", started_at=2000.0)
+    listing = campaigns_listing(db_path=db, report_dir=None)
+    assert listing["errors"] == []
+    assert [s["session_key"] for s in listing["app_sessions"]] == ["s-2", "s-1"]  # newest first
+    s1 = listing["app_sessions"][1]
+    assert s1["participant"] == "P07" and s1["repetitions"] == 3 and s1["counts"] == {"left": 2, "right": 1}
+    assert s1["ended_at"] is None
+    static = Path(__import__("hrieval.server", fromlist=["x"]).__file__).parent / "static"
+    assert 'id="app-sessions"' in (static / "index.html").read_text()
+    assert "renderAppSessions(Array.isArray(listing.app_sessions)" in (static / "js" / "dashboard.js").read_text()
+    # A database of schema v2 (no app tables): no sessions, no error.
+    old = tmp_path / "old.db"
+    sqlite3.connect(old).close()
+    assert campaigns_listing(db_path=old, report_dir=None)["app_sessions"] == []

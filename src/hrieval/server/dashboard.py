@@ -9,6 +9,8 @@ The service has the shape of ``std_srvs/Trigger``: the request is empty, the res
                     "report_url": "/reports/E1/index.html",
                     "figures": [{"title": "clearance.png", "url": "/reports/E1/clearance.png"}],
                     "tables": [{"title": "table1.csv", "url": "/reports/E1/table1.csv"}]}],
+     "app_sessions": [{"session_key": "s-1", "participant": "P07", "started_at": 1000.0, "ended_at": 1010.0,
+                       "repetitions": 4, "counts": {"left": 2, "right": 2}}],
      "errors": []}
 
 Reports are found by walking ``report_dir`` (three levels at most): every directory holding an
@@ -162,10 +164,41 @@ def _count_runs(db: sqlite3.Connection, tables: list[str], found: dict[str, dict
             entry["runs"] = int(counts[ident])
 
 
+def list_app_sessions(db_path: Path, *, limit: int = 50) -> list[dict[str, Any]]:
+    """The newest ``limit`` app sessions of a result database (schema v3 ``app_sessions``, see
+    :mod:`hrieval.store.app`) with their repetition counts per exercise, read-only; ``[]`` when the database
+    has no such table."""
+    uri = f"{Path(db_path).resolve().as_uri()}?mode=ro"
+    with sqlite3.connect(uri, uri=True, timeout=1.0) as db:
+        tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        if not {"app_sessions", "app_repetitions"} <= tables:
+            return []
+        rows = db.execute(
+            "SELECT id, session_key, participant, started_at, ended_at FROM app_sessions "
+            "ORDER BY started_at DESC, id DESC LIMIT ?",
+            (int(limit),),
+        ).fetchall()
+        out = []
+        for sid, key, who, t0, t1 in rows:
+            counts = dict(
+                db.execute(
+                    "SELECT exercise, COUNT(*) FROM app_repetitions WHERE app_session_id = ? GROUP BY exercise "
+                    "ORDER BY exercise",
+                    (sid,),
+                ).fetchall()
+            )
+            out.append({
+                "session_key": key, "participant": who, "started_at": t0, "ended_at": t1,
+                "repetitions": int(sum(counts.values())), "counts": {k: int(v) for k, v in counts.items()},
+            })  # fmt: skip
+        return out
+
+
 def campaigns_listing(*, db_path: Path | None, report_dir: Path | None) -> dict[str, Any]:
     """The listing JSON (module docstring): reports merged with the database's campaigns by name."""
     errors: list[str] = []
     by_name: dict[str, dict[str, Any]] = {}
+    sessions: list[dict[str, Any]] = []
     if report_dir is not None:
         try:
             for report in list_reports(Path(report_dir)):
@@ -186,10 +219,15 @@ def campaigns_listing(*, db_path: Path | None, report_dir: Path | None) -> dict[
                 entry["updated"] = entry["updated"] or stored["updated"]
         except (sqlite3.Error, OSError) as exc:
             errors.append(f"result database {db_path}: {exc}")
+        try:
+            sessions = list_app_sessions(Path(db_path))
+        except (sqlite3.Error, OSError) as exc:
+            errors.append(f"app sessions in {db_path}: {exc}")
     return {
         "version": LISTING_VERSION,
         "generated": _iso(_dt.datetime.now(_dt.UTC).timestamp()),
         "campaigns": sorted(by_name.values(), key=lambda c: c["updated"] or "", reverse=True),
+        "app_sessions": sessions,
         "errors": errors,
     }
 

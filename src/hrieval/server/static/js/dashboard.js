@@ -180,6 +180,7 @@ async function loadCampaigns() {
     box.replaceChildren(p);
     return;
   }
+  renderAppSessions(Array.isArray(listing.app_sessions) ? listing.app_sessions : []);
   const campaigns = Array.isArray(listing.campaigns) ? listing.campaigns : [];
   if (!campaigns.length) {
     const p = document.createElement("p");
@@ -226,6 +227,37 @@ async function loadCampaigns() {
     ul.append(li);
   }
   box.replaceChildren(ul);
+}
+
+// The person's side: app sessions and repetitions stored beside the plans (hrieval.store.app).
+function renderAppSessions(sessions) {
+  const box = $("app-sessions");
+  if (!box) return;
+  if (!sessions.length) {
+    const p = document.createElement("p");
+    p.className = "muted";
+    p.textContent = "No app session stored.";
+    box.replaceChildren(p);
+    return;
+  }
+  const table = document.createElement("table");
+  const head = table.createTHead().insertRow();
+  for (const h of ["participant", "session", "started", "ended", "repetitions"]) {
+    const th = document.createElement("th");
+    th.textContent = h;
+    head.append(th);
+  }
+  const body = table.createTBody();
+  for (const s of sessions) {
+    const row = body.insertRow();
+    const counts = Object.entries(s.counts || {}).map(([k, v]) => `${k} ${v}`).join(", ");
+    const when = (t) => (typeof t === "number" ? new Date(t * 1000).toLocaleString() : "running");
+    for (const text of [s.participant, s.session_key, when(s.started_at), when(s.ended_at),
+      `${s.repetitions}${counts ? ` (${counts})` : ""}`]) {
+      row.insertCell().textContent = String(text);
+    }
+  }
+  box.replaceChildren(table);
 }
 
 $("campaigns-refresh").addEventListener("click", loadCampaigns);
