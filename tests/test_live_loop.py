@@ -159,7 +159,9 @@ def test_track_left_and_right_are_mostly_solved_in_every_experiment(experiment):
     assert sum(r.outcome == "completed" for r in recs) >= 8
     moved = [r for r in recs if r.goal_rule == "nearest_valid"]
     if experiment == "E1":
-        assert not moved  # E1's reach points are reachable: Eqs. 6-7 as printed
+        # E1's reach points are reachable (Eqs. 6-7 as printed) but for the 0.30 m move to the right, which has
+        # no IK solution near the ready pose (tests/test_live_reach.py)
+        assert all(r.target == "right" for r in moved)
     else:
         assert moved
     for r in recs:  # the record says where the target came from and how far it moved

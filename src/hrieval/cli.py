@@ -396,7 +396,8 @@ def _cmd_dynamic(args: argparse.Namespace) -> int:
     def progress(label: str, done: int, total: int) -> None:
         print(f"[{done}/{total}] {label}", flush=True)
 
-    summary = run_dynamic(quick=args.quick, db_path=args.db, progress=progress, out_dir=args.out)
+    resume = args.resume_key or bool(args.resume)
+    summary = run_dynamic(quick=args.quick, db_path=args.db, progress=progress, out_dir=args.out, resume=resume)
     for inp, rate in summary.update_rates.items():
         print(f"scene update ({inp}): {rate.get('hz', float('nan')):.1f} Hz, median {rate.get('median_ms', 0):.1f} ms")
     for run in summary.runs:
@@ -581,6 +582,12 @@ def build_parser() -> argparse.ArgumentParser:
     dyn.add_argument("--quick", action="store_true", help="fewer iterations")
     dyn.add_argument("--db", default="hrieval.db", help="SQLite result file")
     dyn.add_argument("--out", default="report", help="folder for the dynamic report and figures")
+    dyn.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the dynamic campaign stored last in --db (finished runs are kept, a cut-off run is redone)",
+    )
+    dyn.add_argument("--resume-key", default=None, help="continue the dynamic campaign dynamic-KEY instead")
     dyn.set_defaults(func=_cmd_dynamic)
 
     srv = command("serve", "rosbridge v2 endpoint + phone app (/app) + dashboard (/)")

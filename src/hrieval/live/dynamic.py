@@ -71,6 +71,48 @@ def quick_campaign() -> DynamicCampaign:
     )
 
 
+def latest_dynamic_key(db_path: str) -> str | None:
+    """The key (invocation stamp) of the dynamic campaign stored last in ``db_path``; None: none stored."""
+    if not Path(db_path).is_file():
+        return None
+    from hrieval.store.db import open_store
+
+    with open_store(db_path, readonly=True) as store:
+        row = store.conn.execute(
+            "SELECT name FROM campaigns WHERE kind = 'dynamic' AND name LIKE 'dynamic-%' ORDER BY id DESC LIMIT 1"
+        ).fetchone()
+    return None if row is None else str(row[0]).split("-", 1)[1]
+
+
+def _stored_runs(db_path: str, run_ids: list[str]) -> tuple[dict[str, LiveSummary], list[str]]:
+    """(finished runs by run id as summaries, unfinished run ids) of the given runs stored in ``db_path``; an
+    unfinished run (killed mid-way) is removed with its plans so that it runs again from its start."""
+    from hrieval.live.storage import read_records, summary_of
+    from hrieval.store.db import open_store
+    from hrieval.store.schema import transaction
+
+    done: dict[str, LiveSummary] = {}
+    redo: list[str] = []
+    with open_store(db_path) as store:
+        conn = store.conn
+        for key in run_ids:
+            row = conn.execute("SELECT id, state FROM dynamic_runs WHERE run_key = ?", (key,)).fetchone()
+            if row is None:
+                continue
+            rid, state = int(row[0]), str(row[1])
+            if state == "finished":
+                done[key] = summary_of(store.dynamic_run(rid), [], db_path=db_path)
+                continue
+            redo.append(key)
+            with transaction(conn) as c:
+                c.execute("DELETE FROM runs WHERE id IN (SELECT run_id FROM dynamic_plans WHERE dynamic_run_id = ?)",
+                          (rid,))  # fmt: skip
+                c.execute("DELETE FROM dynamic_runs WHERE id = ?", (rid,))
+    for key, s in done.items():
+        done[key] = replace(s, records=tuple(read_records(db_path, key)))
+    return done, redo
+
+
 def run_dynamic(
     *,
     quick: bool = False,
@@ -78,10 +120,18 @@ def run_dynamic(
     progress: Callable[[str, int, int], None] | None = None,
     out_dir: str = "report",
     campaign: DynamicCampaign | None = None,
+    resume: bool | str = False,
 ) -> DynamicSummary:
     """Run the dynamic campaign, store every plan in ``db_path`` and write the report to ``out_dir``.
 
     ``progress(label, done, total)`` is called after every run (and with done = 0 at the start).
+
+    ``resume``: continue a campaign that was stopped (killed, interrupted) instead of starting a new one —
+    True: the dynamic campaign stored last in ``db_path``; a string: the campaign of that key (the stamp in
+    its name ``dynamic-<key>``). Runs (experiment × planner × input) that finished are read back, not run
+    again; a run that was cut off mid-way is removed with its plans and run again from its start (the same
+    seed and scene give the same plans), so every plan is stored once. The campaign's grid must be the same
+    (the campaign's identity includes it: a changed grid is stored as a new campaign).
     """
     from hrieval.report.dynamic import write_dynamic_report
 
@@ -90,7 +140,15 @@ def run_dynamic(
     total = len(grid)
     if progress is not None:
         progress("dynamic campaign", 0, total)
-    stamp = int(time.time())
+    if resume:
+        key = latest_dynamic_key(db_path) if resume is True else str(resume)
+        if key is None:
+            from hrieval.errors import StoreError
+
+            raise StoreError(f"no dynamic campaign in {db_path} to resume; run hrieval dynamic without --resume")
+        stamp: int | str = key
+    else:
+        stamp = int(time.time())
     scenario = {
         "experiments": list(c.experiments),
         "planners": [{"planner": p} for p in c.planners],
@@ -108,9 +166,16 @@ def run_dynamic(
     )  # fmt: skip
     runs: list[LiveSummary] = []
     t0 = time.perf_counter()
+    run_ids = [f"dynamic-{stamp}-{exp}-{planner}-{inp}-s{c.seed}" for exp, planner, inp in grid]
+    finished, _ = _stored_runs(db_path, run_ids) if resume else ({}, [])
     try:
         for k, (exp, planner, inp) in enumerate(grid):
-            run_id = f"dynamic-{stamp}-{exp}-{planner}-{inp}-s{c.seed}"
+            run_id = run_ids[k]
+            if run_id in finished:
+                runs.append(finished[run_id])
+                if progress is not None:
+                    progress(f"{exp} {planner} {inp} (stored)", k + 1, total)
+                continue
             loop, _ = build_live(
                 exp,
                 planner,
