@@ -43,7 +43,15 @@ import numpy as np
 from hrieval.errors import HrievalError
 from hrieval.live.clock import Clock, FrameTimer, Mailbox, SimClock
 from hrieval.live.driver import Driver
-from hrieval.live.reach import ReachSearch, ReachTarget, Workspace, lateral_target, resolve_target, track_target
+from hrieval.live.reach import (
+    ReachSearch,
+    ReachTarget,
+    Workspace,
+    displacement_fields,
+    lateral_target,
+    resolve_target,
+    track_target,
+)
 from hrieval.live.reachable import GoalClearance
 from hrieval.live.records import LivePlanRecord, RecordSink
 from hrieval.live.safety import PlanSafety, SeparationMonitor, plan_safety
@@ -765,6 +773,7 @@ class LiveLoop:
             "goal_nominal_position": tuple(float(x) for x in nominal) if nominal is not None else None,
             "goal_offset_deg": float(getattr(target, "offset_deg", 0.0)),
             "goal_rule": str(getattr(target, "rule", "external")),
+            **displacement_fields(target),
             "status": result.status.name,
             "reason": result.reason,
             "times_s": {
