@@ -193,6 +193,8 @@ class PlanningContext:
         self._tcp = Kinematics(self.model, ["tool0"])
         self._projections: dict[tuple[int, ...], object] = {}
         self._reusable: dict[str, object] = {}
+        self._goal_cache: dict[tuple, tuple[np.ndarray, str, float]] = {}
+        """(pose goal, reference) -> (goal states, why, seconds the one IK computation took)."""
 
     # -- public -------------------------------------------------------------------------------------
     def plan(
@@ -220,7 +222,8 @@ class PlanningContext:
         bad = self._diagnose(start[None])
         if bad:
             return self._failure(config, PlanStatus.INVALID_START, f"start state invalid: {bad}", t0, seed)
-        goals, why = self._goal_states(query.goal, start)
+        goals, why, ik_s = self._cached_goal_states(query.goal, start)
+        t0 -= ik_s  # a cached IK still counts in ppt: every run records the measured cost of the one computation
         if len(goals) == 0:
             return self._failure(config, PlanStatus.INVALID_GOAL, why, t0, seed)
 
@@ -390,6 +393,31 @@ class PlanningContext:
         if d[0, k] <= 0:
             return f"{bodies[k]} in collision with the world (distance bound {d[0, k]:.3f} m)"
         return "self-collision"
+
+    def _cached_goal_states(self, goal, reference: np.ndarray) -> tuple[np.ndarray, str, float]:
+        """The goal states of a pose goal, IK computed once per (goal, start) and context.
+
+        Returns (goal states, why, seconds): for a cache hit the seconds the one computation took, which the
+        caller adds to ppt, so every run of a query records the same IK cost and the first run is not
+        disfavoured; 0.0 for a fresh computation (already inside the caller's timer) and for a joint goal.
+        """
+        if not isinstance(goal, PoseGoal):
+            goals, why = self._goal_states(goal, reference)
+            return goals, why, 0.0
+        key = (
+            goal.link,
+            np.asarray(goal.position, float).tobytes(),
+            np.asarray(goal.orientation_xyzw, float).tobytes(),
+            np.asarray(reference, float).tobytes(),
+        )
+        hit = self._goal_cache.get(key)
+        if hit is not None:
+            return hit
+        t0 = time.perf_counter()
+        goals, why = self._goal_states(goal, reference)
+        goals.setflags(write=False)
+        self._goal_cache[key] = (goals, why, time.perf_counter() - t0)
+        return goals, why, 0.0
 
     def _goal_states(self, goal, reference) -> tuple[np.ndarray, str]:
         if isinstance(goal, JointGoal):
