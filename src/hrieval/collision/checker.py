@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hrieval.collision.kernel import check_motion as _check_motion
-from hrieval.collision.kernel import check_states, pack
+from hrieval.collision.kernel import check_segment, check_states, pack
 from hrieval.collision.layout import compact_chain, greedy_order, motion_bounds, self_layout
 from hrieval.robot.kinematics import Kinematics
 from hrieval.robot.model import RobotModel
@@ -199,6 +199,7 @@ class CollisionChecker:
         self._kernel_args = self._build_kernel_args(env_keep)
         self._buf_valid = np.empty(256, dtype=np.bool_)
         self._buf_clear = np.empty(256)
+        self._buf_q = np.empty((256, self.model.dof))
 
     def _build_kernel_args(self, env_keep: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The kernel's arrays, laid out by :mod:`hrieval.collision.layout`, packed (``kernel.pack``)."""
@@ -283,6 +284,21 @@ class CollisionChecker:
         v = self._buf_valid[:n]
         check_states(q, *self._kernel_args, self._flat, v, self._buf_clear[:n])
         return bool(v.all())
+
+    def segment_valid(self, qa: np.ndarray, qb: np.ndarray, inv_resolution: float) -> tuple[bool, int]:
+        """Discrete check of qa -> qb (dof,) float64: every state qa + (qb - qa) * k / n, k = 1..n,
+        n = max(1, ceil(|qb - qa| * inv_resolution)), valid; (all valid, n). One compiled call, states written
+        to a buffer kept by the checker (no allocation per motion)."""
+        q = self._buf_q
+        ok, n = check_segment(
+            qa, qb, inv_resolution, q, self._buf_valid, self._buf_clear, *self._kernel_args, self._flat
+        )
+        if n < 0:  # a longer motion than the buffers hold: grow them once, check again
+            self._buf_q = np.empty((-2 * n, q.shape[1]))
+            self._buf_valid = np.empty(-2 * n, dtype=np.bool_)
+            self._buf_clear = np.empty(-2 * n)
+            return self.segment_valid(qa, qb, inv_resolution)
+        return ok, n
 
     def check_motion(
         self,

@@ -26,6 +26,8 @@ per argument, so passing ~30 arrays cost more than checking a short motion.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -492,3 +494,27 @@ def check_motion(qa, qb, min_margin, max_step, jump, f64, i64, meta, grid):
         if last:
             return True, states
         t = min(1.0, nxt)
+
+
+@njit(cache=True, nogil=True)
+def check_segment(qa, qb, inv_resolution, Q, valid, clearance, f64, i64, meta, grid):
+    """Discrete check of qa -> qb (dof,): states qa + (qb - qa) * k / n, k = 1..n, n = max(1, ceil(|qb - qa|
+    * inv_resolution)), written to the buffer Q and checked by :func:`check_states` (valid, clearance: (>= n,)
+    buffers). Returns (every state valid, n); n = -needed rows when Q is too short (nothing checked)."""
+    dof = qa.shape[0]
+    s = 0.0
+    for j in range(dof):
+        d = qb[j] - qa[j]
+        s += d * d
+    n = max(1, int(math.ceil(math.sqrt(s) * inv_resolution)))
+    if n > Q.shape[0]:
+        return False, -n
+    for k in range(1, n + 1):
+        f = k / n
+        for j in range(dof):
+            Q[k - 1, j] = qa[j] + (qb[j] - qa[j]) * f
+    check_states(Q[:n], f64, i64, meta, grid, valid[:n], clearance[:n])
+    for k in range(n):
+        if not valid[k]:
+            return False, n
+    return True, n

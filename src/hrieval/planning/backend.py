@@ -132,10 +132,9 @@ class _BatchMotionValidator(ob.MotionValidator):
         """The same check on (dof,) float64 arrays (the Python planners call it directly)."""
         self.calls += 1
         if not self._certified:  # s1 is valid already (OMPL's contract); s2 is included
-            delta = b - a
-            n = max(1, math.ceil(math.sqrt(float(delta @ delta)) * self._inv_resolution))
+            ok, n = self._checker.segment_valid(a, b, self._inv_resolution)  # one compiled call, no allocation
             self.states += n
-            return self._checker.all_valid(a + delta * (np.arange(1, n + 1) / n)[:, None])
+            return ok
         # Certified: conservative advancement, steps as long as the world and self gaps allow; every state
         # in between passes the state check, so interpolating the path later adds only valid waypoints.
         ok, checked = self._checker.check_motion(a, b)
