@@ -200,6 +200,7 @@ class CollisionChecker:
         self._buf_valid = np.empty(256, dtype=np.bool_)
         self._buf_clear = np.empty(256)
         self._buf_q = np.empty((256, self.model.dof))
+        self._jump = 2.0 * self._static.error_bound
 
     def _build_kernel_args(self, env_keep: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The kernel's arrays, laid out by :mod:`hrieval.collision.layout`, packed (``kernel.pack``)."""
@@ -323,11 +324,16 @@ class CollisionChecker:
             np.ascontiguousarray(qb, dtype=np.float64),
             float(min_margin),
             float(max_step),
-            2.0 * self._static.error_bound,
+            self._jump,
             *self._kernel_args,
             self._flat,
         )
         return bool(ok), int(n)
+
+    def motion_free(self, qa: np.ndarray, qb: np.ndarray) -> tuple[bool, int]:
+        """:meth:`check_motion` with its default margins on trusted (dof,) float64 C-contiguous arrays (a motion
+        validator's call): the compiled call and nothing around it."""
+        return _check_motion(qa, qb, 0.002, 1.0, self._jump, *self._kernel_args, self._flat)
 
     def check_reference(self, q: np.ndarray) -> CheckResult:
         """The same as :meth:`check`, computed with NumPy (the reference implementation)."""

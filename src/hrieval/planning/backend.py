@@ -137,7 +137,7 @@ class _BatchMotionValidator(ob.MotionValidator):
             return ok
         # Certified: conservative advancement, steps as long as the world and self gaps allow; every state
         # in between passes the state check, so interpolating the path later adds only valid waypoints.
-        ok, checked = self._checker.check_motion(a, b)
+        ok, checked = self._checker.motion_free(a, b)
         self.states += checked
         return ok
 
