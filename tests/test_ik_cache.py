@@ -29,3 +29,19 @@ def test_goal_ik_computed_once_per_query_and_counted_in_every_run(setups):
     other = context.plan(setup.queries[1], "RRTConnect", seed=3)  # another query: its own IK
     assert len(calls) == 2 and len(context._goal_cache) == 2
     assert other.status == first.status
+
+
+def test_seed_zero_gives_the_same_plan_whatever_ran_before(setups):
+    """OMPL's RNG.setSeed(0) does not reseed; seed 0 must still name one plan, as every other seed does."""
+    setup = setups("E2")
+    context = PlanningContext(setup.checker)
+    query = setup.queries[0]
+    paths = []
+    for seed in (0, 5, 0, 7, 0):
+        r = context.plan(query, "RRTConnect", seed=seed)
+        if seed == 0:
+            paths.append((r.extra["motion_checks"], r.raw_path, r.path))
+    for checks, raw, path in paths[1:]:
+        assert checks == paths[0][0]
+        np.testing.assert_array_equal(raw, paths[0][1])
+        np.testing.assert_array_equal(path, paths[0][2])

@@ -154,8 +154,11 @@ def _quiet():
 
 def seed_ompl(seed: int) -> None:
     """Seed OMPL's global generator; planners and samplers created afterwards draw their seeds from it."""
+    # OMPL's setSeed(0) does not reseed (the generator carries on from wherever earlier plans left it), so a
+    # seed of 0 maps to 2**31 - 1, which no other seed maps to (the mask keeps 31 bits of the others).
+    value = int(seed) & 0x7FFFFFFF
     with _quiet():  # OMPL warns that re-seeding after first use is not deterministic; it is, per new planner
-        ou.RNG.setSeed(int(seed) & 0x7FFFFFFF)
+        ou.RNG.setSeed(value or 0x7FFFFFFF)
 
 
 class PlanningContext:
