@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hrieval.collision.kernel import check_motion as _check_motion
-from hrieval.collision.kernel import check_states, pack
+from hrieval.collision.kernel import check_segment, check_states, pack
 from hrieval.collision.layout import compact_chain, greedy_order, motion_bounds, self_layout
 from hrieval.robot.kinematics import Kinematics
 from hrieval.robot.model import RobotModel
@@ -199,6 +199,8 @@ class CollisionChecker:
         self._kernel_args = self._build_kernel_args(env_keep)
         self._buf_valid = np.empty(256, dtype=np.bool_)
         self._buf_clear = np.empty(256)
+        self._buf_q = np.empty((256, self.model.dof))
+        self._jump = 2.0 * self._static.error_bound
 
     def _build_kernel_args(self, env_keep: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The kernel's arrays, laid out by :mod:`hrieval.collision.layout`, packed (``kernel.pack``)."""
@@ -284,6 +286,21 @@ class CollisionChecker:
         check_states(q, *self._kernel_args, self._flat, v, self._buf_clear[:n])
         return bool(v.all())
 
+    def segment_valid(self, qa: np.ndarray, qb: np.ndarray, inv_resolution: float) -> tuple[bool, int]:
+        """Discrete check of qa -> qb (dof,) float64: every state qa + (qb - qa) * k / n, k = 1..n,
+        n = max(1, ceil(|qb - qa| * inv_resolution)), valid; (all valid, n). One compiled call, states written
+        to a buffer kept by the checker (no allocation per motion)."""
+        q = self._buf_q
+        ok, n = check_segment(
+            qa, qb, inv_resolution, q, self._buf_valid, self._buf_clear, *self._kernel_args, self._flat
+        )
+        if n < 0:  # a longer motion than the buffers hold: grow them once, check again
+            self._buf_q = np.empty((-2 * n, q.shape[1]))
+            self._buf_valid = np.empty(-2 * n, dtype=np.bool_)
+            self._buf_clear = np.empty(-2 * n)
+            return self.segment_valid(qa, qb, inv_resolution)
+        return ok, n
+
     def check_motion(
         self,
         qa: np.ndarray,
@@ -307,11 +324,16 @@ class CollisionChecker:
             np.ascontiguousarray(qb, dtype=np.float64),
             float(min_margin),
             float(max_step),
-            2.0 * self._static.error_bound,
+            self._jump,
             *self._kernel_args,
             self._flat,
         )
         return bool(ok), int(n)
+
+    def motion_free(self, qa: np.ndarray, qb: np.ndarray) -> tuple[bool, int]:
+        """:meth:`check_motion` with its default margins on trusted (dof,) float64 C-contiguous arrays (a motion
+        validator's call): the compiled call and nothing around it."""
+        return _check_motion(qa, qb, 0.002, 1.0, self._jump, *self._kernel_args, self._flat)
 
     def check_reference(self, q: np.ndarray) -> CheckResult:
         """The same as :meth:`check`, computed with NumPy (the reference implementation)."""
