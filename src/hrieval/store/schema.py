@@ -247,6 +247,8 @@ class _Cursor(sqlite3.Cursor):
     def _guard(self, method: Callable[..., Any], *args: Any) -> Any:
         try:
             return method(*args)
+        except sqlite3.IntegrityError:
+            raise  # a constraint the caller enforces through the schema (a duplicate), not a damaged file
         except (sqlite3.Error, UnicodeDecodeError) as exc:
             with contextlib.suppress(sqlite3.Error):
                 self.close()
