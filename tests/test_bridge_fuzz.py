@@ -129,6 +129,11 @@ def _run(bridge, batch: list[str], caplog) -> None:
 
 _fuzz_settings = {"deadline": None, "suppress_health_check": [HealthCheck.function_scoped_fixture]}
 
+# The bridge runs in a thread beside the test; websockets' keep-alive ping there draws its payload from the
+# `random` module (random.getrandbits), which Hypothesis, seeing the global RNG move while it generates an
+# example, reports as "random used inside strategies". Nothing in the strategies uses it.
+pytestmark = pytest.mark.filterwarnings("ignore::hypothesis.errors.HypothesisDeprecationWarning")
+
 
 @settings(max_examples=25, **_fuzz_settings)
 @given(batch=st.lists(frames(), min_size=1, max_size=8))

@@ -7,6 +7,8 @@ import json
 import statistics
 import time
 
+import pytest
+
 from hrieval.campaign import loads_scenario, run_campaign
 from hrieval.campaign.warmup import TASKS, share
 from hrieval.store import open_store
@@ -54,6 +56,7 @@ def test_a_campaign_on_empty_caches_times_no_compilation(tmp_path, monkeypatch):
         assert t0 - 1.0 <= r["started_at"] <= time.time()
 
 
+@pytest.mark.slow  # ~20-30 s: compiles / runs a campaign twice
 def test_kernels_cached_reads_numba_s_cache_index(tmp_path):
     """What decides the "compiling kernels (first run only)" line before any worker has started."""
     import os

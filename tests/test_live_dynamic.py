@@ -3,6 +3,8 @@
 import json
 import sqlite3
 
+import pytest
+
 from hrieval.live.dynamic import DynamicCampaign, run_dynamic
 
 
@@ -55,6 +57,7 @@ def test_tiny_dynamic_campaign_writes_the_report(tmp_path):
 TIMINGS = {"time", "ppt", "it", "st", "pt", "metrics_time", "parameterize_time"}
 
 
+@pytest.mark.slow  # ~20-30 s: compiles / runs a campaign twice
 def test_same_campaign_same_seed_stores_the_same_plans(tmp_path):
     """Two runs of one dynamic campaign with one seed store the same plans and metrics, timings apart."""
     c = DynamicCampaign(experiments=("E2",), planners=("RRT",), inputs=("depth",), iterations=4, seed=5)
