@@ -224,3 +224,17 @@ def test_stored_runs_carry_exact_person_static_and_bound_clearances(tmp_path, ur
     if max(smooth.values()) == 0.0:  # every E1 path straight: the column is defined, all equal
         assert all(row.v["smoothness"] == 1.0 for row in t1.values())
     assert all(math.isfinite(row.person["min"]) and row.person["min"] > 0 for row in t1.values())
+
+
+def test_a_path_whose_segment_samples_need_no_exact_distance_is_measured():
+    """An unsimplified KPIECE1 path of the static_nosimplify ablation: no segment sample lies below the
+    waypoints' minimum, so none needs coal (was a reshape error, stored as CRASH)."""
+    from hrieval.planning.backend import PipelineConfig
+    from hrieval.planning.runs import plan_runs
+
+    (rec,) = plan_runs(
+        "E2", "KPIECE1", runs=1, manoeuvres=("M1",), seed=718863713, pipeline=PipelineConfig(simplify=False)
+    )
+    row = rec.metrics_row()
+    assert rec.result.status.name == "EXACT"
+    assert 0 < row["clearance_min"] <= row["clearance_mean"]

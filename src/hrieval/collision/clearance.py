@@ -249,7 +249,7 @@ class ExactClearance:
             if len(cat) == 0:
                 out.append(None)
                 continue
-            flat = lb[:, :, cat].reshape(len(lb), -1)
+            flat = lb[:, :, cat].reshape(len(lb), lb.shape[1] * len(cat))  # -1 is ambiguous for 0 states
             order = np.argsort(flat, axis=1)
             out.append((order.tolist(), np.take_along_axis(flat, order, axis=1).tolist()))
         return out
