@@ -143,7 +143,10 @@ def _by_target(records):
     return out
 
 
-@pytest.mark.parametrize("experiment", ["E1", "E2", "E3"])
+@pytest.mark.parametrize(
+    "experiment",
+    [pytest.param("E1", marks=pytest.mark.slow), pytest.param("E2", marks=pytest.mark.slow), "E3"],  # ~13 s each
+)
 def test_track_left_and_right_are_mostly_solved_in_every_experiment(experiment):
     """Ground-truth input, RRTConnect: the reach point of Eqs. 6-7 (E1) or, where the extended arms block it
     (E2 right, E3), the nearest acceptable point on the workspace sphere is planned to and reached."""
