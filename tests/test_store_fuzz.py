@@ -25,6 +25,10 @@ from hrieval.store import SCHEMA_VERSION, export, open_store
 from hrieval.store.db import migrate_store
 from test_campaign_runner import TINY
 
+# The damaged databases are drawn as bytes of a real file (hundreds of kB); Hypothesis warns that their repr is
+# large (HypothesisWarning), which the project's warnings-as-errors turns into a failure of the example.
+pytestmark = pytest.mark.filterwarnings("ignore:Generating overly large repr:hypothesis.errors.HypothesisWarning")
+
 FEW = settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 MANY = settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
