@@ -16,6 +16,7 @@ from hrieval.cli import main
 from hrieval.errors import StoreError
 from hrieval.store import SCHEMA_VERSION, open_store
 from hrieval.store.db import migrate_store
+from hrieval.store.schema import peek_version
 
 
 def _snapshot(folder: Path) -> dict[str, bytes]:
@@ -150,6 +151,22 @@ def test_readers_and_writers_leave_no_wal_or_shm_file(tmp_path):
     with open_store(db) as store:
         store.begin_session(executor="local", workers=1, provenance={})
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.db"]
+
+
+def test_reading_the_version_of_a_wal_file_leaves_no_side_files(tmp_path):
+    # migrate reads the version first; on a WAL-mode file a mode=ro connection leaves -wal / -shm behind,
+    # which a damaged file's refused migrate then left next to it (found by the slow database fuzz test).
+    db = tmp_path / "w.db"
+    conn = sqlite3.connect(db)
+    conn.execute("PRAGMA journal_mode = WAL")
+    conn.execute("CREATE TABLE t (x)")
+    conn.execute("PRAGMA user_version = 3")
+    conn.commit()
+    conn.close()
+    before = db.read_bytes()
+    assert peek_version(db) == 3
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["w.db"]
+    assert db.read_bytes() == before
 
 
 def test_a_deleted_database_is_noticed_by_the_writer(tmp_path):

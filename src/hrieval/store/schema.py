@@ -447,12 +447,18 @@ def peek_version(path: str | Path) -> int:
     path = Path(path)
     _check_access(path, readonly=True)
     _check_header(path)
+    # Like a reader in connect(): read-write with query_only where it may, so that closing it removes the
+    # -wal / -shm files a WAL-mode file gets on opening (mode=ro would leave them behind).
+    writable = os.access(path, os.W_OK) and os.access(path.parent, os.W_OK | os.X_OK)
+    target, uri = (str(path), False) if writable else (f"{path.resolve().as_uri()}?mode=ro", True)
     try:
-        conn = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True, timeout=30.0, factory=_Connection)
+        conn = sqlite3.connect(target, uri=uri, timeout=30.0, factory=_Connection)
     except sqlite3.Error as exc:
         raise StoreError(f"cannot open result database {path}: {one_line(exc)} ({_hint(exc)})") from exc
     conn.db_path = path
     try:
+        if writable:
+            conn.execute("PRAGMA query_only = ON")
         return schema_version(conn)
     finally:
         conn.close()
