@@ -14,9 +14,17 @@ import pytest
 
 from _node_util import node_skip_reason
 from hrieval.errors import ServerError
+from hrieval.report.recommend import RecommendError, recommend, recommendation_card
 from hrieval.server.app import serve, static_dir
 from hrieval.server.bridge import BridgeServer
-from hrieval.server.dashboard import CAMPAIGNS_SERVICE, campaigns_listing, list_reports, list_store_campaigns
+from hrieval.server.dashboard import (
+    CAMPAIGNS_SERVICE,
+    RecommendationCache,
+    campaigns_listing,
+    list_reports,
+    list_store_campaigns,
+)
+from test_recommend import make_db
 
 STATIC = static_dir()
 
@@ -121,33 +129,99 @@ def test_a_single_report_at_the_top_and_a_missing_directory(tmp_path):
     assert list_reports(tmp_path / "absent") == []
 
 
-def test_store_campaigns_are_merged_by_name(tmp_path):
+def _static_db(path: Path) -> Path:
+    """Two static campaigns written through the store API: E1 (experiments E1, E2) and E9 (experiment E3)."""
+    make_db(path, runs=8, experiments=("E1", "E2"), name="E1", digest="c-e1")
+    return make_db(path, runs=6, experiments=("E3",), configs=("Best", "Flaky"), name="E9", digest="c-e9")
+
+
+def test_store_campaigns_are_read_through_the_store_and_merged_by_name(tmp_path):
     _report(tmp_path / "reports", "E1", "E1 static")
-    db_path = tmp_path / "hrieval.db"
-    with sqlite3.connect(db_path) as db:
-        db.execute("CREATE TABLE campaigns (id INTEGER PRIMARY KEY, name TEXT, created_at TEXT)")
-        db.execute("CREATE TABLE runs (id INTEGER PRIMARY KEY, campaign_id INTEGER)")
-        db.executemany("INSERT INTO campaigns VALUES (?, ?, ?)", [(1, "E1", "2026-11-01"), (2, "E9", "2026-11-02")])
-        db.executemany("INSERT INTO runs (campaign_id) VALUES (?)", [(1,), (1,), (2,)])
-    assert sorted(c["name"] for c in list_store_campaigns(db_path)) == ["E1", "E9"]
+    db_path = _static_db(tmp_path / "hrieval.db")
+    stored = {c["name"]: c for c in list_store_campaigns(db_path)}
+    assert sorted(stored) == ["E1", "E9"]
     listing = campaigns_listing(db_path=db_path, report_dir=tmp_path / "reports")
     by_name = {c["name"]: c for c in listing["campaigns"]}
     assert listing["version"] == 1 and listing["errors"] == []
-    assert by_name["E1"]["sources"] == ["report", "store"] and by_name["E1"]["runs"] == 2
-    assert by_name["E9"]["sources"] == ["store"] and by_name["E9"]["report_url"] is None
-    assert by_name["E9"]["runs"] == 1
+    e1, e9 = by_name["E1"], by_name["E9"]
+    assert e1["sources"] == ["report", "store"] and e1["report_url"] == "/reports/E1/index.html"
+    assert e1["runs"] == 2 * 2 * 4 * 8 and e1["solved"] == e1["runs"] - 2 * 2 * 5  # Flaky's first 5 runs fail
+    assert e1["planners"] == ["Best", "Flaky", "TwinA", "TwinB"] and e1["experiments"] == ["E1", "E2"]
+    assert e1["kind"] == "static" and "recommendation" not in e1  # no recommender given
+    assert e9["sources"] == ["store"] and e9["report_url"] is None
+    assert e9["runs"] == 1 * 2 * 2 * 6 and e9["planners"] == ["Best", "Flaky"] and e9["experiments"] == ["E3"]
+    assert all(not k.startswith("_") for c in listing["campaigns"] for k in c)
+
+
+def test_the_campaign_card_carries_the_recommendation_of_its_scenes(tmp_path):
+    db_path = _static_db(tmp_path / "hrieval.db")
+    cache = RecommendationCache(recommendation_card)
+    listing = campaigns_listing(db_path=db_path, report_dir=None, recommendations=cache)
+    assert listing["errors"] == []
+    by_name = {c["name"]: c for c in listing["campaigns"]}
+    e1, e9 = by_name["E1"]["recommendation"], by_name["E9"]["recommendation"]
+    assert [s["experiment"] for s in e1["scenes"]] == ["E1", "E2"]
+    assert [s["experiment"] for s in e9["scenes"]] == ["E3"]
+    assert e1["objective"] == "tpix" and e1["resamples"] == 2000
+    # the card shows what `hrieval recommend DB` computes, scene for scene
+    rec = recommend(db_path).to_dict()
+    expected = {(s["campaign"], s["experiment"]): s for s in rec["scenes"]}
+    for name, card in (("E1", e1), ("E9", e9)):
+        for scene in card["scenes"]:
+            full = expected[(name, scene["experiment"])]
+            assert scene["campaigns"] == [name] and scene["advice"] == full["advice"]
+            assert [t["config"] for t in scene["ranking"]] == [t["config"] for t in full["ranking"]]
+            assert [t["first"] for t in scene["ranking"]] == [t["first"] for t in full["ranking"]]
+    assert e9["scenes"][0]["ranking"][0]["config"] == "Best"
+    json.dumps(listing)  # the service sends it as JSON text
+
+
+def test_the_recommendation_is_cached_until_the_runs_change(tmp_path):
+    db_path = _static_db(tmp_path / "hrieval.db")
+    calls: list[Path] = []
+
+    def counting(path: Path) -> dict:
+        calls.append(path)
+        return recommendation_card(path)
+
+    cache = RecommendationCache(counting)
+    first = campaigns_listing(db_path=db_path, report_dir=None, recommendations=cache)
+    again = campaigns_listing(db_path=db_path, report_dir=None, recommendations=cache)
+    assert len(calls) == 1 and first["campaigns"] == again["campaigns"]
+    make_db(db_path, runs=1, experiments=("E4",), configs=("Best",), name="E10", digest="c-e10")
+    later = campaigns_listing(db_path=db_path, report_dir=None, recommendations=cache)
+    assert len(calls) == 2 and "recommendation" in {c["name"]: c for c in later["campaigns"]}["E10"]
+
+
+def test_a_recommender_that_cannot_rank_gives_an_error_line_not_a_failed_call(tmp_path):
+    db_path = _static_db(tmp_path / "hrieval.db")
+
+    def refuses(_path: Path) -> dict:
+        raise RecommendError("nothing to rank")
+
+    listing = campaigns_listing(db_path=db_path, report_dir=None, recommendations=RecommendationCache(refuses))
+    assert listing["errors"] == ["recommendation: nothing to rank"]
+    assert len(listing["campaigns"]) == 2 and all("recommendation" not in c for c in listing["campaigns"])
 
 
 def test_an_unreadable_or_foreign_database_is_reported_not_raised(tmp_path):
     bad = tmp_path / "bad.db"
     bad.write_bytes(b"this is not sqlite at all, just some bytes" * 10)
     listing = campaigns_listing(db_path=bad, report_dir=None)
-    assert listing["campaigns"] == [] and "bad.db" in listing["errors"][0]
+    assert listing["campaigns"] == [] and listing["app_sessions"] == []
+    assert len(listing["errors"]) == 1 and "bad.db is not an SQLite database" in listing["errors"][0]
     other = tmp_path / "other.db"
     with sqlite3.connect(other) as db:
-        db.execute("CREATE TABLE things (x)")
+        db.execute("CREATE TABLE campaigns (id INTEGER PRIMARY KEY, name TEXT)")  # looks like ours, is not
+        db.execute("INSERT INTO campaigns VALUES (1, 'E1')")
     foreign = campaigns_listing(db_path=other, report_dir=None)
-    assert foreign["campaigns"] == [] and foreign["errors"] == []
+    assert foreign["campaigns"] == [] and len(foreign["errors"]) == 1
+    assert "not an hrieval result database" in foreign["errors"][0]
+    empty = tmp_path / "empty.db"
+    sqlite3.connect(empty).close()  # a 0-byte SQLite file: nothing stored yet
+    assert campaigns_listing(db_path=empty, report_dir=None) | {"generated": None} == {
+        "version": 1, "generated": None, "campaigns": [], "app_sessions": [], "errors": [],
+    }  # fmt: skip
     assert campaigns_listing(db_path=tmp_path / "absent.db", report_dir=None)["errors"] == []
 
 

@@ -598,6 +598,12 @@ def _cmd_dynamic(args: argparse.Namespace) -> int:
     return 0
 
 
+def _recommendation_card(db_path: os.PathLike[str]) -> dict:
+    from hrieval.report.recommend import recommendation_card  # imported on the first listing, not at start-up
+
+    return recommendation_card(db_path)
+
+
 def _cmd_serve(args: argparse.Namespace) -> int:
     import signal
     import threading
@@ -606,7 +612,10 @@ def _cmd_serve(args: argparse.Namespace) -> int:
 
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    with serve(host=args.host, port=args.port, db_path=args.db, report_dir=args.report_dir) as bridge:
+    # the server is below the report layer: the CLI hands it the ranking for the dashboard's campaign cards
+    with serve(
+        host=args.host, port=args.port, db_path=args.db, report_dir=args.report_dir, recommender=_recommendation_card
+    ) as bridge:
         print(
             f"rosbridge v2 on {bridge.url}  dashboard {bridge.page_url('/')}  app {bridge.page_url('/app')}",
             flush=True,

@@ -152,7 +152,7 @@ def recommend_for_scene(
         )
     rec = recommend(best.db_path, objective=objective, experiments=[best.experiment], **kwargs)
     # the pooled scene that holds the nearest campaign's experiment (campaigns of one scene are pooled)
-    scenes = tuple(s for s in rec.scenes if best.campaign in s.campaign.split("+"))[:1]
+    scenes = tuple(s for s in rec.scenes if best.campaign in s.campaigns)[:1]
     rec = dataclasses.replace(rec, scenes=scenes)
     terms = ", ".join(f"{k} {v:.2f}" for k, v in best.parts.items() if v > 0) or "identical"
     head = rec.scenes[0].advice if rec.scenes else "no ranking"

@@ -45,7 +45,7 @@ import numpy as np
 from hrieval.errors import HrievalError, StoreError
 from hrieval.metrics import SuccessRate, compare, success_rate
 from hrieval.report.analysis import _holm
-from hrieval.store.db import open_store
+from hrieval.store import MetricTable, open_store
 
 Objective = Literal["tpix", "time", "length", "clearance", "person-clearance", "smoothness"]
 OBJECTIVES: tuple[str, ...] = ("tpix", "time", "length", "clearance", "person-clearance", "smoothness")
@@ -126,6 +126,8 @@ class SceneRecommendation:
     """Ranked configs first (best first), then the excluded ones."""
     pairs: tuple[PairDifference, ...]
     advice: str
+    campaigns: tuple[str, ...] = ()
+    """Names of the campaigns whose runs were pooled into this scene (``campaign`` joins them with ``+``)."""
 
     @property
     def best(self) -> Standing | None:
@@ -196,6 +198,23 @@ class Recommendation:
                 for s in self.scenes
             ],
         }
+
+
+def recommendation_card(db_path: str | Path) -> dict[str, Any]:
+    """The ranking the dashboard's campaign cards show: :func:`recommend` with its defaults (the numbers of
+    ``hrieval recommend DB --json``), each scene with the names of its campaigns and its configs' rank, score,
+    ``first`` share and success rate (the :data:`hrieval.server.dashboard.Recommender` of ``hrieval serve``)."""
+    rec = recommend(db_path)
+    full = rec.to_dict()
+    for scene, out in zip(rec.scenes, full["scenes"], strict=True):
+        out["campaigns"] = list(scene.campaigns)
+        out["posture"] = scene.posture
+        out["ranking"] = [
+            {k: t[k] for k in ("config", "rank", "score", "first", "rank_interval", "success", "excluded")}
+            for t in out["ranking"]
+        ]
+        del out["pairs"]
+    return {k: full[k] for k in ("objective", "weights", "resamples", "seed", "alpha", "scenes")}
 
 
 def polarity_of(metric: str) -> int:
@@ -303,19 +322,36 @@ def _scores(means: np.ndarray, w: np.ndarray, p: np.ndarray, top: np.ndarray | N
 
 
 def _bootstrap(configs: list[_Config], w, p, resamples: int, rng: np.random.Generator) -> np.ndarray:
-    """(B, C) ranks (1 = best) over resamples."""
-    means = np.empty((resamples, len(configs), w.size))
-    for c, cfg in enumerate(configs):
-        total = np.zeros((resamples, w.size))
-        for rows in cfg.groups:
-            # a resample of n rows = multinomial counts over them; its sum is counts @ values (one matmul)
-            counts = rng.multinomial(rows.size, np.full(rows.size, 1.0 / rows.size), size=resamples)
-            total += counts @ cfg.values[rows]
-        means[:, c, :] = total / cfg.values.shape[0]
-    scores = _scores(means, w, p)
+    """(B, C) ranks (1 = best) over ``resamples`` stratified resamples of every config's runs.
+
+    One (B, C, n) matrix of uniform draws per stratum resamples all configs at once, each config independently
+    within each of its queries: ``floor(u * n_cq)`` picks one of config c's ``n_cq`` runs of the query. The
+    draws become counts per run (one ``bincount``), and the resamples' sums one product with the (C, n, M)
+    values, zero-padded past ``n_cq``.
+    """
+    n_cfg, n_m = len(configs), w.size
+    total = np.zeros((resamples, n_cfg, n_m))
+    for k in range(max(len(cfg.groups) for cfg in configs)):
+        sizes = np.array([cfg.groups[k].size if k < len(cfg.groups) else 0 for cfg in configs], dtype=np.intp)
+        width = int(sizes.max())
+        if width == 0:
+            continue
+        block = np.zeros((n_cfg, width, n_m))
+        for c, cfg in enumerate(configs):
+            block[c, : sizes[c]] = cfg.values[cfg.groups[k]]
+        u = rng.random((resamples, n_cfg, width))
+        u *= sizes[None, :, None]
+        pick = np.minimum(u.astype(np.intp), np.maximum(sizes - 1, 0)[None, :, None])  # u * n may round up to n
+        pick += (np.arange(resamples * n_cfg, dtype=np.intp) * width).reshape(resamples, n_cfg, 1)
+        # (resample, config, run) as one flat index: the counts of every resample are one bincount
+        counts = np.bincount(pick.ravel(), minlength=u.size).reshape(resamples, n_cfg, width).astype(np.float64)
+        counts[:, sizes == 0] = 0.0  # a config without runs of this query drew row 0 of its zeros: no weight
+        total += np.matmul(counts.transpose(1, 0, 2), block).transpose(1, 0, 2)
+    counts = np.array([cfg.values.shape[0] for cfg in configs], dtype=np.float64)
+    scores = _scores(total / counts[None, :, None], w, p)
     order = np.argsort(-scores, axis=1, kind="stable")
     ranks = np.empty_like(order)
-    np.put_along_axis(ranks, order, np.arange(1, len(configs) + 1)[None, :].repeat(resamples, 0), axis=1)
+    np.put_along_axis(ranks, order, np.arange(1, n_cfg + 1)[None, :].repeat(resamples, 0), axis=1)
     return ranks
 
 
@@ -361,7 +397,7 @@ def _advice(label: str, ranked: list[Standing], pairs: list[PairDifference], exc
 
 
 def _scene(
-    campaign: str,
+    campaigns: Sequence[str],
     experiment: str,
     posture: str,
     configs: list[_Config],
@@ -417,24 +453,49 @@ def _scene(
                 )
             )
     return SceneRecommendation(
-        campaign, experiment, posture, tuple(ranked + excluded), tuple(pairs), _advice(label, ranked, pairs, excluded)
+        "+".join(campaigns),
+        experiment,
+        posture,
+        tuple(ranked + excluded),
+        tuple(pairs),
+        _advice(label, ranked, pairs, excluded),
+        tuple(campaigns),
     )
 
 
-def _load(store, campaign_id: int) -> tuple[dict[str, dict[str, list[tuple[dict, dict]]]], set[str]]:
-    """experiment -> planner -> [(run row, metric -> value)]; and every stored metric name."""
-    rows = store.run_rows(campaign_id)
-    values: dict[int, dict[str, float]] = defaultdict(dict)
-    for _c, _e, _q, _s, _p, metric, value, run_id in store.metrics_long(campaign_id):
-        values[run_id][metric] = math.nan if value is None else float(value)
-    names: set[str] = set()
-    out: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
-    for r in rows:
-        v = values.get(r["id"], {})
-        if r["solved"]:
-            names.update(k for k in v if k not in _NO_METRIC)
-        out[r["experiment"]][r["planner"]].append((r, v))
-    return out, names
+def _solved_metrics(table: MetricTable) -> set[str]:
+    """Names of the metrics with a value in some solved run (the counters in :data:`_NO_METRIC` left out)."""
+    defined = np.isfinite(table.values[table.solved]).any(axis=0)
+    return {m for m, ok in zip(table.metrics, defined, strict=True) if ok and m not in _NO_METRIC}
+
+
+def _config(
+    label: str, parts: list[tuple[MetricTable, np.ndarray, np.ndarray]], metrics: list[str], avail: list[str]
+) -> _Config:
+    """A planner config from its runs, ``(table, its values of avail, row indices)`` of the scene's campaigns."""
+    full = np.vstack([values[rows] for _, values, rows in parts]).reshape(-1, len(avail))
+    solved = np.concatenate([t.solved[rows] for t, _, rows in parts])
+    queries = np.array([t.query[i] for t, _, rows in parts for i in rows], dtype=object)
+    cols = [avail.index(m) for m in metrics]
+    done = full[solved]
+    vals = done[:, cols]
+    keep = np.isfinite(vals).all(axis=1)
+    kept_queries = queries[solved][keep]
+    groups = tuple(np.flatnonzero(kept_queries == q) for q in dict.fromkeys(kept_queries.tolist()))
+    finite = np.isfinite(done)
+    n = finite.sum(axis=0)
+    sums = np.where(finite, done, 0.0).sum(axis=0)
+    all_means = {m: float(sums[j] / n[j]) for j, m in enumerate(avail) if n[j]}
+    return _Config(label, int(solved.size), int(solved.sum()), vals[keep], groups, all_means)
+
+
+def _columns(table: MetricTable, names: list[str]) -> np.ndarray:
+    """(R, len(names)) values of ``names`` in this order (NaN for a metric the table lacks)."""
+    out = np.full((len(table), len(names)), np.nan)
+    for j, m in enumerate(names):
+        if m in table.metrics:
+            out[:, j] = table.values[:, table.metrics.index(m)]
+    return out
 
 
 def recommend(
@@ -474,16 +535,24 @@ def recommend(
     if not path.exists():
         raise StoreError(f"no result database {path}; run a campaign first (hrieval bench --db {path})")
     rng = np.random.default_rng(seed)
+    wanted = set(experiments) if experiments else None
     with open_store(path, readonly=True) as store:
         infos = (
             [store.campaign(campaign)] if campaign is not None else [c for c in store.campaigns() if c.kind == "static"]
         )
         loaded = []
         available: set[str] = set()
+        seen_exps: set[str] = set()
         for info in infos:
-            data, names = _load(store, info.id)
-            available |= names
-            loaded.append((info, store.experiments(info.id), data))
+            table = store.metric_table(info.id, experiments=sorted(wanted) if wanted is not None else None)
+            available |= _solved_metrics(table)
+            exps = store.experiments(info.id)
+            seen_exps.update(e.name for e in exps)
+            loaded.append((info, exps, table))
+    if wanted is not None and not wanted & seen_exps:
+        raise RecommendError(
+            f"no experiment {', '.join(sorted(wanted))} in {path}; experiments: {', '.join(sorted(seen_exps))}"
+        )
     if not available:
         raise StoreError(f"{path} holds no solved static run to recommend from; run a campaign first (hrieval bench)")
     avail = sorted(available)
@@ -497,54 +566,34 @@ def recommend(
     w = np.array([w_map[m] for m in metrics], dtype=np.float64)
     pol = np.array([polarity_of(m) for m in metrics], dtype=np.float64)
     label = "score" if parsed_w else ("TPIx" if objective == "tpix" else objective)
-    wanted = set(experiments) if experiments else None
     scenes = []
-    seen_exps: set[str] = set()
     # One scene = one experiment config hash (scene, queries, time limit, robot): the campaigns that measured the
     # same scene (e.g. the trials of hrieval tune, or a rerun with more planners) are pooled.
     pooled: dict[str, dict] = {}
-    for info, exps, data in loaded:
-        seen_exps.update(e.name for e in exps)
+    for info, exps, table in loaded:
+        values = _columns(table, avail)
+        series: dict[tuple[str, str], list[int]] = defaultdict(list)  # (experiment, planner) -> rows
+        for i, (e_name, planner) in enumerate(zip(table.experiment, table.planner, strict=True)):
+            series[(e_name, planner)].append(i)
         for e in exps:
-            if (wanted is not None and e.name not in wanted) or e.name not in data:
+            planners = [(p, np.array(ix, dtype=np.intp)) for (en, p), ix in series.items() if en == e.name]
+            if (wanted is not None and e.name not in wanted) or not planners:
                 continue
             scene = pooled.setdefault(e.config_hash, {"campaigns": [], "exp": e, "runs": defaultdict(list), "ids": {}})
             scene["campaigns"].append(info.name)
-            for planner, runs in data[e.name].items():
-                cfg_ids = {r["planner_config_id"] for r, _ in runs}
+            for planner, rows in planners:
+                cfg_ids = set(table.planner_config_id[rows].tolist())
                 name = planner
                 if scene["ids"].get(name, cfg_ids) != cfg_ids:  # same label, other settings, other campaign
                     name = f"{planner} ({info.name})"
                 scene["ids"].setdefault(name, cfg_ids)
-                scene["runs"][name].extend(runs)
+                scene["runs"][name].append((table, values, rows))
     for scene in pooled.values():
         e = scene["exp"]
-        configs = []
-        for planner, runs in scene["runs"].items():
-            solved = [(r, v) for r, v in runs if r["solved"]]
-            keep = [(r, v) for r, v in solved if all(math.isfinite(v.get(m, math.nan)) for m in metrics)]
-            vals = np.array([[v[m] for m in metrics] for _, v in keep], dtype=np.float64).reshape(-1, len(metrics))
-            by_query: dict[str, list[int]] = defaultdict(list)
-            for i, (r, _) in enumerate(keep):
-                by_query[r["query"]].append(i)
-            all_means: dict[str, list[float]] = defaultdict(list)
-            for _, v in solved:
-                for k, x in v.items():
-                    if math.isfinite(x):
-                        all_means[k].append(x)
-            configs.append(
-                _Config(
-                    planner,
-                    len(runs),
-                    len(solved),
-                    vals,
-                    tuple(np.array(ix, dtype=np.intp) for ix in by_query.values()),
-                    {k: float(np.mean(x)) for k, x in all_means.items()},
-                )
-            )
+        configs = [_config(planner, parts, metrics, avail) for planner, parts in scene["runs"].items()]
         scenes.append(
             _scene(
-                "+".join(dict.fromkeys(scene["campaigns"])),
+                tuple(dict.fromkeys(scene["campaigns"])),
                 e.name,
                 e.posture,
                 configs,
@@ -557,10 +606,6 @@ def recommend(
                 rng=rng,
                 alpha=alpha,
             )
-        )
-    if wanted is not None and not wanted & seen_exps:
-        raise RecommendError(
-            f"no experiment {', '.join(sorted(wanted))} in {path}; experiments: {', '.join(sorted(seen_exps))}"
         )
     return Recommendation(
         path,

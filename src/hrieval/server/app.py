@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from hrieval.server.bridge import BridgeServer
-from hrieval.server.dashboard import REPORTS_URL, register_dashboard_services
+from hrieval.server.dashboard import REPORTS_URL, Recommender, register_dashboard_services
 
 
 def static_dir() -> Path:
@@ -30,6 +30,7 @@ def serve(
     port: int = 9090,
     db_path: str | Path | None = None,
     report_dir: str | Path | None = None,
+    recommender: Recommender | None = None,
     **bridge_fields: Any,
 ) -> Iterator[BridgeServer]:
     """A started bridge serving the app, the dashboard and ``report_dir`` (at ``/reports``), with the
@@ -37,7 +38,9 @@ def serve(
 
     ``bridge_fields`` are further :class:`~hrieval.server.config.BridgeConfig` fields (``token``,
     ``require_token``, ``allowed_origins`` ...). ``report_dir`` is created when missing, since a mounted
-    directory must exist when the server starts.
+    directory must exist when the server starts. ``recommender`` ranks the planners of ``db_path`` for the
+    campaign cards (:data:`hrieval.server.dashboard.Recommender`; ``hrieval serve`` passes
+    :func:`hrieval.report.recommend.recommendation_card`).
     """
     mounts: tuple[tuple[str, Path], ...] = ()
     reports = Path(report_dir) if report_dir is not None else None
@@ -46,5 +49,7 @@ def serve(
         mounts = ((REPORTS_URL, reports),)
     bridge = BridgeServer(host=host, port=port, static_dir=static_dir(), static_mounts=mounts, **bridge_fields)
     with bridge:
-        register_dashboard_services(bridge, db_path=Path(db_path) if db_path is not None else None, report_dir=reports)
+        register_dashboard_services(
+            bridge, db_path=Path(db_path) if db_path is not None else None, report_dir=reports, recommender=recommender
+        )
         yield bridge

@@ -18,9 +18,18 @@ Reports are found by walking ``report_dir`` (three levels at most): every direct
 component (``E1/report/index.html`` -> ``E1``); the figures and tables are the image and table files
 inside it. The server exposes ``report_dir`` under :data:`REPORTS_URL` (see :func:`hrieval.server.app.serve`).
 
-Campaign names also come from the result database when ``db_path`` exists, read-only and defensively:
-any table whose name starts with ``campaign`` and has a ``name`` column. A database of another schema,
-or none, gives no names and an ``errors`` entry, never a failed call.
+Campaigns also come from the result database when ``db_path`` exists, read through :mod:`hrieval.store`
+(read-only, :meth:`~hrieval.store.ResultStore.campaign_summaries`): name, kind, runs, solved runs, planner
+labels, experiments. A file the store refuses (not SQLite, another application's, damaged, newer) gives an
+``errors`` line, never a failed call; an empty SQLite file gives no campaigns.
+
+**Recommendation on the card.** With a :data:`Recommender` (``hrieval serve`` gives one), each static
+campaign's card also gets ``"recommendation": {"objective", ..., "scenes": [...]}``: the scenes of
+``hrieval recommend DB`` whose pooled runs include the campaign. The seam: the server is below the report
+layer (``errors -> store/metrics/robot/server -> scene/report -> ... -> cli``) and must not import it, so the
+CLI, above both, injects the report's function as a plain callable; the listing caches its result until
+the database's runs change (:class:`RecommendationCache`). Without a recommender the cards have no
+``recommendation`` (a library ``serve()`` call, the tests of the page).
 """
 
 from __future__ import annotations
@@ -30,17 +39,29 @@ import html
 import json
 import os
 import re
-import sqlite3
+import threading
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, Final
 from urllib.parse import quote
+
+from hrieval.errors import HrievalError, StoreError
+from hrieval.store import open_store
+from hrieval.store.app import read_app_sessions
 
 CAMPAIGNS_SERVICE: Final = "/hrieval/campaigns"
 """Name of the service (type ``std_srvs/Trigger``)."""
 REPORTS_URL: Final = "/reports"
 """URL prefix under which the server exposes ``report_dir``."""
 LISTING_VERSION: Final = 1
-"""Version of the listing JSON (bumped when a field changes meaning)."""
+"""Version of the listing JSON (bumped when a field changes meaning; new fields do not bump it)."""
+
+Recommender = Callable[[Path], Mapping[str, Any]]
+"""``recommender(db_path)`` -> the ranking of every scene of the database, JSON-ready: ``{"objective",
+"weights", "resamples", "seed", "alpha", "scenes": [{"campaigns": [names], "experiment", "advice",
+"ranking": [...]}]}``; raises :class:`~hrieval.errors.HrievalError` when there is nothing to rank. The server
+sits below the report layer and cannot compute it: ``hrieval serve`` passes
+:func:`hrieval.report.recommend.recommendation_card` (the same numbers ``hrieval recommend DB --json`` prints)."""
 
 _FIGURES: Final = (".png", ".svg", ".jpg", ".jpeg", ".webp", ".gif")
 _TABLES: Final = (".csv", ".html", ".htm", ".tex", ".md", ".parquet", ".json", ".db", ".log")
@@ -121,81 +142,107 @@ def _report_entry(root: Path, here: Path, rel: Path) -> dict[str, Any]:
     }
 
 
+def _empty(db_path: Path) -> bool:
+    """A 0-byte file: an SQLite database with nothing stored yet (the store refuses to read one)."""
+    try:
+        return Path(db_path).stat().st_size == 0
+    except OSError as exc:
+        raise StoreError(f"cannot read result database {db_path}: {exc.strerror or exc}") from exc
+
+
 def list_store_campaigns(db_path: Path) -> list[dict[str, Any]]:
-    """Campaign names (with ``runs`` when a runs table refers to them) from a result database, read-only.
+    """The campaigns of a result database with their counts (:meth:`ResultStore.campaign_summaries`), read-only.
 
-    Raises ``sqlite3.Error`` / ``OSError`` when the file cannot be read; an unknown schema gives ``[]``.
+    Raises :class:`StoreError` when the file cannot be read or is not a result database; an empty (0-byte)
+    file gives ``[]``.
     """
-    uri = f"{Path(db_path).resolve().as_uri()}?mode=ro"
-    with sqlite3.connect(uri, uri=True, timeout=1.0) as db:
-        tables = [r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")]
-        found: dict[str, dict[str, Any]] = {}
-        for table in tables:
-            if not table.lower().startswith("campaign"):
-                continue
-            columns = {r[1] for r in db.execute(f'PRAGMA table_info("{table}")')}
-            if "name" not in columns:
-                continue
-            stamp = next((c for c in ("updated_at", "finished_at", "created_at", "created") if c in columns), None)
-            select = f'SELECT name{", " + stamp if stamp else ""}{", id" if "id" in columns else ""} FROM "{table}"'
-            for row in db.execute(select):
-                entry = found.setdefault(str(row[0]), {"name": str(row[0]), "runs": None, "updated": None})
-                if stamp and row[1] is not None:
-                    entry["updated"] = str(row[1])
-                if "id" in columns:
-                    entry["_id"] = row[-1]
-        _count_runs(db, tables, found)
-    for entry in found.values():
-        entry.pop("_id", None)
-    return list(found.values())
-
-
-def _count_runs(db: sqlite3.Connection, tables: list[str], found: dict[str, dict[str, Any]]) -> None:
-    if "runs" not in tables or not found:
-        return
-    columns = {r[1] for r in db.execute('PRAGMA table_info("runs")')}
-    key = "campaign_id" if "campaign_id" in columns else "campaign" if "campaign" in columns else None
-    if key is None:
-        return
-    counts = dict(db.execute(f'SELECT "{key}", COUNT(*) FROM runs GROUP BY "{key}"').fetchall())
-    for entry in found.values():
-        ident = entry.get("_id") if key == "campaign_id" else entry["name"]
-        if ident in counts:
-            entry["runs"] = int(counts[ident])
+    if _empty(db_path):
+        return []
+    with open_store(db_path, readonly=True) as store:
+        summaries = store.campaign_summaries()
+    return [
+        {
+            "name": s.campaign.name,
+            "kind": s.campaign.kind,
+            "runs": s.runs,
+            "solved": s.solved,
+            "planners": list(s.planners),
+            "experiments": list(s.experiments),
+            "updated": s.campaign.updated_at,
+            "_mark": (s.campaign.id, s.runs, s.last_run_id),
+        }
+        for s in summaries
+    ]
 
 
 def list_app_sessions(db_path: Path, *, limit: int = 50) -> list[dict[str, Any]]:
-    """The newest ``limit`` app sessions of a result database (schema v3 ``app_sessions``, see
-    :mod:`hrieval.store.app`) with their repetition counts per exercise, read-only; ``[]`` when the database
-    has no such table."""
-    uri = f"{Path(db_path).resolve().as_uri()}?mode=ro"
-    with sqlite3.connect(uri, uri=True, timeout=1.0) as db:
-        tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
-        if not {"app_sessions", "app_repetitions"} <= tables:
-            return []
-        rows = db.execute(
-            "SELECT id, session_key, participant, started_at, ended_at FROM app_sessions "
-            "ORDER BY started_at DESC, id DESC LIMIT ?",
-            (int(limit),),
-        ).fetchall()
-        out = []
-        for sid, key, who, t0, t1 in rows:
-            counts = dict(
-                db.execute(
-                    "SELECT exercise, COUNT(*) FROM app_repetitions WHERE app_session_id = ? GROUP BY exercise "
-                    "ORDER BY exercise",
-                    (sid,),
-                ).fetchall()
+    """The newest ``limit`` app sessions of a result database (:func:`hrieval.store.app.read_app_sessions`)
+    with their repetition counts per exercise, newest first; ``[]`` for a file without app sessions."""
+    if _empty(db_path):
+        return []
+    sessions = sorted(read_app_sessions(db_path), key=lambda s: s.started_at, reverse=True)[: int(limit)]
+    return [
+        {
+            "session_key": s.session_key,
+            "participant": s.participant,
+            "started_at": s.started_at,
+            "ended_at": s.ended_at,
+            "repetitions": len(s.repetitions),
+            "counts": dict(sorted(s.counts().items())),
+        }  # fmt: skip
+        for s in sessions
+    ]
+
+
+class RecommendationCache:
+    """The result of a :data:`Recommender` for one database, recomputed only when its runs changed.
+
+    The mark is every campaign's (id, runs, newest run id) from :meth:`ResultStore.campaign_summaries`; calls
+    from the service's thread pool are serialised, so a refresh storm computes once.
+    """
+
+    def __init__(self, recommender: Recommender) -> None:
+        self._recommender = recommender
+        self._lock = threading.Lock()
+        self._key: tuple[Any, ...] | None = None
+        self._value: tuple[Mapping[str, Any] | None, str] = (None, "")
+
+    def get(self, db_path: Path, mark: tuple[Any, ...]) -> tuple[Mapping[str, Any] | None, str]:
+        """(the recommendation, "") or (None, the one-line reason it is not available)."""
+        key = (str(Path(db_path).resolve()), mark)
+        with self._lock:
+            if key != self._key:
+                try:
+                    self._value = (self._recommender(Path(db_path)), "")
+                except HrievalError as exc:
+                    self._value = (None, str(exc))
+                self._key = key
+            return self._value
+
+
+def _attach_recommendations(
+    by_name: dict[str, dict[str, Any]], recommendation: Mapping[str, Any], stored: list[dict[str, Any]]
+) -> None:
+    """Give each store campaign's card the scenes of the recommendation that pooled its runs."""
+    static = {s["name"] for s in stored if s["kind"] == "static"}
+    for scene in recommendation.get("scenes", ()):
+        for name in scene.get("campaigns", ()):
+            entry = by_name.get(name)
+            if entry is None or name not in static:
+                continue
+            card = entry.setdefault(
+                "recommendation",
+                {k: recommendation.get(k) for k in ("objective", "weights", "resamples", "seed", "alpha")}
+                | {"scenes": []},
             )
-            out.append({
-                "session_key": key, "participant": who, "started_at": t0, "ended_at": t1,
-                "repetitions": int(sum(counts.values())), "counts": {k: int(v) for k, v in counts.items()},
-            })  # fmt: skip
-        return out
+            card["scenes"].append(scene)
 
 
-def campaigns_listing(*, db_path: Path | None, report_dir: Path | None) -> dict[str, Any]:
-    """The listing JSON (module docstring): reports merged with the database's campaigns by name."""
+def campaigns_listing(
+    *, db_path: Path | None, report_dir: Path | None, recommendations: RecommendationCache | None = None
+) -> dict[str, Any]:
+    """The listing JSON (module docstring): reports merged with the database's campaigns by name; with
+    ``recommendations``, each static campaign's card also gets its ranking."""
     errors: list[str] = []
     by_name: dict[str, dict[str, Any]] = {}
     sessions: list[dict[str, Any]] = []
@@ -206,23 +253,39 @@ def campaigns_listing(*, db_path: Path | None, report_dir: Path | None) -> dict[
         except OSError as exc:
             errors.append(f"reports in {report_dir}: {exc}")
     if db_path is not None and Path(db_path).is_file():
+        readable = True
         try:
-            for stored in list_store_campaigns(Path(db_path)):
-                entry = by_name.get(stored["name"])
-                if entry is None:
-                    entry = by_name[stored["name"]] = {
-                        "name": stored["name"], "title": stored["name"], "sources": [], "runs": None,
-                        "planners": [], "updated": None, "report_url": None, "figures": [], "tables": [],
-                    }  # fmt: skip
+            stored = list_store_campaigns(Path(db_path))
+        except StoreError as exc:
+            errors.append(str(exc))
+            stored, readable = [], False
+        for found in stored:
+            entry = by_name.get(found["name"])
+            if entry is None:
+                entry = by_name[found["name"]] = {
+                    "name": found["name"], "title": found["name"], "sources": [], "runs": None,
+                    "planners": [], "updated": None, "report_url": None, "figures": [], "tables": [],
+                }  # fmt: skip
+            if "store" in entry["sources"]:  # two campaigns of one name (another config): counts add up
+                entry["runs"] += found["runs"]
+                entry["solved"] += found["solved"]
+                entry["planners"] = sorted({*entry["planners"], *found["planners"]})
+                entry["experiments"] = list(dict.fromkeys([*entry["experiments"], *found["experiments"]]))
+            else:
                 entry["sources"].append("store")
-                entry["runs"] = stored["runs"] if stored["runs"] is not None else entry["runs"]
-                entry["updated"] = entry["updated"] or stored["updated"]
-        except (sqlite3.Error, OSError) as exc:
-            errors.append(f"result database {db_path}: {exc}")
-        try:
-            sessions = list_app_sessions(Path(db_path))
-        except (sqlite3.Error, OSError) as exc:
-            errors.append(f"app sessions in {db_path}: {exc}")
+                entry.update({k: found[k] for k in ("kind", "runs", "solved", "planners", "experiments")})
+            entry["updated"] = max(filter(None, (entry["updated"], found["updated"])), default=None)
+        if recommendations is not None and any(s["kind"] == "static" and s["solved"] for s in stored):
+            value, why = recommendations.get(Path(db_path), tuple(s["_mark"] for s in stored))
+            if value is not None:
+                _attach_recommendations(by_name, value, stored)
+            else:
+                errors.append(f"recommendation: {why}")
+        if readable:
+            try:
+                sessions = list_app_sessions(Path(db_path))
+            except StoreError as exc:
+                errors.append(f"app sessions: {exc}")
     return {
         "version": LISTING_VERSION,
         "generated": _iso(_dt.datetime.now(_dt.UTC).timestamp()),
@@ -232,14 +295,18 @@ def campaigns_listing(*, db_path: Path | None, report_dir: Path | None) -> dict[
     }
 
 
-def register_dashboard_services(bridge: Any, *, db_path: Path | None, report_dir: Path | None) -> None:
+def register_dashboard_services(
+    bridge: Any, *, db_path: Path | None, report_dir: Path | None, recommender: Recommender | None = None
+) -> None:
     """Advertise :data:`CAMPAIGNS_SERVICE` on a running :class:`~hrieval.server.bridge.BridgeServer`.
 
-    Every call reads ``report_dir`` and ``db_path`` again, so new campaigns show up without a restart.
+    Every call reads ``report_dir`` and ``db_path`` again, so new campaigns show up without a restart; the
+    ``recommender``'s result is kept until the database's runs change (:class:`RecommendationCache`).
     """
+    cache = RecommendationCache(recommender) if recommender is not None else None
 
     def handle(_args: dict[str, Any]) -> dict[str, Any]:
-        listing = campaigns_listing(db_path=db_path, report_dir=report_dir)
+        listing = campaigns_listing(db_path=db_path, report_dir=report_dir, recommendations=cache)
         return {"success": True, "message": json.dumps(listing)}
 
     bridge.advertise_service(CAMPAIGNS_SERVICE, "std_srvs/Trigger", handle)

@@ -5,7 +5,8 @@
 - :func:`export`: OMPL benchmark logs (Planner Arena), CSV or Parquet of the long metrics table.
 """
 
-from hrieval.store.db import CampaignInfo, ExperimentInfo, ResultStore, open_store
+from hrieval.store.columns import MetricTable
+from hrieval.store.db import CampaignInfo, CampaignSummary, ExperimentInfo, ResultStore, open_store
 from hrieval.store.export import ExportFormat, export
 from hrieval.store.records import RunKey, RunRecord
 from hrieval.store.schema import SCHEMA_VERSION
@@ -13,8 +14,10 @@ from hrieval.store.schema import SCHEMA_VERSION
 __all__ = [
     "SCHEMA_VERSION",
     "CampaignInfo",
+    "CampaignSummary",
     "ExperimentInfo",
     "ExportFormat",
+    "MetricTable",
     "ResultStore",
     "RunKey",
     "RunRecord",

@@ -138,8 +138,11 @@ def end_app_session(db_path: str | Path, *, session_key: str, ended_at: float) -
 
 
 def read_app_sessions(db_path: str | Path, *, participant: str | None = None) -> list[AppSession]:
-    """The stored app sessions (oldest first) with their repetitions (in the order they were done)."""
+    """The stored app sessions (oldest first) with their repetitions (in the order they were done); none in a
+    file of schema version < 3."""
     with open_store(db_path, readonly=True) as store:
+        if store.schema_version < 3:  # a file of an older schema opened read-only has no app tables
+            return []
         conn = store.conn
         q = "SELECT id, session_key, participant, started_at, ended_at, campaign_id, info FROM app_sessions"
         args: tuple = ()

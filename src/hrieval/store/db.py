@@ -13,13 +13,14 @@ import math
 import os
 import socket
 import sqlite3
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
 from hrieval.errors import StoreError
 from hrieval.store import dynamic
+from hrieval.store.columns import MetricTable, read_metric_table
 from hrieval.store.dynamic import DynamicPlan, DynamicRunInfo
 from hrieval.store.provenance import config_hash
 from hrieval.store.records import CLEARANCE_PARTS, RunKey, RunRecord
@@ -66,6 +67,24 @@ class CampaignInfo:
     scenario: dict
     kind: str = "static"
     """"static" (hrieval bench), "dynamic" (hrieval dynamic) or "live" (hrieval live / serve)."""
+
+
+@dataclass(frozen=True)
+class CampaignSummary:
+    """What a listing shows of one campaign (the dashboard's campaign card): counts, not runs."""
+
+    campaign: CampaignInfo
+    runs: int
+    """Stored runs (for a dynamic or live campaign: its plans)."""
+    solved: int
+    """Of them, the solved ones."""
+    planners: tuple[str, ...]
+    """Planner labels with stored runs, sorted."""
+    experiments: tuple[str, ...]
+    """Experiment names of the campaign, in the order they were registered."""
+    last_run_id: int | None
+    """Id of the newest stored run, ``None`` without runs: with ``runs``, a cheap mark that the campaign's
+    runs changed (for a cache of what is computed from them)."""
 
 
 @dataclass(frozen=True)
@@ -373,6 +392,33 @@ class ResultStore:
         raise StoreError(f"no campaign {which!r} in {self.path}; campaigns: {listing}")
 
     @_reading
+    def campaign_summaries(self) -> list[CampaignSummary]:
+        """Every campaign with its run counts, planners and experiments, oldest first (three aggregate queries,
+        no run row is read: cheap enough for a page that refreshes)."""
+        # Only columns stored before the path BLOBs: reading one after them walks the BLOBs' overflow pages.
+        runs: dict[int, tuple[int, int, int | None]] = {
+            int(cid): (int(n), int(solved or 0), None if last is None else int(last))
+            for cid, n, solved, last in self.conn.execute(
+                "SELECT campaign_id, COUNT(*), SUM(solved), MAX(id) FROM runs GROUP BY campaign_id"
+            )
+        }
+        planners: dict[int, list[str]] = {}
+        for cid, planner in self.conn.execute(
+            "SELECT DISTINCT campaign_id, planner FROM runs ORDER BY campaign_id, planner"
+        ):
+            planners.setdefault(int(cid), []).append(str(planner))
+        experiments: dict[int, list[str]] = {}
+        for cid, name in self.conn.execute("SELECT campaign_id, name FROM experiments ORDER BY id"):
+            experiments.setdefault(int(cid), []).append(str(name))
+        out = []
+        for c in self.campaigns():
+            n, solved, last = runs.get(c.id, (0, 0, None))
+            out.append(
+                CampaignSummary(c, n, solved, tuple(planners.get(c.id, ())), tuple(experiments.get(c.id, ())), last)
+            )
+        return out
+
+    @_reading
     def experiments(self, campaign_id: int) -> list[ExperimentInfo]:
         rows = self.conn.execute(
             "SELECT * FROM experiments WHERE campaign_id = ? ORDER BY id", (campaign_id,)
@@ -457,6 +503,12 @@ class ResultStore:
         for d in out:
             d["clearance_parts"] = parts.get(d["id"], {})
         return out
+
+    @_reading
+    def metric_table(self, campaign_id: int, *, experiments: Sequence[str] | None = None) -> MetricTable:
+        """The campaign's runs and their long-table metrics as columns, only what statistics need
+        (:mod:`hrieval.store.columns`); only the runs of ``experiments`` when given."""
+        return read_metric_table(self.conn, campaign_id, experiments=experiments)
 
     @_reading
     def records(self, campaign_id: int) -> list[RunRecord]:

@@ -209,6 +209,7 @@ async function loadCampaigns() {
     if (c.report_url) links.append(link(c.report_url, "Open the report"));
     for (const t of (c.tables || []).slice(0, 6)) links.append(link(t.url, t.title || "table"));
     li.append(h, meta, links);
+    if (c.recommendation) li.append(renderRecommendation(c.recommendation));
     const figures = (c.figures || []).slice(0, 6);
     if (figures.length) {
       const figs = document.createElement("div");
@@ -227,6 +228,56 @@ async function loadCampaigns() {
     ul.append(li);
   }
   box.replaceChildren(ul);
+}
+
+// The planner recommendation of a static campaign (hrieval recommend, computed by the server's
+// recommender): per experiment the ranked configs with their bootstrap "first" share and the advice.
+function pct(x) {
+  return typeof x === "number" ? `${Math.round(100 * x)} %` : "–";
+}
+
+function renderRecommendation(rec) {
+  const box = document.createElement("div");
+  box.className = "recommendation";
+  const head = document.createElement("h4");
+  const objective = rec.objective === "tpix" ? "TPIx" : rec.objective;
+  head.textContent = `Recommendation · ${objective}`;
+  head.title = `${rec.resamples} bootstrap resamples, seed ${rec.seed}; Holm-adjusted pairs at alpha = ${rec.alpha}`
+    + " (hrieval recommend)";
+  box.append(head);
+  for (const scene of Array.isArray(rec.scenes) ? rec.scenes : []) {
+    const div = document.createElement("div");
+    div.className = "rec-scene";
+    div.dataset.experiment = scene.experiment;
+    const ranked = (scene.ranking || []).filter((t) => !t.excluded);
+    const best = ranked[0];
+    const line = document.createElement("p");
+    line.className = "rec-best";
+    const exp = document.createElement("span");
+    exp.className = "rec-exp";
+    exp.textContent = scene.experiment;
+    line.append(exp, " ");
+    if (best) {
+      const b = document.createElement("b");
+      b.textContent = best.config;
+      line.append(b, ` first in ${pct(best.first)} of resamples`);
+      const others = ranked.slice(1, 4).map((t) => `${t.rank}. ${t.config} ${pct(t.first)}`);
+      if (others.length) {
+        const rest = document.createElement("span");
+        rest.className = "muted";
+        rest.textContent = ` · ${others.join(" · ")}`;
+        line.append(rest);
+      }
+    } else {
+      line.append("no config ranked");
+    }
+    const advice = document.createElement("p");
+    advice.className = "rec-advice";
+    advice.textContent = scene.advice || "";
+    div.append(line, advice);
+    box.append(div);
+  }
+  return box;
 }
 
 // The person's side: app sessions and repetitions stored beside the plans (hrieval.store.app).
