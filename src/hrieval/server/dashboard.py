@@ -34,6 +34,7 @@ the database's runs change (:class:`RecommendationCache`). Without a recommender
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import html
 import json
@@ -301,7 +302,8 @@ def register_dashboard_services(
     """Advertise :data:`CAMPAIGNS_SERVICE` on a running :class:`~hrieval.server.bridge.BridgeServer`.
 
     Every call reads ``report_dir`` and ``db_path`` again, so new campaigns show up without a restart; the
-    ``recommender``'s result is kept until the database's runs change (:class:`RecommendationCache`).
+    ``recommender``'s result is kept until the database's runs change (:class:`RecommendationCache`), and
+    computed once in a background thread right away, so that the page's first call does not wait for it.
     """
     cache = RecommendationCache(recommender) if recommender is not None else None
 
@@ -310,3 +312,11 @@ def register_dashboard_services(
         return {"success": True, "message": json.dumps(listing)}
 
     bridge.advertise_service(CAMPAIGNS_SERVICE, "std_srvs/Trigger", handle)
+    if cache is not None and db_path is not None:
+        # The first ranking imports SciPy and reads every run (a second or two): do it before a page asks.
+        threading.Thread(target=_warm, args=(handle,), name="hrieval-dashboard-warm", daemon=True).start()
+
+
+def _warm(handle: Callable[[dict[str, Any]], Any]) -> None:
+    with contextlib.suppress(Exception):  # whatever fails here fails again, reported, in the page's own call
+        handle({})

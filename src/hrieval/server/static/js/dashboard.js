@@ -170,7 +170,8 @@ async function loadCampaigns() {
   const box = $("campaigns");
   let listing;
   try {
-    const values = await ros.callService("/hrieval/campaigns", {}, { timeoutMs: 8000 });
+    // the first listing of a database may rank its planners (hrieval recommend): seconds on a busy machine
+    const values = await ros.callService("/hrieval/campaigns", {}, { timeoutMs: 30000 });
     if (values.success === false) throw new Error(values.message || "the service failed");
     listing = JSON.parse(values.message || "{}");
   } catch (err) {
@@ -232,8 +233,13 @@ async function loadCampaigns() {
 
 // The planner recommendation of a static campaign (hrieval recommend, computed by the server's
 // recommender): per experiment the ranked configs with their bootstrap "first" share and the advice.
+// Whole percent, ties to even like Python's format: the advice sentence (written by hrieval) says the same.
 function pct(x) {
-  return typeof x === "number" ? `${Math.round(100 * x)} %` : "–";
+  if (typeof x !== "number") return "–";
+  const v = 100 * x;
+  let r = Math.round(v);
+  if (Math.abs(v - Math.trunc(v)) === 0.5 && r % 2 !== 0) r -= 1;
+  return `${r} %`;
 }
 
 function renderRecommendation(rec) {
