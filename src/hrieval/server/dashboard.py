@@ -5,18 +5,21 @@ The service has the shape of ``std_srvs/Trigger``: the request is empty, the res
 
     {"version": 1, "generated": "2026-11-02T10:00:00Z",
      "campaigns": [{"name": "E1", "title": "E1 static evaluation", "sources": ["report", "store"],
-                    "runs": 200, "planners": ["PRM", "RRT"], "updated": "2026-11-01T17:03:11Z",
+                    "kind": "static", "runs": 200, "solved": 198, "planners": ["PRM", "RRT"],
+                    "experiments": ["E1"], "updated": "2026-11-01T17:03:11Z",
                     "report_url": "/reports/E1/index.html",
                     "figures": [{"title": "clearance.png", "url": "/reports/E1/clearance.png"}],
-                    "tables": [{"title": "table1.csv", "url": "/reports/E1/table1.csv"}]}],
+                    "tables": [{"title": "table1.csv", "url": "/reports/E1/table1.csv"}],
+                    "recommendation": {"objective": "tpix", "scenes": [{"experiment": "E1", ...}], ...}}],
      "app_sessions": [{"session_key": "s-1", "participant": "P07", "started_at": 1000.0, "ended_at": 1010.0,
                        "repetitions": 4, "counts": {"left": 2, "right": 2}}],
      "errors": []}
 
-Reports are found by walking ``report_dir`` (three levels at most): every directory holding an
-``index.html`` is one report, named by its path below ``report_dir`` without a trailing ``report``
-component (``E1/report/index.html`` -> ``E1``); the figures and tables are the image and table files
-inside it. The server exposes ``report_dir`` under :data:`REPORTS_URL` (see :func:`hrieval.server.app.serve`).
+(``docs/topics.md`` has every field.) Reports are found by walking ``report_dir`` (three levels at most):
+every directory holding an ``index.html`` is one report, named by its path below ``report_dir`` without a
+trailing ``report`` component (``E1/report/index.html`` -> ``E1``); the figures and tables are the image and
+table files inside it. The server exposes ``report_dir`` under :data:`REPORTS_URL` (see
+:func:`hrieval.server.app.serve`).
 
 Campaigns also come from the result database when ``db_path`` exists, read through :mod:`hrieval.store`
 (read-only, :meth:`~hrieval.store.ResultStore.campaign_summaries`): name, kind, runs, solved runs, planner
