@@ -207,3 +207,30 @@ def test_campaigns_of_the_same_scene_are_pooled(tmp_path):
     # a campaign alone is its own scene
     (only,) = recommend(db, objective="time", resamples=300, campaign="first").scenes
     assert {s.config for s in only.standings} == {"TwinA", "Flaky"}
+
+
+def test_bootstrap_first_share_matches_a_plain_stratified_bootstrap(tmp_path):
+    """The vectorised bootstrap against a loop that resamples each config's runs within each query."""
+    db = make_db(tmp_path / "twins.db", configs=("TwinA", "TwinB"))
+    rec = recommend(db, objective="time", resamples=4000, seed=3)
+    rng = np.random.default_rng(0)
+    with open_store(db, readonly=True) as store:
+        table = store.metric_table(store.campaign().id)
+    time = table.column("time")
+    for scene in rec.scenes:
+        means = {}
+        for cfg in ("TwinA", "TwinB"):
+            total = np.zeros(4000)
+            for q in ("M1", "M2"):
+                rows = [
+                    i
+                    for i in range(len(table))
+                    if (table.experiment[i], table.query[i], table.planner[i]) == (scene.experiment, q, cfg)
+                ]
+                x = time[rows]
+                total += x[rng.integers(0, x.size, size=(4000, x.size))].sum(axis=1)
+            means[cfg] = total / 50
+        expected = float(np.mean(means["TwinA"] < means["TwinB"]))  # lower time is better
+        assert 0.03 < expected < 0.97  # the twins overlap: a real resampling from none (0 or 1) is told apart
+        assert _standing(scene, "TwinA").first == pytest.approx(expected, abs=0.03)  # >= 5 standard errors
+        assert _standing(scene, "TwinA").rank_low == 1 and _standing(scene, "TwinA").rank_high == 2
