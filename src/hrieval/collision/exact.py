@@ -25,8 +25,8 @@ from hrieval.scene.world import World
 def _coal():
     try:
         import coal
-    except ImportError as exc:  # pragma: no cover - exercised only without the extra
-        raise MissingDependencyError("the exact checker needs coal: pip install coal") from exc
+    except ImportError as exc:  # pragma: no cover - coal is a core dependency, imported when first needed
+        raise MissingDependencyError("the exact checker needs coal, a dependency of hrieval: pip install coal") from exc
     return coal
 
 

@@ -44,9 +44,9 @@ def _toppra():
         import toppra
         import toppra.algorithm
         import toppra.constraint
-    except ImportError as exc:  # pragma: no cover - toppra is a declared dependency of the live extra
+    except ImportError as exc:  # pragma: no cover - toppra is a core dependency, imported when first needed
         raise MissingDependencyError(
-            "time-parameterising trajectories needs PyPI toppra: pip install 'hrieval[live]' (or pip install toppra)"
+            "time-parameterising trajectories needs PyPI toppra, a dependency of hrieval: pip install toppra"
         ) from exc
     toppra.setup_logging("WARNING")
     return toppra

@@ -6,7 +6,7 @@ Modules follow the data flow: ``camera`` (Azure Kinect modes, intrinsics, pose),
 ``depthmap`` and ``pointcloud`` (the two inputs), ``selffilter``, ``occupancy``, ``distance``,
 ``workspace``, ``timing``, ``pipeline`` (ties them together), ``sense`` (the ``hrieval sense`` run),
 ``bag`` (ROS bags through rosbags), ``figure`` (the stage-time figure). ``kernels`` holds the compiled
-loops and is the only module importing numba.
+loops and is the only module of this package importing numba.
 
 Names are imported lazily so ``import hrieval.perception`` stays cheap.
 """

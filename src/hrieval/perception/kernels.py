@@ -1,4 +1,6 @@
-"""Compiled loops of the perception stage (numba, single-threaded): the only module that imports numba.
+"""Compiled loops of the perception stage (numba, single-threaded); the only perception module that imports numba
+(a core dependency, also compiled in :mod:`hrieval.collision.kernel`, ``collision.clearance_bounds`` and
+``live.scene``).
 
 Every kernel works on flat C-order grids: cell (i, j, k) of a grid of shape (nx, ny, nz) with its centre at
 ``origin + (i, j, k) * h`` is element ``(i * ny + j) * nz + k``; a point ``p`` belongs to the cell
@@ -13,17 +15,8 @@ from __future__ import annotations
 
 import math
 
+import numba as nb
 import numpy as np
-
-try:
-    import numba as nb
-except ImportError as exc:  # pragma: no cover - exercised only without the extra
-    from hrieval.errors import MissingDependencyError
-
-    raise MissingDependencyError(
-        "the perception stage needs numba for its compiled kernels: pip install 'hrieval[perception]' "
-        "(or pip install numba)"
-    ) from exc
 
 _jit = nb.njit(cache=True, nogil=True)
 

@@ -1,8 +1,10 @@
-"""The OMPL backend: the only module that imports ``ompl``.
+"""The OMPL backend. ``ompl`` is imported only inside :mod:`hrieval.planning`: here, in the planners written
+on its ``Planner`` API (``roadmap``, ``prm``, ``spars``, ``aorrtc``) and in ``query_states``.
 
-One :class:`PlanningContext` per (robot, world): a 6-D ``RealVectorStateSpace`` bounded by the joint limits,
-a state validity checker and a *batched* motion validator on the :class:`CollisionChecker`, and the
-planners of :mod:`hrieval.planning.configs` (SPARS from :mod:`hrieval.planning.spars`).
+One :class:`PlanningContext` per (robot, world): a ``RealVectorStateSpace`` of the robot's active joints
+bounded by their limits, a state validity checker and a *batched* motion validator on the
+:class:`CollisionChecker`, and the planners of :mod:`hrieval.planning.configs` (SPARS, PRM, PRMstar and
+AORRTC from :mod:`hrieval.planning.spars`, ``prm`` and ``aorrtc``).
 
 A plan follows MoveIt's OMPL pipeline, each stage timed on its own (T = ppt + it + st + pt, paper Eq. 1):
 

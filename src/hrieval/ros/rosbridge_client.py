@@ -115,7 +115,7 @@ class RosbridgeNode:
         try:
             import roslibpy
         except ImportError as exc:
-            raise MissingDependencyError("--rosbridge needs roslibpy: pip install roslibpy") from exc
+            raise MissingDependencyError("--rosbridge needs roslibpy: pip install 'hrieval[rosbridge]'") from exc
         from hrieval.live.bridge import GoalPlanner
         from hrieval.live.clock import WallClock
         from hrieval.live.loop import LiveLoop, LoopConfig
