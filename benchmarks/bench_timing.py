@@ -1,6 +1,6 @@
 """Wall-clock figures that used to be pass/fail assertions in tests/ (medians and ratios, never asserted):
 
-1. ``evaluate_path`` on one 100 x 6 path (SPEC §3: the paper needs 2.11 ms per plan for its metrics);
+1. ``evaluate_path`` on one 100 x 6 path (the paper reports 2.11 ms per plan for its metrics);
 2. roadmap reuse: PRM and SPARS on E2, M1 with a fresh roadmap, then M2 reusing it (ppt ratio);
 3. the plan pipeline on E2 with RRTConnect: median ppt and st per manoeuvre and the motion states checked
    (the figure issue 10 asks to compare before and after the certified-motion change).

@@ -100,7 +100,7 @@ def test_matches_ompl_with_duplicated_waypoints(ompl_path_factory):
     assert path_length(q) == pytest.approx(2.0 + math.sqrt(5.0), abs=1e-12)
 
 
-# --- validation vectors of notes/metric-formulas.md §4.2 -------------------------------------------------
+# --- validation vectors of docs/metrics.md §3 ------------------------------------------------------------
 
 # path, len_L2, len_L1, OMPL smooth_L2, MoveIt smooth_L2, MoveIt smooth_L1, OMPL smooth_L1
 VECTORS = [
@@ -122,7 +122,7 @@ def test_validation_vectors(points, len_l2, len_l1, ompl_l2, moveit_l2, moveit_l
     assert smoothness(q, variant="moveit", distance="l2") == pytest.approx(moveit_l2, abs=tol)
     assert smoothness(q, variant="moveit", distance="l1") == pytest.approx(moveit_l1, abs=tol)
     assert smoothness(q, variant="ompl", distance="l1") == pytest.approx(ompl_l1, abs=tol)
-    assert smoothness(q) == smoothness(q, variant="moveit", distance="l2")  # the SPEC default
+    assert smoothness(q) == smoothness(q, variant="moveit", distance="l2")  # the default (docs/metrics.md §1)
 
 
 def test_validation_vectors_closed_forms():
@@ -278,7 +278,7 @@ def test_tcp_length_in_metres():
     assert tcp_length(tcp[:1]) == 0.0
 
 
-# --- properties (STYLE.md §9) ----------------------------------------------------------------------------
+# --- properties (docs/conventions.md, "Code conventions") ------------------------------------------------
 
 coords = st.floats(min_value=-4.0, max_value=4.0, allow_nan=False, allow_infinity=False)
 
@@ -355,7 +355,7 @@ def test_inserting_collinear_waypoints_keeps_the_moveit_l2_sum_not_its_mean(q, e
 
 
 def test_inserting_a_midpoint_changes_ompl_smoothness_and_l1_angles():
-    """Counter-examples to STYLE.md §9's "inserting collinear waypoints changes neither … smoothness"."""
+    """Counter-examples to the invariant one might expect, "inserting collinear waypoints changes no smoothness"."""
     corner = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
     dense = _insert_midpoints(corner, 2)  # (0,0),(1,0),(1,0.5),(1,1)
     # OMPL: the turn (π/2) is divided by a + b = 2, then by a + b = 1.5

@@ -42,7 +42,7 @@ def test_new_database_has_the_schema_version_in_the_file(tmp_path):
 
 
 def test_schema_matches_the_golden_file(tmp_path):
-    """A schema change must come with a migration and a new golden file (STYLE §10)."""
+    """A schema change must come with a migration and a new golden file (docs/conventions.md, "Code conventions")."""
     db = tmp_path / "r.db"
     open_store(db).close()
     assert _ddl(db) == GOLDEN.read_text(), "schema changed: add a migration, bump SCHEMA_VERSION, update the golden"

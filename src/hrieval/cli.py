@@ -58,7 +58,7 @@ def _time(name: str) -> Callable[[Any], float | None]:
     return lambda rec: float(getattr(rec.result.times, name)) * 1e3
 
 
-#: Unit of the smoothness per formula (SPEC §2): MoveIt's is a mean squared turn angle, OMPL's a squared
+#: Unit of the smoothness per formula (docs/metrics.md §1): MoveIt's is a mean squared turn angle, OMPL's a squared
 #: turn per joint-space path length.
 SMOOTHNESS_UNITS = {"moveit": "rad^2", "ompl": "1/rad^2"}
 

@@ -42,10 +42,10 @@ class ServerError(HrievalError):
 
 
 class MissingDependencyError(HrievalError):
-    """An optional dependency is needed for this feature; the message names the extra to install."""
+    """An optional dependency is needed for this feature; the message names the extra (or package) to install."""
 
 
 def unknown_name(kind: str, name: str, valid: Iterable[str]) -> str:
-    """Message for an unknown name, listing the accepted ones (STYLE.md §6)."""
+    """Message for an unknown name, listing the accepted ones (docs/conventions.md, "Code conventions")."""
     choices = ", ".join(sorted(valid))
     return f"unknown {kind} {name!r}; valid {kind}s: {choices}"

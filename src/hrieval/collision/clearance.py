@@ -1,6 +1,6 @@
 """Exact clearance of a path on the real meshes (coal), to the person and to the static scene, per plan.
 
-What a plan's clearance metrics need (SPEC §2): for every final waypoint, the exact distance from the moving
+What a plan's clearance metrics need (docs/metrics.md §1): for every final waypoint, the exact distance from the moving
 robot links (their collision meshes) and the attached phone to the person's shapes and, separately, to the
 static scene (the table and any other shape that is not the person); and the minimum of both over the path's
 segments as well, not just at its waypoints.
@@ -25,7 +25,7 @@ distance outside the box). Mesh-vs-mesh costs 10–50 µs. Each state is then re
 Segments: each segment between consecutive waypoints is sampled at the motion-check resolution
 (``resolution_rad``, joint-space L2; the states at fractions i/m of the segment, m = ceil(|Δq| / resolution)),
 and a sample is resolved exactly only if its sphere bound is below the current path minimum of its category
-— elsewhere it cannot lower the minimum. Means are over the waypoints (SPEC §2), minima over waypoints and
+— elsewhere it cannot lower the minimum. Means are over the waypoints (docs/metrics.md §1), minima over waypoints and
 samples.
 
 The result equals coal's mesh distance for every pair (the tests compare with a plain coal computation to

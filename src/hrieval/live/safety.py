@@ -1,4 +1,4 @@
-"""Person–robot separation along an executed trajectory, and the per-plan safety figures (SPEC §4).
+"""Person–robot separation along an executed trajectory, and the per-plan safety figures (docs/metrics.md §5).
 
 Two separations per executed control sample:
 

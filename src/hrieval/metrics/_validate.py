@@ -1,9 +1,9 @@
 """Boundary checks shared by the metrics modules: shapes, dtypes and finiteness of input arrays.
 
 Every check returns a contiguous float64 (or bool) view of its input and raises :class:`HrievalError` with a
-message stating the shape received and the shape expected (STYLE.md §6). The checks are written for speed —
-they are called once per plan in the live loop — so they avoid ``np.linalg`` and build no temporaries
-beyond one ``isfinite`` pass.
+message stating the shape received and the shape expected (docs/conventions.md, "Code conventions"). The
+checks are written for speed — they are called once per plan in the live loop — so they avoid ``np.linalg``
+and build no temporaries beyond one ``isfinite`` pass.
 """
 
 from __future__ import annotations

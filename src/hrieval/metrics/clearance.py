@@ -1,4 +1,4 @@
-"""A plan's three clearances, each labelled (SPEC §2): exact to everything, exact to the person and to the
+"""A plan's three clearances, each labelled (docs/metrics.md §1): exact to everything, exact to the person and to the
 static scene alone, and the conservative bound the planner's sphere model used.
 
 The caller supplies per-waypoint distances (metres; ≤ 0 is contact) and the minima over the segment samples

@@ -1,7 +1,7 @@
-"""Per-plan path metrics: joint-space length, smoothness, clearance, Cartesian ``tool0`` length (SPEC §2).
+"""Per-plan path metrics: joint-space length, smoothness, clearance, Cartesian ``tool0`` length (docs/metrics.md).
 
 The formulas are those of MoveIt's ``BenchmarkExecutor`` and OMPL's ``PathGeometric`` (see
-``notes/metric-formulas.md``); the paper (Hernández et al. 2024, §3.4) reports them under
+docs/metrics.md §2); the paper (Hernández et al. 2024, §3.4) reports them under
 the names length, smoothness and clearance.
 
 Shapes: a path ``q`` is an (N, dof) float64 array of N waypoints in radians; a ``tool0`` path is (N, 3)
@@ -115,7 +115,7 @@ def pairwise_distance(q_a: ArrayLike, q_b: ArrayLike, *, distance: Distance = "l
 
 
 def path_length(q: ArrayLike, *, distance: Distance = "l2") -> float:
-    """Joint-space length ``L = Σ_{k=1}^{N-1} d(q_{k-1}, q_k)`` (SPEC §2; paper §3.4).
+    """Joint-space length ``L = Σ_{k=1}^{N-1} d(q_{k-1}, q_k)`` (docs/metrics.md §1; paper §3.4).
 
     Args:
         q: (N, dof) float64 waypoints, radians. N = 0 or 1 gives 0.
@@ -130,11 +130,11 @@ def path_length(q: ArrayLike, *, distance: Distance = "l2") -> float:
 
 
 def smoothness(q: ArrayLike, *, variant: SmoothnessVariant = "moveit", distance: Distance = "l2") -> float:
-    """Path smoothness from the turning angle at every interior waypoint (SPEC §2; paper Eq. 3, corrected).
+    """Path smoothness from the turning angle at every interior waypoint (docs/metrics.md §1; paper Eq. 3, corrected).
 
     For k = 2..N-1, with ``a = d(q_{k-2}, q_{k-1})``, ``b = d(q_{k-1}, q_k)``, ``c = d(q_{k-2}, q_k)``, the
     law of cosines gives ``cos θ_k = (a² + b² − c²) / (2ab)`` (the paper prints the denominator without
-    the ``2ab``; SPEC §2 fixes it). θ_k is the angle at q_{k-1}; π − θ_k is the turn. A term counts only
+    the ``2ab``; docs/metrics.md §1). θ_k is the angle at q_{k-1}; π − θ_k is the turn. A term counts only
     when −1 < cos θ_k < 1 (a straight continuation has cos θ = −1 and adds nothing).
 
     - ``"moveit"`` (MoveIt ``BenchmarkExecutor``, the paper's code):
@@ -171,7 +171,7 @@ def smoothness(q: ArrayLike, *, variant: SmoothnessVariant = "moveit", distance:
 
 
 def tcp_length(tcp_xyz: ArrayLike) -> float:
-    """Cartesian length of a ``tool0`` path, ``Σ_k ‖p_k − p_{k-1}‖₂``, in metres (SPEC §2).
+    """Cartesian length of a ``tool0`` path, ``Σ_k ‖p_k − p_{k-1}‖₂``, in metres (docs/metrics.md §1).
 
     This is what the paper reports in cm in §5.1 — a joint-space length has no such unit.
 
@@ -183,7 +183,7 @@ def tcp_length(tcp_xyz: ArrayLike) -> float:
 
 @dataclass(frozen=True, slots=True)
 class PathMetrics:
-    """The per-path figures of SPEC §2 and MoveIt's ``path_*`` properties, for one path."""
+    """The per-path figures of docs/metrics.md §1 and MoveIt's ``path_*`` properties, for one path."""
 
     length: float
     """Joint-space length Σ d(q_{k-1}, q_k) in the metric named by ``distance`` (rad)."""

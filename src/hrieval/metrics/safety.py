@@ -1,4 +1,4 @@
-"""Human–robot safety figures: ISO/TS 15066 speed-and-separation monitoring (SSM) margin (SPEC §4).
+"""Human–robot safety figures: ISO/TS 15066 speed-and-separation monitoring (SSM) margin (docs/metrics.md §5).
 
 ISO/TS 15066:2016 §5.5.4 gives the protective separation distance at time t0,
 
@@ -152,7 +152,7 @@ def time_below(separation_m: ArrayLike, protective_m: ArrayLike | float, dt_s: A
 
 @dataclass(frozen=True, slots=True)
 class SafetyFigures:
-    """Safety figures of one executed path (SPEC §4)."""
+    """Safety figures of one executed path (docs/metrics.md §5)."""
 
     min_separation_m: float
     """Smallest person–robot distance over the samples, metres."""

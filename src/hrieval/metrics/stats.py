@@ -1,4 +1,4 @@
-"""Summary statistics and planner comparisons that hold up in a results table (SPEC §4).
+"""Summary statistics and planner comparisons that hold up in a results table (docs/metrics.md §4).
 
 - :func:`summarize`: n, mean, std, median, 95 % t-interval of the mean, quartiles, range.
 - :func:`success_rate`: a proportion with its Wilson score interval (sound at 0 % and 100 %, unlike the

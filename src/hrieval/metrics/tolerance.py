@@ -1,4 +1,4 @@
-"""Numerical tolerances: a metric value below its tolerance is 0 (SPEC §2).
+"""Numerical tolerances: a metric value below its tolerance is 0 (docs/metrics.md, "Tolerance").
 
 A straight path's smoothness comes out as 1e-16..4e-16 from the law of cosines in floating point; it is a
 0 that rounding did not reach, and dividing such values by each other (Table 1's percentage columns) gives

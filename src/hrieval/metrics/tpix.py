@@ -1,4 +1,4 @@
-"""TPIx, the paper's planner performance index (Hernández et al. 2024, §3.4, Eq. 5; SPEC §2).
+"""TPIx, the paper's planner performance index (Hernández et al. 2024, §3.4, Eq. 5; docs/metrics.md §1).
 
 For the planners compared on one experiment, each metric m's per-planner mean is turned into a
 "percentage value" V_m ∈ [0, 1], and
@@ -18,7 +18,7 @@ Table 1 of the paper cannot be recomputed from itself: its percentage columns (t
 clearance / smoothness) are KPIECE 1.00/1.00/1.00/1.00, PRM 0.04/0.09/0.84/0.00, RRT 0.10/0.12/0.87/0.09,
 SPARS 0.17/0.16/0.86/0.24, which by Eq. 5 give PRM 0.9275, RRT 0.89, SPARS 0.8225, KPIECE 0.25, while the
 printed TPIx column reads 0.94 / 0.91 / 0.86 / 0.40. We implement Eq. 5 as printed and do not fudge it to
-the printed column (SPEC §2).
+the printed column.
 
 :func:`tpix_with_separation` is our extension, not the paper's: it adds the minimum person–robot
 separation (higher is better) as a fifth metric.

@@ -2,7 +2,8 @@
 
 One log per (experiment, query) — OMPL's and MoveIt's notion of an experiment is one motion planning
 problem — named ``<campaign>_<experiment>_<query>.log``. The format follows OMPL's grammar
-(``doc/markdown/benchmark.md``) and what its parser really does (``shared/notes/ompl-log-format.md``):
+(``doc/markdown/benchmark.md``) and what its parser, ``ompl/_benchmark_statistics.py``, really does (read and
+run on test logs; docs/campaigns.md, "Exports"):
 
 - booleans are written ``0`` / ``1`` (``true`` would be stored as text and averaged as 0);
 - an undefined value (the length of a run without a path) is an empty field, which the parser stores as
