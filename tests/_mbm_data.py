@@ -24,7 +24,7 @@ SCENARIOS = ("table_pick", "table_under_pick", "box", "bookshelf_small", "booksh
 def robot_dir(robot: str) -> Path:
     d = MBM / robot
     if not (d / f"{robot}.urdf").is_file():
-        pytest.skip(f"MotionBenchMaker data not found at {d} (see the issue: ../shared/data/mbm)")
+        pytest.skip(f"MotionBenchMaker data not found at {d} (VAMP's resources/{robot}; docs/robots.md)")
     return d
 
 
