@@ -95,10 +95,10 @@ class LoopConfig:
     clear_timeout_s: float = 3.0
     """How long a move waits for its start state to be clear of the person before planning anyway."""
     retry_after_s: float = 0.5
+    """After a failed plan, the next attempt waits this long (scene time)."""
     max_target_failures: int = 3
     """A mode-2 target whose plans failed this many times in a row is given up: the task goes on to the
     next target (recorded in the plans' outcomes; an unreachable lateral target must not stall the loop)."""
-    """After a failed plan, the next attempt waits this long (scene time)."""
     max_scene_time_s: float = 0.0
     """Stop the run after this much scene time (0: 30 s per iteration)."""
     velocity_scale: float = 1.0
