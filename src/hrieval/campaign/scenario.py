@@ -142,7 +142,7 @@ class Scenario:
     runs: int = 50
     """Runs per (experiment, query, planner)."""
     seed: int = 0
-    """Campaign seed; each run's seed is derived from it (see :func:`hrieval.campaign.seeds.run_seed`)."""
+    """Campaign seed; each run's seed is derived from it (see :func:`hrieval.campaign.jobs.run_seed`)."""
     resolution: float = 0.015
     """Distance grid cell, metres."""
     pipeline: PipelineConfig = PipelineConfig()
