@@ -86,12 +86,11 @@ from typing import Literal
 
 import numpy as np
 from ompl import base as ob
-from ompl import geometric as og
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from hrieval.errors import PlanningError
-from hrieval.planning.roadmap import RoadmapPlanner
+from hrieval.planning.roadmap import RoadmapPlanner, k_nearest
 
 Termination = Literal["none", "solved", "ptc", "max_iterations"]
 ValidFn = Callable[[np.ndarray], np.ndarray]
@@ -110,8 +109,6 @@ SAMPLE_BATCH = 64
 MAX_GOAL_SAMPLES = 100
 """Goal states taken from a sampleable goal region that is not a GoalState/GoalStates."""
 
-_PTC_CHECK_EVERY = 8
-"""Invalid samples between two termination checks in per-state (``si.isValid``) sampling."""
 _RECHECK_GROWTH = 16
 """When optimising, recompute the best path once the roadmap has grown by 1/_RECHECK_GROWTH."""
 
@@ -231,7 +228,6 @@ class PRM(RoadmapPlanner):
             k = int(max_nearest_neighbors)
             if k < 1:
                 raise PlanningError(f"PRM max_nearest_neighbors must be an integer >= 1, got {max_nearest_neighbors!r}")
-        self._si = si
         self._k = k
         self._stop_on_first = bool(stop_on_first_solution)
         self._expansion = bool(expansion)
@@ -241,7 +237,6 @@ class PRM(RoadmapPlanner):
         sample_seq, expand_seq = np.random.SeedSequence(seed).spawn(2)
         self._rng = np.random.default_rng(sample_seq)
         self._rng_expand = np.random.default_rng(expand_seq)
-        self._ready = False
         self._reset_roadmap()
         self._reset_query()
 
@@ -291,11 +286,7 @@ class PRM(RoadmapPlanner):
             motion_checks=self._motion_checks,
             last_k=self._last_k,
             best_cost=self._best[0] if self._best is not None else math.inf,
-            construction_time_s=self._t_construct,
-            query_time_s=self._t_query,
-            last_construction_time_s=self._last_construct,
-            last_query_time_s=self._last_query,
-            last_termination=self._last_termination,
+            **self._time_stats(),
         )
 
     def roadmap_states(self) -> np.ndarray:
@@ -336,15 +327,10 @@ class PRM(RoadmapPlanner):
         return self._query_nodes(states)
 
     # ---------------------------------------------------------------------------------------------- setup
-    def _ensure_setup(self) -> None:
-        if self._ready:
-            return
-        si = self._si
-        extent = self._setup_space()
-        self._resolution = float(si.getStateValidityCheckingResolution()) * extent
+    def _setup_roadmap(self, extent: float) -> None:
+        self._resolution = float(self._si.getStateValidityCheckingResolution()) * extent
         if self._X.shape[1] != self._dof:
             self._X = np.empty((64, self._dof))
-        self._ready = True
 
     def _reset_roadmap(self) -> None:
         dof = getattr(self, "_dof", 1)
@@ -369,27 +355,19 @@ class PRM(RoadmapPlanner):
         self._query_node: dict[tuple[float, ...], int] = {}
         self._sample_buf = np.empty((0, dof))
         self._sample_pos = 0
-        self._t_construct = 0.0
-        self._t_query = 0.0
-        self._last_construct = 0.0
-        self._last_query = 0.0
-        self._last_termination: Termination = "none"
+        self._reset_times()
 
     def _reset_query(self) -> None:
-        self._starts: list[int] = []
-        self._goals: list[int] = []
-        self._best: tuple[float, list[int]] | None = None
+        super()._reset_query()
         self._best_nodes = -1
         self._next_check = 0
-        self._objective = None
-        self._check_time = 0.0
 
     # ---------------------------------------------------------------------------------------------- query
     def _query_nodes(self, states: list[ob.State]) -> list[int]:
         out: list[int] = []
         si = self._si
         for st in states:
-            x = np.array([st[i] for i in range(self._dof)], dtype=np.float64)
+            x = self._values(st)
             key = tuple(x.tolist())
             v = self._query_node.get(key)
             if v is None:
@@ -419,10 +397,7 @@ class PRM(RoadmapPlanner):
         self._next_check = self._n + max(1, self._n // _RECHECK_GROWTH)
         if self._objective is None:
             return not self._star  # OMPL's PRM::setup: PRM's default objective is met by any path
-        path = og.PathGeometric(self._si)
-        for v in self._best[1]:
-            path.append(self._state_of(v))
-        return bool(self._objective.isSatisfied(path.cost(self._objective)))
+        return self._objective_met()
 
     def _update_best(self) -> None:
         """Shortest roadmap path from any start to any goal (one multi-source Dijkstra)."""
@@ -446,8 +421,7 @@ class PRM(RoadmapPlanner):
         if self._states:
             return self._states[v]
         st = self._si.allocState()
-        for i, value in enumerate(self._X[v].tolist()):
-            st[i] = value
+        self._set_values(st, self._X[v])
         return st
 
     # --------------------------------------------------------------------------------------- construction
@@ -557,14 +531,12 @@ class PRM(RoadmapPlanner):
             if valid_fn is not None or self._is_valid(x):
                 return x.copy()
             tries += 1
-            if tries % _PTC_CHECK_EVERY == 0 and ptc():
+            if tries % self._ptc_check_every == 0 and ptc():
                 return None
 
     def _is_valid(self, x: np.ndarray) -> bool:
-        work = self._scratch
-        for i, value in enumerate(x.tolist()):
-            work[i] = value
-        return bool(self._si.isValid(work))
+        self._set_values(self._scratch, x)
+        return bool(self._si.isValid(self._scratch))
 
     def _check_motion(self, a: int, b: int) -> bool:
         """Motion from node a to node b."""
@@ -578,11 +550,9 @@ class PRM(RoadmapPlanner):
         self._motion_checks += 1
         if self._motion_fn is not None:
             return bool(self._motion_fn(a, b))
-        sa, sb = self._work, self._scratch
-        for i, (va, vb) in enumerate(zip(a.tolist(), b.tolist(), strict=True)):
-            sa[i] = va
-            sb[i] = vb
-        return bool(self._si.checkMotion(sa, sb))
+        self._set_values(self._work, a)
+        self._set_values(self._scratch, b)
+        return bool(self._si.checkMotion(self._work, self._scratch))
 
     def _bounce_step(self, a: np.ndarray, target: np.ndarray) -> np.ndarray | None:
         """Where a straight motion a -> target ends: target if it is valid, else the last valid state along it
@@ -624,8 +594,7 @@ class PRM(RoadmapPlanner):
         self._components += 1
         if self._motion_fn is None:
             st = self._si.allocState()
-            for i, value in enumerate(x.tolist()):
-                st[i] = value
+            self._set_values(st, x)
             self._states.append(st)
         return n
 
@@ -639,9 +608,7 @@ class PRM(RoadmapPlanner):
         self._eb[e] = b
         self._ew[e] = float(np.linalg.norm(self._X[a] - self._X[b])) if w is None else w
         self._ne = e + 1
-        ra, rb = self._find(a), self._find(b)
-        if ra != rb:
-            self._uf[ra] = rb
+        if self._union(a, b):
             self._components -= 1
 
     def _add_milestone(self, x: np.ndarray) -> int:
@@ -652,12 +619,8 @@ class PRM(RoadmapPlanner):
         self._last_k = k
         if not k:
             return m
-        diff = self._X[:m] - self._X[m]
-        d2 = np.einsum("ij,ij->i", diff, diff)
-        idx = np.argpartition(d2, k - 1)[:k] if k < m else np.arange(m)
-        idx = idx[np.argsort(d2[idx], kind="stable")]
         att, succ = self._att, self._succ
-        for j, dj in zip(idx.tolist(), np.sqrt(d2[idx]).tolist(), strict=True):
+        for j, dj in zip(*k_nearest(self._X[:m], self._X[m], k), strict=True):
             att[m] += 1
             att[j] += 1
             self._attempts_total += 1
@@ -666,13 +629,6 @@ class PRM(RoadmapPlanner):
                 succ[j] += 1
                 self._add_edge(j, m, dj)
         return m
-
-    def _find(self, v: int) -> int:
-        uf = self._uf
-        while uf[v] != v:
-            uf[v] = uf[uf[v]]
-            v = uf[v]
-        return v
 
 
 class PRMstar(PRM):

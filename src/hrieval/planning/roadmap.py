@@ -4,9 +4,15 @@
 the roadmap or only the query, growing the roadmap without a query, and ``solve`` — turn the problem's start
 and goal states into roadmap vertices, check for a solution, grow until one is found or ``ptc``, add the
 path, and account the time to construction or query. A subclass supplies the roadmap itself through the
-hooks below (``_reset_roadmap``, ``_reset_query``, ``_construct``, ``_check_solution``, ``_query_vertices``,
-``_path_state``, ``stats``) and may refine the search through ``_begin_search``, ``_before_growing``,
-``_finish_search``, ``_unsolved_status`` and ``_before_construct``.
+hooks below (``_setup_roadmap``, ``_reset_roadmap``, ``_construct``, ``_check_solution``, ``_query_vertices``,
+``_path_state``, ``stats``), extends ``_reset_query`` with its own query state, and may refine the search
+through ``_begin_search``, ``_before_growing``, ``_finish_search``, ``_unsolved_status`` and
+``_before_construct``.
+
+The base also holds the pieces both roadmaps are built from: the space read once (``_ensure_setup``), the
+time accounting (``_reset_times``), state <-> array conversion (``_values``, ``_set_values``), the union-find
+of the connected components over ``self._uf`` (``_find``, ``_union``), :func:`k_nearest`, and the best
+path as an OMPL path (``_best_path``, ``_objective_met``).
 """
 
 from __future__ import annotations
@@ -22,6 +28,17 @@ from hrieval.errors import PlanningError
 from hrieval.planning.query_states import query_states
 
 
+def k_nearest(X: np.ndarray, x: np.ndarray, k: int) -> tuple[list[int], list[float]]:
+    """The indices of the ``k`` rows of ``X`` (N, dof) nearest to ``x`` (dof,) in L2, nearest first, and their
+    distances; all N rows when ``k >= N``. Ties keep ``np.argpartition``'s order (index order when k >= N):
+    deterministic, so the same seed builds the same roadmap."""
+    diff = X - x
+    d2 = np.einsum("ij,ij->i", diff, diff)
+    idx = np.argpartition(d2, k - 1)[:k] if k < len(d2) else np.arange(len(d2))
+    idx = idx[np.argsort(d2[idx], kind="stable")]
+    return idx.tolist(), np.sqrt(d2[idx]).tolist()
+
+
 class RoadmapPlanner(ob.Planner):
     """Base of the Python roadmap planners; see the module docstring for the hooks a subclass provides."""
 
@@ -29,6 +46,13 @@ class RoadmapPlanner(ob.Planner):
     """The planner's name in error messages (and OMPL's default name)."""
     _goal_samples = 100
     """Samples drawn from a sampleable goal region."""
+    _ptc_check_every = 8
+    """Invalid samples drawn between two termination checks while looking for a valid one."""
+
+    def __init__(self, si: ob.SpaceInformation, name: str) -> None:
+        super().__init__(si, name)
+        self._si = si
+        self._ready = False
 
     # ------------------------------------------------------------------------------------ OMPL interface
     def clear(self) -> None:
@@ -87,10 +111,7 @@ class RoadmapPlanner(ob.Planner):
             self._last_construct = time.perf_counter() - t1 - self._check_time
         self._finish_search()
         if self._best is not None:
-            path = og.PathGeometric(self._si)
-            for v in self._best[1]:
-                path.append(self._path_state(v))
-            pdef.addSolutionPath(path, False, -1.0, self.getName())
+            pdef.addSolutionPath(self._best_path(), False, -1.0, self.getName())
             result = ob.PlannerStatus.EXACT_SOLUTION
         else:
             result = self._unsolved_status()
@@ -117,7 +138,43 @@ class RoadmapPlanner(ob.Planner):
     def _before_construct(self) -> None:
         """Before growing the roadmap without a query."""
 
+    def _reset_query(self) -> None:
+        """Forget the query: its start and goal vertices, the best path and the objective (extend it)."""
+        self._starts: list[int] = []
+        self._goals: list[int] = []
+        self._best: tuple[float, list[int]] | None = None
+        self._objective = None
+        self._check_time = 0.0
+
+    def _reset_times(self) -> None:
+        """Zero the construction and query times and the last termination (part of ``_reset_roadmap``)."""
+        self._t_construct = 0.0
+        self._t_query = 0.0
+        self._last_construct = 0.0
+        self._last_query = 0.0
+        self._last_termination = "none"
+
+    def _time_stats(self) -> dict[str, float | str]:
+        """The time and termination fields of ``stats()`` (the same names in every roadmap planner's stats)."""
+        return {
+            "construction_time_s": self._t_construct,
+            "query_time_s": self._t_query,
+            "last_construction_time_s": self._last_construct,
+            "last_query_time_s": self._last_query,
+            "last_termination": self._last_termination,
+        }
+
     # ---------------------------------------------------------------------------------------------- setup
+    def _ensure_setup(self) -> None:
+        """Read the space on first use (the SpaceInformation is set up by then), then ``_setup_roadmap``."""
+        if self._ready:
+            return
+        self._setup_roadmap(self._setup_space())
+        self._ready = True
+
+    def _setup_roadmap(self, extent: float) -> None:
+        """Size the roadmap to the space (``self._dof``; ``extent``: the space's maximum extent)."""
+
     def _setup_space(self) -> float:
         """Read the state space once (dof, bounds, OMPL's k* constant, two work states); returns its extent."""
         si = self._si
@@ -138,6 +195,44 @@ class RoadmapPlanner(ob.Planner):
         self._work = si.allocState()
         self._scratch = si.allocState()
         return extent
+
+    # ------------------------------------------------------------------------------------ shared pieces
+    def _values(self, st: ob.State) -> np.ndarray:
+        """(dof,) float64 values of an OMPL state."""
+        return np.array([st[i] for i in range(self._dof)], dtype=np.float64)
+
+    @staticmethod
+    def _set_values(st: ob.State, x: np.ndarray) -> None:
+        """Write (dof,) values into an OMPL state."""
+        for i, value in enumerate(x.tolist()):
+            st[i] = value
+
+    def _find(self, v: int) -> int:
+        """Root of vertex ``v``'s component (union-find over ``self._uf``, path halving)."""
+        uf = self._uf
+        while uf[v] != v:
+            uf[v] = uf[uf[v]]
+            v = uf[v]
+        return v
+
+    def _union(self, a: int, b: int) -> bool:
+        """Join the components of ``a`` and ``b``; True if they were apart."""
+        ra, rb = self._find(a), self._find(b)
+        if ra == rb:
+            return False
+        self._uf[ra] = rb
+        return True
+
+    def _best_path(self) -> og.PathGeometric:
+        """The best roadmap path found (``self._best``) as an OMPL path."""
+        path = og.PathGeometric(self._si)
+        for v in self._best[1]:
+            path.append(self._path_state(v))
+        return path
+
+    def _objective_met(self) -> bool:
+        """The best path satisfies the query's optimization objective."""
+        return bool(self._objective.isSatisfied(self._best_path().cost(self._objective)))
 
     # ---------------------------------------------------------------------------------------------- query
     def _add_query_states(self, pdef: ob.ProblemDefinition) -> int | None:

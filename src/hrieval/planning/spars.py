@@ -94,19 +94,15 @@ from typing import Literal
 
 import numpy as np
 from ompl import base as ob
-from ompl import geometric as og
 
 from hrieval.errors import PlanningError
-from hrieval.planning.roadmap import RoadmapPlanner
+from hrieval.planning.roadmap import RoadmapPlanner, k_nearest
 
 SamplerKind = Literal["auto", "numpy", "ompl"]
 Termination = Literal["none", "solved", "ptc", "max_failures", "max_iterations"]
 
 _SAMPLE_BATCH = 256
 """Uniform samples drawn per call to the numpy Generator (amortises its call overhead)."""
-
-_PTC_CHECK_EVERY = 8
-"""Invalid samples drawn between two termination checks while looking for a valid one."""
 
 # Binding hazard: ProblemDefinition.getStartState(i) hands Python an *owning* wrapper of the problem's own
 # state, so the state is freed with the wrapper and the next read crashes (and keeping the wrapper alive
@@ -215,7 +211,6 @@ class SPARS(RoadmapPlanner):
         if sampler not in ("auto", "numpy", "ompl"):
             raise PlanningError(f"unknown SPARS sampler {sampler!r}; valid samplers: auto, numpy, ompl")
         resolved: Literal["numpy", "ompl"] = ("numpy" if seed is not None else "ompl") if sampler == "auto" else sampler
-        self._si = si
         self._t = float(stretch_factor)
         self._sparse_fraction = float(sparse_delta_fraction)
         self._dense_fraction = float(dense_delta_fraction)
@@ -224,7 +219,6 @@ class SPARS(RoadmapPlanner):
         self._sampler_kind = resolved
         self._stop_on_first = bool(stop_on_first_solution)
         self._rng = np.random.default_rng(seed)
-        self._ready = False
         self._reset_roadmap()
         self._reset_query()
 
@@ -309,11 +303,7 @@ class SPARS(RoadmapPlanner):
             additions_by_criterion=dict(self._added),
             iterations=self._iterations,
             consecutive_failures=self._failures,
-            construction_time_s=self._t_construct,
-            query_time_s=self._t_query,
-            last_construction_time_s=self._last_construct,
-            last_query_time_s=self._last_query,
-            last_termination=self._last_termination,
+            **self._time_stats(),
         )
 
     def sparse_states(self) -> np.ndarray:
@@ -366,20 +356,15 @@ class SPARS(RoadmapPlanner):
         return self._query_guards(states, GuardType.GOAL if goal else GuardType.START)
 
     # ---------------------------------------------------------------------------------------------- setup
-    def _ensure_setup(self) -> None:
-        if self._ready:
-            return
-        si = self._si
-        extent = self._setup_space()
+    def _setup_roadmap(self, extent: float) -> None:
         self._delta = self._sparse_fraction * extent
         self._ddelta = self._dense_fraction * extent
-        self._ompl_sampler = si.allocStateSampler() if self._sampler_kind == "ompl" else None
+        self._ompl_sampler = self._si.allocStateSampler() if self._sampler_kind == "ompl" else None
         self._sample_buf = np.empty((0, self._dof))
         self._sample_pos = 0
         if self._dX.shape[1] != self._dof:
             self._dX = np.empty((64, self._dof))
             self._sX = np.empty((64, self._dof))
-        self._ready = True
 
     def _reset_roadmap(self) -> None:
         dof = getattr(self, "_dof", 1)
@@ -403,28 +388,20 @@ class SPARS(RoadmapPlanner):
         self._failures = 0
         self._iterations = 0
         self._added = dict.fromkeys(("coverage", "connectivity", "interface", "quality"), 0)
-        self._t_construct = 0.0
-        self._t_query = 0.0
-        self._last_construct = 0.0
-        self._last_query = 0.0
-        self._last_termination: Termination = "none"
+        self._reset_times()
         self._sparse_version = 0
 
     def _reset_query(self) -> None:
+        super()._reset_query()
         self._query_guard: dict[tuple[int, tuple[float, ...]], int] = {}
-        self._starts: list[int] = []
-        self._goals: list[int] = []
-        self._best: tuple[float, list[int]] | None = None
         self._best_version = -1
-        self._objective = None
-        self._check_time = 0.0
 
     # ---------------------------------------------------------------------------------------------- query
     def _query_guards(self, states: list[ob.State], kind: GuardType) -> list[int]:
         out: list[int] = []
         si = self._si
         for st in states:
-            x = np.array([st[i] for i in range(self._dof)], dtype=np.float64)
+            x = self._values(st)
             key = (int(kind), tuple(x.tolist()))
             if key in self._query_guard:
                 out.append(self._query_guard[key])
@@ -459,10 +436,7 @@ class SPARS(RoadmapPlanner):
                 return True
             if self._objective is None:
                 return False
-            path = og.PathGeometric(self._si)
-            for v in self._best[1]:
-                path.append(self._s_states[v])
-            return bool(self._objective.isSatisfied(path.cost(self._objective)))
+            return self._objective_met()
         finally:
             self._check_time += time.perf_counter() - t0
 
@@ -523,20 +497,19 @@ class SPARS(RoadmapPlanner):
         while True:
             if self._ompl_sampler is not None:
                 self._ompl_sampler.sampleUniform(work)
-                x = np.array([work[i] for i in range(dof)], dtype=np.float64)
+                x = self._values(work)
             else:
                 if self._sample_pos >= len(self._sample_buf):
                     self._sample_buf = self._rng.uniform(self._low, self._high, size=(_SAMPLE_BATCH, dof))
                     self._sample_pos = 0
                 x = self._sample_buf[self._sample_pos]
                 self._sample_pos += 1
-                for i, value in enumerate(x.tolist()):
-                    work[i] = value
+                self._set_values(work, x)
             if si.isValid(work):
                 self._work = si.allocState()
                 return x.copy(), work
             tries += 1
-            if tries % _PTC_CHECK_EVERY == 0 and ptc():
+            if tries % self._ptc_check_every == 0 and ptc():
                 return None
 
     def _step(self, x: np.ndarray, st: ob.State) -> None:
@@ -576,11 +549,7 @@ class SPARS(RoadmapPlanner):
         if n:
             # OMPL counts its internal query vertex and the new milestone in n.
             k = min(n, math.ceil(self._k_const * math.log(n + 2)))
-            diff = self._dX[:n] - x
-            d2 = np.einsum("ij,ij->i", diff, diff)
-            idx = np.argpartition(d2, k - 1)[:k] if k < n else np.arange(n)
-            idx = idx[np.argsort(d2[idx], kind="stable")]
-            for j, dj in zip(idx.tolist(), np.sqrt(d2[idx]).tolist(), strict=True):
+            for j, dj in zip(*k_nearest(self._dX[:n], x, k), strict=True):
                 if check(st, self._d_states[j]):
                     adj[j] = dj
                     self._d_adj[j][n] = dj
@@ -681,17 +650,8 @@ class SPARS(RoadmapPlanner):
         self._s_adj[a][b] = w
         self._s_adj[b][a] = w
         self._s_edges += 1
-        ra, rb = self._find(a), self._find(b)
-        if ra != rb:
-            self._uf[ra] = rb
+        self._union(a, b)
         self._sparse_version += 1
-
-    def _find(self, v: int) -> int:
-        uf = self._uf
-        while uf[v] != v:
-            uf[v] = uf[uf[v]]
-            v = uf[v]
-        return v
 
     def _check_connectivity(self, q: int, vis: list[int]) -> bool:
         """Criterion 2: q sees guards of different components -> q becomes a guard joining them."""
