@@ -25,7 +25,7 @@ def _run(iterations, *, on_event=None, config=None, seed=0, patch=None):
 
 def test_mode_2_moves_left_right_left_right_after_the_first_reach():
     events = []
-    loop, _, sink = _run(6, on_event=lambda lp, op, e: events.append(e))
+    loop, _, sink = _run(6, on_event=lambda _loop, _op, e: events.append(e))
     modes = [(e.time_s, e.data["mode"]) for e in events if e.kind == "mode"]
     assert modes and modes[0][1] == 2  # entered when the person first reached the target
     recs = sink.records

@@ -106,10 +106,6 @@ def test_a_bad_remap_on_the_command_line_exits_2_with_one_line():
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "KEY:=/name" in r.stderr
 
 
-class _Checker:
-    spec = Msg(shape=(2, 2, 2))
-
-
 def test_the_stop_rules_name_what_is_stale_or_diverging(monkeypatch):
     rules = StopRules()
     person, driver = TrackedPerson(), TopicDriver(("a", "b"))

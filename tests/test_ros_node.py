@@ -219,7 +219,7 @@ def test_the_person_stepping_into_the_path_stops_the_robot(session):
     goal = s.far_goal()
     before = len(cell.commands)
     s.send_goal(goal)
-    k, t_cmd, msg = s.goal_command(goal, before)
+    k, _t_cmd, msg = s.goal_command(goal, before)
     q = np.array([p.positions for p in msg.points])
     into = cell.tcp(q[int(0.85 * (len(q) - 1))])
     t_intrude = cell.scene_time()

@@ -370,9 +370,6 @@ class CollisionChecker:
             free &= ~self._self_collision(R, p)
         return free
 
-    def is_valid(self, q: np.ndarray) -> np.ndarray:
-        return self.check(q).valid
-
     def _centres(self, groups: list[_LinkSpheres], R, p, scale: float, offset) -> np.ndarray:
         n = p[groups[0].link].shape[1]
         total = groups[-1].first + groups[-1].count

@@ -375,8 +375,6 @@ class LiveBridge:
         self.error: BaseException | None = None
         self.circles = 0
         """``{data: true}`` messages received on /huro_app_circle."""
-        self.goals_received = 0
-        self.goals_rejected = 0
         self._commands: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=1000)
         self._halt = threading.Event()
         self._ready = threading.Event()
@@ -500,7 +498,6 @@ class LiveBridge:
         try:
             goal = parse_pose_stamped(msg)
         except ValueError as exc:
-            self.goals_rejected += 1
             self._warn(f"{TOPIC_GOAL}: goal rejected: {exc}")
             return
         self._put(("goal", goal))
@@ -661,7 +658,6 @@ class LiveBridge:
         elif kind == "goal_planner":
             self._goal_planner = value
         elif kind == "goal":
-            self.goals_received += 1
             if self._goal is not None:
                 log.info("%s: a newer goal replaces the waiting one", TOPIC_GOAL)
             gp = self._goal_planner

@@ -154,7 +154,6 @@ class RTDEDriver:
         self.period_s = 1.0 / frequency_hz
         self.servo = servo
         self.dof = 6
-        self._t_start = None
         self._servoing = False
 
     def state(self) -> JointState:

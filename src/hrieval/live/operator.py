@@ -253,9 +253,6 @@ class SimulatedOperator:
         """The person's capsules (and head sphere) at time ``t_s``, world frame."""
         return body_shapes(self.points(t_s))
 
-    def monitored_point(self, t_s: float) -> np.ndarray:
-        return self.points(t_s)[self.script.monitored]
-
 
 def _arm_to(shoulder: np.ndarray, tip: np.ndarray) -> dict[str, np.ndarray]:
     """Elbow, wrist and hand tip of a right arm whose tip is at ``tip`` (as close as the arm reaches).

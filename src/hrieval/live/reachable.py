@@ -40,8 +40,6 @@ class GoalClearance:
         """(dof,) float64 the IK branch reference (None: no joint-distance test)."""
         self.max_joint_distance_rad: float | None = None
         """Valid IK solutions farther than this from :attr:`reference` do not count (None: all count)."""
-        self.evaluated = 0
-        """Candidate poses scored so far (a cost figure)."""
 
     def prepare(
         self, *, field: DistanceGrid | None, reference: np.ndarray | None, max_joint_distance_rad: float | None
@@ -59,7 +57,6 @@ class GoalClearance:
             q = ik.solve(pose_matrix(p, quat)).q
             sols.append(q)
             owner += [k] * len(q)
-        self.evaluated += len(pos)
         out = np.full(len(pos), -np.inf)
         if not owner:
             return out

@@ -160,15 +160,6 @@ class MemorySink:
         pass
 
 
-def SQLiteSink(db_path: str | Path, **options: Any) -> RecordSink:  # noqa: N802 - the old class name
-    """Live records in the result database at ``db_path``: :class:`hrieval.live.storage.StoreSink` (the name
-    of the sink that wrote the live loop's own tables before the store held dynamic runs; schema v2 of
-    :mod:`hrieval.store` copies those tables into the store)."""
-    from hrieval.live.storage import StoreSink
-
-    return StoreSink(db_path, **options)
-
-
 def read_metrics(db_path: str | Path, run_ids: list[str] | None = None) -> list[tuple[str, int, str, str, float]]:
     """(run_id, sequence, planner, metric, value) rows of the live runs stored in a result database, with
     the names of :meth:`LivePlanRecord.metric_rows` (the store's long table renames a few, see

@@ -38,7 +38,6 @@ _EXPORTS = {
     "TimingLog": "timing",
     "PerceptionConfig": "pipeline",
     "PerceptionPipeline": "pipeline",
-    "ScenePerception": "pipeline",
     "SenseReport": "sense",
     "SenseScene": "sense",
     "run_sense": "sense",

@@ -524,17 +524,3 @@ class BagWriter:
             )
             self._write(POINTS_TOPIC, CLOUD, pc, stamp)
         self.frames_written += 1
-
-
-def write_frames(
-    path: str | Path,
-    camera: CameraModel,
-    frames: Iterable[tuple[DepthFrame, np.ndarray | None]],
-    *,
-    joint_names: tuple[str, ...] = (),
-) -> int:
-    """Write (depth frame, joint state) pairs to a new bag; returns the number of frames written."""
-    with BagWriter(path, camera, joint_names=joint_names) as w:
-        for depth, q in frames:
-            w.write(depth, q=q)
-        return w.frames_written

@@ -75,10 +75,6 @@ class DepthMapInput:
         self.camera, self._rays, self._eye, self._tmin, self._tmax, self._cells, self._pix, self._zc = cached
         self._pose_key = key
 
-    @property
-    def cells_in_view(self) -> int:
-        return int(self._cells.size)
-
     def convert(self, frame: DepthFrame) -> np.ndarray:
         """Validate the frame and return (H*W,) float32 depth in metres, no-returns 0."""
         frame.validate(self.camera.shape)

@@ -95,12 +95,6 @@ class OccupancyParams:
         _, l_miss, _, l_max, l_occ = self.log_odds
         return math.ceil((l_max - l_occ) / -l_miss + 1e-9)
 
-    @property
-    def frames_to_occupy(self) -> int:
-        """Frames of hits that turn a saturated free cell occupied."""
-        l_hit, _, l_min, _, l_occ = self.log_odds
-        return math.floor((l_occ - l_min) / l_hit) + 1
-
 
 class OccupancyGrid:
     """Log-odds occupancy over ``spec`` with the per-frame flag and self-filter buffers of its updates."""
@@ -116,10 +110,6 @@ class OccupancyGrid:
         self.mask = np.zeros(n, dtype=np.uint8)
         """Per-frame self-filter mask (0 none, 1 padded robot, 2 robot's own volume)."""
         self._lo = tuple(np.float32(v) for v in params.log_odds)
-
-    @property
-    def cell_count(self) -> int:
-        return self.log_odds.size
 
     def decay_per(self, dt_s: float) -> float:
         """Log-odds an unobserved occupied cell loses in ``dt_s`` seconds (0 without decay)."""
@@ -150,10 +140,6 @@ class OccupancyGrid:
     def occupied(self) -> np.ndarray:
         """(nx, ny, nz) bool occupied cells."""
         return self.occupied_flat.reshape(self.spec.shape).astype(bool)
-
-    def probability(self) -> np.ndarray:
-        """(nx, ny, nz) float32 occupancy probability (0.5 where never observed)."""
-        return (1.0 / (1.0 + np.exp(-self.log_odds))).reshape(self.spec.shape)
 
     def known(self) -> np.ndarray:
         """(nx, ny, nz) bool cells observed at least once."""

@@ -43,7 +43,7 @@ from hrieval.perception.selffilter import SelfFilter
 from hrieval.perception.stamps import StampGuard, StampPolicy
 from hrieval.perception.timing import StageTimes, Stopwatch, TimingLog
 from hrieval.perception.workspace import crop_box, reach_box, workspace_spec
-from hrieval.scene.field import DistanceGrid, GridSpec
+from hrieval.scene.field import GridSpec
 
 InputKind = Literal["depth", "pointcloud", "raw_pointcloud"]
 INPUTS = ("depth", "pointcloud", "raw_pointcloud")
@@ -150,10 +150,6 @@ class PerceptionPipeline:
     def last_stamp_s(self) -> float | None:
         """Stamp of the latest accepted frame, seconds."""
         return self.stamps.last_s
-
-    def distance_grid(self) -> DistanceGrid:
-        """The current distance field on the map's grid (a copy)."""
-        return self.field.grid()
 
     # -- the update ---------------------------------------------------------------------------------
     def update(self, frame: DepthFrame | CloudFrame | None, q_robot: np.ndarray | None) -> StageTimes:
@@ -325,7 +321,3 @@ def _as_float(v) -> float:
         return float(v)
     except (TypeError, ValueError):
         return float("nan")
-
-
-#: The name in the issue; both spellings work.
-ScenePerception = PerceptionPipeline

@@ -108,7 +108,6 @@ class PointCloudInput:
         self.ray_cache = ray_cache
         self.cache: RayCache | None = None
         self._last_pose: np.ndarray | None = None
-        self._cached_frame = False
 
     def _alloc(self, n: int) -> None:
         self._inside = np.empty((n, 3), dtype=np.float32)

@@ -147,9 +147,3 @@ class SceneRenderer:
                 np.array([np.asarray(a.size) / 2.0 for a in self.attached]),
                 zbuf,
             )
-
-    def depth_to_points(self, depth_m: np.ndarray) -> np.ndarray:
-        """(M, 3) world points of the finite pixels of a depth image (H, W)."""
-        d = depth_m.reshape(-1)
-        ok = np.isfinite(d) & (d > 0)
-        return self.camera.eye + d[ok, None] * self.camera.world_rays()[ok]

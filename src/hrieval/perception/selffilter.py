@@ -31,7 +31,6 @@ class SelfFilter:
         self.model = model
         self.padding_m = float(padding_m)
         fine = spheres.fine
-        self._link = fine.link
         self._center = fine.center
         self.radii = np.ascontiguousarray(fine.radius, dtype=np.float64)
         names = sorted({model.link_names[i] for i in np.unique(fine.link)})
@@ -61,10 +60,3 @@ class SelfFilter:
             np.asarray(spec.shape, dtype=np.int64),
             mask,
         )
-
-    def contains(self, points: np.ndarray, q: np.ndarray, *, padding_m: float | None = None) -> np.ndarray:
-        """(M,) bool: world points (M, 3) inside the padded spheres at q (for tests and diagnostics)."""
-        pad = self.padding_m if padding_m is None else padding_m
-        c = self.centres(q)
-        d2 = ((np.asarray(points)[:, None, :] - c[None]) ** 2).sum(axis=2)
-        return (d2 <= (self.radii + pad)[None] ** 2).any(axis=1)

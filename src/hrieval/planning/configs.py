@@ -49,7 +49,6 @@ class PlannerConfig:
 
     planner: ClassVar[str] = ""
     multi_query: ClassVar[bool] = False
-    optimizing: ClassVar[bool] = False
 
     def settings(self) -> dict[str, Any]:
         return {"planner": self.planner, **dataclasses.asdict(self)}
@@ -116,7 +115,6 @@ class PRMConfig(PlannerConfig):
 class PRMstarConfig(PlannerConfig):
     planner: ClassVar[str] = "PRMstar"
     multi_query: ClassVar[bool] = True
-    optimizing: ClassVar[bool] = True
     termination: Termination = "first_solution"
 
 
@@ -139,7 +137,6 @@ class SPARSConfig(PlannerConfig):
 @dataclass(frozen=True)
 class RRTstarConfig(PlannerConfig):
     planner: ClassVar[str] = "RRTstar"
-    optimizing: ClassVar[bool] = True
     range: float = 0.0
     goal_bias: float = 0.05
     rewire_factor: float = 1.1
@@ -161,7 +158,6 @@ class AORRTCConfig(PlannerConfig):
     """AORRTC (hrieval.planning.aorrtc: OMPL 2.0.1's C++ one is broken, see docs/planners.md)."""
 
     planner: ClassVar[str] = "AORRTC"
-    optimizing: ClassVar[bool] = True
     range: float = 0.0
     """Maximum extension length, rad (0: OMPL default, 0.2 × max extent)."""
     termination: Termination = "first_solution"
@@ -176,7 +172,6 @@ class AORRTCConfig(PlannerConfig):
 @dataclass(frozen=True)
 class BITstarConfig(PlannerConfig):
     planner: ClassVar[str] = "BITstar"
-    optimizing: ClassVar[bool] = True
     samples_per_batch: int = 100
     rewire_factor: float = 1.1
     termination: Termination = "first_solution"

@@ -258,10 +258,6 @@ class PRM(RoadmapPlanner):
     def node_count(self) -> int:
         return self._n
 
-    @property
-    def edge_count(self) -> int:
-        return self._ne
-
     def neighbors_for(self, nodes: int) -> int:
         """k asked of the connection strategy when the roadmap holds ``nodes`` nodes, the new one included."""
         existing = max(0, int(nodes) - 1)
@@ -297,10 +293,6 @@ class PRM(RoadmapPlanner):
         """(E, 2) int64 node index pairs (i < j) of the edges."""
         a, b = self._ea[: self._ne], self._eb[: self._ne]
         return np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1)
-
-    def roadmap_weights(self) -> np.ndarray:
-        """(E,) float64 edge lengths, in the order of ``roadmap_edges``."""
-        return self._ew[: self._ne].copy()
 
     def connection_attempts(self) -> tuple[np.ndarray, np.ndarray]:
         """(N,) total and successful connection attempts per node (OMPL's vertex properties)."""

@@ -265,19 +265,9 @@ class SPARS(RoadmapPlanner):
         return self._ns
 
     @property
-    def sparse_edge_count(self) -> int:
-        """Edges of the sparse roadmap."""
-        return self._s_edges
-
-    @property
     def dense_node_count(self) -> int:
         """Samples in the dense graph."""
         return self._nd
-
-    @property
-    def dense_edge_count(self) -> int:
-        """Edges of the dense graph."""
-        return self._d_edges
 
     @property
     def construction_time_s(self) -> float:

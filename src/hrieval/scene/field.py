@@ -55,9 +55,6 @@ class GridSpec:
         X, Y, Z = np.meshgrid(*axes, indexing="ij")
         return np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)
 
-    def contains(self, lo: np.ndarray, hi: np.ndarray) -> bool:
-        return bool(np.all(np.asarray(self.origin) <= lo) and np.all(self.upper >= hi))
-
 
 @dataclass(frozen=True)
 class DistanceGrid:

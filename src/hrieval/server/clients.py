@@ -141,7 +141,6 @@ class Client:
     """Set when frames are queued; the writer task waits on it."""
     queued_messages: int = 0
     queued_bytes: int = 0
-    sent_messages: int = 0
     shed: int = 0
     """Topic messages shed because the send queue was full."""
     subscription_ids: int = 0

@@ -122,7 +122,6 @@ class Sessions:
                                 ws.transport.write(chunk)
                             else:
                                 ws.transport.write_eof()
-                client.sent_messages += len(batch)
                 self._counts["sent"] += len(batch)
         except ConnectionClosed:
             pass

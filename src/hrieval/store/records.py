@@ -14,9 +14,6 @@ import numpy as np
 
 Roadmap = Literal["fresh", "reused"]
 
-#: Metric names of the long table, in the order a run writes them; the time parts are the paper's Eq. 1.
-TIME_METRICS = ("time", "ppt", "it", "st", "pt")
-PATH_METRICS = ("length", "smoothness", "clearance", "clearance_min", "tcp_length", "waypoints")
 #: The labelled clearances beside ``clearance`` / ``clearance_min`` (the exact distance to everything):
 #: exact to the person alone, exact to the static scene alone, the planner's conservative bound.
 CLEARANCE_PARTS = (
@@ -27,8 +24,6 @@ CLEARANCE_PARTS = (
     "clearance_bound",
     "clearance_bound_min",
 )
-FLAG_METRICS = ("solved", "correct")
-ROADMAP_METRICS = ("roadmap_fresh", "construction_time", "query_time")
 
 
 @dataclass(frozen=True)
