@@ -70,7 +70,7 @@ def test_minmax_normalisation():
 
 def test_percent_with_all_zero_metric_and_negative_values():
     v = percentage_values({"A": {"smoothness": 0.0}, "B": {"smoothness": 0.0}})
-    assert v == {"A": {"smoothness": 1.0}, "B": {"smoothness": 1.0}}  # all equal (docs/planners.md)
+    assert v == {"A": {"smoothness": 1.0}, "B": {"smoothness": 1.0}}  # all equal (docs/metrics.md)
     with pytest.raises(HrievalError, match="negative mean.*use normalisation='minmax'"):
         percentage_values({"A": {"time": -1.0}, "B": {"time": 1.0}})
 
