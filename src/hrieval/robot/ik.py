@@ -54,7 +54,8 @@ def _wrap_into_limits(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np
         out.append(np.stack([g.ravel() for g in grids], axis=1))
     if not out:
         return np.zeros((0, q.shape[1]))
-    return np.clip(np.vstack(out), lower, upper)
+    clipped: np.ndarray = np.clip(np.vstack(out), lower, upper)
+    return clipped
 
 
 def pose_error(kin: Kinematics, link: str, q: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -113,7 +114,7 @@ class InverseKinematics:
         order = np.argsort(np.linalg.norm(q - ref, axis=1))
         q, dp = q[order], dp[order]
         # Drop duplicates (numerical restarts converge to the same solution).
-        keep = []
+        keep: list[int] = []
         for i in range(len(q)):
             if all(np.abs(q[i] - q[j]).max() > 1e-4 for j in keep):
                 keep.append(i)

@@ -108,7 +108,7 @@ class Kinematics:
         n = q.shape[0]
         R: dict[int, np.ndarray] = {self._root: np.broadcast_to(np.eye(3, dtype=dtype)[:, :, None], (3, 3, n))}
         p: dict[int, np.ndarray] = {self._root: np.zeros((3, n), dtype=dtype)}
-        qT = np.ascontiguousarray(q.T, dtype=dtype)
+        qT: np.ndarray = np.ascontiguousarray(q.T, dtype=dtype)
         cos_sin: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         for st in self._steps:
             Rp, pp = R[st.parent], p[st.parent]
@@ -128,8 +128,10 @@ class Kinematics:
             if st.identity_rot:
                 rot = Rp
             elif st.perm is not None:
+                assert st.sign is not None  # perm and sign are set together
                 rot = Rp[st.perm] * st.sign.astype(dtype)[:, None, None]
             else:
+                assert st.rot is not None  # neither identity nor a signed permutation
                 rot = np.einsum("kin,kj->jin", Rp, st.rot.astype(dtype))
             if st.joint >= 0:
                 if st.prismatic:
@@ -175,6 +177,7 @@ def _rotate_permuted(
         ci, cj, ck = R[i], R[j], R[code]
         si = sj = sk = 1.0
     else:
+        assert sign is not None  # given together with perm
         ci, cj, ck = R[perm[i]], R[perm[j]], R[perm[code]]
         si, sj, sk = float(sign[i]), float(sign[j]), float(sign[code])
     sj *= axis_sign  # s -> -s for a negative axis is the same as negating column j's weight on s
@@ -212,4 +215,5 @@ def _rodrigues(axis: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:
     x, y, z = axis
     K = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
     aa = np.outer(axis, axis)
-    return np.eye(3)[:, :, None] * c + K.T[:, :, None] * s + aa[:, :, None] * (1.0 - c)
+    R: np.ndarray = np.eye(3)[:, :, None] * c + K.T[:, :, None] * s + aa[:, :, None] * (1.0 - c)
+    return R

@@ -24,6 +24,7 @@ import site
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -128,7 +129,8 @@ class RobotModel:
     def within_bounds(self, q: np.ndarray) -> np.ndarray:
         """(N,) bool: each row of q (N, dof) lies within the position limits."""
         q = np.atleast_2d(q)
-        return np.all((q >= self.lower) & (q <= self.upper), axis=1)
+        inside: np.ndarray = np.all((q >= self.lower) & (q <= self.upper), axis=1)
+        return inside
 
     def check_joint_array(self, q: np.ndarray) -> np.ndarray:
         """Return q as a (N, dof) float64 array, or raise saying which shape was given."""
@@ -180,7 +182,7 @@ def _resolve_uri(uri: str, urdf_dir: Path, package_dirs: tuple[Path, ...]) -> Pa
     return path if path.is_absolute() else urdf_dir / path
 
 
-def _origin(matrix) -> np.ndarray:
+def _origin(matrix: np.ndarray | None) -> np.ndarray:
     return np.eye(4) if matrix is None else np.asarray(matrix, dtype=np.float64)
 
 
@@ -202,7 +204,12 @@ def _srdf_disabled(urdf_path: Path) -> set[frozenset[str]]:
     if srdf is None:
         return set()
     root = ET.parse(srdf).getroot()
-    return {frozenset((el.get("link1"), el.get("link2"))) for el in root.iter("disable_collisions")}
+    pairs: set[frozenset[str]] = set()
+    for el in root.iter("disable_collisions"):
+        link1, link2 = el.get("link1"), el.get("link2")
+        if link1 is not None and link2 is not None:  # a pair missing a link names no link pair to disable
+            pairs.add(frozenset((link1, link2)))
+    return pairs
 
 
 def _model_cache_path(robot: str | Path, path: Path, dirs: tuple[Path, ...]) -> Path:
@@ -281,7 +288,7 @@ def _parse_robot(robot: str | Path, path: Path, dirs: tuple[Path, ...]) -> Robot
 
     joints = urdf.robot.joints
     child_of = {j.child: j for j in joints}
-    children: dict[str, list] = {}
+    children: dict[str, list[Any]] = {}  # yourdfpy joints
     for j in joints:
         children.setdefault(j.parent, []).append(j)
     roots = [link.name for link in urdf.robot.links if link.name not in child_of]

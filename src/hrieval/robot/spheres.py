@@ -28,11 +28,15 @@ import hashlib
 import json
 import os
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from hrieval.errors import RobotModelError
 from hrieval.robot.model import CollisionGeometry, RobotModel, cache_dir
+
+if TYPE_CHECKING:
+    import trimesh
 
 SPHERES_VERSION = 4
 
@@ -97,11 +101,12 @@ class RobotSpheres:
     attached: tuple[AttachedBox, ...]
 
 
-def _geometry_mesh(geom: CollisionGeometry):
+def _geometry_mesh(geom: CollisionGeometry) -> trimesh.Trimesh:
     import trimesh
 
+    mesh: trimesh.Trimesh
     if geom.kind == "mesh":
-        mesh = trimesh.load(geom.mesh_path, force="mesh")
+        mesh = cast("trimesh.Trimesh", trimesh.load(geom.mesh_path, force="mesh"))  # force="mesh": one Trimesh
         mesh.apply_scale(geom.scale) if len(set(geom.scale)) == 1 else mesh.apply_transform(np.diag([*geom.scale, 1]))
     elif geom.kind == "box":
         mesh = trimesh.creation.box(extents=geom.size)
@@ -117,14 +122,21 @@ def _geometry_mesh(geom: CollisionGeometry):
     return mesh
 
 
-def _body_meshes(model: RobotModel, attached: tuple[AttachedBox, ...]) -> list[tuple[str, int, object]]:
+def _merged(meshes: list[trimesh.Trimesh]) -> trimesh.Trimesh:
+    """The meshes as one (trimesh's concatenate of Trimesh objects is a Trimesh)."""
+    import trimesh
+
+    return cast("trimesh.Trimesh", trimesh.util.concatenate(meshes))
+
+
+def _body_meshes(model: RobotModel, attached: tuple[AttachedBox, ...]) -> list[tuple[str, int, trimesh.Trimesh]]:
     """(name, link index, trimesh) of every body: each link's collision geometry merged, then the boxes."""
     import trimesh
 
-    bodies: list[tuple[str, int, object]] = []
+    bodies: list[tuple[str, int, trimesh.Trimesh]] = []
     for link, geoms in model.collision.items():
         meshes = [_geometry_mesh(g) for g in geoms]
-        bodies.append((link, model.link_index(link), trimesh.util.concatenate(meshes)))
+        bodies.append((link, model.link_index(link), _merged(meshes)))
     for a in attached:
         box = trimesh.creation.box(extents=a.size)
         box.apply_transform(a.link_T_box)
@@ -173,7 +185,7 @@ def fit_spheres(
         k += 1
 
 
-def _cache_key(model: RobotModel, attached: tuple[AttachedBox, ...], params: dict) -> str:
+def _cache_key(model: RobotModel, attached: tuple[AttachedBox, ...], params: dict[str, Any]) -> str:
     h = hashlib.sha256()
     h.update(json.dumps({"v": SPHERES_VERSION, **params}, sort_keys=True).encode())
     for link, geoms in sorted(model.collision.items()):
@@ -326,7 +338,7 @@ def fit_capsules(
     extent = v.max(axis=0) - v.min(axis=0)
     target = max(min_radius, 0.5 * float(extent.min()) + bulge)
     rng = np.random.default_rng(seed)
-    best = None
+    best: tuple[float, list[tuple[np.ndarray, np.ndarray, float]]] | None = None
     for k in range(1, kmax + 1):
         if k == 1:
             label = np.zeros(len(v), dtype=int)
@@ -338,6 +350,7 @@ def fit_capsules(
             best = (worst, caps)
         if worst <= target:
             break
+    assert best is not None  # kmax >= 1 runs the loop at least once
     return best[1]
 
 

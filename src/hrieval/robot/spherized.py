@@ -20,7 +20,7 @@ import numpy as np
 
 from hrieval.errors import RobotModelError
 from hrieval.robot.model import RobotModel, load_robot
-from hrieval.robot.spheres import RobotSpheres, SphereSet, _geometry_mesh, _self_pairs
+from hrieval.robot.spheres import RobotSpheres, SphereSet, _geometry_mesh, _merged, _self_pairs
 
 
 def spheres_from_urdf(model: RobotModel, spherized: str | Path, *, package_dirs: tuple[Path, ...] = ()) -> RobotSpheres:
@@ -71,7 +71,7 @@ class Coverage:
 
     @property
     def worst(self) -> tuple[str, float]:
-        link = max(self.excess, key=self.excess.get)
+        link = max(self.excess, key=lambda name: self.excess[name])
         return link, self.excess[link]
 
 
@@ -79,10 +79,11 @@ def mesh_coverage(model: RobotModel, spheres: RobotSpheres, *, samples: int = 20
     """Sample ``samples`` points on each link's collision surface and measure them against its spheres."""
     import trimesh
 
-    excess, frac = {}, {}
+    excess: dict[str, float] = {}
+    frac: dict[str, float] = {}
     for link, geoms in model.collision.items():
         li = model.link_index(link)
-        mesh = trimesh.util.concatenate([_geometry_mesh(g) for g in geoms])
+        mesh = _merged([_geometry_mesh(g) for g in geoms])
         pts, _ = trimesh.sample.sample_surface(mesh, samples, seed=seed)
         pts = np.vstack([pts, mesh.vertices])
         sel = spheres.fine.link == li
