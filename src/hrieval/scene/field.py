@@ -36,18 +36,19 @@ class GridSpec:
         hi = np.asarray(hi, dtype=float)
         if resolution <= 0 or not np.all(hi > lo):
             raise SceneError(f"grid needs resolution > 0 and hi > lo; got resolution={resolution}, lo={lo}, hi={hi}")
-        shape = np.ceil((hi - lo) / resolution).astype(int) + 1
-        return cls(tuple(lo.tolist()), tuple(int(s) for s in shape), float(resolution))
+        nx, ny, nz = (int(s) for s in np.ceil((hi - lo) / resolution).astype(int) + 1)
+        return cls(tuple(lo.tolist()), (nx, ny, nz), float(resolution))
 
     @property
     def error_bound(self) -> float:
         """Largest distance from a point inside the grid to its nearest cell centre: h·sqrt(3)/2."""
-        return self.resolution * np.sqrt(3.0) / 2.0
+        return self.resolution * float(np.sqrt(3.0)) / 2.0
 
     @property
     def upper(self) -> np.ndarray:
         """World position of the centre of the last cell."""
-        return np.asarray(self.origin) + (np.asarray(self.shape) - 1) * self.resolution
+        last: np.ndarray = np.asarray(self.origin) + (np.asarray(self.shape) - 1) * self.resolution
+        return last
 
     def centers(self) -> np.ndarray:
         """(nx*ny*nz, 3) float64 cell centres in C order."""
@@ -79,7 +80,8 @@ class DistanceGrid:
         spec = self.spec
         idx = np.rint((points - np.asarray(spec.origin)) / spec.resolution).astype(np.intp)
         np.clip(idx, 0, np.asarray(spec.shape) - 1, out=idx)
-        return self.values[idx[:, 0], idx[:, 1], idx[:, 2]]
+        nearest: np.ndarray = self.values[idx[:, 0], idx[:, 1], idx[:, 2]]
+        return nearest
 
     def minimum(self, other: DistanceGrid) -> DistanceGrid:
         """Cell-wise minimum with a grid of the same spec (the union of both obstacle sets)."""

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -110,7 +111,7 @@ class MotionRequest:
 # -- helpers -------------------------------------------------------------------------------------------
 
 
-def _parse_yaml(text: str, path: Path, kind: str) -> dict:
+def _parse_yaml(text: str, path: Path, kind: str) -> dict[str, Any]:
     import yaml
 
     try:
@@ -135,7 +136,7 @@ class _Ctx:
     def fail(self, where: str, what: str) -> SceneError:
         return SceneError(f"{self.kind} {self.path}: {where}: {what}")
 
-    def numbers(self, value, where: str, n: int | None = None) -> np.ndarray:
+    def numbers(self, value: Any, where: str, n: int | None = None) -> np.ndarray:
         try:
             arr = np.asarray(value, dtype=np.float64).ravel()
         except (TypeError, ValueError):
@@ -146,21 +147,21 @@ class _Ctx:
             raise self.fail(where, "numbers must be finite")
         return arr
 
-    def mapping(self, value, where: str) -> dict:
+    def mapping(self, value: Any, where: str) -> dict[str, Any]:
         if value is None:
             return {}
         if not isinstance(value, dict):
             raise self.fail(where, f"expected a mapping, got {type(value).__name__}")
         return value
 
-    def sequence(self, value, where: str) -> list:
+    def sequence(self, value: Any, where: str) -> list[Any]:
         if value is None:
             return []
         if not isinstance(value, list):
             raise self.fail(where, f"expected a list, got {type(value).__name__}")
         return value
 
-    def pose(self, value, where: str) -> np.ndarray:
+    def pose(self, value: Any, where: str) -> np.ndarray:
         """(4, 4) from a geometry_msgs/Pose (position + orientation, or translation + rotation)."""
         m = self.mapping(value, where)
         pos = m.get("position", m.get("translation", [0.0, 0.0, 0.0]))
@@ -176,11 +177,11 @@ class _Ctx:
         return T
 
 
-def _xyz(v):
+def _xyz(v: Any) -> Any:
     return [v.get("x", 0.0), v.get("y", 0.0), v.get("z", 0.0)] if isinstance(v, dict) else v
 
 
-def _xyzw(v):
+def _xyzw(v: Any) -> Any:
     return [v.get("x", 0.0), v.get("y", 0.0), v.get("z", 0.0), v.get("w", 1.0)] if isinstance(v, dict) else v
 
 
@@ -211,7 +212,7 @@ def primitive_shape(kind: str, dims: np.ndarray, T: np.ndarray, name: str, ctx: 
     return Sphere(name, T[:3, 3].copy(), float(dims[0]))
 
 
-def _frame(ctx: _Ctx, header, frames: dict[str, np.ndarray], where: str) -> np.ndarray:
+def _frame(ctx: _Ctx, header: Any, frames: dict[str, np.ndarray], where: str) -> np.ndarray:
     frame = str(ctx.mapping(header, f"{where}.header").get("frame_id", "") or "").lstrip("/")
     if frame in frames:
         return frames[frame]
@@ -227,7 +228,7 @@ def _frame(ctx: _Ctx, header, frames: dict[str, np.ndarray], where: str) -> np.n
 _ROOT_NAMES = ("world", "map", "base", "offset_link", "panda_link0")
 
 
-def _collision_object(ctx: _Ctx, raw, frames: dict[str, np.ndarray], where: str) -> CollisionObject:
+def _collision_object(ctx: _Ctx, raw: Any, frames: dict[str, np.ndarray], where: str) -> CollisionObject:
     obj = ctx.mapping(raw, where)
     oid = obj.get("id")
     if not isinstance(oid, str) or not oid:
@@ -270,7 +271,7 @@ def _collision_object(ctx: _Ctx, raw, frames: dict[str, np.ndarray], where: str)
     return CollisionObject(oid, tuple(shapes))
 
 
-def _joint_state(ctx: _Ctx, raw, where: str) -> dict[str, float]:
+def _joint_state(ctx: _Ctx, raw: Any, where: str) -> dict[str, float]:
     js = ctx.mapping(ctx.mapping(raw, where).get("joint_state"), f"{where}.joint_state")
     names = ctx.sequence(js.get("name"), f"{where}.joint_state.name")
     pos = ctx.numbers(js.get("position", []), f"{where}.joint_state.position")

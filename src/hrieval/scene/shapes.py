@@ -28,7 +28,8 @@ class Capsule:
         ap = points - self.a
         t = np.zeros(len(points)) if denom == 0.0 else np.clip(ap @ ab / denom, 0.0, 1.0)
         d = ap - t[:, None] * ab
-        return np.sqrt(np.einsum("ij,ij->i", d, d)) - self.radius
+        sd: np.ndarray = np.sqrt(np.einsum("ij,ij->i", d, d)) - self.radius
+        return sd
 
 
 @dataclass(frozen=True)
@@ -49,7 +50,8 @@ class Box:
         q = np.abs(local) - self.half_extents
         outside = np.linalg.norm(np.maximum(q, 0.0), axis=1)
         inside = np.minimum(q.max(axis=1), 0.0)
-        return outside + inside
+        sd: np.ndarray = outside + inside
+        return sd
 
 
 @dataclass(frozen=True)
@@ -60,7 +62,8 @@ class Sphere:
     radius: float
 
     def signed_distance(self, points: np.ndarray) -> np.ndarray:
-        return np.linalg.norm(points - self.center, axis=1) - self.radius
+        sd: np.ndarray = np.linalg.norm(points - self.center, axis=1) - self.radius
+        return sd
 
 
 def signed_distance(shapes: tuple[Shape, ...], points: np.ndarray) -> np.ndarray:
@@ -89,7 +92,8 @@ class Cylinder:
         dr = np.hypot(local[:, 0], local[:, 1]) - self.radius
         dz = np.abs(local[:, 2]) - self.height / 2.0
         outside = np.hypot(np.maximum(dr, 0.0), np.maximum(dz, 0.0))
-        return outside + np.minimum(np.maximum(dr, dz), 0.0)
+        sd: np.ndarray = outside + np.minimum(np.maximum(dr, dz), 0.0)
+        return sd
 
 
 @dataclass(frozen=True)
@@ -108,9 +112,11 @@ class Mesh:
 
         mesh = trimesh.Trimesh(self.vertices, self.faces, process=False)
         if mesh.is_watertight:
-            return -trimesh.proximity.signed_distance(mesh, points)
+            inside_positive: np.ndarray = trimesh.proximity.signed_distance(mesh, points)
+            return -inside_positive
         _, dist, _ = trimesh.proximity.closest_point(mesh, points)
-        return dist
+        unsigned: np.ndarray = dist
+        return unsigned
 
 
 Shape = Capsule | Box | Sphere | Cylinder | Mesh

@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import os
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -43,7 +44,7 @@ class World:
     """Static obstacles as analytic shapes; the checker samples them into a distance grid once."""
 
     shapes: tuple[Shape, ...]
-    description: dict = field(default_factory=dict, compare=False)
+    description: dict[str, Any] = field(default_factory=dict, compare=False)
     """Scene parameters for provenance (posture, placement, table)."""
 
     def signed_distance(self, points: np.ndarray) -> np.ndarray:
@@ -72,7 +73,7 @@ def _grid_cache(world: World, spec: GridSpec) -> DistanceGrid:
     key = (world.fingerprint(), spec)
     if key in _GRIDS:
         return _GRIDS[key]
-    from hrieval.robot.spheres import cache_dir
+    from hrieval.robot.model import cache_dir
 
     digest = hashlib.sha256(repr((GRID_VERSION, key)).encode()).hexdigest()[:24]
     path = cache_dir() / "grids" / f"{digest}.npy"
