@@ -27,7 +27,7 @@ def choice(kind: str, value: str, literal: object) -> str:
     return value
 
 
-def finite(name: str, arr: NDArray) -> None:
+def finite(name: str, arr: NDArray[np.float64]) -> None:
     """Raise unless every element of ``arr`` is finite."""
     if not np.isfinite(arr).all():
         raise HrievalError(f"{name} of shape {arr.shape} contains NaN or inf; expected finite values")
@@ -40,7 +40,7 @@ def float_2d(
     cols: int | None = None,
     cols_label: str = "dof",
     check_finite: bool = True,
-) -> NDArray:
+) -> NDArray[np.float64]:
     """Return ``value`` as an (N, cols) float64 array (of finite numbers, with ``check_finite``).
 
     ``cols=None`` accepts any number of columns ≥ 1 (the joint-space case, labelled ``cols_label``).
@@ -56,7 +56,7 @@ def float_2d(
 
 def float_1d(
     name: str, value: ArrayLike, *, n: int | None = None, allow_inf: bool = False, check_finite: bool = True
-) -> NDArray:
+) -> NDArray[np.float64]:
     """Return ``value`` as an (N,) float64 array (length ``n`` when given).
 
     With ``check_finite``, NaN is refused, and inf too unless ``allow_inf``.
@@ -72,7 +72,7 @@ def float_1d(
     return arr
 
 
-def bool_1d(name: str, value: ArrayLike, *, n: int) -> NDArray:
+def bool_1d(name: str, value: ArrayLike, *, n: int) -> NDArray[np.bool_]:
     """Return ``value`` as an (n,) bool array; other dtypes are refused, not cast (0.5 is not a bool)."""
     arr = np.asarray(value)
     if arr.dtype != np.bool_:

@@ -37,14 +37,16 @@ SmoothnessVariant = Literal["moveit", "ompl"]
 # --- unchecked kernels (inputs already validated) ---------------------------------------------------
 
 
-def _norms(diff: NDArray, distance: Distance) -> NDArray:
+def _norms(diff: NDArray[np.float64], distance: Distance) -> NDArray[np.float64]:
     """Row norms of an (M, dof) array: (M,). ``einsum`` avoids ``np.linalg.norm``'s per-call overhead."""
     if distance == "l2":
-        return np.sqrt(np.einsum("ij,ij->i", diff, diff))
-    return np.abs(diff).sum(axis=1)
+        l2: NDArray[np.float64] = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        return l2
+    l1: NDArray[np.float64] = np.abs(diff).sum(axis=1)
+    return l1
 
 
-def _length_smoothness(q: NDArray, distance: Distance, variant: SmoothnessVariant) -> tuple[float, float]:
+def _length_smoothness(q: NDArray[np.float64], distance: Distance, variant: SmoothnessVariant) -> tuple[float, float]:
     """(length, smoothness) of an (N, dof) path; see :func:`path_length` and :func:`smoothness`.
 
     Both come from one pass: the segment lengths a, b are shared, and for L2 the squared norms are used
@@ -84,7 +86,7 @@ def _length_smoothness(q: NDArray, distance: Distance, variant: SmoothnessVarian
         return length, snap(4.0 * float(np.dot(turn, turn)) / n, SMOOTHNESS_TOLERANCE)
 
 
-def _tcp_length(tcp_xyz: NDArray) -> float:
+def _tcp_length(tcp_xyz: NDArray[np.float64]) -> float:
     diff = tcp_xyz[1:] - tcp_xyz[:-1]
     return float(np.add.reduce(np.sqrt(np.einsum("ij,ij->i", diff, diff))))
 
@@ -92,7 +94,7 @@ def _tcp_length(tcp_xyz: NDArray) -> float:
 # --- public functions ---------------------------------------------------------------------------------
 
 
-def pairwise_distance(q_a: ArrayLike, q_b: ArrayLike, *, distance: Distance = "l2") -> NDArray:
+def pairwise_distance(q_a: ArrayLike, q_b: ArrayLike, *, distance: Distance = "l2") -> NDArray[np.float64]:
     """Joint-space distance between matching rows of two (N, dof) arrays.
 
     ``d_L2(a, b) = √Σ_j (a_j − b_j)²`` (OMPL ``RealVectorStateSpace::distance``);

@@ -89,7 +89,7 @@ DEFAULT_SSM = SSMParams()
 """The defaults documented on :class:`SSMParams`."""
 
 
-def protective_distance(robot_speed_mps: ArrayLike, *, params: SSMParams = DEFAULT_SSM) -> NDArray:
+def protective_distance(robot_speed_mps: ArrayLike, *, params: SSMParams = DEFAULT_SSM) -> NDArray[np.float64]:
     """Protective separation distance S_p = v_h (T_r + T_s) + v_r T_r + v_s T_s + C + Z_d + Z_r, metres.
 
     Args:
@@ -113,7 +113,7 @@ def protective_distance(robot_speed_mps: ArrayLike, *, params: SSMParams = DEFAU
     return constant + v_r * (p.reaction_time_s + v_s_factor * p.stopping_time_s)
 
 
-def _durations(time_s: NDArray) -> NDArray:
+def _durations(time_s: NDArray[np.float64]) -> NDArray[np.float64]:
     """Sample-and-hold durations: sample i lasts t_{i+1} − t_i; the last sample lasts 0. (N,)."""
     dt = np.empty_like(time_s)
     dt[:-1] = np.diff(time_s)
@@ -123,7 +123,7 @@ def _durations(time_s: NDArray) -> NDArray:
     return dt
 
 
-def _per_sample(name: str, value: ArrayLike | float, n: int) -> NDArray:
+def _per_sample(name: str, value: ArrayLike | float, n: int) -> NDArray[np.float64]:
     """A scalar broadcast to (n,), or an (n,) array; finite float64 either way."""
     arr = np.asarray(value, dtype=np.float64)
     if arr.ndim == 0:

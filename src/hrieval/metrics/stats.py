@@ -31,17 +31,10 @@ from hrieval.errors import HrievalError
 Magnitude = Literal["negligible", "small", "medium", "large"]
 """Cliff's delta magnitude (Romano et al. 2006): |δ| < 0.147, < 0.33, < 0.474, ≥ 0.474."""
 
-_MAGNITUDE_THRESHOLDS = ((0.147, "negligible"), (0.33, "small"), (0.474, "medium"))
+_MAGNITUDE_THRESHOLDS: tuple[tuple[float, Magnitude], ...] = ((0.147, "negligible"), (0.33, "small"), (0.474, "medium"))
 
 
-def _sps():
-    """``scipy.stats``, imported on first use (see the module docstring)."""
-    from scipy import stats
-
-    return stats
-
-
-def _sample(name: str, values: ArrayLike) -> tuple[NDArray, int]:
+def _sample(name: str, values: ArrayLike) -> tuple[NDArray[np.float64], int]:
     """(finite values, number of NaNs dropped) of a 1-D sample; inf is refused."""
     arr = np.asarray(values, dtype=np.float64)
     if arr.ndim != 1:
@@ -103,7 +96,9 @@ def summarize(values: ArrayLike, *, confidence: float = 0.95) -> Summary:
     p25, median, p75 = (float(v) for v in np.percentile(x, [25.0, 50.0, 75.0]))
     if n >= 2:
         std = float(x.std(ddof=1))
-        half = float(_sps().t.ppf(0.5 + confidence / 2.0, n - 1)) * std / math.sqrt(n)
+        from scipy import stats  # imported on first use (see the module docstring)
+
+        half = float(stats.t.ppf(0.5 + confidence / 2.0, n - 1)) * std / math.sqrt(n)
         lo, hi = mean - half, mean + half
     else:
         std = lo = hi = nan
@@ -150,7 +145,9 @@ def success_rate(successes: int, n: int, *, confidence: float = 0.95) -> Success
     if n == 0:
         return SuccessRate(math.nan, math.nan, math.nan, 0, 0, confidence)
     p = k / n
-    z = float(_sps().norm.ppf(0.5 + confidence / 2.0))
+    from scipy import stats  # imported on first use (see the module docstring)
+
+    z = float(stats.norm.ppf(0.5 + confidence / 2.0))
     z2n = z * z / n
     centre = (p + z2n / 2.0) / (1.0 + z2n)
     half = z / (1.0 + z2n) * math.sqrt(p * (1.0 - p) / n + z2n / (4.0 * n))
@@ -172,7 +169,7 @@ def cliffs_delta(a: ArrayLike, b: ArrayLike) -> float:
     return _cliffs_delta(x, y)
 
 
-def _cliffs_delta(x: NDArray, y: NDArray) -> float:
+def _cliffs_delta(x: NDArray[np.float64], y: NDArray[np.float64]) -> float:
     ys = np.sort(y)
     below = np.searchsorted(ys, x, side="left")  # #{b_j < a_i}
     above = ys.size - np.searchsorted(ys, x, side="right")  # #{b_j > a_i}
@@ -184,7 +181,7 @@ def magnitude(delta: float) -> Magnitude:
     d = abs(delta)
     for threshold, label in _MAGNITUDE_THRESHOLDS:
         if d < threshold:
-            return label  # type: ignore[return-value]
+            return label
     return "large"
 
 
@@ -217,7 +214,9 @@ def compare(a: ArrayLike, b: ArrayLike) -> Comparison:
     y, _ = _sample("b", b)
     if x.size == 0 or y.size == 0:
         raise HrievalError(f"samples have {x.size} and {y.size} values (NaN excluded); expected >= 1 each")
-    res = _sps().mannwhitneyu(x, y, alternative="two-sided")
+    from scipy import stats  # imported on first use (see the module docstring)
+
+    res = stats.mannwhitneyu(x, y, alternative="two-sided")
     delta = _cliffs_delta(x, y)
     return Comparison(int(x.size), int(y.size), float(res.statistic), float(res.pvalue), delta, magnitude(delta))
 
@@ -250,7 +249,9 @@ def kruskal(groups: Mapping[str, ArrayLike]) -> KruskalResult:
     pooled = np.concatenate(list(samples.values()))
     if np.all(pooled == pooled[0]):
         return KruskalResult(0.0, 1.0, sizes)
-    res = _sps().kruskal(*samples.values())
+    from scipy import stats  # imported on first use (see the module docstring)
+
+    res = stats.kruskal(*samples.values())
     return KruskalResult(float(res.statistic), float(res.pvalue), sizes)
 
 
@@ -277,7 +278,9 @@ def bootstrap_mean_interval(
         return math.nan, math.nan
     if np.all(x == x[0]):
         return float(x[0]), float(x[0])
-    res = _sps().bootstrap(
+    from scipy import stats  # imported on first use (see the module docstring)
+
+    res = stats.bootstrap(
         (x,),
         np.mean,
         n_resamples=resamples,
