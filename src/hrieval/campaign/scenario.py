@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 import numpy as np
-import yaml  # type: ignore[import-untyped]
+import yaml
 
 from hrieval.errors import CampaignError, HrievalError
 from hrieval.planning.backend import PipelineConfig

@@ -142,7 +142,7 @@ def read_app_sessions(db_path: str | Path, *, participant: str | None = None) ->
     with open_store(db_path, readonly=True) as store:
         conn = store.conn
         q = "SELECT id, session_key, participant, started_at, ended_at, campaign_id, info FROM app_sessions"
-        args: tuple = ()
+        args: tuple[Any, ...] = ()
         if participant is not None:
             q += " WHERE participant = ?"
             args = (participant,)

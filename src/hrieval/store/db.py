@@ -63,7 +63,7 @@ class CampaignInfo:
     runs_requested: int
     created_at: str
     updated_at: str
-    scenario: dict
+    scenario: dict[str, Any]
     kind: str = "static"
     """"static" (hrieval bench), "dynamic" (hrieval dynamic) or "live" (hrieval live / serve)."""
 
@@ -77,10 +77,10 @@ class ExperimentInfo:
     posture: str
     robot: str
     time_limit: float
-    scene: dict
-    queries: list
+    scene: dict[str, Any]
+    queries: list[Any]
     config_hash: str
-    provenance: dict
+    provenance: dict[str, Any]
 
 
 class ResultStore:
@@ -128,7 +128,9 @@ class ResultStore:
         return schema_version(self.conn)
 
     # -- writing ------------------------------------------------------------------------------------
-    def begin_session(self, *, executor: str, workers: int, provenance: dict, campaign_id: int | None = None) -> int:
+    def begin_session(
+        self, *, executor: str, workers: int, provenance: dict[str, Any], campaign_id: int | None = None
+    ) -> int:
         with transaction(self.conn) as c:
             cur = c.execute(
                 "INSERT INTO sessions (campaign_id, started_at, executor, workers, hostname, provenance) "
@@ -177,7 +179,7 @@ class ResultStore:
         *,
         name: str,
         config_hash: str,
-        scenario: dict,
+        scenario: dict[str, Any],
         source: str,
         seed: int,
         reuse_roadmap: bool,
@@ -224,9 +226,9 @@ class ResultStore:
         posture: str,
         robot: str,
         time_limit: float,
-        scene: dict,
-        queries: list,
-        provenance: dict,
+        scene: dict[str, Any],
+        queries: list[Any],
+        provenance: dict[str, Any],
         scene_type: str = "static",
     ) -> int:
         """The id of experiment ``name`` of the campaign, created with its scene and provenance if new."""
@@ -264,7 +266,7 @@ class ResultStore:
             )
             return last_rowid(cur)
 
-    def ensure_planner(self, planner: str, settings: dict) -> int:
+    def ensure_planner(self, planner: str, settings: dict[str, Any]) -> int:
         digest = config_hash(settings)
         with transaction(self.conn) as c:
             row = c.execute("SELECT id FROM planner_configs WHERE config_hash = ?", (digest,)).fetchone()
@@ -395,7 +397,7 @@ class ResultStore:
         ]
 
     @_reading
-    def planner_settings(self) -> dict[int, tuple[str, dict]]:
+    def planner_settings(self) -> dict[int, tuple[str, dict[str, Any]]]:
         rows = self.conn.execute("SELECT id, planner, settings FROM planner_configs").fetchall()
         return {r["id"]: (r["planner"], json.loads(r["settings"])) for r in rows}
 
@@ -463,7 +465,7 @@ class ResultStore:
         """The stored runs of a campaign as :class:`RunRecord` (paths included)."""
         return [run_record(d) for d in self.run_rows(campaign_id, paths=True)]
 
-    def metrics_long(self, campaign_id: int | None = None) -> Iterator[tuple]:
+    def metrics_long(self, campaign_id: int | None = None) -> Iterator[tuple[Any, ...]]:
         """Rows (campaign, experiment, query, execution_sequence, planner, metric, value, run_id)."""
         sql = "SELECT campaign, experiment, query, execution_sequence, planner, metric, value, run_id FROM metrics_long"
         args: Iterable[Any] = ()

@@ -133,8 +133,8 @@ class DynamicRunInfo:
     """running (or killed while running) | finished | interrupted | failed."""
     started_at: str
     finished_at: str | None
-    info: dict
-    summary: dict | None
+    info: dict[str, Any]
+    summary: dict[str, Any] | None
     """The run's summary (``LiveSummary.as_dict()``) once it ended; None for a run that was killed."""
 
 

@@ -81,8 +81,8 @@ def export(
             raise StoreError(f"cannot write {path}: {exc}") from exc
         return [path]
     try:
-        import pyarrow as pa  # type: ignore[import-untyped]
-        import pyarrow.parquet as pq  # type: ignore[import-untyped]
+        import pyarrow as pa
+        import pyarrow.parquet as pq
     except ImportError as exc:
         raise MissingDependencyError(
             "Parquet export needs pyarrow: pip install 'hrieval[parquet]' (or pip install pyarrow)"

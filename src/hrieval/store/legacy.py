@@ -170,7 +170,9 @@ def _campaign(conn: sqlite3.Connection, group: str, kind: str, runs: list[sqlite
     return last_rowid(cur)
 
 
-def _experiment(conn: sqlite3.Connection, campaign_id: int, experiment: str, inp: str, info: dict, at: str) -> int:
+def _experiment(
+    conn: sqlite3.Connection, campaign_id: int, experiment: str, inp: str, info: dict[str, Any], at: str
+) -> int:
     name = experiment_name(experiment, inp)
     row = conn.execute("SELECT id FROM experiments WHERE campaign_id = ? AND name = ?", (campaign_id, name)).fetchone()
     if row is not None:

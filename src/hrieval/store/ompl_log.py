@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from hrieval.errors import StoreError
-from hrieval.store.db import ResultStore
+from hrieval.store.db import CampaignInfo, ExperimentInfo, ResultStore
 
 STATUS_ENUM = (
     "status|Unknown status|Invalid start|Invalid goal|Unrecognized goal type|Timeout|Approximate solution|"
@@ -106,7 +106,7 @@ def write_ompl_logs(store: ResultStore, out_dir: str | Path, *, campaign: int | 
     planners = {pid: settings for pid, (_, settings) in store.planner_settings().items()}
     ompl_version = _ompl_version()
     experiments = {e.name: e for e in store.experiments(info.id)}
-    by_problem: dict[tuple[str, str], list[dict]] = defaultdict(list)
+    by_problem: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
     for row in store.run_rows(info.id):
         if experiments[row["experiment"]].scene_type == "dynamic":
             continue  # a live run's plans: each another problem (hrieval.store.export says so for a campaign)
@@ -135,7 +135,16 @@ def _ompl_version() -> str:
         return "0.0.0"
 
 
-def _log_text(name, info, exp, query, rows, planners, sessions, ompl_version) -> str:
+def _log_text(
+    name: str,
+    info: CampaignInfo,
+    exp: ExperimentInfo,
+    query: str,
+    rows: list[dict[str, Any]],
+    planners: dict[int, dict[str, Any]],
+    sessions: list[dict[str, Any]],
+    ompl_version: str,
+) -> str:
     person = exp.scene.get("person", {})
     props: list[tuple[str, str, Any]] = [
         ("scene_type", "TEXT", exp.scene_type),
@@ -173,7 +182,7 @@ def _log_text(name, info, exp, query, rows, planners, sessions, ompl_version) ->
         f"{machine.get('platform', '')}",
         f"executor {(session or {}).get('executor', '?')} with {(session or {}).get('workers', '?')} worker(s)",
     ]
-    by_planner: dict[str, list[dict]] = defaultdict(list)
+    by_planner: dict[str, list[dict[str, Any]]] = defaultdict(list)
     for r in rows:
         by_planner[r["planner"]].append(r)
     runs_per_planner = max(len(v) for v in by_planner.values())
@@ -207,7 +216,7 @@ def _log_text(name, info, exp, query, rows, planners, sessions, ompl_version) ->
     return "\n".join(lines) + "\n"
 
 
-def _session_for(rows: list[dict], sessions: list[dict]) -> dict | None:
+def _session_for(rows: list[dict[str, Any]], sessions: list[dict[str, Any]]) -> dict[str, Any] | None:
     """The session that recorded most of these runs."""
     if not sessions:
         return None

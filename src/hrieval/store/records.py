@@ -130,7 +130,7 @@ class RunRecord:
                     out[name] = float(value)
         return out
 
-    def comparable(self) -> tuple:
+    def comparable(self) -> tuple[Any, ...]:
         """Everything but timings and worker identity: equal for the same seeds on any executor."""
 
         def num(x: float) -> float | None:

@@ -255,19 +255,23 @@ class _Cursor(sqlite3.Cursor):
             raise store_error(self.connection, exc) from None
 
     def execute(self, *args: Any) -> _Cursor:
-        return self._guard(super().execute, *args)
+        cursor: _Cursor = self._guard(super().execute, *args)
+        return cursor
 
     def executemany(self, *args: Any) -> _Cursor:
-        return self._guard(super().executemany, *args)
+        cursor: _Cursor = self._guard(super().executemany, *args)
+        return cursor
 
     def fetchone(self) -> Any:
         return self._guard(super().fetchone)
 
     def fetchmany(self, *args: Any) -> list[Any]:
-        return self._guard(super().fetchmany, *args)
+        rows: list[Any] = self._guard(super().fetchmany, *args)
+        return rows
 
     def fetchall(self) -> list[Any]:
-        return self._guard(super().fetchall)
+        rows: list[Any] = self._guard(super().fetchall)
+        return rows
 
     def __next__(self) -> Any:
         return self._guard(super().__next__)
