@@ -172,7 +172,7 @@ class CollisionChecker:
         )
         self._pairs = spheres.body_pairs
         cap_pairs = [
-            (i, j)
+            (int(i), int(j))
             for a, b in self._pairs
             for i in np.flatnonzero(spheres.capsule_body == a)
             for j in np.flatnonzero(spheres.capsule_body == b)
@@ -364,7 +364,7 @@ class CollisionChecker:
         q = self.model.check_joint_array(q)
         centres = self.sphere_centres_world(q)  # (N, S, 3)
         d = self.world.signed_distance(centres.reshape(-1, 3)).reshape(centres.shape[:2])
-        free = (d - self.env_radii[None] - self.padding > 0.0).all(axis=1) & self.model.within_bounds(q)
+        free: np.ndarray = (d - self.env_radii[None] - self.padding > 0.0).all(axis=1) & self.model.within_bounds(q)
         if len(self._pairs):
             R, p = self._kin.forward(q, dtype=np.float32)
             free &= ~self._self_collision(R, p)
@@ -373,7 +373,14 @@ class CollisionChecker:
     def is_valid(self, q: np.ndarray) -> np.ndarray:
         return self.check(q).valid
 
-    def _centres(self, groups: list[_LinkSpheres], R, p, scale: float, offset) -> np.ndarray:
+    def _centres(
+        self,
+        groups: list[_LinkSpheres],
+        R: dict[int, np.ndarray],
+        p: dict[int, np.ndarray],
+        scale: float,
+        offset: np.ndarray | np.float32,
+    ) -> np.ndarray:
         n = p[groups[0].link].shape[1]
         total = groups[-1].first + groups[-1].count
         out = np.empty((total, 3 * n), dtype=np.float32)
@@ -381,9 +388,10 @@ class CollisionChecker:
             block = out[g.first : g.first + g.count]
             np.matmul(g.center, R[g.link].reshape(3, 3 * n), out=block)
             block += (p[g.link] * np.float32(scale) + offset).reshape(1, 3 * n)
-        return out.reshape(total, 3, n)
+        centres: np.ndarray = out.reshape(total, 3, n)
+        return centres
 
-    def _env_distance(self, R, p) -> np.ndarray:
+    def _env_distance(self, R: dict[int, np.ndarray], p: dict[int, np.ndarray]) -> np.ndarray:
         """(N,) min over environment spheres of grid distance - radius - grid error - padding."""
         G = self._centres(self._env, R, p, self._inv, self._offset)
         idx = G.astype(np.int32)
@@ -394,9 +402,10 @@ class CollisionChecker:
         vals = self._flat.take(flat)
         vals -= self._env_margin
         self._last_clearance = vals[self._env_counts].min(axis=0).astype(np.float64)
-        return vals.min(axis=0).astype(np.float64)  # (N,) float64 for callers
+        env: np.ndarray = vals.min(axis=0).astype(np.float64)  # (N,) float64 for callers
+        return env
 
-    def _self_collision(self, R, p) -> np.ndarray:
+    def _self_collision(self, R: dict[int, np.ndarray], p: dict[int, np.ndarray]) -> np.ndarray:
         """(N,) bool: some pair of body capsules overlaps (closest points of segments, Ericson 2005 §5.1.9)."""
         E = self._centres(self._cap_groups, R, p, 1.0, np.float32(0.0))  # (2B, 3, N) capsule end points
         p1, p2 = E[self._ia], E[self._ib]
@@ -416,7 +425,8 @@ class CollisionChecker:
         s = np.where(t == tc, s, np.clip((tc * b - c) / a, 0.0, 1.0))
         diff = r + d1 * s[:, None] - d2 * tc[:, None]
         diff *= diff
-        return (diff.sum(axis=1) < self._pair_r2).any(axis=0)
+        hit: np.ndarray = (diff.sum(axis=1) < self._pair_r2).any(axis=0)
+        return hit
 
     # -- diagnostics --------------------------------------------------------------------------------
     def sphere_distances(self, q: np.ndarray) -> tuple[np.ndarray, tuple[str, ...]]:
@@ -439,4 +449,5 @@ class CollisionChecker:
     @property
     def env_radii(self) -> np.ndarray:
         """(S,) radii of the environment spheres (same order as sphere_centres_world)."""
-        return self._env_margin[:, 0].astype(np.float64) - self._static.error_bound - self.padding
+        radii: np.ndarray = self._env_margin[:, 0].astype(np.float64) - self._static.error_bound - self.padding
+        return radii

@@ -37,6 +37,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -48,8 +50,16 @@ from hrieval.robot.kinematics import Kinematics
 from hrieval.robot.model import RobotModel
 from hrieval.robot.spheres import RobotSpheres, _geometry_mesh, static_links
 from hrieval.scene.person import person_shapes
-from hrieval.scene.shapes import Box, Capsule, Sphere
+from hrieval.scene.shapes import Box, Capsule, Shape, Sphere
 from hrieval.scene.world import World
+
+if TYPE_CHECKING:
+    import trimesh
+
+#: The poses of the needed links for N states: link index -> ((N, 3, 3) rotations, (N, 3) positions).
+Poses = dict[int, tuple[np.ndarray, np.ndarray]]
+#: Per category (person, static): the (body, shape) pairs of every state sorted by bound (see ``_orders``).
+Orders = list[tuple[list[list[int]], list[list[float]]] | None]
 
 #: Names of the person's shapes (:func:`hrieval.scene.person.body_shapes`; the same in every posture).
 PERSON_SHAPE_NAMES = frozenset(s.name for s in person_shapes("E1"))
@@ -74,7 +84,8 @@ class StateClearance:
     @property
     def distance(self) -> np.ndarray:
         """(N,) float64 distance to everything."""
-        return np.minimum(self.person, self.static)
+        nearest: np.ndarray = np.minimum(self.person, self.static)
+        return nearest
 
 
 @dataclass(frozen=True)
@@ -125,7 +136,7 @@ class ExactClearance:
         ignored = {model.link_index(n) for n in clearance_ignore}
         fine = spheres.fine
         #: per body: name, link index, mesh (BVH, or None for a primitive), hull (or the primitive), link_T_geom
-        self._bodies: list[tuple[str, int, object | None, object, np.ndarray]] = []
+        self._bodies: list[tuple[str, int, Any, Any, np.ndarray]] = []  # coal objects (untyped)
         body_spheres: list[np.ndarray] = []
         self._faces: list[_HullFaces | None] = []
         bounding: list[tuple[np.ndarray, float]] = []  # per body: bounding sphere (link frame)
@@ -171,7 +182,7 @@ class ExactClearance:
         self._kin = Kinematics(model, [model.link_names[i] for i in self._links])
         #: per shape: the shape, its coal primitive, the primitive's pose, its mesh form (world frame), the
         #: distance to subtract from the mesh form's (a capsule's radius)
-        self._world: list[tuple[object, object, object, object, float]] = []
+        self._world: list[tuple[Shape, Any, Any, Any, float]] = []  # coal objects (untyped)
         person_idx: list[int] = []
         static_idx: list[int] = []
         for s in world.shapes:
@@ -206,11 +217,11 @@ class ExactClearance:
         return tuple(b[0] for b in self._bodies)
 
     # -- bounds -------------------------------------------------------------------------------------------
-    def _poses(self, q: np.ndarray) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    def _poses(self, q: np.ndarray) -> Poses:
         R, p = self._kin.forward(q)
         return {i: (np.transpose(R[i], (2, 1, 0)), p[i].T) for i in self._links}  # (N, 3, 3) row-major, (N, 3)
 
-    def _sphere_bounds(self, poses, n: int) -> np.ndarray:
+    def _sphere_bounds(self, poses: Poses, n: int) -> np.ndarray:
         """(N, B, W) lower bound of each (body, shape) distance from the covering and bounding spheres."""
         centres = np.empty((n, len(self._sphere_radius), 3))
         pieces = np.empty((n, len(self._bodies), 3))
@@ -223,14 +234,14 @@ class ExactClearance:
         )
 
     # -- exact --------------------------------------------------------------------------------------------
-    def _pair(self, b: int, tf, w: int, best: float, count: _Counter) -> float:
+    def _pair(self, b: int, tf: Any, w: int, best: float, count: _Counter) -> float:
         """Exact distance of body b (at tf) to world shape w, or a value >= ``best`` if it is not below it."""
         coal = self._coal
         _, _, mesh, hull, _ = self._bodies[b]
         _, wgeom, wtf, form, offset = self._world[w]
         count.hull += 1
         res = coal.DistanceResult()
-        h = coal.distance(hull, tf, wgeom, wtf, coal.DistanceRequest(), res)
+        h: float = coal.distance(hull, tf, wgeom, wtf, coal.DistanceRequest(), res)
         if mesh is None or h >= best:
             return h  # a primitive (the phone's box) is exact already; else the mesh is no closer than its hull
         faces = self._faces[b]
@@ -240,11 +251,12 @@ class ExactClearance:
                 count.witness += 1
                 return h
         count.mesh += 1
-        return coal.distance(mesh, tf, form, self._identity, coal.DistanceRequest(), coal.DistanceResult()) - offset
+        d: float = coal.distance(mesh, tf, form, self._identity, coal.DistanceRequest(), coal.DistanceResult())
+        return d - offset
 
-    def _orders(self, lb: np.ndarray) -> list[tuple[list[int], list[float]] | None]:
+    def _orders(self, lb: np.ndarray) -> Orders:
         """Per category: the (body, shape) pairs of every state sorted by bound, as flat indices and values."""
-        out: list[tuple[list[int], list[float]] | None] = []
+        out: Orders = []
         for cat in self._categories:
             if len(cat) == 0:
                 out.append(None)
@@ -254,7 +266,9 @@ class ExactClearance:
             out.append((order.tolist(), np.take_along_axis(flat, order, axis=1).tolist()))
         return out
 
-    def _state(self, poses, n: int, orders, thresholds: tuple[float, float], count: _Counter) -> list[float]:
+    def _state(
+        self, poses: Poses, n: int, orders: Orders, thresholds: tuple[float, float], count: _Counter
+    ) -> list[float]:
         """Exact (person, static) distance of state n, each resolved only below its threshold."""
         coal = self._coal
         tfs: dict[int, object] = {}
@@ -360,7 +374,7 @@ class ExactClearance:
 class _HullFaces:
     """A convex hull's vertices and facets (mesh frame), with which facets are triangles of the mesh."""
 
-    def __init__(self, hull, mesh) -> None:
+    def __init__(self, hull: Any, mesh: trimesh.Trimesh) -> None:  # hull: a coal ConvexBase
         self.points = np.asarray(hull.points(), dtype=np.float64)
         self.last: dict[int, tuple[int, int]] = {}
         tri = np.array([[t[0], t[1], t[2]] for t in (hull.polygons(i) for i in range(hull.num_polygons))])
@@ -406,7 +420,7 @@ class _HullFaces:
         return bool(found)
 
 
-def _mesh(coal, vertices: np.ndarray, faces: np.ndarray):
+def _mesh(coal: ModuleType, vertices: np.ndarray, faces: np.ndarray) -> Any:  # a coal.BVHModelOBBRSS
     bvh = coal.BVHModelOBBRSS()
     bvh.beginModel(len(faces), len(vertices))
     bvh.addVertices(np.ascontiguousarray(vertices, dtype=np.float64))
@@ -415,7 +429,7 @@ def _mesh(coal, vertices: np.ndarray, faces: np.ndarray):
     return bvh
 
 
-def _segment_mesh(coal, a: np.ndarray, b: np.ndarray):
+def _segment_mesh(coal: ModuleType, a: np.ndarray, b: np.ndarray) -> Any:
     """The segment a–b (world frame) as one triangle of width :data:`_SLIVER_M`."""
     d = b - a
     side = np.cross(d, [0.0, 0.0, 1.0]) if abs(d[2]) < 0.9 * np.linalg.norm(d) else np.cross(d, [1.0, 0.0, 0.0])
@@ -426,7 +440,7 @@ def _segment_mesh(coal, a: np.ndarray, b: np.ndarray):
     return _mesh(coal, np.array([a, b, a + side]), np.array([[0, 1, 2]]))
 
 
-def _box_mesh(coal, world_T_box: np.ndarray, half: np.ndarray):
+def _box_mesh(coal: ModuleType, world_T_box: np.ndarray, half: np.ndarray) -> Any:
     """A box's 12 surface triangles in the world frame."""
     import trimesh
 

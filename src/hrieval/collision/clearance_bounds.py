@@ -9,16 +9,21 @@ radius r) and its bounding sphere (centre o, radius R) — where ``sd_w`` is the
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numba import njit
+from numpy.typing import NDArray
 
-from hrieval.scene.shapes import Box, Capsule, Sphere
+from hrieval.scene.shapes import Box, Capsule, Shape, Sphere
+
+F64 = NDArray[np.float64]
+I64 = NDArray[np.int64]
 
 CAPSULE, BOX = 0, 1
 
 
-def shape_table(shapes) -> tuple[np.ndarray, np.ndarray]:
+def shape_table(shapes: Sequence[Shape]) -> tuple[I64, F64]:
     """(W,) int64 kinds and (W, 16) float64 parameters of capsules / spheres / boxes for :func:`bounds`."""
     kind = np.zeros(len(shapes), dtype=np.int64)
     par = np.zeros((len(shapes), 16))
@@ -36,14 +41,15 @@ def shape_table(shapes) -> tuple[np.ndarray, np.ndarray]:
 
 
 @njit(cache=True, inline="always")
-def _sd(kind, par, x, y, z):
+def _sd(kind: int, par: F64, x: float, y: float, z: float) -> float:
     if kind == CAPSULE:
         abx, aby, abz = par[3] - par[0], par[4] - par[1], par[5] - par[2]
         apx, apy, apz = x - par[0], y - par[1], z - par[2]
         den = abx * abx + aby * aby + abz * abz
         t = 0.0 if den == 0.0 else min(1.0, max(0.0, (apx * abx + apy * aby + apz * abz) / den))
         dx, dy, dz = apx - t * abx, apy - t * aby, apz - t * abz
-        return math.sqrt(dx * dx + dy * dy + dz * dz) - par[6]
+        d_capsule: float = math.sqrt(dx * dx + dy * dy + dz * dz) - par[6]
+        return d_capsule
     # box: local = R^T (p - c)
     px, py, pz = x - par[0], y - par[1], z - par[2]
     lx = par[6] * px + par[9] * py + par[12] * pz
@@ -55,7 +61,9 @@ def _sd(kind, par, x, y, z):
 
 
 @njit(cache=True, nogil=True)
-def bounds(centres, radius, starts, pieces, piece_radius, kind, par):  # pragma: no cover - compiled
+def bounds(  # pragma: no cover - compiled
+    centres: F64, radius: F64, starts: I64, pieces: F64, piece_radius: F64, kind: I64, par: F64
+) -> F64:
     """(N, B, W) lower bounds from sphere centres (N, S, 3) (sorted by body, body b's first at starts[b]),
     radii (S,), bounding-sphere centres (N, B, 3) and radii (B,), shape kinds (W,) and parameters (W, 16)."""
     n, s_count = centres.shape[0], centres.shape[1]
@@ -77,7 +85,20 @@ def bounds(centres, radius, starts, pieces, piece_radius, kind, par):  # pragma:
 
 
 @njit(cache=True, nogil=True)
-def on_mesh(points, normal, offset, a, e1, e2, gram, slack, x, tol, start_vertex, start_facet):  # pragma: no cover
+def on_mesh(  # pragma: no cover - compiled
+    points: F64,
+    normal: F64,
+    offset: F64,
+    a: F64,
+    e1: F64,
+    e2: F64,
+    gram: F64,
+    slack: F64,
+    x: F64,
+    tol: float,
+    start_vertex: int,
+    start_facet: int,
+) -> tuple[bool, int, int]:
     """Whether x (3,) is within ``tol`` of a hull vertex (P, 3) or inside a mesh-triangle facet (plane
     normal·p = offset, corner a, edges e1, e2; gram = (e1·e1, e1·e2, e2·e2)); tries the hints first.
 

@@ -11,6 +11,8 @@ coal is a core dependency (the exact clearance metrics of every plan use it, :mo
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import ModuleType
+from typing import Any
 
 import numpy as np
 
@@ -22,7 +24,7 @@ from hrieval.scene.shapes import Box, Capsule, Cylinder, Mesh, Sphere
 from hrieval.scene.world import World
 
 
-def _coal():
+def _coal() -> Any:  # the coal module (it ships no types)
     try:
         import coal
     except ImportError as exc:  # pragma: no cover - exercised only without the extra
@@ -51,7 +53,7 @@ class ExactResult:
     """(N,) body closest to the world."""
 
 
-def _transform(coal, T: np.ndarray):
+def _transform(coal: ModuleType, T: np.ndarray) -> Any:  # a coal.Transform3s
     return coal.Transform3s(np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]))
 
 

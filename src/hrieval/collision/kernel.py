@@ -27,13 +27,31 @@ per argument, so passing ~30 arrays cost more than checking a short motion.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit
+from numpy.typing import NDArray
+
+# The kernels' array types at their Python boundary (numba itself ignores the annotations).
+F64 = NDArray[np.float64]
+I64 = NDArray[np.int64]
 
 
 @njit(cache=True, fastmath=False, nogil=True)
-def _fk(q, parent, R0, t0, joint, prismatic, origin, inv_res, R, p, pg):
+def _fk(
+    q: F64,
+    parent: I64,
+    R0: F64,
+    t0: F64,
+    joint: I64,
+    prismatic: I64,
+    origin: F64,
+    inv_res: float,
+    R: F64,
+    p: F64,
+    pg: F64,
+) -> None:
     """Poses of the chain's frames for one state q (dof,) into R (K, 3, 3), p (K, 3), metres, and pg (K, 3),
     the translations in grid units plus 0.5 (so truncating a point's grid coordinate rounds it)."""
     K = parent.shape[0]
@@ -65,13 +83,24 @@ def _fk(q, parent, R0, t0, joint, prismatic, origin, inv_res, R, p, pg):
 
 
 @njit(cache=True, inline="always")
-def _world_point(R, p, link, c, out):
+def _world_point(R: F64, p: F64, link: int, c: F64, out: F64) -> None:
     for i in range(3):
         out[i] = p[link, i] + R[link, i, 0] * c[0] + R[link, i, 1] * c[1] + R[link, i, 2] * c[2]
 
 
 @njit(cache=True, inline="always")
-def _pose_capsules(R, p, first, end, cap_link, cap_a, cap_b, ends_a, ends_b, mids):
+def _pose_capsules(
+    R: F64,
+    p: F64,
+    first: int,
+    end: int,
+    cap_link: I64,
+    cap_a: F64,
+    cap_b: F64,
+    ends_a: F64,
+    ends_b: F64,
+    mids: F64,
+) -> None:
     """World end points and midpoints of capsules first..end-1 (one body's)."""
     for ci in range(first, end):
         _world_point(R, p, cap_link[ci], cap_a[ci], ends_a[ci])
@@ -81,7 +110,7 @@ def _pose_capsules(R, p, first, end, cap_link, cap_a, cap_b, ends_a, ends_b, mid
 
 
 @njit(cache=True, inline="always")
-def _work_buffers(K, C, B):
+def _work_buffers(K: int, C: int, B: int) -> tuple[F64, F64, F64, F64, F64, F64, F64, I64]:
     """Per-call scratch: frame poses R (K, 3, 3), p and pg (K, 3); capsule ends and midpoints (C, 3); body
     centres (B, 3); and, per body, the state whose capsule ends are posed (-1: none)."""
     return (
@@ -92,7 +121,7 @@ def _work_buffers(K, C, B):
 
 
 @njit(cache=True, inline="always")
-def _inverse_rates(reach, dq):
+def _inverse_rates(reach: F64, dq: F64) -> F64:
     """(n,) 1 / (reach[i] @ dq) for reach (n, dof): the inverse of how fast item i can approach along a
     motion of |Δq| = dq; inf where it does not move."""
     out = np.empty(reach.shape[0])
@@ -105,7 +134,7 @@ def _inverse_rates(reach, dq):
 
 
 @njit(cache=True, inline="always")
-def _sphere_value(R, pg, link, c, grid, nx, ny, nz):
+def _sphere_value(R: F64, pg: F64, link: int, c: F64, grid: NDArray[np.float32], nx: int, ny: int, nz: int) -> float:
     """Grid value at the nearest cell centre of a sphere centre c (grid units, in frame ``link``)."""
     ix = int(pg[link, 0] + R[link, 0, 0] * c[0] + R[link, 0, 1] * c[1] + R[link, 0, 2] * c[2])
     iy = int(pg[link, 1] + R[link, 1, 0] * c[0] + R[link, 1, 1] * c[1] + R[link, 1, 2] * c[2])
@@ -113,11 +142,14 @@ def _sphere_value(R, pg, link, c, grid, nx, ny, nz):
     ix = min(max(ix, 0), nx - 1)
     iy = min(max(iy, 0), ny - 1)
     iz = min(max(iz, 0), nz - 1)
-    return grid[(ix * ny + iy) * nz + iz]
+    value: float = grid[(ix * ny + iy) * nz + iz]
+    return value
 
 
 @njit(cache=True, inline="always")
-def _free_radius(R, pg, link, c, grid, nx, ny, nz, limit, cap):
+def _free_radius(
+    R: F64, pg: F64, link: int, c: F64, grid: NDArray[np.float32], nx: int, ny: int, nz: int, limit: float, cap: float
+) -> float:
     """How far (grid units, at most ``cap`` < 1) the centre c (grid units, in frame ``link``) of a sphere may
     move while every nearest-cell lookup on the way reads more than ``limit``: the distance from the centre
     to the nearest cell of its 3 x 3 x 3 neighbourhood whose value is <= ``limit`` (a ball of radius < 1 cell
@@ -149,7 +181,8 @@ def _free_radius(R, pg, link, c, grid, nx, ny, nz, limit, cap):
                 jz = min(max(iz + oz, 0), nz - 1)
                 if grid[(jx * ny + jy) * nz + jz] <= limit:
                     r2 = e2
-    return np.sqrt(r2)
+    radius: float = np.sqrt(r2)
+    return radius
 
 
 #: A motion whose sphere centre comes this close (metres) to a grid cell that reads as contact is rejected
@@ -168,7 +201,7 @@ I64_FIELDS = (
 _NF, _NI = len(F64_FIELDS), len(I64_FIELDS)
 
 
-def pack(arrays: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def pack(arrays: dict[str, Any]) -> tuple[F64, I64, I64]:
     """(f64, i64, meta): the kernel's arrays in two flat buffers, and meta = [dof, K, S, C, B, P] + offsets.
 
     One call then passes 4 arrays instead of ~30: numba's dispatcher costs about 0.2 µs per argument, which
@@ -191,7 +224,7 @@ def pack(arrays: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 @njit(cache=True, inline="always")
-def _unpack(f64, i64, meta):
+def _unpack(f64: F64, i64: I64, meta: I64) -> tuple[Any, ...]:  # the 30 arrays and scalars below, in order
     dof, K, S, C, B, P = meta[0], meta[1], meta[2], meta[3], meta[4], meta[5]
     fo = meta[6 : 6 + _NF + 1]
     io = meta[6 + _NF + 1 : 6 + _NF + 1 + _NI + 1]
@@ -234,7 +267,7 @@ def _unpack(f64, i64, meta):
 
 
 @njit(cache=True, nogil=True)
-def _segment_distance2(p1, q1, p2, q2) -> float:
+def _segment_distance2(p1: F64, q1: F64, p2: F64, q2: F64) -> float:
     """Squared distance between segments p1-q1 and p2-q2 (Ericson, Real-Time Collision Detection, 5.1.9)."""
     d1x, d1y, d1z = q1[0] - p1[0], q1[1] - p1[1], q1[2] - p1[2]
     d2x, d2y, d2z = q2[0] - p2[0], q2[1] - p2[1], q2[2] - p2[2]
@@ -268,11 +301,20 @@ def _segment_distance2(p1, q1, p2, q2) -> float:
     dx = rx + d1x * s - d2x * t
     dy = ry + d1y * s - d2y * t
     dz = rz + d1z * s - d2z * t
-    return dx * dx + dy * dy + dz * dz
+    d2: float = dx * dx + dy * dy + dz * dz
+    return d2
 
 
 @njit(cache=True, nogil=True)
-def check_states(Q, f64, i64, meta, grid, valid, clearance):
+def check_states(
+    Q: F64,
+    f64: F64,
+    i64: I64,
+    meta: I64,
+    grid: NDArray[np.float32],
+    valid: NDArray[np.bool_],
+    clearance: F64,
+) -> None:
     """Fill valid (N,) and clearance (N,) for joint states Q (N, dof); f64, i64, meta from :func:`pack`."""
     (
         lower, upper, parent, R0, t0, joint, prismatic,
@@ -347,7 +389,17 @@ def check_states(Q, f64, i64, meta, grid, valid, clearance):
 
 
 @njit(cache=True, nogil=True)
-def check_motion(qa, qb, min_margin, max_step, jump, f64, i64, meta, grid):
+def check_motion(
+    qa: F64,
+    qb: F64,
+    min_margin: float,
+    max_step: float,
+    jump: float,
+    f64: F64,
+    i64: I64,
+    meta: I64,
+    grid: NDArray[np.float32],
+) -> tuple[bool, int]:
     """Certified check of the straight joint motion qa -> qb (conservative advancement); returns (ok, states).
 
     Along the motion q(t) = qa + t (qb - qa), t in [0, 1], sphere s's centre moves at most
@@ -497,7 +549,18 @@ def check_motion(qa, qb, min_margin, max_step, jump, f64, i64, meta, grid):
 
 
 @njit(cache=True, nogil=True)
-def check_segment(qa, qb, inv_resolution, Q, valid, clearance, f64, i64, meta, grid):
+def check_segment(
+    qa: F64,
+    qb: F64,
+    inv_resolution: float,
+    Q: F64,
+    valid: NDArray[np.bool_],
+    clearance: F64,
+    f64: F64,
+    i64: I64,
+    meta: I64,
+    grid: NDArray[np.float32],
+) -> tuple[bool, int]:
     """Discrete check of qa -> qb (dof,): states qa + (qb - qa) * k / n, k = 1..n, n = max(1, ceil(|qb - qa|
     * inv_resolution)), written to the buffer Q and checked by :func:`check_states` (valid, clearance: (>= n,)
     buffers). Returns (every state valid, n); n = -needed rows when Q is too short (nothing checked)."""

@@ -56,7 +56,8 @@ class Chain:
     def to_anchor(self, link: np.ndarray, points: np.ndarray) -> np.ndarray:
         """(M, 3) points given in model-link frames ``link`` (M,), expressed in their anchors' frames."""
         T = self.anchor_T_link[np.asarray(link, dtype=np.int64)]
-        return np.einsum("mij,mj->mi", T[:, :3, :3], points) + T[:, :3, 3]
+        anchored: np.ndarray = np.einsum("mij,mj->mi", T[:, :3, :3], points) + T[:, :3, 3]
+        return anchored
 
 
 def compact_chain(model: RobotModel) -> Chain:
