@@ -81,7 +81,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from ompl import base as ob
@@ -171,7 +171,8 @@ class _Tree:
 
     def distances(self, x: np.ndarray) -> np.ndarray:
         diff = self.X[: self.n] - x
-        return np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        d: np.ndarray = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        return d
 
     def root_distance(self, x: np.ndarray) -> float:
         diff = self.X[self.roots] - x
@@ -187,6 +188,9 @@ class _Tree:
 
 class AORRTC(ob.Planner):
     """AORRTC as a Python OMPL planner (``ss.setPlanner(AORRTC(si, seed=1))``); see the module docstring."""
+
+    _termination: Termination
+    """Why the last ``solve`` stopped."""
 
     def __init__(
         self,
@@ -295,6 +299,7 @@ class AORRTC(ob.Planner):
                 vertex_limit += self._max_vertices
                 sample_limit += self._max_samples
                 continue
+            assert path is not None  # "solved" comes with its path
             best = self._offer(pdef, path, best, t0)
             if self._done(objective, best):
                 break
@@ -310,7 +315,16 @@ class AORRTC(ob.Planner):
         return ob.PlannerStatus(status)
 
     # ----------------------------------------------------------------------------------------- the search
-    def _search(self, ptc, starts, goals, sampler, best, vertex_limit, sample_limit):
+    def _search(
+        self,
+        ptc: ob.PlannerTerminationCondition,
+        starts: np.ndarray,
+        goals: np.ndarray,
+        sampler: PathLengthInformedSampler,
+        best: float,
+        vertex_limit: int,
+        sample_limit: int,
+    ) -> tuple[Literal["solved", "restart", "ptc"], np.ndarray | None]:
         """One AOX-RRT-Connect search bounded by ``best``: ("solved", (m, dof) path), ("restart", None) or
         ("ptc", None)."""
         ts, tg = _Tree(self._dof), _Tree(self._dof)
@@ -436,7 +450,7 @@ class AORRTC(ob.Planner):
         pdef.addSolutionPath(self._geometric(path), False, 0.0, self.getName())
         return cost
 
-    def _done(self, objective, best: float) -> bool:
+    def _done(self, objective: Any, best: float) -> bool:  # objective: an OMPL OptimizationObjective or None
         if not math.isfinite(best):
             return False
         if self._stop_on_first:
@@ -472,7 +486,7 @@ class AORRTC(ob.Planner):
             sa[j], sb[j] = float(a[j]), float(b[j])
         return bool(self._si.checkMotion(sa, sb))
 
-    def _valid_arrays(self, states: list) -> np.ndarray:
+    def _valid_arrays(self, states: list[Any]) -> np.ndarray:  # states: ompl.base.State
         si, dof = self._si, int(self._si.getStateDimension())
         rows = [[st[j] for j in range(dof)] for st in states if si.satisfiesBounds(st) and si.isValid(st)]
         return np.asarray(rows, dtype=np.float64).reshape(-1, dof)
@@ -486,4 +500,4 @@ class AORRTC(ob.Planner):
         self._searches = self._restarts = self._solutions = 0
         self._vertices = self._samples = self._motion_checks = 0
         self._initial_cost = self._best_cost = self._first_time = math.inf
-        self._termination: Termination = "none"
+        self._termination = "none"

@@ -24,8 +24,9 @@ import contextlib
 import math
 import operator
 import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from ompl import base as ob
@@ -39,6 +40,7 @@ from hrieval.planning.configs import (
     AORRTCConfig,
     BFMTConfig,
     BITstarConfig,
+    BKPIECE1Config,
     FMTConfig,
     KPIECE1Config,
     LBKPIECE1Config,
@@ -79,11 +81,11 @@ class PipelineConfig:
     smoothness: Literal["moveit", "ompl"] = "moveit"
 
 
-def _values(state, dof: int) -> np.ndarray:
+def _values(state: Any, dof: int) -> np.ndarray:
     return np.fromiter((state[i] for i in range(dof)), dtype=np.float64, count=dof)
 
 
-def _reader(dof: int):
+def _reader(dof: int) -> Callable[[Any], np.ndarray]:
     """state -> (dof,) float64: the joint values of an OMPL state (one C-level itemgetter call, ~1 µs)."""
     get = operator.itemgetter(*range(dof))
     if dof == 1:
@@ -92,18 +94,18 @@ def _reader(dof: int):
 
 
 class _ValidityChecker(ob.StateValidityChecker):
-    def __init__(self, si, checker: CollisionChecker, dof: int) -> None:
+    def __init__(self, si: Any, checker: CollisionChecker, dof: int) -> None:
         super().__init__(si)
         self._checker = checker
         self._read = _reader(dof)
         self.calls = 0
         """isValid calls so far (a :class:`WorkBudget` counts them)."""
 
-    def isValid(self, state) -> bool:
+    def isValid(self, state: Any) -> bool:
         self.calls += 1
         return self._checker.valid_one(self._read(state))
 
-    def clearance(self, state) -> float:
+    def clearance(self, state: Any) -> float:
         return float(self._checker.check(self._read(state)[None]).clearance[0])
 
 
@@ -116,7 +118,7 @@ class _BatchMotionValidator(ob.MotionValidator):
     MoveIt/OMPL's states every longest valid segment.
     """
 
-    def __init__(self, si, checker: CollisionChecker, dof: int, resolution: float, certified: bool = True) -> None:
+    def __init__(self, si: Any, checker: CollisionChecker, dof: int, resolution: float, certified: bool = True) -> None:
         super().__init__(si)
         self._certified = certified
         self._checker = checker
@@ -125,7 +127,7 @@ class _BatchMotionValidator(ob.MotionValidator):
         self.calls = 0
         self.states = 0
 
-    def checkMotion(self, s1, s2) -> bool:
+    def checkMotion(self, s1: Any, s2: Any) -> bool:
         return self.check_arrays(self._read(s1), self._read(s2))
 
     def check_arrays(self, a: np.ndarray, b: np.ndarray) -> bool:
@@ -143,7 +145,7 @@ class _BatchMotionValidator(ob.MotionValidator):
 
 
 @contextlib.contextmanager
-def _quiet():
+def _quiet() -> Iterator[None]:
     level = ou.getLogLevel()
     ou.setLogLevel(ou.LOG_NONE)
     try:
@@ -193,9 +195,9 @@ class PlanningContext:
         self.si.setup()  # not ss.setup(): with no goal yet, it would pick a default planner for a null goal
         self._ik = InverseKinematics(self.model, link=self.model.tip_link)
         self._tcp = Kinematics(self.model, [self.model.tip_link])
-        self._projections: dict[tuple[int, ...], object] = {}
-        self._reusable: dict[str, object] = {}
-        self._goal_cache: dict[tuple, tuple[np.ndarray, str, float]] = {}
+        self._projections: dict[tuple[int, ...], Any] = {}  # OMPL projection evaluators
+        self._reusable: dict[str, Any] = {}  # OMPL planners
+        self._goal_cache: dict[tuple[str, bytes, bytes, bytes], tuple[np.ndarray, str, float]] = {}
         """(pose goal, reference) -> (goal states, why, seconds the one IK computation took)."""
 
     # -- public -------------------------------------------------------------------------------------
@@ -304,7 +306,7 @@ class PlanningContext:
         """States checked so far: single validity checks plus the states of the motion checks."""
         return self._svc.calls + self._mv.states
 
-    def _termination(self, time_limit: float, budget: WorkBudget | None):
+    def _termination(self, time_limit: float, budget: WorkBudget | None) -> Any:
         """OMPL's wall-clock limit, or-ed with the work budget (a condition on :meth:`_work`) if there is one."""
         timed = ob.timedPlannerTerminationCondition(float(time_limit))
         if budget is None:
@@ -313,7 +315,7 @@ class PlanningContext:
         spent = ob.PlannerTerminationCondition(lambda: self._work() >= limit)
         return ob.plannerOrTerminationCondition(timed, spent)
 
-    def evaluate(self, path: np.ndarray) -> dict:
+    def evaluate(self, path: np.ndarray) -> dict[str, Any]:
         """Validity (N,), clearance (N,), tool0 positions (N, 3) and metrics of an (N, dof) path."""
         check = self.checker.check(path)
         tcp = self._tcp.poses(path, [self.model.tip_link])[:, 0, :3, 3]
@@ -333,7 +335,15 @@ class PlanningContext:
         return self._goal_states(goal, reference)[0]
 
     # -- internals ----------------------------------------------------------------------------------
-    def _evaluate(self, config, status, final, raw, seed, query) -> PlanResult:
+    def _evaluate(
+        self,
+        config: PlannerConfig,
+        status: PlanStatus,
+        final: np.ndarray,
+        raw: np.ndarray,
+        seed: int | None,
+        query: Query,
+    ) -> PlanResult:
         ev = self.evaluate(final)
         metrics = ev["metrics"]
         reason = ""
@@ -364,7 +374,17 @@ class PlanningContext:
             config=config.settings(),
         )
 
-    def _failure(self, config, status, reason, t0, seed, *, plan_time=None, extra=None) -> PlanResult:
+    def _failure(
+        self,
+        config: PlannerConfig,
+        status: PlanStatus,
+        reason: str,
+        t0: float,
+        seed: int | None,
+        *,
+        plan_time: float | None = None,
+        extra: dict[str, Any] | None = None,
+    ) -> PlanResult:
         empty = np.zeros((0, self.dof))
         t = time.perf_counter() - t0 if plan_time is None else plan_time
         return PlanResult(
@@ -396,7 +416,7 @@ class PlanningContext:
             return f"{bodies[k]} in collision with the world (distance bound {d[0, k]:.3f} m)"
         return "self-collision"
 
-    def _cached_goal_states(self, goal, reference: np.ndarray) -> tuple[np.ndarray, str, float]:
+    def _cached_goal_states(self, goal: JointGoal | PoseGoal, reference: np.ndarray) -> tuple[np.ndarray, str, float]:
         """The goal states of a pose goal, IK computed once per (goal, start) and context.
 
         Returns (goal states, why, seconds): for a cache hit the seconds the one computation took, which the
@@ -421,7 +441,7 @@ class PlanningContext:
         self._goal_cache[key] = (goals, why, time.perf_counter() - t0)
         return goals, why, 0.0
 
-    def _goal_states(self, goal, reference) -> tuple[np.ndarray, str]:
+    def _goal_states(self, goal: JointGoal | PoseGoal, reference: np.ndarray) -> tuple[np.ndarray, str]:
         if isinstance(goal, JointGoal):
             q = np.asarray(goal.q, dtype=np.float64).reshape(1, -1)
             if q.shape[1] != self.dof:
@@ -444,13 +464,13 @@ class PlanningContext:
             return sol.q[valid], ""
         raise PlanningError(f"goal must be a JointGoal or a PoseGoal; got {type(goal).__name__}")
 
-    def _objective(self, config: PlannerConfig):
+    def _objective(self, config: PlannerConfig) -> Any:
         obj = ob.PathLengthOptimizationObjective(self.si)
         if getattr(config, "termination", "time_limit") == "first_solution":
             obj.setCostThreshold(ob.Cost(float("inf")))
         return obj
 
-    def _planner(self, config: PlannerConfig, reuse: bool, seed: int | None):
+    def _planner(self, config: PlannerConfig, reuse: bool, seed: int | None) -> tuple[Any, bool]:
         key = repr(config.settings())
         if reuse and config.multi_query and key in self._reusable:
             return self._reusable[key], False
@@ -459,7 +479,7 @@ class PlanningContext:
             self._reusable = {key: planner}
         return planner, True
 
-    def _make_planner(self, config: PlannerConfig, seed: int | None = None):
+    def _make_planner(self, config: PlannerConfig, seed: int | None = None) -> Any:
         si = self.si
         name = config.planner
         if isinstance(config, SPARSConfig):
@@ -480,7 +500,7 @@ class PlanningContext:
             # on OMPL's Planner API instead (hrieval.planning.prm, following OMPL's PRM.cpp).
             from hrieval.planning.prm import PRM, PRMstar
 
-            kw = dict(
+            kw: dict[str, Any] = dict(
                 stop_on_first_solution=config.termination == "first_solution",
                 seed=seed,
                 valid_fn=lambda Q: self.checker.check(Q).valid,
@@ -510,7 +530,7 @@ class PlanningContext:
             planner.setRange(config.range)
         if hasattr(config, "goal_bias") and hasattr(planner, "setGoalBias"):
             planner.setGoalBias(config.goal_bias)
-        if isinstance(config, KPIECE1Config | LBKPIECE1Config) or name == "BKPIECE1":
+        if isinstance(config, KPIECE1Config | BKPIECE1Config | LBKPIECE1Config):
             planner.setBorderFraction(config.border_fraction)
             planner.setMinValidPathFraction(config.min_valid_path_fraction)
             if hasattr(config, "failed_expansion_score_factor"):
@@ -527,12 +547,12 @@ class PlanningContext:
             planner.setRadiusMultiplier(config.radius_multiplier)
         return planner
 
-    def _motion_fn(self):
+    def _motion_fn(self) -> Callable[[np.ndarray, np.ndarray], bool]:
         """motion(a, b) -> bool on (dof,) arrays for the Python planners: the motion validator's own check (and
         its counts of calls and states)."""
         return self._mv.check_arrays
 
-    def _projection(self, joints: tuple[int, ...]):
+    def _projection(self, joints: tuple[int, ...]) -> Any:
         if any(j < 0 or j >= self.dof for j in joints):
             raise PlanningError(f"projection joints {joints} must be indices in [0, {self.dof})")
         if joints not in self._projections:
@@ -541,7 +561,7 @@ class PlanningContext:
             self._projections[joints] = ob.RealVectorOrthogonalProjectionEvaluator(self.space, cells, list(joints))
         return self._projections[joints]
 
-    def _path_array(self, path) -> np.ndarray:
+    def _path_array(self, path: Any) -> np.ndarray:
         n = path.getStateCount()
         out = np.empty((n, self.dof))
         for i in range(n):

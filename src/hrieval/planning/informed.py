@@ -101,12 +101,12 @@ class PathLengthInformedSampler:
             y *= rng.random() ** (1.0 / self._n) / np.linalg.norm(y)
             semi = np.full(self._n, math.sqrt(max(c * c - self._c_min[i] ** 2, 0.0)) / 2.0)
             semi[0] = c / 2.0
-            x = self._centre[i] + self._rotation[i] @ (semi * y)
-            if np.any(x < self._low) or np.any(x > self._high):
+            xi: np.ndarray = self._centre[i] + self._rotation[i] @ (semi * y)
+            if np.any(xi < self._low) or np.any(xi > self._high):
                 continue
-            k = max(1, self.in_union(x, c))
+            k = max(1, self.in_union(xi, c))
             if k == 1 or rng.random() * k < 1.0:
-                return x
+                return xi
         return None
 
 
@@ -121,4 +121,5 @@ def _first_axis_map(axis: np.ndarray) -> np.ndarray:
     vv = float(v @ v)
     if vv < 1e-24:
         return np.eye(n)
-    return np.eye(n) - 2.0 * np.outer(v, v) / vv
+    householder: np.ndarray = np.eye(n) - 2.0 * np.outer(v, v) / vv
+    return householder

@@ -201,6 +201,8 @@ class PRM(RoadmapPlanner):
     docstring for the algorithm and how it differs from OMPL's C++ version.
     """
 
+    _X: np.ndarray  # (capacity, dof) node states, the first _n in use
+
     _star = False
     _name = "PRM"
 
@@ -271,6 +273,7 @@ class PRM(RoadmapPlanner):
         """k asked of the connection strategy when the roadmap holds ``nodes`` nodes, the new one included."""
         existing = max(0, int(nodes) - 1)
         if not self._star:
+            assert self._k is not None  # PRM's k (PRMstar's is None)
             return min(self._k, existing)
         self._ensure_setup()
         if nodes <= 1:
@@ -420,6 +423,7 @@ class PRM(RoadmapPlanner):
         if self._objective is None:
             return not self._star  # OMPL's PRM::setup: PRM's default objective is met by any path
         path = og.PathGeometric(self._si)
+        assert self._best is not None  # a start and a goal are connected, so _update_best found a path
         for v in self._best[1]:
             path.append(self._state_of(v))
         return bool(self._objective.isSatisfied(path.cost(self._objective)))
@@ -555,7 +559,8 @@ class PRM(RoadmapPlanner):
             x = self._sample_buf[self._sample_pos]
             self._sample_pos += 1
             if valid_fn is not None or self._is_valid(x):
-                return x.copy()
+                sample: np.ndarray = x.copy()
+                return sample
             tries += 1
             if tries % _PTC_CHECK_EVERY == 0 and ptc():
                 return None

@@ -7,17 +7,22 @@ state that dies with its Python handle in the nanobind bindings (a crash). Goals
 
 from __future__ import annotations
 
+from typing import Any
+
 from ompl import base as ob
+
+OmplStatus = Any
+"""An ``ompl.base.PlannerStatus.StatusType`` value (OMPL ships no types)."""
 
 
 def query_states(
     planner: ob.Planner, pdef: ob.ProblemDefinition, si: ob.SpaceInformation, *, max_samples: int = 100
-) -> tuple[list, list] | None:
+) -> tuple[list[Any], list[Any]] | None:
     """(start states, goal states) of ``pdef``, or None when the goal type is not one of the above."""
     pis = planner.getPlannerInputStates()
     pis.update()
     pis.restart()
-    starts: list = []
+    starts: list[Any] = []  # ompl.base.State
     while (st := pis.nextStart()) is not None:
         starts.append(st)
     goal = pdef.getGoal()

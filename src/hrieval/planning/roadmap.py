@@ -13,13 +13,14 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Any
 
 import numpy as np
 from ompl import base as ob
 from ompl import geometric as og
 
 from hrieval.errors import PlanningError
-from hrieval.planning.query_states import query_states
+from hrieval.planning.query_states import OmplStatus, query_states
 
 
 class RoadmapPlanner(ob.Planner):
@@ -29,6 +30,8 @@ class RoadmapPlanner(ob.Planner):
     """The planner's name in error messages (and OMPL's default name)."""
     _goal_samples = 100
     """Samples drawn from a sampleable goal region."""
+    _best: tuple[float, list[int]] | None
+    """(cost, vertices) of the best roadmap path of the current query, None before one is found."""
 
     # ------------------------------------------------------------------------------------ OMPL interface
     def clear(self) -> None:
@@ -46,7 +49,9 @@ class RoadmapPlanner(ob.Planner):
             pdef.clearSolutionPaths()
         self._reset_query()
 
-    def construct_roadmap(self, ptc: ob.PlannerTerminationCondition | float, *, max_iterations: int | None = None):
+    def construct_roadmap(
+        self, ptc: ob.PlannerTerminationCondition | float, *, max_iterations: int | None = None
+    ) -> Any:
         """Grow the roadmap without a query until ``ptc`` (or a time limit in seconds), ``max_iterations`` or
         the planner's own stopping rule (OMPL's ``constructRoadmap(ptc)``); returns ``stats()``."""
         self._ensure_setup()
@@ -110,7 +115,7 @@ class RoadmapPlanner(ob.Planner):
     def _finish_search(self) -> None:
         """After the search, before the solution path is added."""
 
-    def _unsolved_status(self):
+    def _unsolved_status(self) -> OmplStatus:
         """OMPL status of a query that ended without a solution."""
         return ob.PlannerStatus.TIMEOUT
 
@@ -140,7 +145,7 @@ class RoadmapPlanner(ob.Planner):
         return extent
 
     # ---------------------------------------------------------------------------------------------- query
-    def _add_query_states(self, pdef: ob.ProblemDefinition) -> int | None:
+    def _add_query_states(self, pdef: ob.ProblemDefinition) -> OmplStatus | None:
         """Turn the problem's start and goal states into vertices; an error status, or None when fine."""
         found = query_states(self, pdef, self._si, max_samples=self._goal_samples)
         if found is None:

@@ -97,6 +97,7 @@ from ompl import base as ob
 from ompl import geometric as og
 
 from hrieval.errors import PlanningError
+from hrieval.planning.query_states import OmplStatus
 from hrieval.planning.roadmap import RoadmapPlanner
 
 SamplerKind = Literal["auto", "numpy", "ompl"]
@@ -185,6 +186,9 @@ class SPARS(RoadmapPlanner):
     Use it like any OMPL planner (``ss.setPlanner(SPARS(ss.getSpaceInformation()))``). See the module
     docstring for the algorithm and how it differs from OMPL's C++ version.
     """
+
+    _dX: np.ndarray  # (capacity, dof) dense samples, the first _nd in use
+    _sX: np.ndarray  # (capacity, dof) guards, the first _ns in use
 
     _name = "SPARS"
 
@@ -334,13 +338,16 @@ class SPARS(RoadmapPlanner):
         return self._dX[: self._nd].copy()
 
     # ------------------------------------------------------------------------------------ OMPL interface
-    def construct_roadmap(self, ptc: ob.PlannerTerminationCondition | float, *, max_iterations: int | None = None):
+    def construct_roadmap(
+        self, ptc: ob.PlannerTerminationCondition | float, *, max_iterations: int | None = None
+    ) -> SparsStats:
         """Grow the roadmap without a query until ``max_failures`` consecutive failures, ``ptc`` (or a time
         limit in seconds) or ``max_iterations`` samples (OMPL's ``constructRoadmap(ptc, true)``).
 
         The failure count carries over from an interrupted call, so construction can be run in batches; it
         restarts from zero (as in OMPL) only after a call that ended on ``max_failures``."""
-        return super().construct_roadmap(ptc, max_iterations=max_iterations)
+        stats: SparsStats = super().construct_roadmap(ptc, max_iterations=max_iterations)
+        return stats
 
     # --------------------------------------------------------------------------- RoadmapPlanner hooks
     def _before_construct(self) -> None:
@@ -354,7 +361,7 @@ class SPARS(RoadmapPlanner):
     def _before_growing(self) -> None:
         self._failures = 0
 
-    def _unsolved_status(self):
+    def _unsolved_status(self) -> OmplStatus:
         if self._last_termination == "max_failures":
             return ob.PlannerStatus.INFEASIBLE
         return ob.PlannerStatus.TIMEOUT
@@ -605,7 +612,8 @@ class SPARS(RoadmapPlanner):
         diff = self._sX[: self._ns] - x
         d2 = np.einsum("ij,ij->i", diff, diff)
         idx = np.flatnonzero(d2 <= self._delta * self._delta)
-        return idx[np.argsort(d2[idx], kind="stable")].tolist()
+        near: list[int] = idx[np.argsort(d2[idx], kind="stable")].tolist()
+        return near
 
     def _add_guard(self, q: int, kind: GuardType) -> int:
         """Make dense node q a guard; update the representatives it takes over; reset the failures."""
