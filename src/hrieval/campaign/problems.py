@@ -59,8 +59,8 @@ def iter_problems(source: str | Path, *, scenario: str | None = None, limit: int
             with tarfile.open(source) as tar:
                 for member in tar.getmembers():
                     m = _PAIR.search(member.name)
-                    if m and member.isfile():
-                        text = tar.extractfile(member).read().decode()
+                    if m and member.isfile() and (data := tar.extractfile(member)) is not None:
+                        text = data.read().decode()
                         texts.setdefault((m["dir"], int(m["num"])), {})[m["kind"]] = (f"{source}:{member.name}", text)
         except tarfile.TarError as exc:
             raise CampaignError(f"problems {source}: not a readable tar archive ({exc})") from None
@@ -93,10 +93,12 @@ def problem_query(problem: Problem, model: RobotModel) -> Query:
     if model.group and req.group != model.group:
         raise CampaignError(f"request {req.path}: group_name {req.group!r} is not the robot's group {model.group!r}")
     start = req.vector(model.joint_names, req.start, "start_state")
+    goal: JointGoal | PoseGoal
     if req.joint_goal is not None:
         goal = JointGoal(req.vector(model.joint_names, req.joint_goal, "goal_constraints[0].joint_constraints"))
     else:
         pg = req.pose_goal
+        assert pg is not None  # parse_motion_request gives a request a joint goal or a pose goal
         goal = PoseGoal(
             pg.position, pg.orientation_xyzw, link=pg.link, position_tolerance=pg.position_tolerance,
             orientation_tolerance=pg.orientation_tolerance,

@@ -60,8 +60,8 @@ def _compile(name: str) -> bool:
 
 def _spheres(scenario: Any) -> bool:
     """Fit (or load) the scenario robot's sphere model, as a scene build would; True if it was fitted here."""
-    from hrieval.robot.model import load_robot
-    from hrieval.robot.spheres import cache_dir, robot_spheres
+    from hrieval.robot.model import cache_dir, load_robot
+    from hrieval.robot.spheres import robot_spheres
 
     folder = cache_dir() / "spheres"
     before = set(folder.glob("*.npz")) if folder.is_dir() else set()

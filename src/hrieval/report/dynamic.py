@@ -57,8 +57,8 @@ def tpix_per_iteration(runs) -> tuple[dict, dict]:
     out_sep: dict = defaultdict(dict)
     for (inp, exp), planners in sorted(by.items()):
         n = max(len(v) for v in planners.values())
-        series = {p: [None] * n for p in planners}
-        series_sep = {p: [None] * n for p in planners}
+        series: dict[str, list[float | None]] = {p: [None] * n for p in planners}
+        series_sep: dict[str, list[float | None]] = {p: [None] * n for p in planners}
         for i in range(n):
             table, table_sep = {}, {}
             for p, recs in planners.items():
