@@ -227,7 +227,7 @@ def _budget(states: int | None):
 def _tqdm_progress(desc: str):
     from tqdm import tqdm
 
-    bar = {"bar": None}
+    bar: dict[str, Any] = {"bar": None}  # the tqdm bar, made on the first update
 
     def update(p) -> None:
         if p.stage == "compiling":
@@ -652,7 +652,7 @@ def _cmd_ros(args: argparse.Namespace) -> int:
         loop = node.loop
         print(f"hrieval ros: {len(loop.records)} plan(s), {loop.stats.stops} stop(s), run {loop.run_id} -> {args.db}")
         return 0
-    node = run_node(
+    ros_node = run_node(
         experiment=args.experiment,
         planner=args.planner,
         config=config,
@@ -662,7 +662,7 @@ def _cmd_ros(args: argparse.Namespace) -> int:
         time_limit_s=args.time_limit,
         seed=args.seed,
     )
-    loop = node.loop
+    loop = ros_node.loop
     print(f"hrieval ros: {len(loop.records)} plan(s), {loop.stats.stops} stop(s), run {loop.run_id} -> {args.db}")
     return 0
 

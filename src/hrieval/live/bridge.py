@@ -164,7 +164,7 @@ class GoalPlanner:
     time_limit_s: float | None = None
 
 
-def parse_goal_planner(data: str) -> GoalPlanner:
+def parse_goal_planner(data: object) -> GoalPlanner:
     """The setting of a ``/hrieval/goal_planner`` message's ``data``: a planner name ("RRTConnect", an alias),
     or JSON ``{"planner": name, "time_limit": seconds}`` (both keys optional); "" or ``{}`` resets.
 

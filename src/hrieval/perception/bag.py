@@ -23,12 +23,18 @@ from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from hrieval.errors import MissingDependencyError, PerceptionError
 from hrieval.perception.camera import CameraModel
 from hrieval.perception.frames import DEPTH_ENCODINGS, CloudFrame, DepthFrame
+
+if TYPE_CHECKING:
+    from rosbags.interfaces import Connection
+    from rosbags.rosbag1 import Writer as Writer1
+    from rosbags.rosbag2 import Writer as Writer2
 
 DEPTH_TOPIC = "/depth/image_raw"
 INFO_TOPIC = "/depth/camera_info"
@@ -135,7 +141,7 @@ def _quat(R: np.ndarray) -> tuple[float, float, float, float]:
     q[j] = (m[j, i] + m[i, j]) / s
     q[k] = (m[k, i] + m[i, k]) / s
     q[3] = (m[k, j] - m[j, k]) / s
-    return tuple(float(v) for v in q)
+    return float(q[0]), float(q[1]), float(q[2]), float(q[3])
 
 
 class TfBuffer:
@@ -294,8 +300,9 @@ class BagReader:
 
         ros1 = self.contents.ros1
         tf = TfBuffer()
-        q, names = None, ()
-        pending: list[BagFrame] = []
+        q: np.ndarray | None = None
+        names: tuple[str, ...] = ()
+        pending: list[BagFrame] = []  # depth frames (posed) that came before their CameraInfo
         wanted = {self.depth_topic, self.info_topic, self.cloud_topic, self.joints_topic, "/tf", "/tf_static"}
         path = self.path
         reader = AnyReader([path], default_typestore=_typestore(ros1))
@@ -311,7 +318,9 @@ class BagReader:
                         K, w, h = _camera_info(msg, ros1)
                         self._info = (K, w, h, msg.header.frame_id)
                         if pending:  # images that came before their CameraInfo
-                            self.camera = CameraModel.from_camera_info(K, w, h, pending[0].depth.world_T_sensor)
+                            first = pending[0].depth
+                            assert first is not None and first.world_T_sensor is not None  # see ``pending``
+                            self.camera = CameraModel.from_camera_info(K, w, h, first.world_T_sensor)
                             yield from pending
                             pending = []
                     elif conn.topic == self.joints_topic:
@@ -414,15 +423,16 @@ class BagWriter:
         self.ts = _typestore(self.ros1)
         self.camera = camera
         self.joint_names = tuple(joint_names)
+        self._w: Writer1 | Writer2
         if self.ros1:
             from rosbags.rosbag1 import Writer
 
             self._w = Writer(self.path)
         else:
-            from rosbags.rosbag2 import Writer
+            from rosbags.rosbag2 import Writer as Writer2
 
-            self._w = Writer(self.path, version=9)
-        self._conns: dict[str, object] = {}
+            self._w = Writer2(self.path, version=9)
+        self._conns: dict[str, Connection] = {}
         self._seq = 0
         self.frames_written = 0
 

@@ -67,7 +67,8 @@ def is_subgrid(spec: GridSpec, parent: GridSpec) -> tuple[int, int, int] | None:
     idx = np.rint(off)
     if np.abs(off - idx).max() > 1e-6 or np.any(idx < 0) or np.any(idx + spec.shape > np.asarray(parent.shape)):
         return None
-    return tuple(int(v) for v in idx)
+    i, j, k = (int(v) for v in idx)
+    return i, j, k
 
 
 class CheckerLink:

@@ -175,8 +175,9 @@ class PersonMotion:
         rng = np.random.default_rng(script.seed)
         self._phase = rng.uniform(0, 2 * np.pi, size=2)
         start = skeleton(script.posture, placement=script.placement)
-        self._segments: list[tuple[float, float, MotionStep, Skeleton, str]] = []
-        t, P, posture = 0.0, start, script.posture
+        self._segments: list[tuple[float, float, MotionStep, Skeleton | None, str]] = []  # None: see _start_of
+        t, posture = 0.0, script.posture
+        P: Skeleton | None = start
         # Each segment starts where the previous one ends; phone-tracking reaches end at their target as
         # seen at the segment's end, evaluated lazily (the phone path is only known when asked).
         for step in script.steps:

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, cast
 
 import numpy as np
 
@@ -180,12 +180,13 @@ class PerceptionPipeline:
             return st
         watch = Stopwatch()
         try:
+            # ``frame`` is of the input's type (checked above).
             if self.input == "depth":
-                counts = self._update_depth(frame, q_robot, watch)
+                counts = self._update_depth(cast(DepthFrame, frame), q_robot, watch)
             elif self.input == "raw_pointcloud":
-                counts = self._update_raw(frame, q_robot, watch)
+                counts = self._update_raw(cast(CloudFrame, frame), q_robot, watch)
             else:
-                counts = self._update_cloud(frame, q_robot, watch)
+                counts = self._update_cloud(cast(CloudFrame, frame), q_robot, watch)
         except BaseException:
             # A malformed frame leaves the map and the stamp guard as they were.
             guard.restore(saved)

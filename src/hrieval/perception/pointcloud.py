@@ -146,6 +146,7 @@ class PointCloudInput:
         t = np.ascontiguousarray(world_T_sensor[:3, 3], dtype=np.float64)
         if self._use_cache(world_T_sensor):
             c = self.cache
+            assert c is not None  # _use_cache made it
             n_in, k, n_out = kernels.cloud_crop_cached(
                 xyz, R, t, self.crop_lo, self.crop_hi, self._inside, c.cell, c.cexit, c.u0, c.v0, c.inv_bin,
                 self._scratch, self._end_cells,
@@ -184,6 +185,7 @@ class PointCloudInput:
         v1 = kernels.trace_free(eye, centroids, hit_excl, len(centroids), self._origin, h, self._shape, grid.flags)
         if ends.ndim == 1:  # cell indices from the ray cache
             c = self.cache
+            assert c is not None  # crop used it
             v2 = kernels.mark_rays(ends, len(ends), c.list_of, c.active, c.inv_offsets, c.inv_rays, grid.flags)
         else:
             v2 = kernels.trace_free(eye, ends, excl, len(ends), self._origin, h, self._shape, grid.flags)

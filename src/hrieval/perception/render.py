@@ -13,14 +13,20 @@ with the same depths (``benchmarks/bench_perception.py`` measures both).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, cast
+
 import numpy as np
 
+from hrieval.errors import PerceptionError
 from hrieval.perception import kernels
 from hrieval.perception.camera import CameraModel
 from hrieval.robot.kinematics import Kinematics
 from hrieval.robot.model import RobotModel
 from hrieval.robot.spheres import AttachedBox
 from hrieval.scene.shapes import Box, Capsule, Shape, Sphere
+
+if TYPE_CHECKING:
+    import trimesh
 
 NEAR_M = 0.05
 """Nothing nearer than this to the optical centre is drawn, metres."""
@@ -35,7 +41,7 @@ def _link_meshes(model: RobotModel) -> tuple[list[str], list[np.ndarray], list[n
         vs, fs, base = [], [], 0
         for g in geoms:
             if g.kind == "mesh":
-                mesh = trimesh.load(g.mesh_path, force="mesh")
+                mesh = cast("trimesh.Trimesh", trimesh.load(g.mesh_path, force="mesh"))  # force="mesh": a Trimesh
                 mesh.apply_transform(np.diag([*g.scale, 1.0]))
             elif g.kind == "box":
                 mesh = trimesh.creation.box(extents=g.size)
@@ -54,9 +60,17 @@ def _link_meshes(model: RobotModel) -> tuple[list[str], list[np.ndarray], list[n
 
 
 def _split_shapes(shapes: tuple[Shape, ...]) -> tuple[list[Capsule | Sphere], list[Box]]:
-    round_, boxes = [], []
+    round_: list[Capsule | Sphere] = []
+    boxes: list[Box] = []
     for s in shapes:
-        (boxes if isinstance(s, Box) else round_).append(s)
+        if isinstance(s, Box):
+            boxes.append(s)
+        elif isinstance(s, Capsule | Sphere):
+            round_.append(s)
+        else:  # a cylinder was drawn as a sphere of its radius, a mesh raised AttributeError
+            raise PerceptionError(
+                f"cannot render shape {s.name!r} ({type(s).__name__}); accepted: capsules, spheres, boxes"
+            )
     return round_, boxes
 
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -32,7 +33,7 @@ from hrieval.perception.camera import CameraModel
 from hrieval.perception.frames import CloudFrame, DepthFrame
 from hrieval.perception.motion import PersonMotion, PersonScript, default_script, min_jerk
 from hrieval.perception.noise import NoiseModel
-from hrieval.perception.pipeline import INPUTS, PerceptionConfig, PerceptionPipeline
+from hrieval.perception.pipeline import INPUTS, InputKind, PerceptionConfig, PerceptionPipeline
 from hrieval.perception.render import SceneRenderer
 from hrieval.perception.sensor import SyntheticKinect
 from hrieval.perception.timing import StageSummary
@@ -59,7 +60,7 @@ class SenseScene:
         noise: NoiseModel | None = None,
         drop_rate: float = 0.0,
         resolution_m: float = 0.02,
-        encoding: str = "16UC1",
+        encoding: Literal["16UC1", "32FC1"] = "16UC1",
     ) -> None:
         from hrieval.planning.experiment import setup_experiment
         from hrieval.robot.kinematics import Kinematics
@@ -239,7 +240,7 @@ def _check_counts(frames: int | None, warmup: int) -> None:
 
 def run_sense(
     experiment: str = "E2",
-    input: str = "depth",
+    input: InputKind = "depth",
     frames: int | None = 300,
     *,
     bag: str | Path | None = None,
@@ -295,7 +296,7 @@ def run_sense(
 
 def _run_bag(
     path: Path,
-    input: str,
+    input: InputKind,
     frames: int | None,
     config: PerceptionConfig,
     warmup: int,
@@ -324,6 +325,7 @@ def _run_bag(
             if camera is None and input == "depth":
                 raise PerceptionError(f"bag {path}: no CameraInfo on {reader.info_topic or 'any topic'}")
             if camera is None:  # a cloud-only bag: the cloud carries its own pose; intrinsics are not used
+                assert bf.cloud is not None  # BagReader yields a depth frame only after its CameraInfo
                 camera = CameraModel.azure_kinect(world_T_cam=bf.cloud.world_T_sensor)
             pipe = PerceptionPipeline(checker, camera, input=input, config=config)
         period = 1.0 / pipe.camera.fps
@@ -333,10 +335,14 @@ def _run_bag(
                 q = np.array([bf.q[bf.joint_names.index(n)] for n in names])
             except ValueError:
                 q = None
+        frame: DepthFrame | CloudFrame | None
         if input == "depth":
             frame = bf.depth
+        elif bf.cloud is not None:
+            frame = bf.cloud
         else:
-            frame = bf.cloud if bf.cloud is not None else cloud_of_depth(bf.depth, pipe.camera)
+            assert bf.depth is not None  # a BagFrame holds a depth image or a cloud
+            frame = cloud_of_depth(bf.depth, pipe.camera)
         before = pipe.last_stamp_s
         st = pipe.update(frame, q)
         if not st.rejected and before is not None:

@@ -81,7 +81,8 @@ def workspace_spec(
     i0 = np.clip(i0, 0, shape - 1)
     i1 = np.clip(i1, 0, shape - 1)
     origin = o + i0 * h
-    return GridSpec(tuple(origin.tolist()), tuple(int(v) for v in i1 - i0 + 1), h)
+    nx, ny, nz = (int(v) for v in i1 - i0 + 1)
+    return GridSpec(tuple(origin.tolist()), (nx, ny, nz), h)
 
 
 def crop_box(spec: GridSpec) -> tuple[np.ndarray, np.ndarray]:
