@@ -46,6 +46,7 @@ from hrieval.live.driver import Driver
 from hrieval.live.reach import (
     ReachSearch,
     ReachTarget,
+    Side,
     Workspace,
     displacement_fields,
     lateral_target,
@@ -60,9 +61,10 @@ from hrieval.live.trajectory import UR_CONTROL_PERIOD_S, TimedTrajectory, parame
 from hrieval.metrics import DEFAULT_SSM, SSMParams
 from hrieval.planning.backend import PlanningContext
 from hrieval.planning.result import PlanResult, PoseGoal, Query
+from hrieval.scene.field import DistanceGrid
 from hrieval.scene.person import Placement
 
-Mode2Sequence = ("left", "right", "left", "right")
+Mode2Sequence: tuple[Side, ...] = ("left", "right", "left", "right")
 LoopState = Literal["waiting", "idle", "clearing", "executing", "stopping", "done"]
 
 
@@ -273,7 +275,7 @@ class LiveLoop:
         self._retry_at = 0.0
         self._failures = 0
         self._last_update_t = -np.inf
-        self._field = None
+        self._field: DistanceGrid | None = None
         self._touching = False
         self._arrived = False
         dt = config.control_period_s
@@ -490,6 +492,7 @@ class LiveLoop:
         if released and self.mode == 2 and cfg.simulated_touch:
             self._exercise_done.set()
             self._emit("exercise_done", t, target=self._target.label if self._target else "")
+        target: ReachTarget | None  # the next exercise's, or the tracked one
         if self._pending is None:
             if self.mode == 2 and self._exercise_done.is_set():
                 self._exercise_done.clear()
@@ -794,6 +797,7 @@ class LiveLoop:
     # -- executing ----------------------------------------------------------------------------------
     def _sample(self, t: float, q: np.ndarray) -> None:
         ex = self._exec
+        assert ex is not None  # called only while a trajectory executes
         centres, tcp = self.monitor.centres(q)
         ex.samples_t.append(t)
         ex.samples_tcp.append(tcp)
@@ -808,6 +812,7 @@ class LiveLoop:
 
     def _execute_step(self, t: float) -> None:
         ex = self._exec
+        assert ex is not None  # called only while a trajectory executes
         traj = ex.traj
         if ex.index == 0 and not ex.samples_t:
             self._sample(t, self.driver.state().q)
@@ -831,6 +836,7 @@ class LiveLoop:
 
     def _begin_stop(self, t: float, blocked_index: int, *, reason: str = "the person stepped into it") -> None:
         ex = self._exec
+        assert ex is not None  # called only while a trajectory executes
         ex.stopping = ex.traj.stop_from(ex.index)
         ex.stops += 1
         self.stats.stops += 1
@@ -850,7 +856,9 @@ class LiveLoop:
 
     def _stop_step(self, t: float) -> None:
         ex = self._exec
+        assert ex is not None  # called only while a trajectory executes
         stop = ex.stopping
+        assert stop is not None  # set by _begin_stop
         if ex.index >= len(stop) - 1:
             self.driver.stop(float(np.max(stop.acceleration_limit)))
             self._end_execution(t, "stopped")
@@ -864,6 +872,7 @@ class LiveLoop:
 
     def _end_execution(self, t: float, outcome: str, *, reason: str | None = None) -> None:
         ex = self._exec
+        assert ex is not None  # called only while a trajectory executes
         self._exec = None
         safety: PlanSafety = plan_safety(
             time_s=np.asarray(ex.samples_t),
@@ -890,6 +899,7 @@ class LiveLoop:
         )
         if ex.external:
             return  # handle_goal restores the state; the task's target and mode are unchanged
+        assert self._target is not None  # the loop's own moves execute self._target
         if outcome == "stopped":
             # Replan to the same target from where the robot stopped.
             self._pending = (self._target, ex.record["sequence"])
