@@ -860,7 +860,11 @@ class LiveBridge:
 
         try:
             perceiving = self._started and not self._paused and loop.state != "waiting"
-            extra = {"goal_frame": goal.frame_id, "goal_stamp": goal.stamp or None, "goal_seq": goal.seq}
+            extra: dict[str, Any] = {
+                "goal_frame": goal.frame_id,
+                "goal_stamp": goal.stamp or None,
+                "goal_seq": goal.seq,
+            }
             if goal.time_limit_s is not None:
                 extra["goal_time_limit_s"] = goal.time_limit_s
             loop.handle_goal(

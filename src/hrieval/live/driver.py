@@ -79,7 +79,9 @@ class SimulatedUR3:
         q = np.asarray(q, dtype=np.float64)
         if q.shape != (self.dof,):
             raise HrievalError(f"command must be ({self.dof},); got {q.shape}")
-        if self._lower is not None and ((q < self._lower - 1e-9) | (q > self._upper + 1e-9)).any():
+        below = self._lower is not None and bool((q < self._lower - 1e-9).any())
+        above = self._upper is not None and bool((q > self._upper + 1e-9).any())
+        if below or above:
             raise HrievalError(f"commanded joint state {np.round(q, 4).tolist()} is outside the joint limits")
         self._q = q.copy()
         self._qd = np.asarray(qd, dtype=np.float64).copy()

@@ -129,9 +129,9 @@ def quaternion_xyzw(R: np.ndarray) -> tuple[float, float, float, float]:
         v[j] = (R[j, i] + R[i, j]) / s
         v[k] = (R[k, i] + R[i, k]) / s
         q = (v[0], v[1], v[2], (R[k, j] - R[j, k]) / s)
-    q = np.asarray(q, dtype=float)
-    q /= np.linalg.norm(q)
-    return tuple(float(x) for x in q)  # type: ignore[return-value]
+    unit = np.asarray(q, dtype=float)
+    unit /= np.linalg.norm(unit)
+    return float(unit[0]), float(unit[1]), float(unit[2]), float(unit[3])
 
 
 @dataclass(frozen=True)
@@ -195,4 +195,6 @@ def nearest_body(
             best, chosen = d, b
     if chosen is None:
         return None
-    return chosen, poses[chosen.frame_id]
+    pose = poses[chosen.frame_id]
+    assert pose is not None  # only bodies with a pose are chosen
+    return chosen, pose

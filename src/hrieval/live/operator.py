@@ -39,6 +39,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -46,7 +47,8 @@ from hrieval.live.reach import ReachTarget, Workspace, lateral_target, track_tar
 from hrieval.scene.person import FOREARM, HAND, UPPER_ARM, Placement, body_shapes, skeleton
 from hrieval.scene.shapes import Capsule, Sphere
 
-SLOTS: tuple[str, ...] = ("track", "left", "right", "left", "right")
+SlotLabel = Literal["track", "left", "right"]
+SLOTS: tuple[SlotLabel, ...] = ("track", "left", "right", "left", "right")
 UPPER_BODY = (
     "neck",
     "head",
@@ -106,14 +108,14 @@ class SimulatedOperator:
         self._base = skeleton(posture, placement=placement)
         self._forward = placement.world_T_person()[:3, 0].copy()  # the person's forward axis (towards the robot)
         self._offsets: dict[int, np.ndarray] = {}
-        self._intrusion: tuple[float, float, np.ndarray, np.ndarray, float | None] | None = None
+        self._intrusion: tuple[float, float, np.ndarray, np.ndarray | None, float | None] | None = None
         self.phone_goal: Callable[[], np.ndarray | None] | None = None
         """Where the robot presents the phone ((3,) tool0 goal, world, metres; None: not known); the hand
         reaches for it. None: the hand reaches for the slot's target (:meth:`target`)."""
         self._touch: dict[int, np.ndarray] = {}
 
     # -- script -------------------------------------------------------------------------------------
-    def slot(self, t_s: float) -> tuple[int, str, float]:
+    def slot(self, t_s: float) -> tuple[int, SlotLabel, float]:
         """(slot number since the start, slot label, time into the slot)."""
         k = int(np.floor(t_s / self.script.slot_s))
         return k, SLOTS[k % len(SLOTS)], t_s - k * self.script.slot_s

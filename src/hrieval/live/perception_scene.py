@@ -11,12 +11,17 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
 from hrieval.collision.checker import CollisionChecker
 from hrieval.live.scene import SceneUpdate
 from hrieval.scene.field import DistanceGrid
+
+if TYPE_CHECKING:
+    from hrieval.perception.frames import CloudFrame, DepthFrame
+    from hrieval.perception.pipeline import InputKind
 
 
 class PerceptionScene:
@@ -47,10 +52,10 @@ class PerceptionScene:
             camera, model=checker.model, attached=checker.spheres.attached, static_shapes=static_shapes
         )
         self.sensor = SyntheticKinect(renderer, noise=NoiseModel() if noise else None, seed=seed)
-        self.pipeline = PerceptionPipeline(checker, camera, input=input)
+        self.pipeline = PerceptionPipeline(checker, camera, input=cast("InputKind", input))  # it checks the name
         self.fps = float(camera.fps)
         self.render_s = 0.0
-        self.last_depth = None
+        self.last_depth: DepthFrame | None = None
         """The depth frame of the latest update (None before the first), for :meth:`write_figure`."""
 
     def write_figure(self, path):
@@ -66,11 +71,12 @@ class PerceptionScene:
     def update(self, t_s: float, q_robot: np.ndarray) -> SceneUpdate:
         k = int(round(t_s * self.fps))
         w0 = time.perf_counter()
-        frame = self.sensor.depth_frame(k, q_robot, self.shapes_at(t_s))
-        if frame is not None:
-            self.last_depth = frame
-        if frame is not None and self.input in ("pointcloud", "raw_pointcloud"):
-            frame = self.sensor.cloud_frame(frame)
+        depth = self.sensor.depth_frame(k, q_robot, self.shapes_at(t_s))
+        frame: DepthFrame | CloudFrame | None = depth
+        if depth is not None:
+            self.last_depth = depth
+        if depth is not None and self.input in ("pointcloud", "raw_pointcloud"):
+            frame = self.sensor.cloud_frame(depth)
         w1 = time.perf_counter()
         self.render_s = w1 - w0  # the sensor's work, not the perception's
         st = self.pipeline.update(frame, q_robot)

@@ -83,7 +83,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -257,7 +257,7 @@ def lateral_target(
                        displacement_note=note)  # fmt: skip
 
 
-def displacement_fields(target: object) -> dict[str, float | str | None]:
+def displacement_fields(target: Any) -> dict[str, float | str | None]:
     """The ``goal_displacement_m`` / ``goal_displacement_reason`` fields of a plan's record
     (:class:`hrieval.live.records.LivePlanRecord`): how far the point planned to is from the mode-1 reach
     point of a mode-2 move, metres, and why it may not be the requested distance: the reach rule's note when

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import threading
 import time
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -18,6 +19,9 @@ from hrieval.perception.frames import CloudFrame, DepthFrame
 from hrieval.scene.field import DistanceGrid
 from hrieval.scene.person import body_shapes
 from hrieval.scene.shapes import Capsule, Sphere
+
+if TYPE_CHECKING:
+    from hrieval.perception.pipeline import InputKind, PerceptionPipeline
 
 
 class TrackedPerson:
@@ -56,7 +60,7 @@ class TopicScene:
     def __init__(self, checker, *, input: str = "depth", person: TrackedPerson | None = None) -> None:
         self.input = input
         self.checker = checker
-        self.pipeline = None
+        self.pipeline: PerceptionPipeline | None = None
         self._lock = threading.Lock()
         self._frame: DepthFrame | CloudFrame | None = None
         self._info: tuple[np.ndarray, int, int] | None = None
@@ -91,11 +95,12 @@ class TopicScene:
         if pose is None:
             raise HrievalError("a frame arrived without a camera pose (no TF from the planning frame?)")
         if self.input == "depth":
+            assert self._info is not None  # update builds a depth pipeline only once the camera is known
             K, w, h = self._info
             camera = CameraModel.from_camera_info(K, w, h, pose)
         else:
             camera = CameraModel.azure_kinect(world_T_cam=pose)
-        self.pipeline = PerceptionPipeline(self.checker, camera, input=self.input)
+        self.pipeline = PerceptionPipeline(self.checker, camera, input=cast("InputKind", self.input))  # it checks
 
     def update(self, t_s: float, q_robot: np.ndarray) -> SceneUpdate:
         if self._body is not None:
@@ -106,6 +111,7 @@ class TopicScene:
             return SceneUpdate(self._empty, float(t_s), 0.0)
         if self.pipeline is None:
             self._build(frame)
+        assert self.pipeline is not None  # _build made it
         st = self.pipeline.update(frame, q_robot)
         f = self.pipeline.field
         return SceneUpdate(
