@@ -39,7 +39,7 @@ from hrieval.campaign.warmup import TASKS
 from hrieval.campaign.worker import failure_record, read_frame, write_frame
 from hrieval.errors import CampaignError
 from hrieval.store.provenance import usable_cpus
-from hrieval.store.records import RunRecord
+from hrieval.store.records import Roadmap, RunRecord
 
 #: Seconds a fresh worker may take to import hrieval and answer.
 START_TIMEOUT_S = 120.0
@@ -349,7 +349,7 @@ class JobExecution:
             self.sandbox = self._replace_sandbox()
             return
         spec = remaining[0]
-        roadmap = None
+        roadmap: Roadmap | None = None
         if self.job.roadmap_job:
             roadmap = "reused" if spec.reuse_roadmap else "fresh"
         self.received += 1

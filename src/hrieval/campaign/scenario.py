@@ -522,8 +522,8 @@ def _attached(top: _Fields, file: str) -> tuple[AttachedSpec, ...]:
             AttachedSpec(
                 name=f.string("name", f"attached_{i}"),
                 link=f.string("link", "tool0"),
-                size=size,  # type: ignore[arg-type]
-                position=f.vector("position", 3, "[x, y, z] in metres")  # type: ignore[arg-type]
+                size=_three(size),
+                position=_three(f.vector("position", 3, "[x, y, z] in metres"))
                 if f.has("position")
                 else (0.0, 0.0, 0.0),
                 orientation_xyzw=_quaternion(f, "orientation_xyzw") if f.has("orientation_xyzw") else (0, 0, 0, 1.0),
@@ -537,7 +537,14 @@ def _quaternion(f: _Fields, key: str) -> tuple[float, float, float, float]:
     norm = math.sqrt(sum(v * v for v in q))
     if abs(norm - 1.0) > 1e-3:
         f.fail(f"expected a unit quaternion [x, y, z, w]; got {list(q)} of norm {norm:.4f}", key)
-    return tuple(v / norm for v in q)  # type: ignore[return-value]
+    x, y, z, w = (v / norm for v in q)
+    return x, y, z, w
+
+
+def _three(v: tuple[float, ...]) -> tuple[float, float, float]:
+    """A vector that :meth:`_Fields.vector` checked to have 3 numbers, typed as such."""
+    x, y, z = v
+    return x, y, z
 
 
 def _pipeline(top: _Fields, file: str) -> PipelineConfig:
@@ -684,7 +691,7 @@ def _state(f: _Fields, key: str, *, goal: bool) -> JointState | PoseSpec:
     )
     g = _Fields(f.file, where, value, allowed + ("joints",))
     return PoseSpec(
-        position=g.vector("position", 3, "[x, y, z] in metres, world frame"),  # type: ignore[arg-type]
+        position=_three(g.vector("position", 3, "[x, y, z] in metres, world frame")),
         orientation_xyzw=_quaternion(g, "orientation_xyzw") if g.has("orientation_xyzw") else _missing(g),
         link=g.string("link", "tool0"),
         position_tolerance=g.number("position_tolerance", 1e-3, positive=True),

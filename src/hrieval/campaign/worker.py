@@ -32,7 +32,7 @@ from hrieval.campaign.jobs import Job, RunSpec
 from hrieval.campaign.scenario import ExperimentSpec, JointState, PoseSpec, QuerySpec, Scenario
 from hrieval.errors import CampaignError, HrievalError
 from hrieval.store.provenance import config_hash
-from hrieval.store.records import RunRecord
+from hrieval.store.records import Roadmap, RunRecord
 
 MAX_SCENES = 4
 #: Test hook: ``kind:planner:run[:query]`` items, comma-separated; kind is ``crash`` (the worker process
@@ -207,7 +207,7 @@ def _jsonable(value: Any, depth: int = 0) -> Any:
     return repr(value)[:200]
 
 
-def failure_record(spec: RunSpec, status: int, reason: str, *, roadmap: str | None = None, **kw: Any) -> RunRecord:
+def failure_record(spec: RunSpec, status: int, reason: str, *, roadmap: Roadmap | None = None, **kw: Any) -> RunRecord:
     """A record for a run that produced no plan result (worker crash, timeout, exception)."""
     from hrieval.planning.result import PlanStatus
 
@@ -217,7 +217,7 @@ def failure_record(spec: RunSpec, status: int, reason: str, *, roadmap: str | No
         status=int(status),
         status_name=PlanStatus(status).name,
         reason=reason,
-        roadmap=roadmap,  # type: ignore[arg-type]
+        roadmap=roadmap,
         **kw,
     )
 
@@ -226,7 +226,7 @@ def record_from_result(
     spec: RunSpec,
     result: Any,
     *,
-    roadmap: str | None,
+    roadmap: Roadmap | None,
     started_at: float,
     wall_s: float,
     clearance: Any = None,
@@ -297,7 +297,7 @@ def execute_job(job: Job, emit: Callable[[RunRecord], None], *, on_ready: Callab
     faults = _faults()
     context = sc.setup.context
     for spec in job.runs:
-        roadmap = ("reused" if spec.reuse_roadmap else "fresh") if job.roadmap_job else None
+        roadmap: Roadmap | None = ("reused" if spec.reuse_roadmap else "fresh") if job.roadmap_job else None
         _maybe_fault(faults, spec)
         started = time.time()
         t0 = time.perf_counter()

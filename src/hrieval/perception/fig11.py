@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -113,7 +114,7 @@ def sense_figure(
     """Fig. 11 of the synthetic scene of ``hrieval sense``: ``frames`` frames through the ``input``
     pipeline, then the figure of the last one."""
     from hrieval.errors import PerceptionError
-    from hrieval.perception.pipeline import INPUTS, PerceptionPipeline
+    from hrieval.perception.pipeline import INPUTS, InputKind, PerceptionPipeline
     from hrieval.perception.sense import SenseScene
 
     if input not in INPUTS:
@@ -121,7 +122,7 @@ def sense_figure(
     if frames < 1:
         raise PerceptionError(f"the figure needs at least 1 frame; got {frames}")
     scene = SenseScene(experiment, seed=seed)
-    pipe = PerceptionPipeline(scene.checker, scene.camera, input=input)  # type: ignore[arg-type]
+    pipe = PerceptionPipeline(scene.checker, scene.camera, input=cast(InputKind, input))  # checked above
     last = None
     for k in range(frames):
         _, q, _, depth = scene.frame(k)

@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
+from typing import cast
 
 import numpy as np
 
@@ -123,7 +124,7 @@ def measure_update_rates(
 
     ``warmup`` frames per input are processed first and not counted (compilation, caches).
     """
-    from hrieval.perception.pipeline import INPUTS, PerceptionPipeline
+    from hrieval.perception.pipeline import INPUTS, InputKind, PerceptionPipeline
     from hrieval.perception.sense import SenseScene
 
     for name in inputs:
@@ -132,7 +133,7 @@ def measure_update_rates(
     rows = []
     for name in inputs:
         scene = SenseScene(experiment, seed=seed)
-        pipe = PerceptionPipeline(scene.checker, scene.camera, input=name)  # type: ignore[arg-type]
+        pipe = PerceptionPipeline(scene.checker, scene.camera, input=cast(InputKind, name))  # checked above
         fps = float(scene.camera.fps)
 
         def process(k: int, scene=scene, pipe=pipe, name=name) -> float:
