@@ -62,7 +62,16 @@ ShapesAt = Callable[[float], tuple[Capsule | Sphere, ...]]
 
 
 @numba.njit(cache=True, fastmath=True, nogil=True)
-def _capsule_field(out, origin, res, A, B, R, trunc, k_min):  # pragma: no cover - compiled
+def _capsule_field(  # pragma: no cover - compiled
+    out: np.ndarray,
+    origin: np.ndarray,
+    res: float,
+    A: np.ndarray,
+    B: np.ndarray,
+    R: np.ndarray,
+    trunc: float,
+    k_min: int,
+) -> None:
     """out = min(out, |x − seg_c| − r_c) over each capsule c's own box (its AABB grown by r_c + trunc)."""
     nx, ny, nz = out.shape
     for c in range(A.shape[0]):

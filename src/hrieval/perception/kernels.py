@@ -12,6 +12,7 @@ Kernels are compiled on first use and cached on disk (``cache=True``), so a new 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -26,6 +27,9 @@ except ImportError as exc:  # pragma: no cover - exercised only without the extr
     ) from exc
 
 _jit = nb.njit(cache=True, nogil=True)
+
+#: A scalar argument of the kernels (the callers pass Python floats or NumPy float32 / float64).
+Real = float | np.floating[Any]
 
 
 # -- Euclidean distance transform ---------------------------------------------------------------------------
@@ -69,7 +73,7 @@ def _lower_envelope(f, n, out, v, zn, zd):
 
 
 @_jit
-def signed_distance(occ, res, far, out):
+def signed_distance(occ: np.ndarray, res: Real, far: Real, out: np.ndarray) -> int:
     """Signed distance (metres) of every cell centre to the occupied cells of ``occ`` (nx, ny, nz) uint8.
 
     Exact squared EDT in cell units (integers) by three separable passes — z by two sweeps, then y and x
@@ -144,7 +148,15 @@ def signed_distance(occ, res, far, out):
 
 # -- self filter --------------------------------------------------------------------------------------------
 @_jit
-def sphere_mask(centres, radii, pad, origin, res, shape, mask):
+def sphere_mask(
+    centres: np.ndarray,
+    radii: np.ndarray,
+    pad: Real,
+    origin: np.ndarray,
+    res: Real,
+    shape: np.ndarray,
+    mask: np.ndarray,
+) -> int:
     """Mark the cells near spheres (S, 3) / (S,) in the flat uint8 ``mask``: 1 = within ``r + pad`` of a
     centre plus the cell's half diagonal (any point of the padded sphere lies in a marked cell), 2 = cell
     centre inside the unpadded sphere (the robot's own volume, cleared as free)."""
@@ -175,7 +187,20 @@ def sphere_mask(centres, radii, pad, origin, res, shape, mask):
 
 # -- depth-image input --------------------------------------------------------------------------------------
 @_jit
-def depth_hits(depth, dirs, eye, tmin, tmax, origin, res, shape, crop_lo, crop_hi, mask, flags):
+def depth_hits(
+    depth: np.ndarray,
+    dirs: np.ndarray,
+    eye: np.ndarray,
+    tmin: np.ndarray,
+    tmax: np.ndarray,
+    origin: np.ndarray,
+    res: Real,
+    shape: np.ndarray,
+    crop_lo: np.ndarray,
+    crop_hi: np.ndarray,
+    mask: np.ndarray,
+    flags: np.ndarray,
+) -> tuple[int, int]:
     """Back-project depth pixels (P,) through their world ray directions (P, 3) (camera z = 1) and flag
     the cells of the points inside the crop box as hits, except cells of the self filter.
 
@@ -210,7 +235,9 @@ def depth_hits(depth, dirs, eye, tmin, tmax, origin, res, shape, crop_lo, crop_h
 
 
 @_jit
-def depth_free(cells, pix, zc, depth, margin, flags):
+def depth_free(
+    cells: np.ndarray, pix: np.ndarray, zc: np.ndarray, depth: np.ndarray, margin: Real, flags: np.ndarray
+) -> int:
     """Free-space from the depth image: cell ``cells[n]`` (its centre at camera depth ``zc[n]``, seen by
     pixel ``pix[n]``) is a miss when that pixel returned a surface farther than ``zc + margin``.
 
@@ -230,7 +257,20 @@ def depth_free(cells, pix, zc, depth, margin, flags):
 
 # -- point-cloud input --------------------------------------------------------------------------------------
 @_jit
-def cloud_crop(points, R, t, crop_lo, crop_hi, origin, res, shape, scratch, inside, ends, end_excl):
+def cloud_crop(
+    points: np.ndarray,
+    R: np.ndarray,
+    t: np.ndarray,
+    crop_lo: np.ndarray,
+    crop_hi: np.ndarray,
+    origin: np.ndarray,
+    res: Real,
+    shape: np.ndarray,
+    scratch: np.ndarray,
+    inside: np.ndarray,
+    ends: np.ndarray,
+    end_excl: np.ndarray,
+) -> tuple[int, int, int]:
     """Crop box and ray ends in one pass over the points (N, 3) float32 of the sensor frame.
 
     Each point goes to the world (``R @ p + t``); points inside the crop box are written to ``inside``.
@@ -297,7 +337,16 @@ def cloud_crop(points, R, t, crop_lo, crop_hi, origin, res, shape, scratch, insi
 
 
 @_jit
-def voxel_centroids(points, n, origin, res, shape, scratch, cells, centroids):
+def voxel_centroids(
+    points: np.ndarray,
+    n: int,
+    origin: np.ndarray,
+    res: Real,
+    shape: np.ndarray,
+    scratch: np.ndarray,
+    cells: np.ndarray,
+    centroids: np.ndarray,
+) -> int:
     """PCL VoxelGrid: the centroid of the points (n of (N, 3)) in each occupied cell. ``scratch`` is a flat
     int32 grid of -1 (left as found). Writes ``cells[m]``, ``centroids[m]``; returns m."""
     ny, nz = shape[1], shape[2]
@@ -444,7 +493,16 @@ def _box(origin, res, shape):
 
 
 @_jit
-def trace_free(eye, ends, end_excl, m, origin, res, shape, flags):
+def trace_free(
+    eye: np.ndarray,
+    ends: np.ndarray,
+    end_excl: np.ndarray,
+    m: int,
+    origin: np.ndarray,
+    res: Real,
+    shape: np.ndarray,
+    flags: np.ndarray,
+) -> int:
     """Mark as misses the cells on the rays from ``eye`` to ``ends[:m]`` inside the grid (as OctoMap's
     ``computeRayKeys``); the end cell itself only where ``end_excl`` is False. A flag already set (a hit)
     is kept. Returns the number of cell visits."""
@@ -467,7 +525,15 @@ def trace_free(eye, ends, end_excl, m, origin, res, shape, flags):
 
 
 @_jit
-def trace_lists(eye, cells, origin, res, shape, offsets, data):
+def trace_lists(
+    eye: np.ndarray,
+    cells: np.ndarray,
+    origin: np.ndarray,
+    res: Real,
+    shape: np.ndarray,
+    offsets: np.ndarray,
+    data: np.ndarray,
+) -> int:
     """The cells on the ray from ``eye`` to the centre of each cell in ``cells`` (K,), end included, as
     CSR: ray r's cells are ``data[offsets[r]:offsets[r + 1]]``. With ``data`` of size 0 only the offsets
     are computed (then allocate ``offsets[-1]`` and call again). Returns the total."""
@@ -491,7 +557,21 @@ def trace_lists(eye, cells, origin, res, shape, offsets, data):
 
 
 @_jit
-def cloud_crop_cached(points, R, t, crop_lo, crop_hi, inside, tab_cell, tab_cexit, u0, v0, inv_bin, scratch, ends):
+def cloud_crop_cached(
+    points: np.ndarray,
+    R: np.ndarray,
+    t: np.ndarray,
+    crop_lo: np.ndarray,
+    crop_hi: np.ndarray,
+    inside: np.ndarray,
+    tab_cell: np.ndarray,
+    tab_cexit: np.ndarray,
+    u0: Real,
+    v0: Real,
+    inv_bin: Real,
+    scratch: np.ndarray,
+    ends: np.ndarray,
+) -> tuple[int, int, int]:
     """:func:`cloud_crop` for a sensor whose pose has a ray-end table: a point's ray end is looked up by
     its direction in the sensor frame, bin ``((a/c - u0), (b/c - v0)) * inv_bin`` of ``tab_cell`` (the map
     cell where the bin's central ray leaves the map, -1 if it misses) and ``tab_cexit`` (the sensor-frame
@@ -553,7 +633,15 @@ def cloud_crop_cached(points, R, t, crop_lo, crop_hi, inside, tab_cell, tab_cexi
 
 
 @_jit
-def mark_rays(ends, m, list_of, active, inv_offsets, inv_rays, flags):
+def mark_rays(
+    ends: np.ndarray,
+    m: int,
+    list_of: np.ndarray,
+    active: np.ndarray,
+    inv_offsets: np.ndarray,
+    inv_rays: np.ndarray,
+    flags: np.ndarray,
+) -> int:
     """Flag as misses the cells crossed by the precomputed rays of the ray-end cells ``ends[:m]``.
 
     Cell-centric, so every cell is written at most once however many rays cross it: the rays of the
@@ -579,7 +667,7 @@ def mark_rays(ends, m, list_of, active, inv_offsets, inv_rays, flags):
 
 
 @_jit
-def mark_hits(cells, keep, flags):
+def mark_hits(cells: np.ndarray, keep: np.ndarray, flags: np.ndarray) -> None:
     """Flag cells[n] as hits where keep[n]."""
     for n in range(cells.shape[0]):
         if keep[n]:
@@ -588,7 +676,18 @@ def mark_hits(cells, keep, flags):
 
 # -- occupancy update ---------------------------------------------------------------------------------------
 @_jit
-def logodds_update(L, flags, mask, l_hit, l_miss, l_min, l_max, l_occ, decay, occ):
+def logodds_update(
+    L: np.ndarray,
+    flags: np.ndarray,
+    mask: np.ndarray,
+    l_hit: Real,
+    l_miss: Real,
+    l_min: Real,
+    l_max: Real,
+    l_occ: Real,
+    decay: Real,
+    occ: np.ndarray,
+) -> tuple[int, int, int]:
     """Apply one frame's flags to the log-odds L (flat float32) with clamping [l_min, l_max], OctoMap style:
     hit ``+l_hit``, miss ``+l_miss`` (negative). Cells of the robot's own volume (mask 2) are set free
     (``l_min``): the robot is there, so nothing else can be. Cells the frame did not observe that lean
@@ -603,7 +702,7 @@ def logodds_update(L, flags, mask, l_hit, l_miss, l_min, l_max, l_occ, decay, oc
     changed = 0
     decayed = 0
     zero = L.dtype.type(0.0)
-    decays = decay > 0.0
+    decays = bool(decay > 0.0)
     for c in range(L.shape[0]):
         f = flags[c]
         own = mask[c] == 2
@@ -627,7 +726,9 @@ def logodds_update(L, flags, mask, l_hit, l_miss, l_min, l_max, l_occ, decay, oc
 
 # -- synthetic rendering ------------------------------------------------------------------------------------
 @_jit
-def raster_triangles(V, F, fx, fy, cx, cy, near, zbuf):
+def raster_triangles(
+    V: np.ndarray, F: np.ndarray, fx: float, fy: float, cx: float, cy: float, near: float, zbuf: np.ndarray
+) -> None:
     """Z-buffer rasterisation of triangles (vertices V (n, 3) in the camera frame, z forward) at pixel centres
     (u, v) = (column, row), OpenCV convention; depth is interpolated as 1/z, exact for planar triangles.
     Triangles with a vertex nearer than ``near`` are skipped."""
@@ -705,7 +806,17 @@ def _screen_box(lo, hi, fx, fy, cx, cy, near, W, H):
 
 
 @_jit
-def raster_capsules(A, B, radius, fx, fy, cx, cy, near, zbuf):
+def raster_capsules(
+    A: np.ndarray,
+    B: np.ndarray,
+    radius: np.ndarray,
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    near: float,
+    zbuf: np.ndarray,
+) -> None:
     """Exact ray casting of capsules (segment A[s]–B[s], camera frame; a sphere when A == B) into the depth
     buffer, within each capsule's screen rectangle (ray–capsule intersection after Quilez)."""
     H, W = zbuf.shape
@@ -787,7 +898,17 @@ def raster_capsules(A, B, radius, fx, fy, cx, cy, near, zbuf):
 
 
 @_jit
-def raster_boxes(C, Rt, half, fx, fy, cx, cy, near, zbuf):
+def raster_boxes(
+    C: np.ndarray,
+    Rt: np.ndarray,
+    half: np.ndarray,
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    near: float,
+    zbuf: np.ndarray,
+) -> None:
     """Exact ray casting of oriented boxes (centre C[b] in the camera frame, Rt[b] = box_R_cam, half extents
     half[b]) into the depth buffer by the slab method, within each box's screen rectangle."""
     H, W = zbuf.shape
