@@ -11,7 +11,7 @@ import os
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NoReturn
 
 from hrieval import __version__
 from hrieval.errors import HrievalError
@@ -227,7 +227,7 @@ def _budget(states: int | None):
 def _tqdm_progress(desc: str):
     from tqdm import tqdm
 
-    bar = {"bar": None}
+    bar: dict[str, Any] = {"bar": None}  # the tqdm bar, made on the first update
 
     def update(p) -> None:
         if p.stage == "compiling":
@@ -661,7 +661,7 @@ def _cmd_ros(args: argparse.Namespace) -> int:
         loop = node.loop
         print(f"hrieval ros: {len(loop.records)} plan(s), {loop.stats.stops} stop(s), run {loop.run_id} -> {args.db}")
         return 0
-    node = run_node(
+    ros_node = run_node(
         experiment=args.experiment,
         planner=args.planner,
         config=config,
@@ -671,7 +671,7 @@ def _cmd_ros(args: argparse.Namespace) -> int:
         time_limit_s=args.time_limit,
         seed=args.seed,
     )
-    loop = node.loop
+    loop = ros_node.loop
     print(f"hrieval ros: {len(loop.records)} plan(s), {loop.stats.stops} stop(s), run {loop.run_id} -> {args.db}")
     return 0
 
@@ -709,7 +709,7 @@ class _TopHelpFormatter(argparse.HelpFormatter):
 class _Parser(argparse.ArgumentParser):
     """An argparse parser whose usage errors are one line on stderr (exit 2), like every other bad input."""
 
-    def error(self, message: str):  # type: ignore[override]
+    def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
 
 

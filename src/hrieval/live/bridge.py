@@ -164,7 +164,7 @@ class GoalPlanner:
     time_limit_s: float | None = None
 
 
-def parse_goal_planner(data: str) -> GoalPlanner:
+def parse_goal_planner(data: object) -> GoalPlanner:
     """The setting of a ``/hrieval/goal_planner`` message's ``data``: a planner name ("RRTConnect", an alias),
     or JSON ``{"planner": name, "time_limit": seconds}`` (both keys optional); "" or ``{}`` resets.
 
@@ -856,7 +856,11 @@ class LiveBridge:
 
         try:
             perceiving = self._started and not self._paused and loop.state != "waiting"
-            extra = {"goal_frame": goal.frame_id, "goal_stamp": goal.stamp or None, "goal_seq": goal.seq}
+            extra: dict[str, Any] = {
+                "goal_frame": goal.frame_id,
+                "goal_stamp": goal.stamp or None,
+                "goal_seq": goal.seq,
+            }
             if goal.time_limit_s is not None:
                 extra["goal_time_limit_s"] = goal.time_limit_s
             loop.handle_goal(

@@ -198,6 +198,8 @@ class PRM(RoadmapPlanner):
     docstring for the algorithm and how it differs from OMPL's C++ version.
     """
 
+    _X: np.ndarray  # (capacity, dof) node states, the first _n in use
+
     _star = False
     _name = "PRM"
 
@@ -262,6 +264,7 @@ class PRM(RoadmapPlanner):
         """k asked of the connection strategy when the roadmap holds ``nodes`` nodes, the new one included."""
         existing = max(0, int(nodes) - 1)
         if not self._star:
+            assert self._k is not None  # PRM's k (PRMstar's is None)
             return min(self._k, existing)
         self._ensure_setup()
         if nodes <= 1:
@@ -521,7 +524,8 @@ class PRM(RoadmapPlanner):
             x = self._sample_buf[self._sample_pos]
             self._sample_pos += 1
             if valid_fn is not None or self._is_valid(x):
-                return x.copy()
+                sample: np.ndarray = x.copy()
+                return sample
             tries += 1
             if tries % self._ptc_check_every == 0 and ptc():
                 return None

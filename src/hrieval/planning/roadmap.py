@@ -19,13 +19,14 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Any, TypedDict
 
 import numpy as np
 from ompl import base as ob
 from ompl import geometric as og
 
 from hrieval.errors import PlanningError
-from hrieval.planning.query_states import query_states
+from hrieval.planning.query_states import OmplStatus, query_states
 
 
 def k_nearest(X: np.ndarray, x: np.ndarray, k: int) -> tuple[list[int], list[float]]:
@@ -39,6 +40,17 @@ def k_nearest(X: np.ndarray, x: np.ndarray, k: int) -> tuple[list[int], list[flo
     return idx.tolist(), np.sqrt(d2[idx]).tolist()
 
 
+class TimeStats(TypedDict):
+    """The time and termination fields every roadmap planner's ``stats()`` has."""
+
+    construction_time_s: float
+    query_time_s: float
+    last_construction_time_s: float
+    last_query_time_s: float
+    last_termination: Any
+    """The planner's own ``Termination`` literal (:mod:`hrieval.planning.prm`, :mod:`hrieval.planning.spars`)."""
+
+
 class RoadmapPlanner(ob.Planner):
     """Base of the Python roadmap planners; see the module docstring for the hooks a subclass provides."""
 
@@ -48,6 +60,9 @@ class RoadmapPlanner(ob.Planner):
     """Samples drawn from a sampleable goal region."""
     _ptc_check_every = 8
     """Invalid samples drawn between two termination checks while looking for a valid one."""
+
+    _best: tuple[float, list[int]] | None
+    """(cost, vertices) of the best roadmap path of the current query, None before one is found."""
 
     def __init__(self, si: ob.SpaceInformation, name: str) -> None:
         super().__init__(si, name)
@@ -70,7 +85,9 @@ class RoadmapPlanner(ob.Planner):
             pdef.clearSolutionPaths()
         self._reset_query()
 
-    def construct_roadmap(self, ptc: ob.PlannerTerminationCondition | float, *, max_iterations: int | None = None):
+    def construct_roadmap(
+        self, ptc: ob.PlannerTerminationCondition | float, *, max_iterations: int | None = None
+    ) -> Any:
         """Grow the roadmap without a query until ``ptc`` (or a time limit in seconds), ``max_iterations`` or
         the planner's own stopping rule (OMPL's ``constructRoadmap(ptc)``); returns ``stats()``."""
         self._ensure_setup()
@@ -131,7 +148,7 @@ class RoadmapPlanner(ob.Planner):
     def _finish_search(self) -> None:
         """After the search, before the solution path is added."""
 
-    def _unsolved_status(self):
+    def _unsolved_status(self) -> OmplStatus:
         """OMPL status of a query that ended without a solution."""
         return ob.PlannerStatus.TIMEOUT
 
@@ -154,7 +171,7 @@ class RoadmapPlanner(ob.Planner):
         self._last_query = 0.0
         self._last_termination = "none"
 
-    def _time_stats(self) -> dict[str, float | str]:
+    def _time_stats(self) -> TimeStats:
         """The time and termination fields of ``stats()`` (the same names in every roadmap planner's stats)."""
         return {
             "construction_time_s": self._t_construct,
@@ -226,16 +243,18 @@ class RoadmapPlanner(ob.Planner):
     def _best_path(self) -> og.PathGeometric:
         """The best roadmap path found (``self._best``) as an OMPL path."""
         path = og.PathGeometric(self._si)
+        assert self._best is not None  # called once a start and a goal are connected (_update_best found a path)
         for v in self._best[1]:
             path.append(self._path_state(v))
         return path
 
     def _objective_met(self) -> bool:
         """The best path satisfies the query's optimization objective."""
+        assert self._objective is not None  # set by the query before any path is found
         return bool(self._objective.isSatisfied(self._best_path().cost(self._objective)))
 
     # ---------------------------------------------------------------------------------------------- query
-    def _add_query_states(self, pdef: ob.ProblemDefinition) -> int | None:
+    def _add_query_states(self, pdef: ob.ProblemDefinition) -> OmplStatus | None:
         """Turn the problem's start and goal states into vertices; an error status, or None when fine."""
         found = query_states(self, pdef, self._si, max_samples=self._goal_samples)
         if found is None:
