@@ -371,7 +371,7 @@ class Broker:
     def _op_publish(self, client: Client, m: dict[str, Any]) -> None:
         name = m["topic"]
         latch = m.get("latch") or client.advertised.get(name, False)
-        self.publish(name, protocol.encode_json(m["msg"]), latch=bool(latch), owner=client)
+        self.publish(name, protocol.encode_parsed(m["msg"]), latch=bool(latch), owner=client)
 
     def _op_subscribe(self, client: Client, m: dict[str, Any]) -> None:
         name, sub_id = m["topic"], m.get("id")

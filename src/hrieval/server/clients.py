@@ -148,6 +148,10 @@ class Client:
     """Subscription ids held over all topics (bounded by the broker)."""
     progress_s: float = 0.0
     """Monotonic time the writer last took a frame, or the queue last became non-empty."""
+    write_now: Callable[[bytes, bool], bool] | None = None
+    """Set by the session: takes one frame (payload, is_text) for writing at once and returns ``True``, or
+    returns ``False`` when the socket takes no more for now (then the frame waits in the queue, where it
+    can be shed). Only called while nothing waits in the queue, so frames keep their order."""
     _out: deque[_Entry] = field(default_factory=deque)
     _by_topic: dict[str, deque[_Entry]] = field(default_factory=dict)
 
@@ -160,9 +164,12 @@ class Client:
         if self.closed:
             return
         if isinstance(frame, str):
-            entry = _Entry(frame.encode("utf-8"), True, topic)
-        else:
-            entry = _Entry(frame, isinstance(frame, TextFrame), topic)
+            frame = TextFrame(frame.encode("utf-8"))
+        text = isinstance(frame, TextFrame)
+        if self.queued_messages == 0 and self.write_now is not None and self.write_now(frame, text):
+            self.sent_messages += 1
+            return
+        entry = _Entry(frame, text, topic)
         if topic is not None:
             waiting = self._by_topic.get(topic)
             if waiting is None:

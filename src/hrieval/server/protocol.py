@@ -18,9 +18,15 @@ import base64
 import io
 import json
 import math
+import re
 import time
 from collections.abc import Mapping
 from typing import Any, Final, Literal
+
+try:  # the server extra; the standard json module does the same, 5-10 times slower
+    import orjson as _orjson
+except ImportError:  # pragma: no cover - exercised by the tests with orjson hidden
+    _orjson = None
 
 #: Status levels of ``set_level`` / ``status``, from most to least verbose.
 LEVELS: Final = ("info", "warning", "error", "none")
@@ -104,10 +110,33 @@ class ProtocolError(ValueError):
         self.id = id
 
 
+#: 19 digits in a row: maybe an integer beyond 64 bits, which orjson would read as a float.
+_LONG_DIGITS_STR: Final = re.compile(r"\d{19}")
+_LONG_DIGITS_BYTES: Final = re.compile(rb"\d{19}")
+
+
+def loads(data: str | bytes) -> Any:
+    """``json.loads(data)``, by orjson when it is installed and reads ``data`` the same way.
+
+    orjson refuses what the standard module accepts beyond RFC 8259 (``NaN``, ``Infinity``, lone
+    surrogates, other encodings than UTF-8, nesting beyond 1024 levels): the standard module then decides,
+    and words the error. Text with 19 digits in a row goes to the standard module too, since orjson reads an
+    integer beyond 64 bits as a float, where the standard module keeps it an integer (refused later).
+    """
+    if _orjson is not None:
+        digits = _LONG_DIGITS_STR if isinstance(data, str) else _LONG_DIGITS_BYTES
+        if digits.search(data) is None:
+            try:
+                return _orjson.loads(data)
+            except _orjson.JSONDecodeError:
+                pass
+    return json.loads(data)
+
+
 def parse_frame(data: str | bytes) -> dict[str, Any]:
     """Decode one WebSocket frame into a validated rosbridge message (raises :class:`ProtocolError`)."""
     try:
-        message = json.loads(data)
+        message = loads(data)
     except (ValueError, UnicodeDecodeError) as exc:
         raise ProtocolError(f"malformed JSON: {exc}") from None
     except RecursionError:
@@ -236,7 +265,8 @@ def check_name(op: str, field: str, name: object, msg_id: str | int | None = Non
         not isinstance(name, str)
         or not name
         or len(name) > MAX_NAME_CHARS
-        or any(c.isspace() or not c.isprintable() for c in name)
+        or not name.isprintable()
+        or name.split() != [name]  # whitespace: split() cuts at exactly the characters isspace() accepts
     ):
         raise ProtocolError(
             f"op {op!r}: {field} name {name!r} must be 1..{MAX_NAME_CHARS} printable characters without whitespace",
@@ -255,6 +285,25 @@ def encode_json(value: Any) -> str:
     ``Infinity`` like ROS 1 rosbridge does (Python's json); browsers' ``JSON.parse`` rejects them.
     """
     return json.dumps(value, separators=(",", ":"), default=_json_default)
+
+
+def encode_parsed(value: Any) -> str:
+    """:func:`encode_json` of a value :func:`loads` returned (JSON types only), by orjson when installed.
+
+    The text may differ from :func:`encode_json`'s (UTF-8 instead of ``\\u`` escapes, ``1e16`` for
+    ``1e+16``), the values it holds do not: orjson writes ``NaN`` and the infinities as ``null``, so a text
+    holding ``null`` is written again by the standard module, as is a value orjson refuses (an integer
+    beyond 64 bits, a lone surrogate).
+    """
+    if _orjson is not None:
+        try:
+            out = _orjson.dumps(value)
+        except TypeError:
+            pass
+        else:
+            if b"null" not in out:
+                return out.decode("utf-8")
+    return encode_json(value)
 
 
 def _json_default(value: Any) -> Any:

@@ -1,9 +1,16 @@
 """One WebSocket session per client: read frames, check them, hand them to the broker; write the replies.
 
-Reading and writing are separate tasks. The reader enforces the size cap and the rate limit (a status
-error, the message dropped), parses and validates, and applies the op; the writer drains the client's
-bounded queue (:class:`~hrieval.server.clients.Client`), so a client that reads slowly only delays itself
-and is dropped once its queue overflows.
+The reader enforces the size cap and the rate limit (a status error, the message dropped), parses and
+validates, and applies the op. Outgoing frames take one of two ways:
+
+* the direct way, while the client keeps up (nothing waits in its queue and the socket's write buffer is
+  below websockets' ``write_limit``): the frame is framed here (once for every client when the connection
+  has no extension: the bytes of an unmasked server frame do not depend on the connection) and every frame
+  a client got during one turn of the event loop is written with one ``transport.write`` at its end, so a
+  burst of messages costs one system call per client, not one per message;
+* the queued way, once the socket pushes back: the frame waits in the client's bounded queue
+  (:class:`~hrieval.server.clients.Client`), where the oldest messages of a topic are shed, and a writer
+  task per client drains it after the socket drained. A client that reads slowly only delays itself.
 """
 
 from __future__ import annotations
@@ -12,6 +19,7 @@ import asyncio
 import contextlib
 import itertools
 import logging
+import struct
 import time
 from collections.abc import Callable
 from typing import Any
@@ -25,6 +33,65 @@ log = logging.getLogger(__name__)
 #: At most this many frames, or about this many bytes, are written to a client in one flush.
 _BATCH_FRAMES = 256
 _BATCH_BYTES = 1 << 20
+#: Bytes taken the direct way from one client in one loop turn; beyond them frames wait in its queue.
+_DIRECT_BYTES = 1 << 16
+
+
+def server_frame(payload: bytes, text: bool) -> bytes:
+    """A whole unmasked WebSocket data frame (RFC 6455 section 5.2) as a server sends it, no extension."""
+    n = len(payload)
+    opcode = 0x81 if text else 0x82  # FIN + text / binary
+    if n < 126:
+        return bytes((opcode, n)) + payload
+    if n < 1 << 16:
+        return struct.pack("!BBH", opcode, 126, n) + payload
+    return struct.pack("!BBQ", opcode, 127, n) + payload
+
+
+class _Direct:
+    """The direct way of one connection: frames taken now, joined and written at the end of the loop turn."""
+
+    __slots__ = ("ws", "open_state", "raw", "pending", "pending_bytes", "sessions")
+
+    def __init__(self, ws: Any, sessions: Sessions) -> None:
+        from websockets.protocol import State
+
+        self.ws = ws
+        self.open_state = State.OPEN
+        self.raw = not ws.protocol.extensions  # else websockets frames it (permessage-deflate)
+        self.pending: list[bytes] = []
+        self.pending_bytes = 0
+        self.sessions = sessions
+
+    def take(self, payload: bytes, text: bool) -> bool:
+        """:attr:`Client.write_now <hrieval.server.clients.Client.write_now>`."""
+        ws = self.ws
+        # ``paused``: the transport's buffer is above websockets' write limit (missing: always queue).
+        if ws.protocol.state is not self.open_state or getattr(ws, "paused", True) or ws.transport.is_closing():
+            return False
+        if self.pending_bytes + len(payload) > _DIRECT_BYTES and self.pending:
+            return False
+        if self.raw:
+            wire = self.sessions.frame_once(payload, text)
+        else:
+            (ws.protocol.send_text if text else ws.protocol.send_binary)(payload)
+            wire = b"".join(ws.protocol.data_to_send())
+        if not self.pending:
+            self.sessions.flush_soon(self)
+        self.pending.append(wire)
+        self.pending_bytes += len(wire)
+        self.sessions._counts["sent"] += 1
+        return True
+
+    def flush(self) -> None:
+        """Write what was taken (nothing if the connection is closing: it is being dropped)."""
+        pending = self.pending
+        if not pending:
+            return
+        self.pending, self.pending_bytes = [], 0
+        ws = self.ws
+        if ws.protocol.state is self.open_state and not ws.transport.is_closing():
+            ws.transport.write(pending[0] if len(pending) == 1 else b"".join(pending))
 
 
 class Sessions:
@@ -47,6 +114,26 @@ class Sessions:
         self._port = port
         self._counts = counts
         self._ids = itertools.count(1)
+        self._dirty: list[_Direct] = []
+        self._frame_of: bytes | None = None
+        self._frame: bytes = b""
+
+    def frame_once(self, payload: bytes, text: bool) -> bytes:
+        """:func:`server_frame` of ``payload``, built once when the same frame goes to client after client."""
+        if payload is not self._frame_of:
+            self._frame_of, self._frame = payload, server_frame(payload, text)
+        return self._frame
+
+    def flush_soon(self, direct: _Direct) -> None:
+        if not self._dirty:
+            asyncio.get_running_loop().call_soon(self._flush)
+        self._dirty.append(direct)
+
+    def _flush(self) -> None:
+        dirty, self._dirty = self._dirty, []
+        self._frame_of, self._frame = None, b""  # do not keep the last frame alive
+        for direct in dirty:
+            direct.flush()
 
     async def handle(self, ws: Any) -> None:
         """Serve one connection until it closes."""
@@ -63,9 +150,11 @@ class Sessions:
             authenticated=not self._token_required or security.token_matches(presented, self._token),
             abort=lambda reason, hard: self._drop(ws, client, reason, hard),
         )
+        direct = _Direct(ws, self)
+        client.write_now = direct.take
         broker.add_client(client)
         log.debug("client %d connected from %s", client.id, client.peer)
-        writer = asyncio.create_task(self._write(ws, client))
+        writer = asyncio.create_task(self._write(ws, client, direct))
         auth_timer = None
         if not client.authenticated:
             loop = asyncio.get_running_loop()
@@ -90,9 +179,9 @@ class Sessions:
             client.status("authentication timed out")
             client.abort("authentication timed out", False)
 
-    async def _write(self, ws: Any, client: Client) -> None:
-        """Drain the client's queue: the frames waiting are framed together and written with one flush
-        (websockets' ``send_context``), instead of one ``send`` (and one socket write) per frame."""
+    async def _write(self, ws: Any, client: Client, direct: _Direct) -> None:
+        """Drain the client's queue (the queued way): the frames waiting are framed together and written
+        with one flush (websockets' ``send_context``, which then waits for the socket to drain)."""
         from websockets.exceptions import ConnectionClosed
 
         protocol_ = ws.protocol
@@ -101,6 +190,7 @@ class Sessions:
                 batch = client.pop_batch(max_frames=_BATCH_FRAMES, max_bytes=_BATCH_BYTES)
                 if not batch:
                     if client.closed:
+                        direct.flush()
                         if client.close_reason is not None:
                             await ws.close(1008, client.close_reason[:120])
                         return
@@ -108,20 +198,24 @@ class Sessions:
                     await client.wakeup.wait()
                     continue
                 async with ws.send_context():  # checks the state, then flushes and drains once
-                    for data, text in batch:
-                        if text:
-                            protocol_.send_text(data)
-                        else:
-                            protocol_.send_binary(data)
-                    chunks = protocol_.data_to_send()
-                    if all(chunks):  # one socket write for the batch (b"" would mean EOF: left to websockets)
-                        ws.transport.write(b"".join(chunks))
+                    direct.flush()  # frames taken the direct way this turn go first
+                    if direct.raw:
+                        ws.transport.write(b"".join(server_frame(data, text) for data, text in batch))
                     else:
-                        for chunk in chunks:
-                            if chunk:
-                                ws.transport.write(chunk)
+                        for data, text in batch:
+                            if text:
+                                protocol_.send_text(data)
                             else:
-                                ws.transport.write_eof()
+                                protocol_.send_binary(data)
+                        chunks = protocol_.data_to_send()
+                        if all(chunks):  # one socket write for the batch (b"" would mean EOF: left to websockets)
+                            ws.transport.write(b"".join(chunks))
+                        else:
+                            for chunk in chunks:
+                                if chunk:
+                                    ws.transport.write(chunk)
+                                else:
+                                    ws.transport.write_eof()
                 client.sent_messages += len(batch)
                 self._counts["sent"] += len(batch)
         except ConnectionClosed:
