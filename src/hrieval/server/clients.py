@@ -189,10 +189,10 @@ class Client:
             if stalled_s > limits.stall_s:
                 self._overflow(f"it took no frame for {stalled_s:.1f} s")
                 return
-        while self.queued_messages > limits.max_messages or self.queued_bytes > limits.max_bytes:
-            if not self._shed_one(topic):
-                self._overflow("no topic message is left to shed")
-                return
+            while self.queued_messages > limits.max_messages or self.queued_bytes > limits.max_bytes:
+                if not self._shed_one(topic):
+                    self._overflow("no topic message is left to shed")
+                    return
         if len(self._out) > 2 * limits.max_messages:  # entries shed or dropped by queue_length pile up
             self._out = deque(e for e in self._out if e.alive)
         self.wakeup.set()
@@ -225,15 +225,28 @@ class Client:
         self.abort(reason, True)
 
     def pop_batch(self, *, max_frames: int, max_bytes: int) -> list[tuple[bytes, bool]]:
-        """Up to ``max_frames`` frames (stopping once ``max_bytes`` are taken) to write in one go."""
+        """Up to ``max_frames`` frames (stopping once ``max_bytes`` are taken) to write in one go, as
+        (data, is_text); the same as calling :meth:`pop` until then, in one loop."""
         batch: list[tuple[bytes, bool]] = []
         size = 0
-        while len(batch) < max_frames and size < max_bytes:
-            item = self.pop()
-            if item is None:
-                break
-            batch.append(item)
-            size += len(item[0])
+        out, by_topic = self._out, self._by_topic
+        while out and len(batch) < max_frames and size < max_bytes:
+            entry = out.popleft()
+            data = entry.data
+            if data is None:  # shed, or dropped by queue_length
+                continue
+            if entry.topic is not None:
+                waiting = by_topic.get(entry.topic)
+                if waiting and waiting[0] is entry:
+                    waiting.popleft()
+                    if not waiting:
+                        del by_topic[entry.topic]
+            self.queued_messages -= 1
+            self.queued_bytes -= entry.size
+            batch.append((data, entry.text))
+            size += entry.size
+        if batch:
+            self.progress_s = time.monotonic()
         return batch
 
     def pop(self) -> tuple[bytes, bool] | None:
@@ -383,7 +396,10 @@ class TopicDelivery:
     def deliver(self, env: Envelope) -> None:
         """Hand one message to the client, subject to throttle and queue length."""
         if self._throttle_s <= 0.0:
-            self._send(env)
+            if self._fragment_size is None:  # the common case, inlined: it runs once per message and client
+                self.client.send(env.frame(self._compression), topic=self.topic, queue_length=self._queue_length)
+            else:
+                self._send(env)
             return
         now = time.monotonic()
         if not self._pending and now - self._last_sent >= self._throttle_s:

@@ -111,8 +111,8 @@ class ProtocolError(ValueError):
 
 
 #: 19 digits in a row: maybe an integer beyond 64 bits, which orjson would read as a float.
-_LONG_DIGITS_STR: Final = re.compile(r"\d{19}")
-_LONG_DIGITS_BYTES: Final = re.compile(rb"\d{19}")
+_LONG_DIGITS_STR: Final = re.compile(r"[0-9]{19}", re.ASCII)  # JSON numbers have ASCII digits only
+_LONG_DIGITS_BYTES: Final = re.compile(rb"[0-9]{19}")
 
 
 def loads(data: str | bytes) -> Any:

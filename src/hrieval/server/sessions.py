@@ -51,31 +51,33 @@ def server_frame(payload: bytes, text: bool) -> bytes:
 class _Direct:
     """The direct way of one connection: frames taken now, joined and written at the end of the loop turn."""
 
-    __slots__ = ("ws", "open_state", "raw", "pending", "pending_bytes", "sessions")
+    __slots__ = ("ws", "protocol", "transport", "open_state", "raw", "usable", "pending", "pending_bytes", "sessions")
 
     def __init__(self, ws: Any, sessions: Sessions) -> None:
         from websockets.protocol import State
 
         self.ws = ws
+        self.protocol = ws.protocol
+        self.transport = ws.transport
         self.open_state = State.OPEN
         self.raw = not ws.protocol.extensions  # else websockets frames it (permessage-deflate)
+        self.usable = hasattr(ws, "paused")  # websockets' flow control flag; without it, always queue
         self.pending: list[bytes] = []
         self.pending_bytes = 0
         self.sessions = sessions
 
     def take(self, payload: bytes, text: bool) -> bool:
         """:attr:`Client.write_now <hrieval.server.clients.Client.write_now>`."""
-        ws = self.ws
-        # ``paused``: the transport's buffer is above websockets' write limit (missing: always queue).
-        if ws.protocol.state is not self.open_state or getattr(ws, "paused", True) or ws.transport.is_closing():
+        # ``paused``: the transport's buffer is above websockets' write limit: wait for it to drain.
+        if self.protocol.state is not self.open_state or not self.usable or self.ws.paused:
             return False
         if self.pending_bytes + len(payload) > _DIRECT_BYTES and self.pending:
             return False
         if self.raw:
             wire = self.sessions.frame_once(payload, text)
         else:
-            (ws.protocol.send_text if text else ws.protocol.send_binary)(payload)
-            wire = b"".join(ws.protocol.data_to_send())
+            (self.protocol.send_text if text else self.protocol.send_binary)(payload)
+            wire = b"".join(self.protocol.data_to_send())
         if not self.pending:
             self.sessions.flush_soon(self)
         self.pending.append(wire)
@@ -89,9 +91,8 @@ class _Direct:
         if not pending:
             return
         self.pending, self.pending_bytes = [], 0
-        ws = self.ws
-        if ws.protocol.state is self.open_state and not ws.transport.is_closing():
-            ws.transport.write(pending[0] if len(pending) == 1 else b"".join(pending))
+        if self.protocol.state is self.open_state and not self.transport.is_closing():
+            self.transport.write(pending[0] if len(pending) == 1 else b"".join(pending))
 
 
 class Sessions:
