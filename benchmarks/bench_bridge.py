@@ -15,7 +15,7 @@ and the rate it sustains, with clients cheap enough not to be the bottleneck.
     only splits the bytes into WebSocket frames and keeps (receive time, frame) pairs; the JSON is
     decoded after the run. A subscriber's latency is the monotonic time when the bytes of a frame were
     received (one ``recv``) minus the stamp: same machine, same clock (CLOCK_MONOTONIC is system-wide).
-    About 2 us of CPU per frame, so 20,000 frames/s take a tenth of a core;
+    2-5 us of CPU per frame with the publisher's share, so 20,000 frames/s take a tenth of a core or less;
   - one roslibpy subscriber (Twisted and autobahn, as a real Python client), in a process of its own,
     when roslibpy is installed: reported apart (its own p50), not in the figures above.
 * Each phase is repeated ``--reps`` times, the median repetition (by delivered msgs/s) is reported:
@@ -24,17 +24,20 @@ and the rate it sustains, with clients cheap enough not to be the bottleneck.
     a quiet machine);
   - ``peak``: the same messages as fast as the publisher can send (the inbound rate limit lifted): the
     bridge's peak delivery rate, with TCP pushing back on the publisher when the bridge falls behind;
-  - ``overload``: as ``peak`` plus one slow subscriber (a 16 KiB receive buffer, read 4 KiB every 5 ms,
-    about a tenth of the rate): the bridge sheds the oldest waiting messages of the topic for that client
-    (as rosbridge's ``queue_length``), closes no connection, and the fast subscribers do not wait for it.
+  - ``overload``: ``--overload-messages`` (20,000, 5 MB) as fast as the publisher can send, plus one
+    subscriber that reads nothing until the publisher is done (a phone app sent to the background), then
+    drains: once its socket buffers are full, the bridge sheds the oldest waiting messages of the topic
+    for that client (as rosbridge's ``queue_length``), closes no connection, and the fast subscribers do
+    not wait for it. That subscriber gets the newest message, in order, and the bridge counts the shed.
 
 Reported per phase: published msgs/s, delivered msgs/s (every fast subscriber's frames), p50/p95/p99
-latency, the share a fast subscriber did not get (lost), messages shed by the bridge, dropped clients, CPU
-per delivery (bridge process; the clients during the run), and the load average before each repetition.
+latency, the share a fast subscriber did not get (lost), frames out of order (any subscriber), messages
+shed, dropped clients, CPU per delivery (bridge process; the clients during the run), and the load
+average before each repetition.
 Since the machine may be shared, report a run of a reference version next to it, at the same load.
 ``--nice N`` lowers the niceness of the bridge and its clients by N (root only): closer to a quiet
 machine when other jobs run, and said in the output. Bounded: 5,000 messages per repetition by default,
-about 15 s per repetition and phase at most.
+a few seconds per repetition on a quiet machine.
 """
 
 from __future__ import annotations
@@ -402,6 +405,7 @@ def run_rep(name: str, args, rate: float) -> dict:
     if slow:
         s = results["slow"]
         rep["slow_received"] = sum(s["received"])
+        rep["out_of_order"] += s["out_of_order"]
         rep["slow_closed"] = s["closed"]
     if args.roslibpy:
         r = results["roslibpy"]["latencies_ms"]

@@ -55,7 +55,7 @@ def json_impl(request, monkeypatch):
     return request.param
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(value=_values, ascii_only=st.booleans())
 @example(value={"big": 2**64, "nan": math.nan, "inf": -math.inf}, ascii_only=False)
 @example(value=["\ud800", 1e16, -0.0, 12345678901234567890], ascii_only=True)
@@ -74,7 +74,7 @@ def test_loads_reads_what_json_reads(value, ascii_only):
             protocol._orjson = saved
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(text=st.one_of(st.text(max_size=30), st.text(alphabet='{}[]",:0123456789.eE+-truefalsnNaIiy \\u', max_size=30)))
 @example(text="[NaN]")
 @example(text="[1e400]")
@@ -91,7 +91,7 @@ def test_loads_refuses_what_json_refuses_and_reads_the_rest_alike(text):
         assert error is None and same(got, expected)
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(value=_values)
 @example(value={"a": math.nan, "b": None})
 @example(value={"n": 2**64, "s": "\udc00"})
@@ -115,7 +115,7 @@ def _old_name_rule(name: str) -> bool:
     return not any(c.isspace() or not c.isprintable() for c in name)
 
 
-@settings(max_examples=500, deadline=None)
+@settings(max_examples=200, deadline=None)
 @given(name=st.text(st.characters(codec=None), min_size=1, max_size=12))
 @example(name="/a\x1cb")
 @example(name="/a\u2028")

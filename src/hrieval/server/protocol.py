@@ -97,6 +97,7 @@ FIELD_RANGES: Final[dict[str, tuple[float, float]]] = {
     "total": (1, 1 << 20),
 }
 _PAYLOAD_FIELDS: Final = {"publish": "msg", "call_service": "args", "service_response": "values"}
+_RANGED: Final = frozenset(FIELD_RANGES)
 
 
 class ProtocolError(ValueError):
@@ -169,7 +170,7 @@ def validate(message: Mapping[str, Any]) -> None:
             check_name(op, name, message[name], msg_id)
     if isinstance(message.get("type"), str) and len(message["type"]) > MAX_TYPE_CHARS:
         raise ProtocolError(f"op {op!r}: field 'type' must be at most {MAX_TYPE_CHARS} characters", id=msg_id)
-    for name, (low, high) in FIELD_RANGES.items():
+    for name, (low, high) in FIELD_RANGES.items() if not _RANGED.isdisjoint(message) else ():
         value = message.get(name)
         # Compared as Python numbers: an integer beyond float range is still ordered, never converted.
         if value is not None and not low <= value <= high:

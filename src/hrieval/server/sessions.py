@@ -73,16 +73,19 @@ class _Direct:
             return False
         if self.pending_bytes + len(payload) > _DIRECT_BYTES and self.pending:
             return False
-        if self.raw:
-            wire = self.sessions.frame_once(payload, text)
-        else:
+        sessions = self.sessions
+        if not self.raw:
             (self.protocol.send_text if text else self.protocol.send_binary)(payload)
             wire = b"".join(self.protocol.data_to_send())
+        elif payload is sessions._frame_of:  # the same frame as for the client before (a fan-out)
+            wire = sessions._frame
+        else:
+            wire = sessions.frame_once(payload, text)
         if not self.pending:
-            self.sessions.flush_soon(self)
+            sessions.flush_soon(self)
         self.pending.append(wire)
         self.pending_bytes += len(wire)
-        self.sessions._counts["sent"] += 1
+        sessions._counts["sent"] += 1
         return True
 
     def flush(self) -> None:
