@@ -1,7 +1,7 @@
 """Throughput and latency of the rosbridge endpoint: one publisher, 10 subscribers, loopback.
 
     python benchmarks/bench_bridge.py [--messages 5000] [--rate 2000] [--subscribers 10] [--reps 3]
-                                      [--no-roslibpy] [--nice N]
+                                      [--phases paced,peak,overload] [--roslibpy] [--nice N]
 
 What it measures: the time the bridge adds between a publisher's ``send`` and each subscriber's ``recv``,
 and the rate it sustains, with clients cheap enough not to be the bottleneck.
@@ -16,8 +16,9 @@ and the rate it sustains, with clients cheap enough not to be the bottleneck.
     decoded after the run. A subscriber's latency is the monotonic time when the bytes of a frame were
     received (one ``recv``) minus the stamp: same machine, same clock (CLOCK_MONOTONIC is system-wide).
     2-5 us of CPU per frame with the publisher's share, so 20,000 frames/s take a tenth of a core or less;
-  - one roslibpy subscriber (Twisted and autobahn, as a real Python client), in a process of its own,
-    when roslibpy is installed: reported apart (its own p50), not in the figures above.
+  - with ``--roslibpy``, one roslibpy subscriber more (Twisted and autobahn, a real Python client), in a
+    process of its own: reported apart (its own p50), not in the figures above. It costs much more CPU
+    per message than a plain subscriber (Twisted, autobahn, a JSON decode each), hence not by default.
 * Each phase is repeated ``--reps`` times, the median repetition (by delivered msgs/s) is reported:
   - ``paced``: ``--messages`` at ``--rate`` msgs/s with the bridge's default limits: the latency under
     the target load (issue 11: >= 2,000 msgs/s to 10 clients, none dropped, nothing lost, p50 <= 5 ms on
@@ -299,9 +300,6 @@ def role_roslibpy(port: int, n: int) -> dict:
 
 def role_main(argv: list[str]) -> None:
     role, port, n = argv[0], int(argv[1]), int(argv[2])
-    nice = int(os.environ.get("BENCH_NICE", "0"))
-    if nice:
-        os.nice(-nice)
     if role == "publisher":
         result = role_publisher(port, n, float(argv[3]))
     elif role == "subscribers":
@@ -337,10 +335,10 @@ def _cpu_s() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def _spawn(role: str, *args: object, nice: int) -> subprocess.Popen:
-    env = dict(os.environ, BENCH_NICE=str(nice))
+def _spawn(role: str, *args: object) -> subprocess.Popen:
+    """A client process (it inherits this process's niceness)."""
     cmd = [sys.executable, __file__, "--role", role, *map(str, args)]
-    return subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env)
+    return subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
 
 
 def _ready(proc: subprocess.Popen) -> None:
@@ -365,20 +363,20 @@ def run_rep(name: str, args, rate: float) -> dict:
     n = args.overload_messages if slow else args.messages
     with BridgeServer(port=0, **PHASE_LIMITS[name]) as bridge:
         port = bridge.port
-        procs = {"subscribers": _spawn("subscribers", port, n, args.subscribers, nice=args.nice)}
+        procs = {"subscribers": _spawn("subscribers", port, n, args.subscribers)}
         _ready(procs["subscribers"])
         if slow:
-            procs["slow"] = _spawn("slow", port, n, nice=args.nice)
+            procs["slow"] = _spawn("slow", port, n)
             _ready(procs["slow"])
         if args.roslibpy:
-            procs["roslibpy"] = _spawn("roslibpy", port, n, nice=args.nice)
+            procs["roslibpy"] = _spawn("roslibpy", port, n)
             _ready(procs["roslibpy"])
         expected = args.subscribers + slow + args.roslibpy
         deadline = time.monotonic() + 10
         while bridge.subscriber_count(PAYLOAD_TOPIC) < expected and time.monotonic() < deadline:
             time.sleep(0.01)
         cpu0 = _cpu_s()
-        pub = _spawn("publisher", port, n, rate, nice=args.nice)
+        pub = _spawn("publisher", port, n, rate)
         published = _result(pub)
         results = {role: _result(proc, "publisher done\n" if role == "slow" else "") for role, proc in procs.items()}
         bridge_cpu = _cpu_s() - cpu0
@@ -427,14 +425,16 @@ def main() -> None:
     parser.add_argument("--subscribers", type=int, default=10, help="fast subscribers (default 10)")
     parser.add_argument("--reps", type=int, default=3, help="repetitions of each phase (default 3)")
     parser.add_argument("--phases", default="paced,peak,overload", help="comma-separated (default all three)")
-    parser.add_argument("--no-roslibpy", dest="roslibpy", action="store_false", help="no roslibpy subscriber")
+    parser.add_argument(
+        "--roslibpy", action="store_true", help="add a roslibpy subscriber (its own process; reported apart)"
+    )
     parser.add_argument("--nice", type=int, default=0, help="lower the niceness by N (root only; default 0)")
     args = parser.parse_args()
     if args.roslibpy:
         try:
             import roslibpy  # noqa: F401
         except ImportError:
-            args.roslibpy = False
+            parser.error("--roslibpy needs roslibpy: pip install 'hrieval[rosbridge]'")
     if args.nice:
         os.nice(-args.nice)
     t0 = time.monotonic()
