@@ -20,9 +20,10 @@ Threading model:
 * service handlers run on a small thread pool (``hrieval-bridge-service``), so a slow handler only
   delays its own callers.
 
-Each WebSocket client has a bounded outgoing queue and its own writer task: a client that reads too slowly
-is dropped, the others are not delayed. The protocol subset, the security rules and the topic conventions
-are described in ``docs/rosbridge.md``.
+Frames go to a client's socket at once while it keeps up; once it pushes back they wait in the client's
+bounded outgoing queue, drained by its own writer task, where the oldest messages of a topic are shed: a
+client that reads too slowly gets the newest messages, the others are not delayed. The protocol subset,
+the security rules and the topic conventions are described in ``docs/rosbridge.md``.
 """
 
 from __future__ import annotations

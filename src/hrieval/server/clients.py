@@ -1,11 +1,13 @@
 """Per-client state of the bridge: the bounded outgoing queue and the per-topic delivery policy.
 
-Each WebSocket client owns one :class:`Client`: a FIFO of frames drained by its own writer task, so a slow
-client only ever delays itself. The queue is bounded by a message count and a byte size. Past either bound
-the oldest waiting message of the same topic is shed (else of the topic with the most waiting), as
-rosbridge's ``queue_length`` does, so a client that falls behind a fast stream gets the newest messages and
-stays connected. Only when nothing can be shed (the queue holds service replies, status or fragments) is
-the client dropped (its connection aborted), never allowed to grow memory or stall the others.
+Each WebSocket client owns one :class:`Client`. While the client keeps up, a frame goes to its socket at
+once (:attr:`Client.write_now`, provided by the session); once the socket pushes back, frames wait in a FIFO
+drained by the client's own writer task, so a slow client only ever delays itself. The queue is bounded by
+a message count and a byte size. Past either bound the oldest waiting message of the same topic is shed
+(else of the topic with the most waiting), as rosbridge's ``queue_length`` does, so a client that falls
+behind a fast stream gets the newest messages and stays connected. Only when nothing can be shed (the queue
+holds service replies, status or fragments) is the client dropped (its connection aborted), never allowed
+to grow memory or stall the others.
 
 A client's subscriptions to one topic share one :class:`TopicDelivery` (as in rosbridge: one delivery per
 client and topic, whatever the number of ``subscribe`` ids), which applies ``throttle_rate`` and
