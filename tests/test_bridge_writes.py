@@ -177,6 +177,7 @@ class _FakeWs:
 def test_the_direct_way_writes_once_per_client_and_loop_turn_and_frames_once_for_all():
     import asyncio
 
+    from hrieval.server.clients import TextFrame
     from hrieval.server.config import BridgeConfig
 
     async def scenario():
@@ -184,20 +185,20 @@ def test_the_direct_way_writes_once_per_client_and_loop_turn_and_frames_once_for
         s = sessions.Sessions(BridgeConfig(), None, token="", token_required=False, port=lambda: 0, counts=counts)
         socks = [_FakeWs(), _FakeWs()]
         directs = [sessions._Direct(ws, s) for ws in socks]
-        frames = [b"a" * 10, b"b" * 200, b"c"]
-        wires = []
+        frames = [TextFrame(b"a" * 10), TextFrame(b"b" * 200), TextFrame(b"c")]
         for payload in frames:  # one turn: every frame to every client, as a fan-out does
             per_client = [d.take(payload, True) for d in directs]
             assert per_client == [True, True]
-            wires.append(s.frame_once(payload, True))
-        assert all(ws.transport.writes == [] for ws in socks)  # nothing written within the turn
+        # framed once: both clients hold the same bytes object; nothing written within the turn
+        assert all(a is b for a, b in zip(directs[0].pending, directs[1].pending, strict=True))
+        assert all(ws.transport.writes == [] for ws in socks)
         await asyncio.sleep(0)
         await asyncio.sleep(0)
         expected = b"".join(sessions.server_frame(p, True) for p in frames)
         assert [ws.transport.writes for ws in socks] == [[expected], [expected]]
         assert counts["sent"] == 6
         socks[0].paused = True  # websockets' flow control: the transport's buffer is full
-        assert directs[0].take(b"x", True) is False and directs[1].take(b"x", True) is True
+        assert directs[0].take(TextFrame(b"x"), True) is False and directs[1].take(TextFrame(b"x"), True) is True
         big = b"y" * sessions._DIRECT_BYTES
         assert directs[1].take(big, True) is False  # beyond the bytes taken in one turn: queue it
         await asyncio.sleep(0)

@@ -43,9 +43,12 @@ _fragment_ids = itertools.count(1)
 
 
 class TextFrame(bytes):
-    """UTF-8 bytes to be sent as a *text* WebSocket frame (plain ``bytes`` are sent as binary)."""
+    """UTF-8 bytes to be sent as a *text* WebSocket frame (plain ``bytes`` are sent as binary).
 
-    __slots__ = ()
+    ``wire`` keeps the whole WebSocket frame once a session built it, for the next client it goes to.
+    """
+
+    wire: bytes | None = None
 
 
 class Envelope:

@@ -26,15 +26,16 @@ from typing import Any
 
 from hrieval.server import protocol, security
 from hrieval.server.broker import Broker
-from hrieval.server.clients import Client, QueueLimits
+from hrieval.server.clients import Client, QueueLimits, TextFrame
 from hrieval.server.config import BridgeConfig
 
 log = logging.getLogger(__name__)
 #: At most this many frames, or about this many bytes, are written to a client in one flush.
 _BATCH_FRAMES = 256
 _BATCH_BYTES = 1 << 20
-#: Bytes taken the direct way from one client in one loop turn; beyond them frames wait in its queue.
-_DIRECT_BYTES = 1 << 16
+#: Bytes taken the direct way from one client in one loop turn (about what one read of the publisher's
+#: socket brings); beyond them frames wait in its queue.
+_DIRECT_BYTES = 1 << 18
 
 
 def server_frame(payload: bytes, text: bool) -> bytes:
@@ -46,6 +47,16 @@ def server_frame(payload: bytes, text: bool) -> bytes:
     if n < 1 << 16:
         return struct.pack("!BBH", opcode, 126, n) + payload
     return struct.pack("!BBQ", opcode, 127, n) + payload
+
+
+def wire_frame(payload: bytes, text: bool) -> bytes:
+    """:func:`server_frame`, kept on a :class:`~hrieval.server.clients.TextFrame` for its other clients."""
+    if type(payload) is TextFrame:
+        wire = payload.wire
+        if wire is None:
+            wire = payload.wire = server_frame(payload, True)
+        return wire
+    return server_frame(payload, text)
 
 
 class _Direct:
@@ -73,19 +84,16 @@ class _Direct:
             return False
         if self.pending_bytes + len(payload) > _DIRECT_BYTES and self.pending:
             return False
-        sessions = self.sessions
-        if not self.raw:
+        if self.raw:
+            wire = wire_frame(payload, text)
+        else:
             (self.protocol.send_text if text else self.protocol.send_binary)(payload)
             wire = b"".join(self.protocol.data_to_send())
-        elif payload is sessions._frame_of:  # the same frame as for the client before (a fan-out)
-            wire = sessions._frame
-        else:
-            wire = sessions.frame_once(payload, text)
         if not self.pending:
-            sessions.flush_soon(self)
+            self.sessions.flush_soon(self)
         self.pending.append(wire)
         self.pending_bytes += len(wire)
-        sessions._counts["sent"] += 1
+        self.sessions._counts["sent"] += 1
         return True
 
     def flush(self) -> None:
@@ -119,14 +127,6 @@ class Sessions:
         self._counts = counts
         self._ids = itertools.count(1)
         self._dirty: list[_Direct] = []
-        self._frame_of: bytes | None = None
-        self._frame: bytes = b""
-
-    def frame_once(self, payload: bytes, text: bool) -> bytes:
-        """:func:`server_frame` of ``payload``, built once when the same frame goes to client after client."""
-        if payload is not self._frame_of:
-            self._frame_of, self._frame = payload, server_frame(payload, text)
-        return self._frame
 
     def flush_soon(self, direct: _Direct) -> None:
         if not self._dirty:
@@ -135,7 +135,6 @@ class Sessions:
 
     def _flush(self) -> None:
         dirty, self._dirty = self._dirty, []
-        self._frame_of, self._frame = None, b""  # do not keep the last frame alive
         for direct in dirty:
             direct.flush()
 
@@ -204,7 +203,7 @@ class Sessions:
                 async with ws.send_context():  # checks the state, then flushes and drains once
                     direct.flush()  # frames taken the direct way this turn go first
                     if direct.raw:
-                        ws.transport.write(b"".join(server_frame(data, text) for data, text in batch))
+                        ws.transport.write(b"".join([wire_frame(data, text) for data, text in batch]))
                     else:
                         for data, text in batch:
                             if text:
