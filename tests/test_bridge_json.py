@@ -91,11 +91,12 @@ def test_loads_refuses_what_json_refuses_and_reads_the_rest_alike(text):
         assert error is None and same(got, expected)
 
 
+@pytest.mark.usefixtures("json_impl")
 @settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(value=_values)
 @example(value={"a": math.nan, "b": None})
 @example(value={"n": 2**64, "s": "\udc00"})
-def test_encode_parsed_writes_the_values_encode_json_writes(value, json_impl):
+def test_encode_parsed_writes_the_values_encode_json_writes(value):
     text = json.dumps(value)
     parsed = protocol.loads(text)
     out = protocol.encode_parsed(parsed)

@@ -151,7 +151,7 @@ def test_a_frame_never_overtakes_frames_waiting_in_the_queue():
     assert written == [b"1"] and client.queued_messages == 3
     assert [data for data, _ in client.pop_batch(max_frames=10, max_bytes=1 << 20)] == [b"2", b"3", b"4"]
     client.send(TextFrame(b"5"), topic="/t")  # the queue is empty again: the direct way
-    assert written == [b"1", b"5"] and client.sent_messages == 2
+    assert written == [b"1", b"5"] and client.queued_messages == 0
 
 
 class _FakeTransport:

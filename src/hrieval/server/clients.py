@@ -146,7 +146,6 @@ class Client:
     """Set when frames are queued; the writer task waits on it."""
     queued_messages: int = 0
     queued_bytes: int = 0
-    sent_messages: int = 0
     shed: int = 0
     """Topic messages shed because the send queue was full."""
     subscription_ids: int = 0
@@ -172,7 +171,6 @@ class Client:
             frame = TextFrame(frame.encode("utf-8"))
         text = isinstance(frame, TextFrame)
         if self.queued_messages == 0 and self.write_now is not None and self.write_now(frame, text):
-            self.sent_messages += 1
             return
         entry = _Entry(frame, text, topic)
         if topic is not None:
