@@ -36,9 +36,9 @@ latency, the share a fast subscriber did not get (lost), frames out of order (an
 shed, dropped clients, CPU per delivery (bridge process; the clients during the run), and the load
 average before each repetition.
 Since the machine may be shared, report a run of a reference version next to it, at the same load.
-``--nice N`` lowers the niceness of the bridge and its clients by N (root only): closer to a quiet
-machine when other jobs run, and said in the output. Bounded: 5,000 messages per repetition by default,
-a few seconds per repetition on a quiet machine.
+``--nice N`` lowers the niceness of the bridge and its clients by N (root only), said in the output (on
+the shared development machine, -20 did not bring the latency down: other jobs ran at -10 too). Bounded:
+5,000 messages per repetition by default, a few seconds per repetition on a quiet machine.
 """
 
 from __future__ import annotations
