@@ -1,11 +1,13 @@
 """Per-client state of the bridge: the bounded outgoing queue and the per-topic delivery policy.
 
-Each WebSocket client owns one :class:`Client`: a FIFO of frames drained by its own writer task, so a slow
-client only ever delays itself. The queue is bounded by a message count and a byte size. Past either bound
-the oldest waiting message of the same topic is shed (else of the topic with the most waiting), as
-rosbridge's ``queue_length`` does, so a client that falls behind a fast stream gets the newest messages and
-stays connected. Only when nothing can be shed (the queue holds service replies, status or fragments) is
-the client dropped (its connection aborted), never allowed to grow memory or stall the others.
+Each WebSocket client owns one :class:`Client`. While the client keeps up, a frame goes to its socket at
+once (:attr:`Client.write_now`, provided by the session); once the socket pushes back, frames wait in a FIFO
+drained by the client's own writer task, so a slow client only ever delays itself. The queue is bounded by
+a message count and a byte size. Past either bound the oldest waiting message of the same topic is shed
+(else of the topic with the most waiting), as rosbridge's ``queue_length`` does, so a client that falls
+behind a fast stream gets the newest messages and stays connected. Only when nothing can be shed (the queue
+holds service replies, status or fragments) is the client dropped (its connection aborted), never allowed
+to grow memory or stall the others.
 
 A client's subscriptions to one topic share one :class:`TopicDelivery` (as in rosbridge: one delivery per
 client and topic, whatever the number of ``subscribe`` ids), which applies ``throttle_rate`` and
@@ -41,9 +43,12 @@ _fragment_ids = itertools.count(1)
 
 
 class TextFrame(bytes):
-    """UTF-8 bytes to be sent as a *text* WebSocket frame (plain ``bytes`` are sent as binary)."""
+    """UTF-8 bytes to be sent as a *text* WebSocket frame (plain ``bytes`` are sent as binary).
 
-    __slots__ = ()
+    ``wire`` keeps the whole WebSocket frame once a session built it, for the next client it goes to.
+    """
+
+    wire: bytes | None = None
 
 
 class Envelope:
@@ -147,6 +152,10 @@ class Client:
     """Subscription ids held over all topics (bounded by the broker)."""
     progress_s: float = 0.0
     """Monotonic time the writer last took a frame, or the queue last became non-empty."""
+    write_now: Callable[[bytes, bool], bool] | None = None
+    """Set by the session: takes one frame (payload, is_text) for writing at once and returns ``True``, or
+    returns ``False`` when the socket takes no more for now (then the frame waits in the queue, where it
+    can be shed). Only called while nothing waits in the queue, so frames keep their order."""
     _out: deque[_Entry] = field(default_factory=deque)
     _by_topic: dict[str, deque[_Entry]] = field(default_factory=dict)
 
@@ -159,9 +168,11 @@ class Client:
         if self.closed:
             return
         if isinstance(frame, str):
-            entry = _Entry(frame.encode("utf-8"), True, topic)
-        else:
-            entry = _Entry(frame, isinstance(frame, TextFrame), topic)
+            frame = TextFrame(frame.encode("utf-8"))
+        text = isinstance(frame, TextFrame)
+        if self.queued_messages == 0 and self.write_now is not None and self.write_now(frame, text):
+            return
+        entry = _Entry(frame, text, topic)
         if topic is not None:
             waiting = self._by_topic.get(topic)
             if waiting is None:
@@ -181,10 +192,10 @@ class Client:
             if stalled_s > limits.stall_s:
                 self._overflow(f"it took no frame for {stalled_s:.1f} s")
                 return
-        while self.queued_messages > limits.max_messages or self.queued_bytes > limits.max_bytes:
-            if not self._shed_one(topic):
-                self._overflow("no topic message is left to shed")
-                return
+            while self.queued_messages > limits.max_messages or self.queued_bytes > limits.max_bytes:
+                if not self._shed_one(topic):
+                    self._overflow("no topic message is left to shed")
+                    return
         if len(self._out) > 2 * limits.max_messages:  # entries shed or dropped by queue_length pile up
             self._out = deque(e for e in self._out if e.alive)
         self.wakeup.set()
@@ -217,15 +228,28 @@ class Client:
         self.abort(reason, True)
 
     def pop_batch(self, *, max_frames: int, max_bytes: int) -> list[tuple[bytes, bool]]:
-        """Up to ``max_frames`` frames (stopping once ``max_bytes`` are taken) to write in one go."""
+        """Up to ``max_frames`` frames (stopping once ``max_bytes`` are taken) to write in one go, as
+        (data, is_text); the same as calling :meth:`pop` until then, in one loop."""
         batch: list[tuple[bytes, bool]] = []
         size = 0
-        while len(batch) < max_frames and size < max_bytes:
-            item = self.pop()
-            if item is None:
-                break
-            batch.append(item)
-            size += len(item[0])
+        out, by_topic = self._out, self._by_topic
+        while out and len(batch) < max_frames and size < max_bytes:
+            entry = out.popleft()
+            data = entry.data
+            if data is None:  # shed, or dropped by queue_length
+                continue
+            if entry.topic is not None:
+                waiting = by_topic.get(entry.topic)
+                if waiting and waiting[0] is entry:
+                    waiting.popleft()
+                    if not waiting:
+                        del by_topic[entry.topic]
+            self.queued_messages -= 1
+            self.queued_bytes -= entry.size
+            batch.append((data, entry.text))
+            size += entry.size
+        if batch:
+            self.progress_s = time.monotonic()
         return batch
 
     def pop(self) -> tuple[bytes, bool] | None:
@@ -375,7 +399,10 @@ class TopicDelivery:
     def deliver(self, env: Envelope) -> None:
         """Hand one message to the client, subject to throttle and queue length."""
         if self._throttle_s <= 0.0:
-            self._send(env)
+            if self._fragment_size is None:  # the common case, inlined: it runs once per message and client
+                self.client.send(env.frame(self._compression), topic=self.topic, queue_length=self._queue_length)
+            else:
+                self._send(env)
             return
         now = time.monotonic()
         if not self._pending and now - self._last_sent >= self._throttle_s:
