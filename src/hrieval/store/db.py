@@ -23,11 +23,10 @@ from hrieval.store import dynamic
 from hrieval.store.dynamic import DynamicPlan, DynamicRunInfo
 from hrieval.store.provenance import config_hash
 from hrieval.store.records import CLEARANCE_PARTS, RunKey, RunRecord
-from hrieval.store.rows import insert_run, json_text, last_rowid, run_record, run_row_dict
+from hrieval.store.rows import insert_run, json_text, last_rowid, now_iso, run_record, run_row_dict
 from hrieval.store.schema import (
     close,
     connect,
-    now_iso,
     peek_version,
     schema_version,
     store_error,

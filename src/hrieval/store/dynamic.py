@@ -35,8 +35,7 @@ from typing import Any
 
 from hrieval.errors import StoreError
 from hrieval.store.records import RunRecord
-from hrieval.store.rows import insert_run, json_text, last_rowid, run_record, run_row_dict
-from hrieval.store.schema import now_iso
+from hrieval.store.rows import insert_run, json_text, last_rowid, now_iso, run_record, run_row_dict
 
 #: OMPL's planner status values by name (:class:`hrieval.planning.result.PlanStatus`), for plans whose record
 #: carries the name only.

@@ -9,13 +9,18 @@ import json
 import math
 import sqlite3
 from collections.abc import Mapping
+from datetime import UTC, datetime
 from typing import Any
 
 import numpy as np
 
 from hrieval.errors import StoreError
 from hrieval.store.records import RunKey, RunRecord
-from hrieval.store.schema import now_iso
+
+
+def now_iso() -> str:
+    """The current UTC time, ISO 8601 with microseconds."""
+    return datetime.now(UTC).isoformat(timespec="microseconds")
 
 
 def json_text(obj: Any) -> str:

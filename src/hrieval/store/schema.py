@@ -28,11 +28,12 @@ import functools
 import os
 import sqlite3
 from collections.abc import Callable, Iterator
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 from hrieval.errors import StoreError
+from hrieval.store.legacy import import_live_tables
+from hrieval.store.rows import now_iso
 
 SCHEMA_VERSION = 3
 APPLICATION = "hrieval"
@@ -146,12 +147,6 @@ _V1 = (
 )
 
 
-def _import_live_tables(conn: sqlite3.Connection) -> None:
-    from hrieval.store.legacy import import_live_tables  # the store's row code imports this module
-
-    import_live_tables(conn)
-
-
 # v2: the live loop's plans are stored like the static runs (hrieval.store.dynamic), and the live loop's own
 # tables of v1 (live_runs, live_plans, live_metrics, written next to them by its old SQLiteSink) are copied
 # into them; the old tables are kept as they were.
@@ -201,7 +196,7 @@ _V2: tuple[str | Callable[[sqlite3.Connection], None], ...] = (
                p.target, m.planner, m.metric, m.value, m.run_id, d.campaign_id
         FROM metrics m JOIN dynamic_plans p ON p.run_id = m.run_id JOIN dynamic_runs d ON d.id = p.dynamic_run_id
         JOIN campaigns c ON c.id = d.campaign_id""",
-    _import_live_tables,
+    import_live_tables,
 )
 
 # v3: the person's side of a study, from the phone app (hrieval.store.app): one row per app session of an
@@ -230,11 +225,6 @@ _V3: tuple[str | Callable[[sqlite3.Connection], None], ...] = (
 #: migrations[v] takes a database of version v - 1 to version v: SQL statements, or functions of the
 #: connection (inside the migration's transaction) for what SQL alone cannot do.
 MIGRATIONS: dict[int, tuple[str | Callable[[sqlite3.Connection], None], ...]] = {1: _V1, 2: _V2, 3: _V3}
-
-
-def now_iso() -> str:
-    """The current UTC time, ISO 8601 with microseconds."""
-    return datetime.now(UTC).isoformat(timespec="microseconds")
 
 
 class _Cursor(sqlite3.Cursor):
