@@ -87,7 +87,7 @@ def latest_dynamic_key(db_path: str) -> str | None:
 def _stored_runs(db_path: str, run_ids: list[str]) -> tuple[dict[str, LiveSummary], list[str]]:
     """(finished runs by run id as summaries, unfinished run ids) of the given runs stored in ``db_path``; an
     unfinished run (killed mid-way) is removed with its plans so that it runs again from its start."""
-    from hrieval.live.storage import read_records, summary_of
+    from hrieval.report.live_runs import read_records, summary_of
     from hrieval.store.db import open_store
     from hrieval.store.schema import transaction
 

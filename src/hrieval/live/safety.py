@@ -24,11 +24,10 @@ allows makes contact however the loop reacts; those figures report it rather tha
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from hrieval.metrics import DEFAULT_SSM, SafetyFigures, SSMParams, safety_figures
+from hrieval.metrics.safety import PlanSafety
 from hrieval.robot.kinematics import Kinematics
 from hrieval.robot.model import RobotModel
 from hrieval.robot.spheres import RobotSpheres
@@ -87,31 +86,6 @@ class SeparationMonitor:
         return float(np.min(field.lookup(centres) - self._radius))
 
 
-@dataclass(frozen=True)
-class PlanSafety:
-    """Safety of one executed plan."""
-
-    figures: SafetyFigures | None
-    """From the ground-truth separation (None when the plan was not executed or no person was simulated)."""
-    measured: SafetyFigures | None
-    """The same from the measured separation."""
-    min_separation_true_m: float
-    min_separation_measured_m: float
-    stops: int
-    """Stops the loop made during this plan's execution (the person stepped into the trajectory)."""
-    replans: int
-    collisions: int
-    """Executed samples with a ground-truth separation ≤ 0 (should be 0)."""
-    penetration_max_m: float = 0.0
-    """Largest ground-truth overlap of the robot's spheres with the person over the execution,
-    max(0, −min separation), metres; > 0 means the robot touched the person (contact)."""
-
-    @property
-    def contact(self) -> bool:
-        """The ground-truth separation reached 0 at some executed sample (robot and person touched)."""
-        return self.collisions > 0
-
-
 def plan_safety(
     *,
     time_s: np.ndarray,
@@ -160,3 +134,6 @@ def plan_safety(
         collisions=int(np.count_nonzero(sep_t <= 0.0)),
         penetration_max_m=float(max(0.0, -sep_t.min())) if np.isfinite(sep_t.min()) else 0.0,
     )
+
+
+__all__ = ["PlanSafety", "SeparationMonitor", "plan_safety"]

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -21,12 +21,13 @@ from hrieval.live.clock import SimClock, WallClock
 from hrieval.live.driver import Driver, SimulatedUR3
 from hrieval.live.loop import LiveEvent, LiveLoop, LoopConfig
 from hrieval.live.operator import OperatorScript, SimulatedOperator
-from hrieval.live.records import LivePlanRecord, MemorySink, RecordSink
+from hrieval.live.records import MemorySink, RecordSink
 from hrieval.live.scene import GroundTruthScene, SceneSource
 from hrieval.live.storage import StoreSink
 from hrieval.planning.backend import PipelineConfig, PlanningContext
 from hrieval.planning.configs import resolve_planner
 from hrieval.planning.result import PoseGoal
+from hrieval.report.live_runs import LiveSummary
 from hrieval.robot.model import RobotModel, load_robot
 from hrieval.robot.spheres import RobotSpheres, phone_at_tool0, robot_spheres
 from hrieval.scene.experiments import FACING_PERSON_XYZW, get_experiment, home
@@ -75,55 +76,6 @@ def planning_setup(
     context of a live run (what :func:`build_live` uses; for a loop assembled elsewhere, e.g. the ROS node)."""
     r = _robot(robot, resolution, pipeline)
     return r.model, r.spheres, r.checker, r.context
-
-
-@dataclass(frozen=True)
-class LiveSummary:
-    """What a live run did."""
-
-    run_id: str
-    experiment: str
-    planner: str
-    input: str
-    seed: int
-    plans: int
-    solved: int
-    completed: int
-    """Plans executed to the end."""
-    stops: int
-    replans: int
-    failures: int
-    """Plans not executed (planner failure, invalid goal, invalid trajectory)."""
-    collisions: int
-    """Executed samples in contact with the person (ground truth); 0 is the requirement."""
-    contact_plans: int
-    """Executed plans with at least one such sample (the robot touched the person while moving or stopping)."""
-    penetration_max_m: float
-    """Deepest ground-truth overlap of the robot's collision spheres with the person over the run, metres."""
-    mode2_targets: tuple[str, ...]
-    """Targets of the mode-2 moves, in order (left, right, left, right per reaching task)."""
-    scene_updates: int
-    scene_update_ms_mean: float
-    scene_update_hz: float
-    """1 / mean wall time of a scene update (perception + merge): the paper's update-rate figure."""
-    frames_received: int
-    frames_dropped: int
-    metrics_ms_mean: float
-    """Mean wall time of computing a plan's metrics (the paper's 2.11 ms)."""
-    frame_to_plan_ms_p50: float
-    """Median wall time from a sensor frame to an evaluated, validated plan."""
-    min_separation_m: float
-    """Smallest ground-truth person–robot distance while moving or not, over the run."""
-    scene_time_s: float
-    wall_time_s: float
-    db_path: str
-    records: tuple[LivePlanRecord, ...] = field(repr=False, default=())
-    notes: tuple[str, ...] = ()
-
-    def as_dict(self) -> dict[str, Any]:
-        d = asdict(self)
-        d.pop("records")
-        return d
 
 
 def ready_state(context: PlanningContext) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""The live loop's records in the project's result database (:mod:`hrieval.store`), and back.
+"""The live loop's records into the project's result database (:mod:`hrieval.store`).
 
 :class:`StoreSink` is the :class:`~hrieval.live.records.RecordSink` of ``hrieval live``, ``hrieval dynamic``
 and ``hrieval serve``: every plan goes through :meth:`ResultStore.add_dynamic_plan` in one transaction (a
@@ -9,10 +9,9 @@ and ``hrieval serve``: every plan goes through :meth:`ResultStore.add_dynamic_pl
 Campaigns: a sink given ``campaign=`` (the dynamic campaign) puts all its runs in that campaign; otherwise
 every live run is a campaign of its own, named after the run (``live-E1-RRTConnect-depth-...``).
 
-Reading: :func:`read_records` gives the :class:`~hrieval.live.records.LivePlanRecord` of a stored run back
-(equal to what was written, path included), :func:`read_runs` the runs of a campaign as
-:class:`~hrieval.live.session.LiveSummary` with their records, which is what the dynamic report
-(:func:`hrieval.report.dynamic.write_dynamic_report`) takes.
+Reading them back (:func:`read_records`, :func:`read_events`, :func:`read_runs`, :func:`summary_of`) is
+:mod:`hrieval.report.live_runs`, below this package so that the report reads live runs without importing
+the loop; the names are importable from here too.
 """
 
 from __future__ import annotations
@@ -21,25 +20,24 @@ import dataclasses
 import os
 import socket
 import threading
-import types
-import typing
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Any, Literal
 
 import numpy as np
 
 from hrieval.errors import StoreError
-from hrieval.live.records import LivePlanRecord
-from hrieval.live.safety import PlanSafety
-from hrieval.metrics import SafetyFigures
+from hrieval.report.live_runs import (
+    LivePlanRecord,
+    from_dynamic_plan,
+    read_events,
+    read_records,
+    read_runs,
+    summary_of,
+)
 from hrieval.store.db import ResultStore, open_store
 from hrieval.store.dynamic import STATUS_VALUES, DynamicPlan, DynamicRunInfo, experiment_name, live_metrics
 from hrieval.store.provenance import config_hash, provenance
 from hrieval.store.records import RunKey, RunRecord
-from hrieval.store.schema import SCHEMA_VERSION
-
-if TYPE_CHECKING:
-    from hrieval.live.session import LiveSummary
 
 Kind = Literal["live", "dynamic"]
 
@@ -94,55 +92,6 @@ def to_dynamic_plan(record: LivePlanRecord, *, worker: str = "") -> DynamicPlan:
 def record_dict(record: LivePlanRecord) -> dict[str, Any]:
     """Every field of the record but the path, JSON-able (the safety figures as nested dicts)."""
     return dataclasses.asdict(dataclasses.replace(record, path=None)) | {"path": None}
-
-
-def from_dynamic_plan(plan: DynamicPlan) -> LivePlanRecord:
-    """The live record back from the store (fields the stored record lacks take their defaults)."""
-    return _build(LivePlanRecord, plan.record, path=plan.run.joint_path if plan.run.joint_path.size else None)
-
-
-def _build(cls: type, data: dict[str, Any], *, fill: bool = False, **override: Any) -> Any:
-    """``cls(**data)`` for a dataclass whose stored form may be older or newer: unknown keys are dropped,
-    lists become the tuples the fields hold, nested safety dataclasses are rebuilt; with ``fill`` a field
-    without a stored value or a default is 0, NaN, "" or () by its type (a summary field added later)."""
-    hints = typing.get_type_hints(cls)
-    kwargs: dict[str, Any] = {}
-    for f in dataclasses.fields(cls):
-        if f.name in override:
-            kwargs[f.name] = override[f.name]
-        elif f.name in data:
-            kwargs[f.name] = _value(hints[f.name], data[f.name])
-        elif fill and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
-            kwargs[f.name] = _neutral(hints[f.name])
-    return cls(**kwargs)
-
-
-def _neutral(hint: Any) -> Any:
-    if hint is int:
-        return 0
-    if hint is float:
-        return float("nan")
-    if hint is str:
-        return ""
-    if hint is bool:
-        return False
-    if typing.get_origin(hint) is tuple:
-        return ()
-    return None
-
-
-def _value(hint: Any, v: Any) -> Any:
-    if v is None:
-        return None
-    args = [a for a in typing.get_args(hint) if a is not type(None)]
-    origin = typing.get_origin(hint)
-    if origin in (typing.Union, types.UnionType) and len(args) == 1:
-        return _value(args[0], v)
-    if hint in (PlanSafety, SafetyFigures):
-        return _build(hint, v)
-    if (origin is tuple or hint is tuple) and isinstance(v, list):
-        return tuple(v)
-    return v
 
 
 # -- the sink -------------------------------------------------------------------------------------------
@@ -348,89 +297,13 @@ def _planner_settings(planner: str) -> dict[str, Any]:
         return {"label": planner, "planner": planner}
 
 
-# -- reading ----------------------------------------------------------------------------------------------
-def read_records(db_path: str | Path, run_key: str) -> list[LivePlanRecord]:
-    """The stored plans of live run ``run_key``, by execution sequence."""
-    with open_store(db_path, readonly=True) as store:
-        row = store.conn.execute("SELECT id FROM dynamic_runs WHERE run_key = ?", (run_key,)).fetchone()
-        if row is None:
-            raise StoreError(f"no live run {run_key!r} in {db_path}")
-        return [from_dynamic_plan(p) for p in store.dynamic_plans(int(row[0]))]
-
-
-def read_events(db_path: str | Path, run_key: str) -> list[dict[str, Any]]:
-    """The safety / stop events of live run ``run_key`` as they were stored, oldest first."""
-    with open_store(db_path, readonly=True) as store:
-        row = store.conn.execute("SELECT id FROM dynamic_runs WHERE run_key = ?", (run_key,)).fetchone()
-        if row is None:
-            raise StoreError(f"no live run {run_key!r} in {db_path}")
-        return [e.data for e in store.dynamic_events(int(row[0]))]
-
-
-def read_runs(db_path: str | Path, *, campaign: int | str | None = None) -> list[LiveSummary]:
-    """The live runs of a campaign (default: the one updated last) as summaries with their records.
-
-    A run that was killed has no stored summary: what its records tell (plans, solved, stops, safety) is
-    computed from them, the loop's own figures (scene update rate, frames) are NaN / 0.
-    """
-    with open_store(db_path, readonly=True) as store:
-        if store.schema_version < SCHEMA_VERSION:
-            raise StoreError(
-                f"{db_path} has schema version {store.schema_version}: its live runs (the live loop's old "
-                f"live_* tables) are copied into the store by the migration to version {SCHEMA_VERSION}; "
-                f"migrate it once with: hrieval migrate {db_path}"
-            )
-        info = store.campaign(campaign)
-        runs = store.dynamic_runs(info.id)
-        if not runs:
-            raise StoreError(
-                f"campaign {info.name} ({info.config_hash}) in {db_path} has no live run (it is a {info.kind} "
-                "campaign); the dynamic report needs one from hrieval live or hrieval dynamic"
-            )
-        return [
-            summary_of(run, [from_dynamic_plan(p) for p in store.dynamic_plans(run.id)], db_path=str(db_path))
-            for run in runs
-        ]
-
-
-def summary_of(run: DynamicRunInfo, records: list[LivePlanRecord], *, db_path: str = "") -> LiveSummary:
-    """The :class:`LiveSummary` of a stored run: its stored summary, else what its records give."""
-    from hrieval.live.session import LiveSummary
-
-    stored = dict(run.summary or {})
-    safe = [r.safety for r in records if r.safety is not None]
-    mins = [s.min_separation_true_m for s in safe]
-    nan = float("nan")
-    derived: dict[str, Any] = {
-        "run_id": run.run_key,
-        "experiment": run.experiment,
-        "planner": run.planner,
-        "input": run.input,
-        "seed": run.seed,
-        "plans": len(records),
-        "solved": sum(r.status == "EXACT" for r in records),
-        "completed": sum(r.outcome == "completed" for r in records),
-        "stops": sum(s.stops for s in safe),
-        "replans": sum(r.replan_of is not None for r in records),
-        "failures": sum(r.outcome == "not_executed" for r in records),
-        "collisions": sum(s.collisions for s in safe),
-        "contact_plans": sum(s.collisions > 0 for s in safe),
-        "penetration_max_m": max((getattr(s, "penetration_max_m", 0.0) for s in safe), default=0.0),
-        "mode2_targets": tuple(r.target for r in records if r.mode == 2 and r.replan_of is None),
-        "scene_updates": sum(r.scene_updates for r in records),
-        "scene_update_ms_mean": nan,
-        "scene_update_hz": nan,
-        "frames_received": 0,
-        "frames_dropped": 0,
-        "metrics_ms_mean": float(np.mean([r.metrics_time_s for r in records]) * 1e3) if records else 0.0,
-        "frame_to_plan_ms_p50": nan,
-        "min_separation_m": float(min(mins)) if mins else float("inf"),
-        "scene_time_s": max((r.scene_time_s for r in records), default=0.0),
-        "wall_time_s": max((r.wall_end for r in records), default=0.0)
-        - min((r.wall_start for r in records), default=0.0),
-        "db_path": db_path,
-        "notes": () if run.summary is not None else ("killed: no summary stored, figures from the records",),
-    }
-    data = {**derived, **{k: v for k, v in stored.items() if v is not None}}
-    data["db_path"] = db_path or data.get("db_path", "")
-    return _build(LiveSummary, data, fill=True, records=tuple(records))
+__all__ = [
+    "StoreSink",
+    "from_dynamic_plan",
+    "read_events",
+    "read_records",
+    "read_runs",
+    "record_dict",
+    "summary_of",
+    "to_dynamic_plan",
+]

@@ -214,3 +214,28 @@ def safety_figures(
         stops=entries,
         replans=int(replans),
     )
+
+
+@dataclass(frozen=True)
+class PlanSafety:
+    """Safety of one executed plan."""
+
+    figures: SafetyFigures | None
+    """From the ground-truth separation (None when the plan was not executed or no person was simulated)."""
+    measured: SafetyFigures | None
+    """The same from the measured separation."""
+    min_separation_true_m: float
+    min_separation_measured_m: float
+    stops: int
+    """Stops the loop made during this plan's execution (the person stepped into the trajectory)."""
+    replans: int
+    collisions: int
+    """Executed samples with a ground-truth separation ≤ 0 (should be 0)."""
+    penetration_max_m: float = 0.0
+    """Largest ground-truth overlap of the robot's spheres with the person over the execution,
+    max(0, −min separation), metres; > 0 means the robot touched the person (contact)."""
+
+    @property
+    def contact(self) -> bool:
+        """The ground-truth separation reached 0 at some executed sample (robot and person touched)."""
+        return self.collisions > 0

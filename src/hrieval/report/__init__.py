@@ -49,8 +49,8 @@ def write_report(
         table1.write_text(format_table1(report) + "\n", encoding="utf-8")
         dynamic: tuple[Path, ...] = ()
         if report.campaign.kind != "static":
-            from hrieval.live.storage import read_runs
             from hrieval.report.dynamic import write_dynamic_report
+            from hrieval.report.live_runs import read_runs
 
             runs = read_runs(db_path, campaign=report.campaign.id)
             dynamic = tuple(Path(f) for f in write_dynamic_report(runs, out_dir=out).files)

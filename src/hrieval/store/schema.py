@@ -476,7 +476,7 @@ def schema_version(conn: sqlite3.Connection) -> int:
 
 def _check_application(conn: sqlite3.Connection, path: Path, version: int) -> None:
     tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
-    # The live loop's own tables (hrieval.live.records.SQLiteSink) may be there first in ./hrieval.db.
+    # The live loop's own tables (its old SQLiteSink, before v2) may be there first in ./hrieval.db.
     foreign = {t for t in tables if not t.startswith(("live_", "sqlite_"))}
     if version == 0 and foreign:
         raise StoreError(
