@@ -48,7 +48,7 @@ def test_compact_chain_places_points_like_the_model(robot, request):
     R, p, pg = np.empty((K, 3, 3)), np.empty((K, 3)), np.empty((K, 3))
     origin = np.array([-1.0, -2.0, -3.0])
     for n in range(len(q)):
-        kernel._fk(q[n], chain.parent, chain.R0, chain.t0, chain.joint, chain.prismatic, origin, 50.0, R, p, pg)
+        kernel.chain_fk(q[n], chain.parent, chain.R0, chain.t0, chain.joint, chain.prismatic, origin, 50.0, R, p, pg)
         np.testing.assert_allclose(pg, (p - origin) * 50.0 + 0.5, atol=1e-12)
         for li in range(len(links)):
             a = chain.anchor[li]

@@ -127,7 +127,7 @@ def test_exact_person_and_static_match_plain_coal(scene, ur3):
 
 def test_segment_minimum_is_the_minimum_over_the_samples(scene, ur3):
     """The path's minimum covers the states between waypoints at the motion resolution, not only waypoints."""
-    from hrieval.collision.clearance import _segment_samples
+    from hrieval.collision.clearance import segment_samples
 
     world, checker, exact, _ = scene
     res = 0.05
@@ -135,7 +135,7 @@ def test_segment_minimum_is_the_minimum_over_the_samples(scene, ur3):
     for q0 in _near_states(checker, ur3, 200, seed=9):  # a free 3-waypoint path close to the scene
         d = rng.normal(size=6)
         path = q0 + np.outer([0.0, 1.0, 2.0], 0.3 * d / np.linalg.norm(d))
-        samples = _segment_samples(path, res)
+        samples = segment_samples(path, res)
         if checker.check(np.vstack([path, samples])).valid.all():
             break
     else:

@@ -11,7 +11,7 @@ from _perception_util import HOME, camera
 pytest.importorskip("rosbags")
 
 from hrieval.errors import PerceptionError  # noqa: E402
-from hrieval.perception.bag import BagReader, BagWriter, TfBuffer, _quat  # noqa: E402
+from hrieval.perception.bag import BagReader, BagWriter, TfBuffer, quaternion_from_matrix  # noqa: E402
 from hrieval.perception.frames import DepthFrame  # noqa: E402
 from hrieval.perception.sensor import cloud_of_depth  # noqa: E402
 
@@ -55,7 +55,7 @@ def test_tf_chain_and_quaternions():
     from types import SimpleNamespace as Ns
 
     R = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
-    x, y, z, w = _quat(R)
+    x, y, z, w = quaternion_from_matrix(R)
     assert np.allclose([x, y, z, w], [0, 0, np.sqrt(0.5), np.sqrt(0.5)])
 
     def tr(parent, child, t, q):

@@ -7,7 +7,7 @@ import pytest
 import yourdfpy
 
 from hrieval.errors import RobotModelError
-from hrieval.robot.ik import InverseKinematics, _wrap_into_limits, pose_matrix, quaternion_xyzw
+from hrieval.robot.ik import InverseKinematics, pose_matrix, quaternion_xyzw, wrap_into_limits
 from hrieval.robot.kinematics import Kinematics
 from hrieval.robot.model import load_robot
 
@@ -135,7 +135,7 @@ def test_unreachable_pose_has_no_solution(ur3):
 
 
 def test_wrap_into_limits_shifts_by_two_pi():
-    out = _wrap_into_limits(np.array([[4.0, 0.0]]), np.array([-np.pi, -np.pi]), np.array([np.pi, np.pi]))
+    out = wrap_into_limits(np.array([[4.0, 0.0]]), np.array([-np.pi, -np.pi]), np.array([np.pi, np.pi]))
     np.testing.assert_allclose(out, [[4.0 - 2 * np.pi, 0.0]])
 
 

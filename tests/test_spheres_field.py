@@ -7,7 +7,7 @@ import trimesh
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hrieval.robot.spheres import _geometry_mesh, fit_capsules, fit_spheres, robot_spheres
+from hrieval.robot.spheres import fit_capsules, fit_spheres, geometry_mesh, robot_spheres
 from hrieval.scene.field import GridSpec, grid_from_sdf
 from hrieval.scene.shapes import Box, Capsule, signed_distance
 
@@ -21,7 +21,7 @@ def test_spheres_contain_every_link_surface(ur3, ur3_spheres):
     fine = ur3_spheres.fine
     body = np.array(fine.body)
     for link, geoms in ur3.collision.items():
-        pts = _surface_points(trimesh.util.concatenate([_geometry_mesh(g) for g in geoms]))
+        pts = _surface_points(trimesh.util.concatenate([geometry_mesh(g) for g in geoms]))
         c, r = fine.center[body == link], fine.radius[body == link]
         d = np.linalg.norm(pts[:, None] - c[None], axis=2) - r[None]
         assert d.min(axis=1).max() <= 1e-9, link
@@ -50,7 +50,7 @@ def test_capsules_contain_every_link_surface(ur3, ur3_spheres):
     for k, name in enumerate(ur3_spheres.bodies):
         if name not in ur3.collision:
             continue
-        mesh = trimesh.util.concatenate([_geometry_mesh(g) for g in ur3.collision[name]])
+        mesh = trimesh.util.concatenate([geometry_mesh(g) for g in ur3.collision[name]])
         sel = ur3_spheres.capsule_body == k
         caps = tuple(
             Capsule("c", a, b, r)

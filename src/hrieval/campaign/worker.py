@@ -30,7 +30,7 @@ import numpy as np
 
 from hrieval.campaign.jobs import Job, RunSpec
 from hrieval.campaign.scenario import ExperimentSpec, JointState, PoseSpec, QuerySpec, Scenario
-from hrieval.errors import CampaignError, HrievalError
+from hrieval.errors import CampaignError, HrievalError, PlanningError
 from hrieval.store.provenance import config_hash
 from hrieval.store.records import RunRecord
 
@@ -102,7 +102,6 @@ def build_scene(scenario: Scenario, spec: ExperimentSpec) -> Scene:
     """
     from hrieval.planning.experiment import setup_experiment
     from hrieval.planning.result import JointGoal, PoseGoal, Query
-    from hrieval.robot.ik import InverseKinematics, pose_matrix
     from hrieval.scene.experiments import Experiment, home
 
     exp = Experiment(
@@ -122,7 +121,7 @@ def build_scene(scenario: Scenario, spec: ExperimentSpec) -> Scene:
     queries: dict[str, Query] = {}
     resolved: list[dict[str, Any]] = []
     for q in spec.queries:
-        start = _start_state(scenario, spec, q, setup, InverseKinematics, pose_matrix, home())
+        start = _start_state(scenario, spec, q, setup, home())
         goal: JointGoal | PoseGoal
         if isinstance(q.goal, JointState):
             goal = JointGoal(np.asarray(q.goal.joints, dtype=np.float64))
@@ -165,25 +164,20 @@ def _spec_dict(s: JointState | PoseSpec) -> dict[str, Any]:
     }
 
 
-def _start_state(scenario, spec, q: QuerySpec, setup, ik_cls, pose_matrix, home) -> np.ndarray:
+def _start_state(scenario, spec, q: QuerySpec, setup, home) -> np.ndarray:
     where = f"{scenario.source}: experiment {spec.name}, query {q.name}, start"
     context = setup.context
     if isinstance(q.start, JointState):
         start = np.asarray(q.start.joints, dtype=np.float64)
-        why = context._diagnose(start[None])
+        why = context.diagnose(start)
         if why:
             raise CampaignError(f"{where}: joint state invalid: {why}")
         return start
     s: PoseSpec = q.start
-    ik = context._ik if s.link == "tool0" else ik_cls(setup.model, link=s.link)
-    sol = ik.solve(pose_matrix(np.asarray(s.position), np.asarray(s.orientation_xyzw)), reference=home)
-    valid = context.checker.check(sol.q).valid if len(sol.q) else np.zeros(0, dtype=bool)
-    if not valid.any():
-        raise CampaignError(
-            f"{where}: pose {list(s.position)} has no valid IK solution ({len(sol.q)} solutions, all in collision "
-            "or outside the joint limits)"
-        )
-    return sol.q[np.flatnonzero(valid)[0]].copy()
+    try:
+        return context.start_state(np.asarray(s.position), np.asarray(s.orientation_xyzw), link=s.link, reference=home)
+    except PlanningError as exc:
+        raise CampaignError(f"{where}: {exc}") from exc
 
 
 # -- running ------------------------------------------------------------------------------------------

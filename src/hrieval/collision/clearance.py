@@ -46,7 +46,7 @@ from hrieval.collision.exact import _coal, _segment_frame, _transform
 from hrieval.metrics.clearance import ClearanceMetrics, clearance_metrics
 from hrieval.robot.kinematics import Kinematics
 from hrieval.robot.model import RobotModel
-from hrieval.robot.spheres import RobotSpheres, _geometry_mesh, static_links
+from hrieval.robot.spheres import RobotSpheres, geometry_mesh, static_links
 from hrieval.scene.person import person_shapes
 from hrieval.scene.shapes import Box, Capsule, Sphere
 from hrieval.scene.world import World
@@ -134,7 +134,7 @@ class ExactClearance:
             if li in fixed or li in ignored:
                 continue
             for g in geoms:
-                mesh = _geometry_mesh(g)
+                mesh = geometry_mesh(g)
                 bvh = _mesh(coal, mesh.vertices, mesh.faces)
                 bvh.buildConvexHull(True, "Qt")
                 self._bodies.append((link, li, bvh, bvh.convex, np.eye(4)))
@@ -314,7 +314,7 @@ class ExactClearance:
         vals = vals.reshape(len(path), 2)
         way = StateClearance(person=vals[:, 0].copy(), static=vals[:, 1].copy())
         exact_states = len(path)
-        samples = _segment_samples(path, resolution_rad)
+        samples = segment_samples(path, resolution_rad)
         seg = [math.inf, math.inf]
         if len(samples):
             mins = [float(np.min(way.person)), float(np.min(way.static))]
@@ -434,7 +434,7 @@ def _box_mesh(coal, world_T_box: np.ndarray, half: np.ndarray):
     return _mesh(coal, np.asarray(box.vertices), np.asarray(box.faces))
 
 
-def _segment_samples(path: np.ndarray, resolution_rad: float) -> np.ndarray:
+def segment_samples(path: np.ndarray, resolution_rad: float) -> np.ndarray:
     """(M, dof) states strictly inside the segments, at most ``resolution_rad`` apart (L2)."""
     if len(path) < 2:
         return np.zeros((0, path.shape[1]))

@@ -33,7 +33,7 @@ from numba import njit
 
 
 @njit(cache=True, fastmath=False, nogil=True)
-def _fk(q, parent, R0, t0, joint, prismatic, origin, inv_res, R, p, pg):
+def chain_fk(q, parent, R0, t0, joint, prismatic, origin, inv_res, R, p, pg):
     """Poses of the chain's frames for one state q (dof,) into R (K, 3, 3), p (K, 3), metres, and pg (K, 3),
     the translations in grid units plus 0.5 (so truncating a point's grid coordinate rounds it)."""
     K = parent.shape[0]
@@ -294,7 +294,7 @@ def check_states(Q, f64, i64, meta, grid, valid, clearance):
                 break
         if not inside:
             continue
-        _fk(Q[n], parent, R0, t0, joint, prismatic, origin, inv_res, R, p, pg)
+        chain_fk(Q[n], parent, R0, t0, joint, prismatic, origin, inv_res, R, p, pg)
         dmin = np.inf  # over all world spheres: validity
         cmin = np.inf  # over the spheres that count for clearance
         for s in range(env_link.shape[0]):
@@ -417,7 +417,7 @@ def check_motion(qa, qb, min_margin, max_step, jump, f64, i64, meta, grid):
         for j in range(dof):
             if q[j] < lower[j] or q[j] > upper[j]:
                 return False, states + 1
-        _fk(q, parent, R0, t0, joint, prismatic, origin, inv_res, R, p, pg)
+        chain_fk(q, parent, R0, t0, joint, prismatic, origin, inv_res, R, p, pg)
         states += 1
         nxt = t + max_step
         for s in range(S):

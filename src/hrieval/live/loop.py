@@ -395,7 +395,7 @@ class LiveLoop:
     # -- deciding what to plan ------------------------------------------------------------------------
     def _phone_screen(self, q: np.ndarray) -> np.ndarray:
         _, tcp = self.monitor.centres(q)
-        T = self.context._tcp.poses(q[None], ["tool0"])[0, 0]
+        T = self.context.tcp(q[None], "tool0")[0]
         return tcp + self.config.phone_screen_offset_m * T[:3, 2]
 
     def _track_hand(self, t: float, points: dict[str, np.ndarray]) -> None:

@@ -21,7 +21,6 @@ import numpy as np
 
 from hrieval.live.safety import SeparationMonitor
 from hrieval.planning.backend import PlanningContext
-from hrieval.robot.ik import pose_matrix
 from hrieval.scene.field import DistanceGrid
 
 
@@ -53,18 +52,18 @@ class GoalClearance:
     def __call__(self, positions: np.ndarray, orientation_xyzw: np.ndarray) -> np.ndarray:
         pos = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
         quat = np.asarray(orientation_xyzw, dtype=np.float64)
-        ik = self.context._ik
-        sols, owner = [], []
+        sols, valid, owner = [], [], []
         for k, p in enumerate(pos):
-            q = ik.solve(pose_matrix(p, quat)).q
-            sols.append(q)
-            owner += [k] * len(q)
+            states = self.context.ik(p, quat)
+            sols.append(states.solutions)
+            valid.append(states.valid)
+            owner += [k] * len(states.solutions)
         self.evaluated += len(pos)
         out = np.full(len(pos), -np.inf)
         if not owner:
             return out
         q_all = np.vstack(sols)
-        ok = self.context.checker.check(q_all).valid
+        ok = np.concatenate(valid)
         if self.reference is not None and self.max_joint_distance_rad is not None:
             ok &= np.linalg.norm(q_all - self.reference, axis=1) <= self.max_joint_distance_rad
         owner_arr = np.asarray(owner)

@@ -120,7 +120,7 @@ def _T(translation, rotation) -> np.ndarray:
     return T
 
 
-def _quat(R: np.ndarray) -> tuple[float, float, float, float]:
+def quaternion_from_matrix(R: np.ndarray) -> tuple[float, float, float, float]:
     """(x, y, z, w) of a rotation matrix (Shepperd's method)."""
     m = R
     tr = np.trace(m)
@@ -452,7 +452,7 @@ class BagWriter:
         """The camera's pose (base_link -> depth_camera_link) on /tf_static."""
         types = self.ts.types
         T = self.camera.world_T_cam
-        x, y, z, w = _quat(T[:3, :3])
+        x, y, z, w = quaternion_from_matrix(T[:3, :3])
         tr = types["geometry_msgs/msg/TransformStamped"](
             header=_header(self.ts, self.ros1, stamp_s, WORLD_FRAME),
             child_frame_id=CAMERA_FRAME,

@@ -161,6 +161,21 @@ def seed_ompl(seed: int) -> None:
         ou.RNG.setSeed(value or 0x7FFFFFFF)
 
 
+@dataclass(frozen=True)
+class PoseStates:
+    """The IK solutions of a pose (:meth:`PlanningContext.ik`) and which of them are valid states."""
+
+    solutions: np.ndarray
+    """(K, dof) float64 every solution within the joint limits, nearest the reference first (K may be 0)."""
+    valid: np.ndarray
+    """(K,) bool: the solution passes the state check (no collision with the world or itself)."""
+
+    @property
+    def states(self) -> np.ndarray:
+        """(V, dof) the valid solutions, nearest the reference first."""
+        return self.solutions[self.valid]
+
+
 class PlanningContext:
     """Plans for one robot in one world; reuses its roadmap planners across queries when asked."""
 
@@ -316,7 +331,7 @@ class PlanningContext:
     def evaluate(self, path: np.ndarray) -> dict:
         """Validity (N,), clearance (N,), tool0 positions (N, 3) and metrics of an (N, dof) path."""
         check = self.checker.check(path)
-        tcp = self._tcp.poses(path, [self.model.tip_link])[:, 0, :3, 3]
+        tcp = self.tcp(path)[:, :3, 3]
         metrics = evaluate_path(
             path,
             clearance=check.clearance,
@@ -332,13 +347,61 @@ class PlanningContext:
         """(K, dof) valid goal joint states for a goal (all valid IK solutions of a pose goal)."""
         return self._goal_states(goal, reference)[0]
 
+    def ik(
+        self,
+        position: np.ndarray,
+        orientation_xyzw: np.ndarray,
+        *,
+        link: str | None = None,
+        reference: np.ndarray | None = None,
+    ) -> PoseStates:
+        """The joint states that put ``link`` (default the tip link, tool0) at a pose of the robot base frame:
+        every IK solution within the joint limits, nearest ``reference`` first (L2; None: the zero state),
+        and which of them are valid states (no collision). The one place that solves IK and checks it."""
+        link = self.model.tip_link if link is None else link
+        ik = self._ik if link == self.model.tip_link else InverseKinematics(self.model, link=link)
+        target = pose_matrix(np.asarray(position, float), np.asarray(orientation_xyzw, float))
+        q = ik.solve(target, reference=reference).q
+        valid = self.checker.check(q).valid if len(q) else np.zeros(0, dtype=bool)
+        return PoseStates(q, valid)
+
+    def start_state(
+        self,
+        position: np.ndarray,
+        orientation_xyzw: np.ndarray,
+        *,
+        link: str | None = None,
+        reference: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """(dof,) the valid IK solution of a pose nearest ``reference`` (a query's start from a pose).
+
+        Raises:
+            PlanningError: no IK solution of the pose is a valid state.
+        """
+        states = self.ik(position, orientation_xyzw, link=link, reference=reference)
+        if not states.valid.any():
+            raise PlanningError(
+                f"pose {[float(x) for x in position]} has no valid IK solution ({len(states.solutions)} solutions, "
+                "all in collision or outside the joint limits)"
+            )
+        return states.solutions[np.flatnonzero(states.valid)[0]].copy()
+
+    def tcp(self, q: np.ndarray, link: str | None = None) -> np.ndarray:
+        """(N, 4, 4) ``root_T_link`` of ``link`` (default the tip link, tool0) at the joint states q (N, dof)."""
+        return self._tcp.poses(q, [self.model.tip_link if link is None else link])[:, 0]
+
+    def diagnose(self, q: np.ndarray) -> str:
+        """Why the joint state q ((dof,) or (1, dof)) is invalid, or '' if it is valid: the joint outside its
+        limits, the body in collision with the world, or self-collision."""
+        return self._diagnose(np.asarray(q, dtype=np.float64).reshape(1, -1))
+
     # -- internals ----------------------------------------------------------------------------------
     def _evaluate(self, config, status, final, raw, seed, query) -> PlanResult:
         ev = self.evaluate(final)
         metrics = ev["metrics"]
         reason = ""
         if isinstance(query.goal, PoseGoal) and len(final):
-            T = self._tcp.poses(final[-1:], [query.goal.link])[0, 0]
+            T = self.tcp(final[-1:], query.goal.link)[0]
             target = pose_matrix(query.goal.position, query.goal.orientation_xyzw)
             dp = float(np.linalg.norm(T[:3, 3] - target[:3, 3]))
             if dp > query.goal.position_tolerance:
@@ -429,19 +492,17 @@ class PlanningContext:
             bad = self._diagnose(q)
             return (np.zeros((0, self.dof)), f"goal state invalid: {bad}") if bad else (q, "")
         if isinstance(goal, PoseGoal):
-            ik = self._ik if goal.link == self.model.tip_link else InverseKinematics(self.model, link=goal.link)
-            target = pose_matrix(np.asarray(goal.position, float), np.asarray(goal.orientation_xyzw, float))
-            sol = ik.solve(target, reference=reference)
-            if len(sol.q) == 0:
+            states = self.ik(goal.position, goal.orientation_xyzw, link=goal.link, reference=reference)
+            q, valid = states.solutions, states.valid
+            if len(q) == 0:
                 return np.zeros((0, self.dof)), (
                     f"goal pose unreachable: no IK solution for {goal.link} at position "
                     f"{np.round(goal.position, 4).tolist()} within the joint limits"
                 )
-            valid = self.checker.check(sol.q).valid
             if not valid.any():
-                why = self._diagnose(sol.q[:1])
-                return np.zeros((0, self.dof)), f"all {len(sol.q)} IK solutions of the goal pose are invalid ({why})"
-            return sol.q[valid], ""
+                why = self._diagnose(q[:1])
+                return np.zeros((0, self.dof)), f"all {len(q)} IK solutions of the goal pose are invalid ({why})"
+            return q[valid], ""
         raise PlanningError(f"goal must be a JointGoal or a PoseGoal; got {type(goal).__name__}")
 
     def _objective(self, config: PlannerConfig):

@@ -10,10 +10,9 @@ from pathlib import Path
 import numpy as np
 
 from hrieval.collision.checker import CollisionChecker
-from hrieval.errors import SceneError
+from hrieval.errors import PlanningError, SceneError
 from hrieval.planning.backend import PipelineConfig, PlanningContext
 from hrieval.planning.result import PoseGoal, Query
-from hrieval.robot.ik import pose_matrix
 from hrieval.robot.model import RobotModel, load_robot
 from hrieval.robot.spheres import AttachedBox, RobotSpheres, phone_at_tool0, robot_spheres
 from hrieval.scene.experiments import Experiment, Manoeuvre, get_experiment, home
@@ -33,15 +32,10 @@ class ExperimentSetup:
 
 def manoeuvre_query(context: PlanningContext, m: Manoeuvre, *, experiment: str = "") -> Query:
     """The query of a manoeuvre: start = the valid IK solution of the start pose closest to HOME."""
-    ik_target = pose_matrix(np.asarray(m.start_position), np.asarray(m.orientation_xyzw))
-    sol = context._ik.solve(ik_target, reference=home())
-    valid = context.checker.check(sol.q).valid if len(sol.q) else np.zeros(0, dtype=bool)
-    if not valid.any():
-        raise SceneError(
-            f"manoeuvre {experiment}/{m.name}: start pose {list(m.start_position)} has no valid IK solution "
-            f"({len(sol.q)} solutions, all in collision or out of limits)"
-        )
-    start = sol.q[np.flatnonzero(valid)[0]]
+    try:
+        start = context.start_state(np.asarray(m.start_position), np.asarray(m.orientation_xyzw), reference=home())
+    except PlanningError as exc:
+        raise SceneError(f"manoeuvre {experiment}/{m.name}: start {exc}") from exc
     goal = PoseGoal(position=np.asarray(m.goal_position), orientation_xyzw=np.asarray(m.orientation_xyzw))
     return Query(start=start, goal=goal, name=f"{experiment}/{m.name}" if experiment else m.name)
 

@@ -39,7 +39,7 @@ class IKSolutions:
     """(K,) float64 position error of each solution, metres."""
 
 
-def _wrap_into_limits(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+def wrap_into_limits(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
     """Every variant of each row shifted by multiples of 2π that lies inside [lower, upper] (M, dof)."""
     out = []
     for row in q:
@@ -122,7 +122,7 @@ class InverseKinematics:
     def _accept(self, q: np.ndarray, target: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
         """Rows of q that are finite, inside the limits (after ±2π shifts) and reach the target."""
         q = q[np.all(np.isfinite(q), axis=1)]
-        q = _wrap_into_limits(q, self.model.lower, self.model.upper)
+        q = wrap_into_limits(q, self.model.lower, self.model.upper)
         if len(q) == 0:
             return q, np.zeros(0)
         dp, dr = pose_error(self._kin, self.link, q, target)

@@ -97,7 +97,7 @@ class RobotSpheres:
     attached: tuple[AttachedBox, ...]
 
 
-def _geometry_mesh(geom: CollisionGeometry):
+def geometry_mesh(geom: CollisionGeometry):
     import trimesh
 
     if geom.kind == "mesh":
@@ -123,7 +123,7 @@ def _body_meshes(model: RobotModel, attached: tuple[AttachedBox, ...]) -> list[t
 
     bodies: list[tuple[str, int, object]] = []
     for link, geoms in model.collision.items():
-        meshes = [_geometry_mesh(g) for g in geoms]
+        meshes = [geometry_mesh(g) for g in geoms]
         bodies.append((link, model.link_index(link), trimesh.util.concatenate(meshes)))
     for a in attached:
         box = trimesh.creation.box(extents=a.size)

@@ -20,7 +20,7 @@ import numpy as np
 
 from hrieval.errors import RobotModelError
 from hrieval.robot.model import RobotModel, load_robot
-from hrieval.robot.spheres import RobotSpheres, SphereSet, _geometry_mesh, _self_pairs
+from hrieval.robot.spheres import RobotSpheres, SphereSet, _self_pairs, geometry_mesh
 
 
 def spheres_from_urdf(model: RobotModel, spherized: str | Path, *, package_dirs: tuple[Path, ...] = ()) -> RobotSpheres:
@@ -82,7 +82,7 @@ def mesh_coverage(model: RobotModel, spheres: RobotSpheres, *, samples: int = 20
     excess, frac = {}, {}
     for link, geoms in model.collision.items():
         li = model.link_index(link)
-        mesh = trimesh.util.concatenate([_geometry_mesh(g) for g in geoms])
+        mesh = trimesh.util.concatenate([geometry_mesh(g) for g in geoms])
         pts, _ = trimesh.sample.sample_surface(mesh, samples, seed=seed)
         pts = np.vstack([pts, mesh.vertices])
         sel = spheres.fine.link == li
