@@ -14,9 +14,9 @@ through the public API like any other user. A module breaks the rule when it
 
 Which package owns a private attribute name is found by parsing the sources: every ``_x`` a package
 (or ``tests/``) defines (a function, a class, a module or class variable, an assignment to ``self._x``
-or ``cls._x``, an import alias) belongs to it. An attribute access ``._x`` in package P is fine when P defines ``_x`` itself
-(its own objects, or a name that happens to be private in two packages) or no hrieval package does (a
-library's private, e.g. ``sys._getframe``, is not this check's business).
+or ``cls._x``, an import alias) belongs to it. An attribute access ``._x`` in package P is fine when P
+defines ``_x`` itself (its own objects, or a name that happens to be private in two packages) or no
+hrieval package does (a library's private, e.g. ``sys._getframe``, is not this check's business).
 
 Usage: ``python .ci/check_private.py [ROOT]`` (ROOT: the repository, default the parent of ``.ci``).
 """
@@ -115,9 +115,9 @@ def check(root: Path) -> list[str]:
                         report(node, f"imports the private name {a.name} from {src} ({target_pkg})")
             elif isinstance(node, ast.Import):
                 for a in node.names:
-                    if a.name.startswith("hrieval") and package_of(a.name) != pkg:
-                        if any(_private(p) for p in a.name.split(".")):
-                            report(node, f"imports the private module {a.name}")
+                    theirs = a.name.startswith("hrieval") and package_of(a.name) != pkg
+                    if theirs and any(_private(p) for p in a.name.split(".")):
+                        report(node, f"imports the private module {a.name}")
             elif isinstance(node, ast.Attribute) and _private(node.attr):
                 others = owners.get(node.attr, set()) - {"tests"}
                 if others and pkg not in owners.get(node.attr, set()):

@@ -344,9 +344,10 @@ def test_merged_subscription_options_follow_every_add_replace_and_remove():
             if live:
                 opts = list(live.values())
                 sizes = [o.fragment_size for o in opts if o.fragment_size]
-                assert delivery._throttle_s == min(o.throttle_rate_ms for o in opts) / 1000.0
-                assert delivery._queue_length == max(o.queue_length for o in opts)
-                assert delivery._fragment_size == (min(sizes) if sizes else None)
-                assert delivery._compression == opts[-1].compression
+                merged = delivery.options
+                assert merged.throttle_rate_ms == min(o.throttle_rate_ms for o in opts)
+                assert merged.queue_length == max(o.queue_length for o in opts)
+                assert merged.fragment_size == (min(sizes) if sizes else None)
+                assert merged.compression == opts[-1].compression
     finally:
         loop.close()

@@ -92,7 +92,7 @@ def test_dynamic_field_obstacle_sets_the_expected_clearance(ur3, ur3_spheres):
     # A box placed 5 cm beyond the phone's surface along tool0 z (towards the person).
     centres = checker.sphere_centres_world(home)[0]
     radii = checker.env_radii
-    phone = np.array([b == "phone" for b in checker._env_bodies])
+    phone = np.array([b == "phone" for b in checker.env_bodies])
     front = centres[phone][:, 0].max() + radii[phone].max()
     box = Box("obstacle", np.array([front + 0.05 + 0.1, 0.0, centres[phone][:, 2].mean()]), np.array([0.1, 0.3, 0.3]))
     grid = grid_from_sdf(checker.spec, box.signed_distance)
@@ -186,8 +186,7 @@ def test_certified_motion_catches_self_collision_between_states(ur3, ur3_spheres
     caught = 0
     for a, b in _random_motions(checker, ur3, 400, rng, length=2.5):
         dense = a + t * (b - a)
-        R, p = checker._kin.forward(dense, dtype=np.float32)
-        if checker._self_collision(R, p).any():
+        if checker.self_colliding(dense).any():
             assert not checker.check_motion(a, b, max_step=1.0)[0]
             caught += 1
     assert caught > 10

@@ -129,16 +129,16 @@ def test_table_columns_have_units_and_the_summary_is_the_median_of_solved_runs()
         _rec("M1", 2, "EXACT", total_s=0.020, length=7.0),
         _rec("M1", 3, "TIMEOUT", total_s=5.0, length=None),  # not in the medians
     ]
-    header, unit_line = cli._plan_header(cols).splitlines()
+    header, unit_line = cli.plan_header(cols).splitlines()
     assert header.split()[:4] == ["query", "run", "status", "T"]
     assert unit_line.split() == [c.unit for c in cols]
     # every label and its unit end in the same column
     for c in cols:
         end = header.index(f" {c.label} " if c.label != "tcp" else " tcp") + len(c.label) + 1
         assert unit_line[:end].rstrip().endswith(c.unit)
-    timeout_row = cli._plan_row(recs[3], cols)
+    timeout_row = cli.plan_row(recs[3], cols)
     assert "TIMEOUT" in timeout_row and timeout_row.split()[3] == "5000.00" and timeout_row.split()[-1] == "-"
-    summary = cli._plan_summary(recs, cols).split()
+    summary = cli.plan_summary(recs, cols).split()
     assert summary[:3] == ["median", "3/4", "solved"]
     assert summary[3] == "20.00"  # T median of 10, 30, 20 ms (the 5 s timeout left out)
     assert summary[3 + 5] == "5.000"  # length median
@@ -205,12 +205,13 @@ def test_serve_host_help_says_how_to_pass_the_token():
 
 
 def test_interrupted_starts_on_its_own_line_after_a_progress_bar(monkeypatch, capsys):
-    def interrupted_bench(args):
-        update = cli._tqdm_progress("campaign")
-        update(SimpleNamespace(total=10, done=3, failures=0, skipped=0, stage="runs"))
+    import hrieval.campaign.runner
+
+    def interrupted_campaign(*args, progress, **kw):  # the campaign is stopped after 3 of its 10 runs
+        progress(SimpleNamespace(total=10, done=3, failures=0, skipped=0, stage="runs"))
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(cli, "_cmd_bench", interrupted_bench)
+    monkeypatch.setattr(hrieval.campaign.runner, "run_campaign", interrupted_campaign)
     assert cli.main(["bench", "--quick"]) == 130
     err = capsys.readouterr().err
     assert "3/10" in err

@@ -2,32 +2,37 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from hrieval.planning.backend import PlanningContext
+from hrieval.robot.ik import InverseKinematics
 
 
-def test_goal_ik_computed_once_per_query_and_counted_in_every_run(setups):
+def test_goal_ik_computed_once_per_query_and_counted_in_every_run(setups, monkeypatch):
     setup = setups("E2")
     context = PlanningContext(setup.checker)
-    calls = []
-    solve = context._ik.solve
-
-    def counting(*args, **kw):
-        calls.append(1)
-        return solve(*args, **kw)
-
-    context._ik.solve = counting
     query = setup.queries[0]
+    expected_goals = len(context.goal_states(query.goal, query.start))
+    calls: list[float] = []  # seconds of each IK solve
+    solve = InverseKinematics.solve
+
+    def counting(self, *args, **kw):
+        t0 = time.perf_counter()
+        out = solve(self, *args, **kw)
+        calls.append(time.perf_counter() - t0)
+        return out
+
+    monkeypatch.setattr(InverseKinematics, "solve", counting)
     first = context.plan(query, "RRTConnect", seed=3)
     second = context.plan(query, "RRTConnect", seed=3)
     assert len(calls) == 1
     np.testing.assert_array_equal(first.path, second.path)  # the same goals, so the same same-seed path
-    ((goals, why, ik_s),) = context._goal_cache.values()
-    assert why == "" and len(goals) == first.extra["goal_states"] == second.extra["goal_states"]
-    assert ik_s > 0 and second.times.plan >= ik_s  # the cached run records the one computation's cost
+    assert expected_goals == first.extra["goal_states"] == second.extra["goal_states"] > 0
+    assert second.times.plan >= calls[0] > 0  # the cached run records the one computation's cost
     other = context.plan(setup.queries[1], "RRTConnect", seed=3)  # another query: its own IK
-    assert len(calls) == 2 and len(context._goal_cache) == 2
+    assert len(calls) == 2
     assert other.status == first.status
 
 

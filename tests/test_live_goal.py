@@ -61,7 +61,7 @@ def test_the_rest_of_the_trajectory_is_rechecked_when_the_scene_changes():
     assert seen["blocked"] - stop_after_s > 0.1, seen
     # ... and the stop came within two frames of the hand landing there.
     assert seen["stop"] - seen["landed"] <= 2.0 / loop.config.frame_rate_hz + 1e-9, seen
-    assert loop.stats.replans == 0 and loop._pending is None  # an external goal is not replanned
+    assert loop.stats.replans == 0 and loop.pending_target is None  # an external goal is not replanned
 
 
 def test_halt_records_the_move_as_stopped_and_replans_its_target():
@@ -70,14 +70,14 @@ def test_halt_records_the_move_as_stopped_and_replans_its_target():
         if loop.state == "executing":
             break
         loop.step()
-    seq = loop._exec.record["sequence"]
+    seq = loop.executing_sequence
     for _ in range(5):
         loop.step()
     q = loop.driver.state().q.copy()
     rec = loop.halt("joint states are stale")
     assert rec.sequence == seq and rec.outcome == "stopped" and rec.safety.stops == 1
     assert rec.reason.endswith("halted: joint states are stale")
-    assert loop.state == "idle" and loop._exec is None
+    assert loop.state == "idle" and loop.trajectory is None
     assert np.array_equal(loop.driver.state().q, q)  # held where it was
     stops = [e for e in events if e.kind == "stop"]
     assert stops[-1].data["reason"] == "joint states are stale" and stops[-1].data["hold"] is True

@@ -46,7 +46,7 @@ def test_person_stepping_into_the_trajectory_stops_and_replans_without_contact()
 
     def on_event(loop, op, e):
         if e.kind == "execute" and not injected:
-            traj = loop._exec.traj
+            traj = loop.trajectory
             k = int(0.9 * (len(traj) - 1))
             _, tcp = loop.monitor.centres(traj.q[k])
             op.intrude(e.time_s + 0.05, tcp, duration_s=0.4)  # the hand goes where the phone will pass
@@ -188,7 +188,7 @@ def test_a_late_intrusion_is_reported_as_contact():
 
     def on_event(loop, op, e):
         if e.kind == "execute" and not injected and e.data["sequence"] >= 1:
-            traj = loop._exec.traj
+            traj = loop.trajectory
             k = min(len(traj) - 1, int(round(0.25 / traj.period_s)))  # where the robot is 0.25 s from now
             _, tcp = loop.monitor.centres(traj.q[k])
             op.intrude(e.time_s + 0.15, tcp, duration_s=0.1)

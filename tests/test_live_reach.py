@@ -1,5 +1,7 @@
 """Reach point of the paper's Eqs. 6-7 and the mode-2 targets."""
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -132,11 +134,11 @@ def test_the_record_stores_the_displacement_as_a_metric():
 
 
 def test_reach_targets_of_the_default_scene_are_reachable_and_valid():
-    from hrieval.live.session import _robot
-    from hrieval.planning.backend import PipelineConfig
+    from hrieval.live.session import planning_setup
     from hrieval.scene.person import skeleton
 
-    r = _robot("ur3", 0.015, PipelineConfig())
+    model, spheres, checker, context = planning_setup("ur3")
+    r = SimpleNamespace(model=model, spheres=spheres, checker=checker, context=context)
     head = skeleton("E1")["head"]
     for target in (track_target(head), lateral_target(head, "left"), lateral_target(head, "right")):
         from hrieval.planning.result import PoseGoal
@@ -229,11 +231,11 @@ def _scene_score(posture):
     from hrieval.live.reachable import GoalClearance
     from hrieval.live.safety import SeparationMonitor
     from hrieval.live.scene import truncated_field
-    from hrieval.live.session import _robot, ready_state
-    from hrieval.planning.backend import PipelineConfig
+    from hrieval.live.session import planning_setup, ready_state
     from hrieval.scene.person import person_shapes
 
-    r = _robot("ur3", 0.015, PipelineConfig())
+    model, spheres, checker, context = planning_setup("ur3")
+    r = SimpleNamespace(model=model, spheres=spheres, checker=checker, context=context)
     field = truncated_field(r.checker.spec, person_shapes(posture), truncation_m=0.25, z_min_m=-0.06)
     r.checker.set_dynamic_field(field)
     score = GoalClearance(r.context, SeparationMonitor(r.model, r.spheres))

@@ -1,18 +1,21 @@
 """Person-robot separation (ground truth and through the field) and the per-plan safety figures."""
 
+import json
+from types import SimpleNamespace
+
 import numpy as np
 
 from hrieval.live.safety import SeparationMonitor, plan_safety
 from hrieval.live.scene import truncated_field
-from hrieval.live.session import _robot
-from hrieval.planning.backend import PipelineConfig
+from hrieval.live.session import planning_setup
 from hrieval.scene.experiments import home
 from hrieval.scene.person import person_shapes
 from hrieval.scene.shapes import signed_distance
 
 
 def _setup():
-    r = _robot("ur3", 0.015, PipelineConfig())
+    model, spheres, checker, context = planning_setup("ur3")
+    r = SimpleNamespace(model=model, spheres=spheres, checker=checker, context=context)
     return r, SeparationMonitor(r.model, r.spheres)
 
 
@@ -20,7 +23,7 @@ def test_tool0_and_sphere_centres_match_forward_kinematics():
     r, mon = _setup()
     q = home() + np.array([0.3, -0.2, 0.1, 0.2, -0.1, 0.4])
     centres, tcp = mon.centres(q)
-    T = r.context._tcp.poses(q[None], ["tool0"])[0, 0]
+    T = r.context.tcp(q[None])[0]
     np.testing.assert_allclose(tcp, T[:3, 3], atol=1e-12)
     # Every sphere centre of the phone is within the phone's extent of tool0.
     phone = np.array([b == "phone" for b in r.spheres.fine.body])
@@ -78,9 +81,7 @@ def test_plan_safety_reports_ground_truth_contact_and_its_depth():
 
 
 def test_dynamic_report_tables_count_contact_plans_and_the_deepest_overlap(tmp_path):
-    from types import SimpleNamespace
-
-    from hrieval.report.dynamic import _safety_rows, write_dynamic_report
+    from hrieval.report.dynamic import write_dynamic_report
 
     def rec(seq, sep, rule="nominal", offset=0.0):
         s = np.array([0.1, sep, 0.1])
@@ -96,10 +97,10 @@ def test_dynamic_report_tables_count_contact_plans_and_the_deepest_overlap(tmp_p
         frames_dropped=0, records=(rec(0, 0.05), rec(1, -0.049, "nearest_valid", 17.5), rec(2, -0.01)),
         as_dict=lambda: {},
     )  # fmt: skip
-    row = _safety_rows([run])[0]
+    report = write_dynamic_report([run], out_dir=tmp_path)
+    (row,) = json.loads((tmp_path / "dynamic_summary.json").read_text())["safety"]
     assert row["contact_plans"] == 2 and np.isclose(row["penetration_max_m"], 0.049)
     assert row["goal_moved_plans"] == 1 and row["goal_offset_deg_max"] == 17.5
-    report = write_dynamic_report([run], out_dir=tmp_path)
     md = (tmp_path / "dynamic_safety.md").read_text()
     assert "| contact plans | max penetration (mm) |" in md and "| 2 | 49.0 |" in md
     assert "2 executed plan(s) touched the person, deepest overlap 49.0 mm" in md

@@ -13,13 +13,16 @@ import pytest
 from _store_util import make_db
 from hrieval.metrics.stats import bootstrap_mean_interval, summarize
 from hrieval.report import write_report
-from hrieval.report.figures import PLANNER_COLORS, _colors, planner_color
+from hrieval.report.figures import PLANNER_COLORS, planner_color
 
 
 def test_a_planner_keeps_its_colour_whatever_else_is_in_the_report():
-    alone = _colors(("PRM",))
-    several = _colors(("RRT", "KPIECE1", "SPARS", "PRM", "RRTConnect"))
-    reordered = _colors(("RRTConnect", "PRM"))
+    def colors(planners: tuple[str, ...]) -> dict[str, str]:  # what every figure draws with
+        return {p: planner_color(p) for p in planners}
+
+    alone = colors(("PRM",))
+    several = colors(("RRT", "KPIECE1", "SPARS", "PRM", "RRTConnect"))
+    reordered = colors(("RRTConnect", "PRM"))
     assert alone["PRM"] == several["PRM"] == reordered["PRM"] == PLANNER_COLORS["PRM"]
     assert planner_color("rrtconnect") == PLANNER_COLORS["RRTConnect"]
     assert len(set(PLANNER_COLORS.values())) == len(PLANNER_COLORS)  # every known planner its own colour

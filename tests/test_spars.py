@@ -350,7 +350,8 @@ def test_quality_criterion_fires_and_keeps_edges_and_representatives_consistent(
         assert problem.sees(guards[a], guards[b])
 
     dense = planner.dense_states()
-    rep = planner._rep[: planner.dense_node_count]
+    rep = planner.representatives()
+    close = planner.dense_neighbours()
     for q in range(0, len(dense), 7):
         d = np.linalg.norm(guards - dense[q], axis=1)
         near = np.flatnonzero(d <= planner.sparse_delta)
@@ -364,9 +365,9 @@ def test_quality_criterion_fires_and_keeps_edges_and_representatives_consistent(
     for q in range(len(dense)):
         if rep[q] < 0:
             continue
-        for o in {int(rep[n]) for n in planner._d_close[q]} - {int(rep[q]), -1}:
+        for o in {int(rep[n]) for n in close[q]} - {int(rep[q]), -1}:
             expected.setdefault((int(rep[q]), o), set()).add(q)
-    actual = {k: v for k, v in planner._iface.items() if v}
+    actual = {k: v for k, v in planner.interface_support().items() if v}
     assert actual == expected
 
 

@@ -88,14 +88,16 @@ def plan_columns(*, smoothness: str = "moveit") -> tuple[PlanColumn, ...]:
 _KEY_WIDTHS = (7, 3, 13)  # query, run, status
 
 
-def _plan_header(columns: Sequence[PlanColumn]) -> str:
+def plan_header(columns: Sequence[PlanColumn]) -> str:
+    """The two header lines of ``hrieval plan``'s table: the column labels, and their units under them."""
     q, r, st = _KEY_WIDTHS
     names = f"{'query':<{q}} {'run':>{r}} {'status':<{st}} " + " ".join(f"{c.label:>{c.width}}" for c in columns)
     units = f"{'':<{q}} {'':>{r}} {'':<{st}} " + " ".join(f"{c.unit:>{c.width}}" for c in columns)
     return f"{names}\n{units}"
 
 
-def _plan_row(rec: Any, columns: Sequence[PlanColumn]) -> str:
+def plan_row(rec: Any, columns: Sequence[PlanColumn]) -> str:
+    """One run's line of the table (a :class:`hrieval.planning.runs.RunRecord`-like ``rec``)."""
     q, r, st = _KEY_WIDTHS
     res = rec.result
     row = f"{rec.query.split('/')[-1]:<{q}} {rec.run:>{r}} {res.status.name:<{st}} "
@@ -107,7 +109,7 @@ def _plan_row(rec: Any, columns: Sequence[PlanColumn]) -> str:
     return row
 
 
-def _plan_summary(records: Sequence[Any], columns: Sequence[PlanColumn]) -> str:
+def plan_summary(records: Sequence[Any], columns: Sequence[PlanColumn]) -> str:
     """Median of each column over the solved runs, and the solved count."""
     import statistics
 
@@ -203,11 +205,11 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             continue
         if not records:  # the header once the arguments proved valid (plan_runs checks lazily)
             print(f"experiment {rec.experiment}, planner {r.planner}, {args.runs} run(s) per manoeuvre")
-            print(_plan_header(columns))
+            print(plan_header(columns))
         records.append(rec)
-        print(_plan_row(rec, columns), flush=True)
+        print(plan_row(rec, columns), flush=True)
     if records:
-        print(_plan_summary(records, columns))
+        print(plan_summary(records, columns))
     return 0
 
 

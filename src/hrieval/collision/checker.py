@@ -440,3 +440,17 @@ class CollisionChecker:
     def env_radii(self) -> np.ndarray:
         """(S,) radii of the environment spheres (same order as sphere_centres_world)."""
         return self._env_margin[:, 0].astype(np.float64) - self._static.error_bound - self.padding
+
+    @property
+    def env_bodies(self) -> tuple[str, ...]:
+        """(S,) the body (link name, "phone", ...) of each environment sphere, in the order of :attr:`env_radii`."""
+        return self._env_bodies
+
+    def self_colliding(self, q: np.ndarray) -> np.ndarray:
+        """(N,) bool: some pair of the robot's body capsules overlaps at q (N, dof) (the NumPy model of
+        :meth:`check_reference`; the world is not looked at)."""
+        q = self.model.check_joint_array(q)
+        if not len(self._pairs):
+            return np.zeros(len(q), dtype=bool)
+        R, p = self._kin.forward(q, dtype=np.float32)
+        return self._self_collision(R, p)

@@ -471,6 +471,21 @@ class LiveLoop:
         """The target of the last plan that was executed (where the robot holds, or is taking, the phone)."""
         return self._target
 
+    @property
+    def trajectory(self) -> TimedTrajectory | None:
+        """The trajectory being executed (or stopped along), None between moves."""
+        return None if self._exec is None else self._exec.traj
+
+    @property
+    def executing_sequence(self) -> int | None:
+        """Execution sequence of the plan being executed (or stopped), None between moves."""
+        return None if self._exec is None else int(self._exec.record["sequence"])
+
+    @property
+    def pending_target(self) -> ReachTarget | None:
+        """The target the loop plans next (a stopped move's replan, a task's next target), None if none waits."""
+        return None if self._pending is None else self._pending[0]
+
     def _idle(self, t: float, points: dict[str, np.ndarray]) -> None:
         cfg = self.config
         q = self.driver.state().q

@@ -333,6 +333,19 @@ class SPARS(RoadmapPlanner):
         """(M, dof) float64 copy of the dense samples."""
         return self._dX[: self._nd].copy()
 
+    def representatives(self) -> np.ndarray:
+        """(M,) int64 copy: the representative guard (sparse node) of each dense sample, -1 for none."""
+        return self._rep[: self._nd].copy()
+
+    def dense_neighbours(self) -> list[list[int]]:
+        """Per dense sample, the dense samples closer than ``dense_delta`` (a copy)."""
+        return [list(close) for close in self._d_close[: self._nd]]
+
+    def interface_support(self) -> dict[tuple[int, int], set[int]]:
+        """(guard v, guard v'') -> the dense samples represented by v next to one represented by v'' (a copy;
+        the bookkeeping the interface and quality criteria read)."""
+        return {k: set(v) for k, v in self._iface.items()}
+
     # ------------------------------------------------------------------------------------ OMPL interface
     def construct_roadmap(self, ptc: ob.PlannerTerminationCondition | float, *, max_iterations: int | None = None):
         """Grow the roadmap without a query until ``max_failures`` consecutive failures, ``ptc`` (or a time

@@ -293,6 +293,17 @@ class TopicDelivery:
         self._pending: deque[Envelope] = deque()
         self._timer: asyncio.TimerHandle | None = None
 
+    @property
+    def options(self) -> SubOptions:
+        """The merged options the topic is delivered with: the smallest throttle, the largest queue length,
+        the smallest fragment size, the latest subscription's compression."""
+        return SubOptions(
+            throttle_rate_ms=self._throttle_ms,
+            queue_length=self._queue_length,
+            compression=self._compression,
+            fragment_size=self._fragment_size,
+        )
+
     def add(self, sub_id: Any, options: SubOptions) -> None:
         """Add (or replace) the subscription ``sub_id``."""
         old = self.by_id.pop(sub_id, None)
