@@ -1,7 +1,7 @@
 """The phone app and the dashboard in a real browser (Debian's chromium, driven by playwright-core), with the
 real live loop behind the server.
 
-``serve()`` runs with :func:`~hrieval.live.bridge.attach_to_bridge` (E1, RRTConnect, the ground-truth
+``serve()`` runs with :func:`~hrieval.live.topics.attach_to_bridge` (E1, RRTConnect, the ground-truth
 scene, the simulated clock paced to the wall clock, so the simulated person's script starts when the app
 starts tracking). ``tests/node/app_browser.mjs`` opens the dashboard, then ``/app`` on a 412x915 touch
 screen, connects, opens "Touch the circle" and starts tracking. The loop tracks the person (mode 1) until
@@ -25,8 +25,8 @@ from pathlib import Path
 import pytest
 
 from _node_util import CHROMIUM, NODE_DIR, chromium_skip_reason
-from hrieval.live.bridge import attach_to_bridge
 from hrieval.live.loop import LoopConfig
+from hrieval.live.topics import attach_to_bridge
 from hrieval.server.app import serve
 
 METRICS = "/hrieval/plan_metrics"

@@ -222,7 +222,7 @@ def test_a_message_nested_980_levels_is_a_status_error(no_internal_errors):
 
 
 def test_goal_coordinate_beyond_float_range_is_a_status_error_not_a_traceback(no_internal_errors):
-    from hrieval.live.bridge import TOPIC_GOAL, parse_pose_stamped
+    from hrieval.live.topics import TOPIC_GOAL, parse_pose_stamped
 
     with running_bridge() as bridge, ros_client(bridge) as app:
         got = []

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from _bridge_util import wait_until
-from hrieval.live.bridge import GoalPlanner, parse_goal_planner
 from hrieval.live.storage import read_runs
+from hrieval.live.topics import GoalPlanner, parse_goal_planner
 from test_serve_live import METRICS, goal_message, live_server
 
 

@@ -22,8 +22,8 @@ import pytest
 
 from _bridge_util import wait_until
 from _node_util import node_skip_reason
-from hrieval.live.bridge import attach_to_bridge, parse_pose_stamped, plan_metrics_message
 from hrieval.live.loop import LoopConfig
+from hrieval.live.topics import attach_to_bridge, parse_pose_stamped, plan_metrics_message
 from hrieval.server.app import serve
 
 NODE_DIR = Path(__file__).parent / "node"
@@ -258,7 +258,7 @@ def test_roslibjs_moves_the_real_robot(tmp_path, flavour, compression):
 
 
 def test_a_goal_s_move_stops_when_the_person_steps_into_it(tmp_path):
-    from hrieval.live.bridge import LiveBridge
+    from hrieval.live.topics import LiveBridge
 
     plans = []
     with serve(host="127.0.0.1", port=0) as bridge:

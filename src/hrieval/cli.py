@@ -614,7 +614,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
             flush=True,
         )
         if args.experiment:
-            from hrieval.live.bridge import attach_to_bridge  # the live loop driven by the app
+            from hrieval.live.topics import attach_to_bridge  # the live loop driven by the app
 
             attach_to_bridge(
                 bridge, experiment=args.experiment, planner=args.planner, input=args.input, db_path=args.db, stop=stop

@@ -93,7 +93,7 @@ class RosNode:
         self._halt = threading.Event()
         self._commands: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=1000)
         self._goal: tuple[np.ndarray, np.ndarray, dict] | None = None
-        from hrieval.live.bridge import GoalPlanner
+        from hrieval.live.topics import GoalPlanner
 
         self._goal_planner = GoalPlanner()
         self._halted: str | None = None
@@ -285,7 +285,7 @@ class RosNode:
             self.person.put(to_world(body, pose), body_id=body.body_id, complete=body.complete())
 
     def _on_goal_planner(self, msg) -> None:
-        from hrieval.live.bridge import parse_goal_planner
+        from hrieval.live.topics import parse_goal_planner
 
         try:
             self._put(("goal_planner", parse_goal_planner(msg.data)))
@@ -453,7 +453,7 @@ class RosNode:
             self._event("person_stop", e.data.get("reason", ""), sequence=e.data.get("sequence"))
             self.rospy.loginfo(f"hrieval: stop along the path: {e.data.get('reason', '')}")
         elif e.kind == "plan":
-            from hrieval.live.bridge import plan_metrics_message
+            from hrieval.live.topics import plan_metrics_message
 
             rec = e.data["record"]
             self.target_position = [float(x) for x in rec.goal_position]

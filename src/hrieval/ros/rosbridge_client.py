@@ -116,12 +116,12 @@ class RosbridgeNode:
             import roslibpy
         except ImportError as exc:
             raise MissingDependencyError("--rosbridge needs roslibpy: pip install roslibpy") from exc
-        from hrieval.live.bridge import GoalPlanner
         from hrieval.live.clock import WallClock
         from hrieval.live.loop import LiveLoop, LoopConfig
         from hrieval.live.records import MemorySink
         from hrieval.live.session import planning_setup
         from hrieval.live.storage import StoreSink
+        from hrieval.live.topics import GoalPlanner
         from hrieval.perception.bag import TfBuffer
         from hrieval.planning.configs import resolve_planner
         from hrieval.ros.sources import TopicDriver, TopicScene, TrackedPerson, Watchdog
@@ -310,7 +310,7 @@ class RosbridgeNode:
             self.person.put(to_world(body, pose), body_id=body.body_id, complete=body.complete())
 
     def _on_goal_planner(self, msg: dict[str, Any]) -> None:
-        from hrieval.live.bridge import parse_goal_planner
+        from hrieval.live.topics import parse_goal_planner
 
         try:
             self._put(("goal_planner", parse_goal_planner(msg.get("data"))))
@@ -439,7 +439,7 @@ class RosbridgeNode:
             self._publish_trajectory(stop.q, stop.qd, stop.time_s)
             self._event("person_stop", e.data.get("reason", ""), sequence=e.data.get("sequence"))
         elif e.kind == "plan":
-            from hrieval.live.bridge import plan_metrics_message
+            from hrieval.live.topics import plan_metrics_message
 
             self._string("plan_metrics", plan_metrics_message(e.data["record"], extra=e.data.get("extra")))
 

@@ -1,4 +1,8 @@
-"""The live loop behind the rosbridge endpoint: the phone app drives Algorithm 1, every plan is published.
+"""The live loop's topics on the rosbridge endpoint: the phone app drives Algorithm 1, every plan is published.
+
+Only topic wiring: parsing what comes in, building what goes out, and when. Planning, execution, the scene
+update and storage are the loop's (:class:`~hrieval.live.loop.LiveLoop`, external goals through
+:meth:`LiveLoop.handle_goal`).
 
 :func:`attach_to_bridge` is what ``hrieval serve --experiment E1`` runs. It builds the live loop of the
 experiment (:func:`~hrieval.live.session.build_live`, waiting for the app's "start tracking"), runs it on a
@@ -44,7 +48,7 @@ next execution sequence, ``target: "external"``; this module publishes it. Frame
 person's script is deterministic) paced to the wall clock. The loop is not stepped until the app starts
 tracking, so with the paced clock the person's script starts then.
 
-The module never prints; it logs to ``logging.getLogger("hrieval.live.bridge")``.
+The module never prints; it logs to ``logging.getLogger("hrieval.live.topics")``.
 """
 
 from __future__ import annotations
