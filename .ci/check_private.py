@@ -3,8 +3,8 @@
 
 A name is private when it starts with one underscore (``_x``, not ``__x__``). The packages are the
 subpackages of ``hrieval`` (``hrieval.planning``, ``hrieval.live``, ...; the top-level modules
-``hrieval.cli`` and ``hrieval.errors`` count as packages of their own), and ``tests/``, which has to go
-through the public API like any other user. A module breaks the rule when it
+``hrieval.cli`` and ``hrieval.errors`` count as packages of their own), and ``tests/``, ``benchmarks/``
+and ``scripts/``, which have to go through the public API like any other user. A module breaks the rule when it
 
 - imports a private name or module of another package: ``from hrieval.robot.model import _parse``,
   ``from hrieval.metrics import _validate``, ``import hrieval.metrics._validate``;
@@ -34,11 +34,15 @@ def _private(name: str) -> bool:
     return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
 
 
+USERS = ("tests", "benchmarks", "scripts")
+
+
 def package_of(module: str) -> str:
-    """``hrieval.planning.backend`` -> ``hrieval.planning``; ``hrieval.cli`` -> ``hrieval.cli``; tests -> tests."""
+    """``hrieval.planning.backend`` -> ``hrieval.planning``; ``hrieval.cli`` -> ``hrieval.cli``;
+    ``tests.test_x`` -> ``tests`` (and ``benchmarks``, ``scripts``)."""
     parts = module.split(".")
     if parts[0] != "hrieval":
-        return "tests"
+        return parts[0]
     return ".".join(parts[:2]) if len(parts) > 1 else "hrieval"
 
 
@@ -49,11 +53,11 @@ def _module_name(root: Path, path: Path) -> str:
         if parts[-1] == "__init__":
             parts.pop()
         return ".".join(parts)
-    return "tests." + ".".join(rel.with_suffix("").parts[1:])
+    return ".".join(rel.with_suffix("").parts)
 
 
 def _files(root: Path) -> Iterator[tuple[str, Path, ast.Module]]:
-    for base in (root / "src" / "hrieval", root / "tests"):
+    for base in (root / "src" / "hrieval", *(root / u for u in USERS)):
         for path in sorted(base.rglob("*.py")):
             if "node_modules" in path.parts:
                 continue
@@ -119,13 +123,13 @@ def check(root: Path) -> list[str]:
                     if theirs and any(_private(p) for p in a.name.split(".")):
                         report(node, f"imports the private module {a.name}")
             elif isinstance(node, ast.Attribute) and _private(node.attr):
-                others = owners.get(node.attr, set()) - {"tests"}
+                others = {p for p in owners.get(node.attr, ()) if p.startswith("hrieval")}
                 if others and pkg not in owners.get(node.attr, set()):
                     report(node, f"uses .{node.attr}, private to {', '.join(sorted(others))}")
             elif isinstance(node, ast.Call):
                 name = _string_attr(node)
                 if name and _private(name):
-                    others = owners.get(name, set()) - {"tests"}
+                    others = {p for p in owners.get(name, ()) if p.startswith("hrieval")}
                     if others and pkg not in owners.get(name, set()):
                         report(node, f"uses the attribute {name!r}, private to {', '.join(sorted(others))}")
     return problems

@@ -99,9 +99,9 @@ def bench_planning(runs: int, motion_check: str) -> dict:
         for s in setups:
             for q in s.queries:
                 for k in range(runs):
-                    before = s.context._mv.states
+                    before = s.context.motion_states
                     r = s.context.plan(q, planner, seed=1000 + k, time_limit=5.0)
-                    states[planner].append(s.context._mv.states - before)
+                    states[planner].append(s.context.motion_states - before)
                     solved[planner] += r.solved
                     ppt[planner].append(r.times.plan * 1e3)
                     total[planner].append(r.times.total * 1e3)

@@ -56,12 +56,12 @@ def open3d_render(scene: SenseScene, frames, n: int):
         return None, f"open3d unavailable ({type(exc).__name__}: {exc})"
     import trimesh
 
-    from hrieval.perception.render import _link_meshes
+    from hrieval.perception.render import link_meshes
     from hrieval.robot.kinematics import Kinematics
     from hrieval.scene.shapes import Capsule
 
     r = scene.renderer
-    links, verts, faces = _link_meshes(scene.model)
+    links, verts, faces = link_meshes(scene.model)
     kin = Kinematics(scene.model, links)
     cam = scene.camera
     rays = np.concatenate([np.broadcast_to(cam.eye, (cam.shape[0] * cam.shape[1], 3)), cam.world_rays()], axis=1)

@@ -26,7 +26,7 @@ NEAR_M = 0.05
 """Nothing nearer than this to the optical centre is drawn, metres."""
 
 
-def _link_meshes(model: RobotModel) -> tuple[list[str], list[np.ndarray], list[np.ndarray]]:
+def link_meshes(model: RobotModel) -> tuple[list[str], list[np.ndarray], list[np.ndarray]]:
     """Collision meshes per link, vertices in the link frame: (links, vertices (n, 3), faces (t, 3))."""
     import trimesh
 
@@ -81,7 +81,7 @@ class SceneRenderer:
         self._static = np.full(camera.shape, np.inf, dtype=np.float32)
         self._draw_shapes(static_shapes, self._static)
         if model is not None:
-            links, verts, faces = _link_meshes(model)
+            links, verts, faces = link_meshes(model)
             self._links = links
             self._verts = verts
             offsets = np.cumsum([0] + [len(v) for v in verts])

@@ -390,6 +390,12 @@ class PlanningContext:
         """(N, 4, 4) ``root_T_link`` of ``link`` (default the tip link, tool0) at the joint states q (N, dof)."""
         return self._tcp.poses(q, [self.model.tip_link if link is None else link])[:, 0]
 
+    @property
+    def motion_states(self) -> int:
+        """States the motion checks of this context have checked so far (every plan's solve and
+        simplification): a work figure for benchmarks."""
+        return self._mv.states
+
     def diagnose(self, q: np.ndarray) -> str:
         """Why the joint state q ((dof,) or (1, dof)) is invalid, or '' if it is valid: the joint outside its
         limits, the body in collision with the world, or self-collision."""
