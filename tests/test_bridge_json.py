@@ -51,7 +51,7 @@ def json_impl(request, monkeypatch):
     if request.param == "orjson":
         pytest.importorskip("orjson")
     else:
-        monkeypatch.setattr(protocol, "_orjson", None)
+        monkeypatch.setattr(protocol, "orjson_module", None)
     return request.param
 
 
@@ -61,9 +61,9 @@ def json_impl(request, monkeypatch):
 @example(value=["\ud800", 1e16, -0.0, 12345678901234567890], ascii_only=True)
 def test_loads_reads_what_json_reads(value, ascii_only):
     for impl in ("orjson", "json only"):
-        saved = protocol._orjson
+        saved = protocol.orjson_module
         if impl == "json only":
-            protocol._orjson = None
+            protocol.orjson_module = None
         try:
             text = json.dumps(value, ensure_ascii=ascii_only)
             assert same(protocol.loads(text), json.loads(text))
@@ -71,7 +71,7 @@ def test_loads_reads_what_json_reads(value, ascii_only):
                 data = text.encode("utf-8")
                 assert same(protocol.loads(data), json.loads(data))
         finally:
-            protocol._orjson = saved
+            protocol.orjson_module = saved
 
 
 @settings(max_examples=100, deadline=None)

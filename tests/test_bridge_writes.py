@@ -184,7 +184,7 @@ def test_the_direct_way_writes_once_per_client_and_loop_turn_and_frames_once_for
         counts = {"sent": 0}
         s = sessions.Sessions(BridgeConfig(), None, token="", token_required=False, port=lambda: 0, counts=counts)
         socks = [_FakeWs(), _FakeWs()]
-        directs = [sessions._Direct(ws, s) for ws in socks]
+        directs = [sessions.DirectWriter(ws, s) for ws in socks]
         frames = [TextFrame(b"a" * 10), TextFrame(b"b" * 200), TextFrame(b"c")]
         for payload in frames:  # one turn: every frame to every client, as a fan-out does
             per_client = [d.take(payload, True) for d in directs]
@@ -199,7 +199,7 @@ def test_the_direct_way_writes_once_per_client_and_loop_turn_and_frames_once_for
         assert counts["sent"] == 6
         socks[0].paused = True  # websockets' flow control: the transport's buffer is full
         assert directs[0].take(TextFrame(b"x"), True) is False and directs[1].take(TextFrame(b"x"), True) is True
-        big = b"y" * sessions._DIRECT_BYTES
+        big = b"y" * sessions.DIRECT_BYTES
         assert directs[1].take(big, True) is False  # beyond the bytes taken in one turn: queue it
         await asyncio.sleep(0)
         await asyncio.sleep(0)

@@ -39,7 +39,7 @@ I64 = NDArray[np.int64]
 
 
 @njit(cache=True, fastmath=False, nogil=True)
-def _fk(
+def chain_fk(
     q: F64,
     parent: I64,
     R0: F64,
@@ -336,7 +336,7 @@ def check_states(
                 break
         if not inside:
             continue
-        _fk(Q[n], parent, R0, t0, joint, prismatic, origin, inv_res, R, p, pg)
+        chain_fk(Q[n], parent, R0, t0, joint, prismatic, origin, inv_res, R, p, pg)
         dmin = np.inf  # over all world spheres: validity
         cmin = np.inf  # over the spheres that count for clearance
         for s in range(env_link.shape[0]):
@@ -469,7 +469,7 @@ def check_motion(
         for j in range(dof):
             if q[j] < lower[j] or q[j] > upper[j]:
                 return False, states + 1
-        _fk(q, parent, R0, t0, joint, prismatic, origin, inv_res, R, p, pg)
+        chain_fk(q, parent, R0, t0, joint, prismatic, origin, inv_res, R, p, pg)
         states += 1
         nxt = t + max_step
         for s in range(S):

@@ -101,7 +101,7 @@ class RobotSpheres:
     attached: tuple[AttachedBox, ...]
 
 
-def _geometry_mesh(geom: CollisionGeometry) -> trimesh.Trimesh:
+def geometry_mesh(geom: CollisionGeometry) -> trimesh.Trimesh:
     import trimesh
 
     mesh: trimesh.Trimesh
@@ -135,7 +135,7 @@ def _body_meshes(model: RobotModel, attached: tuple[AttachedBox, ...]) -> list[t
 
     bodies: list[tuple[str, int, trimesh.Trimesh]] = []
     for link, geoms in model.collision.items():
-        meshes = [_geometry_mesh(g) for g in geoms]
+        meshes = [geometry_mesh(g) for g in geoms]
         bodies.append((link, model.link_index(link), _merged(meshes)))
     for a in attached:
         box = trimesh.creation.box(extents=a.size)

@@ -21,12 +21,16 @@ import math
 import re
 import time
 from collections.abc import Mapping
+from types import ModuleType
 from typing import Any, Final, Literal
 
-try:  # the server extra; the standard json module does the same, 5-10 times slower
-    import orjson as _orjson
+orjson_module: ModuleType | None
+"""orjson when it is installed (the server extra), else None: the standard json module does the same, 5-10
+times slower (the tests set it to None to exercise that fallback)."""
+try:
+    import orjson as orjson_module
 except ImportError:  # pragma: no cover - exercised by the tests with orjson hidden
-    _orjson = None
+    orjson_module = None
 
 #: Status levels of ``set_level`` / ``status``, from most to least verbose.
 LEVELS: Final = ("info", "warning", "error", "none")
@@ -124,12 +128,12 @@ def loads(data: str | bytes) -> Any:
     and words the error. Text with 19 digits in a row goes to the standard module too, since orjson reads an
     integer beyond 64 bits as a float, where the standard module keeps it an integer (refused later).
     """
-    if _orjson is not None:
-        digits = _LONG_DIGITS_STR if isinstance(data, str) else _LONG_DIGITS_BYTES
-        if digits.search(data) is None:
+    if orjson_module is not None:
+        long_digits = _LONG_DIGITS_STR.search(data) if isinstance(data, str) else _LONG_DIGITS_BYTES.search(data)
+        if long_digits is None:
             try:
-                return _orjson.loads(data)
-            except _orjson.JSONDecodeError:
+                return orjson_module.loads(data)
+            except orjson_module.JSONDecodeError:
                 pass
     return json.loads(data)
 
@@ -296,9 +300,9 @@ def encode_parsed(value: Any) -> str:
     holding ``null`` is written again by the standard module, as is a value orjson refuses (an integer
     beyond 64 bits, a lone surrogate).
     """
-    if _orjson is not None:
+    if orjson_module is not None:
         try:
-            out = _orjson.dumps(value)
+            out = orjson_module.dumps(value)
         except TypeError:
             pass
         else:

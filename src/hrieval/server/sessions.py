@@ -35,7 +35,7 @@ _BATCH_FRAMES = 256
 _BATCH_BYTES = 1 << 20
 #: Bytes taken the direct way from one client in one loop turn (about what one read of the publisher's
 #: socket brings); beyond them frames wait in its queue.
-_DIRECT_BYTES = 1 << 18
+DIRECT_BYTES = 1 << 18
 
 
 def server_frame(payload: bytes, text: bool) -> bytes:
@@ -59,7 +59,7 @@ def wire_frame(payload: bytes, text: bool) -> bytes:
     return server_frame(payload, text)
 
 
-class _Direct:
+class DirectWriter:
     """The direct way of one connection: frames taken now, joined and written at the end of the loop turn."""
 
     __slots__ = ("ws", "protocol", "transport", "open_state", "raw", "usable", "pending", "pending_bytes", "sessions")
@@ -82,7 +82,7 @@ class _Direct:
         # ``paused``: the transport's buffer is above websockets' write limit: wait for it to drain.
         if self.protocol.state is not self.open_state or not self.usable or self.ws.paused:
             return False
-        if self.pending_bytes + len(payload) > _DIRECT_BYTES and self.pending:
+        if self.pending_bytes + len(payload) > DIRECT_BYTES and self.pending:
             return False
         if self.raw:
             wire = wire_frame(payload, text)
@@ -126,9 +126,9 @@ class Sessions:
         self._port = port
         self._counts = counts
         self._ids = itertools.count(1)
-        self._dirty: list[_Direct] = []
+        self._dirty: list[DirectWriter] = []
 
-    def flush_soon(self, direct: _Direct) -> None:
+    def flush_soon(self, direct: DirectWriter) -> None:
         if not self._dirty:
             asyncio.get_running_loop().call_soon(self._flush)
         self._dirty.append(direct)
@@ -153,7 +153,7 @@ class Sessions:
             authenticated=not self._token_required or security.token_matches(presented, self._token),
             abort=lambda reason, hard: self._drop(ws, client, reason, hard),
         )
-        direct = _Direct(ws, self)
+        direct = DirectWriter(ws, self)
         client.write_now = direct.take
         broker.add_client(client)
         log.debug("client %d connected from %s", client.id, client.peer)
@@ -182,7 +182,7 @@ class Sessions:
             client.status("authentication timed out")
             client.abort("authentication timed out", False)
 
-    async def _write(self, ws: Any, client: Client, direct: _Direct) -> None:
+    async def _write(self, ws: Any, client: Client, direct: DirectWriter) -> None:
         """Drain the client's queue (the queued way): the frames waiting are framed together and written
         with one flush (websockets' ``send_context``, which then waits for the socket to drain)."""
         from websockets.exceptions import ConnectionClosed

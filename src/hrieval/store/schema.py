@@ -28,11 +28,12 @@ import functools
 import os
 import sqlite3
 from collections.abc import Callable, Iterator
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 from hrieval.errors import StoreError
+from hrieval.store.legacy import import_live_tables
+from hrieval.store.rows import now_iso
 
 SCHEMA_VERSION = 3
 APPLICATION = "hrieval"
@@ -146,16 +147,10 @@ _V1 = (
 )
 
 
-def _import_live_tables(conn: sqlite3.Connection) -> None:
-    from hrieval.store.legacy import import_live_tables  # the store's row code imports this module
-
-    import_live_tables(conn)
-
-
 # v2: the live loop's plans are stored like the static runs (hrieval.store.dynamic), and the live loop's own
 # tables of v1 (live_runs, live_plans, live_metrics, written next to them by its old SQLiteSink) are copied
 # into them; the old tables are kept as they were.
-_V2: tuple[str | Callable[[sqlite3.Connection], None], ...] = (
+_V2: tuple[str | Callable[[sqlite3.Connection], object], ...] = (
     # static (hrieval bench) | dynamic (hrieval dynamic) | live (hrieval live, hrieval serve)
     "ALTER TABLE campaigns ADD COLUMN kind TEXT NOT NULL DEFAULT 'static'",
     # One row per live run of Algorithm 1 (one experiment, planner and scene input); its plans are runs rows.
@@ -201,12 +196,12 @@ _V2: tuple[str | Callable[[sqlite3.Connection], None], ...] = (
                p.target, m.planner, m.metric, m.value, m.run_id, d.campaign_id
         FROM metrics m JOIN dynamic_plans p ON p.run_id = m.run_id JOIN dynamic_runs d ON d.id = p.dynamic_run_id
         JOIN campaigns c ON c.id = d.campaign_id""",
-    _import_live_tables,
+    import_live_tables,
 )
 
 # v3: the person's side of a study, from the phone app (hrieval.store.app): one row per app session of an
 # anonymous participant, one per repetition of an exercise, next to the plans of the same time.
-_V3: tuple[str | Callable[[sqlite3.Connection], None], ...] = (
+_V3: tuple[str | Callable[[sqlite3.Connection], object], ...] = (
     """CREATE TABLE app_sessions (
         id INTEGER PRIMARY KEY,
         session_key TEXT NOT NULL UNIQUE,         -- the app's session id
@@ -229,12 +224,7 @@ _V3: tuple[str | Callable[[sqlite3.Connection], None], ...] = (
 
 #: migrations[v] takes a database of version v - 1 to version v: SQL statements, or functions of the
 #: connection (inside the migration's transaction) for what SQL alone cannot do.
-MIGRATIONS: dict[int, tuple[str | Callable[[sqlite3.Connection], None], ...]] = {1: _V1, 2: _V2, 3: _V3}
-
-
-def now_iso() -> str:
-    """The current UTC time, ISO 8601 with microseconds."""
-    return datetime.now(UTC).isoformat(timespec="microseconds")
+MIGRATIONS: dict[int, tuple[str | Callable[[sqlite3.Connection], object], ...]] = {1: _V1, 2: _V2, 3: _V3}
 
 
 class _Cursor(sqlite3.Cursor):
@@ -496,7 +486,7 @@ def schema_version(conn: sqlite3.Connection) -> int:
 
 def _check_application(conn: sqlite3.Connection, path: Path, version: int) -> None:
     tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
-    # The live loop's own tables (written by its old SQLiteSink) may be there first in ./hrieval.db.
+    # The live loop's own tables (its old SQLiteSink, before v2) may be there first in ./hrieval.db.
     foreign = {t for t in tables if not t.startswith(("live_", "sqlite_"))}
     if version == 0 and foreign:
         raise StoreError(
