@@ -26,6 +26,17 @@ def test_simulated_ur3_follows_commands_in_scene_time():
         d.command(np.zeros(5), np.zeros(5), 0.016)
 
 
+@pytest.mark.parametrize("side", ["lower", "upper"])
+def test_simulated_ur3_checks_a_single_joint_limit(side):
+    """One limit without the other: the given one is checked (the upper one was read whenever a lower one was
+    given, so lower= alone raised TypeError on every command)."""
+    sign = -1.0 if side == "lower" else 1.0
+    d = SimulatedUR3(np.zeros(6), **{side: sign * np.ones(6)})
+    d.command(np.full(6, -sign * 3.0), np.zeros(6), 0.008)  # far beyond on the side with no limit
+    with pytest.raises(HrievalError, match="limits"):
+        d.command(np.full(6, sign * 2.0), np.zeros(6), 0.016)
+
+
 class FakeControl:
     def __init__(self):
         self.calls = []

@@ -7,12 +7,13 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
+from hrieval.errors import PerceptionError
 from hrieval.perception import kernels
 from hrieval.perception.camera import CameraModel, look_at
 from hrieval.perception.distance import CheckerLink, DistanceField
 from hrieval.perception.render import SceneRenderer
 from hrieval.scene.field import GridSpec
-from hrieval.scene.shapes import Box, Capsule, Sphere
+from hrieval.scene.shapes import Box, Capsule, Cylinder, Sphere
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -98,6 +99,16 @@ def test_analytic_sphere_capsule_and_box_depths():
     zb = SceneRenderer(cam).render(None, (Box("b", np.array([0.0, 0.0, 0.5]), np.array([0.1, 0.1, 0.1])),))
     hit = np.isfinite(zb)
     assert hit.sum() > 500 and np.allclose(zb[hit], 1.9, atol=1e-5)
+
+
+def test_shapes_the_renderer_cannot_draw_are_refused():
+    """A cylinder was drawn as a sphere of its radius (and a mesh raised AttributeError): both are refused."""
+    cam = _camera()
+    cyl = Cylinder("cyl", np.array([0.0, 0.0, 0.5]), 0.05, 0.3)
+    with pytest.raises(PerceptionError, match=r"cannot render shape 'cyl' \(Cylinder\); accepted: capsules"):
+        SceneRenderer(cam).render(None, (cyl,))
+    with pytest.raises(PerceptionError, match="Cylinder"):
+        SceneRenderer(cam, static_shapes=(cyl,))
 
 
 def test_rasterised_mesh_matches_ray_cast_sphere():
