@@ -57,6 +57,7 @@ def main() -> None:
     ap.add_argument("--fps", type=float, default=30.0)
     ap.add_argument("--mode", default="NFOV_UNBINNED")
     ap.add_argument("--no-in-process", action="store_true")
+    ap.add_argument("--verbose", "-v", action="store_true", help="print every trial")
     args = ap.parse_args()
 
     from hrieval.ros import import_rospy
@@ -105,8 +106,12 @@ def main() -> None:
                 pub.publish(msg)
                 got = wait_until(lambda n=n_cmds: len(cell.commands) > n and cell.commands[n], 10)
                 if not got:
+                    if args.verbose:
+                        print(f"trial {trial}: no command within 10 s", flush=True)
                     continue
                 frame_to_cmd.append(got[0] - t_frame)
+                if args.verbose:
+                    print(f"trial {trial}: frame -> trajectory {(got[0] - t_frame) * 1e3:.1f} ms", flush=True)
                 if trial % 2 == 0:  # every other move: the hand steps into it
                     q = np.array([p.positions for p in got[1].points])
                     if len(q) < 60:  # a move of 0.5 s at least: the hand lands well before its end
@@ -125,6 +130,9 @@ def main() -> None:
                     stop = wait_until(along_path, 5)
                     if fr and stop:
                         intrusion_to_stop.append(stop[0] - fr[0])
+                    if args.verbose:
+                        print(f"trial {trial}: intrusion -> stop "
+                              f"{(stop[0] - fr[0]) * 1e3 if fr and stop else float('nan'):.1f} ms", flush=True)
                     cell.operator.release(cell.scene_time())
                     time.sleep(1.2)
         finally:

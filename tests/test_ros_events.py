@@ -15,20 +15,18 @@ from hrieval.live.storage import read_events, read_records, read_runs
 SCRIPT = textwrap.dedent(
     """
     import os, signal, sys, types
-    from hrieval.ros import import_rospy
-    from hrieval.ros.node import RosNode
+    from hrieval.ros.worker import CellWorker
     from hrieval.live.storage import StoreSink
 
-    import_rospy()  # std_msgs for the safety topic's String
     published = []
-    node = RosNode(experiment="E1", planner="RRTConnect", db_path=sys.argv[1])
-    node._pubs = {"safety": types.SimpleNamespace(publish=published.append)}
-    node.sink = StoreSink(sys.argv[1], source="hrieval ros")
-    node.sink.begin_run("ros-kill", {"experiment": "E1", "planner": "RRTConnect", "input": "depth"})
-    node.loop = types.SimpleNamespace(run_id="ros-kill")
-    node._event("stop", "no depth frame for 0.31 s (limit 0.2 s)", sequence=4, moving=True)
-    node._event("resume", "fresh data again after: no depth frame for 0.31 s (limit 0.2 s)")
-    assert len(published) == 2
+    transport = types.SimpleNamespace(publish_string=lambda key, text: published.append((key, text)))
+    worker = CellWorker(transport, experiment="E1", planner="RRTConnect", db_path=sys.argv[1])
+    worker.sink = StoreSink(sys.argv[1], source="hrieval ros")
+    worker.sink.begin_run("ros-kill", {"experiment": "E1", "planner": "RRTConnect", "input": "depth"})
+    worker.loop = types.SimpleNamespace(run_id="ros-kill")
+    worker._event("stop", "no depth frame for 0.31 s (limit 0.2 s)", sequence=4, moving=True)
+    worker._event("resume", "fresh data again after: no depth frame for 0.31 s (limit 0.2 s)")
+    assert [k for k, _ in published] == ["safety", "safety"]
     print("events", flush=True)
     os.kill(os.getpid(), signal.SIGKILL)
     """

@@ -701,6 +701,41 @@ class LiveLoop:
         self._end_execution(t, "stopped", reason=reason)
         return self.records[-1]
 
+    @property
+    def executing_index(self) -> int | None:
+        """Index of the sample of the executing trajectory commanded last (None: no move, or stopping)."""
+        ex = self._exec
+        return ex.index if ex is not None and self.state == "executing" else None
+
+    def stop_along_path(self, reason: str, *, blocked_index: int | None = None) -> bool:
+        """Begin the stop along the path now (the loop's decelerating samples; for its own targets a replan
+        follows), as when the rest of the trajectory is blocked in the scene: for a caller with evidence of its
+        own (a ROS node: the newest frame's hits on the rest of the path). ``blocked_index``: the first
+        blocked sample, if known. True when a stop began (False: no move executing)."""
+        ex = self._exec
+        if ex is None or self.state != "executing":
+            return False
+        last = len(ex.traj) - 1
+        blocked = min(ex.index + 1, last) if blocked_index is None else int(np.clip(blocked_index, 0, last))
+        self._begin_stop(self.clock.now(), blocked, reason=reason)
+        return True
+
+    def revalidate(self) -> bool:
+        """Re-validate the rest of the executing trajectory against the current scene now and, when the person
+        stepped into it, begin the stop along the path, as a control step does after a scene update. For a
+        caller that takes frames into the scene as they arrive (:meth:`update_scene`, a ROS node), so the stop
+        does not wait for the next step. True when a stop began (False: nothing executes, or the rest is clear)."""
+        ex = self._exec
+        if ex is None or self.state != "executing" or ex.index >= len(ex.traj) - 1:
+            return False
+        w0 = time.perf_counter()
+        valid = self.checker.check(ex.traj.q[ex.index + 1 :]).valid
+        _push(self.stats.revalidate_s, time.perf_counter() - w0)
+        if valid.all():
+            return False
+        self._begin_stop(self.clock.now(), ex.index + 1 + int(np.flatnonzero(~valid)[0]))
+        return True
+
     def timed_trajectory(self, path: np.ndarray) -> tuple[TimedTrajectory | None, float, str]:
         """The validated time-parameterised trajectory of a path, its compute time, and why not if None.
 

@@ -51,6 +51,12 @@ class StopRules:
     controller starts a move when its message has arrived)."""
     hold_time_s: float = 0.05
     """``time_from_start`` of the single point of the hold command."""
+    frame_hits: int = 3
+    """A move also stops along its path when the newest frame hit at least this many cells within
+    ``hit_margin_m`` of the robot's spheres on the rest of it, before the occupancy map marks them occupied
+    (three frames for a cell seen free; :mod:`hrieval.ros.intrusion`). 0: only the map stops it."""
+    hit_margin_m: float = 0.02
+    """A hit cell's centre this close to a sphere's surface is on the path (one cell, the map's 2 cm)."""
 
 
 @dataclass(frozen=True)
@@ -121,7 +127,7 @@ def load_config(path: str | Path | None = None, *, remaps: tuple[str, ...] = (),
         stop = dict(data["stop"] or {})
         if set(stop) - stop_known:
             raise HrievalError(f"ROS config {path}: unknown stop rule(s) {', '.join(sorted(set(stop) - stop_known))}")
-        data["stop"] = StopRules(**{k: float(v) for k, v in stop.items()})
+        data["stop"] = StopRules(**{k: int(v) if k == "frame_hits" else float(v) for k, v in stop.items()})
     data.update({k: v for k, v in override.items() if v is not None})
     try:
         cfg = RosConfig(**data)

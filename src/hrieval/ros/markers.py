@@ -23,12 +23,11 @@ def _axis_rotation(d: np.ndarray) -> tuple[float, float, float, float]:
     return quaternion_xyzw(np.column_stack([x, y, z]))
 
 
-def scene_markers(node: Any):
-    """The MarkerArray of ``node`` (a :class:`~hrieval.ros.node.RosNode`) now."""
+def scene_markers(node: Any, rospy: Any):
+    """The MarkerArray of ``node`` (a :class:`~hrieval.ros.worker.CellWorker`) now."""
     from geometry_msgs.msg import Point
     from visualization_msgs.msg import Marker, MarkerArray
 
-    rospy = node.rospy
     frame = node.config.planning_frame
     stamp = rospy.Time.now()
     out = MarkerArray()

@@ -3,6 +3,8 @@
 - :class:`TopicScene` and :class:`TrackedPerson` (:mod:`hrieval.live.topic_sources`, shared with the bag
   replay): the loop's scene source over the newest depth image (or cloud) that arrived, and the newest
   tracked skeleton (world frame).
+- :class:`FrameScene`: the node's scene source, a :class:`TopicScene` that takes every frame that arrived
+  into the map once, at most (the newest; older ones that were never taken are dropped and counted).
 - :class:`TopicDriver`: the loop's :class:`~hrieval.live.driver.Driver` over /joint_states; it keeps the
   commanded sample so the node can tell when the robot does not follow.
 - :class:`Watchdog`: the stop rules (:class:`~hrieval.ros.config.StopRules`) over the arrival times.
@@ -14,14 +16,117 @@ from __future__ import annotations
 
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from hrieval.errors import HrievalError
 from hrieval.live.driver import JointState
+from hrieval.live.scene import SceneUpdate
 from hrieval.live.topic_sources import TopicScene, TrackedPerson
 from hrieval.ros.config import StopRules
+
+
+class FrameScene:
+    """The node's scene source: the newest frame that arrived, taken into the map once (a :class:`TopicScene`).
+
+    The node's worker perceives a frame as soon as it arrives; the loop also asks for scene updates on its own
+    timer (every frame period of a goal's move, and before a goal's plan). An update with no new frame since
+    the last one returns the map as it is (the field the checker already has; ``process_time_s`` 0) instead
+    of integrating the same frame again: that would cost a whole perception pass and count the frame's
+    hits twice in the occupancy map's log-odds. Frames that arrive faster than they are taken are dropped
+    (only the newest is kept, :attr:`dropped`). With ``input="body"`` every update is the tracked body's.
+    """
+
+    def __init__(self, checker, *, input: str = "depth", person: TrackedPerson | None = None) -> None:
+        self.inner = TopicScene(checker, input=input, person=person)
+        self.input = input
+        self._lock = threading.Lock()
+        self._frame = None
+        self._info = False
+        self._received = 0
+        self._taken = 0
+        self._last: SceneUpdate | None = None
+        self.last_wall = -np.inf
+        """time.monotonic() of the last frame that arrived (the depth-age stop rule)."""
+        self.integrated = 0
+        """Frames taken into the map."""
+        self.integrate_s = 0.0
+        """Their total perception time (wall), seconds."""
+        self.hits = np.zeros((0, 3))
+        """(M, 3) world centres of the cells the last frame taken hit (their log-odds rose: not yet saturated)."""
+        self.hits_seq = 0
+        """Counts the frames whose :attr:`hits` were taken."""
+
+    @property
+    def checker(self):
+        return self.inner.checker
+
+    @property
+    def pipeline(self):
+        """The perception pipeline (None before the first frame)."""
+        return self.inner.pipeline
+
+    @property
+    def frames_received(self) -> int:
+        with self._lock:
+            return self._received
+
+    @property
+    def dropped(self) -> int:
+        """Frames that arrived and were never taken into the map (a newer one had arrived)."""
+        with self._lock:
+            return self._received - self.integrated - (self._received > self._taken)
+
+    @property
+    def fresh(self) -> bool:
+        """A frame arrived that is not in the map yet (and, for depth, the camera is known)."""
+        with self._lock:
+            return self._received > self._taken and (self.input != "depth" or self._info)
+
+    @property
+    def ready(self) -> bool:
+        if self.input == "body":
+            return True
+        with self._lock:
+            return self._frame is not None and (self.input != "depth" or self._info)
+
+    def put_camera_info(self, K: np.ndarray, width: int, height: int) -> None:
+        self.inner.put_camera_info(K, width, height)
+        with self._lock:
+            self._info = True
+
+    def put(self, frame) -> None:
+        with self._lock:
+            self._frame = frame
+            self._received += 1
+            self.last_wall = time.monotonic()
+
+    def update(self, t_s: float, q_robot: np.ndarray) -> SceneUpdate:
+        if self.input == "body":
+            return self.inner.update(t_s, q_robot)
+        with self._lock:
+            frame, n = self._frame, self._received
+        if self._last is not None and (n == self._taken or frame is None):
+            return replace(self._last, process_time_s=0.0, stages_s={})
+        if frame is not None:
+            self.inner.put(frame)
+        pipe = self.inner.pipeline
+        before = pipe.occupancy.log_odds.copy() if pipe is not None else None
+        upd = self.inner.update(t_s, q_robot)
+        if upd.published:  # a frame went into the map (else: no camera info yet, nothing perceived)
+            self._taken = n
+            self._last = upd
+            self.integrated += 1
+            self.integrate_s += upd.process_time_s
+            pipe = self.inner.pipeline
+            lo = pipe.occupancy.log_odds
+            rose = np.flatnonzero(lo > before) if before is not None else np.flatnonzero(lo > 0)
+            spec = pipe.spec
+            ijk = np.column_stack(np.unravel_index(rose, spec.shape))
+            self.hits = np.asarray(spec.origin, dtype=np.float64) + ijk * float(spec.resolution)
+            self.hits_seq += 1
+        return upd
 
 
 class TopicDriver:
@@ -129,7 +234,7 @@ class Watchdog:
     """The stop rules over the sources' arrival times."""
 
     rules: StopRules
-    scene: TopicScene
+    scene: TopicScene | FrameScene
     person: TrackedPerson
     driver: TopicDriver
     needs_frames: bool = True
@@ -160,4 +265,4 @@ def _age(age_s: float) -> str:
     return "ever" if not np.isfinite(age_s) else f"{age_s * 1e3:.0f} ms"
 
 
-__all__ = ["TopicDriver", "TopicScene", "TrackedPerson", "Watchdog"]
+__all__ = ["FrameScene", "TopicDriver", "TopicScene", "TrackedPerson", "Watchdog"]
