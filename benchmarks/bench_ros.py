@@ -18,6 +18,7 @@ evaluated, validated plan, no ROS). Run: python benchmarks/bench_ros.py [--trial
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import signal
 import subprocess
@@ -30,7 +31,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-GOALS = ((0.25, 0.0, 0.40), (0.20, -0.20, 0.35))
+GOALS = ((0.25, 0.0, 0.40), (0.30, 0.15, 0.30))
+"""The moves of the trials, one after the other; the second ends within the person's reach (intrusions)."""
 FACING_XYZW = (0.0, 0.7071068, 0.0, 0.7071068)
 
 
@@ -60,6 +62,8 @@ def main() -> None:
     ap.add_argument("--verbose", "-v", action="store_true", help="print every trial")
     args = ap.parse_args()
 
+    with open("/proc/loadavg") as f:
+        load0 = " ".join(f.read().split()[:3])
     from hrieval.ros import import_rospy
 
     import_rospy()  # Debian's ROS 1 packages on sys.path
@@ -87,7 +91,13 @@ def main() -> None:
             from std_msgs.msg import String
 
             ready: list[str] = []
+            node_ms: list[dict] = []  # the node's own account of each goal (this branch's node publishes it)
             rospy.Subscriber("/hrieval/loop_state", String, lambda m: ready.append(m.data))
+            rospy.Subscriber(
+                "/hrieval/plan_metrics",
+                String,
+                lambda m: node_ms.append(json.loads(m.data).get("node_latency_ms") or {}),
+            )
             if not wait_until(lambda: any("waiting for the app" in s for s in ready), 180):
                 raise SystemExit("the node did not come up: " + (tmp / "node.log").read_text()[-2000:])
             for trial in range(args.trials):
@@ -104,7 +114,15 @@ def main() -> None:
                 o = msg.pose.orientation
                 o.x, o.y, o.z, o.w = FACING_XYZW
                 pub.publish(msg)
-                got = wait_until(lambda n=n_cmds: len(cell.commands) > n and cell.commands[n], 10)
+
+                def goal_move(n=n_cmds, goal=goal):  # the goal's JointTrajectory (not a hold of a stop rule)
+                    for c in list(cell.commands)[n:]:
+                        end = cell.tcp(np.array(c[1].points[-1].positions))
+                        if len(c[1].points) > 5 and np.linalg.norm(end - np.asarray(goal)) < 0.01:
+                            return c
+                    return None
+
+                got = wait_until(goal_move, 10)
                 if not got:
                     if args.verbose:
                         print(f"trial {trial}: no command within 10 s", flush=True)
@@ -112,15 +130,20 @@ def main() -> None:
                 frame_to_cmd.append(got[0] - t_frame)
                 if args.verbose:
                     print(f"trial {trial}: frame -> trajectory {(got[0] - t_frame) * 1e3:.1f} ms", flush=True)
-                if trial % 2 == 0:  # every other move: the hand steps into it
+                if goal == GOALS[1]:  # every other move, the one towards the person: the hand steps into it
                     q = np.array([p.positions for p in got[1].points])
-                    if len(q) < 60:  # a move of 0.5 s at least: the hand lands well before its end
+                    into = cell.reachable_point(q) if len(q) >= 60 else None  # a move of 0.5 s at least
+                    if into is None:  # the hand cannot reach the rest of this move
+                        if args.verbose:
+                            print(f"trial {trial}: no intrusion (the path is out of the hand's reach)", flush=True)
                         continue
                     t_in = cell.scene_time()
-                    cell.operator.intrude(t_in, cell.tcp(q[int(0.9 * (len(q) - 1))]), duration_s=0.001)
+                    cell.operator.intrude(t_in, into[1], duration_s=0.001)
                     fr = wait_until(lambda t=t_in: next((f for f in list(cell.frames) if f[1] >= t), None), 2)
 
-                    def along_path(n=n_cmds, q=q):  # the loop's stop: starts at a sample of the move
+                    k_goal = next(i for i, c in enumerate(list(cell.commands)) if c is got)
+
+                    def along_path(n=k_goal, q=q):  # the loop's stop: starts at a sample of the move
                         for c in list(cell.commands)[n + 1 :]:
                             first = np.array(c[1].points[0].positions)
                             if len(c[1].points) > 1 and np.min(np.max(np.abs(q - first), axis=1)) < 1e-6:
@@ -131,19 +154,35 @@ def main() -> None:
                     if fr and stop:
                         intrusion_to_stop.append(stop[0] - fr[0])
                     if args.verbose:
-                        print(f"trial {trial}: intrusion -> stop "
-                              f"{(stop[0] - fr[0]) * 1e3 if fr and stop else float('nan'):.1f} ms", flush=True)
+                        print(
+                            f"trial {trial}: intrusion -> stop "
+                            f"{(stop[0] - fr[0]) * 1e3 if fr and stop else float('nan'):.1f} ms",
+                            flush=True,
+                        )
                     cell.operator.release(cell.scene_time())
-                    time.sleep(1.2)
+                    time.sleep(2.0)  # the hand withdraws (0.8 s) and the map sees its cells free again
         finally:
             node.send_signal(signal.SIGTERM)
             node.wait(60)
             cell.close()
     with open("/proc/loadavg") as f:
         load = f.read().split()[:3]
-    print(f"hrieval ros through roscore, depth {args.mode} at {args.fps:g} Hz, load {' '.join(load)}")
+    if args.verbose:
+        from hrieval.live.storage import read_runs
+
+        for r in read_runs(tmp / "ros.db")[0].records:
+            if r.outcome == "stopped":
+                print(f"  stopped move {r.sequence}: {r.reason}")
+    print(f"hrieval ros through roscore, depth {args.mode} at {args.fps:g} Hz, load {load0} -> {' '.join(load)}")
     print(f"  frame published -> JointTrajectory at the driver: {pct(frame_to_cmd)}")
     print(f"  intrusion frame -> stop command at the driver:    {pct(intrusion_to_stop)}")
+    node_ms = [d for d in node_ms if d]
+    if node_ms:
+        parts = "  ".join(
+            f"{k} {np.percentile([d[k] for d in node_ms], 50):.1f}/{np.percentile([d[k] for d in node_ms], 95):.1f}"
+            for k in ("queued", "perceive", "plan", "publish", "cpu")
+        )
+        print(f"  in the node, goal received -> trajectory published, ms p50/p95 (n={len(node_ms)}): {parts}")
     if not args.no_in_process:
         from hrieval.live.session import run_live
 

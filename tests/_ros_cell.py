@@ -212,6 +212,26 @@ class Cell:
     def phone_position(self) -> np.ndarray:
         return self.tcp(self.joints())
 
+    def reachable_point(self, q: np.ndarray, lo: float = 0.5, hi: float = 0.95) -> tuple[int, np.ndarray] | None:
+        """(sample index, point): the centre of the robot's collision sphere at a sample of trajectory ``q``
+        (N, dof), between fractions ``lo`` and ``hi`` of it, that the person's right hand reaches deepest into
+        (the extended arm ends a hand's radius beyond its tip). The hand put there (``operator.intrude``) is on
+        the rest of the path. None when it would not reach 2 cm into any sphere there."""
+        from hrieval.scene.person import FOREARM, HAND, RADIUS, UPPER_ARM
+
+        shoulder = self.operator.points(self.scene_time())["shoulder_right"]
+        reach = UPPER_ARM + FOREARM + HAND + RADIUS["hand"]
+        best = None
+        for k in range(int(lo * (len(q) - 1)), int(hi * (len(q) - 1)) + 1):
+            centres = self.monitor.centres(np.asarray(q[k], float))[0]
+            gap = np.linalg.norm(centres - shoulder, axis=1) - self.monitor.radius  # to the sphere's surface
+            s = int(np.argmin(gap))
+            if best is None or gap[s] < best[0]:
+                best = (float(gap[s]), k, centres[s].copy())
+        if best is None or best[0] > reach - 0.02:
+            return None
+        return best[1], best[2]
+
     def moving(self) -> bool:
         with self._lock:
             if self._traj is None:
@@ -275,13 +295,13 @@ class Cell:
             nxt += 1.0 / self.fps
             t = self.scene_time()
             q = self.joints()
+            stamp = rospy.Time.now()  # the capture: the image shows the robot at q (a camera stamps its exposure)
             shapes = self.operator.shapes(t)
             if self.body_on.is_set():
                 self._publish_body(self.operator.points(t))
             if self.camera_on.is_set():
                 frame = self.sensor.encode(self.sensor.depth_m(k, q, shapes), t)
                 img = np.ascontiguousarray(frame.image)
-                stamp = rospy.Time.now()
                 msg = Image()
                 msg.header.stamp, msg.header.frame_id, msg.header.seq = stamp, CAMERA_FRAME, k
                 msg.height, msg.width = img.shape

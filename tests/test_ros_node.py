@@ -34,7 +34,8 @@ pytestmark = [
     ),
 ]
 
-GOALS = ((0.25, 0.0, 0.40), (0.20, -0.20, 0.35))
+GOALS = ((0.25, 0.0, 0.40), (0.30, 0.15, 0.30))
+"""Two goals for moves one after the other; the second ends within the person's reach (the intrusion)."""
 FACING_XYZW = (0.0, 0.7071068, 0.0, 0.7071068)
 MAX_FRAME_AGE_S = 0.4
 """The depth-age rule of these tests (default 0.2 s): the cell renders its frames in this process, and on a
@@ -216,12 +217,19 @@ def test_the_person_stepping_into_the_path_stops_the_robot(session):
     s = session
     cell = s.cell
     wait_until(lambda: not cell.moving(), timeout_s=30, what="the robot to be still")
-    goal = s.far_goal()
+    goal = GOALS[1]  # towards the person: the hand reaches the rest of the move
+    if s.far_goal() != goal:  # the robot is there already: away first
+        before = len(cell.commands)
+        s.send_goal(GOALS[0])
+        s.goal_command(GOALS[0], before)
+        wait_until(lambda: not cell.moving(), timeout_s=30, what="the robot to be still")
     before = len(cell.commands)
     s.send_goal(goal)
     k, t_cmd, msg = s.goal_command(goal, before)
     q = np.array([p.positions for p in msg.points])
-    into = cell.tcp(q[int(0.85 * (len(q) - 1))])
+    got = cell.reachable_point(q)
+    assert got is not None, "the person cannot reach the rest of the goal's path"
+    into = got[1]
     t_intrude = cell.scene_time()
     cell.operator.intrude(t_intrude, into, duration_s=0.001)  # the hand is there from the next frame on
     try:

@@ -126,6 +126,9 @@ class PerceptionPipeline:
         else:
             self._cloud = PointCloudInput(self.spec, self.crop_lo, self.crop_hi, ray_cache=config.ray_cache)
         self.log = TimingLog()
+        self.observed: Callable[[OccupancyGrid], None] | None = None
+        """Called with the occupancy grid once a frame's observations are flagged (``flags``: 2 hit, 1 miss) and
+        before they are integrated: what this frame alone saw (a ROS node stops a move on it at once)."""
         self._frame = 0
         self._has_field = False
         self._last_pose: np.ndarray | None = None
@@ -195,6 +198,8 @@ class PerceptionPipeline:
         dt = verdict.dt_s
         if verdict.reason == "resync":
             counts["stamp_resync"] = 1
+        if self.observed is not None:
+            self.observed(grid)
         with watch.stage("occupancy"):
             updated, changed, decayed = grid.apply(dt)
         counts.update(updated=updated, changed=changed, decayed=decayed)

@@ -55,8 +55,10 @@ class StopRules:
     """A move also stops along its path when the newest frame hit at least this many cells within
     ``hit_margin_m`` of the robot's spheres on the rest of it, before the occupancy map marks them occupied
     (three frames for a cell seen free; :mod:`hrieval.ros.intrusion`). 0: only the map stops it."""
-    hit_margin_m: float = 0.02
-    """A hit cell's centre this close to a sphere's surface is on the path (one cell, the map's 2 cm)."""
+    hit_margin_m: float = 0.018
+    """A hit cell's centre this close to a sphere's surface (plus the 5 mm the sampling of the path allows) is on
+    the path: 23 mm, half a map cell (the distance field's ``-h/2``) plus the checker grid's error bound
+    (13 mm), so the fast path stops only where the map would once the cells were occupied."""
 
 
 @dataclass(frozen=True)

@@ -40,6 +40,7 @@ the rest of a trajectory stops the robot along its path and replans, as in the s
 
 from __future__ import annotations
 
+import functools
 import threading
 import time
 from typing import Any
@@ -62,13 +63,13 @@ class RosTransport:
 
     def __init__(self, rospy, config: RosConfig) -> None:
         import tf2_ros
-        from std_msgs.msg import String
-        from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+        from std_msgs.msg import Header, String
+        from trajectory_msgs.msg import JointTrajectory
         from visualization_msgs.msg import MarkerArray
 
         self.rospy = rospy
         self.config = config
-        self._String, self._JT, self._JTP = String, JointTrajectory, JointTrajectoryPoint
+        self._String, self._Header = String, Header
         self.tf = tf2_ros.Buffer(cache_time=rospy.Duration(10.0))
         self._tf_listener = tf2_ros.TransformListener(self.tf)
         t = config.topics
@@ -94,15 +95,9 @@ class RosTransport:
 
     def publish_trajectory(self, joint_names, q, qd, time_s, *, offset_s: float = 0.0, start_s=None) -> None:
         rospy = self.rospy
-        msg = self._JT()
-        msg.header.stamp = rospy.Time.now() if start_s is None else rospy.Time.from_sec(start_s)
-        msg.joint_names = list(joint_names)
+        header = self._Header(stamp=rospy.Time.now() if start_s is None else rospy.Time.from_sec(start_s))
         t_from = np.asarray(time_s, dtype=float) - float(time_s[0]) + offset_s
-        msg.points = [
-            self._JTP(positions=p, velocities=v, time_from_start=rospy.Duration.from_sec(t))
-            for p, v, t in zip(np.asarray(q).tolist(), np.asarray(qd).tolist(), t_from.tolist(), strict=True)
-        ]
-        self.pubs["command"].publish(msg)
+        self.pubs["command"].publish(packed_trajectory(header, list(joint_names), points_bytes(q, qd, t_from)))
 
     def publish_string(self, key: str, text: str) -> None:
         self.pubs[key].publish(self._String(data=text))
@@ -118,6 +113,55 @@ class RosTransport:
             from hrieval.ros.markers import scene_markers
 
             pub.publish(scene_markers(self.worker, self.rospy))
+
+
+def points_bytes(q: np.ndarray, qd: np.ndarray, time_from_start_s: np.ndarray) -> bytes:
+    """The ``points`` of a ``trajectory_msgs/JointTrajectory`` in ROS 1's wire format (count, then per point
+    positions, velocities, empty accelerations and effort, ``time_from_start``), packed by NumPy at once:
+    building a JointTrajectoryPoint per sample and serializing them in Python took a few ms per 250-point
+    move on an idle machine and tens of ms on a loaded one, on the way from the plan to the controller."""
+    q = np.asarray(q, dtype="<f8")
+    n, dof = q.shape
+    rec = np.zeros(
+        n,
+        dtype=[("np", "<u4"), ("p", "<f8", dof), ("nv", "<u4"), ("v", "<f8", dof), ("na", "<u4"), ("ne", "<u4"),
+               ("s", "<i4"), ("ns", "<i4")],
+    )  # fmt: skip
+    rec["np"] = rec["nv"] = dof
+    rec["p"] = q
+    rec["v"] = np.asarray(qd, dtype="<f8")
+    t = np.asarray(time_from_start_s, dtype=np.float64)
+    secs = np.trunc(t)  # as genpy's Duration.from_sec
+    rec["s"] = secs
+    rec["ns"] = ((t - secs) * 1e9).astype(np.int64)
+    return np.uint32(n).astype("<u4").tobytes() + rec.tobytes()
+
+
+def packed_trajectory(header, joint_names: list[str], packed_points: bytes):
+    """A ``trajectory_msgs/JointTrajectory`` (rospy) with the points :func:`points_bytes` packed."""
+    return _packed_class()(header, joint_names, packed_points)
+
+
+@functools.cache
+def _packed_class():
+    from trajectory_msgs.msg import JointTrajectory
+
+    class PackedTrajectory(JointTrajectory):
+        """A JointTrajectory whose points are already in wire format (:func:`points_bytes`)."""
+
+        __slots__ = ("packed_points",)
+
+        def __init__(self, header, joint_names, packed_points: bytes) -> None:
+            super().__init__()
+            self.header, self.joint_names, self.points = header, joint_names, []
+            self.packed_points = packed_points
+
+        def serialize(self, buff) -> None:
+            super().serialize(buff)  # header, joint names and, last, the empty point list: a 4-byte count
+            buff.seek(buff.tell() - 4)
+            buff.write(self.packed_points)
+
+    return PackedTrajectory
 
 
 class RosNode(WorkerHandle):

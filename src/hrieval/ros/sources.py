@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import threading
 import time
+from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -36,10 +38,22 @@ class FrameScene:
     of integrating the same frame again: that would cost a whole perception pass and count the frame's
     hits twice in the occupancy map's log-odds. Frames that arrive faster than they are taken are dropped
     (only the newest is kept, :attr:`dropped`). With ``input="body"`` every update is the tracked body's.
+
+    ``q_at(stamp_s)``: the robot's joint state when a frame was taken (:meth:`TopicDriver.q_at`), for the self
+    filter: the frame shows the robot there, not where the newest joint state has it (a moving arm would
+    leave occupied cells behind it). Without it (or None from it), the joint state the loop passes.
     """
 
-    def __init__(self, checker, *, input: str = "depth", person: TrackedPerson | None = None) -> None:
+    def __init__(
+        self,
+        checker,
+        *,
+        input: str = "depth",
+        person: TrackedPerson | None = None,
+        q_at: Callable[[float], np.ndarray | None] | None = None,
+    ) -> None:
         self.inner = TopicScene(checker, input=input, person=person)
+        self.q_at = q_at
         self.input = input
         self._lock = threading.Lock()
         self._frame = None
@@ -53,10 +67,9 @@ class FrameScene:
         """Frames taken into the map."""
         self.integrate_s = 0.0
         """Their total perception time (wall), seconds."""
-        self.hits = np.zeros((0, 3))
-        """(M, 3) world centres of the cells the last frame taken hit (their log-odds rose: not yet saturated)."""
-        self.hits_seq = 0
-        """Counts the frames whose :attr:`hits` were taken."""
+        self.on_hits: Callable[[np.ndarray], None] | None = None
+        """Called with the (M, 3) world centres of the cells a frame hit (after the self filter), while it is
+        being taken into the map: before the map's distance field is updated (the stop's fast path)."""
 
     @property
     def checker(self):
@@ -91,6 +104,14 @@ class FrameScene:
         with self._lock:
             return self._frame is not None and (self.input != "depth" or self._info)
 
+    def _observed(self, grid) -> None:
+        if self.on_hits is None:
+            return
+        cells = np.flatnonzero(grid.flags == 2)
+        spec = grid.spec
+        ijk = np.column_stack(np.unravel_index(cells, spec.shape))
+        self.on_hits(np.asarray(spec.origin, dtype=np.float64) + ijk * float(spec.resolution))
+
     def put_camera_info(self, K: np.ndarray, width: int, height: int) -> None:
         self.inner.put_camera_info(K, width, height)
         with self._lock:
@@ -111,21 +132,16 @@ class FrameScene:
             return replace(self._last, process_time_s=0.0, stages_s={})
         if frame is not None:
             self.inner.put(frame)
-        pipe = self.inner.pipeline
-        before = pipe.occupancy.log_odds.copy() if pipe is not None else None
+            q_frame = self.q_at(float(frame.stamp_s)) if self.q_at is not None else None
+            q_robot = q_robot if q_frame is None else q_frame
         upd = self.inner.update(t_s, q_robot)
         if upd.published:  # a frame went into the map (else: no camera info yet, nothing perceived)
             self._taken = n
             self._last = upd
             self.integrated += 1
             self.integrate_s += upd.process_time_s
-            pipe = self.inner.pipeline
-            lo = pipe.occupancy.log_odds
-            rose = np.flatnonzero(lo > before) if before is not None else np.flatnonzero(lo > 0)
-            spec = pipe.spec
-            ijk = np.column_stack(np.unravel_index(rose, spec.shape))
-            self.hits = np.asarray(spec.origin, dtype=np.float64) + ijk * float(spec.resolution)
-            self.hits_seq += 1
+            if self.inner.pipeline.observed is None:
+                self.inner.pipeline.observed = self._observed
         return upd
 
 
@@ -166,6 +182,7 @@ class TopicDriver:
         self._stamp = 0.0
         self.last_wall = -np.inf
         self._commanded: list[tuple[float, np.ndarray]] = []  # (unix time the sample is due, q)
+        self._history: deque[tuple[float, np.ndarray]] = deque(maxlen=4096)  # (stamp, q): 8 s at 500 Hz
         self._got = threading.Event()
         self.rejected = 0
         """Joint state messages without all of the robot's joints."""
@@ -185,6 +202,8 @@ class TopicDriver:
             self._qd = vel[idx] if len(vel) == len(pos) else np.zeros(self.dof)
             self._stamp = float(stamp_s) if stamp_s > 0 else self.clock()
             self.last_wall = time.monotonic()
+            if not self._history or self._stamp > self._history[-1][0]:
+                self._history.append((self._stamp, self._q))
         self._got.set()
 
     def wait(self, timeout_s: float) -> bool:
@@ -196,6 +215,23 @@ class TopicDriver:
             if self._q is None:
                 raise HrievalError("no /joint_states received yet")
             return JointState(self._q.copy(), self._qd.copy(), self.last_wall)
+
+    def q_at(self, stamp_s: float) -> np.ndarray | None:
+        """(dof,) the joint state at unix time ``stamp_s`` (a frame's stamp), interpolated between the joint
+        states kept (the last 4096); the oldest or newest one outside them; None before the first."""
+        with self._lock:
+            hist = list(self._history)
+        if not hist:
+            return None
+        t = np.array([h[0] for h in hist])
+        k = int(np.searchsorted(t, stamp_s))
+        if k <= 0:
+            return hist[0][1].copy()
+        if k >= len(hist):
+            return hist[-1][1].copy()
+        (t0, q0), (t1, q1) = hist[k - 1], hist[k]
+        w = (stamp_s - t0) / (t1 - t0)
+        return q0 + w * (q1 - q0)
 
     def command(self, q: np.ndarray, qd: np.ndarray, time_s: float) -> None:
         """Keep sample q (the loop's sample of loop time ``time_s``; with :attr:`loop_clock` set, it is due at

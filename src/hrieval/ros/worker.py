@@ -143,7 +143,10 @@ class CellWorker:
         self._last_state: str | None = None
         self._throttled: dict[str, float] = {}
         self._swept: Any = None  # the executing move's SweptPath (the stop's fast path)
-        self._hits_seen = 0
+        self._perceived = -np.inf  # time.monotonic() of the last frame taken by the worker
+        self._in_perceive = False
+        self._pending_hits: np.ndarray | None = None
+        self._timing: dict[str, Any] | None = None  # the goal being served: its times so far
         self.fast_stops = 0
         """Stops along the path made by the fast path (the newest frame's hits, :mod:`hrieval.ros.intrusion`)."""
 
@@ -156,8 +159,9 @@ class CellWorker:
         cfg = self.config
         self.model, self.spheres, self.checker, self.context = planning_setup()
         self.person = TrackedPerson()
-        self.scene = FrameScene(self.checker, input=cfg.input, person=self.person)
         self.driver = TopicDriver(tuple(self.model.joint_names), lag_s=cfg.stop.divergence_lag_s)
+        self.scene = FrameScene(self.checker, input=cfg.input, person=self.person, q_at=self.driver.q_at)
+        self.scene.on_hits = self._frame_hits
         self.watchdog = Watchdog(cfg.stop, self.scene, self.person, self.driver, needs_frames=cfg.input != "body")
 
     def start(self, *, timeout_s: float = 60.0, what: str = "") -> None:
@@ -369,7 +373,7 @@ class CellWorker:
         seq = getattr(msg.header, "seq", None)
         if seq is not None:
             extra["goal_seq"] = int(seq)
-        self._put(("goal", (pos, quat / np.linalg.norm(quat), extra)))
+        self._put(("goal", (pos, quat / np.linalg.norm(quat), extra, time.perf_counter())))
 
     # -- the worker -----------------------------------------------------------------------------------
     def _run(self) -> None:
@@ -394,9 +398,9 @@ class CellWorker:
                     self._serve_goal()
                 elif self._steppable():
                     loop.step()  # takes the newest frame (loop.frames) and re-validates a move against it
-                    self._fast_stop()
+                    self._judge_hits()
                 else:
-                    self._perceive()
+                    self._perceive(idle=True)
                     self._wait()
                 self._tick()
         except Exception as exc:
@@ -411,39 +415,61 @@ class CellWorker:
         self._wake.wait(timeout_s)
         self._wake.clear()
 
-    def _perceive(self) -> bool:
+    def _perceive(self, *, idle: bool = False) -> bool:
         """Take the newest frame into the map now, if one arrived; while a move executes, re-validate the
-        rest of it against the map (the person stepping into it stops the robot along its path)."""
+        rest of it against the map (the person stepping into it stops the robot along its path). ``idle``
+        (nothing moves, nothing to plan): at most every ``idle_update_period_s``, as the loop's own idle
+        updates (a goal takes the newest frame before it is planned)."""
+        now = time.monotonic()
+        if idle and now - self._perceived < self.loop.config.idle_update_period_s:
+            return False
         if self.loop.frames.take() is None and not self.scene.fresh:
             return False
-        self.loop.update_scene()
-        if not self.loop.revalidate():
-            self._fast_stop()
+        self._perceived = now
+        self._in_perceive = True
+        try:
+            self.loop.update_scene()
+        finally:
+            self._in_perceive = False
+        self.loop.revalidate()
         return True
 
-    def _fast_stop(self) -> bool:
+    def _frame_hits(self, points: np.ndarray) -> None:
+        """A frame's hit cells (world centres), while the frame is being taken into the map. Judged at once
+        when the worker itself takes the frame (:meth:`_perceive`: before the map's distance field is
+        updated); when the loop takes it in its own step, right after the step (the loop is in the middle of
+        a control step then, and must finish it before a stop begins)."""
+        self._pending_hits = points
+        if self._in_perceive:
+            self._judge_hits()
+
+    def _judge_hits(self) -> bool:
         """The newest frame's hits on the rest of the executing move stop it along its path
         (:mod:`hrieval.ros.intrusion`); True when a stop began."""
-        swept, scene = self._swept, self.scene
-        if swept is None or scene.hits_seq == self._hits_seen:
+        points, self._pending_hits = self._pending_hits, None
+        swept = self._swept
+        if points is None or swept is None:
             return False
-        self._hits_seen = scene.hits_seq
         index = self.loop.executing_index
         if index is None:
             return False
-        count, first = swept.hits(scene.hits, index)
+        count, first = swept.hits(points, index)
         if count < self.config.stop.frame_hits:
             return False
-        self.fast_stops += 1
-        return self.loop.stop_along_path(
+        stopped = self.loop.stop_along_path(
             f"the newest frame hit {count} cells on the rest of the path", blocked_index=first
         )
+        self.fast_stops += int(stopped)
+        return stopped
 
     def _serve_goal(self) -> None:
         pos, quat, extra = self._goal
         self._goal = None
         planner, limit = extra.pop("goal_planner", None), extra.pop("goal_time_limit_s", None)
+        t_in = extra.pop("_received")
+        self._timing = {"extra": extra, "t": [t_in, time.perf_counter()], "cpu": time.thread_time()}
         self._perceive()
+        self._timing["t"].append(time.perf_counter())
         self.loop.handle_goal(
             pos,
             quat,
@@ -453,11 +479,13 @@ class CellWorker:
             planner=planner,
             time_limit_s=limit,
         )
+        self._timing = None
 
     def _goal_tick(self) -> None:
         """Every control period of a goal's move: a new frame is perceived at once (and the rest of the move
         re-validated), the stop rules hold the robot (the loop's :meth:`~hrieval.live.loop.LiveLoop.halt`
         ends the move), then publish."""
+        self._judge_hits()  # of a frame the loop's own frame timer took
         self._perceive()
         reason = self.watchdog.check()
         if reason is not None:
@@ -488,9 +516,13 @@ class CellWorker:
             elif kind == "goal_planner":
                 self._goal_planner = value
             elif kind == "goal":
-                pos, quat, extra = value
+                pos, quat, extra, received = value
                 gp = self._goal_planner
-                self._goal = (pos, quat, {**extra, "goal_planner": gp.planner, "goal_time_limit_s": gp.time_limit_s})
+                self._goal = (
+                    pos,
+                    quat,
+                    {**extra, "goal_planner": gp.planner, "goal_time_limit_s": gp.time_limit_s, "_received": received},
+                )
 
     def _safety_stop(self, reason: str) -> None:
         if self._halted is not None:
@@ -553,13 +585,21 @@ class CellWorker:
         if e.kind == "execute":
             traj = e.data["trajectory"]
             self.tool_path_q = traj.q
+            timing, self._timing = self._timing, None
+            if timing is not None:
+                timing["t"].append(time.perf_counter())
             self._publish_trajectory(traj.q, traj.qd, traj.time_s, start_s=self._unix(e.time_s))
+            if timing is not None:  # a goal's move: where the time went, published with its plan's metrics
+                t = timing["t"] + [time.perf_counter()]
+                names = ("queued", "perceive", "plan", "publish")
+                latency = {k: round((t[i + 1] - t[i]) * 1e3, 2) for i, k in enumerate(names)}
+                latency["cpu"] = round((time.thread_time() - timing["cpu"]) * 1e3, 2)
+                timing["extra"]["node_latency_ms"] = latency
             self._swept = None
             if self.config.stop.frame_hits > 0 and self.config.input != "body":
                 from hrieval.ros.intrusion import SweptPath
 
                 self._swept = SweptPath(self.model, self.spheres, traj.q, margin_m=self.config.stop.hit_margin_m)
-                self._hits_seen = self.scene.hits_seq  # frames before the move are not judged against it
         elif e.kind == "stop" and "trajectory" in e.data:
             stop = e.data["trajectory"]
             self._publish_trajectory(stop.q, stop.qd, stop.time_s, start_s=self._unix(e.time_s))
