@@ -54,11 +54,18 @@ class SweptPath:
             keep[k] = moved
             last[moved] = centres[k, moved]
         sample, sphere = np.nonzero(keep)
+        order = np.lexsort((sample, sphere))  # by sphere, then sample
+        sample, sphere = sample[order], sphere[order]
+        until = np.empty_like(sample)  # the last sample a kept centre stands for (the next one kept, minus 1)
+        until[:-1] = np.where(sphere[1:] == sphere[:-1], sample[1:] - 1, n - 1)
+        until[-1:] = n - 1
         self.samples = n
         self.radius = np.asarray(fine.radius, dtype=np.float64) + float(margin_m) + _TOL_M
         """(S,) the spheres' radii plus the margin (and the sampling tolerance), metres."""
         self.sample = sample
-        """(K,) the sample of each centre kept."""
+        """(K,) the first sample a centre kept stands for."""
+        self.until = until
+        """(K,) its last."""
         self.sphere = sphere
         """(K,) its sphere."""
         self.centres = centres[sample, sphere]
@@ -67,7 +74,10 @@ class SweptPath:
         self._rmax = float(self.radius.max())
 
     def hits(self, points: np.ndarray, after: int) -> tuple[int, int | None]:
-        """How many of ``points`` (M, 3) lie in a sample later than ``after``, and the first such sample."""
+        """How many of ``points`` (M, 3) lie in a sample later than ``after``, and the first such sample.
+
+        Every point within a sphere's radius plus the margin at such a sample is counted; a point up to
+        twice the sampling tolerance (5 mm) farther may be too."""
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         if len(pts) == 0 or after >= self.samples - 1:
             return 0, None
@@ -75,7 +85,8 @@ class SweptPath:
         if len(pairs) == 0:
             return 0, None
         j = pairs["j"]
-        inside = (self.sample[j] > after) & (pairs["v"] <= self.radius[self.sphere[j]])
+        inside = (self.until[j] > after) & (pairs["v"] <= self.radius[self.sphere[j]])
         if not inside.any():
             return 0, None
-        return int(np.unique(pairs["i"][inside]).size), int(self.sample[j[inside]].min())
+        first = int(np.maximum(self.sample[j[inside]], after + 1).min())
+        return int(np.unique(pairs["i"][inside]).size), first
