@@ -223,7 +223,7 @@ def test_the_person_stepping_into_the_path_stops_the_robot(session):
         s.send_goal(GOALS[0])
         s.goal_command(GOALS[0], before)
         wait_until(lambda: not cell.moving(), timeout_s=30, what="the robot to be still")
-    before = len(cell.commands)
+    before, stopped_before = len(cell.commands), len(s.plans_where(target="external", outcome="stopped"))
     s.send_goal(goal)
     k, t_cmd, msg = s.goal_command(goal, before)
     q = np.array([p.positions for p in msg.points])
@@ -257,7 +257,9 @@ def test_the_person_stepping_into_the_path_stops_the_robot(session):
         assert max(off_path) < 0.03, max(off_path)  # it stays on the goal's path
         assert np.allclose([p.velocities for p in stop[1].points][-1], 0.0, atol=1e-6)  # ends at rest
         assert np.linalg.norm(cell.tcp(stop_q[-1]) - np.asarray(goal)) > 0.02  # short of the goal
-        rec = wait_until(lambda: s.plans_where(target="external", outcome="stopped"), timeout_s=10, what="record")
+        rec = wait_until(
+            lambda: s.plans_where(target="external", outcome="stopped")[stopped_before:], timeout_s=10, what="record"
+        )
         assert rec[-1]["stops"] == 1 and rec[-1]["executed_s"] < rec[-1]["trajectory_s"]
         assert any(e["kind"] == "person_stop" for e in s.safety)
     finally:

@@ -17,9 +17,14 @@ TOWARDS_PERSON = np.array([0.30, 0.15, 0.30])
 """A goal whose move ends within the E1 person's reach."""
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def setup():
-    return planning_setup()
+    """The run's robot, checker and context (cached per process): the perceived obstacles of other tests are
+    removed before, and this test's after."""
+    s = planning_setup()
+    s[2].set_dynamic_field(None)
+    yield s
+    s[2].set_dynamic_field(None)
 
 
 @pytest.fixture(scope="module")
