@@ -2,17 +2,21 @@
 
 The cell of the tests (``tests/_ros_cell.py``: a 125 Hz driver node following JointTrajectory, the synthetic
 Azure Kinect at ``--fps`` / ``--mode``, body-tracking markers) and ``hrieval ros`` as its own process, on a
-private roscore.
+private roscore. The moves go back and forth between two goals (:data:`GOALS`).
 
 1. frame → trajectory: a goal on ``huro_move_robot_metric`` is sent right after frame k is published; the
-   node updates its scene with the newest frame and plans. Measured: frame k published → the goal's
-   JointTrajectory received by the driver node (includes perception, planning, metrics, time
-   parameterisation, validation and two ROS hops; if the node used frame k+1 the figure is an overestimate).
-2. intrusion → stop: while a goal's move executes, the person's hand appears (from one frame to the next) on
-   the rest of its path. Measured: the first frame showing it published → the stop command received.
+   node updates its scene with the newest frame and plans. Measured: frame k published → the goal's own
+   JointTrajectory (ending at the goal) received by the driver node (includes perception, planning, metrics,
+   time parameterisation, validation and two ROS hops; if the node used frame k+1 the figure is an
+   overestimate). A trial without that command within 10 s counts as missing (``n`` says how many made it).
+2. intrusion → stop: while a move towards the person executes, the person's hand appears (from one frame to
+   the next) on the rest of its path, at a point of it the hand reaches (``Cell.reachable_point``). Measured:
+   the first frame showing it published → the stop along the path received.
 
-Beside it, the in-process figure of ``hrieval live`` (``LiveSummary.frame_to_plan_ms_p50``: frame taken →
-evaluated, validated plan, no ROS). Run: python benchmarks/bench_ros.py [--trials 12] [--fps 30]
+Beside them: the node's own account of each goal (``node_latency_ms`` of its plan metrics: queued, the
+newest frame perceived, planned, published, and the worker thread's CPU time; printed when the node
+publishes it), and the in-process figure of ``hrieval live`` (``LiveSummary.frame_to_plan_ms_p50``: frame
+taken → evaluated, validated plan, no ROS). Run: python benchmarks/bench_ros.py [--trials 12] [--fps 30] [-v]
 """
 
 from __future__ import annotations

@@ -12,11 +12,13 @@ stop rules every control period and publishes.
 
 **Latency.** Before the first frame the worker warms up (:meth:`CellWorker.warm_up`: numba kernels loaded
 or compiled, one plan and one time parameterisation made, so their imports and first-call costs are paid;
-then ``gc.freeze``, so the collector does not walk the long-lived objects during a move). Every frame is
-taken into the map when it arrives, once, the newest only (:class:`~hrieval.ros.sources.FrameScene`): a
-goal is planned against a map that is already current, and during a move the rest of the trajectory is
-re-validated against every new frame right away (:meth:`LiveLoop.revalidate`), so a stop does not wait for
-the loop's own frame timer.
+then ``gc.freeze``, so the collector does not walk the long-lived objects during a move). A frame is taken
+into the map once at most, the newest only (:class:`~hrieval.ros.sources.FrameScene`; the robot filtered
+out where the joint states had it at the frame's stamp): during a move at once, so the rest of the move is
+re-validated against every new frame when it arrives (:meth:`LiveLoop.revalidate`), not on the loop's own
+frame timer; when a goal arrives, before it is planned; otherwise at the loop's idle rate. The frame's hit
+cells also stop a move on their own when they lie on the rest of it (:mod:`hrieval.ros.intrusion`): the
+occupancy map needs up to three frames to mark a cell it has seen free.
 """
 
 from __future__ import annotations
