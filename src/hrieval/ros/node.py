@@ -149,7 +149,8 @@ def _packed_class():
     class PackedTrajectory(JointTrajectory):
         """A JointTrajectory whose points are already in wire format (:func:`points_bytes`)."""
 
-        __slots__ = ("packed_points",)
+        # No __slots__ of its own: genpy checks constructor keywords against ``__slots__``, which stays the base's
+        # (the fields of JointTrajectory), and ``packed_points`` lives in the instance's __dict__.
 
         def __init__(self, header, joint_names, packed_points: bytes) -> None:
             super().__init__(header=header, joint_names=joint_names, points=[])
