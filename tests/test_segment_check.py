@@ -20,7 +20,9 @@ def test_segment_valid_matches_the_interpolated_states(setups):
     rng = np.random.default_rng(7)
     inv_resolution = 1.0 / 0.05
     outcomes = set()
-    for step in (0.01, 0.3, 1.0, 25.0):  # 25 rad: more states than the 256-row buffer, which grows
+    # Steps off the resolution's multiples: at |b - a| = 0.3 exactly, ceil(0.3 * 20) is 6 or 7 by the last bit of
+    # the dot product, which NumPy's BLAS and the kernel may round differently on another CPU.
+    for step in (0.01, 0.313, 1.017, 25.0):  # 25 rad: more states than the 256-row buffer, which grows
         for _ in range(60):
             a = rng.uniform(m.lower, m.upper)
             d = rng.normal(size=m.dof)
