@@ -13,6 +13,11 @@ from hypothesis import strategies as st
 
 from hrieval.server import protocol
 
+# Hypothesis warns "do not use the random module inside strategies" when the global random state moves while it
+# draws; a thread left running by an earlier test of the suite (a server's, Dask's) can move it. The warning is
+# about that other thread, not about these strategies (they use none), and the pytest settings make it an error.
+pytestmark = pytest.mark.filterwarnings("ignore:Do not use the `random` module inside strategies")
+
 _numbers = st.one_of(
     st.integers(),
     st.sampled_from([2**63 - 1, 2**63, 2**64 - 1, 2**64, -(2**63), -(2**63) - 1, 10**30, -(10**30)]),
