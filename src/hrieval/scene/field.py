@@ -11,7 +11,7 @@ and :meth:`DistanceGrid.minimum` merges them with the static scene's grid.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -104,3 +104,50 @@ def grid_from_sdf(spec: GridSpec, sdf: Callable[[np.ndarray], np.ndarray], *, ch
         pts[:, 1:] = np.tile(yz, (len(xs), 1))
         out[i0 * per_slab : (i0 + len(xs)) * per_slab] = sdf(pts)
     return DistanceGrid(spec, out.reshape(spec.shape))
+
+
+#: Cells per edge of the blocks :func:`grid_from_sdfs` decides per shape whether to sample.
+BLOCK_CELLS = 4
+
+
+def grid_from_sdfs(
+    spec: GridSpec,
+    sdfs: Sequence[Callable[[np.ndarray], np.ndarray]],
+    *,
+    lipschitz: Sequence[bool],
+    block: int = BLOCK_CELLS,
+) -> DistanceGrid:
+    """The grid of a union of shapes, ``grid_from_sdf(spec, min of sdfs)``, sampling each shape only where it
+    can be the nearest: the same values in a fraction of the time.
+
+    The cells are taken in blocks of ``block``³. An exact signed distance (1-Lipschitz: ``lipschitz[s]``) is
+    within r of its value at a block's centre on every cell of the block (r: the half diagonal of the block's
+    cell centres), so the block's minimum is at most ``U = min_s (d_s + r)`` and a shape with ``d_s - r > U``
+    is never the nearest there: it is not sampled in that block. The other shapes are sampled at the same
+    points as :func:`grid_from_sdf` and the minimum is taken in float64, then stored as float32.
+    """
+    if not sdfs:
+        return DistanceGrid(spec, np.full(spec.shape, np.inf, dtype=np.float32))
+    counts = tuple(-(-n // block) for n in spec.shape)
+    padded = [c * block for c in counts]
+    # cell centres as grid_from_sdf computes them (the axes run on past the grid to fill the last blocks)
+    axes = [spec.origin[a] + np.arange(padded[a]) * spec.resolution for a in range(3)]
+    first = np.stack(np.unravel_index(np.arange(int(np.prod(counts))), counts), axis=1) * block  # (nb, 3)
+    half = (block - 1) * spec.resolution / 2.0
+    centres = np.stack([axes[a][first[:, a]] for a in range(3)], axis=1) + half
+    radius = half * np.sqrt(3.0) + 1e-9  # + the rounding of the centres
+    at_centre = [np.asarray(f(centres), dtype=np.float64) for f in sdfs]
+    bound = [d + radius if ok else np.full(len(d), np.inf) for d, ok in zip(at_centre, lipschitz, strict=True)]
+    upper = np.minimum.reduce(bound)
+    offsets = np.stack(np.unravel_index(np.arange(block**3), (block,) * 3), axis=1)  # (b³, 3), C order
+    out = np.full((len(first), block**3), np.inf)  # per block, its cells in C order
+    for f, d, ok in zip(sdfs, at_centre, lipschitz, strict=True):
+        blocks = np.flatnonzero(d - radius <= upper) if ok else np.arange(len(first))
+        if len(blocks) == 0:
+            continue
+        idx = first[blocks][:, None, :] + offsets[None, :, :]  # (k, b³, 3) cell indices
+        pts = np.stack([axes[a][idx[..., a]] for a in range(3)], axis=-1).reshape(-1, 3)
+        out[blocks] = np.minimum(out[blocks], np.asarray(f(pts), dtype=np.float64).reshape(len(blocks), -1))
+    nx, ny, nz = spec.shape
+    cells = out.reshape(*counts, block, block, block).transpose(0, 3, 1, 4, 2, 5).reshape(padded)
+    return DistanceGrid(spec, np.ascontiguousarray(cells[:nx, :ny, :nz], dtype=np.float32))

@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from hrieval.scene.field import DistanceGrid, GridSpec, grid_from_sdf
+from hrieval.scene.field import DistanceGrid, GridSpec, grid_from_sdfs
 from hrieval.scene.person import Placement, person_shapes
-from hrieval.scene.shapes import Box, Shape, signed_distance
+from hrieval.scene.shapes import Box, Capsule, Cylinder, Shape, Sphere, signed_distance
 
 
 @dataclass(frozen=True)
@@ -69,7 +69,8 @@ GRID_VERSION = 1
 
 
 def _grid_cache(world: World, spec: GridSpec) -> DistanceGrid:
-    """The world's grid for ``spec``: from memory, from the disk cache, or sampled (seconds for ~2M cells)."""
+    """The world's grid for ``spec``: from memory, from the disk cache, or sampled (:func:`grid_from_sdfs`: about
+    a second for ~2M cells)."""
     key = (world.fingerprint(), spec)
     if key in _GRIDS:
         return _GRIDS[key]
@@ -83,7 +84,9 @@ def _grid_cache(world: World, spec: GridSpec) -> DistanceGrid:
         if values.shape == spec.shape:
             grid = DistanceGrid(spec, values)
     if grid is None:
-        grid = grid_from_sdf(spec, world.signed_distance)
+        exact = (Box, Capsule, Cylinder, Sphere)  # exact signed distances: 1-Lipschitz
+        sdfs = [s.signed_distance for s in world.shapes]
+        grid = grid_from_sdfs(spec, sdfs, lipschitz=[isinstance(s, exact) for s in world.shapes])
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npy")
         np.save(tmp, grid.values)
