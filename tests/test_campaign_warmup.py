@@ -17,8 +17,8 @@ from test_campaign_runner import TINY
 
 def test_warm_up_tasks_are_shared_out_longest_first():
     assert [sorted(ts) for ts in share(1)] == [sorted(TASKS)]
-    assert share(2) == [["check_states"], ["spheres", "check_motion"]]
-    assert share(4)[3] == [] and sorted(t for ts in share(4) for t in ts) == sorted(TASKS)
+    assert share(2) == [["check_motion", "clearance"], ["check_states", "spheres"]]
+    assert share(5)[4] == [] and sorted(t for ts in share(5) for t in ts) == sorted(TASKS)
 
 
 def test_a_campaign_on_empty_caches_times_no_compilation(tmp_path, monkeypatch):
@@ -80,11 +80,44 @@ def test_kernels_cached_reads_numba_s_cache_index(tmp_path):
 
 def test_warm_up_signatures_match_the_kernels_parameters():
     """The warm-up compiles the kernels for explicit signatures: one per parameter of each kernel."""
+    import importlib
     import inspect
 
     from hrieval.campaign import warmup
-    from hrieval.collision import kernel
 
-    for name, signature in warmup.kernel_signatures().items():
-        params = inspect.signature(getattr(kernel, name).py_func).parameters
-        assert len(signature) == len(params), name
+    signatures = warmup.kernel_signatures()
+    for task, kernels in warmup.KERNELS.items():
+        assert task in TASKS
+        for module, name in kernels:
+            params = inspect.signature(getattr(importlib.import_module(module), name).py_func).parameters
+            assert len(signatures[name]) == len(params), name
+
+
+@pytest.mark.slow  # ~10-60 s: loads (or, on an empty cache, compiles) the kernels in a new process
+def test_a_warmed_worker_compiles_nothing_in_its_runs():
+    """After the warm-up, building a scene, planning and measuring the exact clearance of the path use the
+    specialisations the warm-up compiled: no kernel gets a second one (that would be compiled inside a run)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import importlib\n"
+        "from hrieval.campaign import warmup\n"
+        "from hrieval.campaign.scenario import load_scenario\n"
+        "from hrieval.campaign.worker import scene\n"
+        "sc = load_scenario('paper_static', check_reach=False)\n"
+        "warmup.warm(sc)\n"
+        "kernels = [getattr(importlib.import_module(m), n) for ks in warmup.KERNELS.values() for m, n in ks]\n"
+        "warmed = {k.py_func.__name__: list(k.signatures) for k in kernels}\n"
+        "s = scene(sc, 'E3')\n"
+        "context = s.setup.context\n"
+        "for p, q in zip(sc.planners, list(s.queries.values()) * 5):  # every planner of the quick campaign\n"
+        "    r = context.plan(q, p.config, time_limit=5.0, seed=1)\n"
+        "    if len(r.path):\n"
+        "        s.clearance(r.path)\n"
+        "after = {k.py_func.__name__: list(k.signatures) for k in kernels}\n"
+        "print(all(len(v) == 1 for v in warmed.values()), after == warmed)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=900)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split() == ["True", "True"]

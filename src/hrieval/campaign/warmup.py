@@ -1,17 +1,19 @@
 """Work a campaign worker does once, before its first timed run: compile the kernels, fit the spheres.
 
-The collision kernels (:mod:`hrieval.collision.kernel`) are numba functions compiled on their first call and
-cached on disk (``NUMBA_CACHE_DIR``, default next to the source); the robot's sphere model is fitted once and
-cached under ``HRIEVAL_CACHE``. On a fresh install both happened inside the first runs: compiling
-``check_motion`` in the middle of a planner's ``solve()`` took 4–10 s, which OMPL's wall-clock termination
-counted as planning (APPROXIMATE runs, T = 9.7 s against a 5 s limit) and the watchdog took for a hang.
+The collision kernels (:mod:`hrieval.collision.kernel`) and the exact clearance's bounds
+(:mod:`hrieval.collision.clearance_bounds`) are numba functions compiled on their first call and cached on
+disk (``NUMBA_CACHE_DIR``, default next to the source); the robot's sphere model is fitted once and cached
+under ``HRIEVAL_CACHE``. On a fresh install both happened inside the first runs: compiling ``check_motion``
+in the middle of a planner's ``solve()`` took 4–10 s, which OMPL's wall-clock termination counted as
+planning (APPROXIMATE runs, T = 9.7 s against a 5 s limit) and the watchdog took for a hang; compiling the
+clearance bounds after the first plan still took a loaded machine past the watchdog (TIMEOUT).
 
 :func:`warm` does the named :data:`TASKS` in this process: the kernels are compiled for the exact argument
-types :class:`hrieval.collision.checker.CollisionChecker` passes them (``Dispatcher.compile(signature)``:
+types the library passes them (:func:`kernel_signatures`, one specialisation each; ``Dispatcher.compile``:
 nothing is run), or loaded from the cache when a process compiled them already. The executors do it in every
 worker before any run and outside the run watchdog; with several workers the first pass shares the tasks
-out (one compiles ``check_states`` while another compiles ``check_motion`` and fits the spheres), then every
-worker loads all of them from the caches.
+out (:func:`share`: on two workers one compiles ``check_motion`` and the clearance bounds while the other
+compiles ``check_states`` and fits the spheres), then every worker loads all of them from the caches.
 """
 
 from __future__ import annotations
@@ -25,18 +27,31 @@ from typing import Any
 
 from hrieval.errors import CampaignError
 
-#: What :func:`warm` can do, most expensive first (seconds on a fresh install, 2-core Xeon, idle machine).
-TASKS: tuple[str, ...] = ("check_states", "check_motion", "spheres")
-#: Rough cost of each task when nothing is cached, seconds: how :func:`share` balances the workers.
-COST_S: dict[str, float] = {"check_states": 10.0, "check_motion": 4.0, "spheres": 4.5}
+#: What :func:`warm` can do, most expensive first: compile (or load) the kernels of the collision checker
+#: (:mod:`hrieval.collision.kernel`) and of the exact clearance (:mod:`hrieval.collision.clearance_bounds`), fit
+#: (or load) the sphere model.
+TASKS: tuple[str, ...] = ("check_motion", "check_states", "spheres", "clearance")
+#: Rough CPU seconds of each task when nothing is cached (2-core Xeon): how :func:`share` balances the workers.
+COST_S: dict[str, float] = {"check_motion": 9.0, "check_states": 6.5, "spheres": 4.0, "clearance": 1.5}
+#: The kernels each compiling task compiles: (module, function) of a numba dispatcher.
+KERNELS: dict[str, tuple[tuple[str, str], ...]] = {
+    "check_states": (("hrieval.collision.kernel", "check_states"),),
+    "check_motion": (("hrieval.collision.kernel", "check_motion"),),
+    "clearance": (("hrieval.collision.clearance_bounds", "bounds"), ("hrieval.collision.clearance_bounds", "on_mesh")),
+}
 
 
 def kernel_signatures() -> dict[str, tuple]:
-    """The numba signatures of the kernels as :class:`~hrieval.collision.checker.CollisionChecker` calls them."""
+    """The numba signatures of the kernels (by function name) as the library calls them: one specialisation each.
+
+    ``check_states`` / ``check_motion`` as :class:`~hrieval.collision.checker.CollisionChecker` passes them,
+    ``bounds`` / ``on_mesh`` as :class:`~hrieval.collision.clearance.ExactClearance` does (every array
+    C-contiguous float64 / int64)."""
     from numba import types
 
     f64_1d = types.Array(types.float64, 1, "C")
     f64_2d = types.Array(types.float64, 2, "C")
+    f64_3d = types.Array(types.float64, 3, "C")
     i64_1d = types.Array(types.int64, 1, "C")
     grid = types.Array(types.float32, 1, "C")  # DistanceGrid.values (float32), raveled
     model = (f64_1d, i64_1d, i64_1d)  # kernel.pack: f64, i64, meta
@@ -45,17 +60,29 @@ def kernel_signatures() -> dict[str, tuple]:
         "check_states": (f64_2d, *model, grid, types.Array(types.boolean, 1, "C"), f64_1d),
         # check_motion(qa, qb, min_margin, max_step, jump, f64, i64, meta, grid)
         "check_motion": (f64_1d, f64_1d, types.float64, types.float64, types.float64, *model, grid),
+        # bounds(centres (N, S, 3), radius (S,), starts (B,), pieces (N, B, 3), piece_radius (B,), kind (W,), par)
+        "bounds": (f64_3d, f64_1d, i64_1d, f64_3d, f64_1d, i64_1d, f64_2d),
+        # on_mesh(points, normal, offset, a, e1, e2, gram, slack, x (3,), tol, start_vertex, start_facet)
+        "on_mesh": (f64_2d, f64_2d, f64_1d, f64_2d, f64_2d, f64_2d, f64_2d, f64_1d, f64_1d)
+        + (types.float64, types.int64, types.int64),
     }
 
 
-def _compile(name: str) -> bool:
-    """Compile (or load from numba's cache) kernel ``name``; True if it was compiled here."""
-    from hrieval.collision import kernel
+def _dispatchers(task: str) -> list[Any]:
+    import importlib
 
-    dispatcher = getattr(kernel, name)
-    misses = sum(dispatcher.stats.cache_misses.values())
-    dispatcher.compile(kernel_signatures()[name])
-    return sum(dispatcher.stats.cache_misses.values()) > misses
+    return [getattr(importlib.import_module(module), name) for module, name in KERNELS.get(task, ())]
+
+
+def _compile(task: str) -> bool:
+    """Compile (or load from numba's cache) the kernels of ``task``; True if one was compiled here."""
+    signatures = kernel_signatures()
+    built = False
+    for dispatcher in _dispatchers(task):
+        misses = sum(dispatcher.stats.cache_misses.values())
+        dispatcher.compile(signatures[dispatcher.py_func.__name__])
+        built |= sum(dispatcher.stats.cache_misses.values()) > misses
+    return built
 
 
 def _spheres(scenario: Any) -> bool:
@@ -81,19 +108,15 @@ def _cache_folder(dispatcher: Any) -> Path:
 
 
 def kernels_cached() -> bool:
-    """True when numba's cache holds an index of every kernel of :data:`TASKS`, newer than the kernels' source:
-    a warm-up then loads them (about a second) instead of compiling them (tens of seconds)."""
-    from hrieval.collision import kernel
-
-    source_mtime = Path(kernel.__file__).stat().st_mtime
-    for name in TASKS:
-        dispatcher = getattr(kernel, name, None)
-        if dispatcher is None or not hasattr(dispatcher, "stats"):
-            continue  # not a kernel (the spheres)
-        line = dispatcher.py_func.__code__.co_firstlineno
-        index = list(_cache_folder(dispatcher).glob(f"*.{name}-{line}.py*.nbi"))
-        if not any(f.stat().st_mtime >= source_mtime for f in index):
-            return False
+    """True when numba's cache holds an index of every kernel of :data:`KERNELS`, newer than its source: a
+    warm-up then loads them (about a second) instead of compiling them (tens of seconds)."""
+    for task in TASKS:
+        for dispatcher in _dispatchers(task):
+            source_mtime = Path(dispatcher.py_func.__code__.co_filename).stat().st_mtime
+            name, line = dispatcher.py_func.__name__, dispatcher.py_func.__code__.co_firstlineno
+            index = list(_cache_folder(dispatcher).glob(f"*.{name}-{line}.py*.nbi"))
+            if not any(f.stat().st_mtime >= source_mtime for f in index):
+                return False
     return True
 
 

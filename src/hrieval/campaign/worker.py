@@ -52,23 +52,30 @@ class Scene:
     resolved: list[dict[str, Any]]
     """JSON-able description of each query with its start as a joint state (what the store keeps)."""
     exact: Any = None
-    """:class:`hrieval.collision.clearance.ExactClearance` of the scene (coal), built on the first plan."""
+    """:class:`hrieval.collision.clearance.ExactClearance` of the scene (coal), built with the scene (outside the
+    run watchdog; its kernels are compiled by the warm-up, :mod:`hrieval.campaign.warmup`)."""
 
     def clearance(self, path: np.ndarray) -> tuple[Any, float]:
         """The labelled clearances (:class:`hrieval.metrics.ClearanceMetrics`) of a final path, and the
         seconds they took (the exact distances on the meshes, the bound from the planner's checker)."""
-        from hrieval.collision.clearance import ExactClearance
-
         setup = self.setup
-        if self.exact is None:
-            self.exact = ExactClearance(
-                setup.model, setup.spheres, setup.world, clearance_ignore=setup.checker.clearance_ignore
-            )
+        exact = self.exact_clearance()
         t0 = time.perf_counter()
         context = setup.context
         resolution = context.pipeline.longest_valid_segment_fraction * context.extent
-        metrics = self.exact.metrics(path, bound=setup.checker.check(path).clearance, resolution_rad=resolution)
+        metrics = exact.metrics(path, bound=setup.checker.check(path).clearance, resolution_rad=resolution)
         return metrics, time.perf_counter() - t0
+
+    def exact_clearance(self) -> Any:
+        """The scene's :class:`~hrieval.collision.clearance.ExactClearance` (its coal objects), built once."""
+        from hrieval.collision.clearance import ExactClearance
+
+        if self.exact is None:
+            setup = self.setup
+            self.exact = ExactClearance(
+                setup.model, setup.spheres, setup.world, clearance_ignore=setup.checker.clearance_ignore
+            )
+        return self.exact
 
 
 _SCENES: OrderedDict[str, Scene] = OrderedDict()
@@ -149,7 +156,9 @@ def build_scene(scenario: Scenario, spec: ExperimentSpec) -> Scene:
                 "goal": _spec_dict(q.goal),
             }
         )
-    return Scene(setup=setup, queries=queries, resolved=resolved)
+    built = Scene(setup=setup, queries=queries, resolved=resolved)
+    built.exact_clearance()
+    return built
 
 
 def _spec_dict(s: JointState | PoseSpec) -> dict[str, Any]:
