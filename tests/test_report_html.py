@@ -31,6 +31,24 @@ def test_write_report_makes_a_self_contained_page_and_figures(tmp_path):
     assert "Time(rel.)" in paths.table1.read_text()
 
 
+def test_write_report_uses_the_analysis_it_is_given(tmp_path, monkeypatch):
+    """``hrieval bench`` prints Table 1 and writes the report from one analysis: the report does not analyse
+    the campaign again, and its page is the one it writes when it analyses the campaign itself."""
+    import hrieval.report
+    from hrieval.report.analysis import analyse
+
+    db = make_db(tmp_path / "r.db", runs=3)
+    analysed = analyse(db)
+    own = write_report(db, tmp_path / "own").html.read_text()
+
+    def again(*args, **kwargs):
+        raise AssertionError("analysed twice")
+
+    monkeypatch.setattr(hrieval.report, "analyse", again)
+    given = write_report(db, tmp_path / "given", analysed=analysed).html.read_text()
+    assert given == own
+
+
 def test_report_of_an_empty_database_says_what_to_do(tmp_path):
     db = tmp_path / "empty.db"
     open_store(db).close()

@@ -274,9 +274,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         f"{summary.runs_skipped} already stored, {summary.failures} without an exact solution, "
         f"{summary.wall_time_s:.1f} s on {summary.workers} {summary.executor} worker(s) -> {summary.db_path}"
     )
-    print(format_table1(analyse(args.db, campaign=summary.campaign_id)))
+    analysed = analyse(args.db, campaign=summary.campaign_id)
+    print(format_table1(analysed))
     if not args.no_report:
-        paths = write_report(args.db, args.report_dir, campaign=summary.campaign_id)
+        paths = write_report(args.db, args.report_dir, campaign=summary.campaign_id, analysed=analysed)
         print(f"report: {getattr(paths, 'html', args.report_dir)}")
     return 0
 
@@ -285,8 +286,9 @@ def _cmd_report(args: argparse.Namespace) -> int:
     from hrieval.report import format_table1, write_report
     from hrieval.report.analysis import analyse
 
-    print(format_table1(analyse(args.db, campaign=args.campaign)))
-    paths = write_report(args.db, args.out, campaign=args.campaign)
+    analysed = analyse(args.db, campaign=args.campaign)
+    print(format_table1(analysed))
+    paths = write_report(args.db, args.out, campaign=args.campaign, analysed=analysed)
     print(f"report: {getattr(paths, 'html', args.out)}")
     for f in getattr(paths, "dynamic", ()):
         print(f"dynamic report: {f}")

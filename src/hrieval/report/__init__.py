@@ -30,17 +30,22 @@ class ReportPaths:
 
 
 def write_report(
-    db_path: str | Path, out_dir: str | Path = "report", *, campaign: int | str | None = None
+    db_path: str | Path,
+    out_dir: str | Path = "report",
+    *,
+    campaign: int | str | None = None,
+    analysed: CampaignReport | None = None,
 ) -> ReportPaths:
     """Write the report of a campaign of ``db_path`` (default: the one updated last) into ``out_dir``.
 
     Every campaign gets Table 1, the statistics, the figures and the HTML page over its stored runs; a
     dynamic or live campaign (the live loop's plans) also gets the dynamic report, read back from the store.
+    ``analysed``: the campaign's :func:`analyse` result when the caller has it already (it is not analysed again).
     """
     from hrieval.report.figures import save_figures
     from hrieval.report.html import render_html
 
-    report = analyse(db_path, campaign=campaign)
+    report = analyse(db_path, campaign=campaign) if analysed is None else analysed
     out = Path(out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)

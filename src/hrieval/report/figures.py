@@ -341,6 +341,7 @@ def save_figures(report: CampaignReport, out_dir: Path) -> dict[str, tuple[Path,
             continue
         png, svg = out_dir / f"{name}.png", out_dir / f"{name}.svg"
         fig.savefig(png, dpi=130, metadata={"Software": None})
+        fig.set_layout_engine("none")  # the SVG keeps the layout the PNG's draw computed (a layout costs a draw)
         fig.savefig(svg, metadata={"Date": None})
         paths[name] = (png, svg)
     return paths
