@@ -276,6 +276,8 @@ class LocalExecutor:
             raise
 
     def close(self) -> None:
+        for sandbox in self._pool:  # all asked first: they exit in parallel
+            sandbox.request_exit()
         for sandbox in self._pool:
             sandbox.close()
         self._pool = []

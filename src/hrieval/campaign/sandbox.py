@@ -74,11 +74,16 @@ class Sandbox:
         self.pid: int | None = None
         self.warmed = False
         """The worker compiled / loaded every kernel (:meth:`warm`)."""
+        self._exit_sent = False
 
     def start(self) -> None:
         self._stderr = tempfile.TemporaryFile()  # noqa: SIM115 (lives as long as the worker)
         env = dict(os.environ if self._env is None else self._env)
         env.setdefault("NB_LEAK_CHECK", "0")
+        # One BLAS thread per worker: the pool has a worker per core already (a second thread per worker only
+        # spins against the other workers; the values are the same).
+        env.setdefault("OPENBLAS_NUM_THREADS", "1")
+        env.setdefault("OMP_NUM_THREADS", "1")
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "hrieval.campaign.worker"],
             stdin=subprocess.PIPE,
@@ -91,6 +96,7 @@ class Sandbox:
         self.pid = self.proc.pid
         self.scenes = set()
         self.warmed = False
+        self._exit_sent = False
 
     def wait_hello(self, timeout: float = START_TIMEOUT_S) -> None:
         msg = self.recv(timeout)
@@ -169,12 +175,17 @@ class Sandbox:
             self.proc.wait(timeout=10)
         self._close_pipes()
 
+    def request_exit(self) -> None:
+        """Ask the worker to exit, without waiting (:meth:`close` waits): several workers exit at once."""
+        if self.proc is not None and self.proc.poll() is None and not self._exit_sent:
+            self._exit_sent = self.send(("exit",))
+
     def close(self) -> None:
         """Ask the worker to exit; kill it if it does not within a few seconds."""
         if self.proc is None:
             return
         if self.proc.poll() is None:
-            self.send(("exit",))
+            self.request_exit()
             try:
                 self.proc.wait(timeout=5)
             except subprocess.TimeoutExpired:

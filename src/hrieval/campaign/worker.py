@@ -413,7 +413,11 @@ def main() -> None:
             return  # the parent went away
         kind = msg[0]
         if kind == "exit":
-            return
+            # Without the interpreter's teardown (OMPL, numba and coal objects: a second or more on a loaded
+            # machine, which the campaign waited for): everything this worker owes is written already.
+            out.flush()
+            sys.stderr.flush()
+            os._exit(0)
         if kind == "warm":  # compile the kernels / fit the spheres before any timed run (campaign.warmup)
             _, scenario, tasks = msg
             try:
