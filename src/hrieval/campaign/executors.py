@@ -49,6 +49,10 @@ class Executor(Protocol):
     name: str
     workers: int
 
+    def start(self) -> None:
+        """Start the workers without waiting for them (they import meanwhile); the other calls wait as needed."""
+        ...
+
     def warm(self, scenario: Scenario, *, on_slow: Callable[[], None] | None = None) -> None:
         """Compile the kernels and fit the spheres in every worker before any run (:mod:`~hrieval.campaign.warmup`);
         ``on_slow()`` once if it compiles (see :data:`WARM_NOTICE_S`)."""
@@ -84,18 +88,27 @@ class LocalExecutor:
         self.workers = workers
         self._env = env
         self._pool: list[Sandbox] = []
+        self._starting: list[Sandbox] = []
+        """Started by :meth:`start`, not yet answered."""
         self._warm_for: Scenario | None = None
 
     def _make(self) -> Sandbox:
         """A replacement worker (after a kill), warmed like the pool was (the caches make that quick)."""
         return new_sandbox(self._env, warm=self._warm_for)
 
-    def _ensure_pool(self) -> None:
-        if self._pool:
+    def start(self) -> None:
+        if self._pool or self._starting:
             return
         pool = [Sandbox(env=self._env) for _ in range(self.workers)]
         for s in pool:  # start them all, then wait: imports overlap
             s.start()
+        self._starting = pool
+
+    def _ensure_pool(self) -> None:
+        if self._pool:
+            return
+        self.start()
+        pool, self._starting = self._starting, []
         try:
             for s in pool:
                 s.wait_hello()
@@ -276,6 +289,9 @@ class LocalExecutor:
             raise
 
     def close(self) -> None:
+        for sandbox in self._starting:  # still importing: nothing of theirs to wait for
+            sandbox.kill()
+        self._starting = []
         for sandbox in self._pool:  # all asked first: they exit in parallel
             sandbox.request_exit()
         for sandbox in self._pool:
@@ -387,6 +403,9 @@ class DaskExecutor:
         threads = self.client.nthreads()
         self.workers = max(1, sum(threads.values()))
         self._distributed = distributed
+
+    def start(self) -> None:
+        """The cluster's workers are running already."""
 
     def warm(self, scenario: Scenario, *, on_slow: Callable[[], None] | None = None) -> None:
         """One warm-up task per worker thread (a worker a task misses warms before its first scene or job)."""

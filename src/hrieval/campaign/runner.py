@@ -186,6 +186,58 @@ def run_campaign(
         raise CampaignError(f"unknown executor {executor!r}; valid executors: dask, local")
     if grace_s <= 0:
         raise CampaignError(f"grace_s must be > 0; got {grace_s}")
+    n_workers = usable_cpus() if workers is None else int(workers)
+    if n_workers < 1:
+        raise CampaignError(f"workers must be at least 1; got {n_workers}")
+    # A local pool's workers start now: they import while this process reads the scenario and the store.
+    early = make_executor(executor, workers=n_workers, scheduler=scheduler) if executor == "local" else None
+    try:
+        if early is not None:
+            early.start()
+        return _run_campaign(
+            scenario_or_path,
+            db_path=db_path,
+            runs=runs,
+            quick=quick,
+            n_workers=n_workers,
+            executor=executor,
+            scheduler=scheduler,
+            progress=progress,
+            reuse_roadmap=reuse_roadmap,
+            experiments=experiments,
+            planners=planners,
+            seed=seed,
+            time_limit=time_limit,
+            grace_s=grace_s,
+            budget_states=budget_states,
+            started=early,
+            t_start=t_start,
+        )
+    finally:
+        if early is not None:
+            early.close()
+
+
+def _run_campaign(
+    scenario_or_path: str | Path | Scenario,
+    *,
+    db_path: str | Path,
+    runs: int | None,
+    quick: bool,
+    n_workers: int,
+    executor: ExecutorKind,
+    scheduler: str | None,
+    progress: Callable[[Progress], None] | None,
+    reuse_roadmap: bool,
+    experiments: Sequence[str] | None,
+    planners: Sequence[str] | None,
+    seed: int | None,
+    time_limit: float | None,
+    grace_s: float,
+    budget_states: int | None,
+    started: Executor | None,
+    t_start: float,
+) -> CampaignSummary:
     full = _apply_overrides(
         load_scenario(scenario_or_path), seed=seed, time_limit=time_limit, budget_states=budget_states
     )
@@ -193,9 +245,6 @@ def run_campaign(
     n_runs = QUICK_RUNS if quick else (full.runs if runs is None else int(runs))
     if n_runs < 1:
         raise CampaignError(f"runs must be at least 1; got {n_runs}")
-    n_workers = usable_cpus() if workers is None else int(workers)
-    if n_workers < 1:
-        raise CampaignError(f"workers must be at least 1; got {n_workers}")
     digest = campaign_hash(full, reuse_roadmap=reuse_roadmap)
     runs_total = sum(len(e.queries) for e in selected.experiments) * len(selected.planners) * n_runs
 
@@ -228,6 +277,7 @@ def run_campaign(
                 reuse_roadmap=reuse_roadmap,
                 grace_s=grace_s,
                 t_start=t_start,
+                started=started,
             )
 
 
@@ -259,8 +309,10 @@ def _run_session(
     reuse_roadmap: bool,
     grace_s: float,
     t_start: float,
+    started: Executor | None = None,
 ) -> CampaignSummary:
-    """One session of a campaign whose lock the caller holds: the missing runs, generated lazily."""
+    """One session of a campaign whose lock the caller holds: the missing runs, generated lazily; on
+    ``started`` if given (an executor whose workers are starting), else on a new executor."""
     known_ids = {e.name: e.id for e in store.experiments(campaign_id)}
     stored_before = sum(
         store.count_stored(known_ids[e.name], q.name, p.label, n_runs)
@@ -305,7 +357,7 @@ def _run_session(
             None,
         )
 
-    ex: Executor = make_executor(executor, workers=n_workers, scheduler=scheduler)
+    ex: Executor = started if started is not None else make_executor(executor, workers=n_workers, scheduler=scheduler)
     session_id = None
     session_state = "failed"
     try:

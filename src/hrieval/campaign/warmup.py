@@ -132,6 +132,8 @@ def warm(scenario: Any, tasks: Sequence[str] = TASKS) -> dict[str, dict[str, flo
     for task in tasks:
         t0 = time.perf_counter()
         built = _spheres(scenario) if task == "spheres" else _compile(task)
+        if task == "clearance":
+            import trimesh  # noqa: F401 (what the exact clearance loads the robot's meshes with: ~1 s to import)
         out[task] = {"seconds": time.perf_counter() - t0, "built": built}
     return out
 

@@ -52,8 +52,8 @@ class Scene:
     resolved: list[dict[str, Any]]
     """JSON-able description of each query with its start as a joint state (what the store keeps)."""
     exact: Any = None
-    """:class:`hrieval.collision.clearance.ExactClearance` of the scene (coal), built before the first run of a job
-    (outside the runs' watchdog; its kernels are compiled by the warm-up, :mod:`hrieval.campaign.warmup`)."""
+    """:class:`hrieval.collision.clearance.ExactClearance` of the scene (coal), built with the scene (outside the
+    runs' watchdog and timing; its kernels are compiled by the warm-up, :mod:`hrieval.campaign.warmup`)."""
 
     def clearance(self, path: np.ndarray) -> tuple[Any, float]:
         """The labelled clearances (:class:`hrieval.metrics.ClearanceMetrics`) of a final path, and the
@@ -156,7 +156,9 @@ def build_scene(scenario: Scenario, spec: ExperimentSpec) -> Scene:
                 "goal": _spec_dict(q.goal),
             }
         )
-    return Scene(setup=setup, queries=queries, resolved=resolved)
+    built = Scene(setup=setup, queries=queries, resolved=resolved)
+    built.exact_clearance()  # with the scene: outside the runs' watchdog and timing
+    return built
 
 
 def _spec_dict(s: JointState | PoseSpec) -> dict[str, Any]:
@@ -293,7 +295,6 @@ def execute_job(job: Job, emit: Callable[[RunRecord], None], *, on_ready: Callab
     from hrieval.planning.result import PlanStatus
 
     sc = scene(job.scenario, job.experiment)
-    sc.exact_clearance()  # its coal objects: before "ready", outside the runs' watchdog and timing
     if on_ready is not None:
         on_ready()
     faults = _faults()
