@@ -21,6 +21,21 @@ def test_warm_up_tasks_are_shared_out_longest_first():
     assert share(5)[4] == [] and sorted(t for ts in share(5) for t in ts) == sorted(TASKS)
 
 
+def test_a_stored_sphere_model_is_cheap_to_warm_and_the_shares_follow(tmp_path, monkeypatch):
+    """The built-in scenarios' sphere model ships with hrieval: on an empty cache loading it costs next to nothing
+    and the clearance bounds go to the worker compiling check_states; a robot whose fit is not stored is fitted
+    (seconds) and the bounds go to the other worker."""
+    from hrieval.campaign.warmup import COST_S, costs
+
+    monkeypatch.setenv("HRIEVAL_CACHE", str(tmp_path / "cache"))
+    shipped = costs(loads_scenario(TINY, filename="tiny.yaml"))
+    assert shipped["spheres"] < 1.0
+    assert share(2, cost=shipped) == [["check_motion"], ["check_states", "clearance", "spheres"]]
+    unstored = costs(loads_scenario(TINY + "attached: []\n", filename="bare.yaml"))
+    assert unstored == COST_S
+    assert share(2, cost=unstored) == [["check_motion", "clearance"], ["check_states", "spheres"]]
+
+
 def test_a_campaign_on_empty_caches_times_no_compilation(tmp_path, monkeypatch):
     """Empty NUMBA_CACHE_DIR and HRIEVAL_CACHE (a fresh install): no run is TIMEOUT / APPROXIMATE / CRASH and the
     first run of every worker takes no longer than 3 x its planner's median (compiling check_motion inside the

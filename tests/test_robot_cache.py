@@ -85,3 +85,26 @@ def test_a_cache_hit_imports_neither_yourdfpy_nor_trimesh(tmp_path):
     warm = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
     assert cold.stdout.strip() == "['trimesh', 'yourdfpy']"  # the first run parses and fits
     assert warm.stdout.strip() == "[]"
+
+
+@pytest.mark.slow  # ~5-20 s: fits the sphere model once
+def test_a_fresh_install_reads_the_shipped_sphere_model_and_it_is_the_fit(cache):
+    """The built-in scenarios' robot + phone need no sphere fit on a fresh install (hrieval/data/spheres): an
+    empty cache reads the shipped model (nothing is fitted or written), and it is what the fit gives. If this
+    fails after a change of the fit or its inputs, refit: empty $HRIEVAL_CACHE, run robot_spheres for the
+    scenario, copy $HRIEVAL_CACHE/spheres/*.npz to src/hrieval/data/spheres/ (and delete the stale file)."""
+    from hrieval.campaign.scenario import load_scenario
+    from hrieval.robot.spheres import SHIPPED_DIR, robot_spheres
+
+    sc = load_scenario("paper_static", check_reach=False)
+    model = load_robot(sc.robot)
+    attached = tuple(a.box() for a in sc.attached)
+    shipped = robot_spheres(model, attached=attached)
+    assert not (cache / "spheres").exists(), "no shipped sphere model for paper_static: refit (see the docstring)"
+    fitted = robot_spheres(model, attached=attached, use_cache=False)
+    for f in ("link", "center", "radius"):
+        assert np.array_equal(getattr(shipped.fine, f), getattr(fitted.fine, f)), f
+    assert shipped.fine.body == fitted.fine.body
+    for f in ("capsule_body", "capsule_a", "capsule_b", "capsule_radius"):
+        assert np.array_equal(getattr(shipped, f), getattr(fitted, f)), f
+    assert len(list(SHIPPED_DIR.glob("*.npz"))) == 1  # no stale file left behind

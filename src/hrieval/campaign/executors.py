@@ -30,7 +30,7 @@ from typing import Any, Protocol
 from hrieval.campaign.jobs import Job
 from hrieval.campaign.sandbox import WARM_TIMEOUT_S, WATCH_INTERVAL_S, JobExecution, Sandbox, new_sandbox
 from hrieval.campaign.scenario import Scenario
-from hrieval.campaign.warmup import TASKS, kernels_cached, share
+from hrieval.campaign.warmup import TASKS, costs, kernels_cached, share
 from hrieval.campaign.worker import scene_key
 from hrieval.errors import CampaignError, MissingDependencyError
 from hrieval.store.records import RunRecord
@@ -127,7 +127,8 @@ class LocalExecutor:
         noticed = not kernels_cached()
         if noticed and on_slow is not None:
             on_slow()
-        passes = [share(len(self._pool))] + ([[list(TASKS)] * len(self._pool)] if len(self._pool) > 1 else [])
+        first = share(len(self._pool), cost=costs(scenario))
+        passes = [first] + ([[list(TASKS)] * len(self._pool)] if len(self._pool) > 1 else [])
         try:
             for tasks in passes:
                 waiting = {}

@@ -12,8 +12,9 @@ clearance bounds after the first plan still took a loaded machine past the watch
 types the library passes them (:func:`kernel_signatures`, one specialisation each; ``Dispatcher.compile``:
 nothing is run), or loaded from the cache when a process compiled them already. The executors do it in every
 worker before any run and outside the run watchdog; with several workers the first pass shares the tasks
-out (:func:`share`: on two workers one compiles ``check_motion`` and the clearance bounds while the other
-compiles ``check_states`` and fits the spheres), then every worker loads all of them from the caches.
+out (:func:`share`: on two workers one compiles ``check_motion`` while the other compiles ``check_states`` and the
+clearance bounds and loads the spheres; it fits them too where no fit is stored, and then the clearance bounds
+go to the first), then every worker loads all of them from the caches.
 """
 
 from __future__ import annotations
@@ -138,14 +139,26 @@ def warm(scenario: Any, tasks: Sequence[str] = TASKS) -> dict[str, dict[str, flo
     return out
 
 
-def share(workers: int, tasks: Sequence[str] = TASKS) -> list[list[str]]:
-    """``tasks`` shared out over ``workers`` (longest first to the least loaded): the first warm-up pass."""
+def costs(scenario: Any) -> dict[str, float]:
+    """:data:`COST_S` for ``scenario``: loading a stored sphere model (the cache, or the fits shipped for the
+    built-in scenarios) costs next to nothing."""
+    from hrieval.robot.model import load_robot
+    from hrieval.robot.spheres import sphere_model_stored
+
+    stored = sphere_model_stored(load_robot(scenario.robot), attached=tuple(a.box() for a in scenario.attached))
+    return {**COST_S, "spheres": 0.1} if stored else dict(COST_S)
+
+
+def share(workers: int, tasks: Sequence[str] = TASKS, cost: dict[str, float] | None = None) -> list[list[str]]:
+    """``tasks`` shared out over ``workers`` (longest first to the least loaded, by ``cost``, default
+    :data:`COST_S`): the first warm-up pass."""
     if workers < 1:
         raise CampaignError(f"workers must be at least 1; got {workers}")
+    cost = COST_S if cost is None else cost
     load = [0.0] * workers
     out: list[list[str]] = [[] for _ in range(workers)]
-    for task in sorted(tasks, key=lambda t: -COST_S.get(t, 1.0)):
+    for task in sorted(tasks, key=lambda t: -cost.get(t, 1.0)):
         i = min(range(workers), key=lambda k: load[k])
         out[i].append(task)
-        load[i] += COST_S.get(task, 1.0)
+        load[i] += cost.get(task, 1.0)
     return out

@@ -28,6 +28,7 @@ import hashlib
 import json
 import os
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
@@ -39,6 +40,10 @@ if TYPE_CHECKING:
     import trimesh
 
 SPHERES_VERSION = 4
+#: Sphere models fitted ahead (the built-in scenarios' robot and phone), read when the cache has none: a fresh
+#: install does not fit them (seconds of CPU). Same file name as in the cache; a change of the fit, its
+#: parameters or the meshes changes the name, and tests/test_robot_cache.py says to refit them.
+SHIPPED_DIR = Path(__file__).resolve().parent.parent / "data" / "spheres"
 
 
 @dataclass(frozen=True)
@@ -199,14 +204,36 @@ def _cache_key(model: RobotModel, attached: tuple[AttachedBox, ...], params: dic
     return h.hexdigest()[:24]
 
 
+#: robot_spheres' default fit parameters, as its cache key names them.
+_DEFAULT_FIT = {"fine": 0.045, "edge": 0.005, "rmin": 0.025, "bulge": 0.015}
+
+
+def _cache_path(model: RobotModel, attached: tuple[AttachedBox, ...], params: dict) -> Path:
+    return cache_dir() / "spheres" / f"{model.name}-{_cache_key(model, attached, params)}.npz"
+
+
+def _stored(path: Path) -> Path | None:
+    """The cached fit, else the shipped one (:data:`SHIPPED_DIR`), else None."""
+    for candidate in (path, SHIPPED_DIR / path.name):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def sphere_model_stored(model: RobotModel, *, attached: tuple[AttachedBox, ...] = ()) -> bool:
+    """Whether :func:`robot_spheres` with its default fit parameters reads a stored fit (the cache or the
+    shipped models) instead of fitting (seconds)."""
+    return _stored(_cache_path(model, attached, _DEFAULT_FIT)) is not None
+
+
 def robot_spheres(
     model: RobotModel,
     *,
     attached: tuple[AttachedBox, ...] = (),
-    fine_spacing: float = 0.045,
-    max_edge: float = 0.005,
-    min_radius: float = 0.025,
-    bulge: float = 0.015,
+    fine_spacing: float = _DEFAULT_FIT["fine"],
+    max_edge: float = _DEFAULT_FIT["edge"],
+    min_radius: float = _DEFAULT_FIT["rmin"],
+    bulge: float = _DEFAULT_FIT["bulge"],
     use_cache: bool = True,
 ) -> RobotSpheres:
     """Fit (or load from the cache) the sphere model of ``model`` with ``attached`` bodies.
@@ -219,8 +246,7 @@ def robot_spheres(
         "rmin": min_radius,
         "bulge": bulge,
     }
-    key = _cache_key(model, attached, params)
-    path = cache_dir() / "spheres" / f"{model.name}-{key}.npz"
+    path = _cache_path(model, attached, params)
     body_names = (*model.collision, *(a.name for a in attached))
     body_link = np.array(
         [model.link_index(link) for link in model.collision] + [model.link_index(a.link) for a in attached],
@@ -230,8 +256,9 @@ def robot_spheres(
         raise RobotModelError(f"robot {model.name!r} has no collision geometry to fit spheres to")
 
     fine = None
-    if use_cache and path.is_file():
-        data = np.load(path, allow_pickle=False)
+    source = _stored(path)
+    if use_cache and source is not None:
+        data = np.load(source, allow_pickle=False)
         fine = SphereSet(
             link=data["link"], center=data["center"], radius=data["radius"], body=tuple(str(b) for b in data["body"])
         )
