@@ -30,7 +30,7 @@ from typing import Any, Protocol
 from hrieval.campaign.jobs import Job
 from hrieval.campaign.sandbox import WARM_TIMEOUT_S, WATCH_INTERVAL_S, JobExecution, Sandbox, new_sandbox
 from hrieval.campaign.scenario import Scenario
-from hrieval.campaign.warmup import TASKS, costs, kernels_cached, share
+from hrieval.campaign.warmup import COST_S, TASKS, costs, kernels_cached, share
 from hrieval.campaign.worker import scene_key
 from hrieval.errors import CampaignError, MissingDependencyError
 from hrieval.store.records import RunRecord
@@ -120,15 +120,18 @@ class LocalExecutor:
 
     def warm(self, scenario: Scenario, *, on_slow: Callable[[], None] | None = None) -> None:
         """Two passes: the tasks shared out over the workers (what is not cached is built once, in parallel),
-        then every worker loads every task from the caches."""
-        self._ensure_pool()
-        self._warm_for = scenario
+        then every worker loads every task from the caches; only the second when everything is cached."""
         t0 = time.monotonic()
         noticed = not kernels_cached()
         if noticed and on_slow is not None:
-            on_slow()
-        first = share(len(self._pool), cost=costs(scenario))
-        passes = [first] + ([[list(TASKS)] * len(self._pool)] if len(self._pool) > 1 else [])
+            on_slow()  # before waiting for the workers to start: the step shows at once
+        cost = costs(scenario)
+        self._ensure_pool()
+        self._warm_for = scenario
+        n = len(self._pool)
+        everything = [list(TASKS)] * n
+        stored = not noticed and cost["spheres"] < COST_S["spheres"]  # nothing to build: every worker loads all
+        passes = [everything] if stored or n == 1 else [share(n, cost=cost), everything]
         try:
             for tasks in passes:
                 waiting = {}
