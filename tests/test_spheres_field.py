@@ -76,12 +76,10 @@ def test_capsule_fit_of_a_cylinder_hugs_it():
 
 
 def test_sphere_cache_round_trip(ur3, tmp_path, monkeypatch):
-    from hrieval.robot.spheres import phone_at_tool0
-
     monkeypatch.setenv("HRIEVAL_CACHE", str(tmp_path))
-    a = robot_spheres(ur3, attached=(phone_at_tool0(),))
+    a = robot_spheres(ur3)  # no phone: not a fit shipped with hrieval (data/spheres), so it is fitted and cached
     assert list((tmp_path / "spheres").glob("*.npz"))
-    b = robot_spheres(ur3, attached=(phone_at_tool0(),))
+    b = robot_spheres(ur3)
     np.testing.assert_array_equal(a.fine.center, b.fine.center)
     np.testing.assert_array_equal(a.capsule_radius, b.capsule_radius)
     assert a.body_pairs.tolist() == b.body_pairs.tolist()

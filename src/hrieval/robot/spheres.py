@@ -208,7 +208,7 @@ def _cache_key(model: RobotModel, attached: tuple[AttachedBox, ...], params: dic
 _DEFAULT_FIT = {"fine": 0.045, "edge": 0.005, "rmin": 0.025, "bulge": 0.015}
 
 
-def _cache_path(model: RobotModel, attached: tuple[AttachedBox, ...], params: dict) -> Path:
+def _cache_path(model: RobotModel, attached: tuple[AttachedBox, ...], params: dict[str, Any]) -> Path:
     return cache_dir() / "spheres" / f"{model.name}-{_cache_key(model, attached, params)}.npz"
 
 
