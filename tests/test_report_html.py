@@ -78,18 +78,3 @@ def test_the_report_warns_when_runs_were_timed_on_an_overloaded_machine(tmp_path
     assert "up to 5.2 on 2 cores" in warning and "--budget-states" in warning
     page = write_report(db, tmp_path / "report").html.read_text()
     assert "id='load-warning'" in page and "Machine overloaded: 4 of" in page
-
-
-def test_figures_drawn_by_a_helper_process_are_the_ones_drawn_here(tmp_path):
-    """save_figures draws the box plots in a second process on a multi-core machine: the same figures (PNG
-    bytes; the SVGs carry random ids) as drawing all of them in this process."""
-    from hrieval.report.analysis import analyse
-    from hrieval.report.figures import HELPER_FIGURES, save_figures
-
-    report = analyse(make_db(tmp_path / "r.db", runs=3))
-    alone = save_figures(report, tmp_path / "alone", helper=False)
-    helped = save_figures(report, tmp_path / "helped", helper=True)
-    assert list(helped) == list(alone) == list(FIGURES) and set(HELPER_FIGURES) <= set(FIGURES)
-    for name, (png, svg) in helped.items():
-        assert png.read_bytes() == alone[name][0].read_bytes(), name
-        assert b"<svg" in svg.read_bytes()[:2000]

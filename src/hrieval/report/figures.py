@@ -3,22 +3,15 @@
 and path length.
 
 Drawn on :class:`matplotlib.figure.Figure` objects with the Agg canvas, never through ``pyplot``, so the
-caller's matplotlib backend and global state are untouched. Each figure is saved as PNG and SVG. On a machine
-with two or more cores a second process (``python -m hrieval.report.figures``) draws the box plots meanwhile:
-matplotlib's drawing is most of a report's time.
+caller's matplotlib backend and global state are untouched. Each figure is saved as PNG and SVG.
 """
 
 from __future__ import annotations
 
-import copyreg
-import os
-import pickle
 import re
-import sys
 import zlib
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from pathlib import Path
-from types import MappingProxyType
 
 import numpy as np
 
@@ -338,105 +331,17 @@ BUILDERS: dict[str, Callable] = {
 }
 
 
-#: Figures a second process draws while this one draws the others, when the machine has 2+ cores: the box
-#: plots, about half of the drawing time (matplotlib's tick and text layout dominates it).
-HELPER_FIGURES: tuple[str, ...] = ("box_time", "box_length")
-#: rcParams a helper process does not take over from this one (the backend is the caller's business).
-_RC_SKIP = ("backend", "backend_fallback", "interactive", "webagg.", "tk.", "macosx.")
-
-
-def _draw(report: CampaignReport, names: Iterable[str], out_dir: Path) -> list[str]:
-    """Draw the figures ``names`` and save each as ``<name>.png`` and ``<name>.svg``; the names drawn."""
-    drawn = []
-    for name in names:
-        fig = BUILDERS[name](report)
+def save_figures(report: CampaignReport, out_dir: Path) -> dict[str, tuple[Path, Path]]:
+    """Draw every figure and save it as ``<name>.png`` and ``<name>.svg``; name -> (png, svg)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = {}
+    for name, build in BUILDERS.items():
+        fig = build(report)
         if fig is None:  # a figure that does not apply to this campaign (e.g. no sweep)
             continue
-        fig.savefig(out_dir / f"{name}.png", dpi=130, metadata={"Software": None})
+        png, svg = out_dir / f"{name}.png", out_dir / f"{name}.svg"
+        fig.savefig(png, dpi=130, metadata={"Software": None})
         fig.set_layout_engine("none")  # the SVG keeps the layout the PNG's draw computed (a layout costs a draw)
-        fig.savefig(out_dir / f"{name}.svg", metadata={"Date": None})
-        drawn.append(name)
-    return drawn
-
-
-def _read_only(d: dict) -> MappingProxyType:
-    return MappingProxyType(d)
-
-
-def _mapping_proxy(m: MappingProxyType) -> tuple:
-    return _read_only, (dict(m),)
-
-
-class _Helper:
-    """``python -m hrieval.report.figures job.pickle``: draws some figures of a report in a second process."""
-
-    def __init__(self, report: CampaignReport, names: tuple[str, ...], out_dir: Path) -> None:
-        import subprocess
-        import tempfile
-
-        rc = {}
-        if "matplotlib" in sys.modules:  # the caller's style, if it set one
-            import matplotlib
-
-            rc = {k: v for k, v in matplotlib.rcParams.items() if not k.startswith(_RC_SKIP)}
-        fd, name = tempfile.mkstemp(prefix="hrieval-figures-", suffix=".pickle")
-        self.job = Path(name)
-        with os.fdopen(fd, "wb") as f:
-            pickler = pickle.Pickler(f)
-            # the report's read-only mappings (e.g. the Kruskal-Wallis sample sizes) as what they wrap
-            pickler.dispatch_table = {**copyreg.dispatch_table, MappingProxyType: _mapping_proxy}
-            pickler.dump((report, names, str(out_dir), rc))
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "hrieval.report.figures", name],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            close_fds=True,
-        )
-
-    def result(self) -> list[str] | None:
-        """The names it drew, or None if it failed (the caller draws them itself)."""
-        try:
-            out, _ = self.proc.communicate(timeout=600)
-        except Exception:
-            self.proc.kill()
-            self.proc.communicate()
-            return None
-        finally:
-            self.job.unlink(missing_ok=True)
-        return out.decode().split() if self.proc.returncode == 0 else None
-
-
-def save_figures(report: CampaignReport, out_dir: Path, *, helper: bool | None = None) -> dict[str, tuple[Path, Path]]:
-    """Draw every figure and save it as ``<name>.png`` and ``<name>.svg``; name -> (png, svg).
-
-    ``helper``: draw :data:`HELPER_FIGURES` in a second process meanwhile (default: when this process may use
-    2 or more cores); the same files either way.
-    """
-    from hrieval.store.provenance import usable_cpus
-
-    out_dir.mkdir(parents=True, exist_ok=True)
-    second = None
-    if helper if helper is not None else usable_cpus() > 1:
-        try:
-            second = _Helper(report, HELPER_FIGURES, out_dir)
-        except OSError:  # cannot start a process here: draw them all in this one
-            second = None
-    drawn = set(_draw(report, [n for n in BUILDERS if second is None or n not in HELPER_FIGURES], out_dir))
-    if second is not None:
-        theirs = second.result()
-        drawn |= set(theirs if theirs is not None else _draw(report, HELPER_FIGURES, out_dir))
-    return {n: (out_dir / f"{n}.png", out_dir / f"{n}.svg") for n in BUILDERS if n in drawn}
-
-
-def _helper_main(job: str) -> None:
-    with open(job, "rb") as f:
-        report, names, out_dir, rc = pickle.load(f)  # noqa: S301 (written by save_figures for this process)
-    if rc:
-        import matplotlib
-
-        matplotlib.rcParams.update(rc)
-    sys.stdout.write("\n".join(_draw(report, names, Path(out_dir))) + "\n")
-
-
-if __name__ == "__main__":
-    _helper_main(sys.argv[1])
+        fig.savefig(svg, metadata={"Date": None})
+        paths[name] = (png, svg)
+    return paths
