@@ -17,7 +17,7 @@ from test_campaign_runner import TINY
 
 def test_warm_up_tasks_are_shared_out_longest_first():
     assert [sorted(ts) for ts in share(1)] == [sorted(TASKS)]
-    assert share(2) == [["check_motion", "clearance"], ["check_states", "spheres"]]
+    assert share(2) == [["clearance", "check_motion"], ["spheres", "check_states"]]  # each its cheapest first
     assert share(5)[4] == [] and sorted(t for ts in share(5) for t in ts) == sorted(TASKS)
 
 
@@ -30,10 +30,10 @@ def test_a_stored_sphere_model_is_cheap_to_warm_and_the_shares_follow(tmp_path, 
     monkeypatch.setenv("HRIEVAL_CACHE", str(tmp_path / "cache"))
     shipped = costs(loads_scenario(TINY, filename="tiny.yaml"))
     assert shipped["spheres"] < 1.0
-    assert share(2, cost=shipped) == [["check_motion"], ["check_states", "clearance", "spheres"]]
+    assert share(2, cost=shipped) == [["check_motion"], ["spheres", "clearance", "check_states"]]
     unstored = costs(loads_scenario(TINY + "attached: []\n", filename="bare.yaml"))
     assert unstored == COST_S
-    assert share(2, cost=unstored) == [["check_motion", "clearance"], ["check_states", "spheres"]]
+    assert share(2, cost=unstored) == [["clearance", "check_motion"], ["spheres", "check_states"]]
 
 
 def test_a_campaign_on_empty_caches_times_no_compilation(tmp_path, monkeypatch):

@@ -151,7 +151,9 @@ def costs(scenario: Any) -> dict[str, float]:
 
 def share(workers: int, tasks: Sequence[str] = TASKS, cost: dict[str, float] | None = None) -> list[list[str]]:
     """``tasks`` shared out over ``workers`` (longest first to the least loaded, by ``cost``, default
-    :data:`COST_S`): the first warm-up pass."""
+    :data:`COST_S`): the first warm-up pass. Each worker does its own cheapest first: the kernels share
+    compiled callees (``chain_fk``, ``_segment_distance2``), which the worker with the longest kernel compiles
+    early on and a worker that comes to its kernel later then loads from numba's cache (about 1 s of CPU)."""
     if workers < 1:
         raise CampaignError(f"workers must be at least 1; got {workers}")
     cost = COST_S if cost is None else cost
@@ -161,4 +163,4 @@ def share(workers: int, tasks: Sequence[str] = TASKS, cost: dict[str, float] | N
         i = min(range(workers), key=lambda k: load[k])
         out[i].append(task)
         load[i] += cost.get(task, 1.0)
-    return out
+    return [sorted(mine, key=lambda t: cost.get(t, 1.0)) for mine in out]
