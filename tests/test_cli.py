@@ -216,3 +216,28 @@ def test_interrupted_starts_on_its_own_line_after_a_progress_bar(monkeypatch, ca
     err = capsys.readouterr().err
     assert "3/10" in err
     assert "\nhrieval: interrupted\n" in err
+
+
+def test_bench_preloads_the_report_modules_and_waits_for_them_before_the_first_run(monkeypatch, capsys):
+    """The report's imports (scipy.stats, matplotlib and its font list: seconds on a fresh install) happen while
+    the workers warm up, in a thread that has finished before the first timed run starts."""
+    import time
+
+    import hrieval.campaign.runner
+    import hrieval.report
+
+    events = []
+
+    def slow_preload(*, figures):
+        time.sleep(0.5)
+        events.append(("preloaded", figures))
+
+    def campaign(*args, progress, **kw):
+        progress(SimpleNamespace(total=10, done=0, failures=0, skipped=0, stage="runs"))
+        events.append(("first run", None))
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(hrieval.report, "preload", slow_preload)
+    monkeypatch.setattr(hrieval.campaign.runner, "run_campaign", campaign)
+    assert cli.main(["bench", "--quick", "--no-progress", "--no-report"]) == 130
+    assert events == [("preloaded", False), ("first run", None)]

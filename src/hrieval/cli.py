@@ -9,6 +9,7 @@ import argparse
 import contextlib
 import os
 import sys
+import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, NoReturn
@@ -248,10 +249,32 @@ def _tqdm_progress(desc: str):
     return update
 
 
+def _preloading(figures: bool) -> threading.Thread:
+    """A thread importing what the report will use (``hrieval.report.preload``) while the campaign warms up."""
+    from hrieval.report import preload
+
+    def run() -> None:
+        with contextlib.suppress(Exception):  # a missing module raises where the report needs it
+            preload(figures=figures)
+
+    thread = threading.Thread(target=run, name="hrieval-preload", daemon=True)
+    thread.start()
+    return thread
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from hrieval.campaign.runner import run_campaign
     from hrieval.report import format_table1, write_report
     from hrieval.report.analysis import analyse
+
+    preloading = _preloading(figures=not args.no_report)
+    bar = None if args.no_progress else _tqdm_progress("campaign")
+
+    def progress(p) -> None:
+        if p.stage == "runs":
+            preloading.join()  # done before the first timed run: nothing of this process competes with it
+        if bar is not None:
+            bar(p)
 
     summary = run_campaign(
         args.scenario,
@@ -261,7 +284,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         workers=args.workers,
         executor=args.executor,
         scheduler=args.scheduler,
-        progress=None if args.no_progress else _tqdm_progress("campaign"),
+        progress=progress,
         reuse_roadmap=args.reuse_roadmap,
         experiments=args.experiment or None,
         planners=args.planner or None,
@@ -269,6 +292,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         time_limit=args.time_limit,
         budget_states=args.budget_states,
     )
+    preloading.join()
     print(
         f"campaign {summary.name!r} (id {summary.campaign_id}): {summary.runs_recorded} runs recorded, "
         f"{summary.runs_skipped} already stored, {summary.failures} without an exact solution, "

@@ -29,6 +29,19 @@ class ReportPaths:
     rates, safety table, summary JSON; :func:`hrieval.report.dynamic.write_dynamic_report`)."""
 
 
+def preload(*, figures: bool = True) -> None:
+    """Import what analysing and drawing a report uses: ``scipy.stats``, and with ``figures`` matplotlib's Agg
+    canvas and font list (which matplotlib builds on its first use in a new ``HOME``). Seconds a caller can
+    spend while it waits for something else: ``hrieval bench`` does it while the campaign's workers start and
+    warm up, and waits for it before the first timed run."""
+    import scipy.stats  # noqa: F401
+
+    if figures:
+        import matplotlib.backends.backend_agg  # noqa: F401
+        import matplotlib.figure  # noqa: F401
+        import matplotlib.font_manager  # noqa: F401  (reads, or on a first use builds, the font list)
+
+
 def write_report(
     db_path: str | Path,
     out_dir: str | Path = "report",
@@ -75,5 +88,6 @@ __all__ = [
     "Table1Row",
     "analyse",
     "format_table1",
+    "preload",
     "write_report",
 ]
