@@ -8,14 +8,17 @@ against the exact geometry (coal on the collision meshes and the scene's primiti
 
 from __future__ import annotations
 
+import hashlib
+import os
 import re
 import tarfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from hrieval.campaign.scenario import Scenario
 from hrieval.collision.checker import CollisionChecker
 from hrieval.errors import CampaignError, HrievalError
 from hrieval.planning.backend import PipelineConfig, PlanningContext
@@ -45,32 +48,56 @@ def _scenario_name(folder: str) -> str:
     return head if head and tail in ("ur5", "panda", "fetch", "baxter") else folder
 
 
-def iter_problems(source: str | Path, *, scenario: str | None = None, limit: int | None = None) -> Iterator[Problem]:
-    """Problems of a folder or tarball, by scenario then index; ``limit`` per scenario."""
+#: (folder, number) -> kind ("scene" / "request") -> (label, text): the files of a problem set.
+_Texts = dict[tuple[str, int], dict[str, tuple[str, str]]]
+
+
+def _folder_texts(source: Path) -> _Texts:
+    texts: _Texts = {}
+    for p in sorted(source.rglob("*.yaml")):
+        m = _PAIR.search(p.as_posix())
+        if m:
+            texts.setdefault((m["dir"], int(m["num"])), {})[m["kind"]] = (str(p), p.read_text())
+    return texts
+
+
+def _tar_texts(source: Path) -> _Texts:
+    texts: _Texts = {}
+    try:
+        with tarfile.open(source) as tar:
+            for member in tar.getmembers():
+                m = _PAIR.search(member.name)
+                if m and member.isfile() and (data := tar.extractfile(member)) is not None:
+                    label = f"{source.name}:{member.name}"
+                    texts.setdefault((m["dir"], int(m["num"])), {})[m["kind"]] = (label, data.read().decode())
+    except (tarfile.TarError, EOFError, OSError) as exc:
+        raise CampaignError(f"problems {source}: not a readable tar archive ({exc})") from None
+    return texts
+
+
+def problem_texts(source: str | Path) -> _Texts:
+    """Every scene/request file of a folder or tarball, by (folder, number); CampaignError when there is none."""
     source = Path(source)
-    texts: dict[tuple[str, int], dict[str, tuple[str, str]]] = {}
     if source.is_dir():
-        for p in sorted(source.rglob("*.yaml")):
-            m = _PAIR.search(p.as_posix())
-            if m:
-                texts.setdefault((m["dir"], int(m["num"])), {})[m["kind"]] = (str(p), p.read_text())
+        texts = _folder_texts(source)
     elif source.is_file() and source.name.endswith((".tar.bz2", ".tar.gz", ".tar", ".tgz")):
-        try:
-            with tarfile.open(source) as tar:
-                for member in tar.getmembers():
-                    m = _PAIR.search(member.name)
-                    if m and member.isfile() and (data := tar.extractfile(member)) is not None:
-                        text = data.read().decode()
-                        texts.setdefault((m["dir"], int(m["num"])), {})[m["kind"]] = (f"{source}:{member.name}", text)
-        except tarfile.TarError as exc:
-            raise CampaignError(f"problems {source}: not a readable tar archive ({exc})") from None
+        texts = _tar_texts(source)
     else:
         raise CampaignError(f"problems {source}: expected a folder or a .tar.bz2 of sceneNNNN.yaml + requestNNNN.yaml")
     if not texts:
         raise CampaignError(f"problems {source}: no sceneNNNN.yaml / requestNNNN.yaml pairs found")
+    return texts
+
+
+def _selected(
+    source: Path, texts: _Texts, scenario: str | None, limit: int | None
+) -> Iterator[tuple[str, int, dict[str, tuple[str, str]]]]:
+    """(scenario, number, pair) of the selected problems, by scenario then number; ``limit`` per scenario."""
     scenarios = sorted({_scenario_name(d) for d, _ in texts})
     if scenario is not None and scenario not in scenarios:
         raise CampaignError(f"problems {source}: no scenario {scenario!r}; scenarios: {', '.join(scenarios)}")
+    if limit is not None and limit < 1:
+        raise CampaignError(f"problems {source}: the limit per scenario must be at least 1; got {limit}")
     counts: dict[str, int] = {}
     for (folder, num), pair in sorted(texts.items()):
         name = _scenario_name(folder)
@@ -82,9 +109,140 @@ def iter_problems(source: str | Path, *, scenario: str | None = None, limit: int
         if limit is not None and counts.get(name, 0) >= limit:
             continue
         counts[name] = counts.get(name, 0) + 1
+        yield name, num, pair
+
+
+def iter_problems(source: str | Path, *, scenario: str | None = None, limit: int | None = None) -> Iterator[Problem]:
+    """Problems of a folder or tarball, by scenario then index; ``limit`` per scenario."""
+    for name, num, pair in _selected(Path(source), problem_texts(source), scenario, limit):
         scene = parse_planning_scene(pair["scene"][1], source=pair["scene"][0])
         request = parse_motion_request(pair["request"][1], source=pair["request"][0])
         yield Problem(name, num, scene, request)
+
+
+def problem_set_scenario(
+    source: str | Path,
+    *,
+    robot: str | Path,
+    srdf: str | Path,
+    self_spheres: str | Path | None = None,
+    planners: Sequence[str] = ("RRTConnect",),
+    time_limit: float = 1.0,
+    runs: int = 1,
+    seed: int = 0,
+    resolution: float = 0.015,
+    scenario: str | None = None,
+    limit: int | None = None,
+    name: str | None = None,
+) -> Scenario:
+    """A problem set as a campaign scenario: one experiment per problem (``box_0001``), its scene file as the
+    world (no table, no person), one query ``q`` with the request's start and joint goal in the robot's
+    joint order. The experiments keep the identity of their scene and request (sha256 of each file), so a
+    campaign stores them as it stores E1–E3 and a resumed one finds them again.
+
+    Scene texts of a tarball are written once to ``$HRIEVAL_CACHE/problems/<sha256>.yaml`` (content-addressed),
+    where the workers read them. Raises :class:`CampaignError` (naming the file and field) for a bad set, robot,
+    planner or a request this robot cannot take (another group, a pose goal, missing joints).
+    """
+    from hrieval.campaign.scenario import (
+        ExperimentSpec,
+        JointState,
+        PlannerSpec,
+        ProblemRef,
+        QuerySpec,
+        SceneFileSpec,
+        file_sha256,
+    )
+    from hrieval.planning.configs import planner_config, resolve_planner
+    from hrieval.robot.srdf import load_robot_srdf
+
+    src = Path(source)
+    robot_path, srdf_path = _existing(robot, "robot URDF"), _existing(srdf, "SRDF")
+    self_path = _existing(self_spheres, "spherized URDF") if self_spheres is not None else ""
+    try:
+        model, _ = load_robot_srdf(robot_path, srdf_path)
+        specs = tuple(PlannerSpec(p, planner_config(resolve_planner(p))) for p in dict.fromkeys(planners))
+    except HrievalError as exc:
+        raise CampaignError(str(exc)) from exc
+    experiments = []
+    for set_name, num, pair in _selected(src, problem_texts(src), scenario, limit):
+        (scene_label, scene_text), (request_label, request_text) = pair["scene"], pair["request"]
+        try:
+            request = parse_motion_request(request_text, source=request_label)
+            parse_planning_scene(scene_text, source=scene_label)  # a bad scene fails here, before any run
+            start, goal = _joint_query(request, model)
+        except HrievalError as exc:
+            raise CampaignError(str(exc)) from exc
+        scene_file = _cached_text(scene_text, scene_label) if not Path(scene_label).is_file() else Path(scene_label)
+        experiments.append(
+            ExperimentSpec(
+                name=f"{set_name}_{num:04d}",
+                person=None,
+                queries=(QuerySpec("q", JointState(tuple(start)), JointState(tuple(goal))),),
+                scene=SceneFileSpec(str(scene_file), _text_sha256(scene_text), scene_label),
+                problem=ProblemRef(set_name, num, request_label, _text_sha256(request_text)),
+            )
+        )
+    file_sha256(robot_path)  # readable (its bytes are part of the scenario's identity through the robot cache)
+    return Scenario(
+        name=name or f"problems-{src.name.split('.')[0]}-{model.name}",
+        planners=specs,
+        experiments=tuple(experiments),
+        robot=str(robot_path),
+        attached=(),
+        time_limit=float(time_limit),
+        runs=int(runs),
+        seed=int(seed),
+        resolution=float(resolution),
+        description=f"problem set {src}" + (f", scenario {scenario}" if scenario else ""),
+        source=str(src),
+        srdf=str(srdf_path),
+        self_spheres=str(self_path),
+        table=False,
+    )
+
+
+def _existing(path: str | Path, what: str) -> Path:
+    p = Path(path).resolve()
+    if not p.is_file():
+        raise CampaignError(f"{what} {path} does not exist")
+    return p
+
+
+def _text_sha256(text: str) -> str:
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _cached_text(text: str, label: str) -> Path:
+    """``text`` written (once) to the content-addressed cache of problem files."""
+    from hrieval.robot.model import cache_dir
+
+    path = cache_dir() / "problems" / f"{_text_sha256(text)}.yaml"
+    if not path.is_file():
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp")
+            tmp.write_text(text)
+            os.replace(tmp, path)
+        except OSError as exc:
+            raise CampaignError(f"cannot write {label} to the cache {path.parent}: {exc}") from None
+    return path
+
+
+def _joint_query(request: MotionRequest, model: RobotModel) -> tuple[np.ndarray, np.ndarray]:
+    """Start and joint goal of a request in the model's joint order (a campaign scenario takes joint goals)."""
+    if model.group and request.group != model.group:
+        raise CampaignError(
+            f"request {request.path}: group_name {request.group!r} is not the robot's group {model.group!r}"
+        )
+    if request.joint_goal is None:
+        raise CampaignError(
+            f"request {request.path}: goal_constraints[0]: a pose goal; a problem-set campaign takes joint goals "
+            "(run it with hrieval.campaign.problems.run_problem)"
+        )
+    start = request.vector(model.joint_names, request.start, "start_state")
+    goal = request.vector(model.joint_names, request.joint_goal, "goal_constraints[0].joint_constraints")
+    return start, goal
 
 
 def problem_query(problem: Problem, model: RobotModel) -> Query:
@@ -211,6 +369,8 @@ __all__ = [
     "ProblemOutcome",
     "iter_problems",
     "problem_query",
+    "problem_set_scenario",
+    "problem_texts",
     "run_problem",
     "summarise",
 ]

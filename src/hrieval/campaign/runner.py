@@ -132,14 +132,22 @@ def campaign_hash(scenario: Scenario, *, reuse_roadmap: bool) -> str:
 
 def _scene_dict(scenario: Scenario, name: str) -> dict:
     spec = scenario.experiment(name)
+    world = {k: v for k, v in spec.to_dict().items() if k in ("obstacles", "scene", "problem")}
     return {
-        "person": dataclasses.asdict(spec.person),
+        "person": dataclasses.asdict(spec.person) if spec.person is not None else None,
         "description": spec.description,
         "robot": scenario.robot,
         "attached": [dataclasses.asdict(a) for a in scenario.attached],
         "resolution": scenario.resolution,
         "pipeline": dataclasses.asdict(scenario.pipeline),
+        **scenario.to_dict_world(),  # srdf, self spheres, table, shared obstacles: absent for the paper's scenes
+        **world,  # the experiment's obstacles, scene file and problem (scene + request identity)
     }
+
+
+def _posture(scenario: Scenario, name: str) -> str:
+    person = scenario.experiment(name).person
+    return person.posture if person is not None else ""
 
 
 def run_campaign(
@@ -388,7 +396,7 @@ def _run_session(
             experiment_ids[name] = store.ensure_experiment(
                 campaign_id,
                 name=name,
-                posture=selected.experiment(name).person.posture,
+                posture=_posture(selected, name),
                 robot=selected.robot,
                 time_limit=selected.time_limit,
                 scene=_scene_dict(selected, name),

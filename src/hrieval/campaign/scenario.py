@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
+import hashlib
 import math
 import tomllib
 from collections.abc import Iterator, Mapping, Sequence
@@ -87,12 +89,129 @@ class PersonSpec:
         return Placement(x=self.x, y=self.y, floor_z=self.floor_z, yaw=self.yaw)
 
 
+#: Obstacle kinds of a scenario file and the size fields each takes.
+OBSTACLE_KINDS: dict[str, tuple[str, ...]] = {
+    "box": ("size",),
+    "cylinder": ("radius", "height"),
+    "sphere": ("radius",),
+    "mesh": ("file", "scale"),
+}
+
+
+@dataclass(frozen=True)
+class ObstacleSpec:
+    """A user obstacle in the world (robot base) frame: a box, a cylinder (along its local z), a sphere or a
+    triangle mesh file (STL, OBJ, PLY, DAE: what trimesh reads), at ``position`` with ``orientation_xyzw``."""
+
+    name: str
+    kind: str
+    """box, cylinder, sphere or mesh."""
+    size: tuple[float, ...] = ()
+    """box: edge lengths [x, y, z]; cylinder: [radius, height]; sphere: [radius]; mesh: [scale]; metres."""
+    position: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    orientation_xyzw: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
+    file: str = ""
+    """Mesh file (absolute; a relative path in the scenario file is relative to the scenario file)."""
+    sha256: str = ""
+    """Of the mesh file's bytes (its identity in the campaign hash)."""
+
+    def shape(self):
+        """The obstacle as a :mod:`hrieval.scene.shapes` shape in the world frame."""
+        from hrieval.robot.ik import pose_matrix
+        from hrieval.scene.shapes import Box, Cylinder, Mesh, Sphere
+
+        T = pose_matrix(np.asarray(self.position, float), np.asarray(self.orientation_xyzw, float))
+        R, t = T[:3, :3].copy(), T[:3, 3].copy()
+        if self.kind == "box":
+            return Box(self.name, t, np.asarray(self.size, float) / 2.0, R)
+        if self.kind == "cylinder":
+            return Cylinder(self.name, t, self.size[0], self.size[1], R)
+        if self.kind == "sphere":
+            return Sphere(self.name, t, self.size[0])
+        vertices, faces = read_mesh(self.file)
+        return Mesh(self.name, (vertices * self.size[0]) @ R.T + t, faces)
+
+    def to_dict(self) -> dict[str, Any]:
+        d: dict[str, Any] = {"name": self.name, "type": self.kind, "size": list(self.size)}
+        d |= {"position": list(self.position), "orientation_xyzw": list(self.orientation_xyzw)}
+        return d | ({"file": Path(self.file).name, "sha256": self.sha256} if self.kind == "mesh" else {})
+
+
+def read_mesh(file: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """(V, 3) float64 vertices and (F, 3) int64 faces of a mesh file; CampaignError naming it when unreadable."""
+    import trimesh
+
+    try:
+        mesh = trimesh.load(str(file), force="mesh", process=False)
+    except Exception as exc:  # trimesh raises many kinds for a bad file
+        raise CampaignError(f"mesh {file}: cannot be read as a triangle mesh ({type(exc).__name__}: {exc})") from None
+    if len(getattr(mesh, "faces", ())) == 0:
+        raise CampaignError(f"mesh {file}: has no triangles")
+    return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
+
+
+@dataclass(frozen=True)
+class SceneFileSpec:
+    """A MoveIt scene (``PlanningScene`` YAML or ``.scene`` text) whose objects join an experiment's world."""
+
+    path: str
+    """Where the file is read from (not part of the campaign's identity)."""
+    sha256: str
+    """Of the file's bytes: the scene's identity."""
+    label: str = ""
+    """How reports name it (``problems.tar.bz2:problems/box_ur5/scene0001.yaml``); default the path."""
+
+    def load(self):
+        """The parsed :class:`hrieval.scene.moveit.PlanningScene`."""
+        from hrieval.scene.moveit import load_planning_scene, load_scene_text
+
+        if self.path.lower().endswith(".scene"):
+            return load_scene_text(self.path)
+        return load_planning_scene(self.path)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"file": self.label or Path(self.path).name, "sha256": self.sha256}
+
+
+@dataclass(frozen=True)
+class ProblemRef:
+    """Where an experiment of a problem set comes from (MotionBenchMaker: one scene + one request)."""
+
+    set: str
+    """The problem set's scenario (``table_pick``)."""
+    index: int
+    request: str
+    """The request file (as :attr:`SceneFileSpec.label`)."""
+    request_sha256: str
+
+
 @dataclass(frozen=True)
 class ExperimentSpec:
     name: str
-    person: PersonSpec
+    person: PersonSpec | None
+    """None: no person in this scene."""
     queries: tuple[QuerySpec, ...]
     description: str = ""
+    obstacles: tuple[ObstacleSpec, ...] = ()
+    """The experiment's own obstacles (added to the scenario's shared ones)."""
+    scene: SceneFileSpec | None = None
+    problem: ProblemRef | None = None
+    """Set for an experiment of a problem set: an invalid start or goal is a recorded run, not an error."""
+
+    def to_dict(self) -> dict[str, Any]:
+        d = {
+            "name": self.name,
+            "description": self.description,
+            "person": dataclasses.asdict(self.person) if self.person is not None else None,
+            "queries": [_query_dict(q) for q in self.queries],
+        }
+        if self.obstacles:  # absent when empty: the hashes of earlier scenarios are unchanged
+            d["obstacles"] = [o.to_dict() for o in self.obstacles]
+        if self.scene is not None:
+            d["scene"] = self.scene.to_dict()
+        if self.problem is not None:
+            d["problem"] = dataclasses.asdict(self.problem)
+        return d
 
 
 @dataclass(frozen=True)
@@ -151,6 +270,25 @@ class Scenario:
     description: str = ""
     source: str = ""
     """Where it was loaded from: a file path or ``builtin:<name>``."""
+    srdf: str = ""
+    """MoveIt SRDF of a URDF robot (absolute path): planning group, disabled pairs; "" for none."""
+    self_spheres: str = ""
+    """A spherized URDF whose spheres model self-collision (VAMP's); "": the fitted capsules."""
+    table: bool = True
+    """The paper's table under the robot (E1-E3); ``table: false`` for a scene of its own."""
+    obstacles: tuple[ObstacleSpec, ...] = ()
+    """Obstacles shared by every experiment."""
+
+    @property
+    def custom_world(self) -> bool:
+        """True when a scene is more than the paper's table + person (built by :mod:`hrieval.campaign.scenes`)."""
+        return bool(
+            self.srdf
+            or self.self_spheres
+            or not self.table
+            or self.obstacles
+            or any(e.person is None or e.obstacles or e.scene is not None for e in self.experiments)
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """Canonical JSON-able form (what is stored and hashed; ``runs`` and ``source`` excluded)."""
@@ -165,17 +303,23 @@ class Scenario:
             "resolution": self.resolution,
             "pipeline": dataclasses.asdict(self.pipeline),
             **({"budget": self.budget.to_dict()} if self.budget is not None else {}),  # absent: hashes unchanged
+            **self.to_dict_world(),
             "planners": [{"label": p.label, **p.config.settings()} for p in self.planners],
-            "experiments": [
-                {
-                    "name": e.name,
-                    "description": e.description,
-                    "person": dataclasses.asdict(e.person),
-                    "queries": [_query_dict(q) for q in e.queries],
-                }
-                for e in self.experiments
-            ],
+            "experiments": [e.to_dict() for e in self.experiments],
         }
+
+    def to_dict_world(self) -> dict[str, Any]:
+        """The robot and world fields that differ from the paper's (absent otherwise: hashes unchanged)."""
+        d: dict[str, Any] = {}
+        if self.srdf:
+            d["srdf"] = {"file": Path(self.srdf).name, "sha256": file_sha256(self.srdf)}
+        if self.self_spheres:
+            d["self_spheres"] = {"file": Path(self.self_spheres).name, "sha256": file_sha256(self.self_spheres)}
+        if not self.table:
+            d["table"] = False
+        if self.obstacles:
+            d["obstacles"] = [o.to_dict() for o in self.obstacles]
+        return d
 
     def experiment(self, name: str) -> ExperimentSpec:
         for e in self.experiments:
@@ -243,6 +387,24 @@ def _state_dict(s: JointState | PoseSpec) -> dict[str, Any]:
 
 def _query_dict(q: QuerySpec) -> dict[str, Any]:
     return {"name": q.name, "description": q.description, "start": _state_dict(q.start), "goal": _state_dict(q.goal)}
+
+
+def file_sha256(path: str | Path) -> str:
+    """sha256 of a file's bytes (CampaignError naming the file when it cannot be read); kept per (path, size,
+    mtime), since a scenario's identity is asked for once per job."""
+    try:
+        st = Path(path).stat()
+    except OSError as exc:
+        raise CampaignError(f"cannot read {path}: {exc.strerror or exc}") from None
+    return _sha256(str(path), st.st_size, st.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=64)
+def _sha256(path: str, size: int, mtime_ns: int) -> str:
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError as exc:
+        raise CampaignError(f"cannot read {path}: {exc.strerror or exc}") from None
 
 
 # -- loading ------------------------------------------------------------------------------------------
@@ -441,6 +603,10 @@ _TOP = (
     "resolution",
     "pipeline",
     "budget",
+    "srdf",
+    "self_spheres",
+    "table",
+    "obstacles",
     "planners",
     "queries",
     "experiments",
@@ -464,6 +630,7 @@ def _build(data: Any, path: Path, file: str) -> Scenario:
     if top.has("queries"):
         shared = _queries(top, "queries", file)
     experiments = _experiments(top, file, shared)
+    world = _world_fields(top, path, file, robot)
     return Scenario(
         name=name,
         description=top.string("description", "", what="a string") if top.has("description") else "",
@@ -478,7 +645,100 @@ def _build(data: Any, path: Path, file: str) -> Scenario:
         planners=planners,
         experiments=experiments,
         source=file,
+        **world,
     )
+
+
+def _world_fields(top: _Fields, path: Path, file: str, robot: str) -> dict[str, Any]:
+    """``srdf``, ``self_spheres``, ``table`` and the shared ``obstacles`` of the top level."""
+    out: dict[str, Any] = {}
+    for key, suffix in (("srdf", ".srdf"), ("self_spheres", ".urdf")):
+        if top.has(key):
+            out[key] = _file_field(top, key, path, (suffix,), "a file path (relative to the scenario file)")
+    if "srdf" in out and robot in _known_robots():
+        top.fail("an SRDF goes with a URDF robot (robot: path/to/robot.urdf), not a built-in one", "srdf")
+    if top.has("table"):
+        if not isinstance(top.data["table"], bool):
+            top.fail(f"expected true or false; got {top.data['table']!r}", "table")
+        out["table"] = top.data["table"]
+    if top.has("obstacles"):
+        out["obstacles"] = _obstacles(top, "obstacles", path)
+    return out
+
+
+def _known_robots() -> tuple[str, ...]:
+    from hrieval.robot.model import KNOWN_ROBOTS
+
+    return tuple(KNOWN_ROBOTS)
+
+
+def _file_field(f: _Fields, key: str, path: Path, suffixes: tuple[str, ...], what: str) -> str:
+    """An existing file named by field ``key`` (relative to the scenario file), as an absolute path."""
+    value = f.string(key, what=what)
+    p = Path(value)
+    if not p.is_absolute():
+        p = (path.parent / p).resolve()
+    if suffixes and p.suffix.lower() not in suffixes:
+        f.fail(f"expected a file ending in {' or '.join(suffixes)}; got {value!r}", key)
+    if not p.is_file():
+        f.fail(f"file {value!r} does not exist (relative paths are relative to the scenario file)", key)
+    return str(p)
+
+
+def _obstacles(f: _Fields, key: str, path: Path) -> tuple[ObstacleSpec, ...]:
+    value = f.data[key]
+    if value == []:
+        return ()
+    if not isinstance(value, list):
+        f.fail(f"expected a list of obstacles, each {{name, type: {'|'.join(OBSTACLE_KINDS)}, ...}}", key)
+    out: list[ObstacleSpec] = []
+    for i, item in enumerate(value):
+        o = _obstacle(_Fields(f.file, f"{f.at(key)}[{i}]", item, _OBSTACLE_FIELDS), path, i)
+        if o.name in {x.name for x in out}:
+            f.fail(f"obstacle name {o.name!r} is used twice", f"{key}[{i}].name")
+        out.append(o)
+    return tuple(out)
+
+
+_OBSTACLE_FIELDS = ("name", "type", "size", "radius", "height", "file", "scale", "position", "orientation_xyzw")
+
+
+def _obstacle(o: _Fields, path: Path, i: int) -> ObstacleSpec:
+    kind = o.string("type", what=f"an obstacle type: {', '.join(OBSTACLE_KINDS)}")
+    if kind not in OBSTACLE_KINDS:
+        o.fail(f"unknown obstacle type {kind!r}; valid types: {', '.join(OBSTACLE_KINDS)}", "type")
+    wrong = [k for k in o.data if k in ("size", "radius", "height", "file", "scale") and k not in OBSTACLE_KINDS[kind]]
+    if wrong:
+        o.fail(f"a {kind} takes {', '.join(OBSTACLE_KINDS[kind])}, not {', '.join(wrong)}")
+    file, digest = "", ""
+    if kind == "box":
+        size = o.vector("size", 3, "3 edge lengths in metres, e.g. [0.4, 0.8, 0.02]")
+        if min(size) <= 0:
+            o.fail(f"edge lengths must be > 0; got {list(size)}", "size")
+    elif kind == "mesh":
+        file = _file_field(o, "file", path, (), "a mesh file (STL, OBJ, PLY, DAE), relative to the scenario file")
+        digest = file_sha256(file)
+        size = (o.number("scale", 1.0, positive=True),)
+        read_mesh(file)  # a bad mesh fails here, before any run
+    else:
+        size = tuple(
+            o.number(k, 0.0, positive=True) if o.has(k) else _missing_number(o, k) for k in OBSTACLE_KINDS[kind]
+        )
+    return ObstacleSpec(
+        name=o.string("name", f"obstacle_{i}"),
+        kind=kind,
+        size=size,
+        position=_three(o.vector("position", 3, "[x, y, z] in metres, world frame"))
+        if o.has("position")
+        else (0.0, 0.0, 0.0),
+        orientation_xyzw=_quaternion(o, "orientation_xyzw") if o.has("orientation_xyzw") else (0.0, 0.0, 0.0, 1.0),
+        file=file,
+        sha256=digest,
+    )
+
+
+def _missing_number(f: _Fields, key: str) -> NoReturn:
+    f.fail(f"missing required field {key!r} (a number > 0, metres)")
 
 
 def _budget(top: _Fields, file: str) -> WorkBudget | None:
@@ -725,29 +985,14 @@ def _queries(f: _Fields, key: str, file: str) -> tuple[QuerySpec, ...]:
 
 def _experiments(top: _Fields, file: str, shared: tuple[QuerySpec, ...] | None) -> tuple[ExperimentSpec, ...]:
     out: list[ExperimentSpec] = []
+    path = Path(file)
     for i, item in enumerate(top.sequence("experiments", "experiments, each {name, person, queries}")):
-        e = _Fields(file, f"experiments[{i}]", item, ("name", "description", "person", "queries"))
+        e = _Fields(file, f"experiments[{i}]", item, _EXPERIMENT_FIELDS)
         name = e.string("name", what="an experiment name, e.g. E1")
         if name in {x.name for x in out}:
             e.fail(f"experiment name {name!r} is used twice", "name")
         if any(c.isspace() for c in name):
             e.fail(f"experiment names may not contain spaces (OMPL logs keep only the last word); got {name!r}", "name")
-        p = _Fields(
-            file,
-            e.at("person"),
-            e.required("person", "{posture: E1|E2|E3, x, y, yaw, floor_z}"),
-            ("posture", "x", "y", "yaw", "floor_z"),
-        )
-        posture = p.string("posture", what=f"a posture: {', '.join(POSTURES)}")
-        if posture not in POSTURES:
-            p.fail(f"unknown posture {posture!r}; valid postures: {', '.join(POSTURES)}", "posture")
-        person = PersonSpec(
-            posture=posture,
-            x=p.number("x", Placement.x),
-            y=p.number("y", Placement.y),
-            yaw=p.number("yaw", Placement.yaw),
-            floor_z=p.number("floor_z", Placement.floor_z),
-        )
         if e.has("queries"):
             queries = _queries(e, "queries", file)
         elif shared is not None:
@@ -757,23 +1002,68 @@ def _experiments(top: _Fields, file: str, shared: tuple[QuerySpec, ...] | None) 
         out.append(
             ExperimentSpec(
                 name=name,
-                person=person,
+                person=_person(e, file),
                 queries=queries,
                 description=e.string("description", "") if e.has("description") else "",
+                obstacles=_obstacles(e, "obstacles", path) if e.has("obstacles") else (),
+                scene=_scene_file(e, path) if e.has("scene") else None,
             )
         )
     return tuple(out)
 
 
+_EXPERIMENT_FIELDS = ("name", "description", "person", "queries", "obstacles", "scene")
+
+
+def _person(e: _Fields, file: str) -> PersonSpec | None:
+    """The experiment's person, or None for ``person: none`` (a scene without a person)."""
+    raw = e.required("person", "{posture: E1|E2|E3, x, y, yaw, floor_z}, or none for a scene without a person")
+    if isinstance(raw, str) and raw.strip().lower() == "none":
+        return None
+    p = _Fields(file, e.at("person"), raw, ("posture", "x", "y", "yaw", "floor_z"))
+    posture = p.string("posture", what=f"a posture: {', '.join(POSTURES)}")
+    if posture not in POSTURES:
+        p.fail(f"unknown posture {posture!r}; valid postures: {', '.join(POSTURES)}", "posture")
+    return PersonSpec(
+        posture=posture,
+        x=p.number("x", Placement.x),
+        y=p.number("y", Placement.y),
+        yaw=p.number("yaw", Placement.yaw),
+        floor_z=p.number("floor_z", Placement.floor_z),
+    )
+
+
+def _scene_file(e: _Fields, path: Path) -> SceneFileSpec:
+    """``scene``: a MoveIt PlanningScene YAML or ``.scene`` file, parsed now so a bad one fails before any run."""
+    file = _file_field(e, "scene", path, (".yaml", ".yml", ".scene"), "a MoveIt scene file (.yaml or .scene)")
+    spec = SceneFileSpec(file, file_sha256(file))
+    try:
+        spec.load()
+    except HrievalError as exc:
+        e.fail(str(exc), "scene")
+    return spec
+
+
 # -- reachability -------------------------------------------------------------------------------------
+def scenario_model(scenario: Scenario):
+    """The scenario's :class:`~hrieval.robot.model.RobotModel`: a known robot or URDF, with its SRDF's planning
+    group, frozen joints and disabled pairs when ``srdf`` is given."""
+    from hrieval.robot.model import load_robot
+
+    if scenario.srdf:
+        from hrieval.robot.srdf import load_robot_srdf
+
+        return load_robot_srdf(scenario.robot, scenario.srdf)[0]
+    return load_robot(scenario.robot)
+
+
 def check_scenario_reach(scenario: Scenario) -> None:
     """Every pose has an IK solution within the joint limits; every joint state has the robot's dof and
     lies within its limits. Raises :class:`CampaignError` naming the experiment, query and field."""
     from hrieval.robot.ik import InverseKinematics, pose_matrix
-    from hrieval.robot.model import load_robot
 
     try:
-        model = load_robot(scenario.robot)
+        model = scenario_model(scenario)
     except HrievalError as exc:
         raise CampaignError(f"{scenario.source}: robot: {exc}") from exc
     for a in scenario.attached:
@@ -828,8 +1118,14 @@ __all__ = [
     "PoseSpec",
     "QuerySpec",
     "Scenario",
+    "ObstacleSpec",
+    "ProblemRef",
+    "SceneFileSpec",
     "check_scenario_reach",
+    "file_sha256",
     "load_scenario",
+    "read_mesh",
+    "scenario_model",
     "loads_scenario",
     "scenario_names",
     "scenario_path",

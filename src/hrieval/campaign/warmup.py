@@ -93,7 +93,12 @@ def _spheres(scenario: Any) -> bool:
 
     folder = cache_dir() / "spheres"
     before = set(folder.glob("*.npz")) if folder.is_dir() else set()
-    robot_spheres(load_robot(scenario.robot), attached=tuple(a.box() for a in scenario.attached))
+    if getattr(scenario, "custom_world", False):
+        from hrieval.campaign.scenes import scenario_robot
+
+        scenario_robot(scenario)
+    else:
+        robot_spheres(load_robot(scenario.robot), attached=tuple(a.box() for a in scenario.attached))
     return bool(set(folder.glob("*.npz")) - before) if folder.is_dir() else False
 
 
@@ -142,10 +147,10 @@ def warm(scenario: Any, tasks: Sequence[str] = TASKS) -> dict[str, dict[str, flo
 def costs(scenario: Any) -> dict[str, float]:
     """:data:`COST_S` for ``scenario``: loading a stored sphere model (the cache, or the fits shipped for the
     built-in scenarios) costs next to nothing."""
-    from hrieval.robot.model import load_robot
+    from hrieval.campaign.scenario import scenario_model
     from hrieval.robot.spheres import sphere_model_stored
 
-    stored = sphere_model_stored(load_robot(scenario.robot), attached=tuple(a.box() for a in scenario.attached))
+    stored = sphere_model_stored(scenario_model(scenario), attached=tuple(a.box() for a in scenario.attached))
     return {**COST_S, "spheres": 0.1} if stored else dict(COST_S)
 
 

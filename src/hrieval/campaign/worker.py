@@ -85,7 +85,8 @@ def scene_key(scenario: Scenario, experiment: str) -> str:
     """Hash of everything that shapes the scene of ``experiment`` (not the planners, runs or time limit)."""
     d = scenario.to_dict()
     e = next(x for x in d["experiments"] if x["name"] == experiment)
-    return config_hash({k: d[k] for k in ("robot", "attached", "resolution", "pipeline")} | {"experiment": e})
+    world = {k: d[k] for k in ("srdf", "self_spheres", "table", "obstacles") if k in d}  # absent: key unchanged
+    return config_hash({k: d[k] for k in ("robot", "attached", "resolution", "pipeline")} | world | {"experiment": e})
 
 
 def scene(scenario: Scenario, experiment: str) -> Scene:
@@ -111,19 +112,24 @@ def build_scene(scenario: Scenario, spec: ExperimentSpec) -> Scene:
     from hrieval.planning.result import JointGoal, PoseGoal, Query
     from hrieval.scene.experiments import Experiment, home
 
-    exp = Experiment(
-        spec.name, spec.person.posture, (), placement=spec.person.placement(), description=spec.description
-    )
-    try:
-        setup = setup_experiment(
-            exp,
-            robot=scenario.robot,
-            attached=tuple(a.box() for a in scenario.attached),
-            resolution=scenario.resolution,
-            pipeline=scenario.pipeline,
+    if scenario.custom_world or spec.person is None:
+        from hrieval.campaign.scenes import custom_setup
+
+        setup = custom_setup(scenario, spec)
+    else:
+        exp = Experiment(
+            spec.name, spec.person.posture, (), placement=spec.person.placement(), description=spec.description
         )
-    except HrievalError as exc:
-        raise CampaignError(f"{scenario.source}: experiment {spec.name}: cannot build the scene: {exc}") from exc
+        try:
+            setup = setup_experiment(
+                exp,
+                robot=scenario.robot,
+                attached=tuple(a.box() for a in scenario.attached),
+                resolution=scenario.resolution,
+                pipeline=scenario.pipeline,
+            )
+        except HrievalError as exc:
+            raise CampaignError(f"{scenario.source}: experiment {spec.name}: cannot build the scene: {exc}") from exc
     context = setup.context
     queries: dict[str, Query] = {}
     resolved: list[dict[str, Any]] = []
@@ -141,7 +147,7 @@ def build_scene(scenario: Scenario, spec: ExperimentSpec) -> Scene:
                 position_tolerance=g.position_tolerance,
                 orientation_tolerance=g.orientation_tolerance,
             )
-            if len(context.goal_states(goal, start)) == 0:
+            if spec.problem is None and len(context.goal_states(goal, start)) == 0:
                 raise CampaignError(
                     f"{scenario.source}: experiment {spec.name}, query {q.name}, goal: every IK solution of the goal "
                     f"pose {list(g.position)} is in collision or outside the joint limits"
@@ -178,7 +184,7 @@ def _start_state(scenario, spec, q: QuerySpec, setup, home) -> np.ndarray:
     context = setup.context
     if isinstance(q.start, JointState):
         start = np.asarray(q.start.joints, dtype=np.float64)
-        why = context.diagnose(start)
+        why = context.diagnose(start) if spec.problem is None else ""  # a problem's invalid start is a run
         if why:
             raise CampaignError(f"{where}: joint state invalid: {why}")
         return start

@@ -99,6 +99,24 @@ def reach_bounds(model: RobotModel, spheres: SphereSet) -> tuple[np.ndarray, np.
     return lo, hi
 
 
+def fitted_grid_box(
+    reach_lo: np.ndarray, reach_hi: np.ndarray, world: tuple[np.ndarray, np.ndarray] | None, resolution: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The box a distance grid needs when every sphere centre stays in the reach box: the reach box cut to the
+    obstacles' bounding box (plus two cells). Lookups outside the grid are clamped to it per axis, which is
+    conservative: on an axis where a centre lies outside the grid it lies beyond every obstacle's extent
+    (the grid's face is between them), so clamping it onto that face brings it no closer to any obstacle.
+    The reach box itself when the world is empty or lies outside the reach on some axis."""
+    if world is None:
+        return reach_lo, reach_hi
+    margin = 2.0 * resolution
+    lo = np.maximum(reach_lo, world[0] - margin)
+    hi = np.minimum(reach_hi, world[1] + margin)
+    if np.any(hi - lo < 2.0 * resolution):
+        return reach_lo, reach_hi
+    return lo, hi
+
+
 def first_joint_links(model: RobotModel) -> tuple[str, ...]:
     """Links moved only by the first actuated joint (rigidly attached to its child link)."""
     first = [i for i in range(len(model.link_names)) if model.link_joint[i] >= 0]
@@ -127,7 +145,10 @@ class CollisionChecker:
         resolution: float = 0.015,
         padding: float = 0.0,
         clearance_ignore: tuple[str, ...] | None = None,
+        fit_grid: bool = False,
     ) -> None:
+        """``fit_grid``: the distance grid covers only where the robot's reach and the obstacles overlap
+        (:func:`fitted_grid_box`), not the whole reach: far fewer cells for a scene of a few small objects."""
         self.model = model
         self.spheres = spheres
         self.world = world
@@ -148,6 +169,8 @@ class CollisionChecker:
                 tuple(b for b, k in zip(spheres.fine.body, env_keep, strict=True) if k),
             ),
         )
+        if fit_grid:
+            lo, hi = fitted_grid_box(lo, hi, world.bounds(), resolution)
         self.spec = GridSpec.covering(lo - resolution, hi + resolution, resolution)
         self._static = world.grid(self.spec)
         self._field = self._static
@@ -391,16 +414,22 @@ class CollisionChecker:
     def _env_distance(self, R: dict[int, np.ndarray], p: dict[int, np.ndarray]) -> np.ndarray:
         """(N,) min over environment spheres of grid distance - radius - grid error - padding."""
         G = self._centres(self._env, R, p, self._inv, self._offset)
-        idx = G.astype(np.int32)
-        flat = idx[:, 0] * np.int32(self._strides[0])
-        flat += idx[:, 1] * np.int32(self._strides[1])
-        flat += idx[:, 2]
-        np.clip(flat, 0, self._flat.size - 1, out=flat)
-        vals = self._flat.take(flat)
+        vals = self._flat.take(self._cells(G))
         vals -= self._env_margin
         self._last_clearance = vals[self._env_counts].min(axis=0).astype(np.float64)
         env: np.ndarray = vals.min(axis=0).astype(np.float64)  # (N,) float64 for callers
         return env
+
+    def _cells(self, G: np.ndarray) -> np.ndarray:
+        """Flat grid indices of the nearest cells of centres G (S, 3, N) in grid units + 0.5, each axis clamped
+        into the grid as the kernel does (a centre outside the grid reads the nearest border cell)."""
+        idx = G.astype(np.int32)
+        for axis, n in enumerate(self.spec.shape):
+            np.clip(idx[:, axis], 0, n - 1, out=idx[:, axis])
+        flat = idx[:, 0] * np.int32(self._strides[0])
+        flat += idx[:, 1] * np.int32(self._strides[1])
+        flat += idx[:, 2]
+        return flat
 
     def _self_collision(self, R: dict[int, np.ndarray], p: dict[int, np.ndarray]) -> np.ndarray:
         """(N,) bool: some pair of body capsules overlaps (closest points of segments, Ericson 2005 §5.1.9)."""
@@ -431,9 +460,7 @@ class CollisionChecker:
         q = self.model.check_joint_array(q)
         R, p = self._kin.forward(q, dtype=np.float32)
         G = self._centres(self._env, R, p, self._inv, self._offset)
-        idx = G.astype(np.intp)
-        flat = np.clip(idx[:, 0] * self._strides[0] + idx[:, 1] * self._strides[1] + idx[:, 2], 0, self._flat.size - 1)
-        return (self._flat.take(flat) - self._env_margin).T.astype(np.float64), self._env_bodies
+        return (self._flat.take(self._cells(G)) - self._env_margin).T.astype(np.float64), self._env_bodies
 
     def sphere_centres_world(self, q: np.ndarray) -> np.ndarray:
         """(N, S, 3) world positions of the environment spheres (for rendering and the self filter)."""

@@ -120,3 +120,19 @@ class Mesh:
 
 
 Shape = Capsule | Box | Sphere | Cylinder | Mesh
+
+
+def shape_bounds(shape: Shape) -> tuple[np.ndarray, np.ndarray]:
+    """(3,), (3,) float64 corners of an axis-aligned box containing ``shape`` (world frame, metres)."""
+    if isinstance(shape, Capsule):
+        ends = np.stack([shape.a, shape.b])
+        return ends.min(axis=0) - shape.radius, ends.max(axis=0) + shape.radius
+    if isinstance(shape, Sphere):
+        return shape.center - shape.radius, shape.center + shape.radius
+    if isinstance(shape, Mesh):
+        return shape.vertices.min(axis=0), shape.vertices.max(axis=0)
+    if isinstance(shape, Box):
+        half = np.abs(shape.rotation) @ shape.half_extents
+    else:
+        half = np.abs(shape.rotation) @ np.array([shape.radius, shape.radius, shape.height / 2.0])
+    return shape.center - half, shape.center + half

@@ -16,7 +16,7 @@ import numpy as np
 
 from hrieval.scene.field import DistanceGrid, GridSpec, grid_from_sdfs
 from hrieval.scene.person import Placement, person_shapes
-from hrieval.scene.shapes import Box, Capsule, Cylinder, Shape, Sphere, signed_distance
+from hrieval.scene.shapes import Box, Capsule, Cylinder, Shape, Sphere, shape_bounds, signed_distance
 
 
 @dataclass(frozen=True)
@@ -50,6 +50,13 @@ class World:
     def signed_distance(self, points: np.ndarray) -> np.ndarray:
         """(M,) exact signed distance of points (M, 3) to the world's obstacles."""
         return signed_distance(self.shapes, points)
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(3,), (3,) corners of an axis-aligned box containing every obstacle; None for an empty world."""
+        if not self.shapes:
+            return None
+        boxes = [shape_bounds(s) for s in self.shapes]
+        return np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0)
 
     def fingerprint(self) -> str:
         h = hashlib.sha256()
