@@ -267,6 +267,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from hrieval.report import format_table1, write_report
     from hrieval.report.analysis import analyse
 
+    if args.problems is not None or args.robot or args.srdf or args.problem_set or args.limit:
+        return _cmd_bench_problems(args)
+
     preloading = _preloading(figures=not args.no_report)
     bar = None if args.no_progress else _tqdm_progress("campaign")
 
@@ -303,6 +306,52 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if not args.no_report:
         paths = write_report(args.db, args.report_dir, campaign=summary.campaign_id, analysed=analysed)
         print(f"report: {getattr(paths, 'html', args.report_dir)}")
+    return 0
+
+
+def _cmd_bench_problems(args: argparse.Namespace) -> int:
+    """``hrieval bench --problems SET --robot URDF --srdf SRDF``: a problem set (MotionBenchMaker) as a campaign."""
+    from hrieval.campaign.problems import problem_set_scenario, select_problems
+    from hrieval.campaign.runner import run_campaign
+    from hrieval.errors import CampaignError
+    from hrieval.report.problems import format_problem_table, problem_table, write_problem_report
+
+    if args.problems is None or not args.robot or not args.srdf:
+        raise CampaignError("a problem-set campaign needs --problems FOLDER|TARBALL, --robot URDF and --srdf SRDF")
+    if args.scenario != "paper_static" or args.experiment or args.reuse_roadmap:
+        raise CampaignError("with --problems, pick problems with --scenario NAME and --limit N (no SCENARIO argument, "
+                            "--experiment or --reuse-roadmap)")  # fmt: skip
+    scenario = problem_set_scenario(
+        args.problems,
+        robot=args.robot,
+        srdf=args.srdf,
+        self_spheres=args.self_spheres,
+        planners=args.planner or ("RRTConnect",),
+        time_limit=1.0 if args.time_limit is None else args.time_limit,
+        seed=args.seed or 0,
+    )
+    names = select_problems(scenario, set_name=args.problem_set, limit=args.limit)
+    bar = None if args.no_progress else _tqdm_progress("problems")
+    summary = run_campaign(
+        scenario,
+        db_path=args.db,
+        runs=args.runs or 1,
+        workers=args.workers,
+        executor=args.executor,
+        scheduler=args.scheduler,
+        progress=bar,
+        experiments=names,
+        budget_states=args.budget_states,
+    )
+    print(
+        f"campaign {summary.name!r} (id {summary.campaign_id}): {summary.runs_recorded} runs recorded, "
+        f"{summary.runs_skipped} already stored, {summary.wall_time_s:.1f} s on {summary.workers} worker(s) "
+        f"-> {summary.db_path}"
+    )
+    table = problem_table(args.db, campaign=summary.campaign_id)
+    print(format_problem_table(table))
+    if not args.no_report:
+        print(f"report: {write_problem_report(table, args.report_dir)}")
     return 0
 
 
@@ -808,6 +857,28 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--report-dir", default="report", help="folder the HTML report goes to")
     bench.add_argument("--no-report", action="store_true", help="do not write the report")
     bench.add_argument("--no-progress", action="store_true", help="no progress bar")
+    problems = bench.add_argument_group("problem sets (MotionBenchMaker; docs/robots.md)")
+    problems.add_argument(
+        "--problems", default=None, metavar="PATH", help="folder or .tar.bz2 of sceneNNNN.yaml + requestNNNN.yaml"
+    )
+    problems.add_argument("--robot", default=None, metavar="URDF", help="the problems' robot")
+    problems.add_argument("--srdf", default=None, metavar="SRDF", help="its SRDF (planning group, disabled pairs)")
+    problems.add_argument(
+        "--self-spheres",
+        default=None,
+        metavar="URDF",
+        help="spherized URDF for self-collision (default: fitted capsules)",
+    )
+    problems.add_argument(
+        "--scenario",
+        dest="problem_set",
+        default=None,
+        metavar="NAME",
+        help="only this scenario of the set, e.g. table_pick",
+    )
+    problems.add_argument(
+        "--limit", type=int, default=None, metavar="N", help="only the first N problems of each scenario"
+    )
     bench.set_defaults(func=_cmd_bench)
 
     report = command("report", "Table 1, statistics, figures and an HTML page of a stored campaign")

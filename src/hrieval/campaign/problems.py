@@ -131,14 +131,13 @@ def problem_set_scenario(
     runs: int = 1,
     seed: int = 0,
     resolution: float = 0.015,
-    scenario: str | None = None,
-    limit: int | None = None,
     name: str | None = None,
 ) -> Scenario:
     """A problem set as a campaign scenario: one experiment per problem (``box_0001``), its scene file as the
     world (no table, no person), one query ``q`` with the request's start and joint goal in the robot's
     joint order. The experiments keep the identity of their scene and request (sha256 of each file), so a
-    campaign stores them as it stores E1–E3 and a resumed one finds them again.
+    campaign stores them as it stores E1–E3 and a resumed one finds them again. Every problem of the set is
+    in it (the campaign's identity); :func:`select_problems` names the experiments of a part of it.
 
     Scene texts of a tarball are written once to ``$HRIEVAL_CACHE/problems/<sha256>.yaml`` (content-addressed),
     where the workers read them. Raises :class:`CampaignError` (naming the file and field) for a bad set, robot,
@@ -165,7 +164,7 @@ def problem_set_scenario(
     except HrievalError as exc:
         raise CampaignError(str(exc)) from exc
     experiments = []
-    for set_name, num, pair in _selected(src, problem_texts(src), scenario, limit):
+    for set_name, num, pair in _selected(src, problem_texts(src), None, None):
         (scene_label, scene_text), (request_label, request_text) = pair["scene"], pair["request"]
         try:
             request = parse_motion_request(request_text, source=request_label)
@@ -185,7 +184,7 @@ def problem_set_scenario(
         )
     file_sha256(robot_path)  # readable (its bytes are part of the scenario's identity through the robot cache)
     return Scenario(
-        name=name or f"problems-{src.name.split('.')[0]}-{model.name}",
+        name=name or f"problems-{model.name}",
         planners=specs,
         experiments=tuple(experiments),
         robot=str(robot_path),
@@ -194,12 +193,33 @@ def problem_set_scenario(
         runs=int(runs),
         seed=int(seed),
         resolution=float(resolution),
-        description=f"problem set {src}" + (f", scenario {scenario}" if scenario else ""),
+        description=f"problem set {src}",
         source=str(src),
         srdf=str(srdf_path),
         self_spheres=str(self_path),
         table=False,
     )
+
+
+def select_problems(scenario: Scenario, *, set_name: str | None = None, limit: int | None = None) -> list[str]:
+    """Names of the experiments of a problem-set scenario: those of ``set_name`` (a problem set's scenario,
+    ``table_pick``) and the first ``limit`` of each set, by index."""
+    sets = sorted({e.problem.set for e in scenario.experiments if e.problem is not None})
+    if not sets:
+        raise CampaignError(f"scenario {scenario.name} is not a problem set")
+    if set_name is not None and set_name not in sets:
+        raise CampaignError(f"problems {scenario.source}: no scenario {set_name!r}; scenarios: {', '.join(sets)}")
+    if limit is not None and limit < 1:
+        raise CampaignError(f"problems {scenario.source}: the limit per scenario must be at least 1; got {limit}")
+    counts: dict[str, int] = {}
+    out = []
+    for e in scenario.experiments:
+        if e.problem is None or set_name not in (None, e.problem.set):
+            continue
+        counts[e.problem.set] = counts.get(e.problem.set, 0) + 1
+        if limit is None or counts[e.problem.set] <= limit:
+            out.append(e.name)
+    return out
 
 
 def _existing(path: str | Path, what: str) -> Path:
@@ -371,6 +391,7 @@ __all__ = [
     "problem_query",
     "problem_set_scenario",
     "problem_texts",
+    "select_problems",
     "run_problem",
     "summarise",
 ]
