@@ -70,7 +70,8 @@ def test_a_mesh_obstacle_is_read_from_its_file(tmp_path):
     trimesh.creation.box((0.1, 0.1, 0.1)).export(tmp_path / "cube.stl")
     text = CELL.replace(
         "  - {name: post, type: cylinder",
-        "  - {name: cube, type: mesh, file: cube.stl, scale: 2.0, position: [0.0, 0.4, 0.3]}\n  - {name: post, type: cylinder",
+        "  - {name: cube, type: mesh, file: cube.stl, scale: 2.0, position: [0.0, 0.4, 0.3]}\n"
+        "  - {name: post, type: cylinder",
     )
     s = _load(text, tmp_path)
     cube = s.obstacles[1]
@@ -84,10 +85,18 @@ def test_a_mesh_obstacle_is_read_from_its_file(tmp_path):
     [
         ("size: [0.3, 0.6, 0.02]", "size: [0.3, 0.6]", r"obstacles\[0\]\.size: expected 3 edge lengths"),
         ("type: box", "type: boks", r"obstacles\[0\]\.type: unknown obstacle type 'boks'; valid types: box, cyl"),
-        ("radius: 0.05", "radius: 0.05, height: 0.1", r"experiments\[0\]\.obstacles\[0\]: a sphere takes radius, not height"),
+        (
+            "radius: 0.05",
+            "radius: 0.05, height: 0.1",
+            r"experiments\[0\]\.obstacles\[0\]: a sphere takes radius, not height",
+        ),
         ("radius: 0.03, height: 0.5", "radius: 0.03", r"obstacles\[1\]: missing required field 'height'"),
         ("radius: 0.03", "radius: -0.03", r"obstacles\[1\]\.radius: expected a number > 0; got -0\.03"),
-        ("size: [0.3, 0.6, 0.02]", "size: [0.3, 0.6, 0.02], file: x.stl", r"obstacles\[0\]: a box takes size, not file"),
+        (
+            "size: [0.3, 0.6, 0.02]",
+            "size: [0.3, 0.6, 0.02], file: x.stl",
+            r"obstacles\[0\]: a box takes size, not file",
+        ),
         ("name: post", "name: shelf", r"obstacles\[1\]\.name: obstacle name 'shelf' is used twice"),
         ("person: none", "person: nobody", r"experiments\[0\]\.person: expected a mapping"),
         ("table: false", "table: no-thanks", r"table: expected true or false"),

@@ -326,6 +326,8 @@ def _cmd_bench_problems(args: argparse.Namespace) -> int:
         robot=args.robot,
         srdf=args.srdf,
         self_spheres=args.self_spheres,
+        spheres=args.spheres,
+        resolution=args.resolution,
         planners=args.planner or ("RRTConnect",),
         time_limit=1.0 if args.time_limit is None else args.time_limit,
         seed=args.seed or 0,
@@ -868,6 +870,15 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="URDF",
         help="spherized URDF for self-collision (default: fitted capsules)",
+    )
+    problems.add_argument(
+        "--spheres",
+        default=None,
+        metavar="URDF",
+        help="spherized URDF as the whole sphere model (VAMP's: like for like, not conservative; default: fitted)",
+    )
+    problems.add_argument(
+        "--resolution", type=float, default=0.015, metavar="M", help="distance-grid cell, m (error 0.87 x cell)"
     )
     problems.add_argument(
         "--scenario",

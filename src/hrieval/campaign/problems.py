@@ -126,6 +126,7 @@ def problem_set_scenario(
     robot: str | Path,
     srdf: str | Path,
     self_spheres: str | Path | None = None,
+    spheres: str | Path | None = None,
     planners: Sequence[str] = ("RRTConnect",),
     time_limit: float = 1.0,
     runs: int = 1,
@@ -158,6 +159,7 @@ def problem_set_scenario(
     src = Path(source)
     robot_path, srdf_path = _existing(robot, "robot URDF"), _existing(srdf, "SRDF")
     self_path = _existing(self_spheres, "spherized URDF") if self_spheres is not None else ""
+    spheres_path = _existing(spheres, "spherized URDF") if spheres is not None else ""
     try:
         model, _ = load_robot_srdf(robot_path, srdf_path)
         specs = tuple(PlannerSpec(p, planner_config(resolve_planner(p))) for p in dict.fromkeys(planners))
@@ -197,6 +199,7 @@ def problem_set_scenario(
         source=str(src),
         srdf=str(srdf_path),
         self_spheres=str(self_path),
+        spheres=str(spheres_path),
         table=False,
     )
 

@@ -274,6 +274,9 @@ class Scenario:
     """MoveIt SRDF of a URDF robot (absolute path): planning group, disabled pairs; "" for none."""
     self_spheres: str = ""
     """A spherized URDF whose spheres model self-collision (VAMP's); "": the fitted capsules."""
+    spheres: str = ""
+    """A spherized URDF whose spheres are the whole robot model, world and self (VAMP's: not conservative,
+    like for like with VAMP's figures); "": spheres fitted to the collision meshes."""
     table: bool = True
     """The paper's table under the robot (E1-E3); ``table: false`` for a scene of its own."""
     obstacles: tuple[ObstacleSpec, ...] = ()
@@ -285,6 +288,7 @@ class Scenario:
         return bool(
             self.srdf
             or self.self_spheres
+            or self.spheres
             or not self.table
             or self.obstacles
             or any(e.person is None or e.obstacles or e.scene is not None for e in self.experiments)
@@ -313,8 +317,9 @@ class Scenario:
         d: dict[str, Any] = {}
         if self.srdf:
             d["srdf"] = {"file": Path(self.srdf).name, "sha256": file_sha256(self.srdf)}
-        if self.self_spheres:
-            d["self_spheres"] = {"file": Path(self.self_spheres).name, "sha256": file_sha256(self.self_spheres)}
+        for key in ("self_spheres", "spheres"):
+            if getattr(self, key):
+                d[key] = {"file": Path(getattr(self, key)).name, "sha256": file_sha256(getattr(self, key))}
         if not self.table:
             d["table"] = False
         if self.obstacles:
@@ -605,6 +610,7 @@ _TOP = (
     "budget",
     "srdf",
     "self_spheres",
+    "spheres",
     "table",
     "obstacles",
     "planners",
@@ -652,7 +658,7 @@ def _build(data: Any, path: Path, file: str) -> Scenario:
 def _world_fields(top: _Fields, path: Path, file: str, robot: str) -> dict[str, Any]:
     """``srdf``, ``self_spheres``, ``table`` and the shared ``obstacles`` of the top level."""
     out: dict[str, Any] = {}
-    for key, suffix in (("srdf", ".srdf"), ("self_spheres", ".urdf")):
+    for key, suffix in (("srdf", ".srdf"), ("self_spheres", ".urdf"), ("spheres", ".urdf")):
         if top.has(key):
             out[key] = _file_field(top, key, path, (suffix,), "a file path (relative to the scenario file)")
     if "srdf" in out and robot in _known_robots():

@@ -22,21 +22,30 @@ from hrieval.errors import CampaignError, HrievalError
 
 def scenario_robot(scenario: Scenario) -> tuple[Any, Any]:
     """(:class:`~hrieval.robot.model.RobotModel`, :class:`~hrieval.robot.spheres.RobotSpheres`) of the
-    scenario: spheres fitted to the collision meshes (with the attached bodies) against the world and, with
-    ``self_spheres``, that spherized URDF's spheres between links (:func:`hrieval.robot.spherized.with_self_model`)."""
-    return _robot(scenario.robot, scenario.srdf, scenario.self_spheres, tuple(scenario.attached))
+    scenario: spheres fitted to the collision meshes (with the attached bodies), or those of the spherized URDF
+    ``spheres``, against the world and, with ``self_spheres``, that spherized URDF's spheres between links
+    (:func:`hrieval.robot.spherized.with_self_model`)."""
+    return _robot(scenario.robot, scenario.srdf, scenario.spheres, scenario.self_spheres, tuple(scenario.attached))
 
 
 @lru_cache(maxsize=4)
-def _robot(robot: str, srdf: str, self_spheres: str, attached: tuple) -> tuple[Any, Any]:
+def _robot(robot: str, srdf: str, spheres_urdf: str, self_spheres: str, attached: tuple) -> tuple[Any, Any]:
     from dataclasses import replace
 
     from hrieval.robot.spheres import robot_spheres
+    from hrieval.robot.spherized import spheres_from_urdf
 
     model = scenario_model(replace(_BARE, robot=robot, srdf=srdf))
-    spheres = robot_spheres(model, attached=tuple(a.box() for a in attached))
+    if spheres_urdf:
+        if attached:
+            raise CampaignError(
+                f"spheres {spheres_urdf}: a spherized robot model takes no attached bodies (attached: [])"
+            )
+        spheres = spheres_from_urdf(model, spheres_urdf)
+    else:
+        spheres = robot_spheres(model, attached=tuple(a.box() for a in attached))
     if self_spheres:
-        from hrieval.robot.spherized import spheres_from_urdf, with_self_model
+        from hrieval.robot.spherized import with_self_model
 
         spheres = with_self_model(spheres, spheres_from_urdf(model, self_spheres))
     return model, spheres

@@ -90,7 +90,7 @@ def scene_distance(new: Mapping[str, Any], old: Mapping[str, Any]) -> tuple[floa
     """Distance (m) between two scene descriptions ``{robot, person, obstacles?, queries}`` and its terms."""
     if new.get("robot", "ur3") != old.get("robot", "ur3"):
         return math.inf, {"robot": math.inf}
-    pa, pb = new.get("person", {}), old.get("person", {})
+    pa, pb = new.get("person") or {}, old.get("person") or {}  # None: no person
     pos = math.hypot(float(pa.get("x", 0)) - float(pb.get("x", 0)), float(pa.get("y", 0)) - float(pb.get("y", 0)))
     dyaw = abs((float(pa.get("yaw", 0)) - float(pb.get("yaw", 0)) + math.pi) % (2 * math.pi) - math.pi)
     posture = POSTURE_M * float(pa.get("posture") != pb.get("posture"))

@@ -146,7 +146,7 @@ def _log_text(
     sessions: list[dict[str, Any]],
     ompl_version: str,
 ) -> str:
-    person = exp.scene.get("person", {})
+    person = exp.scene.get("person") or {}  # None: a scene without a person
     props: list[tuple[str, str, Any]] = [
         ("scene_type", "TEXT", exp.scene_type),
         ("person_posture", "TEXT", exp.posture),

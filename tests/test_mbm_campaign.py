@@ -1,0 +1,137 @@
+"""A MotionBenchMaker problem set as a campaign: one experiment per problem carrying its scene and request
+identity, stored, resumable, exported as E1-E3 are; the per-scenario table counts invalid problems with their
+reason (never dropped); bad problem-set arguments are one-line errors with exit code 2."""
+
+from __future__ import annotations
+
+import hashlib
+
+import pytest
+
+from _mbm_data import problem_texts, robot_dir
+from hrieval.errors import CampaignError
+
+SETS = ("box", "table_pick", "cage")
+
+
+def _folder(tmp_path, robot="ur5", sets=SETS):
+    for s in sets:
+        scene, request = problem_texts(robot)[s]
+        d = tmp_path / "problems" / f"{s}_{robot}"
+        d.mkdir(parents=True)
+        (d / "scene0001.yaml").write_text(scene)
+        (d / "request0001.yaml").write_text(request)
+    return tmp_path / "problems"
+
+
+def _robot_args(robot="ur5"):
+    d = robot_dir(robot)
+    return {"robot": d / f"{robot}.urdf", "srdf": d / f"{robot}.srdf", "self_spheres": d / f"{robot}_spherized.urdf"}
+
+
+def test_a_problem_set_is_a_scenario_with_the_problems_identity(tmp_path):
+    from hrieval.campaign.problems import problem_set_scenario, select_problems
+
+    folder = _folder(tmp_path)
+    s = problem_set_scenario(folder, **_robot_args())
+    assert [e.name for e in s.experiments] == ["box_0001", "cage_0001", "table_pick_0001"]
+    e = s.experiments[2]
+    scene, request = problem_texts("ur5")["table_pick"]
+    assert e.scene.sha256 == hashlib.sha256(scene.encode()).hexdigest()
+    assert e.problem.request_sha256 == hashlib.sha256(request.encode()).hexdigest()
+    assert (e.problem.set, e.problem.index, e.person) == ("table_pick", 1, None)
+    assert e.queries[0].start.joints == pytest.approx((1.57, -1.5707, 0, -1.5707, -1.57, 3.14))
+    assert not s.table and s.srdf.endswith("ur5.srdf") and s.custom_world
+    assert s.to_dict()["experiments"][2]["scene"]["sha256"] == e.scene.sha256
+    assert select_problems(s, set_name="cage") == ["cage_0001"]
+    assert select_problems(s, limit=1) == ["box_0001", "cage_0001", "table_pick_0001"]
+    with pytest.raises(CampaignError, match="no scenario 'shelf'; scenarios: box, cage, table_pick"):
+        select_problems(s, set_name="shelf")
+    # another scene text is another problem (and so another campaign)
+    (folder / "box_ur5" / "scene0001.yaml").write_text(scene)
+    assert problem_set_scenario(folder, **_robot_args()).experiments[0].scene.sha256 == e.scene.sha256
+
+
+def test_a_pose_goal_or_another_group_is_refused_naming_the_request(tmp_path):
+    from hrieval.campaign.problems import problem_set_scenario
+
+    folder = _folder(tmp_path, "panda", ("box",))
+    with pytest.raises(CampaignError, match=r"request0001.yaml: group_name 'panda_arm' is not the robot's group"):
+        problem_set_scenario(folder, **_robot_args("ur5"))
+
+
+@pytest.fixture(scope="module")
+def campaign(tmp_path_factory):
+    from hrieval.campaign.problems import problem_set_scenario
+    from hrieval.campaign.runner import run_campaign
+
+    tmp = tmp_path_factory.mktemp("mbm")
+    scenario = problem_set_scenario(_folder(tmp), **_robot_args(), time_limit=2.0)
+    db = tmp / "mbm.db"
+    first = run_campaign(scenario, db_path=db, runs=1, workers=1)
+    again = run_campaign(scenario, db_path=db, runs=1, workers=1)
+    return scenario, db, first, again
+
+
+def test_the_campaign_stores_every_problem_and_resumes(campaign):
+    from hrieval.store.db import open_store
+
+    scenario, db, first, again = campaign
+    assert first.runs_recorded == 3 and again.runs_recorded == 0 and again.runs_skipped == 3
+    with open_store(db, readonly=True) as store:
+        exps = {e.name: e for e in store.experiments(first.campaign_id)}
+        runs = {r["experiment"]: r for r in store.run_rows(first.campaign_id)}
+    assert exps["table_pick_0001"].scene["problem"]["request_sha256"] == scenario.experiments[2].problem.request_sha256
+    assert exps["table_pick_0001"].scene["scene"]["sha256"] == scenario.experiments[2].scene.sha256
+    assert exps["box_0001"].posture == "" and exps["box_0001"].scene["person"] is None
+    assert runs["box_0001"]["status_name"] == "EXACT"
+    # MBM's grasp goal lies a few mm from the object: invalid in our conservative model, stored with the reason
+    assert runs["table_pick_0001"]["status_name"] == "INVALID_GOAL"
+    assert "in collision with the world" in runs["table_pick_0001"]["reason"]
+
+
+def test_the_problem_table_counts_per_scenario_and_lists_the_invalid(campaign, tmp_path):
+    from hrieval.report.problems import format_problem_table, problem_table, write_problem_report
+
+    _, db, first, _ = campaign
+    table = problem_table(db, campaign=first.campaign_id)
+    rows = {r.scenario: r for r in table.rows}
+    assert (rows["box"].runs, rows["box"].valid, rows["box"].solved, rows["box"].exact_free) == (1, 1, 1, 1)
+    assert (rows["table_pick"].valid, rows["table_pick"].solved) == (0, 0)
+    assert rows["all"].runs == 3 and rows["all"].valid == rows["box"].valid + rows["cage"].valid
+    assert [e for e, _, _ in table.invalid] == [e for e in ("cage_0001", "table_pick_0001") if not rows[e[:-5]].valid]
+    text = format_problem_table(table)
+    assert "table_pick" in text and "runs with a start or goal invalid" in text
+    report = write_problem_report(table, tmp_path).read_text()
+    assert "table_pick_0001 RRTConnect: goal state invalid" in report
+
+
+def test_the_problem_campaign_exports_as_ompl_logs(campaign, tmp_path):
+    from hrieval.store.export import export
+
+    _, db, first, _ = campaign
+    logs = export(db, fmt="ompl", out=tmp_path / "logs", campaign=first.campaign_id)
+    text = "".join(p.read_text() for p in logs)
+    assert "box_0001" in text and "RRTConnect" in text
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--problems", "nowhere"], "needs --problems FOLDER|TARBALL, --robot URDF and --srdf SRDF"),
+        (["--problems", "nowhere", "--robot", "{d}/ur5.urdf", "--srdf", "{d}/ur5.srdf"], "expected a folder or a .tar"),
+        (["--problems", "{p}", "--robot", "{d}/ur5.urdf", "--srdf", "{d}/nope.srdf"], "SRDF {d}/nope.srdf does not"),
+        (["--problems", "{p}", "--robot", "{d}/ur5.urdf", "--srdf", "{d}/ur5.srdf", "--scenario", "shelf"],
+         "no scenario 'shelf'; scenarios: box, cage, table_pick"),
+        (["--problems", "{p}", "--robot", "{d}/ur5.urdf", "--srdf", "{d}/ur5.srdf", "--limit", "0"],
+         "limit per scenario must be at least 1"),
+    ],
+)  # fmt: skip
+def test_bad_problem_arguments_are_one_line_errors(tmp_path, capsys, argv, message):
+    from hrieval.cli import main
+
+    d, p = robot_dir("ur5"), _folder(tmp_path)
+    argv = [a.format(d=d, p=p) for a in argv]
+    assert main(["bench", *argv, "--db", str(tmp_path / "x.db"), "--no-progress", "--no-report"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and message.format(d=d) in err
