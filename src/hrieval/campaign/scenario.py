@@ -839,43 +839,49 @@ def _pipeline(top: _Fields, file: str) -> PipelineConfig:
 
 
 def _planners(top: _Fields, file: str) -> tuple[PlannerSpec, ...]:
+    from hrieval.campaign.sweep import expand_sweeps
     from hrieval.planning.configs import ALIASES, PLANNERS
 
     valid = ", ".join(list(PLANNERS) + list(ALIASES))
     out: list[PlannerSpec] = []
-    from hrieval.campaign.sweep import expand_sweeps
-
     items = top.sequence("planners", f"planner names or {{planner: NAME, ...parameters}}; {valid}")
     for where, item in expand_sweeps(items, file):  # a swept parameter -> one entry per value (campaign/sweep.py)
-        if isinstance(item, str):
-            name, label, params = item, None, {}
-        elif isinstance(item, Mapping):
-            params = {k: v for k, v in item.items() if k not in ("planner", "label")}
-            if "planner" not in item:
-                raise CampaignError(f"{file}: {where}: missing required field 'planner' (one of {valid})")
-            name, label = item["planner"], item.get("label")
-            if label is not None and (not isinstance(label, str) or not label.strip()):
-                raise CampaignError(f"{file}: {where}.label: expected a non-empty string; got {label!r}")
-        else:
-            raise CampaignError(f"{file}: {where}: expected a planner name or a mapping; got {_kind(item)}")
-        if not isinstance(name, str):
-            raise CampaignError(f"{file}: {where}: expected a planner name ({valid}); got {name!r}")
-        try:
-            ompl_name = resolve_planner(name)
-            params = {k: tuple(v) if isinstance(v, list) else v for k, v in params.items()}
-            config = planner_config(ompl_name, **params)
-            _check_config_types(config)
-        except HrievalError as exc:
-            raise CampaignError(f"{file}: {where}: {exc}") from exc
-        except TypeError as exc:
-            raise CampaignError(f"{file}: {where}: {exc}") from exc
-        label = (label or ompl_name).strip()
-        if label in {p.label for p in out}:
+        name, label, params = _planner_item(item, f"{file}: {where}", valid)
+        spec = _planner_spec(name, label, params, f"{file}: {where}")
+        if spec.label in {p.label for p in out}:
             raise CampaignError(
-                f"{file}: {where}: planner label {label!r} is used twice; give each config its own 'label'"
+                f"{file}: {where}: planner label {spec.label!r} is used twice; give each config its own 'label'"
             )
-        out.append(PlannerSpec(label=label, config=config))
+        out.append(spec)
     return tuple(out)
+
+
+def _planner_item(item: Any, where: str, valid: str) -> tuple[str, str | None, dict[str, Any]]:
+    """(planner name, label or None, parameters) of one ``planners`` entry: a name or a mapping."""
+    if isinstance(item, str):
+        return item, None, {}
+    if not isinstance(item, Mapping):
+        raise CampaignError(f"{where}: expected a planner name or a mapping; got {_kind(item)}")
+    if "planner" not in item:
+        raise CampaignError(f"{where}: missing required field 'planner' (one of {valid})")
+    name, label = item["planner"], item.get("label")
+    if label is not None and (not isinstance(label, str) or not label.strip()):
+        raise CampaignError(f"{where}.label: expected a non-empty string; got {label!r}")
+    if not isinstance(name, str):
+        raise CampaignError(f"{where}: expected a planner name ({valid}); got {name!r}")
+    return name, label, {k: v for k, v in item.items() if k not in ("planner", "label")}
+
+
+def _planner_spec(name: str, label: str | None, params: dict[str, Any], where: str) -> PlannerSpec:
+    """The resolved, type- and range-checked config of a planner entry, with its label (default its name)."""
+    try:
+        ompl_name = resolve_planner(name)
+        params = {k: tuple(v) if isinstance(v, list) else v for k, v in params.items()}
+        config = planner_config(ompl_name, **params)
+        _check_config_types(config)
+    except (HrievalError, TypeError) as exc:
+        raise CampaignError(f"{where}: {exc}") from exc
+    return PlannerSpec(label=(label or ompl_name).strip(), config=config)
 
 
 #: The accepted range of each numeric planner parameter: (low, high, low inclusive, high inclusive), as OMPL
