@@ -88,6 +88,10 @@ def test_the_campaign_stores_every_problem_and_resumes(campaign):
     # MBM's grasp goal lies a few mm from the object: invalid in our conservative model, stored with the reason
     assert runs["table_pick_0001"]["status_name"] == "INVALID_GOAL"
     assert "in collision with the world" in runs["table_pick_0001"]["reason"]
+    # ... while in the exact geometry (coal on the meshes) that goal is a few mm clear of the table's object
+    assert 0.0 < runs["table_pick_0001"]["extra"]["exact_goal_m"] < 0.03
+    assert runs["box_0001"]["extra"]["exact_free"] is True
+    assert "exact_goal_m" not in runs["box_0001"]["extra"]
 
 
 def test_the_problem_table_counts_per_scenario_and_lists_the_invalid(campaign, tmp_path):
@@ -97,13 +101,13 @@ def test_the_problem_table_counts_per_scenario_and_lists_the_invalid(campaign, t
     table = problem_table(db, campaign=first.campaign_id)
     rows = {r.scenario: r for r in table.rows}
     assert (rows["box"].runs, rows["box"].valid, rows["box"].solved, rows["box"].exact_free) == (1, 1, 1, 1)
-    assert (rows["table_pick"].valid, rows["table_pick"].solved) == (0, 0)
+    assert (rows["table_pick"].valid, rows["table_pick"].exact_valid, rows["table_pick"].solved) == (0, 1, 0)
     assert rows["all"].runs == 3 and rows["all"].valid == rows["box"].valid + rows["cage"].valid
-    assert [e for e, _, _ in table.invalid] == [e for e in ("cage_0001", "table_pick_0001") if not rows[e[:-5]].valid]
+    assert [e for e, *_ in table.invalid] == [e for e in ("cage_0001", "table_pick_0001") if not rows[e[:-5]].valid]
     text = format_problem_table(table)
     assert "table_pick" in text and "runs with a start or goal invalid" in text
     report = write_problem_report(table, tmp_path).read_text()
-    assert "table_pick_0001 RRTConnect: goal state invalid" in report
+    assert "table_pick_0001 RRTConnect: goal state invalid" in report and "exact geometry: clear by" in report
 
 
 def test_the_problem_campaign_exports_as_ompl_logs(campaign, tmp_path):

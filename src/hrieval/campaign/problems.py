@@ -15,6 +15,7 @@ import tarfile
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -346,11 +347,35 @@ def exact_path_free(model: RobotModel, spheres: RobotSpheres, world, path: np.nd
     """The path (N, dof), resampled to ``states`` states along its length, has no exact (coal) contact."""
     from hrieval.collision.exact import ExactChecker
 
+    return _dense_free(ExactChecker(model, spheres, world), path, states)
+
+
+def exact_notes(
+    exact: Any, query: Query, status: PlanStatus, path: np.ndarray, *, states: int = 200
+) -> dict[str, float | bool]:
+    """What the exact geometry (coal on the collision meshes and the scene's primitives, ``exact`` a
+    :class:`~hrieval.collision.exact.ExactChecker` of the scene) says about a problem's run, for its record's
+    extra: for an invalid start or goal, that state's distance to the world (``exact_start_m`` /
+    ``exact_goal_m``, m; > 0: valid in the exact geometry, invalid only in our conservative model); for a
+    solved run, ``exact_free``: no contact at ``states`` states along the path (:func:`exact_path_free`)."""
+    if status == PlanStatus.EXACT and len(path):
+        return {"exact_free": _dense_free(exact, path, states)}
+    if status == PlanStatus.INVALID_START:
+        key, q = "exact_start_m", query.start
+    elif status == PlanStatus.INVALID_GOAL and isinstance(query.goal, JointGoal):
+        key, q = "exact_goal_m", query.goal.q
+    else:
+        return {}
+    result = exact.check(np.asarray(q, dtype=np.float64)[None])
+    return {key: float(result.distance[0]), f"{key[:-2]}self_contact": bool(result.self_collision[0])}
+
+
+def _dense_free(exact: Any, path: np.ndarray, states: int) -> bool:
     seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(seg)])
     t = np.linspace(0.0, s[-1], max(states, len(path)))
     dense = np.stack([np.interp(t, s, path[:, j]) for j in range(path.shape[1])], axis=1)
-    return not bool(ExactChecker(model, spheres, world).contact(dense).contact.any())
+    return not bool(exact.contact(dense).contact.any())
 
 
 def summarise(outcomes: list[ProblemOutcome]) -> dict[str, dict[str, float]]:
@@ -390,6 +415,7 @@ __all__ = [
     "load_problem_robot",
     "Problem",
     "ProblemOutcome",
+    "exact_notes",
     "iter_problems",
     "problem_query",
     "problem_set_scenario",

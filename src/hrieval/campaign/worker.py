@@ -12,6 +12,7 @@ last few it built (:data:`MAX_SCENES`); the distance grids are also cached on di
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import pickle
@@ -54,6 +55,8 @@ class Scene:
     exact: Any = None
     """:class:`hrieval.collision.clearance.ExactClearance` of the scene (coal), built with the scene (outside the
     runs' watchdog and timing; its kernels are compiled by the warm-up, :mod:`hrieval.campaign.warmup`)."""
+    coal_checker: Any = None
+    """:class:`hrieval.collision.exact.ExactChecker` of the scene: the exact re-checks of a problem set's runs."""
 
     def clearance(self, path: np.ndarray) -> tuple[Any, float]:
         """The labelled clearances (:class:`hrieval.metrics.ClearanceMetrics`) of a final path, and the
@@ -65,6 +68,15 @@ class Scene:
         resolution = context.pipeline.longest_valid_segment_fraction * context.extent
         metrics = exact.metrics(path, bound=setup.checker.check(path).clearance, resolution_rad=resolution)
         return metrics, time.perf_counter() - t0
+
+    def exact_checker(self) -> Any:
+        """The scene's :class:`~hrieval.collision.exact.ExactChecker` (coal contact and distance), built once."""
+        from hrieval.collision.exact import ExactChecker
+
+        if self.coal_checker is None:
+            setup = self.setup
+            self.coal_checker = ExactChecker(setup.model, setup.spheres, setup.world)
+        return self.coal_checker
 
     def exact_clearance(self) -> Any:
         """The scene's :class:`~hrieval.collision.clearance.ExactClearance` (its coal objects), built once."""
@@ -305,6 +317,7 @@ def execute_job(job: Job, emit: Callable[[RunRecord], None], *, on_ready: Callab
         on_ready()
     faults = _faults()
     context = sc.setup.context
+    problem = job.scenario.experiment(job.experiment).problem is not None
     for spec in job.runs:
         roadmap: Roadmap | None = ("reused" if spec.reuse_roadmap else "fresh") if job.roadmap_job else None
         _maybe_fault(faults, spec)
@@ -336,6 +349,11 @@ def execute_job(job: Job, emit: Callable[[RunRecord], None], *, on_ready: Callab
         clearance, clearance_s = (None, 0.0)
         if result.metrics is not None and len(result.path):
             clearance, clearance_s = sc.clearance(result.path)
+        if problem:  # a problem set's run, re-checked in the exact geometry (outside the plan's timing)
+            from hrieval.campaign.problems import exact_notes
+
+            note = exact_notes(sc.exact_checker(), sc.queries[spec.key.query], result.status, result.path)
+            result = dataclasses.replace(result, extra={**result.extra, **note}) if note else result
         emit(
             record_from_result(
                 spec,

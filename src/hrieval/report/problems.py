@@ -7,10 +7,13 @@ file and sha256 of scene and request; :func:`hrieval.campaign.problems.problem_s
 read back from any result database. Definitions per run:
 
 - **valid**: the start and the goal pass our collision model (status neither INVALID_START nor INVALID_GOAL);
+- **exact-valid**: valid, or invalid in our model only: the invalid state is clear of the world in the exact
+  geometry (``extra["exact_start_m"]`` / ``extra["exact_goal_m"]`` > 0, coal on the collision meshes) — the
+  problems a conservative model loses to its margins;
 - **solved**: an exact solution (EXACT) whose path passed the checker at every waypoint (``correct``);
-- **exact-free**: solved, and the exact (coal, on the collision meshes) clearance of the path's waypoints and
-  of its segment samples is above 0 (``clearance_min``; links that only the first joint moves are left out,
-  as for every clearance of hrieval);
+- **exact-free**: solved, and no contact in the exact geometry (coal on the collision meshes and the scene's
+  primitives, every moving link) at 200 states evenly spaced along the final path (``extra["exact_free"]``,
+  :func:`hrieval.campaign.problems.exact_notes`);
 - **plan median**: of the solved runs' planning time pt (ms), and of T = ppt + it + st + pt.
 """
 
@@ -35,6 +38,7 @@ class ProblemRow:
     planner: str
     runs: int
     valid: int
+    exact_valid: int
     solved: int
     exact_free: int
     plan_median_ms: float
@@ -46,8 +50,9 @@ class ProblemRow:
 class ProblemTable:
     campaign: str
     rows: tuple[ProblemRow, ...]
-    invalid: tuple[tuple[str, str, str], ...]
-    """(experiment, planner, reason) of every run whose start or goal is invalid in our model."""
+    invalid: tuple[tuple[str, str, str, float], ...]
+    """(experiment, planner, reason, exact distance of the invalid state in m or NaN) of every run whose start
+    or goal is invalid in our model."""
     unsolved: tuple[tuple[str, str, str, str], ...]
     """(experiment, planner, status, reason) of every valid run without an exact solution."""
 
@@ -58,19 +63,37 @@ def _median(values: list[float]) -> float:
 
 def _row(scenario: str, planner: str, runs: list[dict]) -> ProblemRow:
     solved = [r for r in runs if r["status_name"] == "EXACT" and r["correct"]]
-    free = [r for r in solved if r["clearance_min"] is not None and r["clearance_min"] > 0.0]
+    free = [r for r in solved if (r.get("extra") or {}).get("exact_free")]
     plan = [r["time_plan"] for r in solved]
     return ProblemRow(
         scenario=scenario,
         planner=planner,
         runs=len(runs),
         valid=sum(r["status_name"] not in _INVALID for r in runs),
+        exact_valid=sum(r["status_name"] not in _INVALID or _exact_clear(r) for r in runs),
         solved=len(solved),
         exact_free=len(free),
         plan_median_ms=_median(plan),
         plan_mean_ms=statistics.fmean(plan) * 1e3 if plan else math.nan,
         total_median_ms=_median([r["time_total"] for r in solved]),
     )
+
+
+def _exact_distance(run: dict) -> float:
+    """The exact distance of a run's invalid start or goal to the world (m), NaN when not measured."""
+    extra = run.get("extra") or {}
+    d = extra.get("exact_start_m", extra.get("exact_goal_m"))
+    return math.nan if d is None else float(d)
+
+
+def _exact_clear(run: dict) -> bool:
+    return _exact_distance(run) > 0.0
+
+
+def _exact_note(d: float) -> str:
+    if math.isnan(d):
+        return ""
+    return f"; exact geometry: {'clear by' if d > 0 else 'in contact,'} {d * 1e3:.1f} mm"
 
 
 def problem_table(db_path: str | Path, *, campaign: int | str | None = None) -> ProblemTable:
@@ -93,7 +116,11 @@ def problem_table(db_path: str | Path, *, campaign: int | str | None = None) -> 
     return ProblemTable(
         campaign=info.name,
         rows=tuple(_row(s, p, groups[(s, p)]) for s, p in ordered),
-        invalid=tuple((r["experiment"], r["planner"], r["reason"]) for r in rows if r["status_name"] in _INVALID),
+        invalid=tuple(
+            (r["experiment"], r["planner"], r["reason"], _exact_distance(r))
+            for r in rows
+            if r["status_name"] in _INVALID
+        ),
         unsolved=tuple(
             (r["experiment"], r["planner"], r["status_name"], r["reason"])
             for r in rows
@@ -105,22 +132,24 @@ def problem_table(db_path: str | Path, *, campaign: int | str | None = None) -> 
 def format_problem_table(table: ProblemTable, *, reference: dict[str, float] | None = None) -> str:
     """The table as text; ``reference`` (e.g. VAMP's published ``{"plan_median_ms": 0.039}``) adds the ratio of
     the "all" plan median to it."""
-    head = f"{'scenario':18} {'planner':14} {'runs':>5} {'valid':>5} {'solved':>6} {'exact-free':>10} "
+    head = (
+        f"{'scenario':18} {'planner':14} {'runs':>5} {'valid':>5} {'exact-valid':>11} {'solved':>6} {'exact-free':>10} "
+    )
     head += f"{'pt median':>10} {'pt mean':>9} {'T median':>9}"
-    lines = [f"problem set campaign {table.campaign}", head, f"{'':18} {'':14} {'':>5} {'':>5} {'':>6} {'':>10} "
-             f"{'(ms)':>10} {'(ms)':>9} {'(ms)':>9}"]  # fmt: skip
+    units = " " * (18 + 1 + 14 + 1 + 5 + 1 + 5 + 1 + 11 + 1 + 6 + 1 + 10) + f" {'(ms)':>10} {'(ms)':>9} {'(ms)':>9}"
+    lines = [f"problem set campaign {table.campaign}", head, units]
     for r in table.rows:
-        lines.append(
-            f"{r.scenario:18} {r.planner:14} {r.runs:5d} {r.valid:5d} {r.solved:6d} {r.exact_free:10d} "
-            f"{r.plan_median_ms:10.2f} {r.plan_mean_ms:9.2f} {r.total_median_ms:9.2f}"
-        )
+        counts = f"{r.runs:5d} {r.valid:5d} {r.exact_valid:11d} {r.solved:6d} {r.exact_free:10d}"
+        times = f"{r.plan_median_ms:10.2f} {r.plan_mean_ms:9.2f} {r.total_median_ms:9.2f}"
+        lines.append(f"{r.scenario:18} {r.planner:14} {counts} {times}")
     if reference and "plan_median_ms" in reference:
         for r in table.rows:
             if r.scenario == "all" and math.isfinite(r.plan_median_ms):
                 ratio = r.plan_median_ms / reference["plan_median_ms"]
                 lines.append(f"{r.planner}: pt median {ratio:.1f} x the reference's {reference['plan_median_ms']} ms")
-    lines.append(f"{len(table.invalid)} runs with a start or goal invalid in our model; {len(table.unsolved)} valid "
-                 "runs unsolved")  # fmt: skip
+    exact = sum(d > 0 for *_, d in table.invalid)
+    lines.append(f"{len(table.invalid)} runs with a start or goal invalid in our model ({exact} of them clear in the "
+                 f"exact geometry); {len(table.unsolved)} valid runs unsolved")  # fmt: skip
     return "\n".join(lines)
 
 
@@ -128,7 +157,7 @@ def write_problem_report(table: ProblemTable, out_dir: str | Path) -> Path:
     """``problems.txt`` in ``out_dir``: the table, then every invalid and every unsolved run with its reason."""
     out = Path(out_dir)
     lines = [format_problem_table(table), "", "invalid (start or goal in collision in our model):"]
-    lines += [f"  {e} {p}: {why}" for e, p, why in table.invalid] or ["  none"]
+    lines += [f"  {e} {p}: {why}{_exact_note(d)}" for e, p, why, d in table.invalid] or ["  none"]
     lines += ["", "valid but unsolved:"]
     lines += [f"  {e} {p}: {status} {why}" for e, p, status, why in table.unsolved] or ["  none"]
     try:
