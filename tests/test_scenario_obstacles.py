@@ -162,3 +162,44 @@ def test_a_fitted_grid_is_as_conservative_as_the_full_one():
     free = setup.checker.exact_free(q)
     assert not (valid & ~free).any()
     np.testing.assert_array_equal(valid, ref)  # the NumPy path clamps per axis as the kernel does
+
+
+def test_a_file_that_is_no_mesh_is_an_error(tmp_path):
+    (tmp_path / "bad.stl").write_text("solid nothing\nendsolid nothing\n")
+    text = CELL.replace("type: box, size: [0.3, 0.6, 0.02]", "type: mesh, file: bad.stl")
+    with pytest.raises(CampaignError, match=r"mesh .*bad.stl: (has no triangles|cannot be read)"):
+        _load(text, tmp_path)
+
+
+SCENE_TEXT = """cell+
+* crate
+0.5 0 0.4
+0 0 0 1
+1
+box
+0.2 0.2 0.2
+0 0 0
+0 0 0 1
+0 0 0 0
+0
+.
+"""
+
+
+def test_a_moveit_scene_file_joins_the_experiment_world(tmp_path):
+    (tmp_path / "cell.scene").write_text(SCENE_TEXT)
+    s = _load(CELL.replace("    person: none\n", "    person: none\n    scene: cell.scene\n"), tmp_path)
+    spec = s.experiments[0]
+    assert spec.scene is not None and len(spec.scene.sha256) == 64
+    assert s.to_dict()["experiments"][0]["scene"] == {"file": "cell.scene", "sha256": spec.scene.sha256}
+    from hrieval.campaign.scenes import experiment_world
+
+    world = experiment_world(s, spec, ())
+    crate = next(x for x in world.shapes if x.name.startswith("crate"))
+    np.testing.assert_allclose(crate.center, [0.5, 0.0, 0.4])
+    assert {x.name for x in world.shapes} >= {"shelf", "post", "ball"}
+    (tmp_path / "cell.scene").write_text(SCENE_TEXT.replace("box", "torus"))
+    with pytest.raises(
+        CampaignError, match=r"experiments\[0\]\.scene: scene .*cell.scene: .*unsupported shape 'torus'"
+    ):
+        _load(CELL.replace("    person: none\n", "    person: none\n    scene: cell.scene\n"), tmp_path, "again.yaml")

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import functools
 import hashlib
 import math
 import tomllib
@@ -145,7 +144,7 @@ def read_mesh(file: str | Path) -> tuple[np.ndarray, np.ndarray]:
         mesh = trimesh.load(str(file), force="mesh", process=False)
     except Exception as exc:  # trimesh raises many kinds for a bad file
         raise CampaignError(f"mesh {file}: cannot be read as a triangle mesh ({type(exc).__name__}: {exc})") from None
-    if len(getattr(mesh, "faces", ())) == 0:
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise CampaignError(f"mesh {file}: has no triangles")
     return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
 
@@ -399,17 +398,15 @@ def file_sha256(path: str | Path) -> str:
     mtime), since a scenario's identity is asked for once per job."""
     try:
         st = Path(path).stat()
+        key = (str(path), st.st_size, st.st_mtime_ns)
+        if key not in _SHA256:
+            _SHA256[key] = hashlib.sha256(Path(path).read_bytes()).hexdigest()
     except OSError as exc:
         raise CampaignError(f"cannot read {path}: {exc.strerror or exc}") from None
-    return _sha256(str(path), st.st_size, st.st_mtime_ns)
+    return _SHA256[key]
 
 
-@functools.lru_cache(maxsize=64)
-def _sha256(path: str, size: int, mtime_ns: int) -> str:
-    try:
-        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-    except OSError as exc:
-        raise CampaignError(f"cannot read {path}: {exc.strerror or exc}") from None
+_SHA256: dict[tuple[str, int, int], str] = {}
 
 
 # -- loading ------------------------------------------------------------------------------------------
