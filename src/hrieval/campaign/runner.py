@@ -145,6 +145,21 @@ def _scene_dict(scenario: Scenario, name: str) -> dict:
     }
 
 
+def _resolved_queries(ex: Executor, scenario: Scenario, names: Sequence[str]) -> dict[str, list[dict]]:
+    """The resolved queries of the experiments ``names``: every scene built on the workers before the first run
+    (a bad scene fails the campaign then), except a problem set's (:func:`~hrieval.campaign.worker.problem_resolved`:
+    its jobs build them; an invalid start is one of its runs)."""
+    from hrieval.campaign.worker import problem_resolved
+
+    wanted = set(names)
+    out = {}
+    for e in scenario.experiments:
+        if e.name in wanted and (resolved := problem_resolved(e)) is not None:
+            out[e.name] = resolved
+    todo = [name for name in names if name not in out]
+    return out | (ex.scenes(scenario, todo) if todo else {})
+
+
 def _posture(scenario: Scenario, name: str) -> str:
     person = scenario.experiment(name).person
     return person.posture if person is not None else ""
@@ -390,7 +405,7 @@ def _run_session(
         ex.warm(selected, on_slow=compiling)  # before any timed run, outside the run watchdog
         known = {e.name: e for e in store.experiments(campaign_id)}
         missing = [e.name for e in selected.experiments if e.name not in known]
-        resolved = ex.scenes(selected, missing) if missing else {}
+        resolved = _resolved_queries(ex, selected, missing)
         experiment_ids = {name: known[name].id for name in known}
         for name in missing:
             experiment_ids[name] = store.ensure_experiment(

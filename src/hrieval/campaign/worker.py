@@ -175,8 +175,27 @@ def build_scene(scenario: Scenario, spec: ExperimentSpec) -> Scene:
             }
         )
     built = Scene(setup=setup, queries=queries, resolved=resolved)
-    built.exact_clearance()  # with the scene: outside the runs' watchdog and timing
+    if spec.problem is None:  # a problem set's scene builds it on its first solved run: most runs need none
+        built.exact_clearance()  # with the scene: outside the runs' watchdog and timing
     return built
+
+
+def problem_resolved(spec: ExperimentSpec) -> list[dict[str, Any]] | None:
+    """The resolved queries (as :func:`build_scene` gives them) of a problem set's experiment whose starts are
+    joint states, without building its scene (an invalid start is one of its runs, not an error); None for
+    any other experiment."""
+    if spec.problem is None or not all(isinstance(q.start, JointState) for q in spec.queries):
+        return None
+    return [
+        {
+            "name": q.name,
+            "description": q.description,
+            "start_joints": list(_spec_dict(q.start)["joints"]),
+            "start": _spec_dict(q.start),
+            "goal": _spec_dict(q.goal),
+        }
+        for q in spec.queries
+    ]
 
 
 def _spec_dict(s: JointState | PoseSpec) -> dict[str, Any]:
