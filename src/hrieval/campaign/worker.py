@@ -175,8 +175,10 @@ def build_scene(scenario: Scenario, spec: ExperimentSpec) -> Scene:
             }
         )
     built = Scene(setup=setup, queries=queries, resolved=resolved)
-    if spec.problem is None:  # a problem set's scene builds it on its first solved run: most runs need none
+    if spec.problem is None:
         built.exact_clearance()  # with the scene: outside the runs' watchdog and timing
+    else:  # a problem's runs are re-checked with coal's contact and distance instead (exact_notes)
+        built.exact_checker()
     return built
 
 
@@ -366,7 +368,7 @@ def execute_job(job: Job, emit: Callable[[RunRecord], None], *, on_ready: Callab
             )
             continue
         clearance, clearance_s = (None, 0.0)
-        if result.metrics is not None and len(result.path):
+        if result.metrics is not None and len(result.path) and not problem:
             clearance, clearance_s = sc.clearance(result.path)
         if problem:  # a problem set's run, re-checked in the exact geometry (outside the plan's timing)
             from hrieval.campaign.problems import exact_notes
