@@ -123,6 +123,8 @@ def test_the_problem_campaign_exports_as_ompl_logs(campaign, tmp_path):
     ("argv", "message"),
     [
         (["--problems", "nowhere"], "needs --problems FOLDER|TARBALL, --robot URDF and --srdf SRDF"),
+        (["--spheres", "x.urdf"], "needs --problems FOLDER|TARBALL, --robot URDF and --srdf SRDF"),
+        (["paper_static", "--limit", "2"], "needs --problems"),
         (["--problems", "nowhere", "--robot", "{d}/ur5.urdf", "--srdf", "{d}/ur5.srdf"], "expected a folder or a .tar"),
         (["--problems", "{p}", "--robot", "{d}/ur5.urdf", "--srdf", "{d}/nope.srdf"], "SRDF {d}/nope.srdf does not"),
         (["--problems", "{p}", "--robot", "{d}/ur5.urdf", "--srdf", "{d}/ur5.srdf", "--scenario", "shelf"],

@@ -267,7 +267,16 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from hrieval.report import format_table1, write_report
     from hrieval.report.analysis import analyse
 
-    if args.problems is not None or args.robot or args.srdf or args.problem_set or args.limit:
+    problem_args = (
+        args.robot,
+        args.srdf,
+        args.problem_set,
+        args.limit,
+        args.spheres,
+        args.self_spheres,
+        args.resolution,
+    )
+    if args.problems is not None or any(a is not None for a in problem_args):
         return _cmd_bench_problems(args)
 
     preloading = _preloading(figures=not args.no_report)
@@ -327,7 +336,7 @@ def _cmd_bench_problems(args: argparse.Namespace) -> int:
         srdf=args.srdf,
         self_spheres=args.self_spheres,
         spheres=args.spheres,
-        resolution=args.resolution,
+        resolution=0.015 if args.resolution is None else args.resolution,
         planners=args.planner or ("RRTConnect",),
         time_limit=1.0 if args.time_limit is None else args.time_limit,
         seed=args.seed or 0,
@@ -878,7 +887,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="spherized URDF as the whole sphere model (VAMP's: like for like, not conservative; default: fitted)",
     )
     problems.add_argument(
-        "--resolution", type=float, default=0.015, metavar="M", help="distance-grid cell, m (error 0.87 x cell)"
+        "--resolution", type=float, default=None, metavar="M", help="distance-grid cell, m (error 0.87 x cell; 0.015)"
     )
     problems.add_argument(
         "--scenario",
