@@ -24,6 +24,29 @@ VAMP_MEDIAN_US = {"ur5": 39.0, "panda": 35.0}
 VAMP_VALID = {"ur5": 608, "panda": 699}
 
 
+def throughput(model, spheres, problem, *, states: int = 200_000) -> dict[str, float]:
+    """Validity checks per CPU second on collision-free random states of ``problem``'s scene (every sphere and
+    every self pair checked: free states short-circuit nothing), with the fitted grid of a problem scene."""
+    from hrieval.collision.checker import CollisionChecker
+
+    world = problem.scene.world(robot_links=model.link_names)
+    checker = CollisionChecker(model, spheres, world, fit_grid=True)
+    q = np.random.default_rng(0).uniform(model.lower, model.upper, (states, model.dof))
+    free = np.ascontiguousarray(q[checker.check(q).valid])
+    checker.check(free[:10])
+    t0 = time.process_time()
+    repeats = 0
+    while time.process_time() - t0 < 2.0:
+        checker.check(free)
+        repeats += 1
+    cpu = time.process_time() - t0
+    return {
+        "free_states": len(free),
+        "states_per_cpu_s": repeats * len(free) / cpu,
+        "cells": float(np.prod(checker.spec.shape)),
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--robot", choices=("ur5", "panda"), required=True)
@@ -39,6 +62,7 @@ def main() -> None:
     ap.add_argument("--spheres", choices=("fitted", "vamp"), default="vamp")
     ap.add_argument("--time-limit", type=float, default=1.0)
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--throughput", action="store_true", help="only the validity throughput on free states")
     args = ap.parse_args()
     d = args.data / args.robot
     spherized = d / f"{args.robot}_spherized.urdf"
@@ -47,6 +71,16 @@ def main() -> None:
         from hrieval.robot.spherized import spheres_from_urdf
 
         spheres = spheres_from_urdf(model, spherized)
+    if args.throughput:
+        first = next(iter_problems(args.problems or d / "problems.tar.bz2", scenario="box", limit=1))
+        r = throughput(model, spheres, first)
+        print(
+            f"{args.robot} ({args.spheres} spheres, box/0001): "
+            f"{r['states_per_cpu_s'] / 1e6:.2f} M free states per CPU s "
+            f"({r['free_states']} free of 200,000 random; grid {r['cells'] / 1e6:.2f} M cells); load "
+            f"{os.getloadavg()[0]:.1f}"
+        )
+        return
     outcomes, invalid = [], []
     t0 = time.perf_counter()
     for p in iter_problems(args.problems or d / "problems.tar.bz2", limit=args.per_scenario):
