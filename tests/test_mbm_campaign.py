@@ -141,3 +141,33 @@ def test_bad_problem_arguments_are_one_line_errors(tmp_path, capsys, argv, messa
     assert main(["bench", *argv, "--db", str(tmp_path / "x.db"), "--no-progress", "--no-report"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and message.format(d=d) in err
+
+
+def test_a_scenario_file_takes_a_urdf_srdf_robot_and_its_sphere_models(tmp_path):
+    from hrieval.campaign.scenario import load_scenario
+    from hrieval.campaign.scenes import custom_setup
+
+    d = robot_dir("ur5")
+    start = "[1.57, -1.5707, 0.0, -1.5707, -1.57, 3.14]"
+    text = f"""
+robot: {d / "ur5.urdf"}
+srdf: {d / "ur5.srdf"}
+self_spheres: {d / "ur5_spherized.urdf"}
+table: false
+attached: []
+planners: [RRTConnect]
+obstacles: [{{name: wall, type: box, size: [0.05, 2.0, 2.0], position: [-0.9, 0.0, 1.0]}}]
+experiments:
+  - name: A
+    person: none
+    queries: [{{name: q, start: {{joints: {start}}}, goal: {{joints: {start}}}}}]
+"""
+    (tmp_path / "ur5.yaml").write_text(text)
+    s = load_scenario(tmp_path / "ur5.yaml")
+    assert s.srdf.endswith("ur5.srdf") and s.to_dict()["srdf"]["file"] == "ur5.srdf"
+    setup = custom_setup(s, s.experiments[0])
+    assert setup.model.group == "manipulator" and setup.model.dof == 6
+    assert "ee_link" not in setup.spheres.bodies  # VAMP's self model: its bodies, not the fit's
+    (tmp_path / "bad.yaml").write_text(text.replace(f"robot: {d / 'ur5.urdf'}", "robot: ur5"))
+    with pytest.raises(CampaignError, match=r"bad.yaml: srdf: an SRDF goes with a URDF robot"):
+        load_scenario(tmp_path / "bad.yaml")
