@@ -180,7 +180,7 @@ def problem_set_scenario(
             ExperimentSpec(
                 name=f"{set_name}_{num:04d}",
                 person=None,
-                queries=(QuerySpec("q", JointState(tuple(start)), JointState(tuple(goal))),),
+                queries=(QuerySpec("q", JointState(tuple(map(float, start))), JointState(tuple(map(float, goal)))),),
                 scene=SceneFileSpec(str(scene_file), _text_sha256(scene_text), scene_label),
                 problem=ProblemRef(set_name, num, request_label, _text_sha256(request_text)),
             )
