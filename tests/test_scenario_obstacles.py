@@ -203,3 +203,18 @@ def test_a_moveit_scene_file_joins_the_experiment_world(tmp_path):
         CampaignError, match=r"experiments\[0\]\.scene: scene .*cell.scene: .*unsupported shape 'torus'"
     ):
         _load(CELL.replace("    person: none\n", "    person: none\n    scene: cell.scene\n"), tmp_path, "again.yaml")
+
+
+def test_a_fitted_grid_calls_no_far_sphere_in_contact():
+    """A state whose spheres all stand clear of the exact obstacles by more than twice the grid's error is
+    valid with the fitted grid too: a centre outside the grid (clamped onto its face) reads as far, not as
+    touching (with a grid fitted tight around the obstacles, spheres in line with them read as in contact)."""
+    setup = _setup(loads_scenario(CELL, check_reach=False))
+    c, m = setup.checker, setup.model
+    q = np.random.default_rng(5).uniform(m.lower, m.upper, (4000, m.dof))
+    centres = c.sphere_centres_world(q)
+    exact = setup.world.signed_distance(centres.reshape(-1, 3)).reshape(centres.shape[:2]) - c.env_radii[None]
+    clear = (exact > 2.0 * c.spec.error_bound).all(axis=1) & ~c.self_colliding(q)
+    outside = ((centres < c.spec.origin) | (centres > c.spec.upper)).any(axis=2).any(axis=1)
+    assert (clear & outside).sum() > 200
+    assert c.check(q).valid[clear].all()

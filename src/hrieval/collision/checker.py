@@ -99,17 +99,28 @@ def reach_bounds(model: RobotModel, spheres: SphereSet) -> tuple[np.ndarray, np.
     return lo, hi
 
 
+#: How far beyond the largest robot sphere a fitted grid reads distances exactly (m).
+FIT_MARGIN_M = 0.10
+
+
 def fitted_grid_box(
-    reach_lo: np.ndarray, reach_hi: np.ndarray, world: tuple[np.ndarray, np.ndarray] | None, resolution: float
+    reach_lo: np.ndarray,
+    reach_hi: np.ndarray,
+    world: tuple[np.ndarray, np.ndarray] | None,
+    resolution: float,
+    *,
+    margin: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The box a distance grid needs when every sphere centre stays in the reach box: the reach box cut to the
-    obstacles' bounding box (plus two cells). Lookups outside the grid are clamped to it per axis, which is
-    conservative: on an axis where a centre lies outside the grid it lies beyond every obstacle's extent
-    (the grid's face is between them), so clamping it onto that face brings it no closer to any obstacle.
-    The reach box itself when the world is empty or lies outside the reach on some axis."""
+    obstacles' bounding box grown by ``margin`` (and two cells). Lookups outside the grid are clamped to it per
+    axis, which is conservative: on an axis where a centre lies outside the grid it lies beyond every obstacle's
+    extent by more than ``margin`` (the grid's face is between them), so clamping it onto that face brings it no
+    closer to any obstacle, and it reads at least ``margin`` less the grid's error: with ``margin`` above the
+    largest sphere radius such a sphere is never called in contact, and every distance below ``margin`` is
+    read inside the grid. The reach box itself when the world is empty or lies outside the reach on some axis."""
     if world is None:
         return reach_lo, reach_hi
-    margin = 2.0 * resolution
+    margin = margin + 2.0 * resolution
     lo = np.maximum(reach_lo, world[0] - margin)
     hi = np.minimum(reach_hi, world[1] + margin)
     if np.any(hi - lo < 2.0 * resolution):
@@ -169,8 +180,9 @@ class CollisionChecker:
                 tuple(b for b, k in zip(spheres.fine.body, env_keep, strict=True) if k),
             ),
         )
-        if fit_grid:
-            lo, hi = fitted_grid_box(lo, hi, world.bounds(), resolution)
+        if fit_grid:  # exact readings up to 10 cm beyond the largest sphere: no free sphere reads as touching
+            margin = float(spheres.fine.radius[env_keep].max(initial=0.0)) + FIT_MARGIN_M
+            lo, hi = fitted_grid_box(lo, hi, world.bounds(), resolution, margin=margin)
         self.spec = GridSpec.covering(lo - resolution, hi + resolution, resolution)
         self._static = world.grid(self.spec)
         self._field = self._static
