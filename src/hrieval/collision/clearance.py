@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hrieval.collision.clearance_bounds import bounds, shape_table
+from hrieval.collision.clearance_bounds import candidates, shape_table
 from hrieval.collision.clearance_bounds import on_mesh as _on_mesh
 from hrieval.collision.exact import _coal, _segment_frame, _transform
 from hrieval.metrics.clearance import ClearanceMetrics, clearance_metrics
@@ -50,6 +50,8 @@ from hrieval.robot.spheres import RobotSpheres, _geometry_mesh, static_links
 from hrieval.scene.person import person_shapes
 from hrieval.scene.shapes import Box, Capsule, Sphere
 from hrieval.scene.world import World
+
+_DEBUG = None
 
 #: Names of the person's shapes (:func:`hrieval.scene.person.body_shapes`; the same in every posture).
 PERSON_SHAPE_NAMES = frozenset(s.name for s in person_shapes("E1"))
@@ -100,6 +102,34 @@ class _Counter:
 
     def __init__(self) -> None:
         self.hull = self.mesh = self.witness = 0
+
+
+@dataclass(frozen=True)
+class _Frames:
+    """Link poses of N states, in two layouts."""
+
+    poses: dict[int, tuple[np.ndarray, np.ndarray]]
+    """Link index → (N, 3, 3) row-major rotations, (N, 3) positions of ``root_T_link`` (for coal)."""
+    rc: np.ndarray
+    """(L, 3, 3, N) the links' rotations in :class:`~hrieval.robot.kinematics.Kinematics` layout."""
+    pc: np.ndarray
+    """(L, 3, N) their positions."""
+
+
+@dataclass(frozen=True)
+class _Candidates:
+    """Per state (rows lo … lo + n of a :class:`_Frames`) and category, the pairs that can attain its distance
+    (:func:`hrieval.collision.clearance_bounds.candidates`)."""
+
+    lo: int
+    keys: np.ndarray
+    """(K,) int64 pair keys ``body * W + shape``, sorted by bound within a state and category."""
+    lbs: np.ndarray
+    """(K + 1,) float64 their sphere bounds, then +inf."""
+    offsets: np.ndarray
+    """(n, 3) int64: state i's category-c pairs are ``offsets[i, c]:offsets[i, c + 1]``."""
+    cat_min: np.ndarray
+    """(n, 2) smallest bound per state and category (+inf: no pair below the cutoff)."""
 
 
 class ExactClearance:
@@ -163,9 +193,10 @@ class ExactClearance:
         self._starts = np.cumsum([0] + [len(i) for i in body_spheres[:-1]])
         self._links = sorted({int(li) for li in self._sphere_link} | {b[1] for b in self._bodies})
         body_link = np.array([b[1] for b in self._bodies], dtype=np.int64)
-        self._by_link = [
-            (li, np.flatnonzero(self._sphere_link == li), np.flatnonzero(body_link == li)) for li in self._links
-        ]
+        slot = {li: k for k, li in enumerate(self._links)}
+        self._sphere_slot = np.array([slot[int(li)] for li in self._sphere_link], dtype=np.int64)
+        self._body_slot = np.array([slot[int(li)] for li in body_link], dtype=np.int64)
+        self._starts = self._starts.astype(np.int64)
         self._body_centre = np.array([c for c, _ in bounding])
         self._body_radius = np.array([r for _, r in bounding])
         self._kin = Kinematics(model, [model.link_names[i] for i in self._links])
@@ -198,7 +229,16 @@ class ExactClearance:
             self._world.append((s, geom, _transform(coal, T), form, offset))
         self._shape_kind, self._shape_par = shape_table([w[0] for w in self._world])
         self._categories = (np.array(person_idx, dtype=np.int64), np.array(static_idx, dtype=np.int64))
+        self._shape_cat = np.ones(len(self._world), dtype=np.int64)
+        self._shape_cat[self._categories[0]] = 0
+        self._has_category = (len(person_idx) > 0, len(static_idx) > 0)
         self._identity = coal.Transform3s()
+        self._req, self._res = coal.DistanceRequest(), coal.DistanceResult()  # reused: requests are read-only
+        self._hulls = [b[3] for b in self._bodies]
+        self._primitive = np.array([b[2] is None for b in self._bodies])
+        self._body_link = body_link
+        self._hull_arrays = _hull_arrays(self._faces)
+        self._hints = np.full((len(self._bodies), len(self._world), 2), -1, dtype=np.int64)
 
     @property
     def bodies(self) -> tuple[str, ...]:
@@ -206,97 +246,193 @@ class ExactClearance:
         return tuple(b[0] for b in self._bodies)
 
     # -- bounds -------------------------------------------------------------------------------------------
-    def _poses(self, q: np.ndarray) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    def _frames(self, q: np.ndarray) -> _Frames:
         R, p = self._kin.forward(q)
-        return {i: (np.transpose(R[i], (2, 1, 0)), p[i].T) for i in self._links}  # (N, 3, 3) row-major, (N, 3)
+        poses = {i: (np.transpose(R[i], (2, 1, 0)), p[i].T) for i in self._links}  # (N, 3, 3) row-major, (N, 3)
+        return _Frames(poses, np.stack([R[i] for i in self._links]), np.stack([p[i] for i in self._links]))
 
-    def _sphere_bounds(self, poses, n: int) -> np.ndarray:
-        """(N, B, W) lower bound of each (body, shape) distance from the covering and bounding spheres."""
-        centres = np.empty((n, len(self._sphere_radius), 3))
-        pieces = np.empty((n, len(self._bodies), 3))
-        for li, sel, bsel in self._by_link:
-            R, p = poses[li]
-            centres[:, sel] = np.matmul(R, self._sphere_centre[sel].T).transpose(0, 2, 1) + p[:, None, :]
-            pieces[:, bsel] = np.matmul(R, self._body_centre[bsel].T).transpose(0, 2, 1) + p[:, None, :]
-        return bounds(
-            centres, self._sphere_radius, self._starts, pieces, self._body_radius, self._shape_kind, self._shape_par
+    def _candidates(self, frames: _Frames, lo: int, hi: int, caps: tuple[float, float]) -> _Candidates:
+        """The candidate pairs of states lo … hi of ``frames`` below ``caps`` (person, static)."""
+        keys, lbs, offsets, cat_min = candidates(
+            frames.rc,
+            frames.pc,
+            lo,
+            hi,
+            self._sphere_slot,
+            self._sphere_centre,
+            self._sphere_radius,
+            self._starts,
+            self._body_slot,
+            self._body_centre,
+            self._body_radius,
+            self._shape_kind,
+            self._shape_par,
+            self._shape_cat,
+            np.array(caps, dtype=np.float64),
         )
+        return _Candidates(lo, keys, np.append(lbs, np.inf), offsets, cat_min)
 
     # -- exact --------------------------------------------------------------------------------------------
-    def _pair(self, b: int, tf, w: int, best: float, count: _Counter) -> float:
-        """Exact distance of body b (at tf) to world shape w, or a value >= ``best`` if it is not below it."""
-        coal = self._coal
-        _, _, mesh, hull, _ = self._bodies[b]
-        _, wgeom, wtf, form, offset = self._world[w]
-        count.hull += 1
-        res = coal.DistanceResult()
-        h = coal.distance(hull, tf, wgeom, wtf, coal.DistanceRequest(), res)
-        if mesh is None or h >= best:
-            return h  # a primitive (the phone's box) is exact already; else the mesh is no closer than its hull
-        faces = self._faces[b]
-        if h > 0.0 and faces is not None:
-            x = np.asarray(res.getNearestPoint1()) - tf.getTranslation()
-            if faces.on_mesh(x @ tf.getRotation(), w):  # the witness in the link frame
-                count.witness += 1
-                return h
-        count.mesh += 1
-        return coal.distance(mesh, tf, form, self._identity, coal.DistanceRequest(), coal.DistanceResult()) - offset
+    def _transform(self, poses, n: int, b: int):
+        li, T = self._bodies[b][1], self._bodies[b][4]
+        R, p = poses[li]
+        if self._identity_T[b]:
+            return self._coal.Transform3s(R[n], p[n])
+        return self._coal.Transform3s(R[n] @ T[:3, :3], R[n] @ T[:3, 3] + p[n])
 
-    def _orders(self, lb: np.ndarray) -> list[tuple[list[int], list[float]] | None]:
-        """Per category: the (body, shape) pairs of every state sorted by bound, as flat indices and values."""
-        out: list[tuple[list[int], list[float]] | None] = []
-        for cat in self._categories:
-            if len(cat) == 0:
-                out.append(None)
-                continue
-            flat = lb[:, :, cat].reshape(len(lb), lb.shape[1] * len(cat))  # -1 is ambiguous for 0 states
-            order = np.argsort(flat, axis=1)
-            out.append((order.tolist(), np.take_along_axis(flat, order, axis=1).tolist()))
+    def _on_mesh(self, item: np.ndarray, xw: np.ndarray, rot: np.ndarray) -> np.ndarray:
+        """(K,) whether the hull witnesses xw[k, :3] of (body, shape) item[k] (K, 2), body at pose
+        (rot[k], xw[k, 3:]), lie on the mesh (:func:`hrieval.collision.clearance_bounds.on_mesh`)."""
+        points, facets, start = self._hull_arrays
+        return _on_mesh(points, facets, start, item, xw, rot, _ON_MESH_M, self._hints)
+
+    def _resolve(self, frames: _Frames, cand: _Candidates, rows: np.ndarray, caps: tuple[float, float], count):
+        """(len(rows), 2) exact (person, static) distances of the candidate states ``rows``; a category's value
+        is exact where it is below ``caps[c]``, else some value >= ``caps[c]`` (+inf: no shape of the kind).
+
+        Best first per state and category: of the pairs not yet resolved, the one with the smallest lower
+        bound is refined — a sphere bound by coal's hull distance, a hull distance by the witness test and,
+        if the witness is not on the mesh, by the mesh distance — until the smallest lower bound is an exact
+        distance or reaches the cap. The first step (the best-bounded pair's hull distance and witness) is
+        taken for all states at once; the states it does not settle continue in :meth:`_settle`."""
+        out = np.empty((len(rows), 2))
+        parts = []  # per category: (category, row in out, index of the first candidate)
+        for c in (0, 1):
+            out[:, c] = caps[c] if self._has_category[c] else math.inf
+            if self._has_category[c]:
+                first, last = cand.offsets[rows, c], cand.offsets[rows, c + 1]
+                sel = np.flatnonzero((first < last) & (cand.lbs[first] < caps[c]))
+                parts.append((np.full(len(sel), c), sel, first[sel]))
+        if not parts or sum(len(x[1]) for x in parts) == 0:
+            return out
+        cat, sel, first = (np.concatenate(x) for x in zip(*parts, strict=True))
+        state = rows[sel] + cand.lo
+        body, shape = np.divmod(cand.keys[first], len(self._world))
+        last = cand.offsets[rows[sel], cat + 1]
+        next_lb = np.where(first + 1 < last, cand.lbs[first + 1], np.inf)  # lbs ends with +inf
+        cap = np.array(caps)[cat]
+        # the first pair's hull distance, for every state and category at once
+        coal, req, res = self._coal, self._req, self._res
+        hulls, world, poses = self._hulls, self._world, frames.poses
+        tfs: dict[tuple[int, int], object] = {}
+        hs, xs = [], []
+        for n, b, w in zip(state.tolist(), body.tolist(), shape.tolist(), strict=True):
+            tf = tfs.get((n, b))
+            if tf is None:
+                tf = tfs[n, b] = self._transform(poses, n, b)
+            res.clear()
+            hs.append(coal.distance(hulls[b], tf, world[w][1], world[w][2], req, res))
+            xs.append(res.getNearestPoint1())
+        count.hull += len(sel)
+        h = np.array(hs)
+        primitive = self._primitive[body]
+        on = primitive.copy()
+        tested = ~primitive & (h > 0.0) & (h < cap) & (h <= next_lb)
+        test = np.flatnonzero(tested)
+        if len(test):
+            rot, pos = self._body_poses(poses, state[test], body[test])
+            xw = np.concatenate([np.array(xs)[test], pos], axis=1)
+            on[test] = self._on_mesh(np.stack([body[test], shape[test]], axis=1), xw, rot)
+            count.witness += int(on[test].sum())
+        done = on & (h < cap) & (h <= next_lb)  # exact, and no other pair's bound is below it
+        out[sel[done], cat[done]] = h[done]
+        for k in np.flatnonzero(~done & ~((h >= cap) & (next_lb >= cap))).tolist():
+            c = int(cat[k])
+            seed = (float(h[k]), int(body[k]), int(shape[k]), xs[k], bool(tested[k]), bool(on[k]))
+            n = int(state[k])
+            out[sel[k], c] = self._settle(poses, cand, n, int(first[k]) + 1, int(last[k]), seed, caps[c], tfs, count)
         return out
 
-    def _state(self, poses, n: int, orders, thresholds: tuple[float, float], count: _Counter) -> list[float]:
-        """Exact (person, static) distance of state n, each resolved only below its threshold."""
-        coal = self._coal
-        tfs: dict[int, object] = {}
-        out = []
-        for cat, sorted_pairs, thr in zip(self._categories, orders, thresholds, strict=True):
-            if sorted_pairs is None:
-                out.append(math.inf)
+    def _body_poses(self, poses, state: np.ndarray, body: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World rotations (K, 3, 3) and positions (K, 3) of mesh bodies (their frame is the link's)."""
+        links = self._body_link[body]
+        rot = np.empty((len(state), 3, 3))
+        pos = np.empty((len(state), 3))
+        for li in set(links.tolist()):
+            m = links == li
+            R, p = poses[li]
+            rot[m], pos[m] = R[state[m]], p[state[m]]
+        return rot, pos
+
+    def _settle(self, poses, cand: _Candidates, n: int, i: int, end: int, seed, best: float, tfs, count) -> float:
+        """Best-first resolution of one state and category from candidate i on (:meth:`_resolve`), given the
+        first pair's hull distance ``seed`` = (h, body, shape, witness, witness tested, witness on the mesh)."""
+        coal, req, res = self._coal, self._req, self._res
+        world, keys, lbs = self._world, cand.keys, cand.lbs
+        width = len(world)
+        h, b, w, x, tested, on = seed
+        pending: list[tuple[float, int, int, np.ndarray, bool]] = []  # hull distances below best, not exact yet
+        if h < best:
+            if self._primitive[b] or (tested and on):
+                best = h
+            else:
+                pending.append((h, b, w, x, tested))
+        while True:
+            nb = float(lbs[i]) if i < end else math.inf
+            if pending:
+                j = 0 if len(pending) == 1 else min(range(len(pending)), key=lambda t: pending[t][0])
+                h = pending[j][0]
+                if h <= nb:  # the smallest lower bound is a hull distance
+                    if h >= best:
+                        break
+                    _, b, w, x, tested = pending.pop(j)
+                    R, p = poses[self._bodies[b][1]]  # a mesh body's frame is its link's
+                    if h > 0.0 and not tested:
+                        item = np.array([[b, w]], dtype=np.int64)
+                        if self._on_mesh(item, np.concatenate([x, p[n]])[None], R[n][None])[0]:
+                            count.witness += 1
+                            best = h  # exact, and no other pair can be below it
+                            break
+                    count.mesh += 1
+                    d = self._mesh_distance(b, w, tfs[n, b], best)
+                    if d < best:
+                        best = d
+                    continue
+            if nb >= best:
+                break
+            b, w = divmod(int(keys[i]), width)
+            i += 1
+            tf = tfs.get((n, b))
+            if tf is None:
+                tf = tfs[n, b] = self._transform(poses, n, b)
+            count.hull += 1
+            res.clear()
+            h = coal.distance(self._hulls[b], tf, world[w][1], world[w][2], req, res)
+            if h >= best:
                 continue
-            best = thr
-            width = len(cat)
-            for k, bound in zip(sorted_pairs[0][n], sorted_pairs[1][n], strict=True):
-                if bound >= best:
-                    break
-                b = k // width
-                tf = tfs.get(b)
-                if tf is None:
-                    li, T = self._bodies[b][1], self._bodies[b][4]
-                    R, p = poses[li]
-                    if self._identity_T[b]:
-                        tf = coal.Transform3s(R[n], p[n])
-                    else:
-                        tf = coal.Transform3s(R[n] @ T[:3, :3], R[n] @ T[:3, 3] + p[n])
-                    tfs[b] = tf
-                d = self._pair(b, tf, int(cat[k % width]), best, count)
-                if d < best:
-                    best = d
-            out.append(best)
-        return out
+            if self._primitive[b]:  # a primitive (the phone's box): the distance is exact
+                best = h
+            else:  # the mesh is no closer than its hull; resolve it when its hull distance is the smallest
+                pending.append((h, b, w, res.getNearestPoint1(), False))
+        return best
+
+    def _mesh_distance(self, b: int, w: int, tf, best: float) -> float:
+        """coal's distance of body b's mesh (at tf) to shape w's mesh form, minus the shape's offset: exact if
+        below ``best``, else some value >= ``best``.
+
+        coal's BVH traversal prunes with the result's ``min_distance`` and keeps it when no triangle pair is
+        closer, so a result preset to ``best`` visits fewer nodes and returns the same minimum below it
+        (tests/test_metrics_clearance.py)."""
+        res = self._res
+        _, _, form, offset = self._world[w][1:]
+        res.clear()
+        if best < math.inf:
+            res.min_distance = best + offset
+        return self._coal.distance(self._bodies[b][2], tf, form, self._identity, self._req, res) - offset
 
     def states(self, q: np.ndarray) -> StateClearance:
         """Exact person and static-scene distances of joint states q (N, dof)."""
         q = self.model.check_joint_array(q)
-        poses = self._poses(q)
-        lb = self._sphere_bounds(poses, len(q))
-        count = _Counter()
-        orders = self._orders(lb)
-        vals = np.array([self._state(poses, n, orders, (math.inf, math.inf), count) for n in range(len(q))])
-        vals = vals.reshape(len(q), 2)
+        frames = self._frames(q)
+        cand = self._candidates(frames, 0, len(q), (math.inf, math.inf))
+        vals = self._resolve(frames, cand, np.arange(len(q)), (math.inf, math.inf), _Counter())
         return StateClearance(person=vals[:, 0].copy(), static=vals[:, 1].copy())
 
     def path(self, path: np.ndarray, *, resolution_rad: float) -> PathClearance:
         """Exact clearance of an (N, dof) path: per waypoint, and the minima over the segment samples.
+
+        A sample is resolved (below the waypoints' minimum of a category) only if its sphere bound is below
+        that minimum; elsewhere it cannot lower it.
 
         Args:
             path: (N, dof) float64 waypoints, rad, N >= 1.
@@ -307,34 +443,22 @@ class ExactClearance:
         if not resolution_rad > 0:
             raise ValueError(f"resolution_rad must be positive; got {resolution_rad}")
         count = _Counter()
-        poses = self._poses(path)
-        lb = self._sphere_bounds(poses, len(path))
-        orders = self._orders(lb)
-        vals = np.array([self._state(poses, n, orders, (math.inf, math.inf), count) for n in range(len(path))])
-        vals = vals.reshape(len(path), 2)
-        way = StateClearance(person=vals[:, 0].copy(), static=vals[:, 1].copy())
-        exact_states = len(path)
         samples = _segment_samples(path, resolution_rad)
+        n = len(path)
+        frames = self._frames(np.concatenate([path, samples]) if len(samples) else path)
+        cand = self._candidates(frames, 0, n, (math.inf, math.inf))
+        vals = self._resolve(frames, cand, np.arange(n), (math.inf, math.inf), count)
+        way = StateClearance(person=vals[:, 0].copy(), static=vals[:, 1].copy())
+        exact_states = n
         seg = [math.inf, math.inf]
         if len(samples):
-            mins = [float(np.min(way.person)), float(np.min(way.static))]
-            sposes = self._poses(samples)
-            slb = self._sphere_bounds(sposes, len(samples))
-            cat_lb = np.stack(
-                [slb[:, :, c].min(axis=(1, 2)) if len(c) else np.full(len(samples), np.inf) for c in self._categories],
-                axis=1,
-            )
-            need = np.flatnonzero((cat_lb < np.array(mins)[None]).any(axis=1))
-            need = need[np.argsort(cat_lb[need].min(axis=1))]
-            sorders = self._orders(slb[need])
-            sub = {li: (R[need], p[need]) for li, (R, p) in sposes.items()}
-            for i, n in enumerate(need.tolist()):
-                thr = (min(mins[0], seg[0]), min(mins[1], seg[1]))
-                if cat_lb[n, 0] >= thr[0] and cat_lb[n, 1] >= thr[1]:
-                    continue
-                exact_states += 1
-                d = self._state(sub, i, sorders, thr, count)
-                seg = [min(seg[0], d[0]) if d[0] < thr[0] else seg[0], min(seg[1], d[1]) if d[1] < thr[1] else seg[1]]
+            mins = (float(np.min(way.person)), float(np.min(way.static)))
+            scand = self._candidates(frames, n, n + len(samples), mins)
+            need = np.flatnonzero((scand.cat_min < np.array(mins)[None]).any(axis=1))
+            if len(need):
+                exact_states += len(need)
+                d = self._resolve(frames, scand, need, mins, count)
+                seg = [float(d[:, c].min()) if d[:, c].min() < mins[c] else math.inf for c in (0, 1)]
         return PathClearance(
             waypoints=way,
             segment_person_min=seg[0],
@@ -362,7 +486,6 @@ class _HullFaces:
 
     def __init__(self, hull, mesh) -> None:
         self.points = np.asarray(hull.points(), dtype=np.float64)
-        self.last: dict[int, tuple[int, int]] = {}
         tri = np.array([[t[0], t[1], t[2]] for t in (hull.polygons(i) for i in range(hull.num_polygons))])
         index = {tuple(np.round(v, 12)): i for i, v in enumerate(np.asarray(mesh.vertices))}
         to_mesh = np.array([index.get(tuple(np.round(v, 12)), -1) for v in self.points])
@@ -382,28 +505,19 @@ class _HullFaces:
         self.gram = np.ascontiguousarray(np.stack([d11, d12, d22], axis=1))
         self.slack = _ON_MESH_M / np.maximum(1e-9, np.sqrt(np.minimum(d11, d22)))
 
-    def on_mesh(self, x: np.ndarray, key: int) -> bool:
-        """Whether the point x (3,) on the hull (mesh frame) is a mesh vertex or on a mesh-triangle facet.
 
-        The vertex and facet found last for ``key`` (the shape) are tried first: along a path the closest
-        feature to a shape rarely changes."""
-        vertex, facet = self.last.get(key, (0, 0))
-        found, vertex, facet = _on_mesh(
-            self.points,
-            self.normal,
-            self.offset,
-            self.a,
-            self.e1,
-            self.e2,
-            self.gram,
-            self.slack,
-            np.ascontiguousarray(x),
-            _ON_MESH_M,
-            vertex,
-            facet,
-        )
-        self.last[key] = (vertex, facet)
-        return bool(found)
+
+def _hull_arrays(faces: list[_HullFaces | None]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The bodies' hull vertices (P, 3) and mesh-triangle facets (F, 17) stacked, with each body's first
+    rows (B + 1, 2), for :func:`hrieval.collision.clearance_bounds.on_mesh` (a primitive body has none)."""
+    hulls = [f for f in faces if f is not None]
+    points = np.concatenate([f.points for f in hulls])
+    facets = np.concatenate(
+        [np.column_stack([f.normal, f.offset, f.a, f.e1, f.e2, f.gram, f.slack]) for f in hulls]
+    )
+    sizes = [(0, 0) if f is None else (len(f.points), len(f.offset)) for f in faces]
+    start = np.cumsum([(0, 0), *sizes], axis=0).astype(np.int64)
+    return np.ascontiguousarray(points), np.ascontiguousarray(facets), start
 
 
 def _mesh(coal, vertices: np.ndarray, faces: np.ndarray):
@@ -435,10 +549,15 @@ def _box_mesh(coal, world_T_box: np.ndarray, half: np.ndarray):
 
 
 def _segment_samples(path: np.ndarray, resolution_rad: float) -> np.ndarray:
-    """(M, dof) states strictly inside the segments, at most ``resolution_rad`` apart (L2)."""
+    """(M, dof) states strictly inside the segments, at most ``resolution_rad`` apart (L2): segment k's states
+    ``path[k] + (i / m_k) (path[k + 1] − path[k])``, i = 1 … m_k − 1, m_k = ceil(|Δq_k| / resolution)."""
     if len(path) < 2:
         return np.zeros((0, path.shape[1]))
     d = path[1:] - path[:-1]
     m = np.ceil(np.sqrt(np.einsum("ij,ij->i", d, d)) / resolution_rad).astype(np.int64)
-    parts = [path[k] + np.outer(np.arange(1, mk) / mk, d[k]) for k, mk in enumerate(m) if mk > 1]
-    return np.concatenate(parts) if parts else np.zeros((0, path.shape[1]))
+    inner = np.maximum(m - 1, 0)
+    if not inner.any():
+        return np.zeros((0, path.shape[1]))
+    seg = np.repeat(np.arange(len(d)), inner)
+    i = np.arange(len(seg)) - np.repeat(np.cumsum(inner) - inner, inner) + 1
+    return path[seg] + (i / m[seg])[:, None] * d[seg]

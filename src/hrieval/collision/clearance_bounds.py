@@ -54,56 +54,152 @@ def _sd(kind, par, x, y, z):
     return math.sqrt(ox * ox + oy * oy + oz * oz) + min(max(qx, max(qy, qz)), 0.0)
 
 
+@njit(cache=True, inline="always")
+def _place(rc, pc, n, slot, local, out):  # pragma: no cover - compiled
+    """out[j] = R_n · local[j] + p_n of link slot[j] at state n."""
+    for j in range(slot.shape[0]):
+        lnk = slot[j]
+        vx, vy, vz = local[j, 0], local[j, 1], local[j, 2]
+        for r in range(3):
+            out[j, r] = rc[lnk, 0, r, n] * vx + rc[lnk, 1, r, n] * vy + rc[lnk, 2, r, n] * vz + pc[lnk, r, n]
+
+
+#: Added to an upper bound (m): coal's GJK tolerance and the 1e-9 m width of a capsule axis's mesh form.
+UPPER_SLACK_M = 1e-5
+
+
 @njit(cache=True, nogil=True)
-def bounds(centres, radius, starts, pieces, piece_radius, kind, par):  # pragma: no cover - compiled
-    """(N, B, W) lower bounds from sphere centres (N, S, 3) (sorted by body, body b's first at starts[b]),
-    radii (S,), bounding-sphere centres (N, B, 3) and radii (B,), shape kinds (W,) and parameters (W, 16)."""
-    n, s_count = centres.shape[0], centres.shape[1]
-    b_count, w_count = pieces.shape[1], kind.shape[0]
-    out = np.empty((n, b_count, w_count))
+def candidates(
+    rc, pc, lo, hi, sphere_slot, sphere_local, radius, starts, body_slot, body_local, piece_radius, kind, par, shape_cat, caps
+):  # pragma: no cover - compiled
+    """Per state and category, the (body, shape) pairs that can attain the category's distance, sorted by
+    their lower bound.
+
+    Inputs: link poses in :class:`hrieval.robot.kinematics.Kinematics` layout, rotations rc (L, 3, 3, N)
+    (``rc[l, k, i, n]`` = R_n[i, k]) and positions pc (L, 3, N), of which states lo … hi are used; covering
+    spheres (S,) sorted by body (body b's first at starts[b]): their link slot, centre in the link frame
+    (S, 3) and radius; bounding spheres (B,): link slot, centre (B, 3), radius; shape kinds (W,),
+    parameters (W, 16), categories (W,) in {0, 1}, and a cutoff per category (2,) (+inf: none). A pair's lower bound is ``max(min_s (sd(c_s) − r_s), sd(o_b) − R_b)``;
+    the covering-sphere term is only computed where the bounding-sphere term is below the cutoff. The cutoff
+    of a state's category is the smaller of ``caps`` and an upper bound of the category's distance,
+    ``min (sd(o_b) + R_b)`` (for a box ``|sd(o_b)| + R_b``: the mesh-form distance is to its surface) plus
+    :data:`UPPER_SLACK_M` — every point of body b lies within R_b of o_b. Pairs whose bound reaches the cutoff
+    cannot lower the category's distance below it and are left out.
+
+    Returns keys (K,) int64 ``b * W + w``, their bounds (K,) ascending within each state and category,
+    offsets (N, 3) (state i's category-c pairs are ``offsets[i, c]:offsets[i, c + 1]``) and the smallest
+    bound per state and category (N, 2) (+inf: no pair below the cutoff)."""
+    n, s_count = hi - lo, sphere_slot.shape[0]
+    b_count, w_count = body_slot.shape[0], kind.shape[0]
+    centres = np.empty((s_count, 3))
+    pieces = np.empty((b_count, 3))
+    keys = np.empty(n * b_count * w_count, dtype=np.int64)
+    lbs = np.empty(n * b_count * w_count)
+    offsets = np.zeros((n, 3), dtype=np.int64)
+    cat_min = np.full((n, 2), np.inf)
+    outer = np.empty((b_count, w_count))
+    tmp_lb = np.empty(b_count * w_count)
+    tmp_key = np.empty(b_count * w_count, dtype=np.int64)
+    pos = 0
     for i in range(n):
+        _place(rc, pc, lo + i, sphere_slot, sphere_local, centres)
+        _place(rc, pc, lo + i, body_slot, body_local, pieces)
+        cut0, cut1 = caps[0], caps[1]
+        up0, up1 = np.inf, np.inf
         for b in range(b_count):
-            lo = starts[b]
-            hi = starts[b + 1] if b + 1 < b_count else s_count
             for w in range(w_count):
-                best = np.inf
-                for s in range(lo, hi):
-                    d = _sd(kind[w], par[w], centres[i, s, 0], centres[i, s, 1], centres[i, s, 2]) - radius[s]
-                    if d < best:
-                        best = d
-                o = _sd(kind[w], par[w], pieces[i, b, 0], pieces[i, b, 1], pieces[i, b, 2]) - piece_radius[b]
-                out[i, b, w] = max(best, o)
-    return out
+                sd = _sd(kind[w], par[w], pieces[b, 0], pieces[b, 1], pieces[b, 2])
+                outer[b, w] = sd - piece_radius[b]
+                up = (abs(sd) if kind[w] == BOX else sd) + piece_radius[b] + UPPER_SLACK_M
+                if shape_cat[w] == 0:
+                    up0 = min(up0, up)
+                else:
+                    up1 = min(up1, up)
+        cut0, cut1 = min(cut0, up0), min(cut1, up1)
+        for c in range(2):
+            cut = cut0 if c == 0 else cut1
+            offsets[i, c] = pos
+            m = 0
+            for b in range(b_count):
+                s0 = starts[b]
+                s1 = starts[b + 1] if b + 1 < b_count else s_count
+                for w in range(w_count):
+                    if shape_cat[w] != c or outer[b, w] >= cut:
+                        continue
+                    best = np.inf
+                    for s in range(s0, s1):
+                        d = _sd(kind[w], par[w], centres[s, 0], centres[s, 1], centres[s, 2]) - radius[s]
+                        if d < best:
+                            best = d
+                    lb = max(best, outer[b, w])
+                    if lb < cut:
+                        tmp_lb[m] = lb
+                        tmp_key[m] = b * w_count + w
+                        m += 1
+            order = np.argsort(tmp_lb[:m])
+            for j in range(m):
+                lbs[pos + j] = tmp_lb[order[j]]
+                keys[pos + j] = tmp_key[order[j]]
+            if m:
+                cat_min[i, c] = lbs[pos]
+            pos += m
+        offsets[i, 2] = pos
+    return keys[:pos], lbs[:pos], offsets, cat_min
 
 
 @njit(cache=True, nogil=True)
-def on_mesh(points, normal, offset, a, e1, e2, gram, slack, x, tol, start_vertex, start_facet):  # pragma: no cover
-    """Whether x (3,) is within ``tol`` of a hull vertex (P, 3) or inside a mesh-triangle facet (plane
-    normal·p = offset, corner a, edges e1, e2; gram = (e1·e1, e1·e2, e2·e2)); tries the hints first.
+def on_mesh(points, facets, start, item, xw, rot, tol, hints):  # pragma: no cover - compiled
+    """Whether each point xw[k, :3] (K, 6) (world frame) on the convex hull of body item[k, 0], at the body's
+    world pose (rot[k] (3, 3), xw[k, 3:]), lies on the body's mesh: within ``tol`` of a hull vertex (every
+    hull vertex is a mesh vertex) or inside a hull facet that is a mesh triangle.
 
-    Returns (found, vertex, facet): the vertex / facet that matched (or the hints)."""
+    Body b's hull vertices are points[start[b, 0]:start[b + 1, 0]] (body frame) and its mesh-triangle facets
+    facets[start[b, 1]:start[b + 1, 1]], rows (normal (3), offset, corner a (3), edges e1 (3), e2 (3),
+    gram = (e1·e1, e1·e2, e2·e2), slack) with the facet's plane normal·p = offset. hints (B, W, 2): the vertex
+    and facet that matched last for (body, shape item[k, 1]) are tried first (along a path the closest
+    feature rarely changes) and updated. Returns (K,) bool."""
+    out = np.zeros(xw.shape[0], dtype=np.bool_)
     tol2 = tol * tol
-    for k in range(-1, points.shape[0]):
-        i = start_vertex if k < 0 else k
-        if k == start_vertex:
-            continue
-        dx, dy, dz = points[i, 0] - x[0], points[i, 1] - x[1], points[i, 2] - x[2]
-        if dx * dx + dy * dy + dz * dz <= tol2:
-            return True, i, start_facet
-    for k in range(-1, normal.shape[0]):
-        f = start_facet if k < 0 else k
-        if f >= normal.shape[0] or (k >= 0 and k == start_facet):
-            continue
-        if abs(normal[f, 0] * x[0] + normal[f, 1] * x[1] + normal[f, 2] * x[2] - offset[f]) > tol:
-            continue
-        wx, wy, wz = x[0] - a[f, 0], x[1] - a[f, 1], x[2] - a[f, 2]
-        w1 = wx * e1[f, 0] + wy * e1[f, 1] + wz * e1[f, 2]
-        w2 = wx * e2[f, 0] + wy * e2[f, 1] + wz * e2[f, 2]
-        d11, d12, d22 = gram[f, 0], gram[f, 1], gram[f, 2]
-        det = d11 * d22 - d12 * d12
-        u = (d22 * w1 - d12 * w2) / det
-        v = (d11 * w2 - d12 * w1) / det
-        s = slack[f]
-        if u >= -s and v >= -s and u + v <= 1.0 + s:
-            return True, start_vertex, f
-    return False, start_vertex, start_facet
+    x = np.empty(3)
+    for q in range(xw.shape[0]):
+        b, w = item[q, 0], item[q, 1]
+        for k in range(3):  # x = (xw − pos) @ rot
+            x[k] = (
+                (xw[q, 0] - xw[q, 3]) * rot[q, 0, k]
+                + (xw[q, 1] - xw[q, 4]) * rot[q, 1, k]
+                + (xw[q, 2] - xw[q, 5]) * rot[q, 2, k]
+            )
+        p0, p1, f0, f1 = start[b, 0], start[b + 1, 0], start[b, 1], start[b + 1, 1]
+        hint_v, hint_f = hints[b, w, 0], hints[b, w, 1]
+        found = False
+        for k in range(-1, p1 - p0):
+            i = hint_v if k < 0 else p0 + k
+            if i < p0 or i >= p1 or (k >= 0 and i == hint_v):
+                continue
+            dx, dy, dz = points[i, 0] - x[0], points[i, 1] - x[1], points[i, 2] - x[2]
+            if dx * dx + dy * dy + dz * dz <= tol2:
+                hints[b, w, 0] = i
+                found = True
+                break
+        if not found:
+            for k in range(-1, f1 - f0):
+                f = hint_f if k < 0 else f0 + k
+                if f < f0 or f >= f1 or (k >= 0 and f == hint_f):
+                    continue
+                row = facets[f]
+                if abs(row[0] * x[0] + row[1] * x[1] + row[2] * x[2] - row[3]) > tol:
+                    continue
+                wx, wy, wz = x[0] - row[4], x[1] - row[5], x[2] - row[6]
+                w1 = wx * row[7] + wy * row[8] + wz * row[9]
+                w2 = wx * row[10] + wy * row[11] + wz * row[12]
+                d11, d12, d22 = row[13], row[14], row[15]
+                det = d11 * d22 - d12 * d12
+                u = (d22 * w1 - d12 * w2) / det
+                v = (d11 * w2 - d12 * w1) / det
+                sl = row[16]
+                if u >= -sl and v >= -sl and u + v <= 1.0 + sl:
+                    hints[b, w, 1] = f
+                    found = True
+                    break
+        out[q] = found
+    return out
