@@ -35,6 +35,7 @@ move do not count, as in :class:`hrieval.collision.checker.CollisionChecker`.
 
 from __future__ import annotations
 
+import heapq
 import math
 from dataclasses import dataclass
 
@@ -237,7 +238,9 @@ class ExactClearance:
         self._hulls = [b[3] for b in self._bodies]
         self._primitive = np.array([b[2] is None for b in self._bodies])
         self._body_link = body_link
-        self._hull_arrays = _hull_arrays(self._faces)
+        corners = [None if b[2] is not None else _box_corners(b[3], b[4]) for b in self._bodies]
+        self._hull_arrays = _hull_arrays(self._faces, corners)
+        self._one_item, self._one_xw = np.zeros((1, 2), dtype=np.int64), np.zeros((1, 6))
         self._hints = np.full((len(self._bodies), len(self._world), 2), -1, dtype=np.int64)
 
     @property
@@ -265,12 +268,14 @@ class ExactClearance:
             self._body_slot,
             self._body_centre,
             self._body_radius,
+            self._hull_arrays[0],
+            self._hull_arrays[2][:, 0],
             self._shape_kind,
             self._shape_par,
             self._shape_cat,
             np.array(caps, dtype=np.float64),
         )
-        return _Candidates(lo, keys, np.append(lbs, np.inf), offsets, cat_min)
+        return _Candidates(lo, keys, lbs, offsets, cat_min)
 
     # -- exact --------------------------------------------------------------------------------------------
     def _transform(self, poses, n: int, b: int):
@@ -334,13 +339,20 @@ class ExactClearance:
             xw = np.concatenate([np.array(xs)[test], pos], axis=1)
             on[test] = self._on_mesh(np.stack([body[test], shape[test]], axis=1), xw, rot)
             count.witness += int(on[test].sum())
-        done = on & (h < cap) & (h <= next_lb)  # exact, and no other pair's bound is below it
-        out[sel[done], cat[done]] = h[done]
+        value = np.where(on, h, np.inf)  # exact distances found
+        # a first pair whose hull witness is off the mesh but whose hull distance is the smallest bound: its mesh
+        off = np.flatnonzero(tested & ~on)
+        for k, n, b, w, c in zip(off.tolist(), state[off].tolist(), body[off].tolist(), shape[off].tolist(), cap[off]):
+            value[k] = self._mesh_distance(b, w, tfs[n, b], c)
+        count.mesh += len(off)
+        done = (value < cap) & (value <= next_lb)  # exact, and no other pair's bound is below it
+        out[sel[done], cat[done]] = value[done]
         for k in np.flatnonzero(~done & ~((h >= cap) & (next_lb >= cap))).tolist():
             c = int(cat[k])
-            seed = (float(h[k]), int(body[k]), int(shape[k]), xs[k], bool(tested[k]), bool(on[k]))
+            best = min(caps[c], float(value[k]))
+            pending = [] if value[k] < np.inf or h[k] >= best else [(float(h[k]), int(body[k]), int(shape[k]), xs[k])]
             n = int(state[k])
-            out[sel[k], c] = self._settle(poses, cand, n, int(first[k]) + 1, int(last[k]), seed, caps[c], tfs, count)
+            out[sel[k], c] = self._settle(poses, cand, n, int(first[k]) + 1, int(last[k]), pending, best, tfs, count)
         return out
 
     def _body_poses(self, poses, state: np.ndarray, body: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -354,40 +366,33 @@ class ExactClearance:
             rot[m], pos[m] = R[state[m]], p[state[m]]
         return rot, pos
 
-    def _settle(self, poses, cand: _Candidates, n: int, i: int, end: int, seed, best: float, tfs, count) -> float:
+    def _settle(self, poses, cand: _Candidates, n: int, i: int, end: int, pending, best: float, tfs, count) -> float:
         """Best-first resolution of one state and category from candidate i on (:meth:`_resolve`), given the
-        first pair's hull distance ``seed`` = (h, body, shape, witness, witness tested, witness on the mesh)."""
+        value found so far (``best``: exact, or the cap) and the heap of hull distances below it whose witness
+        is yet to be tested, ``pending`` = [(h, body, shape, witness)]."""
         coal, req, res = self._coal, self._req, self._res
         world, keys, lbs = self._world, cand.keys, cand.lbs
         width = len(world)
-        h, b, w, x, tested, on = seed
-        pending: list[tuple[float, int, int, np.ndarray, bool]] = []  # hull distances below best, not exact yet
-        if h < best:
-            if self._primitive[b] or (tested and on):
-                best = h
-            else:
-                pending.append((h, b, w, x, tested))
+        item, xw = self._one_item, self._one_xw
         while True:
-            nb = float(lbs[i]) if i < end else math.inf
-            if pending:
-                j = 0 if len(pending) == 1 else min(range(len(pending)), key=lambda t: pending[t][0])
-                h = pending[j][0]
-                if h <= nb:  # the smallest lower bound is a hull distance
-                    if h >= best:
-                        break
-                    _, b, w, x, tested = pending.pop(j)
+            nb = lbs[i] if i < end else math.inf
+            if pending and pending[0][0] <= nb:  # the smallest lower bound is a hull distance
+                h, b, w, x = heapq.heappop(pending)
+                if h >= best:
+                    break
+                if h > 0.0:
                     R, p = poses[self._bodies[b][1]]  # a mesh body's frame is its link's
-                    if h > 0.0 and not tested:
-                        item = np.array([[b, w]], dtype=np.int64)
-                        if self._on_mesh(item, np.concatenate([x, p[n]])[None], R[n][None])[0]:
-                            count.witness += 1
-                            best = h  # exact, and no other pair can be below it
-                            break
-                    count.mesh += 1
-                    d = self._mesh_distance(b, w, tfs[n, b], best)
-                    if d < best:
-                        best = d
-                    continue
+                    item[0, 0], item[0, 1] = b, w
+                    xw[0, :3], xw[0, 3:] = x, p[n]
+                    if self._on_mesh(item, xw, R[n][None])[0]:
+                        count.witness += 1
+                        best = h  # exact, and no other pair can be below it
+                        break
+                count.mesh += 1
+                d = self._mesh_distance(b, w, tfs[n, b], best)
+                if d < best:
+                    best = d
+                continue
             if nb >= best:
                 break
             b, w = divmod(int(keys[i]), width)
@@ -403,7 +408,7 @@ class ExactClearance:
             if self._primitive[b]:  # a primitive (the phone's box): the distance is exact
                 best = h
             else:  # the mesh is no closer than its hull; resolve it when its hull distance is the smallest
-                pending.append((h, b, w, res.getNearestPoint1(), False))
+                heapq.heappush(pending, (h, b, w, res.getNearestPoint1()))
         return best
 
     def _mesh_distance(self, b: int, w: int, tf, best: float) -> float:
@@ -507,15 +512,25 @@ class _HullFaces:
 
 
 
-def _hull_arrays(faces: list[_HullFaces | None]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The bodies' hull vertices (P, 3) and mesh-triangle facets (F, 17) stacked, with each body's first
-    rows (B + 1, 2), for :func:`hrieval.collision.clearance_bounds.on_mesh` (a primitive body has none)."""
+def _box_corners(box, link_T_box: np.ndarray) -> np.ndarray:
+    """(8, 3) corners of a coal.Box in its link's frame."""
+    half = np.asarray(box.halfSide, dtype=np.float64)
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float64)
+    return (signs * half) @ link_T_box[:3, :3].T + link_T_box[:3, 3]
+
+
+def _hull_arrays(
+    faces: list[_HullFaces | None], corners: list[np.ndarray | None]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The bodies' hull vertices (P, 3; a box body's 8 corners), link frame, and mesh-triangle facets (F, 17)
+    stacked, with each body's first rows (B + 1, 2), for :mod:`hrieval.collision.clearance_bounds`."""
     hulls = [f for f in faces if f is not None]
-    points = np.concatenate([f.points for f in hulls])
+    vertices = [f.points if f is not None else c for f, c in zip(faces, corners, strict=True)]
+    points = np.concatenate(vertices)
     facets = np.concatenate(
         [np.column_stack([f.normal, f.offset, f.a, f.e1, f.e2, f.gram, f.slack]) for f in hulls]
     )
-    sizes = [(0, 0) if f is None else (len(f.points), len(f.offset)) for f in faces]
+    sizes = [(len(v), 0 if f is None else len(f.offset)) for f, v in zip(faces, vertices, strict=True)]
     start = np.cumsum([(0, 0), *sizes], axis=0).astype(np.int64)
     return np.ascontiguousarray(points), np.ascontiguousarray(facets), start
 

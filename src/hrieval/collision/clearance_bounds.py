@@ -64,13 +64,67 @@ def _place(rc, pc, n, slot, local, out):  # pragma: no cover - compiled
             out[j, r] = rc[lnk, 0, r, n] * vx + rc[lnk, 1, r, n] * vy + rc[lnk, 2, r, n] * vz + pc[lnk, r, n]
 
 
-#: Added to an upper bound (m): coal's GJK tolerance and the 1e-9 m width of a capsule axis's mesh form.
+#: Added to an upper bound and required of a separation bound (m): coal's GJK tolerance and the 1e-9 m width
+#: of a capsule axis's mesh form.
 UPPER_SLACK_M = 1e-5
+
+
+@njit(cache=True, inline="always")
+def _separation(kind, par, points, p0, p1, rc, pc, lnk, n, ox, oy, oz):  # pragma: no cover - compiled
+    """A lower bound of the distance of the convex hull of points[p0:p1] (link frame of link slot lnk, at
+    state n) to the shape: the gap along one separating axis, from the shape towards o (the body's bounding
+    centre, world frame) — for a capsule from o's closest axis point, for a box its face normal towards o."""
+    if kind == CAPSULE:
+        abx, aby, abz = par[3] - par[0], par[4] - par[1], par[5] - par[2]
+        den = abx * abx + aby * aby + abz * abz
+        apx, apy, apz = ox - par[0], oy - par[1], oz - par[2]
+        t = 0.0 if den == 0.0 else min(1.0, max(0.0, (apx * abx + apy * aby + apz * abz) / den))
+        nx, ny, nz = apx - t * abx, apy - t * aby, apz - t * abz
+        norm = math.sqrt(nx * nx + ny * ny + nz * nz)
+        if norm == 0.0:
+            return -np.inf
+        nx, ny, nz = nx / norm, ny / norm, nz / norm
+        shape_reach = max(nx * par[0] + ny * par[1] + nz * par[2], nx * par[3] + ny * par[4] + nz * par[5]) + par[6]
+    else:
+        px, py, pz = ox - par[0], oy - par[1], oz - par[2]
+        best, k, sign = -np.inf, 0, 1.0
+        for j in range(3):
+            loc = par[6 + j] * px + par[9 + j] * py + par[12 + j] * pz
+            if abs(loc) / par[3 + j] > best:
+                best, k, sign = abs(loc) / par[3 + j], j, 1.0 if loc >= 0.0 else -1.0
+        nx, ny, nz = sign * par[6 + k], sign * par[9 + k], sign * par[12 + k]
+        shape_reach = nx * par[0] + ny * par[1] + nz * par[2] + par[3 + k]
+    # n·(R v + p) = (Rᵀ n)·v + n·p
+    mx = rc[lnk, 0, 0, n] * nx + rc[lnk, 0, 1, n] * ny + rc[lnk, 0, 2, n] * nz
+    my = rc[lnk, 1, 0, n] * nx + rc[lnk, 1, 1, n] * ny + rc[lnk, 1, 2, n] * nz
+    mz = rc[lnk, 2, 0, n] * nx + rc[lnk, 2, 1, n] * ny + rc[lnk, 2, 2, n] * nz
+    low = np.inf
+    for i in range(p0, p1):
+        v = mx * points[i, 0] + my * points[i, 1] + mz * points[i, 2]
+        if v < low:
+            low = v
+    return low + nx * pc[lnk, 0, n] + ny * pc[lnk, 1, n] + nz * pc[lnk, 2, n] - shape_reach
 
 
 @njit(cache=True, nogil=True)
 def candidates(
-    rc, pc, lo, hi, sphere_slot, sphere_local, radius, starts, body_slot, body_local, piece_radius, kind, par, shape_cat, caps
+    rc,
+    pc,
+    lo,
+    hi,
+    sphere_slot,
+    sphere_local,
+    radius,
+    starts,
+    body_slot,
+    body_local,
+    piece_radius,
+    points,
+    point_start,
+    kind,
+    par,
+    shape_cat,
+    caps,
 ):  # pragma: no cover - compiled
     """Per state and category, the (body, shape) pairs that can attain the category's distance, sorted by
     their lower bound.
@@ -78,15 +132,21 @@ def candidates(
     Inputs: link poses in :class:`hrieval.robot.kinematics.Kinematics` layout, rotations rc (L, 3, 3, N)
     (``rc[l, k, i, n]`` = R_n[i, k]) and positions pc (L, 3, N), of which states lo … hi are used; covering
     spheres (S,) sorted by body (body b's first at starts[b]): their link slot, centre in the link frame
-    (S, 3) and radius; bounding spheres (B,): link slot, centre (B, 3), radius; shape kinds (W,),
-    parameters (W, 16), categories (W,) in {0, 1}, and a cutoff per category (2,) (+inf: none). A pair's lower bound is ``max(min_s (sd(c_s) − r_s), sd(o_b) − R_b)``;
+    (S, 3) and radius; bounding spheres (B,): link slot, centre (B, 3), radius; the bodies' hull vertices
+    points[point_start[b]:point_start[b + 1]] (link frame); shape kinds (W,), parameters (W, 16),
+    categories (W,) in {0, 1}, and a cutoff per category (2,) (+inf: none).
+
+    A pair's lower bound is ``max(min_s (sd(c_s) − r_s), sd(o_b) − R_b)``;
     the covering-sphere term is only computed where the bounding-sphere term is below the cutoff. The cutoff
     of a state's category is the smaller of ``caps`` and an upper bound of the category's distance,
     ``min (sd(o_b) + R_b)`` (for a box ``|sd(o_b)| + R_b``: the mesh-form distance is to its surface) plus
     :data:`UPPER_SLACK_M` — every point of body b lies within R_b of o_b. Pairs whose bound reaches the cutoff
-    cannot lower the category's distance below it and are left out.
+    cannot lower the category's distance below it and are left out. Where the cutoff is a finite cap, a
+    pair's bound below it is raised to the hull's separation along one axis (:func:`_separation`; the pair is
+    left out if that reaches the cap by :data:`UPPER_SLACK_M`): most segment samples then need no coal query.
 
-    Returns keys (K,) int64 ``b * W + w``, their bounds (K,) ascending within each state and category,
+    Returns keys (K,) int64 ``b * W + w``, their bounds (K + 1,) ascending within each state and category
+    and then +inf,
     offsets (N, 3) (state i's category-c pairs are ``offsets[i, c]:offsets[i, c + 1]``) and the smallest
     bound per state and category (N, 2) (+inf: no pair below the cutoff)."""
     n, s_count = hi - lo, sphere_slot.shape[0]
@@ -94,7 +154,7 @@ def candidates(
     centres = np.empty((s_count, 3))
     pieces = np.empty((b_count, 3))
     keys = np.empty(n * b_count * w_count, dtype=np.int64)
-    lbs = np.empty(n * b_count * w_count)
+    lbs = np.empty(n * b_count * w_count + 1)
     offsets = np.zeros((n, 3), dtype=np.int64)
     cat_min = np.full((n, 2), np.inf)
     outer = np.empty((b_count, w_count))
@@ -132,19 +192,40 @@ def candidates(
                         if d < best:
                             best = d
                     lb = max(best, outer[b, w])
+                    if lb < cut and cut == caps[c]:
+                        sep = _separation(
+                            kind[w],
+                            par[w],
+                            points,
+                            point_start[b],
+                            point_start[b + 1],
+                            rc,
+                            pc,
+                            body_slot[b],
+                            lo + i,
+                            pieces[b, 0],
+                            pieces[b, 1],
+                            pieces[b, 2],
+                        )
+                        if sep >= cut + UPPER_SLACK_M:
+                            continue
+                        lb = max(lb, sep)
                     if lb < cut:
                         tmp_lb[m] = lb
                         tmp_key[m] = b * w_count + w
                         m += 1
-            order = np.argsort(tmp_lb[:m])
-            for j in range(m):
-                lbs[pos + j] = tmp_lb[order[j]]
-                keys[pos + j] = tmp_key[order[j]]
+            for j in range(m):  # insertion sort by bound (m is a few dozen at most)
+                v, key, t = tmp_lb[j], tmp_key[j], pos + j
+                while t > pos and lbs[t - 1] > v:
+                    lbs[t], keys[t] = lbs[t - 1], keys[t - 1]
+                    t -= 1
+                lbs[t], keys[t] = v, key
             if m:
                 cat_min[i, c] = lbs[pos]
             pos += m
         offsets[i, 2] = pos
-    return keys[:pos], lbs[:pos], offsets, cat_min
+    lbs[pos] = np.inf
+    return keys[:pos], lbs[: pos + 1], offsets, cat_min
 
 
 @njit(cache=True, nogil=True)
