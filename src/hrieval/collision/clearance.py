@@ -240,6 +240,8 @@ class ExactClearance:
         self._body_link = body_link
         corners = [None if b[2] is not None else _box_corners(b[3], b[4]) for b in self._bodies]
         self._hull_arrays = _hull_arrays(self._faces, corners)
+        starts = self._hull_arrays[2][:, 0]
+        self._body_box = np.array([_enclosing_box(self._hull_arrays[0][a:z]) for a, z in zip(starts, starts[1:])])
         self._one_item, self._one_xw = np.zeros((1, 2), dtype=np.int64), np.zeros((1, 6))
         self._hints = np.full((len(self._bodies), len(self._world), 2), -1, dtype=np.int64)
 
@@ -268,6 +270,7 @@ class ExactClearance:
             self._body_slot,
             self._body_centre,
             self._body_radius,
+            self._body_box,
             self._hull_arrays[0],
             self._hull_arrays[2][:, 0],
             self._shape_kind,
@@ -510,6 +513,17 @@ class _HullFaces:
         self.gram = np.ascontiguousarray(np.stack([d11, d12, d22], axis=1))
         self.slack = _ON_MESH_M / np.maximum(1e-9, np.sqrt(np.minimum(d11, d22)))
 
+
+
+def _enclosing_box(points: np.ndarray) -> np.ndarray:
+    """(15,) a box enclosing the points (P, 3), along their principal axes: centre, half extents and the axes
+    as the columns of a row-major 3×3."""
+    mean = points.mean(axis=0)
+    axes = np.linalg.svd(points - mean, full_matrices=False)[2].T  # columns: principal directions
+    local = (points - mean) @ axes
+    lo, hi = local.min(axis=0), local.max(axis=0)
+    centre = mean + axes @ ((lo + hi) / 2)
+    return np.concatenate([centre, (hi - lo) / 2 + 1e-9, axes.ravel()])
 
 
 def _box_corners(box, link_T_box: np.ndarray) -> np.ndarray:

@@ -70,10 +70,10 @@ UPPER_SLACK_M = 1e-5
 
 
 @njit(cache=True, inline="always")
-def _separation(kind, par, points, p0, p1, rc, pc, lnk, n, ox, oy, oz):  # pragma: no cover - compiled
-    """A lower bound of the distance of the convex hull of points[p0:p1] (link frame of link slot lnk, at
-    state n) to the shape: the gap along one separating axis, from the shape towards o (the body's bounding
-    centre, world frame) — for a capsule from o's closest axis point, for a box its face normal towards o."""
+def _axis(kind, par, ox, oy, oz):  # pragma: no cover - compiled
+    """A separating-axis candidate between a shape and a body with centre o (world frame): the unit axis n
+    from the shape towards o — from o's closest point on a capsule's axis, or a box's face normal on o's side
+    — and the shape's reach along it, ``max_{x in shape} n·x``. (0, 0, 0, inf) if o is on the capsule axis."""
     if kind == CAPSULE:
         abx, aby, abz = par[3] - par[0], par[4] - par[1], par[5] - par[2]
         den = abx * abx + aby * aby + abz * abz
@@ -82,20 +82,43 @@ def _separation(kind, par, points, p0, p1, rc, pc, lnk, n, ox, oy, oz):  # pragm
         nx, ny, nz = apx - t * abx, apy - t * aby, apz - t * abz
         norm = math.sqrt(nx * nx + ny * ny + nz * nz)
         if norm == 0.0:
-            return -np.inf
+            return 0.0, 0.0, 0.0, np.inf
         nx, ny, nz = nx / norm, ny / norm, nz / norm
-        shape_reach = max(nx * par[0] + ny * par[1] + nz * par[2], nx * par[3] + ny * par[4] + nz * par[5]) + par[6]
-    else:
-        px, py, pz = ox - par[0], oy - par[1], oz - par[2]
-        best, k, sign = -np.inf, 0, 1.0
-        for j in range(3):
-            loc = par[6 + j] * px + par[9 + j] * py + par[12 + j] * pz
-            if abs(loc) / par[3 + j] > best:
-                best, k, sign = abs(loc) / par[3 + j], j, 1.0 if loc >= 0.0 else -1.0
-        nx, ny, nz = sign * par[6 + k], sign * par[9 + k], sign * par[12 + k]
-        shape_reach = nx * par[0] + ny * par[1] + nz * par[2] + par[3 + k]
-    # n·(R v + p) = (Rᵀ n)·v + n·p
-    mx = rc[lnk, 0, 0, n] * nx + rc[lnk, 0, 1, n] * ny + rc[lnk, 0, 2, n] * nz
+        reach = max(nx * par[0] + ny * par[1] + nz * par[2], nx * par[3] + ny * par[4] + nz * par[5]) + par[6]
+        return nx, ny, nz, reach
+    px, py, pz = ox - par[0], oy - par[1], oz - par[2]
+    best, k, sign = -np.inf, 0, 1.0
+    for j in range(3):
+        loc = par[6 + j] * px + par[9 + j] * py + par[12 + j] * pz
+        if abs(loc) / par[3 + j] > best:
+            best, k, sign = abs(loc) / par[3 + j], j, 1.0 if loc >= 0.0 else -1.0
+    nx, ny, nz = sign * par[6 + k], sign * par[9 + k], sign * par[12 + k]
+    return nx, ny, nz, nx * par[0] + ny * par[1] + nz * par[2] + par[3 + k]
+
+
+@njit(cache=True, inline="always")
+def _box_gap(rc, pc, lnk, n, box, nx, ny, nz, reach):  # pragma: no cover - compiled
+    """Gap along the axis n between a body's enclosing box (box (15,): centre, half extents, axes as the
+    columns of a row-major 3×3, link frame) at state n and a shape reaching ``reach`` along n."""
+    # the box centre and axes in the world: R c + p, R a_k
+    cx = rc[lnk, 0, 0, n] * box[0] + rc[lnk, 1, 0, n] * box[1] + rc[lnk, 2, 0, n] * box[2] + pc[lnk, 0, n]
+    cy = rc[lnk, 0, 1, n] * box[0] + rc[lnk, 1, 1, n] * box[1] + rc[lnk, 2, 1, n] * box[2] + pc[lnk, 1, n]
+    cz = rc[lnk, 0, 2, n] * box[0] + rc[lnk, 1, 2, n] * box[1] + rc[lnk, 2, 2, n] * box[2] + pc[lnk, 2, n]
+    low = nx * cx + ny * cy + nz * cz
+    for k in range(3):
+        ax, ay, az = box[6 + k], box[9 + k], box[12 + k]
+        wx = rc[lnk, 0, 0, n] * ax + rc[lnk, 1, 0, n] * ay + rc[lnk, 2, 0, n] * az
+        wy = rc[lnk, 0, 1, n] * ax + rc[lnk, 1, 1, n] * ay + rc[lnk, 2, 1, n] * az
+        wz = rc[lnk, 0, 2, n] * ax + rc[lnk, 1, 2, n] * ay + rc[lnk, 2, 2, n] * az
+        low -= abs(nx * wx + ny * wy + nz * wz) * box[3 + k]
+    return low - reach
+
+
+@njit(cache=True, inline="always")
+def _hull_gap(rc, pc, lnk, n, points, p0, p1, nx, ny, nz, reach):  # pragma: no cover - compiled
+    """Gap along the axis n between the convex hull of points[p0:p1] (link frame) at state n and a shape
+    reaching ``reach`` along n: ``min_v n·(R v + p) − reach``."""
+    mx = rc[lnk, 0, 0, n] * nx + rc[lnk, 0, 1, n] * ny + rc[lnk, 0, 2, n] * nz  # Rᵀ n
     my = rc[lnk, 1, 0, n] * nx + rc[lnk, 1, 1, n] * ny + rc[lnk, 1, 2, n] * nz
     mz = rc[lnk, 2, 0, n] * nx + rc[lnk, 2, 1, n] * ny + rc[lnk, 2, 2, n] * nz
     low = np.inf
@@ -103,7 +126,7 @@ def _separation(kind, par, points, p0, p1, rc, pc, lnk, n, ox, oy, oz):  # pragm
         v = mx * points[i, 0] + my * points[i, 1] + mz * points[i, 2]
         if v < low:
             low = v
-    return low + nx * pc[lnk, 0, n] + ny * pc[lnk, 1, n] + nz * pc[lnk, 2, n] - shape_reach
+    return low + nx * pc[lnk, 0, n] + ny * pc[lnk, 1, n] + nz * pc[lnk, 2, n] - reach
 
 
 @njit(cache=True, nogil=True)
@@ -119,6 +142,7 @@ def candidates(
     body_slot,
     body_local,
     piece_radius,
+    boxes,
     points,
     point_start,
     kind,
@@ -186,27 +210,19 @@ def candidates(
                 for w in range(w_count):
                     if shape_cat[w] != c or outer[b, w] >= cut:
                         continue
+                    nx, ny, nz, reach = _axis(kind[w], par[w], pieces[b, 0], pieces[b, 1], pieces[b, 2])
+                    gap = _box_gap(rc, pc, body_slot[b], lo + i, boxes[b], nx, ny, nz, reach)
+                    if gap >= cut:
+                        continue
                     best = np.inf
                     for s in range(s0, s1):
                         d = _sd(kind[w], par[w], centres[s, 0], centres[s, 1], centres[s, 2]) - radius[s]
                         if d < best:
                             best = d
-                    lb = max(best, outer[b, w])
+                    lb = max(best, outer[b, w], gap)
                     if lb < cut and cut == caps[c]:
-                        sep = _separation(
-                            kind[w],
-                            par[w],
-                            points,
-                            point_start[b],
-                            point_start[b + 1],
-                            rc,
-                            pc,
-                            body_slot[b],
-                            lo + i,
-                            pieces[b, 0],
-                            pieces[b, 1],
-                            pieces[b, 2],
-                        )
+                        p0, p1 = point_start[b], point_start[b + 1]
+                        sep = _hull_gap(rc, pc, body_slot[b], lo + i, points, p0, p1, nx, ny, nz, reach)
                         if sep >= cut + UPPER_SLACK_M:
                             continue
                         lb = max(lb, sep)
