@@ -47,7 +47,8 @@ from hrieval.collision.exact import _coal, _segment_frame, _transform
 from hrieval.metrics.clearance import ClearanceMetrics, clearance_metrics
 from hrieval.robot.kinematics import Kinematics
 from hrieval.robot.model import RobotModel
-from hrieval.robot.spheres import RobotSpheres, _geometry_mesh, static_links
+from hrieval.robot.meshes import box_arrays, geometry_arrays
+from hrieval.robot.spheres import RobotSpheres, static_links
 from hrieval.scene.person import person_shapes
 from hrieval.scene.shapes import Box, Capsule, Sphere
 from hrieval.scene.world import World
@@ -155,7 +156,8 @@ class ExactClearance:
         fixed = static_links(model)
         ignored = {model.link_index(n) for n in clearance_ignore}
         fine = spheres.fine
-        #: per body: name, link index, mesh (BVH, or None for a primitive), hull (or the primitive), link_T_geom
+        #: per body: name, link index, mesh (vertices, triangles; None for a primitive), hull (or the primitive),
+        #: link_T_geom
         self._bodies: list[tuple[str, int, object | None, object, np.ndarray]] = []
         body_spheres: list[np.ndarray] = []
         self._faces: list[_HullFaces | None] = []
@@ -165,13 +167,12 @@ class ExactClearance:
             if li in fixed or li in ignored:
                 continue
             for g in geoms:
-                mesh = _geometry_mesh(g)
-                bvh = _mesh(coal, mesh.vertices, mesh.faces)
-                bvh.buildConvexHull(True, "Qt")
-                self._bodies.append((link, li, bvh, bvh.convex, np.eye(4)))
-                self._faces.append(_HullFaces(bvh.convex, mesh))
-                c = (mesh.vertices.min(axis=0) + mesh.vertices.max(axis=0)) / 2
-                bounding.append((c, float(np.linalg.norm(mesh.vertices - c, axis=1).max())))
+                vertices, faces = geometry_arrays(g)
+                hull = _convex_hull(coal, vertices)
+                self._bodies.append((link, li, (vertices, faces), hull, np.eye(4)))
+                self._faces.append(_HullFaces(hull, vertices, faces))
+                c = (vertices.min(axis=0) + vertices.max(axis=0)) / 2
+                bounding.append((c, float(np.linalg.norm(vertices - c, axis=1).max())))
                 body_spheres.append(np.flatnonzero(np.asarray(fine.body) == link))
         for a in spheres.attached:
             li = model.link_index(a.link)
@@ -236,13 +237,14 @@ class ExactClearance:
         self._identity = coal.Transform3s()
         self._req, self._res = coal.DistanceRequest(), coal.DistanceResult()  # reused: requests are read-only
         self._hulls = [b[3] for b in self._bodies]
+        self._bvh: dict[int, object] = {}
         self._primitive = np.array([b[2] is None for b in self._bodies])
         self._body_link = body_link
         corners = [None if b[2] is not None else _box_corners(b[3], b[4]) for b in self._bodies]
         self._hull_arrays = _hull_arrays(self._faces, corners)
         starts = self._hull_arrays[2][:, 0]
         self._body_box = np.array([_enclosing_box(self._hull_arrays[0][a:z]) for a, z in zip(starts, starts[1:])])
-        self._one_item, self._one_xw = np.zeros((1, 2), dtype=np.int64), np.zeros((1, 6))
+        self._one_item, self._one_xw, self._one_rot = np.zeros((1, 2), dtype=np.int64), np.zeros((1, 6)), np.zeros((1, 3, 3))
         self._hints = np.full((len(self._bodies), len(self._world), 2), -1, dtype=np.int64)
 
     @property
@@ -376,7 +378,7 @@ class ExactClearance:
         coal, req, res = self._coal, self._req, self._res
         world, keys, lbs = self._world, cand.keys, cand.lbs
         width = len(world)
-        item, xw = self._one_item, self._one_xw
+        item, xw, rot = self._one_item, self._one_xw, self._one_rot  # one witness, in the batch's array layout
         while True:
             nb = lbs[i] if i < end else math.inf
             if pending and pending[0][0] <= nb:  # the smallest lower bound is a hull distance
@@ -386,8 +388,8 @@ class ExactClearance:
                 if h > 0.0:
                     R, p = poses[self._bodies[b][1]]  # a mesh body's frame is its link's
                     item[0, 0], item[0, 1] = b, w
-                    xw[0, :3], xw[0, 3:] = x, p[n]
-                    if self._on_mesh(item, xw, R[n][None])[0]:
+                    xw[0, :3], xw[0, 3:], rot[0] = x, p[n], R[n]
+                    if self._on_mesh(item, xw, rot)[0]:
                         count.witness += 1
                         best = h  # exact, and no other pair can be below it
                         break
@@ -426,7 +428,10 @@ class ExactClearance:
         res.clear()
         if best < math.inf:
             res.min_distance = best + offset
-        return self._coal.distance(self._bodies[b][2], tf, form, self._identity, self._req, res) - offset
+        bvh = self._bvh.get(b)
+        if bvh is None:  # built on first use: most plans need the mesh of one or two links
+            bvh = self._bvh[b] = _mesh(self._coal, *self._bodies[b][2])
+        return self._coal.distance(bvh, tf, form, self._identity, self._req, res) - offset
 
     def states(self, q: np.ndarray) -> StateClearance:
         """Exact person and static-scene distances of joint states q (N, dof)."""
@@ -492,13 +497,10 @@ class ExactClearance:
 class _HullFaces:
     """A convex hull's vertices and facets (mesh frame), with which facets are triangles of the mesh."""
 
-    def __init__(self, hull, mesh) -> None:
+    def __init__(self, hull, vertices: np.ndarray, faces: np.ndarray) -> None:
         self.points = np.asarray(hull.points(), dtype=np.float64)
-        tri = np.array([[t[0], t[1], t[2]] for t in (hull.polygons(i) for i in range(hull.num_polygons))])
-        index = {tuple(np.round(v, 12)): i for i, v in enumerate(np.asarray(mesh.vertices))}
-        to_mesh = np.array([index.get(tuple(np.round(v, 12)), -1) for v in self.points])
-        faces = {frozenset(f) for f in np.asarray(mesh.faces).tolist()}
-        on = np.array([frozenset(to_mesh[t].tolist()) in faces and (to_mesh[t] >= 0).all() for t in tri], dtype=bool)
+        tri = np.array([[t[0], t[1], t[2]] for t in map(hull.polygons, range(hull.num_polygons))], dtype=np.int64)
+        on = _mesh_facets(self.points, tri, np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64))
         tri = tri[on]
         a, b, c = self.points[tri[:, 0]], self.points[tri[:, 1]], self.points[tri[:, 2]]
         n = np.cross(b - a, c - a)
@@ -533,6 +535,29 @@ def _box_corners(box, link_T_box: np.ndarray) -> np.ndarray:
     return (signs * half) @ link_T_box[:3, :3].T + link_T_box[:3, 3]
 
 
+def _rows(a: np.ndarray) -> np.ndarray:
+    """(N,) one opaque value per row of a (N, 3) float64 array rounded to 1e-12 (-0.0 made 0.0), for matching."""
+    a = np.ascontiguousarray(np.round(a, 12) + 0.0)
+    return a.view(np.dtype((np.void, a.dtype.itemsize * a.shape[1]))).ravel()
+
+
+def _mesh_facets(points: np.ndarray, tri: np.ndarray, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(H,) whether each hull facet tri[h] (indices into the hull's points (P, 3)) is a triangle of the mesh
+    (vertices (V, 3), faces (F, 3)): its corners are mesh vertices (equal to 1e-12) forming a mesh face."""
+    keys, first = np.unique(_rows(vertices[::-1]), return_index=True)  # the last mesh vertex of equal ones
+    last = len(vertices) - 1 - first
+    wanted = _rows(points)
+    at = np.minimum(np.searchsorted(keys, wanted), len(keys) - 1)
+    to_mesh = np.where(keys[at] == wanted, last[at], -1)
+    ids = np.sort(to_mesh[tri], axis=1)
+    corners = np.sort(faces, axis=1)
+    corners = corners[(corners[:, 0] != corners[:, 1]) & (corners[:, 1] != corners[:, 2])]  # three corners
+    n = len(vertices) + 1
+    face_key = (corners[:, 0] * n + corners[:, 1]) * n + corners[:, 2]
+    distinct = (ids[:, 0] >= 0) & (ids[:, 0] != ids[:, 1]) & (ids[:, 1] != ids[:, 2])
+    return distinct & np.isin((ids[:, 0] * n + ids[:, 1]) * n + ids[:, 2], face_key)
+
+
 def _hull_arrays(
     faces: list[_HullFaces | None], corners: list[np.ndarray | None]
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -547,6 +572,14 @@ def _hull_arrays(
     sizes = [(len(v), 0 if f is None else len(f.offset)) for f, v in zip(faces, vertices, strict=True)]
     start = np.cumsum([(0, 0), *sizes], axis=0).astype(np.int64)
     return np.ascontiguousarray(points), np.ascontiguousarray(facets), start
+
+
+def _convex_hull(coal, vertices: np.ndarray):
+    """coal's convex hull (qhull "Qt", triangles kept) of the vertices (V, 3) — what
+    ``BVHModel.buildConvexHull`` makes of the same vertices, without building the BVH."""
+    points = coal.StdVec_Vec3s()
+    points.extend(np.ascontiguousarray(vertices, dtype=np.float64))
+    return coal.Convex.convexHull(points, True, "Qt")
 
 
 def _mesh(coal, vertices: np.ndarray, faces: np.ndarray):
@@ -571,10 +604,7 @@ def _segment_mesh(coal, a: np.ndarray, b: np.ndarray):
 
 def _box_mesh(coal, world_T_box: np.ndarray, half: np.ndarray):
     """A box's 12 surface triangles in the world frame."""
-    import trimesh
-
-    box = trimesh.creation.box(extents=2 * half, transform=world_T_box)
-    return _mesh(coal, np.asarray(box.vertices), np.asarray(box.faces))
+    return _mesh(coal, *box_arrays(2 * half, world_T_box))
 
 
 def _segment_samples(path: np.ndarray, resolution_rad: float) -> np.ndarray:
