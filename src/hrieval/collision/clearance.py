@@ -41,7 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hrieval.collision.clearance_bounds import candidates, shape_table
+from hrieval.collision.clearance_bounds import candidates, link_poses, shape_table
 from hrieval.collision.clearance_bounds import on_mesh as _on_mesh
 from hrieval.collision.exact import _coal, _segment_frame, _transform
 from hrieval.metrics.clearance import ClearanceMetrics, clearance_metrics
@@ -108,14 +108,14 @@ class _Counter:
 
 @dataclass(frozen=True)
 class _Frames:
-    """Link poses of N states, in two layouts."""
+    """World poses of the links that carry spheres or bodies, at N states."""
 
+    rot: np.ndarray
+    """(L, N, 3, 3) rotations, links in :attr:`ExactClearance._links` order."""
+    pos: np.ndarray
+    """(L, N, 3) positions."""
     poses: dict[int, tuple[np.ndarray, np.ndarray]]
-    """Link index → (N, 3, 3) row-major rotations, (N, 3) positions of ``root_T_link`` (for coal)."""
-    rc: np.ndarray
-    """(L, 3, 3, N) the links' rotations in :class:`~hrieval.robot.kinematics.Kinematics` layout."""
-    pc: np.ndarray
-    """(L, 3, N) their positions."""
+    """Link index → its (N, 3, 3) rotations and (N, 3) positions (views of the above)."""
 
 
 @dataclass(frozen=True)
@@ -202,6 +202,8 @@ class ExactClearance:
         self._body_centre = np.array([c for c, _ in bounding])
         self._body_radius = np.array([r for _, r in bounding])
         self._kin = Kinematics(model, [model.link_names[i] for i in self._links])
+        self._steps = self._kin.step_table()
+        self._link_array = np.array(self._links, dtype=np.int64)
         #: per shape: the shape, its coal primitive, the primitive's pose, its mesh form (world frame), the
         #: distance to subtract from the mesh form's (a capsule's radius)
         self._world: list[tuple[object, object, object, object, float]] = []
@@ -254,15 +256,39 @@ class ExactClearance:
 
     # -- bounds -------------------------------------------------------------------------------------------
     def _frames(self, q: np.ndarray) -> _Frames:
-        R, p = self._kin.forward(q)
-        poses = {i: (np.transpose(R[i], (2, 1, 0)), p[i].T) for i in self._links}  # (N, 3, 3) row-major, (N, 3)
-        return _Frames(poses, np.stack([R[i] for i in self._links]), np.stack([p[i] for i in self._links]))
+        t = self._steps
+        if t is None:  # a chain the compiled pass does not cover: NumPy (the same values)
+            R, p = self._kin.forward(q)
+            rot = np.stack([np.transpose(R[i], (2, 1, 0)) for i in self._links])
+            pos = np.stack([p[i].T for i in self._links])
+        else:
+            qT = np.ascontiguousarray(q.T, dtype=np.float64)
+            cos = np.array([np.cos(qT[j]) for j in range(len(qT))])  # row by row, as Kinematics.forward
+            sin = np.array([np.sin(qT[j]) for j in range(len(qT))])
+            rot, pos = link_poses(
+                cos,
+                sin,
+                t["index"],
+                t["parent"],
+                t["joint"],
+                t["code"],
+                t["axis_sign"],
+                t["has_perm"],
+                t["perm"],
+                t["sign"],
+                t["trans"],
+                t["trans_mask"],
+                t["root"],
+                t["links"],
+                self._link_array,
+            )
+        return _Frames(rot, pos, {li: (rot[k], pos[k]) for k, li in enumerate(self._links)})
 
     def _candidates(self, frames: _Frames, lo: int, hi: int, caps: tuple[float, float]) -> _Candidates:
         """The candidate pairs of states lo … hi of ``frames`` below ``caps`` (person, static)."""
         keys, lbs, offsets, cat_min = candidates(
-            frames.rc,
-            frames.pc,
+            frames.rot,
+            frames.pos,
             lo,
             hi,
             self._sphere_slot,

@@ -54,14 +54,83 @@ def _sd(kind, par, x, y, z):
     return math.sqrt(ox * ox + oy * oy + oz * oz) + min(max(qx, max(qy, qz)), 0.0)
 
 
+@njit(cache=True, nogil=True)
+def link_poses(cos, sin, index, parent, joint, code, axis_sign, has_perm, perm, sign, trans, trans_mask, root, links, wanted):  # pragma: no cover
+    """World poses of the links ``wanted`` (L,) at N states: rotations (L, N, 3, 3), positions (L, N, 3).
+
+    The forward pass of :meth:`hrieval.robot.kinematics.Kinematics.forward`, step for step and with the same
+    float64 operations in the same order (so the same bits), from its :meth:`~hrieval.robot.kinematics.
+    Kinematics.step_table` and the joints' cosines and sines (dof, N) computed by NumPy as it does."""
+    n = cos.shape[1]
+    rc = np.zeros((links, 3, 3, n))  # column-major, as Kinematics: rc[link, k, i, s] = R_s[i, k]
+    pc = np.zeros((links, 3, n))
+    for k in range(3):
+        rc[root, k, k, :] = 1.0
+    for st in range(index.shape[0]):
+        li, pa = index[st], parent[st]
+        for i in range(3):
+            for s in range(n):
+                v = pc[pa, i, s]
+                for k in range(3):
+                    if trans_mask[st, k]:
+                        v = v + rc[pa, k, i, s] * trans[st, k]
+                pc[li, i, s] = v
+        if joint[st] >= 0:  # R_parent · P · Rot(±e_code, q), as _rotate_permuted
+            c = code[st]
+            a, b = (1, 2) if c == 0 else ((2, 0) if c == 1 else (0, 1))
+            if has_perm[st]:
+                pa_, pb_, pc_ = perm[st, a], perm[st, b], perm[st, c]
+                sa, sb, sc = sign[st, a], sign[st, b], sign[st, c]
+            else:
+                pa_, pb_, pc_ = a, b, c
+                sa, sb, sc = 1.0, 1.0, 1.0
+            sb = sb * axis_sign[st]
+            sa_s = sa * axis_sign[st]
+            sb_b = sb * axis_sign[st]
+            j = joint[st]
+            for i in range(3):
+                for s in range(n):
+                    ca, cb, ck = rc[pa, pa_, i, s], rc[pa, pb_, i, s], rc[pa, pc_, i, s]
+                    oa = ca * cos[j, s]
+                    if sa != 1.0:
+                        oa = oa * sa
+                    tmp = cb * sin[j, s]
+                    oa = oa + tmp if sb == 1.0 else oa - tmp
+                    ob = cb * cos[j, s]
+                    if sb_b != 1.0:
+                        ob = ob * sb_b
+                    tmp = ca * sin[j, s]
+                    ob = ob - tmp if sa_s == 1.0 else ob + tmp
+                    rc[li, a, i, s] = oa
+                    rc[li, b, i, s] = ob
+                    rc[li, c, i, s] = ck if sc == 1.0 else -ck
+        elif has_perm[st]:
+            for m in range(3):
+                for i in range(3):
+                    for s in range(n):
+                        rc[li, m, i, s] = rc[pa, perm[st, m], i, s] * sign[st, m]
+        else:
+            rc[li] = rc[pa]
+    rot = np.empty((wanted.shape[0], n, 3, 3))
+    pos = np.empty((wanted.shape[0], n, 3))
+    for w in range(wanted.shape[0]):
+        li = wanted[w]
+        for s in range(n):
+            for i in range(3):
+                for k in range(3):
+                    rot[w, s, i, k] = rc[li, k, i, s]
+                pos[w, s, i] = pc[li, i, s]
+    return rot, pos
+
+
 @njit(cache=True, inline="always")
-def _place(rc, pc, n, slot, local, out):  # pragma: no cover - compiled
+def _place(rot, pos, n, slot, local, out):  # pragma: no cover - compiled
     """out[j] = R_n · local[j] + p_n of link slot[j] at state n."""
     for j in range(slot.shape[0]):
         lnk = slot[j]
         vx, vy, vz = local[j, 0], local[j, 1], local[j, 2]
         for r in range(3):
-            out[j, r] = rc[lnk, 0, r, n] * vx + rc[lnk, 1, r, n] * vy + rc[lnk, 2, r, n] * vz + pc[lnk, r, n]
+            out[j, r] = rot[lnk, n, r, 0] * vx + rot[lnk, n, r, 1] * vy + rot[lnk, n, r, 2] * vz + pos[lnk, n, r]
 
 
 #: Added to an upper bound and required of a separation bound (m): coal's GJK tolerance and the 1e-9 m width
@@ -97,42 +166,42 @@ def _axis(kind, par, ox, oy, oz):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
-def _box_gap(rc, pc, lnk, n, box, nx, ny, nz, reach):  # pragma: no cover - compiled
+def _box_gap(rot, pos, lnk, n, box, nx, ny, nz, reach):  # pragma: no cover - compiled
     """Gap along the axis n between a body's enclosing box (box (15,): centre, half extents, axes as the
     columns of a row-major 3×3, link frame) at state n and a shape reaching ``reach`` along n."""
-    # the box centre and axes in the world: R c + p, R a_k
-    cx = rc[lnk, 0, 0, n] * box[0] + rc[lnk, 1, 0, n] * box[1] + rc[lnk, 2, 0, n] * box[2] + pc[lnk, 0, n]
-    cy = rc[lnk, 0, 1, n] * box[0] + rc[lnk, 1, 1, n] * box[1] + rc[lnk, 2, 1, n] * box[2] + pc[lnk, 1, n]
-    cz = rc[lnk, 0, 2, n] * box[0] + rc[lnk, 1, 2, n] * box[1] + rc[lnk, 2, 2, n] * box[2] + pc[lnk, 2, n]
-    low = nx * cx + ny * cy + nz * cz
-    for k in range(3):
+    R = rot[lnk, n]
+    low = nx * pos[lnk, n, 0] + ny * pos[lnk, n, 1] + nz * pos[lnk, n, 2]
+    for i in range(3):  # n·(R c)
+        low += (nx * R[0, i] + ny * R[1, i] + nz * R[2, i]) * box[i]
+    for k in range(3):  # − Σ_k |n·(R a_k)| e_k
         ax, ay, az = box[6 + k], box[9 + k], box[12 + k]
-        wx = rc[lnk, 0, 0, n] * ax + rc[lnk, 1, 0, n] * ay + rc[lnk, 2, 0, n] * az
-        wy = rc[lnk, 0, 1, n] * ax + rc[lnk, 1, 1, n] * ay + rc[lnk, 2, 1, n] * az
-        wz = rc[lnk, 0, 2, n] * ax + rc[lnk, 1, 2, n] * ay + rc[lnk, 2, 2, n] * az
+        wx = R[0, 0] * ax + R[0, 1] * ay + R[0, 2] * az
+        wy = R[1, 0] * ax + R[1, 1] * ay + R[1, 2] * az
+        wz = R[2, 0] * ax + R[2, 1] * ay + R[2, 2] * az
         low -= abs(nx * wx + ny * wy + nz * wz) * box[3 + k]
     return low - reach
 
 
 @njit(cache=True, inline="always")
-def _hull_gap(rc, pc, lnk, n, points, p0, p1, nx, ny, nz, reach):  # pragma: no cover - compiled
+def _hull_gap(rot, pos, lnk, n, points, p0, p1, nx, ny, nz, reach):  # pragma: no cover - compiled
     """Gap along the axis n between the convex hull of points[p0:p1] (link frame) at state n and a shape
     reaching ``reach`` along n: ``min_v n·(R v + p) − reach``."""
-    mx = rc[lnk, 0, 0, n] * nx + rc[lnk, 0, 1, n] * ny + rc[lnk, 0, 2, n] * nz  # Rᵀ n
-    my = rc[lnk, 1, 0, n] * nx + rc[lnk, 1, 1, n] * ny + rc[lnk, 1, 2, n] * nz
-    mz = rc[lnk, 2, 0, n] * nx + rc[lnk, 2, 1, n] * ny + rc[lnk, 2, 2, n] * nz
+    R = rot[lnk, n]
+    mx = R[0, 0] * nx + R[1, 0] * ny + R[2, 0] * nz  # Rᵀ n
+    my = R[0, 1] * nx + R[1, 1] * ny + R[2, 1] * nz
+    mz = R[0, 2] * nx + R[1, 2] * ny + R[2, 2] * nz
     low = np.inf
     for i in range(p0, p1):
         v = mx * points[i, 0] + my * points[i, 1] + mz * points[i, 2]
         if v < low:
             low = v
-    return low + nx * pc[lnk, 0, n] + ny * pc[lnk, 1, n] + nz * pc[lnk, 2, n] - reach
+    return low + nx * pos[lnk, n, 0] + ny * pos[lnk, n, 1] + nz * pos[lnk, n, 2] - reach
 
 
 @njit(cache=True, nogil=True)
 def candidates(
-    rc,
-    pc,
+    rot,
+    pos,
     lo,
     hi,
     sphere_slot,
@@ -153,8 +222,8 @@ def candidates(
     """Per state and category, the (body, shape) pairs that can attain the category's distance, sorted by
     their lower bound.
 
-    Inputs: link poses in :class:`hrieval.robot.kinematics.Kinematics` layout, rotations rc (L, 3, 3, N)
-    (``rc[l, k, i, n]`` = R_n[i, k]) and positions pc (L, 3, N), of which states lo … hi are used; covering
+    Inputs: link poses, rotations (L, N, 3, 3) and positions (L, N, 3) (:func:`link_poses`), of which states
+    lo … hi are used; covering
     spheres (S,) sorted by body (body b's first at starts[b]): their link slot, centre in the link frame
     (S, 3) and radius; bounding spheres (B,): link slot, centre (B, 3), radius; the bodies' hull vertices
     points[point_start[b]:point_start[b + 1]] (link frame); shape kinds (W,), parameters (W, 16),
@@ -184,10 +253,10 @@ def candidates(
     outer = np.empty((b_count, w_count))
     tmp_lb = np.empty(b_count * w_count)
     tmp_key = np.empty(b_count * w_count, dtype=np.int64)
-    pos = 0
+    at = 0
     for i in range(n):
-        _place(rc, pc, lo + i, sphere_slot, sphere_local, centres)
-        _place(rc, pc, lo + i, body_slot, body_local, pieces)
+        _place(rot, pos, lo + i, sphere_slot, sphere_local, centres)
+        _place(rot, pos, lo + i, body_slot, body_local, pieces)
         cut0, cut1 = caps[0], caps[1]
         up0, up1 = np.inf, np.inf
         for b in range(b_count):
@@ -202,7 +271,7 @@ def candidates(
         cut0, cut1 = min(cut0, up0), min(cut1, up1)
         for c in range(2):
             cut = cut0 if c == 0 else cut1
-            offsets[i, c] = pos
+            offsets[i, c] = at
             m = 0
             for b in range(b_count):
                 s0 = starts[b]
@@ -211,7 +280,7 @@ def candidates(
                     if shape_cat[w] != c or outer[b, w] >= cut:
                         continue
                     nx, ny, nz, reach = _axis(kind[w], par[w], pieces[b, 0], pieces[b, 1], pieces[b, 2])
-                    gap = _box_gap(rc, pc, body_slot[b], lo + i, boxes[b], nx, ny, nz, reach)
+                    gap = _box_gap(rot, pos, body_slot[b], lo + i, boxes[b], nx, ny, nz, reach)
                     if gap >= cut:
                         continue
                     best = np.inf
@@ -222,7 +291,7 @@ def candidates(
                     lb = max(best, outer[b, w], gap)
                     if lb < cut and cut == caps[c]:
                         p0, p1 = point_start[b], point_start[b + 1]
-                        sep = _hull_gap(rc, pc, body_slot[b], lo + i, points, p0, p1, nx, ny, nz, reach)
+                        sep = _hull_gap(rot, pos, body_slot[b], lo + i, points, p0, p1, nx, ny, nz, reach)
                         if sep >= cut + UPPER_SLACK_M:
                             continue
                         lb = max(lb, sep)
@@ -231,17 +300,17 @@ def candidates(
                         tmp_key[m] = b * w_count + w
                         m += 1
             for j in range(m):  # insertion sort by bound (m is a few dozen at most)
-                v, key, t = tmp_lb[j], tmp_key[j], pos + j
-                while t > pos and lbs[t - 1] > v:
+                v, key, t = tmp_lb[j], tmp_key[j], at + j
+                while t > at and lbs[t - 1] > v:
                     lbs[t], keys[t] = lbs[t - 1], keys[t - 1]
                     t -= 1
                 lbs[t], keys[t] = v, key
             if m:
-                cat_min[i, c] = lbs[pos]
-            pos += m
-        offsets[i, 2] = pos
-    lbs[pos] = np.inf
-    return keys[:pos], lbs[: pos + 1], offsets, cat_min
+                cat_min[i, c] = lbs[at]
+            at += m
+        offsets[i, 2] = at
+    lbs[at] = np.inf
+    return keys[:at], lbs[: at + 1], offsets, cat_min
 
 
 @njit(cache=True, nogil=True)

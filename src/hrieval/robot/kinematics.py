@@ -142,6 +142,40 @@ class Kinematics:
             R[st.index], p[st.index] = rot, pos
         return R, p
 
+    def step_table(self) -> dict[str, np.ndarray | int] | None:
+        """The chain as arrays, for a compiled forward pass that repeats :meth:`forward`'s float64 operations
+        one for one (:func:`hrieval.collision.clearance_bounds.link_poses`); None if some step is not of the
+        fast kind (fixed, or revolute about a coordinate axis, with an identity or signed-permutation origin).
+
+        Per step, in order: link index, parent, joint (-1 fixed), axis code and sign, origin permutation and
+        signs (``has_perm`` 0: identity), translation and which components are non-zero; and the root."""
+        rows = []
+        for st in self._steps:
+            if not (st.identity_rot or st.perm is not None):
+                return None
+            if st.joint >= 0 and (st.prismatic or st.axis_code < 0):
+                return None
+            rows.append(st)
+        mask = np.zeros((len(rows), 3), dtype=np.bool_)
+        for r, st in enumerate(rows):
+            mask[r, list(st.trans_nz)] = True
+        return {
+            "index": np.array([st.index for st in rows], dtype=np.int64),
+            "parent": np.array([st.parent for st in rows], dtype=np.int64),
+            "joint": np.array([st.joint for st in rows], dtype=np.int64),
+            "code": np.array([max(st.axis_code, 0) for st in rows], dtype=np.int64),
+            "axis_sign": np.array([st.axis_sign for st in rows], dtype=np.float64),
+            "has_perm": np.array([st.perm is not None for st in rows], dtype=np.bool_),
+            "perm": np.array([st.perm if st.perm is not None else (0, 1, 2) for st in rows], dtype=np.int64).reshape(-1, 3),
+            "sign": np.array(
+                [st.sign if st.sign is not None else (1.0, 1.0, 1.0) for st in rows], dtype=np.float64
+            ).reshape(-1, 3),
+            "trans": np.array([st.trans for st in rows], dtype=np.float64).reshape(-1, 3),
+            "trans_mask": mask,
+            "root": self._root,
+            "links": len(self.model.link_names),
+        }
+
     def poses(self, q: np.ndarray, links: Sequence[str]) -> np.ndarray:
         """(N, len(links), 4, 4) float64 ``root_T_link`` for q (N, dof)."""
         q = self.model.check_joint_array(q)
