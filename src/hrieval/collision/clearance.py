@@ -41,7 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hrieval.collision.clearance_bounds import candidates, link_poses, shape_table
+from hrieval.collision.clearance_bounds import candidates, link_poses, segment_states, shape_table
 from hrieval.collision.clearance_bounds import on_mesh as _on_mesh
 from hrieval.collision.exact import _coal, _segment_frame, _transform
 from hrieval.metrics.clearance import ClearanceMetrics, clearance_metrics
@@ -246,7 +246,7 @@ class ExactClearance:
         self._hull_arrays = _hull_arrays(self._faces, corners)
         starts = self._hull_arrays[2][:, 0]
         self._body_box = np.array([_enclosing_box(self._hull_arrays[0][a:z]) for a, z in zip(starts, starts[1:])])
-        self._one_item, self._one_xw, self._one_rot = np.zeros((1, 2), dtype=np.int64), np.zeros((1, 6)), np.zeros((1, 3, 3))
+        self._one_item = np.zeros((1, 3), dtype=np.int64)
         self._hints = np.full((len(self._bodies), len(self._world), 2), -1, dtype=np.int64)
 
     @property
@@ -316,11 +316,13 @@ class ExactClearance:
             return self._coal.Transform3s(R[n], p[n])
         return self._coal.Transform3s(R[n] @ T[:3, :3], R[n] @ T[:3, 3] + p[n])
 
-    def _on_mesh(self, item: np.ndarray, xw: np.ndarray, rot: np.ndarray) -> np.ndarray:
-        """(K,) whether the hull witnesses xw[k, :3] of (body, shape) item[k] (K, 2), body at pose
-        (rot[k], xw[k, 3:]), lie on the mesh (:func:`hrieval.collision.clearance_bounds.on_mesh`)."""
+    def _on_mesh(self, frames: _Frames, item: np.ndarray, xw: np.ndarray) -> np.ndarray:
+        """(K,) whether the hull witnesses xw[k] (K, 3) of (body, shape, state) item[k] lie on the mesh
+        (:func:`hrieval.collision.clearance_bounds.on_mesh`)."""
         points, facets, start = self._hull_arrays
-        return _on_mesh(points, facets, start, item, xw, rot, _ON_MESH_M, self._hints)
+        return _on_mesh(
+            points, facets, start, item, xw, self._body_slot, frames.rot, frames.pos, _ON_MESH_M, self._hints
+        )
 
     def _resolve(self, frames: _Frames, cand: _Candidates, rows: np.ndarray, caps: tuple[float, float], count):
         """(len(rows), 2) exact (person, static) distances of the candidate states ``rows``; a category's value
@@ -366,9 +368,8 @@ class ExactClearance:
         tested = ~primitive & (h > 0.0) & (h < cap) & (h <= next_lb)
         test = np.flatnonzero(tested)
         if len(test):
-            rot, pos = self._body_poses(poses, state[test], body[test])
-            xw = np.concatenate([np.array(xs)[test], pos], axis=1)
-            on[test] = self._on_mesh(np.stack([body[test], shape[test]], axis=1), xw, rot)
+            item = np.stack([body[test], shape[test], state[test]], axis=1)
+            on[test] = self._on_mesh(frames, item, np.array(xs)[test])
             count.witness += int(on[test].sum())
         value = np.where(on, h, np.inf)  # exact distances found
         # a first pair whose hull witness is off the mesh but whose hull distance is the smallest bound: its mesh
@@ -383,28 +384,18 @@ class ExactClearance:
             best = min(caps[c], float(value[k]))
             pending = [] if value[k] < np.inf or h[k] >= best else [(float(h[k]), int(body[k]), int(shape[k]), xs[k])]
             n = int(state[k])
-            out[sel[k], c] = self._settle(poses, cand, n, int(first[k]) + 1, int(last[k]), pending, best, tfs, count)
+            out[sel[k], c] = self._settle(frames, cand, n, int(first[k]) + 1, int(last[k]), pending, best, tfs, count)
         return out
 
-    def _body_poses(self, poses, state: np.ndarray, body: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """World rotations (K, 3, 3) and positions (K, 3) of mesh bodies (their frame is the link's)."""
-        links = self._body_link[body]
-        rot = np.empty((len(state), 3, 3))
-        pos = np.empty((len(state), 3))
-        for li in set(links.tolist()):
-            m = links == li
-            R, p = poses[li]
-            rot[m], pos[m] = R[state[m]], p[state[m]]
-        return rot, pos
-
-    def _settle(self, poses, cand: _Candidates, n: int, i: int, end: int, pending, best: float, tfs, count) -> float:
+    def _settle(self, frames: _Frames, cand: _Candidates, n: int, i: int, end: int, pending, best: float, tfs, count) -> float:
         """Best-first resolution of one state and category from candidate i on (:meth:`_resolve`), given the
         value found so far (``best``: exact, or the cap) and the heap of hull distances below it whose witness
         is yet to be tested, ``pending`` = [(h, body, shape, witness)]."""
         coal, req, res = self._coal, self._req, self._res
         world, keys, lbs = self._world, cand.keys, cand.lbs
         width = len(world)
-        item, xw, rot = self._one_item, self._one_xw, self._one_rot  # one witness, in the batch's array layout
+        poses = frames.poses
+        item = self._one_item  # one witness, in the batch's array layout
         while True:
             nb = lbs[i] if i < end else math.inf
             if pending and pending[0][0] <= nb:  # the smallest lower bound is a hull distance
@@ -412,10 +403,8 @@ class ExactClearance:
                 if h >= best:
                     break
                 if h > 0.0:
-                    R, p = poses[self._bodies[b][1]]  # a mesh body's frame is its link's
-                    item[0, 0], item[0, 1] = b, w
-                    xw[0, :3], xw[0, 3:], rot[0] = x, p[n], R[n]
-                    if self._on_mesh(item, xw, rot)[0]:
+                    item[0, 0], item[0, 1], item[0, 2] = b, w, n
+                    if self._on_mesh(frames, item, x[None])[0]:
                         count.witness += 1
                         best = h  # exact, and no other pair can be below it
                         break
@@ -640,9 +629,4 @@ def _segment_samples(path: np.ndarray, resolution_rad: float) -> np.ndarray:
         return np.zeros((0, path.shape[1]))
     d = path[1:] - path[:-1]
     m = np.ceil(np.sqrt(np.einsum("ij,ij->i", d, d)) / resolution_rad).astype(np.int64)
-    inner = np.maximum(m - 1, 0)
-    if not inner.any():
-        return np.zeros((0, path.shape[1]))
-    seg = np.repeat(np.arange(len(d)), inner)
-    i = np.arange(len(seg)) - np.repeat(np.cumsum(inner) - inner, inner) + 1
-    return path[seg] + (i / m[seg])[:, None] * d[seg]
+    return segment_states(np.ascontiguousarray(path, dtype=np.float64), m)

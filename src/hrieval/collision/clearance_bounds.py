@@ -123,6 +123,24 @@ def link_poses(cos, sin, index, parent, joint, code, axis_sign, has_perm, perm, 
     return rot, pos
 
 
+@njit(cache=True, nogil=True)
+def segment_states(path, m):  # pragma: no cover - compiled
+    """(M, dof) states strictly inside the segments of path (N, dof): segment k's ``path[k] + (i / m[k]) ·
+    (path[k + 1] − path[k])`` for i = 1 … m[k] − 1 (the float64 operations of the NumPy expression)."""
+    total = 0
+    for k in range(m.shape[0]):
+        total += max(m[k] - 1, 0)
+    out = np.empty((total, path.shape[1]))
+    r = 0
+    for k in range(m.shape[0]):
+        for i in range(1, m[k]):
+            f = i / m[k]
+            for j in range(path.shape[1]):
+                out[r, j] = path[k, j] + f * (path[k + 1, j] - path[k, j])
+            r += 1
+    return out
+
+
 @njit(cache=True, inline="always")
 def _place(rot, pos, n, slot, local, out):  # pragma: no cover - compiled
     """out[j] = R_n · local[j] + p_n of link slot[j] at state n."""
@@ -314,10 +332,11 @@ def candidates(
 
 
 @njit(cache=True, nogil=True)
-def on_mesh(points, facets, start, item, xw, rot, tol, hints):  # pragma: no cover - compiled
-    """Whether each point xw[k, :3] (K, 6) (world frame) on the convex hull of body item[k, 0], at the body's
-    world pose (rot[k] (3, 3), xw[k, 3:]), lies on the body's mesh: within ``tol`` of a hull vertex (every
-    hull vertex is a mesh vertex) or inside a hull facet that is a mesh triangle.
+def on_mesh(points, facets, start, item, xw, body_slot, rot, pos, tol, hints):  # pragma: no cover - compiled
+    """Whether each point xw[k] (K, 3) (world frame) on the convex hull of body b = item[k, 0] at state
+    item[k, 2] lies on the body's mesh: within ``tol`` of a hull vertex (every hull vertex is a mesh vertex)
+    or inside a hull facet that is a mesh triangle. The body's frame is its link's, slot body_slot[b] of the
+    link poses rot (L, N, 3, 3), pos (L, N, 3).
 
     Body b's hull vertices are points[start[b, 0]:start[b + 1, 0]] (body frame) and its mesh-triangle facets
     facets[start[b, 1]:start[b + 1, 1]], rows (normal (3), offset, corner a (3), edges e1 (3), e2 (3),
@@ -328,13 +347,10 @@ def on_mesh(points, facets, start, item, xw, rot, tol, hints):  # pragma: no cov
     tol2 = tol * tol
     x = np.empty(3)
     for q in range(xw.shape[0]):
-        b, w = item[q, 0], item[q, 1]
-        for k in range(3):  # x = (xw − pos) @ rot
-            x[k] = (
-                (xw[q, 0] - xw[q, 3]) * rot[q, 0, k]
-                + (xw[q, 1] - xw[q, 4]) * rot[q, 1, k]
-                + (xw[q, 2] - xw[q, 5]) * rot[q, 2, k]
-            )
+        b, w, n = item[q, 0], item[q, 1], item[q, 2]
+        R, p = rot[body_slot[b], n], pos[body_slot[b], n]
+        for k in range(3):  # x = Rᵀ (xw − p)
+            x[k] = (xw[q, 0] - p[0]) * R[0, k] + (xw[q, 1] - p[1]) * R[1, k] + (xw[q, 2] - p[2]) * R[2, k]
         p0, p1, f0, f1 = start[b, 0], start[b + 1, 0], start[b, 1], start[b + 1, 1]
         hint_v, hint_f = hints[b, w, 0], hints[b, w, 1]
         found = False
