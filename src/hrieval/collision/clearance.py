@@ -443,10 +443,14 @@ class ExactClearance:
         res.clear()
         if best < math.inf:
             res.min_distance = best + offset
+        return self._coal.distance(self._mesh_bvh(b), tf, form, self._identity, self._req, res) - offset
+
+    def _mesh_bvh(self, b: int):
+        """Body b's mesh as a coal BVH, built on first use (most plans need the mesh of one or two links)."""
         bvh = self._bvh.get(b)
-        if bvh is None:  # built on first use: most plans need the mesh of one or two links
+        if bvh is None:
             bvh = self._bvh[b] = _mesh(self._coal, *self._bodies[b][2])
-        return self._coal.distance(bvh, tf, form, self._identity, self._req, res) - offset
+        return bvh
 
     def states(self, q: np.ndarray) -> StateClearance:
         """Exact person and static-scene distances of joint states q (N, dof)."""
