@@ -8,7 +8,6 @@ without the preset bound, NumPy's kinematics and sample formula, trimesh's meshe
 from __future__ import annotations
 
 import math
-import os
 import subprocess
 import sys
 
@@ -191,7 +190,7 @@ def test_a_preset_bound_leaves_coal_mesh_distances_unchanged(scene, ur3):
     for n in range(len(q)):
         for b in mesh_bodies:
             tf = exact._transform(frames.poses, n, b)
-            for w, (shape, _, _, form, offset) in enumerate(exact._world):
+            for w, (_, _, _, form, offset) in enumerate(exact._world):
                 bvh = exact._mesh_bvh(b)
                 plain = coal.distance(bvh, tf, form, coal.Transform3s(), coal.DistanceRequest(), coal.DistanceResult())
                 plain -= offset

@@ -46,8 +46,8 @@ from hrieval.collision.clearance_bounds import on_mesh as _on_mesh
 from hrieval.collision.exact import _coal, _segment_frame, _transform
 from hrieval.metrics.clearance import ClearanceMetrics, clearance_metrics
 from hrieval.robot.kinematics import Kinematics
-from hrieval.robot.model import RobotModel
 from hrieval.robot.meshes import box_arrays, geometry_arrays
+from hrieval.robot.model import RobotModel
 from hrieval.robot.spheres import RobotSpheres, static_links
 from hrieval.scene.person import person_shapes
 from hrieval.scene.shapes import Box, Capsule, Sphere
@@ -158,7 +158,7 @@ class ExactClearance:
         fine = spheres.fine
         #: per body: name, link index, mesh (vertices, triangles; None for a primitive), hull (or the primitive),
         #: link_T_geom
-        self._bodies: list[tuple[str, int, object | None, object, np.ndarray]] = []
+        self._bodies: list[tuple[str, int, tuple[np.ndarray, np.ndarray] | None, object, np.ndarray]] = []
         body_spheres: list[np.ndarray] = []
         self._faces: list[_HullFaces | None] = []
         bounding: list[tuple[np.ndarray, float]] = []  # per body: bounding sphere (link frame)
@@ -245,7 +245,9 @@ class ExactClearance:
         corners = [None if b[2] is not None else _box_corners(b[3], b[4]) for b in self._bodies]
         self._hull_arrays = _hull_arrays(self._faces, corners)
         starts = self._hull_arrays[2][:, 0]
-        self._body_box = np.array([_enclosing_box(self._hull_arrays[0][a:z]) for a, z in zip(starts, starts[1:])])
+        self._body_box = np.array(
+            [_enclosing_box(self._hull_arrays[0][a:z]) for a, z in zip(starts[:-1], starts[1:], strict=True)]
+        )
         self._one_item = np.zeros((1, 3), dtype=np.int64)
         self._hints = np.full((len(self._bodies), len(self._world), 2), -1, dtype=np.int64)
 
@@ -374,7 +376,9 @@ class ExactClearance:
         value = np.where(on, h, np.inf)  # exact distances found
         # a first pair whose hull witness is off the mesh but whose hull distance is the smallest bound: its mesh
         off = np.flatnonzero(tested & ~on)
-        for k, n, b, w, c in zip(off.tolist(), state[off].tolist(), body[off].tolist(), shape[off].tolist(), cap[off]):
+        for k, n, b, w, c in zip(
+            off.tolist(), state[off].tolist(), body[off].tolist(), shape[off].tolist(), cap[off].tolist(), strict=True
+        ):
             value[k] = self._mesh_distance(b, w, tfs[n, b], c)
         count.mesh += len(off)
         done = (value < cap) & (value <= next_lb)  # exact, and no other pair's bound is below it
@@ -387,7 +391,9 @@ class ExactClearance:
             out[sel[k], c] = self._settle(frames, cand, n, int(first[k]) + 1, int(last[k]), pending, best, tfs, count)
         return out
 
-    def _settle(self, frames: _Frames, cand: _Candidates, n: int, i: int, end: int, pending, best: float, tfs, count) -> float:
+    def _settle(
+        self, frames: _Frames, cand: _Candidates, n: int, i: int, end: int, pending, best: float, tfs, count
+    ) -> float:
         """Best-first resolution of one state and category from candidate i on (:meth:`_resolve`), given the
         value found so far (``best``: exact, or the cap) and the heap of hull distances below it whose witness
         is yet to be tested, ``pending`` = [(h, body, shape, witness)]."""
@@ -448,8 +454,9 @@ class ExactClearance:
     def _mesh_bvh(self, b: int):
         """Body b's mesh as a coal BVH, built on first use (most plans need the mesh of one or two links)."""
         bvh = self._bvh.get(b)
-        if bvh is None:
-            bvh = self._bvh[b] = _mesh(self._coal, *self._bodies[b][2])
+        mesh = self._bodies[b][2]
+        if bvh is None and mesh is not None:
+            bvh = self._bvh[b] = _mesh(self._coal, *mesh)
         return bvh
 
     def states(self, q: np.ndarray) -> StateClearance:
@@ -535,7 +542,6 @@ class _HullFaces:
         self.slack = _ON_MESH_M / np.maximum(1e-9, np.sqrt(np.minimum(d11, d22)))
 
 
-
 def _enclosing_box(points: np.ndarray) -> np.ndarray:
     """(15,) a box enclosing the points (P, 3), along their principal axes: centre, half extents and the axes
     as the columns of a row-major 3×3."""
@@ -583,11 +589,12 @@ def _hull_arrays(
     """The bodies' hull vertices (P, 3; a box body's 8 corners), link frame, and mesh-triangle facets (F, 17)
     stacked, with each body's first rows (B + 1, 2), for :mod:`hrieval.collision.clearance_bounds`."""
     hulls = [f for f in faces if f is not None]
-    vertices = [f.points if f is not None else c for f, c in zip(faces, corners, strict=True)]
+    vertices: list[np.ndarray] = []
+    for f, c in zip(faces, corners, strict=True):
+        v = f.points if f is not None else c
+        vertices.append(np.zeros((0, 3)) if v is None else v)
     points = np.concatenate(vertices)
-    facets = np.concatenate(
-        [np.column_stack([f.normal, f.offset, f.a, f.e1, f.e2, f.gram, f.slack]) for f in hulls]
-    )
+    facets = np.concatenate([np.column_stack([f.normal, f.offset, f.a, f.e1, f.e2, f.gram, f.slack]) for f in hulls])
     sizes = [(len(v), 0 if f is None else len(f.offset)) for f, v in zip(faces, vertices, strict=True)]
     start = np.cumsum([(0, 0), *sizes], axis=0).astype(np.int64)
     return np.ascontiguousarray(points), np.ascontiguousarray(facets), start

@@ -55,7 +55,9 @@ def _sd(kind, par, x, y, z):
 
 
 @njit(cache=True, nogil=True)
-def link_poses(cos, sin, index, parent, joint, code, axis_sign, has_perm, perm, sign, trans, trans_mask, root, links, wanted):  # pragma: no cover
+def link_poses(
+    cos, sin, index, parent, joint, code, axis_sign, has_perm, perm, sign, trans, trans_mask, root, links, wanted
+):  # pragma: no cover
     """World poses of the links ``wanted`` (L,) at N states: rotations (L, N, 3, 3), positions (L, N, 3).
 
     The forward pass of :meth:`hrieval.robot.kinematics.Kinematics.forward`, step for step and with the same

@@ -16,8 +16,9 @@ import numpy as np
 
 from hrieval.errors import MissingDependencyError
 from hrieval.robot.kinematics import Kinematics
+from hrieval.robot.meshes import geometry_arrays
 from hrieval.robot.model import RobotModel
-from hrieval.robot.spheres import RobotSpheres, _geometry_mesh, static_links
+from hrieval.robot.spheres import RobotSpheres, static_links
 from hrieval.scene.shapes import Box, Capsule, Cylinder, Mesh, Sphere
 from hrieval.scene.world import World
 
@@ -83,11 +84,11 @@ class ExactChecker:
         for link, geoms in model.collision.items():
             li = model.link_index(link)
             for g in geoms:
-                mesh = _geometry_mesh(g)  # already in the link frame
+                vertices, faces = geometry_arrays(g)  # already in the link frame
                 bvh = coal.BVHModelOBBRSS()
-                bvh.beginModel(len(mesh.faces), len(mesh.vertices))
-                bvh.addVertices(np.ascontiguousarray(mesh.vertices, dtype=np.float64))
-                bvh.addTriangles(np.ascontiguousarray(mesh.faces, dtype=np.int64))
+                bvh.beginModel(len(faces), len(vertices))
+                bvh.addVertices(vertices)
+                bvh.addTriangles(faces)
                 bvh.endModel()
                 self._bodies.append((link, li, bvh, np.eye(4)))
         for a in spheres.attached:
@@ -140,7 +141,7 @@ class ExactChecker:
                 size = next(a.size for a in spheres.attached if a.name == name)
                 self._bound.append((T[:3, 3].copy(), 0.5 * float(np.linalg.norm(size))))
             else:
-                verts = np.vstack([_geometry_mesh(g).vertices for g in model.collision[name]])
+                verts = np.vstack([geometry_arrays(g)[0] for g in model.collision[name]])
                 c = (verts.min(axis=0) + verts.max(axis=0)) / 2
                 self._bound.append((c, float(np.linalg.norm(verts - c, axis=1).max())))
         self._shapes = world.shapes

@@ -166,7 +166,9 @@ class Kinematics:
             "code": np.array([max(st.axis_code, 0) for st in rows], dtype=np.int64),
             "axis_sign": np.array([st.axis_sign for st in rows], dtype=np.float64),
             "has_perm": np.array([st.perm is not None for st in rows], dtype=np.bool_),
-            "perm": np.array([st.perm if st.perm is not None else (0, 1, 2) for st in rows], dtype=np.int64).reshape(-1, 3),
+            "perm": np.array([st.perm if st.perm is not None else (0, 1, 2) for st in rows], dtype=np.int64).reshape(
+                -1, 3
+            ),
             "sign": np.array(
                 [st.sign if st.sign is not None else (1.0, 1.0, 1.0) for st in rows], dtype=np.float64
             ).reshape(-1, 3),
