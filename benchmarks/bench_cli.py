@@ -34,14 +34,21 @@ PROBE = """
 import sys
 from hrieval.cli import main
 main(["plan", "-e", "E2", "-p", "RRTConnect", "-n", "1", "--json"])
-heavy = ("scipy.stats", "matplotlib", "yourdfpy", "trimesh", "networkx", "pandas")
+heavy = ("scipy.stats", "matplotlib", "yourdfpy", "trimesh", "networkx", "pandas", "dask", "optuna", "shapely")
 print("loaded after one plan:", sorted(m for m in heavy if m in sys.modules) or "none of " + ", ".join(heavy))
+import hrieval
+print("hrieval imported from", hrieval.__file__)
 """
 
 
+_MODULE = [False]
+
+
 def command() -> list[str]:
+    """``hrieval`` on PATH (the installed console script), else — or with ``--module`` — ``python -m
+    hrieval.cli``: the entry point of the tree on PYTHONPATH, which an old install's script does not call."""
     exe = shutil.which("hrieval")
-    return [exe] if exe else [sys.executable, "-m", "hrieval.cli"]
+    return [exe] if exe and not _MODULE[0] else [sys.executable, "-m", "hrieval.cli"]
 
 
 def _cpu_s() -> float:
@@ -68,7 +75,8 @@ def top_imports(n: int = 8) -> list[tuple[float, str]]:
     p = subprocess.run(
         [sys.executable, "-X", "importtime", "-c", PROBE], capture_output=True, text=True, env=os.environ.copy()
     )
-    print("  " + p.stdout.strip().splitlines()[-1])
+    for line in p.stdout.strip().splitlines()[-2:]:
+        print("  " + line)
     rows = []
     for line in p.stderr.splitlines():
         parts = line.split("|")
@@ -82,7 +90,9 @@ def top_imports(n: int = 8) -> list[tuple[float, str]]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=7, help="timed runs per command (after one warm-up)")
+    ap.add_argument("--module", action="store_true", help="run python -m hrieval.cli, not the hrieval script")
     args = ap.parse_args()
+    _MODULE[0] = args.module
     print(f"command: {' '.join(command())}; load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print(f"{'case':<42} {'wall median':>11} {'min':>6} {'max':>6} {'CPU median':>10} {'goal':>5}  met (wall)")
     for label, argv, goal, rc in CASES:

@@ -158,9 +158,12 @@ def bench_exact_metrics(setups, plans_per_query: int = 3) -> None:
                             5,
                         )
                     )
-                    c0 = time.process_time()
-                    pc = exact.path(path, resolution_rad=resolution)
-                    cpu_t.append(time.process_time() - c0)
+                    cpu = []
+                    for _ in range(5):  # CPU time: what a loaded machine does not inflate as much as wall time
+                        c0 = time.process_time()
+                        pc = exact.path(path, resolution_rad=resolution)
+                        cpu.append(time.process_time() - c0)
+                    cpu_t.append(float(np.median(cpu)))
                     queries += pc.queries
                     waypoints.append(len(path))
     n = len(exact_t)
@@ -169,7 +172,8 @@ def bench_exact_metrics(setups, plans_per_query: int = 3) -> None:
         f"KPIECE1 on E1-E3 ({np.median(waypoints):.0f} waypoints median):\n"
         f"   median {np.median(exact_t) * 1e3:.2f} ms per plan (CPU {np.median(cpu_t) * 1e3:.2f} ms; goal <= 2 ms) "
         f"beside the bound's {np.median(bound_t) * 1e3:.3f} ms; coal queries per plan: "
-        f"{queries[0] / n:.0f} hull, {queries[1] / n:.0f} hull witnesses on the mesh, {queries[2] / n:.0f} mesh"
+        f"{queries[0] / n:.0f} hull, {queries[1] / n:.0f} hull witnesses on the mesh, {queries[2] / n:.0f} mesh; "
+        f"load average {os.getloadavg()[0]:.2f} at the end"
     )
 
 

@@ -952,10 +952,19 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+#: Commands that have closed all they opened when they return, so the console script may end the process
+#: without the interpreter's teardown: its final garbage collections over numba's and OMPL's objects are
+#: ~0.25 s CPU of a one-off ``hrieval plan`` (benchmarks/bench_cli.py).
+FAST_EXIT = frozenset({"plan"})
+
+_last_command: list[str] = []
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     _quiet_native_leaks()
     parser = build_parser()
     args = parser.parse_args(argv)
+    _last_command[:] = [args.command]
     try:
         return int(args.func(args) or 0)
     except HrievalError as exc:
@@ -968,5 +977,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
+def run() -> None:
+    """The ``hrieval`` console script: :func:`main` on ``sys.argv``, then the exit — at once, after flushing
+    the output, for the commands of :data:`FAST_EXIT`."""
+    code = main()
+    if _last_command and _last_command[0] in FAST_EXIT:
+        with contextlib.suppress(OSError, ValueError):  # a closed pipe: nothing more can be said
+            sys.stdout.flush()
+            sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    run()
