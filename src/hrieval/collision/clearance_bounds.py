@@ -153,6 +153,16 @@ def _place(rot, pos, n, slot, local, out):  # pragma: no cover - compiled
             out[j, r] = rot[lnk, n, r, 0] * vx + rot[lnk, n, r, 1] * vy + rot[lnk, n, r, 2] * vz + pos[lnk, n, r]
 
 
+@njit(cache=True, inline="always")
+def _place_range(rot, pos, n, slot, local, j0, j1, out):  # pragma: no cover - compiled
+    """out[j] = R_n · local[j] + p_n of link slot[j] at state n, for j in j0 … j1."""
+    for j in range(j0, j1):
+        lnk = slot[j]
+        vx, vy, vz = local[j, 0], local[j, 1], local[j, 2]
+        for r in range(3):
+            out[j, r] = rot[lnk, n, r, 0] * vx + rot[lnk, n, r, 1] * vy + rot[lnk, n, r, 2] * vz + pos[lnk, n, r]
+
+
 #: Added to an upper bound and required of a separation bound (m): coal's GJK tolerance and the 1e-9 m width
 #: of a capsule axis's mesh form.
 UPPER_SLACK_M = 1e-5
@@ -274,9 +284,10 @@ def candidates(
     tmp_lb = np.empty(b_count * w_count)
     tmp_key = np.empty(b_count * w_count, dtype=np.int64)
     at = 0
+    placed = np.zeros(b_count, dtype=np.bool_)
     for i in range(n):
-        _place(rot, pos, lo + i, sphere_slot, sphere_local, centres)
         _place(rot, pos, lo + i, body_slot, body_local, pieces)
+        placed[:] = False  # a body's covering spheres are placed when one of its pairs needs them
         cut0, cut1 = caps[0], caps[1]
         up0, up1 = np.inf, np.inf
         for b in range(b_count):
@@ -303,6 +314,9 @@ def candidates(
                     gap = _box_gap(rot, pos, body_slot[b], lo + i, boxes[b], nx, ny, nz, reach)
                     if gap >= cut:
                         continue
+                    if not placed[b]:
+                        _place_range(rot, pos, lo + i, sphere_slot, sphere_local, s0, s1, centres)
+                        placed[b] = True
                     best = np.inf
                     for s in range(s0, s1):
                         d = _sd(kind[w], par[w], centres[s, 0], centres[s, 1], centres[s, 2]) - radius[s]
