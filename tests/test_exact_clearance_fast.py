@@ -17,13 +17,9 @@ import pytest
 coal = pytest.importorskip("coal")
 
 from hrieval.collision.checker import CollisionChecker  # noqa: E402
-from hrieval.collision.clearance import (  # noqa: E402
-    PERSON_SHAPE_NAMES,
-    ExactClearance,
-    _mesh_facets,
-    _segment_samples,
-)
+from hrieval.collision.clearance import PERSON_SHAPE_NAMES, ExactClearance, _segment_samples  # noqa: E402
 from hrieval.collision.clearance_bounds import link_poses  # noqa: E402
+from hrieval.collision.clearance_geometry import mesh_facets  # noqa: E402
 from hrieval.robot.kinematics import Kinematics  # noqa: E402
 from hrieval.scene.shapes import Box, Capsule, Sphere  # noqa: E402
 from hrieval.scene.world import experiment_world  # noqa: E402
@@ -257,7 +253,7 @@ def test_mesh_facets_are_the_hull_facets_that_are_mesh_triangles(ur3):
             to_mesh = [index.get(tuple(np.round(v, 12) + 0.0), -1) for v in pts]
             mesh_faces = {frozenset(f) for f in faces.tolist()}
             want = [min(to_mesh[k] for k in t) >= 0 and frozenset(to_mesh[k] for k in t) in mesh_faces for t in tri]
-            assert _mesh_facets(pts, tri, vertices, faces).tolist() == want
+            assert mesh_facets(pts, tri, vertices, faces).tolist() == want
             assert any(want)
 
 

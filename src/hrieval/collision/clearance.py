@@ -9,24 +9,31 @@ Exact means the coal distance between the link's mesh (a ``BVHModelOBBRSS``) and
 mesh-vs-primitive query costs 0.1–30 ms (its traversal bounds the primitive by a box), so a shape is given to
 coal as a mesh too: a capsule or sphere as its axis segment (a one-triangle mesh of width 1e-9 m) with the
 radius subtracted, d(mesh, capsule) = d(mesh, segment) − r; a box as its 12 surface triangles (the same
-distance outside the box). Mesh-vs-mesh costs 10–50 µs. Each state is then resolved by bounds, in this order:
+distance outside the box). Mesh-vs-mesh costs 10–50 µs. Each state and category (person, static scene) is
+resolved best first over lower bounds:
 
-1. **Sphere bound** (vectorised over all states): for each (body, shape) pair, the smallest exact signed
-   distance of the body's covering spheres to the shape minus their radius, a lower bound of the pair's
-   distance. Pairs are visited in increasing bound; the visit stops when the bound reaches the best exact
-   distance found so far.
-2. **Convex hull** (GJK against the primitive, ~5 µs): the distance to the body's convex hull is a lower
-   bound of the distance to its mesh; a pair whose hull distance is not below the best is skipped.
+1. **Candidate pairs** (one compiled call for all states, :func:`clearance_bounds.candidates`): per (body,
+   shape) pair the largest of the covering-sphere bound (the spheres' exact signed distance to the shape
+   minus their radius), the bounding-sphere bound and the gap along one separating axis of a box enclosing
+   the body; pairs whose bound reaches an upper bound of the category's distance are left out, the rest
+   sorted by bound.
+2. **Convex hull** (GJK against the primitive, ~1 µs): the distance to the body's convex hull, a tighter
+   lower bound of the distance to its mesh.
 3. **Witness on the mesh**: if the hull's closest point is a mesh vertex, or lies on a hull facet that is a
-   mesh triangle (within :data:`_ON_MESH_M`), the mesh attains the hull distance and that is the mesh
-   distance (a few µs of NumPy; true for nearly every pair with the table, whose closest point is a vertex).
-4. **Mesh** distance (mesh vs the shape's mesh form above) for the pairs left.
+   mesh triangle (within :data:`ON_MESH_M`), the mesh attains the hull distance and that is the mesh
+   distance (true for nearly every pair with the table, whose closest point is a vertex).
+4. **Mesh** distance (mesh vs the shape's mesh form above; the BVH built on first use, its traversal started
+   from the best distance found) for a pair whose hull distance is the smallest bound left.
+
+The pair with the smallest bound is refined one step at a time until the smallest bound is an exact distance
+(or reaches the cutoff): only pairs that can still be the minimum cost a coal query. The first step — the
+best-bounded pair's hull distance and witness — is taken for all states in one batch.
 
 Segments: each segment between consecutive waypoints is sampled at the motion-check resolution
 (``resolution_rad``, joint-space L2; the states at fractions i/m of the segment, m = ceil(|Δq| / resolution)),
-and a sample is resolved exactly only if its sphere bound is below the current path minimum of its category
-— elsewhere it cannot lower the minimum. Means are over the waypoints (SPEC §2), minima over waypoints and
-samples.
+and a sample is resolved exactly only if its bound — here also the gap along a separating axis of the body's
+convex hull — is below the waypoints' minimum of its category: elsewhere it cannot lower the minimum. Means
+are over the waypoints (SPEC §2), minima over waypoints and samples.
 
 The result equals coal's mesh distance for every pair (the tests compare with a plain coal computation to
 1 mm); bodies of ``clearance_ignore`` (links that only spin about the first joint) and links that never
@@ -43,10 +50,21 @@ import numpy as np
 
 from hrieval.collision.clearance_bounds import candidates, link_poses, segment_states, shape_table
 from hrieval.collision.clearance_bounds import on_mesh as _on_mesh
+from hrieval.collision.clearance_geometry import (
+    ON_MESH_M,
+    HullFaces,
+    box_corners,
+    box_mesh,
+    bvh_mesh,
+    convex_hull,
+    enclosing_box,
+    hull_arrays,
+    segment_mesh,
+)
 from hrieval.collision.exact import _coal, _segment_frame, _transform
 from hrieval.metrics.clearance import ClearanceMetrics, clearance_metrics
 from hrieval.robot.kinematics import Kinematics
-from hrieval.robot.meshes import box_arrays, geometry_arrays
+from hrieval.robot.meshes import geometry_arrays
 from hrieval.robot.model import RobotModel
 from hrieval.robot.spheres import RobotSpheres, static_links
 from hrieval.scene.person import person_shapes
@@ -57,13 +75,6 @@ _DEBUG = None
 
 #: Names of the person's shapes (:func:`hrieval.scene.person.body_shapes`; the same in every posture).
 PERSON_SHAPE_NAMES = frozenset(s.name for s in person_shapes("E1"))
-
-#: A hull witness this close to a mesh vertex or mesh triangle (m) lies on the mesh (GJK's own tolerance
-#: is 1e-6 m).
-_ON_MESH_M = 1e-6
-
-#: Width of the one-triangle mesh that stands for a capsule's axis segment (m): the distance error it adds.
-_SLIVER_M = 1e-9
 
 
 @dataclass(frozen=True)
@@ -160,7 +171,7 @@ class ExactClearance:
         #: link_T_geom
         self._bodies: list[tuple[str, int, tuple[np.ndarray, np.ndarray] | None, object, np.ndarray]] = []
         body_spheres: list[np.ndarray] = []
-        self._faces: list[_HullFaces | None] = []
+        self._faces: list[HullFaces | None] = []
         bounding: list[tuple[np.ndarray, float]] = []  # per body: bounding sphere (link frame)
         for link, geoms in model.collision.items():
             li = model.link_index(link)
@@ -168,9 +179,9 @@ class ExactClearance:
                 continue
             for g in geoms:
                 vertices, faces = geometry_arrays(g)
-                hull = _convex_hull(coal, vertices)
+                hull = convex_hull(coal, vertices)
                 self._bodies.append((link, li, (vertices, faces), hull, np.eye(4)))
-                self._faces.append(_HullFaces(hull, vertices, faces))
+                self._faces.append(HullFaces(hull, vertices, faces))
                 c = (vertices.min(axis=0) + vertices.max(axis=0)) / 2
                 bounding.append((c, float(np.linalg.norm(vertices - c, axis=1).max())))
                 body_spheres.append(np.flatnonzero(np.asarray(fine.body) == link))
@@ -214,19 +225,19 @@ class ExactClearance:
                 end_a, end_b = np.asarray(s.a, dtype=np.float64), np.asarray(s.b, dtype=np.float64)
                 geom = coal.Capsule(float(s.radius), float(np.linalg.norm(end_b - end_a)))
                 T = _segment_frame(end_a, end_b)
-                form, offset = _segment_mesh(coal, end_a, end_b), float(s.radius)
+                form, offset = segment_mesh(coal, end_a, end_b), float(s.radius)
             elif isinstance(s, Box):
                 geom = coal.Box(*(2 * np.asarray(s.half_extents, dtype=float)))
                 T = np.eye(4)
                 T[:3, :3] = s.rotation
                 T[:3, 3] = s.center
-                form, offset = _box_mesh(coal, T, np.asarray(s.half_extents, dtype=np.float64)), 0.0
+                form, offset = box_mesh(coal, T, np.asarray(s.half_extents, dtype=np.float64)), 0.0
             elif isinstance(s, Sphere):  # see ExactChecker: coal's BVH-vs-Sphere is wrong, a point capsule is right
                 geom = coal.Capsule(float(s.radius), 0.0)
                 T = np.eye(4)
                 T[:3, 3] = s.center
                 c = np.asarray(s.center, dtype=np.float64)
-                form, offset = _segment_mesh(coal, c, c), float(s.radius)
+                form, offset = segment_mesh(coal, c, c), float(s.radius)
             else:  # pragma: no cover - World holds only these
                 continue
             (person_idx if s.name in person else static_idx).append(len(self._world))
@@ -242,11 +253,11 @@ class ExactClearance:
         self._bvh: dict[int, object] = {}
         self._primitive = np.array([b[2] is None for b in self._bodies])
         self._body_link = body_link
-        corners = [None if b[2] is not None else _box_corners(b[3], b[4]) for b in self._bodies]
-        self._hull_arrays = _hull_arrays(self._faces, corners)
+        corners = [None if b[2] is not None else box_corners(b[3], b[4]) for b in self._bodies]
+        self._hull_arrays = hull_arrays(self._faces, corners)
         starts = self._hull_arrays[2][:, 0]
         self._body_box = np.array(
-            [_enclosing_box(self._hull_arrays[0][a:z]) for a, z in zip(starts[:-1], starts[1:], strict=True)]
+            [enclosing_box(self._hull_arrays[0][a:z]) for a, z in zip(starts[:-1], starts[1:], strict=True)]
         )
         self._one_item = np.zeros((1, 3), dtype=np.int64)
         self._hints = np.full((len(self._bodies), len(self._world), 2), -1, dtype=np.int64)
@@ -323,7 +334,7 @@ class ExactClearance:
         (:func:`hrieval.collision.clearance_bounds.on_mesh`)."""
         points, facets, start = self._hull_arrays
         return _on_mesh(
-            points, facets, start, item, xw, self._body_slot, frames.rot, frames.pos, _ON_MESH_M, self._hints
+            points, facets, start, item, xw, self._body_slot, frames.rot, frames.pos, ON_MESH_M, self._hints
         )
 
     def _resolve(self, frames: _Frames, cand: _Candidates, rows: np.ndarray, caps: tuple[float, float], count):
@@ -456,7 +467,7 @@ class ExactClearance:
         bvh = self._bvh.get(b)
         mesh = self._bodies[b][2]
         if bvh is None and mesh is not None:
-            bvh = self._bvh[b] = _mesh(self._coal, *mesh)
+            bvh = self._bvh[b] = bvh_mesh(self._coal, *mesh)
         return bvh
 
     def states(self, q: np.ndarray) -> StateClearance:
@@ -518,119 +529,6 @@ class ExactClearance:
             person_segment_min=pc.segment_person_min,
             static_segment_min=pc.segment_static_min,
         )
-
-
-class _HullFaces:
-    """A convex hull's vertices and facets (mesh frame), with which facets are triangles of the mesh."""
-
-    def __init__(self, hull, vertices: np.ndarray, faces: np.ndarray) -> None:
-        self.points = np.asarray(hull.points(), dtype=np.float64)
-        tri = np.array([[t[0], t[1], t[2]] for t in map(hull.polygons, range(hull.num_polygons))], dtype=np.int64)
-        on = _mesh_facets(self.points, tri, np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64))
-        tri = tri[on]
-        a, b, c = self.points[tri[:, 0]], self.points[tri[:, 1]], self.points[tri[:, 2]]
-        n = np.cross(b - a, c - a)
-        norm = np.linalg.norm(n, axis=1)
-        keep = norm > 1e-15
-        self.a, self.e1, self.e2 = a[keep], (b - a)[keep], (c - a)[keep]
-        self.normal = n[keep] / norm[keep, None]
-        self.offset = np.einsum("ij,ij->i", self.normal, self.a)
-        d11 = np.einsum("ij,ij->i", self.e1, self.e1)
-        d12 = np.einsum("ij,ij->i", self.e1, self.e2)
-        d22 = np.einsum("ij,ij->i", self.e2, self.e2)
-        self.gram = np.ascontiguousarray(np.stack([d11, d12, d22], axis=1))
-        self.slack = _ON_MESH_M / np.maximum(1e-9, np.sqrt(np.minimum(d11, d22)))
-
-
-def _enclosing_box(points: np.ndarray) -> np.ndarray:
-    """(15,) a box enclosing the points (P, 3), along their principal axes: centre, half extents and the axes
-    as the columns of a row-major 3×3."""
-    mean = points.mean(axis=0)
-    axes = np.linalg.svd(points - mean, full_matrices=False)[2].T  # columns: principal directions
-    local = (points - mean) @ axes
-    lo, hi = local.min(axis=0), local.max(axis=0)
-    centre = mean + axes @ ((lo + hi) / 2)
-    return np.concatenate([centre, (hi - lo) / 2 + 1e-9, axes.ravel()])
-
-
-def _box_corners(box, link_T_box: np.ndarray) -> np.ndarray:
-    """(8, 3) corners of a coal.Box in its link's frame."""
-    half = np.asarray(box.halfSide, dtype=np.float64)
-    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float64)
-    return (signs * half) @ link_T_box[:3, :3].T + link_T_box[:3, 3]
-
-
-def _rows(a: np.ndarray) -> np.ndarray:
-    """(N,) one opaque value per row of a (N, 3) float64 array rounded to 1e-12 (-0.0 made 0.0), for matching."""
-    a = np.ascontiguousarray(np.round(a, 12) + 0.0)
-    return a.view(np.dtype((np.void, a.dtype.itemsize * a.shape[1]))).ravel()
-
-
-def _mesh_facets(points: np.ndarray, tri: np.ndarray, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(H,) whether each hull facet tri[h] (indices into the hull's points (P, 3)) is a triangle of the mesh
-    (vertices (V, 3), faces (F, 3)): its corners are mesh vertices (equal to 1e-12) forming a mesh face."""
-    keys, first = np.unique(_rows(vertices[::-1]), return_index=True)  # the last mesh vertex of equal ones
-    last = len(vertices) - 1 - first
-    wanted = _rows(points)
-    at = np.minimum(np.searchsorted(keys, wanted), len(keys) - 1)
-    to_mesh = np.where(keys[at] == wanted, last[at], -1)
-    ids = np.sort(to_mesh[tri], axis=1)
-    corners = np.sort(faces, axis=1)
-    corners = corners[(corners[:, 0] != corners[:, 1]) & (corners[:, 1] != corners[:, 2])]  # three corners
-    n = len(vertices) + 1
-    face_key = (corners[:, 0] * n + corners[:, 1]) * n + corners[:, 2]
-    distinct = (ids[:, 0] >= 0) & (ids[:, 0] != ids[:, 1]) & (ids[:, 1] != ids[:, 2])
-    return distinct & np.isin((ids[:, 0] * n + ids[:, 1]) * n + ids[:, 2], face_key)
-
-
-def _hull_arrays(
-    faces: list[_HullFaces | None], corners: list[np.ndarray | None]
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The bodies' hull vertices (P, 3; a box body's 8 corners), link frame, and mesh-triangle facets (F, 17)
-    stacked, with each body's first rows (B + 1, 2), for :mod:`hrieval.collision.clearance_bounds`."""
-    hulls = [f for f in faces if f is not None]
-    vertices: list[np.ndarray] = []
-    for f, c in zip(faces, corners, strict=True):
-        v = f.points if f is not None else c
-        vertices.append(np.zeros((0, 3)) if v is None else v)
-    points = np.concatenate(vertices)
-    facets = np.concatenate([np.column_stack([f.normal, f.offset, f.a, f.e1, f.e2, f.gram, f.slack]) for f in hulls])
-    sizes = [(len(v), 0 if f is None else len(f.offset)) for f, v in zip(faces, vertices, strict=True)]
-    start = np.cumsum([(0, 0), *sizes], axis=0).astype(np.int64)
-    return np.ascontiguousarray(points), np.ascontiguousarray(facets), start
-
-
-def _convex_hull(coal, vertices: np.ndarray):
-    """coal's convex hull (qhull "Qt", triangles kept) of the vertices (V, 3) — what
-    ``BVHModel.buildConvexHull`` makes of the same vertices, without building the BVH."""
-    points = coal.StdVec_Vec3s()
-    points.extend(np.ascontiguousarray(vertices, dtype=np.float64))
-    return coal.Convex.convexHull(points, True, "Qt")
-
-
-def _mesh(coal, vertices: np.ndarray, faces: np.ndarray):
-    bvh = coal.BVHModelOBBRSS()
-    bvh.beginModel(len(faces), len(vertices))
-    bvh.addVertices(np.ascontiguousarray(vertices, dtype=np.float64))
-    bvh.addTriangles(np.ascontiguousarray(faces, dtype=np.int64))
-    bvh.endModel()
-    return bvh
-
-
-def _segment_mesh(coal, a: np.ndarray, b: np.ndarray):
-    """The segment a–b (world frame) as one triangle of width :data:`_SLIVER_M`."""
-    d = b - a
-    side = np.cross(d, [0.0, 0.0, 1.0]) if abs(d[2]) < 0.9 * np.linalg.norm(d) else np.cross(d, [1.0, 0.0, 0.0])
-    n = float(np.linalg.norm(side))
-    side = np.array([_SLIVER_M, 0.0, 0.0]) if n == 0.0 else side / n * _SLIVER_M
-    if not np.any(d):  # a point (a sphere's centre)
-        b = a + np.array([0.0, _SLIVER_M, 0.0])
-    return _mesh(coal, np.array([a, b, a + side]), np.array([[0, 1, 2]]))
-
-
-def _box_mesh(coal, world_T_box: np.ndarray, half: np.ndarray):
-    """A box's 12 surface triangles in the world frame."""
-    return _mesh(coal, *box_arrays(2 * half, world_T_box))
 
 
 def _segment_samples(path: np.ndarray, resolution_rad: float) -> np.ndarray:
