@@ -17,8 +17,9 @@ from test_campaign_runner import TINY
 
 def test_warm_up_tasks_are_shared_out_longest_first():
     assert [sorted(ts) for ts in share(1)] == [sorted(TASKS)]
-    assert share(2) == [["check_states"], ["spheres", "check_motion"]]
-    assert share(4)[3] == [] and sorted(t for ts in share(4) for t in ts) == sorted(TASKS)
+    assert share(2) == [["check_states", "check_motion"], ["exact_clearance", "spheres"]]
+    more = len(TASKS) + 1  # more workers than tasks: one each, the rest none
+    assert share(more)[-1] == [] and sorted(t for ts in share(more) for t in ts) == sorted(TASKS)
 
 
 def test_a_campaign_on_empty_caches_times_no_compilation(tmp_path, monkeypatch):

@@ -26,9 +26,9 @@ from typing import Any
 from hrieval.errors import CampaignError
 
 #: What :func:`warm` can do, most expensive first (seconds on a fresh install, 2-core Xeon, idle machine).
-TASKS: tuple[str, ...] = ("check_states", "check_motion", "spheres")
+TASKS: tuple[str, ...] = ("check_states", "exact_clearance", "check_motion", "spheres")
 #: Rough cost of each task when nothing is cached, seconds: how :func:`share` balances the workers.
-COST_S: dict[str, float] = {"check_states": 10.0, "check_motion": 4.0, "spheres": 4.5}
+COST_S: dict[str, float] = {"check_states": 10.0, "exact_clearance": 9.0, "check_motion": 4.0, "spheres": 4.5}
 
 
 def kernel_signatures() -> dict[str, tuple]:
@@ -67,6 +67,28 @@ def _spheres(scenario: Any) -> bool:
     before = set(folder.glob("*.npz")) if folder.is_dir() else set()
     robot_spheres(load_robot(scenario.robot), attached=tuple(a.box() for a in scenario.attached))
     return bool(set(folder.glob("*.npz")) - before) if folder.is_dir() else False
+
+
+def _exact_clearance(scenario: Any) -> bool:
+    """Compile (or load) the exact clearance's kernels (:mod:`hrieval.collision.clearance_bounds`) by measuring
+    a short path of the scenario's robot in the E1 scene, as a run's metrics do; True if one was compiled here.
+    (They are computed after a run's T, but inside its watchdog: compiling them took ~10 s on a fresh install.)"""
+    import numpy as np
+
+    from hrieval.collision import clearance_bounds
+    from hrieval.collision.clearance import ExactClearance
+    from hrieval.robot.model import load_robot
+    from hrieval.robot.spheres import robot_spheres
+    from hrieval.scene.world import experiment_world
+
+    kernels = [getattr(clearance_bounds, n) for n in ("candidates", "on_mesh", "link_poses", "segment_states")]
+    misses = sum(sum(k.stats.cache_misses.values()) for k in kernels)
+    model = load_robot(scenario.robot)
+    spheres = robot_spheres(model, attached=tuple(a.box() for a in scenario.attached))
+    mid = (np.clip(model.lower, -np.pi, np.pi) + np.clip(model.upper, -np.pi, np.pi)) / 2
+    path = np.clip(np.stack([mid, mid + 0.3]), model.lower, model.upper)
+    ExactClearance(model, spheres, experiment_world("E1")).path(path, resolution_rad=0.05)
+    return sum(sum(k.stats.cache_misses.values()) for k in kernels) > misses
 
 
 def _cache_folder(dispatcher: Any) -> Path:
@@ -108,7 +130,12 @@ def warm(scenario: Any, tasks: Sequence[str] = TASKS) -> dict[str, dict[str, flo
     out: dict[str, dict[str, float | bool]] = {}
     for task in tasks:
         t0 = time.perf_counter()
-        built = _spheres(scenario) if task == "spheres" else _compile(task)
+        if task == "spheres":
+            built = _spheres(scenario)
+        elif task == "exact_clearance":
+            built = _exact_clearance(scenario)
+        else:
+            built = _compile(task)
         out[task] = {"seconds": time.perf_counter() - t0, "built": built}
     return out
 
