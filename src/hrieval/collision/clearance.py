@@ -250,6 +250,7 @@ class ExactClearance:
         self._identity = coal.Transform3s()
         self._req, self._res = coal.DistanceRequest(), coal.DistanceResult()  # reused: requests are read-only
         self._hulls = [b[3] for b in self._bodies]
+        self._geoms, self._places = [w[1] for w in self._world], [w[2] for w in self._world]
         self._bvh: dict[int, object] = {}
         self._primitive = np.array([b[2] is None for b in self._bodies])
         self._body_link = body_link
@@ -365,14 +366,18 @@ class ExactClearance:
         # the first pair's hull distance, for every state and category at once
         coal, req, res = self._coal, self._req, self._res
         hulls, world, poses = self._hulls, self._world, frames.poses
-        tfs: dict[tuple[int, int], object] = {}
+        width = len(self._bodies)
+        pose_key, pose_of = np.unique(state * width + body, return_inverse=True)  # one transform per (state, body)
+        pose_key = pose_key.tolist()
+        transforms = [self._transform(poses, k // width, k % width) for k in pose_key]
+        tfs: dict[tuple[int, int], object] = {
+            (k // width, k % width): t for k, t in zip(pose_key, transforms, strict=True)
+        }
+        geoms, places = self._geoms, self._places
         hs, xs = [], []
-        for n, b, w in zip(state.tolist(), body.tolist(), shape.tolist(), strict=True):
-            tf = tfs.get((n, b))
-            if tf is None:
-                tf = tfs[n, b] = self._transform(poses, n, b)
+        for t, b, w in zip(pose_of.tolist(), body.tolist(), shape.tolist(), strict=True):
             res.clear()
-            hs.append(coal.distance(hulls[b], tf, world[w][1], world[w][2], req, res))
+            hs.append(coal.distance(hulls[b], transforms[t], geoms[w], places[w], req, res))
             xs.append(res.getNearestPoint1())
         count.hull += len(sel)
         h = np.array(hs)
