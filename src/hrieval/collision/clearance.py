@@ -365,7 +365,7 @@ class ExactClearance:
         cap = np.array(caps)[cat]
         # the first pair's hull distance, for every state and category at once
         coal, req, res = self._coal, self._req, self._res
-        hulls, world, poses = self._hulls, self._world, frames.poses
+        hulls, poses = self._hulls, frames.poses
         width = len(self._bodies)
         pose_key, pose_of = np.unique(state * width + body, return_inverse=True)  # one transform per (state, body)
         pose_key = pose_key.tolist()
