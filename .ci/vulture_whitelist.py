@@ -53,3 +53,4 @@ _.lifetime  # ros.markers, tests/_ros_cell.py: a visualization_msgs/Marker field
 _._tf_listener  # ros.node: the tf2 listener must stay referenced to keep receiving
 _.isolation_level, _.row_factory  # store.schema: sqlite3.Connection settings
 _.current_position, _.max_velocity, _.max_acceleration, _.max_jerk  # benchmarks/bench_live.py: ruckig inputs
+_.min_distance  # collision.clearance_geometry.distance_below: coal.DistanceResult bound its BVH traversal prunes with

@@ -19,7 +19,7 @@ coal = pytest.importorskip("coal")
 from hrieval.collision.checker import CollisionChecker  # noqa: E402
 from hrieval.collision.clearance import PERSON_SHAPE_NAMES, ExactClearance, segment_samples  # noqa: E402
 from hrieval.collision.clearance_bounds import link_poses  # noqa: E402
-from hrieval.collision.clearance_geometry import mesh_facets  # noqa: E402
+from hrieval.collision.clearance_geometry import distance_below, mesh_facets  # noqa: E402
 from hrieval.robot.kinematics import Kinematics  # noqa: E402
 from hrieval.scene.shapes import Box, Capsule, Sphere  # noqa: E402
 from hrieval.scene.world import experiment_world  # noqa: E402
@@ -175,23 +175,26 @@ def test_path_minima_equal_the_dense_minima_over_many_paths(scene, ur3):
     assert tried == 20
 
 
-def test_a_preset_bound_leaves_coal_mesh_distances_unchanged(scene, ur3):
-    """coal's BVH traversal started from a bound returns the plain distance below it (what _mesh_distance
-    relies on), and something at or above the bound otherwise."""
-    world, checker, exact = scene
+def test_a_preset_bound_leaves_coal_mesh_distances_unchanged(scene, ur3, ur3_spheres):
+    """coal's BVH traversal started from a bound returns the plain distance below it (what the exact
+    clearance's mesh distances rely on, :func:`distance_below`), and something at or above the bound otherwise."""
+    world, checker, _ = scene
+    ref = BruteForce(ur3, ur3_spheres, world, ignore=checker.clearance_ignore)
     q = _states(checker, ur3, 30, seed=8)
-    frames = exact._frames(q)
-    mesh_bodies = [b for b in range(len(exact.bodies)) if not exact._primitive[b]]
+    identity = coal.Transform3s()
+    request, result = coal.DistanceRequest(), coal.DistanceResult()  # reused, as the exact clearance does
     checked = 0
     for n in range(len(q)):
-        for b in mesh_bodies:
-            tf = exact._transform(frames.poses, n, b)
-            for w, (_, _, _, form, offset) in enumerate(exact._world):
-                bvh = exact._mesh_bvh(b)
-                plain = coal.distance(bvh, tf, form, coal.Transform3s(), coal.DistanceRequest(), coal.DistanceResult())
-                plain -= offset
+        poses = ref.kin.poses(q[n][None], ur3.link_names)[0]
+        for li, bvh, T in ref.bodies:
+            if isinstance(bvh, coal.Box):
+                continue
+            M = poses[li] @ T
+            tf = coal.Transform3s(M[:3, :3].copy(), M[:3, 3].copy())
+            for _, form, _, _, _ in ref.shapes:
+                plain = coal.distance(bvh, tf, form, identity, coal.DistanceRequest(), coal.DistanceResult())
                 for best in (math.inf, plain + 0.01, plain + 1e-6, plain - 0.01):
-                    got = exact._mesh_distance(b, w, tf, best)
+                    got = distance_below(coal, bvh, tf, form, identity, best, request, result)
                     if plain < best:
                         assert got == plain
                     else:
@@ -213,13 +216,13 @@ def test_compiled_link_poses_repeat_kinematics_bit_for_bit(ur3):
         cos = np.array([np.cos(qT[j]) for j in range(ur3.dof)])
         sin = np.array([np.sin(qT[j]) for j in range(ur3.dof)])
         keys = ("index", "parent", "joint", "code", "axis_sign", "has_perm", "perm", "sign", "trans", "trans_mask")
-        rot, pos = link_poses(cos, sin, *(table[k] for k in keys), table["root"], table["links"], wanted)
+        rot, pos = link_poses(cos, sin, *(getattr(table, k) for k in keys), table.root, table.links, wanted)
         for li in R:
             assert np.array_equal(rot[li], np.transpose(R[li], (2, 1, 0)))
             assert np.array_equal(pos[li], p[li].T)
 
 
-def testsegment_samples_are_the_numpy_expression_bit_for_bit():
+def test_segment_samples_are_the_numpy_expression_bit_for_bit():
     rng = np.random.default_rng(1)
     for _ in range(300):
         path = rng.normal(size=(int(rng.integers(1, 7)), 6)) * rng.choice([0.01, 0.3, 2.0])
@@ -259,12 +262,12 @@ def test_mesh_facets_are_the_hull_facets_that_are_mesh_triangles(ur3):
 
 def test_cached_meshes_equal_trimesh_and_a_warm_process_does_not_import_it(ur3, tmp_path, monkeypatch):
     from hrieval.robot.meshes import geometry_arrays
-    from hrieval.robot.spheres import _geometry_mesh
+    from hrieval.robot.spheres import geometry_mesh
 
     monkeypatch.setenv("HRIEVAL_CACHE", str(tmp_path))
     for geoms in ur3.collision.values():
         for g in geoms:
-            mesh = _geometry_mesh(g)
+            mesh = geometry_mesh(g)
             for _ in range(2):  # built, then read back
                 v, f = geometry_arrays(g)
                 assert np.array_equal(v, np.asarray(mesh.vertices)) and v.dtype == np.float64

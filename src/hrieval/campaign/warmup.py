@@ -39,7 +39,8 @@ KERNELS: dict[str, tuple[tuple[str, str], ...]] = {
     "check_states": (("hrieval.collision.kernel", "check_states"),),
     "check_motion": (("hrieval.collision.kernel", "check_motion"),),
     "clearance": tuple(
-        ("hrieval.collision.clearance_bounds", name) for name in ("link_poses", "segment_states", "candidates", "on_mesh")
+        ("hrieval.collision.clearance_bounds", name)
+        for name in ("link_poses", "segment_states", "candidates", "on_mesh")
     ),
 }
 

@@ -45,8 +45,7 @@ from __future__ import annotations
 import heapq
 import math
 from dataclasses import dataclass
-from types import ModuleType
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -59,6 +58,7 @@ from hrieval.collision.clearance_geometry import (
     box_mesh,
     bvh_mesh,
     convex_hull,
+    distance_below,
     enclosing_box,
     hull_arrays,
     segment_mesh,
@@ -73,6 +73,12 @@ from hrieval.scene.person import person_shapes
 from hrieval.scene.shapes import Box, Capsule, Shape, Sphere
 from hrieval.scene.world import World
 
+#: The poses of links at N states: link index -> its (N, 3, 3) rotations and (N, 3) positions.
+Poses = dict[int, tuple[np.ndarray, np.ndarray]]
+#: coal transforms of bodies at states: (state, body) -> coal.Transform3s (coal ships no types).
+Transforms = dict[tuple[int, int], Any]
+#: A best-first heap of hull distances whose witness is yet to be tested: (distance, body, shape, witness (3,)).
+Pending = list[tuple[float, int, int, np.ndarray]]
 
 #: Names of the person's shapes (:func:`hrieval.scene.person.body_shapes`; the same in every posture).
 PERSON_SHAPE_NAMES = frozenset(s.name for s in person_shapes("E1"))
@@ -127,7 +133,7 @@ class _Frames:
     """(L, N, 3, 3) rotations, links in :attr:`ExactClearance._links` order."""
     pos: np.ndarray
     """(L, N, 3) positions."""
-    poses: dict[int, tuple[np.ndarray, np.ndarray]]
+    poses: Poses
     """Link index → its (N, 3, 3) rotations and (N, 3) positions (views of the above)."""
 
 
@@ -255,7 +261,6 @@ class ExactClearance:
         self._geoms, self._places = [w[1] for w in self._world], [w[2] for w in self._world]
         self._bvh: dict[int, object] = {}
         self._primitive = np.array([b[2] is None for b in self._bodies])
-        self._body_link = body_link
         corners = [None if b[2] is not None else box_corners(b[3], b[4]) for b in self._bodies]
         self._hull_arrays = hull_arrays(self._faces, corners)
         starts = self._point_start = np.ascontiguousarray(self._hull_arrays[2][:, 0])
@@ -284,18 +289,18 @@ class ExactClearance:
             rot, pos = link_poses(
                 cos,
                 sin,
-                t["index"],
-                t["parent"],
-                t["joint"],
-                t["code"],
-                t["axis_sign"],
-                t["has_perm"],
-                t["perm"],
-                t["sign"],
-                t["trans"],
-                t["trans_mask"],
-                t["root"],
-                t["links"],
+                t.index,
+                t.parent,
+                t.joint,
+                t.code,
+                t.axis_sign,
+                t.has_perm,
+                t.perm,
+                t.sign,
+                t.trans,
+                t.trans_mask,
+                t.root,
+                t.links,
                 self._link_array,
             )
         return _Frames(rot, pos, {li: (rot[k], pos[k]) for k, li in enumerate(self._links)})
@@ -325,7 +330,7 @@ class ExactClearance:
         return _Candidates(lo, keys, lbs, offsets, cat_min)
 
     # -- exact --------------------------------------------------------------------------------------------
-    def _transform(self, poses, n: int, b: int):
+    def _transform(self, poses: Poses, n: int, b: int) -> Any:  # a coal.Transform3s
         li, T = self._bodies[b][1], self._bodies[b][4]
         R, p = poses[li]
         if self._identity_T[b]:
@@ -336,11 +341,14 @@ class ExactClearance:
         """(K,) whether the hull witnesses xw[k] (K, 3) of (body, shape, state) item[k] lie on the mesh
         (:func:`hrieval.collision.clearance_bounds.on_mesh`)."""
         points, facets, start = self._hull_arrays
-        return _on_mesh(
+        on: np.ndarray = _on_mesh(
             points, facets, start, item, xw, self._body_slot, frames.rot, frames.pos, ON_MESH_M, self._hints
         )
+        return on
 
-    def _resolve(self, frames: _Frames, cand: _Candidates, rows: np.ndarray, caps: tuple[float, float], count):
+    def _resolve(
+        self, frames: _Frames, cand: _Candidates, rows: np.ndarray, caps: tuple[float, float], count: _Counter
+    ) -> np.ndarray:
         """(len(rows), 2) exact (person, static) distances of the candidate states ``rows``; a category's value
         is exact where it is below ``caps[c]``, else some value >= ``caps[c]`` (+inf: no shape of the kind).
 
@@ -410,7 +418,16 @@ class ExactClearance:
         return out
 
     def _settle(
-        self, frames: _Frames, cand: _Candidates, n: int, i: int, end: int, pending, best: float, tfs, count
+        self,
+        frames: _Frames,
+        cand: _Candidates,
+        n: int,
+        i: int,
+        end: int,
+        pending: Pending,
+        best: float,
+        tfs: Transforms,
+        count: _Counter,
     ) -> float:
         """Best-first resolution of one state and category from candidate i on (:meth:`_resolve`), given the
         value found so far (``best``: exact, or the cap) and the heap of hull distances below it whose witness
@@ -455,21 +472,15 @@ class ExactClearance:
                 heapq.heappush(pending, (h, b, w, res.getNearestPoint1()))
         return best
 
-    def _mesh_distance(self, b: int, w: int, tf, best: float) -> float:
+    def _mesh_distance(self, b: int, w: int, tf: Any, best: float) -> float:
         """coal's distance of body b's mesh (at tf) to shape w's mesh form, minus the shape's offset: exact if
-        below ``best``, else some value >= ``best``.
-
-        coal's BVH traversal prunes with the result's ``min_distance`` and keeps it when no triangle pair is
-        closer, so a result preset to ``best`` visits fewer nodes and returns the same minimum below it
-        (tests/test_metrics_clearance.py)."""
-        res = self._res
+        below ``best``, else some value >= ``best`` (:func:`~hrieval.collision.clearance_geometry.distance_below`:
+        the traversal starts from ``best``)."""
         _, _, form, offset = self._world[w][1:]
-        res.clear()
-        if best < math.inf:
-            res.min_distance = best + offset
-        return self._coal.distance(self._mesh_bvh(b), tf, form, self._identity, self._req, res) - offset
+        bvh = self._mesh_bvh(b)
+        return distance_below(self._coal, bvh, tf, form, self._identity, best + offset, self._req, self._res) - offset
 
-    def _mesh_bvh(self, b: int):
+    def _mesh_bvh(self, b: int) -> Any:  # a coal.BVHModelOBBRSS
         """Body b's mesh as a coal BVH, built on first use (most plans need the mesh of one or two links)."""
         bvh = self._bvh.get(b)
         mesh = self._bodies[b][2]

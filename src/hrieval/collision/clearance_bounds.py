@@ -19,6 +19,7 @@ from hrieval.scene.shapes import Box, Capsule, Shape, Sphere
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
+Bool = NDArray[np.bool_]
 
 CAPSULE, BOX = 0, 1
 
@@ -61,9 +62,23 @@ def _sd(kind: int, par: F64, x: float, y: float, z: float) -> float:
 
 
 @njit(cache=True, nogil=True)
-def link_poses(
-    cos, sin, index, parent, joint, code, axis_sign, has_perm, perm, sign, trans, trans_mask, root, links, wanted
-):  # pragma: no cover
+def link_poses(  # pragma: no cover - compiled
+    cos: F64,
+    sin: F64,
+    index: I64,
+    parent: I64,
+    joint: I64,
+    code: I64,
+    axis_sign: F64,
+    has_perm: Bool,
+    perm: I64,
+    sign: F64,
+    trans: F64,
+    trans_mask: Bool,
+    root: int,
+    links: int,
+    wanted: I64,
+) -> tuple[F64, F64]:
     """World poses of the links ``wanted`` (L,) at N states: rotations (L, N, 3, 3), positions (L, N, 3).
 
     The forward pass of :meth:`hrieval.robot.kinematics.Kinematics.forward`, step for step and with the same
@@ -132,7 +147,7 @@ def link_poses(
 
 
 @njit(cache=True, nogil=True)
-def segment_states(path, m):  # pragma: no cover - compiled
+def segment_states(path: F64, m: I64) -> F64:  # pragma: no cover - compiled
     """(M, dof) states strictly inside the segments of path (N, dof): segment k's ``path[k] + (i / m[k]) ·
     (path[k + 1] − path[k])`` for i = 1 … m[k] − 1 (the float64 operations of the NumPy expression)."""
     total = 0
@@ -150,7 +165,7 @@ def segment_states(path, m):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
-def _place(rot, pos, n, slot, local, out):  # pragma: no cover - compiled
+def _place(rot: F64, pos: F64, n: int, slot: I64, local: F64, out: F64) -> None:  # pragma: no cover - compiled
     """out[j] = R_n · local[j] + p_n of link slot[j] at state n."""
     for j in range(slot.shape[0]):
         lnk = slot[j]
@@ -160,7 +175,9 @@ def _place(rot, pos, n, slot, local, out):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
-def _place_range(rot, pos, n, slot, local, j0, j1, out):  # pragma: no cover - compiled
+def _place_range(  # pragma: no cover - compiled
+    rot: F64, pos: F64, n: int, slot: I64, local: F64, j0: int, j1: int, out: F64
+) -> None:
     """out[j] = R_n · local[j] + p_n of link slot[j] at state n, for j in j0 … j1."""
     for j in range(j0, j1):
         lnk = slot[j]
@@ -175,7 +192,9 @@ UPPER_SLACK_M = 1e-5
 
 
 @njit(cache=True, inline="always")
-def _axis(kind, par, ox, oy, oz):  # pragma: no cover - compiled
+def _axis(  # pragma: no cover - compiled
+    kind: int, par: F64, ox: float, oy: float, oz: float
+) -> tuple[float, float, float, float]:
     """A separating-axis candidate between a shape and a body with centre o (world frame): the unit axis n
     from the shape towards o — from o's closest point on a capsule's axis, or a box's face normal on o's side
     — and the shape's reach along it, ``max_{x in shape} n·x``. (0, 0, 0, inf) if o is on the capsule axis."""
@@ -202,11 +221,13 @@ def _axis(kind, par, ox, oy, oz):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
-def _box_gap(rot, pos, lnk, n, box, nx, ny, nz, reach):  # pragma: no cover - compiled
+def _box_gap(  # pragma: no cover - compiled
+    rot: F64, pos: F64, lnk: int, n: int, box: F64, nx: float, ny: float, nz: float, reach: float
+) -> float:
     """Gap along the axis n between a body's enclosing box (box (15,): centre, half extents, axes as the
     columns of a row-major 3×3, link frame) at state n and a shape reaching ``reach`` along n."""
     R = rot[lnk, n]
-    low = nx * pos[lnk, n, 0] + ny * pos[lnk, n, 1] + nz * pos[lnk, n, 2]
+    low: float = nx * pos[lnk, n, 0] + ny * pos[lnk, n, 1] + nz * pos[lnk, n, 2]
     for i in range(3):  # n·(R c)
         low += (nx * R[0, i] + ny * R[1, i] + nz * R[2, i]) * box[i]
     for k in range(3):  # − Σ_k |n·(R a_k)| e_k
@@ -219,7 +240,9 @@ def _box_gap(rot, pos, lnk, n, box, nx, ny, nz, reach):  # pragma: no cover - co
 
 
 @njit(cache=True, inline="always")
-def _hull_gap(rot, pos, lnk, n, points, p0, p1, nx, ny, nz, reach):  # pragma: no cover - compiled
+def _hull_gap(  # pragma: no cover - compiled
+    rot: F64, pos: F64, lnk: int, n: int, points: F64, p0: int, p1: int, nx: float, ny: float, nz: float, reach: float
+) -> float:
     """Gap along the axis n between the convex hull of points[p0:p1] (link frame) at state n and a shape
     reaching ``reach`` along n: ``min_v n·(R v + p) − reach``."""
     R = rot[lnk, n]
@@ -231,30 +254,31 @@ def _hull_gap(rot, pos, lnk, n, points, p0, p1, nx, ny, nz, reach):  # pragma: n
         v = mx * points[i, 0] + my * points[i, 1] + mz * points[i, 2]
         if v < low:
             low = v
-    return low + nx * pos[lnk, n, 0] + ny * pos[lnk, n, 1] + nz * pos[lnk, n, 2] - reach
+    gap: float = low + nx * pos[lnk, n, 0] + ny * pos[lnk, n, 1] + nz * pos[lnk, n, 2] - reach
+    return gap
 
 
 @njit(cache=True, nogil=True)
-def candidates(
-    rot,
-    pos,
-    lo,
-    hi,
-    sphere_slot,
-    sphere_local,
-    radius,
-    starts,
-    body_slot,
-    body_local,
-    piece_radius,
-    boxes,
-    points,
-    point_start,
-    kind,
-    par,
-    shape_cat,
-    caps,
-):  # pragma: no cover - compiled
+def candidates(  # pragma: no cover - compiled
+    rot: F64,
+    pos: F64,
+    lo: int,
+    hi: int,
+    sphere_slot: I64,
+    sphere_local: F64,
+    radius: F64,
+    starts: I64,
+    body_slot: I64,
+    body_local: F64,
+    piece_radius: F64,
+    boxes: F64,
+    points: F64,
+    point_start: I64,
+    kind: I64,
+    par: F64,
+    shape_cat: I64,
+    caps: F64,
+) -> tuple[I64, F64, I64, F64]:
     """Per state and category, the (body, shape) pairs that can attain the category's distance, sorted by
     their lower bound.
 
@@ -354,7 +378,18 @@ def candidates(
 
 
 @njit(cache=True, nogil=True)
-def on_mesh(points, facets, start, item, xw, body_slot, rot, pos, tol, hints):  # pragma: no cover - compiled
+def on_mesh(  # pragma: no cover - compiled
+    points: F64,
+    facets: F64,
+    start: I64,
+    item: I64,
+    xw: F64,
+    body_slot: I64,
+    rot: F64,
+    pos: F64,
+    tol: float,
+    hints: I64,
+) -> Bool:
     """Whether each point xw[k] (K, 3) (world frame) on the convex hull of body b = item[k, 0] at state
     item[k, 2] lies on the body's mesh: within ``tol`` of a hull vertex (every hull vertex is a mesh vertex)
     or inside a hull facet that is a mesh triangle. The body's frame is its link's, slot body_slot[b] of the

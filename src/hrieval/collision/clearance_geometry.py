@@ -4,6 +4,10 @@ hulls with the facets that are mesh triangles, enclosing boxes and corners, and 
 
 from __future__ import annotations
 
+import math
+from types import ModuleType
+from typing import Any
+
 import numpy as np
 
 from hrieval.robot.meshes import box_arrays
@@ -19,7 +23,7 @@ SLIVER_M = 1e-9
 class HullFaces:
     """A convex hull's vertices and facets (mesh frame), with which facets are triangles of the mesh."""
 
-    def __init__(self, hull, vertices: np.ndarray, faces: np.ndarray) -> None:
+    def __init__(self, hull: Any, vertices: np.ndarray, faces: np.ndarray) -> None:  # hull: a coal.ConvexBase
         self.points = np.asarray(hull.points(), dtype=np.float64)
         tri = np.array([[t[0], t[1], t[2]] for t in map(hull.polygons, range(hull.num_polygons))], dtype=np.int64)
         on = mesh_facets(self.points, tri, np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64))
@@ -49,11 +53,12 @@ def enclosing_box(points: np.ndarray) -> np.ndarray:
     return np.concatenate([centre, (hi - lo) / 2 + 1e-9, axes.ravel()])
 
 
-def box_corners(box, link_T_box: np.ndarray) -> np.ndarray:
+def box_corners(box: Any, link_T_box: np.ndarray) -> np.ndarray:  # box: a coal.Box
     """(8, 3) corners of a coal.Box in its link's frame."""
     half = np.asarray(box.halfSide, dtype=np.float64)
     signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float64)
-    return (signs * half) @ link_T_box[:3, :3].T + link_T_box[:3, 3]
+    corners: np.ndarray = (signs * half) @ link_T_box[:3, :3].T + link_T_box[:3, 3]
+    return corners
 
 
 def _rows(a: np.ndarray) -> np.ndarray:
@@ -76,7 +81,8 @@ def mesh_facets(points: np.ndarray, tri: np.ndarray, vertices: np.ndarray, faces
     n = len(vertices) + 1
     face_key = (corners[:, 0] * n + corners[:, 1]) * n + corners[:, 2]
     distinct = (ids[:, 0] >= 0) & (ids[:, 0] != ids[:, 1]) & (ids[:, 1] != ids[:, 2])
-    return distinct & np.isin((ids[:, 0] * n + ids[:, 1]) * n + ids[:, 2], face_key)
+    on: np.ndarray = distinct & np.isin((ids[:, 0] * n + ids[:, 1]) * n + ids[:, 2], face_key)
+    return on
 
 
 def hull_arrays(
@@ -96,7 +102,7 @@ def hull_arrays(
     return np.ascontiguousarray(points), np.ascontiguousarray(facets), start
 
 
-def convex_hull(coal, vertices: np.ndarray):
+def convex_hull(coal: ModuleType, vertices: np.ndarray) -> Any:  # a coal.Convex
     """coal's convex hull (qhull "Qt", triangles kept) of the vertices (V, 3) — what
     ``BVHModel.buildConvexHull`` makes of the same vertices, without building the BVH."""
     points = coal.StdVec_Vec3s()
@@ -104,7 +110,7 @@ def convex_hull(coal, vertices: np.ndarray):
     return coal.Convex.convexHull(points, True, "Qt")
 
 
-def bvh_mesh(coal, vertices: np.ndarray, faces: np.ndarray):
+def bvh_mesh(coal: ModuleType, vertices: np.ndarray, faces: np.ndarray) -> Any:  # a coal.BVHModelOBBRSS
     bvh = coal.BVHModelOBBRSS()
     bvh.beginModel(len(faces), len(vertices))
     bvh.addVertices(np.ascontiguousarray(vertices, dtype=np.float64))
@@ -113,7 +119,23 @@ def bvh_mesh(coal, vertices: np.ndarray, faces: np.ndarray):
     return bvh
 
 
-def segment_mesh(coal, a: np.ndarray, b: np.ndarray):
+def distance_below(
+    coal: ModuleType, mesh: Any, tf: Any, form: Any, form_tf: Any, best: float, request: Any, result: Any
+) -> float:
+    """coal's distance of ``mesh`` (a BVH at ``tf``) to ``form`` (at ``form_tf``): exact if below ``best``, else
+    some value >= ``best``. ``result`` (a reused coal.DistanceResult) is cleared first.
+
+    coal's BVH traversal prunes with the result's ``min_distance`` and keeps it when no triangle pair is
+    closer, so a result preset to ``best`` visits fewer nodes and returns the same minimum below it
+    (tests/test_exact_clearance_fast.py)."""
+    result.clear()
+    if best < math.inf:
+        result.min_distance = best
+    d: float = coal.distance(mesh, tf, form, form_tf, request, result)
+    return d
+
+
+def segment_mesh(coal: ModuleType, a: np.ndarray, b: np.ndarray) -> Any:  # a coal.BVHModelOBBRSS
     """The segment a–b (world frame) as one triangle of width :data:`SLIVER_M`."""
     d = b - a
     side = np.cross(d, [0.0, 0.0, 1.0]) if abs(d[2]) < 0.9 * np.linalg.norm(d) else np.cross(d, [1.0, 0.0, 0.0])
@@ -124,6 +146,6 @@ def segment_mesh(coal, a: np.ndarray, b: np.ndarray):
     return bvh_mesh(coal, np.array([a, b, a + side]), np.array([[0, 1, 2]]))
 
 
-def box_mesh(coal, world_T_box: np.ndarray, half: np.ndarray):
+def box_mesh(coal: ModuleType, world_T_box: np.ndarray, half: np.ndarray) -> Any:  # a coal.BVHModelOBBRSS
     """A box's 12 surface triangles in the world frame."""
     return bvh_mesh(coal, *box_arrays(2 * half, world_T_box))

@@ -16,6 +16,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from hrieval.robot.model import RobotModel
 
@@ -35,6 +36,27 @@ class _LinkStep:
     axis_sign: float
     axis: np.ndarray
     prismatic: bool
+
+
+@dataclass(frozen=True)
+class StepTable:
+    """A chain of fixed and coordinate-axis revolute steps as arrays (:meth:`Kinematics.step_table`): per step,
+    in order, the link, its parent, its joint (-1 fixed), axis code (0/1/2: x/y/z) and sign, whether its origin
+    rotation is a signed permutation and that permutation and its signs (identity otherwise), the origin
+    translation and which of its components are non-zero; then the root link and the number of links."""
+
+    index: NDArray[np.int64]
+    parent: NDArray[np.int64]
+    joint: NDArray[np.int64]
+    code: NDArray[np.int64]
+    axis_sign: NDArray[np.float64]
+    has_perm: NDArray[np.bool_]
+    perm: NDArray[np.int64]
+    sign: NDArray[np.float64]
+    trans: NDArray[np.float64]
+    trans_mask: NDArray[np.bool_]
+    root: int
+    links: int
 
 
 def _signed_permutation(R: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
@@ -144,13 +166,10 @@ class Kinematics:
             R[st.index], p[st.index] = rot, pos
         return R, p
 
-    def step_table(self) -> dict[str, np.ndarray | int] | None:
+    def step_table(self) -> StepTable | None:
         """The chain as arrays, for a compiled forward pass that repeats :meth:`forward`'s float64 operations
         one for one (:func:`hrieval.collision.clearance_bounds.link_poses`); None if some step is not of the
-        fast kind (fixed, or revolute about a coordinate axis, with an identity or signed-permutation origin).
-
-        Per step, in order: link index, parent, joint (-1 fixed), axis code and sign, origin permutation and
-        signs (``has_perm`` 0: identity), translation and which components are non-zero; and the root."""
+        fast kind (fixed, or revolute about a coordinate axis, with an identity or signed-permutation origin)."""
         rows = []
         for st in self._steps:
             if not (st.identity_rot or st.perm is not None):
@@ -161,24 +180,24 @@ class Kinematics:
         mask = np.zeros((len(rows), 3), dtype=np.bool_)
         for r, st in enumerate(rows):
             mask[r, list(st.trans_nz)] = True
-        return {
-            "index": np.array([st.index for st in rows], dtype=np.int64),
-            "parent": np.array([st.parent for st in rows], dtype=np.int64),
-            "joint": np.array([st.joint for st in rows], dtype=np.int64),
-            "code": np.array([max(st.axis_code, 0) for st in rows], dtype=np.int64),
-            "axis_sign": np.array([st.axis_sign for st in rows], dtype=np.float64),
-            "has_perm": np.array([st.perm is not None for st in rows], dtype=np.bool_),
-            "perm": np.array([st.perm if st.perm is not None else (0, 1, 2) for st in rows], dtype=np.int64).reshape(
+        return StepTable(
+            index=np.array([st.index for st in rows], dtype=np.int64),
+            parent=np.array([st.parent for st in rows], dtype=np.int64),
+            joint=np.array([st.joint for st in rows], dtype=np.int64),
+            code=np.array([max(st.axis_code, 0) for st in rows], dtype=np.int64),
+            axis_sign=np.array([st.axis_sign for st in rows], dtype=np.float64),
+            has_perm=np.array([st.perm is not None for st in rows], dtype=np.bool_),
+            perm=np.array([st.perm if st.perm is not None else (0, 1, 2) for st in rows], dtype=np.int64).reshape(
                 -1, 3
             ),
-            "sign": np.array(
+            sign=np.array(
                 [st.sign if st.sign is not None else (1.0, 1.0, 1.0) for st in rows], dtype=np.float64
             ).reshape(-1, 3),
-            "trans": np.array([st.trans for st in rows], dtype=np.float64).reshape(-1, 3),
-            "trans_mask": mask,
-            "root": self._root,
-            "links": len(self.model.link_names),
-        }
+            trans=np.array([st.trans for st in rows], dtype=np.float64).reshape(-1, 3),
+            trans_mask=mask,
+            root=self._root,
+            links=len(self.model.link_names),
+        )
 
     def poses(self, q: np.ndarray, links: Sequence[str]) -> np.ndarray:
         """(N, len(links), 4, 4) float64 ``root_T_link`` for q (N, dof)."""

@@ -16,6 +16,7 @@ import hashlib
 import importlib.metadata
 import os
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +30,7 @@ MESH_CACHE_VERSION = 1
 def geometry_arrays(geom: CollisionGeometry, *, use_cache: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """(V, 3) float64 vertices in the link frame and (F, 3) int64 triangles of a collision geometry (a mesh
     file, box, cylinder or sphere, as :mod:`hrieval.robot.spheres` builds it with trimesh)."""
-    parts = [
+    parts: list[str | bytes] = [
         geom.kind,
         np.asarray(geom.link_T_geom, dtype=np.float64).tobytes(),
         repr(tuple(float(s) for s in geom.scale)),
@@ -71,7 +72,9 @@ def _trimesh_version() -> str:
         return "none"
 
 
-def _cached(kind: str, parts: list, build, use_cache: bool) -> tuple[np.ndarray, np.ndarray]:
+def _cached(
+    kind: str, parts: list[str | bytes], build: Callable[[], tuple[np.ndarray, np.ndarray]], use_cache: bool
+) -> tuple[np.ndarray, np.ndarray]:
     """The arrays stored for (kind, parts), else ``build()``'s, then stored (atomically; a cache that cannot
     be written is skipped)."""
     h = hashlib.sha256()
