@@ -19,6 +19,8 @@ from hrieval.scene.shapes import Box, Capsule, Sphere  # noqa: E402
 from hrieval.scene.world import experiment_world  # noqa: E402
 
 MM = 1e-3
+#: How far a value computed in a campaign worker may be from the same computation in the test process (m).
+CROSS_PROCESS_M = 1e-10
 
 
 class Independent:
@@ -168,7 +170,14 @@ def test_clearance_metrics_labels_and_tolerance():
 @pytest.mark.slow
 def test_stored_runs_carry_exact_person_static_and_bound_clearances(tmp_path, ur3, ur3_spheres):
     """20+ stored runs of a small campaign: exact clearance >= the bound and within 1 mm of plain coal; person
-    clearance is the distance to the person's shapes alone; E1's straight paths store smoothness 0 exactly."""
+    clearance is the distance to the person's shapes alone; E1's straight paths store smoothness 0 exactly.
+
+    The worker's stored figures and this process's recomputation agree to ``CROSS_PROCESS_M`` (1e-10 m), not
+    1e-12: with bit-identical inputs (path, meshes, convex-hull arrays) coal's distances differ by up to a few
+    1e-12 m depending on the coal queries a process made before (measured: 3.8e-12 m on run 24 of this
+    campaign, E3, between a fresh process and one that had measured the E1/E2 paths first; main was flaky the
+    same way). That is six orders below coal's GJK tolerance (1e-6 m), which the comparisons with plain coal
+    below use (1 mm, 1 µm)."""
     from hrieval.campaign import run_campaign
     from hrieval.report import analyse
     from hrieval.store import open_store
@@ -198,10 +207,10 @@ def test_stored_runs_carry_exact_person_static_and_bound_clearances(tmp_path, ur
         assert r["clearance_mean"] >= parts["clearance_bound"] and r["clearance_min"] >= parts["clearance_bound_min"]
         path = r["joint_path"]
         ours = exact.states(path)
-        assert r["clearance_mean"] == pytest.approx(np.maximum(ours.distance, 0).mean(), abs=1e-12)
-        assert parts["clearance_person"] == pytest.approx(np.maximum(ours.person, 0).mean(), abs=1e-12)
-        assert parts["clearance_static"] == pytest.approx(np.maximum(ours.static, 0).mean(), abs=1e-12)
-        assert r["clearance_min"] <= ours.distance.min() + 1e-12
+        assert r["clearance_mean"] == pytest.approx(np.maximum(ours.distance, 0).mean(), abs=CROSS_PROCESS_M)
+        assert parts["clearance_person"] == pytest.approx(np.maximum(ours.person, 0).mean(), abs=CROSS_PROCESS_M)
+        assert parts["clearance_static"] == pytest.approx(np.maximum(ours.static, 0).mean(), abs=CROSS_PROCESS_M)
+        assert r["clearance_min"] <= ours.distance.min() + CROSS_PROCESS_M
         # plain coal at the waypoint closest to the person and at the middle one
         person = {s.name for s in world.shapes if s.name in PERSON_SHAPE_NAMES}
         static = {s.name for s in world.shapes} - person
