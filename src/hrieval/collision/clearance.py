@@ -172,12 +172,26 @@ class ExactClearance:
         coal = _coal()
         self._coal = coal
         self.model = model
+        body_spheres, bounding = self._add_bodies(spheres, clearance_ignore)
+        self._sphere_layout(spheres, body_spheres, bounding)
+        self._add_world(world, person)
+        self._identity = coal.Transform3s()
+        self._req, self._res = coal.DistanceRequest(), coal.DistanceResult()  # reused: requests are read-only
+        self._bvh: dict[int, object] = {}
+        self._hull_layout()
+
+    def _add_bodies(
+        self, spheres: RobotSpheres, clearance_ignore: tuple[str, ...]
+    ) -> tuple[list[np.ndarray], list[tuple[np.ndarray, float]]]:
+        """The bodies that count (:attr:`_bodies`, :attr:`_faces`): every mesh of a moving, not ignored link
+        and the attached boxes; per body the indices of its covering spheres and its bounding sphere."""
+        coal, model = self._coal, self.model
         fixed = static_links(model)
         ignored = {model.link_index(n) for n in clearance_ignore}
         fine = spheres.fine
         #: per body: name, link index, mesh (vertices, triangles; None for a primitive), hull (or the primitive),
         #: link_T_geom
-        self._bodies: list[tuple[str, int, tuple[np.ndarray, np.ndarray] | None, object, np.ndarray]] = []
+        self._bodies: list[tuple[str, int, tuple[np.ndarray, np.ndarray] | None, Any, np.ndarray]] = []
         body_spheres: list[np.ndarray] = []
         self._faces: list[HullFaces | None] = []
         bounding: list[tuple[np.ndarray, float]] = []  # per body: bounding sphere (link frame)
@@ -205,61 +219,56 @@ class ExactClearance:
         for (name, *_), idx in zip(self._bodies, body_spheres, strict=True):
             if len(idx) == 0:  # pragma: no cover - robot_spheres covers every body with geometry
                 raise ValueError(f"body {name} has no covering sphere")
+        return body_spheres, bounding
+
+    def _sphere_layout(
+        self, spheres: RobotSpheres, body_spheres: list[np.ndarray], bounding: list[tuple[np.ndarray, float]]
+    ) -> None:
+        """The bounds' arrays: covering spheres sorted by body, the bodies' bounding spheres, the links that
+        carry either (their slots in the link poses) and the compiled forward pass over them."""
+        model, fine = self.model, spheres.fine
         self._identity_T = [bool(np.array_equal(b[4], np.eye(4))) for b in self._bodies]
-        # Spheres sorted by body.
         order = np.concatenate(body_spheres)
         self._sphere_link = fine.link[order]
         self._sphere_centre = fine.center[order]
         self._sphere_radius = fine.radius[order]
-        self._starts = np.cumsum([0] + [len(i) for i in body_spheres[:-1]])
+        self._starts = np.cumsum([0] + [len(i) for i in body_spheres[:-1]]).astype(np.int64)
         self._links = sorted({int(li) for li in self._sphere_link} | {b[1] for b in self._bodies})
-        body_link = np.array([b[1] for b in self._bodies], dtype=np.int64)
         slot = {li: k for k, li in enumerate(self._links)}
         self._sphere_slot = np.array([slot[int(li)] for li in self._sphere_link], dtype=np.int64)
-        self._body_slot = np.array([slot[int(li)] for li in body_link], dtype=np.int64)
-        self._starts = self._starts.astype(np.int64)
+        self._body_slot = np.array([slot[b[1]] for b in self._bodies], dtype=np.int64)
         self._body_centre = np.array([c for c, _ in bounding])
         self._body_radius = np.array([r for _, r in bounding])
         self._kin = Kinematics(model, [model.link_names[i] for i in self._links])
         self._steps = self._kin.step_table()
         self._link_array = np.array(self._links, dtype=np.int64)
+
+    def _add_world(self, world: World, person: frozenset[str]) -> None:
+        """The world's shapes (:attr:`_world`) as coal primitives and mesh forms, their table for the bounds
+        and their category (0: the person's, 1: the static scene)."""
         #: per shape: the shape, its coal primitive, the primitive's pose, its mesh form (world frame), the
         #: distance to subtract from the mesh form's (a capsule's radius)
         self._world: list[tuple[Shape, Any, Any, Any, float]] = []  # coal objects (untyped)
         person_idx: list[int] = []
         static_idx: list[int] = []
         for s in world.shapes:
-            if isinstance(s, Capsule):
-                end_a, end_b = np.asarray(s.a, dtype=np.float64), np.asarray(s.b, dtype=np.float64)
-                geom = coal.Capsule(float(s.radius), float(np.linalg.norm(end_b - end_a)))
-                T = _segment_frame(end_a, end_b)
-                form, offset = segment_mesh(coal, end_a, end_b), float(s.radius)
-            elif isinstance(s, Box):
-                geom = coal.Box(*(2 * np.asarray(s.half_extents, dtype=float)))
-                T = np.eye(4)
-                T[:3, :3] = s.rotation
-                T[:3, 3] = s.center
-                form, offset = box_mesh(coal, T, np.asarray(s.half_extents, dtype=np.float64)), 0.0
-            elif isinstance(s, Sphere):  # see ExactChecker: coal's BVH-vs-Sphere is wrong, a point capsule is right
-                geom = coal.Capsule(float(s.radius), 0.0)
-                T = np.eye(4)
-                T[:3, 3] = s.center
-                c = np.asarray(s.center, dtype=np.float64)
-                form, offset = segment_mesh(coal, c, c), float(s.radius)
-            else:  # pragma: no cover - World holds only these
+            coal_form = _coal_shape(self._coal, s)
+            if coal_form is None:  # pragma: no cover - World holds only these
                 continue
+            geom, T, form, offset = coal_form
             (person_idx if s.name in person else static_idx).append(len(self._world))
-            self._world.append((s, geom, _transform(coal, T), form, offset))
+            self._world.append((s, geom, _transform(self._coal, T), form, offset))
         self._shape_kind, self._shape_par = shape_table([w[0] for w in self._world])
         self._categories = (np.array(person_idx, dtype=np.int64), np.array(static_idx, dtype=np.int64))
         self._shape_cat = np.ones(len(self._world), dtype=np.int64)
         self._shape_cat[self._categories[0]] = 0
         self._has_category = (len(person_idx) > 0, len(static_idx) > 0)
-        self._identity = coal.Transform3s()
-        self._req, self._res = coal.DistanceRequest(), coal.DistanceResult()  # reused: requests are read-only
-        self._hulls = [b[3] for b in self._bodies]
         self._geoms, self._places = [w[1] for w in self._world], [w[2] for w in self._world]
-        self._bvh: dict[int, object] = {}
+
+    def _hull_layout(self) -> None:
+        """The bodies' hulls for coal, and for the compiled bounds and witness test: hull vertices (a box's
+        corners), mesh-triangle facets, enclosing boxes, and the witness hints per (body, shape)."""
+        self._hulls = [b[3] for b in self._bodies]
         self._primitive = np.array([b[2] is None for b in self._bodies])
         corners = [None if b[2] is not None else box_corners(b[3], b[4]) for b in self._bodies]
         self._hull_arrays = hull_arrays(self._faces, corners)
@@ -373,24 +382,8 @@ class ExactClearance:
         last = cand.offsets[rows[sel], cat + 1]
         next_lb = np.where(first + 1 < last, cand.lbs[first + 1], np.inf)  # lbs ends with +inf
         cap = np.array(caps)[cat]
-        # the first pair's hull distance, for every state and category at once
-        coal, req, res = self._coal, self._req, self._res
-        hulls, poses = self._hulls, frames.poses
-        width = len(self._bodies)
-        pose_key, pose_of = np.unique(state * width + body, return_inverse=True)  # one transform per (state, body)
-        pose_key = pose_key.tolist()
-        transforms = [self._transform(poses, k // width, k % width) for k in pose_key]
-        tfs: dict[tuple[int, int], object] = {
-            (k // width, k % width): t for k, t in zip(pose_key, transforms, strict=True)
-        }
-        geoms, places = self._geoms, self._places
-        hs, xs = [], []
-        for t, b, w in zip(pose_of.tolist(), body.tolist(), shape.tolist(), strict=True):
-            res.clear()
-            hs.append(coal.distance(hulls[b], transforms[t], geoms[w], places[w], req, res))
-            xs.append(res.getNearestPoint1())
+        h, xs, tfs = self._hull_distances(frames, state, body, shape)  # the first pair's, all at once
         count.hull += len(sel)
-        h = np.array(hs)
         primitive = self._primitive[body]
         on = primitive.copy()
         tested = ~primitive & (h > 0.0) & (h < cap) & (h <= next_lb)
@@ -416,6 +409,26 @@ class ExactClearance:
             n = int(state[k])
             out[sel[k], c] = self._settle(frames, cand, n, int(first[k]) + 1, int(last[k]), pending, best, tfs, count)
         return out
+
+    def _hull_distances(
+        self, frames: _Frames, state: np.ndarray, body: np.ndarray, shape: np.ndarray
+    ) -> tuple[np.ndarray, list[np.ndarray], Transforms]:
+        """coal's distances (K,) of the hulls of body[k] at state[k] to shape[k], their witnesses on the hulls
+        (world frame), and the transforms made for them (one per (state, body))."""
+        coal, req, res = self._coal, self._req, self._res
+        hulls, poses = self._hulls, frames.poses
+        width = len(self._bodies)
+        pose_key, pose_of = np.unique(state * width + body, return_inverse=True)  # one transform per (state, body)
+        pose_key = pose_key.tolist()
+        transforms = [self._transform(poses, k // width, k % width) for k in pose_key]
+        tfs: Transforms = {(k // width, k % width): t for k, t in zip(pose_key, transforms, strict=True)}
+        geoms, places = self._geoms, self._places
+        hs, xs = [], []
+        for t, b, w in zip(pose_of.tolist(), body.tolist(), shape.tolist(), strict=True):
+            res.clear()
+            hs.append(coal.distance(hulls[b], transforms[t], geoms[w], places[w], req, res))
+            xs.append(res.getNearestPoint1())
+        return np.array(hs), xs, tfs
 
     def _settle(
         self,
@@ -547,6 +560,28 @@ class ExactClearance:
             person_segment_min=pc.segment_person_min,
             static_segment_min=pc.segment_static_min,
         )
+
+
+def _coal_shape(coal: Any, s: Shape) -> tuple[Any, np.ndarray, Any, float] | None:
+    """A world shape for coal: its primitive, the primitive's pose (4, 4), its mesh form (world frame) and the
+    distance to subtract from the mesh form's (a capsule's radius); None for a kind the clearance skips."""
+    if isinstance(s, Capsule):
+        end_a, end_b = np.asarray(s.a, dtype=np.float64), np.asarray(s.b, dtype=np.float64)
+        geom = coal.Capsule(float(s.radius), float(np.linalg.norm(end_b - end_a)))
+        return geom, _segment_frame(end_a, end_b), segment_mesh(coal, end_a, end_b), float(s.radius)
+    if isinstance(s, Box):
+        geom = coal.Box(*(2 * np.asarray(s.half_extents, dtype=float)))
+        T = np.eye(4)
+        T[:3, :3] = s.rotation
+        T[:3, 3] = s.center
+        return geom, T, box_mesh(coal, T, np.asarray(s.half_extents, dtype=np.float64)), 0.0
+    if isinstance(s, Sphere):  # see ExactChecker: coal's BVH-vs-Sphere is wrong, a point capsule is right
+        geom = coal.Capsule(float(s.radius), 0.0)
+        T = np.eye(4)
+        T[:3, 3] = s.center
+        c = np.asarray(s.center, dtype=np.float64)
+        return geom, T, segment_mesh(coal, c, c), float(s.radius)
+    return None
 
 
 def segment_samples(path: np.ndarray, resolution_rad: float) -> np.ndarray:

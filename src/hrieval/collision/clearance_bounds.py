@@ -91,42 +91,10 @@ def link_poses(  # pragma: no cover - compiled
         rc[root, k, k, :] = 1.0
     for st in range(index.shape[0]):
         li, pa = index[st], parent[st]
-        for i in range(3):
-            for s in range(n):
-                v = pc[pa, i, s]
-                for k in range(3):
-                    if trans_mask[st, k]:
-                        v = v + rc[pa, k, i, s] * trans[st, k]
-                pc[li, i, s] = v
+        _translate(pc, rc, li, pa, trans_mask[st], trans[st])
         if joint[st] >= 0:  # R_parent · P · Rot(±e_code, q), as _rotate_permuted
-            c = code[st]
-            a, b = (1, 2) if c == 0 else ((2, 0) if c == 1 else (0, 1))
-            if has_perm[st]:
-                pa_, pb_, pc_ = perm[st, a], perm[st, b], perm[st, c]
-                sa, sb, sc = sign[st, a], sign[st, b], sign[st, c]
-            else:
-                pa_, pb_, pc_ = a, b, c
-                sa, sb, sc = 1.0, 1.0, 1.0
-            sb = sb * axis_sign[st]
-            sa_s = sa * axis_sign[st]
-            sb_b = sb * axis_sign[st]
             j = joint[st]
-            for i in range(3):
-                for s in range(n):
-                    ca, cb, ck = rc[pa, pa_, i, s], rc[pa, pb_, i, s], rc[pa, pc_, i, s]
-                    oa = ca * cos[j, s]
-                    if sa != 1.0:
-                        oa = oa * sa
-                    tmp = cb * sin[j, s]
-                    oa = oa + tmp if sb == 1.0 else oa - tmp
-                    ob = cb * cos[j, s]
-                    if sb_b != 1.0:
-                        ob = ob * sb_b
-                    tmp = ca * sin[j, s]
-                    ob = ob - tmp if sa_s == 1.0 else ob + tmp
-                    rc[li, a, i, s] = oa
-                    rc[li, b, i, s] = ob
-                    rc[li, c, i, s] = ck if sc == 1.0 else -ck
+            _rotate_joint(rc, li, pa, code[st], has_perm[st], perm[st], sign[st], axis_sign[st], cos[j], sin[j])
         elif has_perm[st]:
             for m in range(3):
                 for i in range(3):
@@ -134,6 +102,61 @@ def link_poses(  # pragma: no cover - compiled
                         rc[li, m, i, s] = rc[pa, perm[st, m], i, s] * sign[st, m]
         else:
             rc[li] = rc[pa]
+    return _gather(rc, pc, wanted)
+
+
+@njit(cache=True, inline="always")
+def _translate(pc: F64, rc: F64, li: int, pa: int, mask: Bool, trans: F64) -> None:  # pragma: no cover - compiled
+    """p_link = p_parent + R_parent · t at every state, over t's non-zero components in order (as
+    :meth:`~hrieval.robot.kinematics.Kinematics.forward` adds them)."""
+    for i in range(3):
+        for s in range(pc.shape[2]):
+            v = pc[pa, i, s]
+            for k in range(3):
+                if mask[k]:
+                    v = v + rc[pa, k, i, s] * trans[k]
+            pc[li, i, s] = v
+
+
+@njit(cache=True, inline="always")
+def _rotate_joint(  # pragma: no cover - compiled
+    rc: F64, li: int, pa: int, c: int, has_perm: bool, perm: I64, sign: F64, axis_sign: float, cos: F64, sin: F64
+) -> None:
+    """R_link = R_parent · P · Rot(±e_c, q) at every state (cos, sin (N,) of q; P the origin's signed
+    permutation, or the identity), with the float64 operations of ``kinematics._rotate_permuted``."""
+    a, b = (1, 2) if c == 0 else ((2, 0) if c == 1 else (0, 1))
+    if has_perm:
+        pa_, pb_, pc_ = perm[a], perm[b], perm[c]
+        sa, sb, sc = sign[a], sign[b], sign[c]
+    else:
+        pa_, pb_, pc_ = a, b, c
+        sa, sb, sc = 1.0, 1.0, 1.0
+    sb = sb * axis_sign
+    sa_s = sa * axis_sign
+    sb_b = sb * axis_sign
+    for i in range(3):
+        for s in range(rc.shape[3]):
+            ca, cb, ck = rc[pa, pa_, i, s], rc[pa, pb_, i, s], rc[pa, pc_, i, s]
+            oa = ca * cos[s]
+            if sa != 1.0:
+                oa = oa * sa
+            tmp = cb * sin[s]
+            oa = oa + tmp if sb == 1.0 else oa - tmp
+            ob = cb * cos[s]
+            if sb_b != 1.0:
+                ob = ob * sb_b
+            tmp = ca * sin[s]
+            ob = ob - tmp if sa_s == 1.0 else ob + tmp
+            rc[li, a, i, s] = oa
+            rc[li, b, i, s] = ob
+            rc[li, c, i, s] = ck if sc == 1.0 else -ck
+
+
+@njit(cache=True, inline="always")
+def _gather(rc: F64, pc: F64, wanted: I64) -> tuple[F64, F64]:  # pragma: no cover - compiled
+    """The poses of the links ``wanted`` (L,) from the column-major pass: rotations (L, N, 3, 3), positions
+    (L, N, 3)."""
+    n = pc.shape[2]
     rot = np.empty((wanted.shape[0], n, 3, 3))
     pos = np.empty((wanted.shape[0], n, 3))
     for w in range(wanted.shape[0]):
@@ -258,6 +281,54 @@ def _hull_gap(  # pragma: no cover - compiled
     return gap
 
 
+@njit(cache=True, inline="always")
+def _cutoffs(  # pragma: no cover - compiled
+    kind: I64, par: F64, pieces: F64, piece_radius: F64, shape_cat: I64, caps: F64, outer: F64
+) -> tuple[float, float]:
+    """One state's bounding-sphere term of every (body, shape) pair into outer (B, W), and the cutoff of
+    each category: the smaller of its cap and the upper bound ``min (sd(o_b) + R_b) + UPPER_SLACK_M``."""
+    up0, up1 = np.inf, np.inf
+    for b in range(pieces.shape[0]):
+        for w in range(kind.shape[0]):
+            sd = _sd(kind[w], par[w], pieces[b, 0], pieces[b, 1], pieces[b, 2])
+            outer[b, w] = sd - piece_radius[b]
+            up = (abs(sd) if kind[w] == BOX else sd) + piece_radius[b] + UPPER_SLACK_M
+            if shape_cat[w] == 0:
+                up0 = min(up0, up)
+            else:
+                up1 = min(up1, up)
+    return min(caps[0], up0), min(caps[1], up1)
+
+
+@njit(cache=True, inline="always")
+def _covering_bound(  # pragma: no cover - compiled
+    kind: int, par: F64, centres: F64, radius: F64, s0: int, s1: int
+) -> float:
+    """``min_s (sd(c_s) − r_s)`` over the covering spheres s0 … s1 − 1 (placed in centres) of a body."""
+    best = np.inf
+    for s in range(s0, s1):
+        d = _sd(kind, par, centres[s, 0], centres[s, 1], centres[s, 2]) - radius[s]
+        if d < best:
+            best = d
+    return best
+
+
+@njit(cache=True, inline="always")
+def _sort_into(  # pragma: no cover - compiled
+    tmp_lb: F64, tmp_key: I64, m: int, lbs: F64, keys: I64, at: int
+) -> None:
+    """The m pairs (bounds tmp_lb, keys tmp_key) into lbs / keys from ``at`` on, ascending by bound (insertion
+    sort, stable: m is a few dozen at most)."""
+    for j in range(m):
+        v, key, t = tmp_lb[j], tmp_key[j], at + j
+        while t > at and lbs[t - 1] > v:
+            lbs[t], keys[t] = lbs[t - 1], keys[t - 1]
+            t -= 1
+        lbs[t], keys[t] = v, key
+
+
+# complexity: the per-pair filter chain of the hot loop over states × bodies × shapes (bounding sphere, box
+# gap, covering spheres, hull gap: each cheaper test before a costlier one) stays in one loop body
 @njit(cache=True, nogil=True)
 def candidates(  # pragma: no cover - compiled
     rot: F64,
@@ -318,18 +389,7 @@ def candidates(  # pragma: no cover - compiled
     for i in range(n):
         _place(rot, pos, lo + i, body_slot, body_local, pieces)
         placed[:] = False  # a body's covering spheres are placed when one of its pairs needs them
-        cut0, cut1 = caps[0], caps[1]
-        up0, up1 = np.inf, np.inf
-        for b in range(b_count):
-            for w in range(w_count):
-                sd = _sd(kind[w], par[w], pieces[b, 0], pieces[b, 1], pieces[b, 2])
-                outer[b, w] = sd - piece_radius[b]
-                up = (abs(sd) if kind[w] == BOX else sd) + piece_radius[b] + UPPER_SLACK_M
-                if shape_cat[w] == 0:
-                    up0 = min(up0, up)
-                else:
-                    up1 = min(up1, up)
-        cut0, cut1 = min(cut0, up0), min(cut1, up1)
+        cut0, cut1 = _cutoffs(kind, par, pieces, piece_radius, shape_cat, caps, outer)
         for c in range(2):
             cut = cut0 if c == 0 else cut1
             offsets[i, c] = at
@@ -347,12 +407,7 @@ def candidates(  # pragma: no cover - compiled
                     if not placed[b]:
                         _place_range(rot, pos, lo + i, sphere_slot, sphere_local, s0, s1, centres)
                         placed[b] = True
-                    best = np.inf
-                    for s in range(s0, s1):
-                        d = _sd(kind[w], par[w], centres[s, 0], centres[s, 1], centres[s, 2]) - radius[s]
-                        if d < best:
-                            best = d
-                    lb = max(best, outer[b, w], gap)
+                    lb = max(_covering_bound(kind[w], par[w], centres, radius, s0, s1), outer[b, w], gap)
                     if lb < cut and cut == caps[c]:
                         p0, p1 = point_start[b], point_start[b + 1]
                         sep = _hull_gap(rot, pos, body_slot[b], lo + i, points, p0, p1, nx, ny, nz, reach)
@@ -363,12 +418,7 @@ def candidates(  # pragma: no cover - compiled
                         tmp_lb[m] = lb
                         tmp_key[m] = b * w_count + w
                         m += 1
-            for j in range(m):  # insertion sort by bound (m is a few dozen at most)
-                v, key, t = tmp_lb[j], tmp_key[j], at + j
-                while t > at and lbs[t - 1] > v:
-                    lbs[t], keys[t] = lbs[t - 1], keys[t - 1]
-                    t -= 1
-                lbs[t], keys[t] = v, key
+            _sort_into(tmp_lb, tmp_key, m, lbs, keys, at)
             if m:
                 cat_min[i, c] = lbs[at]
             at += m
@@ -401,7 +451,6 @@ def on_mesh(  # pragma: no cover - compiled
     and facet that matched last for (body, shape item[k, 1]) are tried first (along a path the closest
     feature rarely changes) and updated. Returns (K,) bool."""
     out = np.zeros(xw.shape[0], dtype=np.bool_)
-    tol2 = tol * tol
     x = np.empty(3)
     for q in range(xw.shape[0]):
         b, w, n = item[q, 0], item[q, 1], item[q, 2]
@@ -409,36 +458,52 @@ def on_mesh(  # pragma: no cover - compiled
         for k in range(3):  # x = Rᵀ (xw − p)
             x[k] = (xw[q, 0] - p[0]) * R[0, k] + (xw[q, 1] - p[1]) * R[1, k] + (xw[q, 2] - p[2]) * R[2, k]
         p0, p1, f0, f1 = start[b, 0], start[b + 1, 0], start[b, 1], start[b + 1, 1]
-        hint_v, hint_f = hints[b, w, 0], hints[b, w, 1]
-        found = False
-        for k in range(-1, p1 - p0):
-            i = hint_v if k < 0 else p0 + k
-            if i < p0 or i >= p1 or (k >= 0 and i == hint_v):
-                continue
-            dx, dy, dz = points[i, 0] - x[0], points[i, 1] - x[1], points[i, 2] - x[2]
-            if dx * dx + dy * dy + dz * dz <= tol2:
-                hints[b, w, 0] = i
-                found = True
-                break
-        if not found:
-            for k in range(-1, f1 - f0):
-                f = hint_f if k < 0 else f0 + k
-                if f < f0 or f >= f1 or (k >= 0 and f == hint_f):
-                    continue
-                row = facets[f]
-                if abs(row[0] * x[0] + row[1] * x[1] + row[2] * x[2] - row[3]) > tol:
-                    continue
-                wx, wy, wz = x[0] - row[4], x[1] - row[5], x[2] - row[6]
-                w1 = wx * row[7] + wy * row[8] + wz * row[9]
-                w2 = wx * row[10] + wy * row[11] + wz * row[12]
-                d11, d12, d22 = row[13], row[14], row[15]
-                det = d11 * d22 - d12 * d12
-                u = (d22 * w1 - d12 * w2) / det
-                v = (d11 * w2 - d12 * w1) / det
-                sl = row[16]
-                if u >= -sl and v >= -sl and u + v <= 1.0 + sl:
-                    hints[b, w, 1] = f
-                    found = True
-                    break
-        out[q] = found
+        v = _near_vertex(points, x, p0, p1, hints[b, w, 0], tol * tol)
+        if v >= 0:
+            hints[b, w, 0] = v
+            out[q] = True
+            continue
+        f = _in_facet(facets, x, f0, f1, hints[b, w, 1], tol)
+        if f >= 0:
+            hints[b, w, 1] = f
+            out[q] = True
     return out
+
+
+@njit(cache=True, inline="always")
+def _near_vertex(  # pragma: no cover - compiled
+    points: F64, x: F64, p0: int, p1: int, hint: int, tol2: float
+) -> int:
+    """The first of the hull vertices p0 … p1 − 1 (the hint first) within sqrt(tol2) of x, else -1."""
+    for k in range(-1, p1 - p0):
+        i = hint if k < 0 else p0 + k
+        if i < p0 or i >= p1 or (k >= 0 and i == hint):
+            continue
+        dx, dy, dz = points[i, 0] - x[0], points[i, 1] - x[1], points[i, 2] - x[2]
+        if dx * dx + dy * dy + dz * dz <= tol2:
+            return i
+    return -1
+
+
+@njit(cache=True, inline="always")
+def _in_facet(facets: F64, x: F64, f0: int, f1: int, hint: int, tol: float) -> int:  # pragma: no cover - compiled
+    """The first of the mesh-triangle facets f0 … f1 − 1 (the hint first) that x lies in (within ``tol`` of its
+    plane, barycentric coordinates within the facet's slack), else -1."""
+    for k in range(-1, f1 - f0):
+        f = hint if k < 0 else f0 + k
+        if f < f0 or f >= f1 or (k >= 0 and f == hint):
+            continue
+        row = facets[f]
+        if abs(row[0] * x[0] + row[1] * x[1] + row[2] * x[2] - row[3]) > tol:
+            continue
+        wx, wy, wz = x[0] - row[4], x[1] - row[5], x[2] - row[6]
+        w1 = wx * row[7] + wy * row[8] + wz * row[9]
+        w2 = wx * row[10] + wy * row[11] + wz * row[12]
+        d11, d12, d22 = row[13], row[14], row[15]
+        det = d11 * d22 - d12 * d12
+        u = (d22 * w1 - d12 * w2) / det
+        v = (d11 * w2 - d12 * w1) / det
+        sl = row[16]
+        if u >= -sl and v >= -sl and u + v <= 1.0 + sl:
+            return f
+    return -1

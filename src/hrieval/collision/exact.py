@@ -16,12 +16,13 @@ from typing import Any
 
 import numpy as np
 
+from hrieval.collision.clearance_geometry import bvh_mesh
 from hrieval.errors import MissingDependencyError
 from hrieval.robot.kinematics import Kinematics
 from hrieval.robot.meshes import geometry_arrays
 from hrieval.robot.model import RobotModel
 from hrieval.robot.spheres import RobotSpheres, static_links
-from hrieval.scene.shapes import Box, Capsule, Cylinder, Mesh, Sphere
+from hrieval.scene.shapes import Box, Capsule, Cylinder, Mesh, Shape, Sphere
 from hrieval.scene.world import World
 
 
@@ -72,6 +73,28 @@ def _segment_frame(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return T
 
 
+def _world_geometry(coal: Any, s: Shape) -> tuple[Any, np.ndarray] | None:
+    """A world shape as a coal geometry and its pose (4, 4); None for a kind coal is not given."""
+    T = np.eye(4)
+    if isinstance(s, Capsule):
+        geom = coal.Capsule(float(s.radius), float(np.linalg.norm(s.b - s.a)))
+        return geom, _segment_frame(np.asarray(s.a), np.asarray(s.b))
+    if isinstance(s, Sphere):
+        # A zero-length capsule is the same point set; coal 3.0.3's BVH-vs-Sphere distance returns -r for the
+        # (non-watertight) UR3 meshes, while BVH-vs-Capsule is right.
+        T[:3, 3] = s.center
+        return coal.Capsule(float(s.radius), 0.0), T
+    if isinstance(s, Mesh):
+        return bvh_mesh(coal, s.vertices, s.faces), T
+    if isinstance(s, Box | Cylinder):
+        T[:3, :3] = s.rotation
+        T[:3, 3] = s.center
+        if isinstance(s, Box):
+            return coal.Box(*(2 * np.asarray(s.half_extents, dtype=float))), T
+        return coal.Cylinder(float(s.radius), float(s.height)), T
+    return None  # pragma: no cover - World holds only these
+
+
 class ExactChecker:
     """coal distances between the real link meshes (+ attached boxes) and the world's shapes."""
 
@@ -86,13 +109,7 @@ class ExactChecker:
         for link, geoms in model.collision.items():
             li = model.link_index(link)
             for g in geoms:
-                vertices, faces = geometry_arrays(g)  # already in the link frame
-                bvh = coal.BVHModelOBBRSS()
-                bvh.beginModel(len(faces), len(vertices))
-                bvh.addVertices(vertices)
-                bvh.addTriangles(faces)
-                bvh.endModel()
-                self._bodies.append((link, li, bvh, np.eye(4)))
+                self._bodies.append((link, li, bvh_mesh(coal, *geometry_arrays(g)), np.eye(4)))  # link frame
         for a in spheres.attached:
             self._bodies.append((a.name, model.link_index(a.link), coal.Box(*a.size), np.asarray(a.link_T_box)))
         self._moving = [i for i, b in enumerate(self._bodies) if b[1] not in fixed]
@@ -106,47 +123,26 @@ class ExactChecker:
         ]
         self._world = []
         for s in world.shapes:
-            if isinstance(s, Capsule):
-                geom = coal.Capsule(float(s.radius), float(np.linalg.norm(s.b - s.a)))
-                T = _segment_frame(np.asarray(s.a), np.asarray(s.b))
-            elif isinstance(s, Box):
-                geom = coal.Box(*(2 * np.asarray(s.half_extents, dtype=float)))
-                T = np.eye(4)
-                T[:3, :3] = s.rotation
-                T[:3, 3] = s.center
-            elif isinstance(s, Sphere):
-                # A zero-length capsule is the same point set; coal 3.0.3's BVH-vs-Sphere distance returns -r
-                # for the (non-watertight) UR3 meshes, while BVH-vs-Capsule is right.
-                geom = coal.Capsule(float(s.radius), 0.0)
-                T = np.eye(4)
-                T[:3, 3] = s.center
-            elif isinstance(s, Cylinder):
-                geom = coal.Cylinder(float(s.radius), float(s.height))
-                T = np.eye(4)
-                T[:3, :3] = s.rotation
-                T[:3, 3] = s.center
-            elif isinstance(s, Mesh):
-                geom = coal.BVHModelOBBRSS()
-                geom.beginModel(len(s.faces), len(s.vertices))
-                geom.addVertices(np.ascontiguousarray(s.vertices, dtype=np.float64))
-                geom.addTriangles(np.ascontiguousarray(s.faces, dtype=np.int64))
-                geom.endModel()
-                T = np.eye(4)
-            else:  # pragma: no cover
-                continue
-            self._world.append((s.name, geom, _transform(coal, T)))
+            placed = _world_geometry(coal, s)
+            if placed is not None:
+                self._world.append((s.name, placed[0], _transform(coal, placed[1])))
         self._kin = Kinematics(model)
-        # Bounding sphere of each body in its link frame, to skip far world shapes in contact tests.
-        self._bound = []
+        self._bound = self._bounding_spheres(spheres)
+        self._shapes = world.shapes
+
+    def _bounding_spheres(self, spheres: RobotSpheres) -> list[tuple[np.ndarray, float]]:
+        """Bounding sphere (centre, radius) of each body in its link frame, to skip far world shapes in contact
+        tests."""
+        bound = []
         for name, _, _, T in self._bodies:
             if name in {a.name for a in spheres.attached}:
                 size = next(a.size for a in spheres.attached if a.name == name)
-                self._bound.append((T[:3, 3].copy(), 0.5 * float(np.linalg.norm(size))))
+                bound.append((T[:3, 3].copy(), 0.5 * float(np.linalg.norm(size))))
             else:
-                verts = np.vstack([geometry_arrays(g)[0] for g in model.collision[name]])
+                verts = np.vstack([geometry_arrays(g)[0] for g in self.model.collision[name]])
                 c = (verts.min(axis=0) + verts.max(axis=0)) / 2
-                self._bound.append((c, float(np.linalg.norm(verts - c, axis=1).max())))
-        self._shapes = world.shapes
+                bound.append((c, float(np.linalg.norm(verts - c, axis=1).max())))
+        return bound
 
     def contact(self, q: np.ndarray) -> ContactResult:
         """Exact contact test (coal ``collide``) of joint states q (N, dof); faster than :meth:`check`."""

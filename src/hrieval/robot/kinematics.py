@@ -59,6 +59,27 @@ class StepTable:
     links: int
 
 
+def _fast_step(st: _LinkStep) -> bool:
+    """Whether a step is fixed or revolute about a coordinate axis, with an identity or signed-permutation
+    origin rotation (what :meth:`Kinematics.step_table` covers)."""
+    if not (st.identity_rot or st.perm is not None):
+        return False
+    return st.joint < 0 or not (st.prismatic or st.axis_code < 0)
+
+
+def _origin_rotation(st: _LinkStep, Rp: np.ndarray, dtype: type) -> np.ndarray:
+    """R_parent · R_origin (3, 3, N) of a step whose joint is not fused with its origin in the fast path."""
+    if st.identity_rot:
+        return Rp
+    if st.perm is not None:
+        assert st.sign is not None  # perm and sign are set together
+        permuted: np.ndarray = Rp[st.perm] * st.sign.astype(dtype)[:, None, None]
+        return permuted
+    assert st.rot is not None  # neither identity nor a signed permutation
+    rotated: np.ndarray = np.einsum("kin,kj->jin", Rp, st.rot.astype(dtype))
+    return rotated
+
+
 def _signed_permutation(R: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """If R has one ±1 per column (within 1e-9): (perm, sign) with R_parent @ R == R_parent[:, perm] * sign."""
     rounded = np.round(R)
@@ -147,14 +168,7 @@ class Kinematics:
                 rot = _rotate_permuted(Rp, st.perm, st.sign, c, s, st.axis_sign, st.axis_code)
                 R[st.index], p[st.index] = rot, pos
                 continue
-            if st.identity_rot:
-                rot = Rp
-            elif st.perm is not None:
-                assert st.sign is not None  # perm and sign are set together
-                rot = Rp[st.perm] * st.sign.astype(dtype)[:, None, None]
-            else:
-                assert st.rot is not None  # neither identity nor a signed permutation
-                rot = np.einsum("kin,kj->jin", Rp, st.rot.astype(dtype))
+            rot = _origin_rotation(st, Rp, dtype)
             if st.joint >= 0:
                 if st.prismatic:
                     pos = pos + np.einsum("kin,k->in", rot, st.axis.astype(dtype)) * qT[st.joint]
@@ -170,13 +184,9 @@ class Kinematics:
         """The chain as arrays, for a compiled forward pass that repeats :meth:`forward`'s float64 operations
         one for one (:func:`hrieval.collision.clearance_bounds.link_poses`); None if some step is not of the
         fast kind (fixed, or revolute about a coordinate axis, with an identity or signed-permutation origin)."""
-        rows = []
-        for st in self._steps:
-            if not (st.identity_rot or st.perm is not None):
-                return None
-            if st.joint >= 0 and (st.prismatic or st.axis_code < 0):
-                return None
-            rows.append(st)
+        rows = self._steps
+        if not all(_fast_step(st) for st in rows):
+            return None
         mask = np.zeros((len(rows), 3), dtype=np.bool_)
         for r, st in enumerate(rows):
             mask[r, list(st.trans_nz)] = True

@@ -255,62 +255,19 @@ def robot_spheres(
     if not body_names:
         raise RobotModelError(f"robot {model.name!r} has no collision geometry to fit spheres to")
 
-    fine = None
     source = _stored(path)
     if use_cache and source is not None:
-        data = np.load(source, allow_pickle=False)
-        fine = SphereSet(
-            link=data["link"], center=data["center"], radius=data["radius"], body=tuple(str(b) for b in data["body"])
-        )
-        cap_body, cap_a, cap_b, cap_r = data["cap_body"], data["cap_a"], data["cap_b"], data["cap_r"]
+        fine, (cap_body, cap_a, cap_b, cap_r) = _load_fit(source)
     else:
-        bodies = _body_meshes(model, attached)
-        caps = [
-            (k, c)
-            for k, (_, _, mesh) in enumerate(bodies)
-            for c in fit_capsules(
-                np.asarray(mesh.vertices), np.asarray(mesh.faces), max_edge=max_edge, min_radius=min_radius, bulge=bulge
-            )
-        ]
-        cap_body = np.array([k for k, _ in caps], dtype=np.int64)
-        cap_a = np.array([c[0] for _, c in caps])
-        cap_b = np.array([c[1] for _, c in caps])
-        cap_r = np.array([c[2] for _, c in caps])
-        links, centers, radii, names = [], [], [], []
-        for name, li, mesh in bodies:
-            c, r = fit_spheres(
-                np.asarray(mesh.vertices),
-                np.asarray(mesh.faces),
-                max_edge=max_edge,
-                spacing=fine_spacing,
-                min_radius=min_radius,
-                bulge=bulge,
-            )
-            links += [li] * len(r)
-            centers.append(c)
-            radii.append(r)
-            names += [name] * len(r)
-        fine = SphereSet(
-            link=np.array(links, dtype=np.int64),
-            center=np.vstack(centers),
-            radius=np.concatenate(radii),
-            body=tuple(names),
+        fine, (cap_body, cap_a, cap_b, cap_r) = _fit(
+            _body_meshes(model, attached),
+            fine_spacing=fine_spacing,
+            max_edge=max_edge,
+            min_radius=min_radius,
+            bulge=bulge,
         )
         if use_cache:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_name(path.stem + ".tmp.npz")
-            np.savez(
-                tmp,
-                link=fine.link,
-                center=fine.center,
-                radius=fine.radius,
-                body=np.asarray(fine.body),
-                cap_body=cap_body,
-                cap_a=cap_a,
-                cap_b=cap_b,
-                cap_r=cap_r,
-            )
-            os.replace(tmp, path)
+            _store_fit(path, fine, (cap_body, cap_a, cap_b, cap_r))
 
     return RobotSpheres(
         fine=fine,
@@ -323,6 +280,81 @@ def robot_spheres(
         body_pairs=_self_pairs(model, body_names, body_link, attached),
         attached=attached,
     )
+
+
+#: A fit's capsules: body index (C,), end points a and b (C, 3), radii (C,).
+_Capsules = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+def _load_fit(source: Path) -> tuple[SphereSet, _Capsules]:
+    """The spheres and capsules of a stored fit (:func:`_store_fit`)."""
+    data = np.load(source, allow_pickle=False)
+    fine = SphereSet(
+        link=data["link"], center=data["center"], radius=data["radius"], body=tuple(str(b) for b in data["body"])
+    )
+    return fine, (data["cap_body"], data["cap_a"], data["cap_b"], data["cap_r"])
+
+
+def _fit(
+    bodies: list[tuple[str, int, trimesh.Trimesh]],
+    *,
+    fine_spacing: float,
+    max_edge: float,
+    min_radius: float,
+    bulge: float,
+) -> tuple[SphereSet, _Capsules]:
+    """Fit the capsules and the fine spheres of every body (name, link index, mesh)."""
+    caps = [
+        (k, c)
+        for k, (_, _, mesh) in enumerate(bodies)
+        for c in fit_capsules(
+            np.asarray(mesh.vertices), np.asarray(mesh.faces), max_edge=max_edge, min_radius=min_radius, bulge=bulge
+        )
+    ]
+    cap_body = np.array([k for k, _ in caps], dtype=np.int64)
+    cap_a = np.array([c[0] for _, c in caps])
+    cap_b = np.array([c[1] for _, c in caps])
+    cap_r = np.array([c[2] for _, c in caps])
+    links, centers, radii, names = [], [], [], []
+    for name, li, mesh in bodies:
+        c, r = fit_spheres(
+            np.asarray(mesh.vertices),
+            np.asarray(mesh.faces),
+            max_edge=max_edge,
+            spacing=fine_spacing,
+            min_radius=min_radius,
+            bulge=bulge,
+        )
+        links += [li] * len(r)
+        centers.append(c)
+        radii.append(r)
+        names += [name] * len(r)
+    fine = SphereSet(
+        link=np.array(links, dtype=np.int64),
+        center=np.vstack(centers),
+        radius=np.concatenate(radii),
+        body=tuple(names),
+    )
+    return fine, (cap_body, cap_a, cap_b, cap_r)
+
+
+def _store_fit(path: Path, fine: SphereSet, caps: _Capsules) -> None:
+    """Store a fit at ``path`` (atomically: written next to it, then renamed)."""
+    cap_body, cap_a, cap_b, cap_r = caps
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.stem + ".tmp.npz")
+    np.savez(
+        tmp,
+        link=fine.link,
+        center=fine.center,
+        radius=fine.radius,
+        body=np.asarray(fine.body),
+        cap_body=cap_body,
+        cap_a=cap_a,
+        cap_b=cap_b,
+        cap_r=cap_r,
+    )
+    os.replace(tmp, path)
 
 
 def _capsule_of_points(v: np.ndarray, slack: float) -> tuple[np.ndarray, np.ndarray, float]:
