@@ -17,23 +17,23 @@ from test_campaign_runner import TINY
 
 def test_warm_up_tasks_are_shared_out_longest_first():
     assert [sorted(ts) for ts in share(1)] == [sorted(TASKS)]
-    assert share(2) == [["clearance", "check_motion"], ["spheres", "check_states"]]  # each its cheapest first
+    assert share(2) == [["spheres", "clearance"], ["check_states", "check_motion"]]  # each its cheapest first
     assert share(5)[4] == [] and sorted(t for ts in share(5) for t in ts) == sorted(TASKS)
 
 
 def test_a_stored_sphere_model_is_cheap_to_warm_and_the_shares_follow(tmp_path, monkeypatch):
-    """The built-in scenarios' sphere model ships with hrieval: on an empty cache loading it costs next to nothing
-    and the clearance bounds go to the worker compiling check_states; a robot whose fit is not stored is fitted
-    (seconds) and the bounds go to the other worker."""
+    """The built-in scenarios' sphere model ships with hrieval: on an empty cache loading it costs next to nothing;
+    a robot whose fit is not stored is fitted (seconds). The clearance kernels are the longest task: the spheres go
+    with them either way (loads 12.1 against 15.5 s, and 16 against 15.5 s)."""
     from hrieval.campaign.warmup import COST_S, costs
 
     monkeypatch.setenv("HRIEVAL_CACHE", str(tmp_path / "cache"))
     shipped = costs(loads_scenario(TINY, filename="tiny.yaml"))
     assert shipped["spheres"] < 1.0
-    assert share(2, cost=shipped) == [["check_motion"], ["spheres", "clearance", "check_states"]]
+    assert share(2, cost=shipped) == [["spheres", "clearance"], ["check_states", "check_motion"]]
     unstored = costs(loads_scenario(TINY + "attached: []\n", filename="bare.yaml"))
     assert unstored == COST_S
-    assert share(2, cost=unstored) == [["clearance", "check_motion"], ["spheres", "check_states"]]
+    assert share(2, cost=unstored) == [["spheres", "clearance"], ["check_states", "check_motion"]]
 
 
 def test_a_campaign_on_empty_caches_times_no_compilation(tmp_path, monkeypatch):

@@ -12,9 +12,10 @@ clearance bounds after the first plan still took a loaded machine past the watch
 types the library passes them (:func:`kernel_signatures`, one specialisation each; ``Dispatcher.compile``:
 nothing is run), or loaded from the cache when a process compiled them already. The executors do it in every
 worker before any run and outside the run watchdog; with several workers the first pass shares the tasks
-out (:func:`share`: on two workers one compiles ``check_motion`` while the other compiles ``check_states`` and the
-clearance bounds and loads the spheres; it fits them too where no fit is stored, and then the clearance bounds
-go to the first), then every worker loads all of them from the caches.
+out (:func:`share`: on two workers one compiles the exact clearance's kernels and loads, or fits, the spheres while
+the other compiles ``check_states`` and ``check_motion``), then every worker loads all of them from the caches.
+The clearance task also loads (on an empty cache: makes with trimesh, and stores) the robot's mesh arrays, so a
+worker's scenes are built without importing trimesh.
 """
 
 from __future__ import annotations
@@ -31,9 +32,11 @@ from hrieval.errors import CampaignError
 #: What :func:`warm` can do, most expensive first: compile (or load) the kernels of the collision checker
 #: (:mod:`hrieval.collision.kernel`) and of the exact clearance (:mod:`hrieval.collision.clearance_bounds`), fit
 #: (or load) the sphere model.
-TASKS: tuple[str, ...] = ("check_motion", "check_states", "spheres", "clearance")
+TASKS: tuple[str, ...] = ("clearance", "check_motion", "check_states", "spheres")
 #: Rough CPU seconds of each task when nothing is cached (2-core Xeon): how :func:`share` balances the workers.
-COST_S: dict[str, float] = {"check_motion": 9.0, "check_states": 6.5, "spheres": 4.0, "clearance": 1.5}
+#: The clearance kernels (link poses, segment samples, candidate pairs, witness test) took 14.2 s CPU to compile
+#: on an empty cache at load 9, numba's start-up included; check_states 4.9 s and check_motion 6.0 s after them.
+COST_S: dict[str, float] = {"clearance": 12.0, "check_motion": 9.0, "check_states": 6.5, "spheres": 4.0}
 #: The kernels each compiling task compiles: (module, function) of a numba dispatcher.
 KERNELS: dict[str, tuple[tuple[str, str], ...]] = {
     "check_states": (("hrieval.collision.kernel", "check_states"),),
