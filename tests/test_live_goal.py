@@ -55,6 +55,7 @@ def test_the_rest_of_the_trajectory_is_rechecked_when_the_scene_changes():
     loop.on_event = on_event
     rec = loop.handle_goal(np.array(GOAL_XYZ), np.array(FACING_XYZW), perceive=False)
     assert rec.outcome == "stopped" and rec.safety.stops == 1 and rec.safety.collisions == 0
+    assert rec.reason.endswith("stopped: the person stepped into it")  # stored, not only emitted
     assert rec.executed_s < rec.trajectory_s
     stop_after_s = seen["stop"] - seen["t0"]
     # The blocked sample lies well ahead of the robot when it stops ...

@@ -156,6 +156,8 @@ class _Execution:
     sep_measured: list[float] = field(default_factory=list)
     updates: int = 0
     stops: int = 0
+    stop_reason: str = ""
+    """Why the last stop along the path began (stored with the record)."""
     external: bool = False
     """A goal of :meth:`LiveLoop.handle_goal` (no replan after a stop, the task's target unchanged)."""
     extra: dict[str, Any] | None = None
@@ -889,6 +891,7 @@ class LiveLoop:
         assert ex is not None  # called only while a trajectory executes
         ex.stopping = ex.traj.stop_from(ex.index)
         ex.stops += 1
+        ex.stop_reason = reason
         self.stats.stops += 1
         ex.index = 0
         ex.stop_t0 = t
@@ -936,6 +939,8 @@ class LiveLoop:
         rec = {**ex.record, "trajectory_s": ex.traj.duration_s}
         if reason:
             rec["reason"] = "; ".join(r for r in (rec["reason"], f"halted: {reason}") if r)
+        elif outcome == "stopped" and ex.stop_reason:
+            rec["reason"] = "; ".join(r for r in (rec["reason"], f"stopped: {ex.stop_reason}") if r)
         self._store(
             LivePlanRecord(
                 **rec,
