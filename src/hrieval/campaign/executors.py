@@ -77,6 +77,41 @@ def _scene_errors(errors: dict[str, str]) -> CampaignError:
     return CampaignError(f"the scene of {len(errors)} experiment(s) cannot be built, no run was started: {lines}")
 
 
+class _JobQueue:
+    """The jobs drawn ahead of the workers from a (lazy) job iterator, at most ``window`` at a time."""
+
+    def __init__(self, jobs: Iterable[Job], *, window: int) -> None:
+        self._source = iter(jobs)
+        self._window = window
+        self.pending: deque[Job] = deque()
+        self._keys: dict[tuple[str, str], str] = {}
+
+    def refill(self) -> None:
+        while len(self.pending) < self._window:
+            job = next(self._source, None)
+            if job is None:
+                return
+            self.pending.append(job)
+
+    def key_of(self, job: Job) -> str:
+        """The job's :func:`~hrieval.campaign.worker.scene_key` (computed once per experiment)."""
+        k = (job.scenario.name, job.experiment)
+        if k not in self._keys:
+            self._keys[k] = scene_key(job.scenario, job.experiment)
+        return self._keys[k]
+
+    def pick(self, sandbox: Sandbox) -> Job:
+        """The next job for ``sandbox``: the first of the next :data:`_LOOKAHEAD` whose scene it has built, else
+        the first pending one."""
+        for idx, job in enumerate(self.pending):  # prefer a job whose scene this worker has built
+            if self.key_of(job) in sandbox.scenes:
+                del self.pending[idx]
+                return job
+            if idx > _LOOKAHEAD:
+                break
+        return self.pending.popleft()
+
+
 class LocalExecutor:
     """A pool of ``workers`` sandbox processes on this machine."""
 
@@ -134,24 +169,8 @@ class LocalExecutor:
         passes = [everything] if stored or n == 1 else [share(n, cost=cost), everything]
         try:
             for tasks in passes:
-                waiting = {}
-                for sandbox, mine in zip(self._pool, tasks, strict=True):
-                    if mine and not sandbox.start_warm(scenario, mine):
-                        raise CampaignError(f"a campaign worker died before its warm-up ({sandbox.describe_death()})")
-                    if mine:
-                        waiting[sandbox.fileno] = sandbox
-                while waiting:
-                    elapsed = time.monotonic() - t0
-                    if elapsed > WARM_TIMEOUT_S:
-                        raise CampaignError(f"compiling the kernels took longer than {WARM_TIMEOUT_S:g} s")
-                    wait = 5.0 if noticed else max(0.0, WARM_NOTICE_S - elapsed)
-                    ready, _, _ = select.select(list(waiting), [], [], wait)
-                    for fd in ready:
-                        waiting.pop(fd).finish_warm(0.0)
-                    if waiting and not noticed and time.monotonic() - t0 >= WARM_NOTICE_S:
-                        noticed = True
-                        if on_slow is not None:
-                            on_slow()
+                waiting = self._start_warm_pass(scenario, tasks)
+                noticed = self._wait_warm_pass(waiting, t0=t0, noticed=noticed, on_slow=on_slow)
         except BaseException:
             for sandbox in self._pool:
                 sandbox.kill()
@@ -159,6 +178,37 @@ class LocalExecutor:
             raise
         for sandbox in self._pool:
             sandbox.warmed = True
+
+    def _start_warm_pass(self, scenario: Scenario, tasks: Sequence[list[str]]) -> dict[int, Sandbox]:
+        """Hand every worker its tasks of one warm-up pass (``tasks[i]`` for worker i; none: it sits this one
+        out); the started workers by file descriptor."""
+        waiting = {}
+        for sandbox, mine in zip(self._pool, tasks, strict=True):
+            if mine and not sandbox.start_warm(scenario, mine):
+                raise CampaignError(f"a campaign worker died before its warm-up ({sandbox.describe_death()})")
+            if mine:
+                waiting[sandbox.fileno] = sandbox
+        return waiting
+
+    @staticmethod
+    def _wait_warm_pass(
+        waiting: dict[int, Sandbox], *, t0: float, noticed: bool, on_slow: Callable[[], None] | None
+    ) -> bool:
+        """Wait for the workers of one pass (the warm-up timeout counted from ``t0``), calling ``on_slow`` once
+        when it passes :data:`WARM_NOTICE_S` unless ``noticed`` already; whether it has been noticed now."""
+        while waiting:
+            elapsed = time.monotonic() - t0
+            if elapsed > WARM_TIMEOUT_S:
+                raise CampaignError(f"compiling the kernels took longer than {WARM_TIMEOUT_S:g} s")
+            wait = 5.0 if noticed else max(0.0, WARM_NOTICE_S - elapsed)
+            ready, _, _ = select.select(list(waiting), [], [], wait)
+            for fd in ready:
+                waiting.pop(fd).finish_warm(0.0)
+            if waiting and not noticed and time.monotonic() - t0 >= WARM_NOTICE_S:
+                noticed = True
+                if on_slow is not None:
+                    on_slow()
+        return noticed
 
     def _ensure_warm(self, scenario: Scenario) -> None:
         self._ensure_pool()
@@ -217,70 +267,20 @@ class LocalExecutor:
 
     def run(self, jobs: Iterable[Job], emit: Emit, *, grace_s: float) -> None:
         self._ensure_pool()
-        source = iter(jobs)
-        pending: deque[Job] = deque()
-        window = _LOOKAHEAD + 2 * len(self._pool)  # jobs drawn ahead of the workers (a bounded window)
-
-        def refill() -> None:
-            while len(pending) < window:
-                job = next(source, None)
-                if job is None:
-                    return
-                pending.append(job)
-
-        refill()
-        if pending:
-            self._ensure_warm(pending[0].scenario)
+        queue = _JobQueue(jobs, window=_LOOKAHEAD + 2 * len(self._pool))  # jobs drawn ahead of the workers
+        queue.refill()
+        if queue.pending:
+            self._ensure_warm(queue.pending[0].scenario)
         active: dict[int, JobExecution] = {}
-        keys: dict[tuple[str, str], str] = {}
-
-        def key_of(job: Job) -> str:
-            k = (job.scenario.name, job.experiment)
-            if k not in keys:
-                keys[k] = scene_key(job.scenario, job.experiment)
-            return keys[k]
-
-        def pick(sandbox: Sandbox) -> Job:
-            for idx, job in enumerate(pending):  # prefer a job whose scene this worker has built
-                if key_of(job) in sandbox.scenes:
-                    del pending[idx]
-                    return job
-                if idx > _LOOKAHEAD:
-                    break
-            return pending.popleft()
-
         try:
-            while pending or active:
-                refill()
-                for i, sandbox in enumerate(self._pool):
-                    if i not in active and pending:
-                        job = pick(sandbox)
-                        ex = JobExecution(
-                            job, sandbox, emit, grace_s=grace_s, scene_key=key_of(job), make_sandbox=self._make
-                        )
-                        active[i] = ex
-                        ex.start()
-                        self._pool[i] = ex.sandbox
+            while queue.pending or active:
+                queue.refill()
+                self._hand_out(queue, active, emit, grace_s=grace_s)
                 for i in [i for i, ex in active.items() if ex.finished]:
                     self._pool[i] = active.pop(i).sandbox
                 if not active:
                     continue
-                now = time.monotonic()
-                timeout = min(WATCH_INTERVAL_S, max(0.0, min(ex.deadline for ex in active.values()) - now))
-                fds = {ex.sandbox.fileno: i for i, ex in active.items()}
-                ready, _, _ = select.select(list(fds), [], [], timeout)
-                handled = {fds[fd] for fd in ready}
-                for i in handled:
-                    ex = active[i]
-                    try:
-                        msg = ex.sandbox.recv(None)
-                    except (EOFError, OSError):
-                        ex.on_death()
-                    else:
-                        ex.on_message(msg)
-                for i, ex in active.items():
-                    if i not in handled:
-                        ex.watch()
+                self._serve(active)
                 for i in list(active):
                     ex = active[i]
                     self._pool[i] = ex.sandbox
@@ -291,6 +291,39 @@ class LocalExecutor:
                 sandbox.kill()
             self._pool = []
             raise
+
+    def _hand_out(self, queue: _JobQueue, active: dict[int, JobExecution], emit: Emit, *, grace_s: float) -> None:
+        """Start a pending job on every idle worker (``active``: the running ones by worker index)."""
+        for i, sandbox in enumerate(self._pool):
+            if i not in active and queue.pending:
+                job = queue.pick(sandbox)
+                ex = JobExecution(
+                    job, sandbox, emit, grace_s=grace_s, scene_key=queue.key_of(job), make_sandbox=self._make
+                )
+                active[i] = ex
+                ex.start()
+                self._pool[i] = ex.sandbox
+
+    @staticmethod
+    def _serve(active: dict[int, JobExecution]) -> None:
+        """Wait for the running jobs' workers until the first message or deadline (at most
+        :data:`WATCH_INTERVAL_S`); hand each its message or death, watch the others' clocks."""
+        now = time.monotonic()
+        timeout = min(WATCH_INTERVAL_S, max(0.0, min(ex.deadline for ex in active.values()) - now))
+        fds = {ex.sandbox.fileno: i for i, ex in active.items()}
+        ready, _, _ = select.select(list(fds), [], [], timeout)
+        handled = {fds[fd] for fd in ready}
+        for i in handled:
+            ex = active[i]
+            try:
+                msg = ex.sandbox.recv(None)
+            except (EOFError, OSError):
+                ex.on_death()
+            else:
+                ex.on_message(msg)
+        for i, ex in active.items():
+            if i not in handled:
+                ex.watch()
 
     def close(self) -> None:
         for sandbox in self._starting:  # still importing: nothing of theirs to wait for

@@ -13,10 +13,10 @@ and only its missing records are stored, so every stored record is the one of an
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
 
-from hrieval.campaign.scenario import Scenario
+from hrieval.campaign.scenario import ExperimentSpec, PlannerSpec, Scenario
 from hrieval.planning.configs import PlannerConfig
 from hrieval.store.records import RunKey
 
@@ -83,30 +83,36 @@ def iter_jobs(
             }
             for k in range(start, stop):
                 for p in scenario.planners:
-                    keys = [RunKey(e.name, q.name, p.label, k) for q in e.queries]
-                    pending = [key for key in keys if k not in done[(key.query, p.label)]]
-                    if not pending:
-                        continue
-                    if reuse_roadmap and p.config.multi_query and len(keys) > 1:
-                        specs = tuple(
-                            RunSpec(key, run_seed(scenario.seed, e.name, key.query, p.label, k), i > 0)
-                            for i, key in enumerate(keys)
-                        )
-                        yield Job(job_id, scenario, e.name, p.label, p.config, specs, roadmap_job=True)
+                    for specs, roadmap_job in _run_specs(scenario, e, p, k, done, reuse_roadmap=reuse_roadmap):
+                        yield Job(job_id, scenario, e.name, p.label, p.config, specs, roadmap_job=roadmap_job)
                         job_id += 1
-                        continue
-                    for key in pending:
-                        spec = RunSpec(key, run_seed(scenario.seed, e.name, key.query, p.label, k), False)
-                        yield Job(
-                            job_id,
-                            scenario,
-                            e.name,
-                            p.label,
-                            p.config,
-                            (spec,),
-                            roadmap_job=reuse_roadmap and p.config.multi_query,
-                        )
-                        job_id += 1
+
+
+def _run_specs(
+    scenario: Scenario,
+    e: ExperimentSpec,
+    p: PlannerSpec,
+    k: int,
+    done: Mapping[tuple[str, str], set[int]],
+    *,
+    reuse_roadmap: bool,
+) -> Iterator[tuple[tuple[RunSpec, ...], bool]]:
+    """(runs, roadmap job) of every job for run index ``k`` of planner ``p`` on experiment ``e`` that
+    ``done`` (query, planner label) -> stored run indices leaves to do: one job over all the queries for a
+    multi-query planner with roadmap reuse, else one job per query not stored."""
+    keys = [RunKey(e.name, q.name, p.label, k) for q in e.queries]
+    pending = [key for key in keys if k not in done[(key.query, p.label)]]
+    if not pending:
+        return
+    if reuse_roadmap and p.config.multi_query and len(keys) > 1:
+        specs = tuple(
+            RunSpec(key, run_seed(scenario.seed, e.name, key.query, p.label, k), i > 0) for i, key in enumerate(keys)
+        )
+        yield specs, True
+        return
+    for key in pending:
+        spec = RunSpec(key, run_seed(scenario.seed, e.name, key.query, p.label, k), False)
+        yield (spec,), reuse_roadmap and p.config.multi_query
 
 
 def make_jobs(

@@ -21,7 +21,7 @@ from collections import Counter
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from hrieval.campaign.executors import Executor, make_executor
 from hrieval.campaign.jobs import iter_jobs
@@ -291,6 +291,41 @@ def _holder(store: ResultStore, campaign_id: int) -> str:
     return f"session {s['id']} ({pid}{s['hostname']}, started {s['started_at']})"
 
 
+def _stored_runs(store: ResultStore, known_ids: Mapping[str, int], selected: Scenario, n_runs: int) -> int:
+    """Runs of the selection (``n_runs`` per series) the store holds already; ``known_ids``: experiment name ->
+    id of the campaign's stored experiments."""
+    return sum(
+        store.count_stored(known_ids[e.name], q.name, p.label, n_runs)
+        for e in selected.experiments
+        if e.name in known_ids
+        for q in e.queries
+        for p in selected.planners
+    )
+
+
+def _register_experiments(
+    store: ResultStore, campaign_id: int, ex: Executor, selected: Scenario, prov: dict[str, Any]
+) -> dict[str, int]:
+    """Experiment name -> id for the selection: the stored ones, and the others stored now with the queries their
+    scenes resolve to (built on the workers)."""
+    known = {e.name: e for e in store.experiments(campaign_id)}
+    missing = [e.name for e in selected.experiments if e.name not in known]
+    resolved = ex.scenes(selected, missing) if missing else {}
+    experiment_ids = {name: known[name].id for name in known}
+    for name in missing:
+        experiment_ids[name] = store.ensure_experiment(
+            campaign_id,
+            name=name,
+            posture=selected.experiment(name).person.posture,
+            robot=selected.robot,
+            time_limit=selected.time_limit,
+            scene=_scene_dict(selected, name),
+            queries=resolved[name],
+            provenance=prov,
+        )
+    return experiment_ids
+
+
 def _run_session(
     store: ResultStore,
     campaign_id: int,
@@ -314,13 +349,7 @@ def _run_session(
     """One session of a campaign whose lock the caller holds: the missing runs, generated lazily; on
     ``started`` if given (an executor whose workers are starting), else on a new executor."""
     known_ids = {e.name: e.id for e in store.experiments(campaign_id)}
-    stored_before = sum(
-        store.count_stored(known_ids[e.name], q.name, p.label, n_runs)
-        for e in selected.experiments
-        if e.name in known_ids
-        for q in e.queries
-        for p in selected.planners
-    )
+    stored_before = _stored_runs(store, known_ids, selected, n_runs)
     new_runs = runs_total - stored_before
     skipped = stored_before
     counts: Counter[str] = Counter()
@@ -380,21 +409,7 @@ def _run_session(
                 progress(Progress(0, new_runs, 0, skipped, elapsed, None, None, {}, stage="compiling"))
 
         ex.warm(selected, on_slow=compiling)  # before any timed run, outside the run watchdog
-        known = {e.name: e for e in store.experiments(campaign_id)}
-        missing = [e.name for e in selected.experiments if e.name not in known]
-        resolved = ex.scenes(selected, missing) if missing else {}
-        experiment_ids = {name: known[name].id for name in known}
-        for name in missing:
-            experiment_ids[name] = store.ensure_experiment(
-                campaign_id,
-                name=name,
-                posture=selected.experiment(name).person.posture,
-                robot=selected.robot,
-                time_limit=selected.time_limit,
-                scene=_scene_dict(selected, name),
-                queries=resolved[name],
-                provenance=prov,
-            )
+        experiment_ids = _register_experiments(store, campaign_id, ex, selected, prov)
         planner_ids = {
             p.label: store.ensure_planner(p.config.planner, {"label": p.label, **p.config.settings()})
             for p in selected.planners

@@ -58,44 +58,57 @@ def sweep_values(spec: Any, *, kind: type, where: str) -> list[float] | list[int
     if isinstance(spec, list | tuple):
         values = list(spec)
     elif isinstance(spec, Mapping):
-        bad = sorted(set(spec) - set(SPEC_KEYS))
-        modes = [k for k in ("values", "log", "linear") if k in spec]
-        if bad or len(modes) != 1:
-            raise CampaignError(
-                f"{where}: a sweep is a list of values, {{values: [...]}}, {{log: [a, b], n: k}} or "
-                f"{{linear: [a, b], n: k}}; got keys {sorted(spec)}"
-            )
-        mode = modes[0]
-        if mode == "values":
-            values = spec["values"]
-            if not isinstance(values, list | tuple):
-                raise CampaignError(f"{where}.values: expected a list of numbers; got {values!r}")
-            values = list(values)
-        else:
-            ends, n = spec[mode], spec.get("n")
-            if (
-                not isinstance(ends, list | tuple)
-                or len(ends) != 2
-                or not all(_is_number(x) for x in ends)
-                or not isinstance(n, int)
-                or isinstance(n, bool)
-                or n < 2
-            ):
-                raise CampaignError(
-                    f"{where}: {{{mode}: [a, b], n: k}} needs two numbers a, b and an integer k >= 2; got {dict(spec)}"
-                )
-            a, b = float(ends[0]), float(ends[1])
-            if mode == "log":
-                if a <= 0 or b <= 0:
-                    raise CampaignError(f"{where}: a log sweep needs a, b > 0; got [{a}, {b}]")
-                values = list(np.logspace(math.log10(a), math.log10(b), n))
-            else:
-                values = list(np.linspace(a, b, n))
-            values = [float(v) for v in values]
-            if kind is int:
-                values = [int(round(v)) for v in values]
+        values = _mapping_values(spec, kind=kind, where=where)
     else:
         return None
+    return _checked_values(values, kind=kind, where=where)
+
+
+def _mapping_values(spec: Mapping, *, kind: type, where: str) -> list:
+    """The values a ``{values: ...}``, ``{log: ...}`` or ``{linear: ...}`` sweep names, not checked yet."""
+    bad = sorted(set(spec) - set(SPEC_KEYS))
+    modes = [k for k in ("values", "log", "linear") if k in spec]
+    if bad or len(modes) != 1:
+        raise CampaignError(
+            f"{where}: a sweep is a list of values, {{values: [...]}}, {{log: [a, b], n: k}} or "
+            f"{{linear: [a, b], n: k}}; got keys {sorted(spec)}"
+        )
+    mode = modes[0]
+    if mode == "values":
+        values = spec["values"]
+        if not isinstance(values, list | tuple):
+            raise CampaignError(f"{where}.values: expected a list of numbers; got {values!r}")
+        return list(values)
+    return _spaced_values(spec, mode, kind=kind, where=where)
+
+
+def _spaced_values(spec: Mapping, mode: str, *, kind: type, where: str) -> list:
+    """The ``n`` values of a ``{log: [a, b], n: k}`` or ``{linear: [a, b], n: k}`` sweep (rounded for an integer)."""
+    ends, n = spec[mode], spec.get("n")
+    if (
+        not isinstance(ends, list | tuple)
+        or len(ends) != 2
+        or not all(_is_number(x) for x in ends)
+        or not isinstance(n, int)
+        or isinstance(n, bool)
+        or n < 2
+    ):
+        raise CampaignError(
+            f"{where}: {{{mode}: [a, b], n: k}} needs two numbers a, b and an integer k >= 2; got {dict(spec)}"
+        )
+    a, b = float(ends[0]), float(ends[1])
+    if mode == "log":
+        if a <= 0 or b <= 0:
+            raise CampaignError(f"{where}: a log sweep needs a, b > 0; got [{a}, {b}]")
+        spaced = np.logspace(math.log10(a), math.log10(b), n)
+    else:
+        spaced = np.linspace(a, b, n)
+    values = [float(v) for v in spaced]
+    return [int(round(v)) for v in values] if kind is int else values
+
+
+def _checked_values(values: list, *, kind: type, where: str) -> list[float] | list[int]:
+    """A sweep's values checked (numbers, integers for an integer parameter), typed and without duplicates."""
     if not values:
         raise CampaignError(f"{where}: a sweep needs at least one value; got an empty list")
     if not all(_is_number(v) for v in values):

@@ -140,7 +140,26 @@ def run_study(
     if trials < 1:
         raise CampaignError(f"trials is {trials}; expected >= 1")
     storage = Path(storage)
-    url = f"sqlite:///{storage.resolve()}"
+    study = _open_study(optuna, f"sqlite:///{storage.resolve()}", study_name, directions=directions, seed=seed)
+    done = _completed(optuna, study)
+    ran = 0
+    while len(done) < trials:
+        trial = study.ask()
+        params = _suggest(trial, space)
+        label = trial.user_attrs.get("label") or (labels(trial.number, params) if labels else str(trial.number))
+        trial.set_user_attr("label", label)
+        values = evaluate(label, params)
+        study.tell(trial, list(values))
+        ran += 1
+        done = _completed(optuna, study)
+    results = tuple(_result(t) for t in sorted(done, key=lambda t: t.number))
+    best = (_result(study.best_trial),) if len(directions) == 1 else tuple(_result(t) for t in study.best_trials)
+    return StudyResult(study_name, storage, tuple(objectives), tuple(directions), results, best, ran)
+
+
+def _open_study(optuna, url: str, study_name: str, *, directions: Sequence[str], seed: int):
+    """The study in ``url`` (created if new), its sampler seeded with ``seed`` + the trials already stored; a
+    trial killed while running is marked failed and its parameters queued to be tried again first."""
     probe = optuna.load_study(study_name=study_name, storage=url) if _has_study(optuna, url, study_name) else None
     stored = len(probe.trials) if probe is not None else 0
     if len(directions) == 1:
@@ -150,29 +169,26 @@ def run_study(
     study = optuna.create_study(
         study_name=study_name, storage=url, sampler=sampler, directions=list(directions), load_if_exists=True
     )
-    done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     for stale in [t for t in study.trials if t.state == optuna.trial.TrialState.RUNNING]:
         # killed while running: mark failed, try the same parameters again first (their stored runs are kept)
         study._storage.set_trial_state_values(stale._trial_id, optuna.trial.TrialState.FAIL)  # noqa: SLF001
         study.enqueue_trial(stale.params, user_attrs=dict(stale.user_attrs), skip_if_exists=False)
-    ran = 0
-    while len(done) < trials:
-        trial = study.ask()
-        params: dict[str, Any] = {}
-        for p in space:
-            if p.integer:
-                params[p.name] = trial.suggest_int(p.name, int(p.low), int(p.high), log=p.log)
-            else:
-                params[p.name] = trial.suggest_float(p.name, p.low, p.high, log=p.log)
-        label = trial.user_attrs.get("label") or (labels(trial.number, params) if labels else str(trial.number))
-        trial.set_user_attr("label", label)
-        values = evaluate(label, params)
-        study.tell(trial, list(values))
-        ran += 1
-        done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
-    results = tuple(_result(t) for t in sorted(done, key=lambda t: t.number))
-    best = (_result(study.best_trial),) if len(directions) == 1 else tuple(_result(t) for t in study.best_trials)
-    return StudyResult(study_name, storage, tuple(objectives), tuple(directions), results, best, ran)
+    return study
+
+
+def _completed(optuna, study) -> list:
+    return [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+
+
+def _suggest(trial, space: Sequence[SearchParam]) -> dict[str, Any]:
+    """The trial's value of every searched parameter."""
+    params: dict[str, Any] = {}
+    for p in space:
+        if p.integer:
+            params[p.name] = trial.suggest_int(p.name, int(p.low), int(p.high), log=p.log)
+        else:
+            params[p.name] = trial.suggest_float(p.name, p.low, p.high, log=p.log)
+    return params
 
 
 def _has_study(optuna, url: str, name: str) -> bool:

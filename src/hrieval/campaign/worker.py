@@ -195,19 +195,27 @@ def worker_id() -> str:
 
 
 def _jsonable(value: Any, depth: int = 0) -> Any:
+    """``value`` as JSON: non-finite floats as None, containers up to 3 levels deep, anything else its repr."""
     if isinstance(value, bool | int | str) or value is None:
         return value
     if isinstance(value, float):
         return value if np.isfinite(value) else None
     if isinstance(value, np.generic):
         return _jsonable(value.item(), depth)
-    if depth < 3 and isinstance(value, dict):
+    container = _jsonable_container(value, depth) if depth < 3 else None
+    return repr(value)[:200] if container is None else container
+
+
+def _jsonable_container(value: Any, depth: int) -> dict | list | None:
+    """A dict, a list or tuple of at most 64 items, or a dataclass, with its items made :func:`_jsonable`;
+    None for anything else."""
+    if isinstance(value, dict):
         return {str(k): _jsonable(v, depth + 1) for k, v in value.items()}
-    if depth < 3 and isinstance(value, list | tuple) and len(value) <= 64:
+    if isinstance(value, list | tuple) and len(value) <= 64:
         return [_jsonable(v, depth + 1) for v in value]
-    if hasattr(value, "__dataclass_fields__") and depth < 3:
+    if hasattr(value, "__dataclass_fields__"):
         return {k: _jsonable(getattr(value, k), depth + 1) for k in value.__dataclass_fields__}
-    return repr(value)[:200]
+    return None
 
 
 def failure_record(spec: RunSpec, status: int, reason: str, *, roadmap: Roadmap | None = None, **kw: Any) -> RunRecord:
