@@ -101,8 +101,8 @@ class _JobQueue:
         return self._keys[k]
 
     def pick(self, sandbox: Sandbox) -> Job:
-        """The next job for ``sandbox``: the first of the next :data:`_LOOKAHEAD` whose scene it has built, else
-        the first pending one."""
+        """The next job for ``sandbox``: the first among the next ``_LOOKAHEAD + 2`` whose scene it has built,
+        else the first pending one."""
         for idx, job in enumerate(self.pending):  # prefer a job whose scene this worker has built
             if self.key_of(job) in sandbox.scenes:
                 del self.pending[idx]
