@@ -61,10 +61,12 @@ def synthetic_record(exp: str, query: str, planner: str, run: int, *, failed: bo
     )
 
 
-def make_db(path: Path, *, runs: int = 4, failures: bool = True) -> Path:
-    """A database with one campaign: EXPERIMENTS × QUERIES × PLANNERS × runs (RRT's run 0 of E2/M1 fails)."""
+def make_db(path: Path, *, runs: int = 4, failures: bool = True, provenance: dict | None = None) -> Path:
+    """A database with one campaign: EXPERIMENTS × QUERIES × PLANNERS × runs (RRT's run 0 of E2/M1 fails);
+    ``provenance``: the session's (default: only the machine's host name)."""
     with open_store(path) as store:
-        session = store.begin_session(executor="local", workers=1, provenance={"machine": {"hostname": "testhost"}})
+        prov = {"machine": {"hostname": "testhost"}} if provenance is None else provenance
+        session = store.begin_session(executor="local", workers=1, provenance=prov)
         cid = store.ensure_campaign(
             name="synthetic",
             config_hash="0123456789abcdef",
