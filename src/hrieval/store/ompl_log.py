@@ -146,6 +146,39 @@ def _log_text(
     sessions: list[dict[str, Any]],
     ompl_version: str,
 ) -> str:
+    """The whole log: experiment properties, the machine and set-up, then one block per planner."""
+    props = _experiment_properties(info, exp, query)
+    session = _session_for(rows, sessions)
+    machine, versions, git = _provenance(session)
+    hostname = _token(machine.get("hostname") or (rows[0]["worker"].split(":")[0] if rows else "unknown"))
+    by_planner: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for r in rows:
+        by_planner[r["planner"]].append(r)
+    runs_per_planner = max(len(v) for v in by_planner.values())
+    total_time = sum(r["wall_s"] for r in rows)
+
+    lines = [f"OMPL version {ompl_version}", f"Experiment {name}", f"{len(props)} experiment properties"]
+    lines += [f"{pname} {ptype} = {_prop_value(v)}" for pname, ptype, v in props]
+    lines += [f"Running on {hostname}", f"Starting at {_start_date(rows)}"]
+    lines += ["<<<|", *_setup_lines(info, exp, query, versions, git), "|>>>"]
+    lines += ["<<<|", *_cpu_lines(machine, session), "|>>>"]
+    lines += [
+        f"{info.seed} is the random seed",
+        f"{exp.time_limit!r} seconds per run",
+        "-1 MB per run",
+        f"{runs_per_planner} runs per planner",
+        f"{total_time!r} seconds spent to collect the data",
+        "1 enum type",
+        STATUS_ENUM,
+        f"{len(by_planner)} planners",
+    ]
+    for label, prow in by_planner.items():
+        lines += _planner_block(label, prow, planners.get(prow[0]["planner_config_id"], {}))
+    return "\n".join(lines) + "\n"
+
+
+def _experiment_properties(info: CampaignInfo, exp: ExperimentInfo, query: str) -> list[tuple[str, str, Any]]:
+    """(name, SQL type, value) of the experiment's properties, the undefined ones left out."""
     person = exp.scene.get("person", {})
     props: list[tuple[str, str, Any]] = [
         ("scene_type", "TEXT", exp.scene_type),
@@ -159,62 +192,62 @@ def _log_text(
         ("person_y", "REAL", person.get("y")),
         ("person_yaw", "REAL", person.get("yaw")),
     ]
-    props = [p for p in props if p[2] is not None]
-    session = _session_for(rows, sessions)
-    machine = session.get("provenance", {}).get("machine", {}) if session else {}
-    versions = session.get("provenance", {}).get("versions", {}) if session else {}
-    git = (session.get("provenance", {}).get("git") or {}) if session else {}
-    hostname = _token(machine.get("hostname") or (rows[0]["worker"].split(":")[0] if rows else "unknown"))
-    started = min(r["started_at"] for r in rows)
+    return [p for p in props if p[2] is not None]
+
+
+def _provenance(session: dict[str, Any] | None) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
+    """The machine, versions and git entries of a session's provenance (empty without a session)."""
+    if not session:
+        return {}, {}, {}
+    provenance = session.get("provenance", {})
+    return provenance.get("machine", {}), provenance.get("versions", {}), provenance.get("git") or {}
+
+
+def _start_date(rows: list[dict[str, Any]]) -> str:
+    """The earliest start of these runs, ISO 8601 in UTC with microseconds ("unknown" for 0)."""
     from datetime import UTC, datetime
 
-    date = datetime.fromtimestamp(started, UTC).isoformat(timespec="microseconds") if started else "unknown"
+    started = min(r["started_at"] for r in rows)
+    return datetime.fromtimestamp(started, UTC).isoformat(timespec="microseconds") if started else "unknown"
+
+
+def _setup_lines(
+    info: CampaignInfo, exp: ExperimentInfo, query: str, versions: dict[str, Any], git: dict[str, Any]
+) -> list[str]:
+    """The set-up block: versions, commit, robot, scene and query."""
     query_info: dict[str, Any] = next((q for q in exp.queries if q.get("name") == query), {})
-    setup_lines = [
+    return [
         f"hrieval {versions.get('hrieval', '?')} campaign {info.name} (config {info.config_hash}), "
         f"experiment {exp.name}, query {query}",
         f"git commit {git.get('commit', '?')}{' (dirty)' if git.get('dirty') else ''}",
         f"robot {exp.robot}; scene {json.dumps(exp.scene, sort_keys=True)}",
         f"query {json.dumps(query_info, sort_keys=True)}",
     ]
-    cpu_lines = [
+
+
+def _cpu_lines(machine: dict[str, Any], session: dict[str, Any] | None) -> list[str]:
+    """The machine block: CPU, memory, platform and the executor."""
+    executor = session or {}
+    return [
         f"{machine.get('cpu', 'unknown CPU')}",
         f"{machine.get('cpu_count', '?')} CPUs, {machine.get('memory_bytes') or '?'} bytes of memory, "
         f"{machine.get('platform', '')}",
-        f"executor {(session or {}).get('executor', '?')} with {(session or {}).get('workers', '?')} worker(s)",
+        f"executor {executor.get('executor', '?')} with {executor.get('workers', '?')} worker(s)",
     ]
-    by_planner: dict[str, list[dict[str, Any]]] = defaultdict(list)
-    for r in rows:
-        by_planner[r["planner"]].append(r)
-    runs_per_planner = max(len(v) for v in by_planner.values())
-    total_time = sum(r["wall_s"] for r in rows)
 
-    lines = [f"OMPL version {ompl_version}", f"Experiment {name}", f"{len(props)} experiment properties"]
-    lines += [f"{pname} {ptype} = {_prop_value(v)}" for pname, ptype, v in props]
-    lines += [f"Running on {hostname}", f"Starting at {date}", "<<<|", *setup_lines, "|>>>", "<<<|", *cpu_lines, "|>>>"]
-    lines += [
-        f"{info.seed} is the random seed",
-        f"{exp.time_limit!r} seconds per run",
-        "-1 MB per run",
-        f"{runs_per_planner} runs per planner",
-        f"{total_time!r} seconds spent to collect the data",
-        "1 enum type",
-        STATUS_ENUM,
-        f"{len(by_planner)} planners",
-    ]
-    for label, prow in by_planner.items():
-        settings = planners.get(prow[0]["planner_config_id"], {})
-        common = {k: v for k, v in sorted(settings.items()) if k not in ("planner", "label")}
-        lines.append(f"geometric_{_token(label)}")
-        lines.append(f"{len(common)} common properties")
-        lines += [f"{k} = {_setting(v)}" for k, v in common.items()]
-        lines.append(f"{len(RUN_PROPERTIES)} properties for each run")
-        lines += [f"{pname} {ptype}" for pname, ptype, _ in RUN_PROPERTIES]
-        lines.append(f"{len(prow)} runs")
-        for r in sorted(prow, key=lambda r: r["run_index"]):
-            lines.append("".join(f"{_value(get(r))}; " for _, _, get in RUN_PROPERTIES))
-        lines.append(".")
-    return "\n".join(lines) + "\n"
+
+def _planner_block(label: str, rows: list[dict[str, Any]], settings: dict[str, Any]) -> list[str]:
+    """One planner's block: its settings, the run properties, one line per run in run order, ``.``."""
+    common = {k: v for k, v in sorted(settings.items()) if k not in ("planner", "label")}
+    lines = [f"geometric_{_token(label)}", f"{len(common)} common properties"]
+    lines += [f"{k} = {_setting(v)}" for k, v in common.items()]
+    lines.append(f"{len(RUN_PROPERTIES)} properties for each run")
+    lines += [f"{pname} {ptype}" for pname, ptype, _ in RUN_PROPERTIES]
+    lines.append(f"{len(rows)} runs")
+    for r in sorted(rows, key=lambda r: r["run_index"]):
+        lines.append("".join(f"{_value(get(r))}; " for _, _, get in RUN_PROPERTIES))
+    lines.append(".")
+    return lines
 
 
 def _session_for(rows: list[dict[str, Any]], sessions: list[dict[str, Any]]) -> dict[str, Any] | None:
