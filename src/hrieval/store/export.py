@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from hrieval.errors import MissingDependencyError, StoreError
-from hrieval.store.db import METRICS_LONG_COLUMNS, open_store
+from hrieval.store.db import METRICS_LONG_COLUMNS, CampaignInfo, ResultStore, open_store
 from hrieval.store.ompl_log import write_ompl_logs
 from hrieval.store.schema import store_error
 
@@ -58,28 +58,42 @@ def export(
     with open_store(db_path, readonly=True) as store:
         info = store.campaign(campaign)
         if fmt == "ompl":
-            if info.kind != "static":
-                raise StoreError(
-                    f"campaign {info.name} is a {info.kind} campaign: OMPL benchmark logs hold repeated runs of one "
-                    "planning problem, and each plan of a live run solves another (its own start, target and "
-                    "scene); export it with --format csv or --format parquet"
-                )
-            try:
-                return write_ompl_logs(store, out, campaign=info.id)
-            except (ValueError, TypeError, KeyError, IndexError) as exc:  # a stored value of a damaged file
-                raise store_error(store.conn, exc) from None
+            return _ompl_logs(store, info, out)
         rows = list(store.metrics_long(info.id))
     if fmt == "csv":
-        path = _target(out, ".csv", f"{info.name}_metrics")
-        try:
-            with path.open("w", newline="", encoding="utf-8") as f:
-                w = csv.writer(f)
-                w.writerow(METRICS_LONG_COLUMNS)
-                for r in rows:
-                    w.writerow(["" if (isinstance(v, float) and math.isnan(v)) or v is None else v for v in r])
-        except OSError as exc:
-            raise StoreError(f"cannot write {path}: {exc}") from exc
-        return [path]
+        return [_write_csv(_target(out, ".csv", f"{info.name}_metrics"), rows)]
+    return [_write_parquet(out, f"{info.name}_metrics", rows)]
+
+
+def _ompl_logs(store: ResultStore, info: CampaignInfo, out: Path) -> list[Path]:
+    """The OMPL benchmark logs of a static campaign (a live one is refused: each plan is another problem)."""
+    if info.kind != "static":
+        raise StoreError(
+            f"campaign {info.name} is a {info.kind} campaign: OMPL benchmark logs hold repeated runs of one "
+            "planning problem, and each plan of a live run solves another (its own start, target and "
+            "scene); export it with --format csv or --format parquet"
+        )
+    try:
+        return write_ompl_logs(store, out, campaign=info.id)
+    except (ValueError, TypeError, KeyError, IndexError) as exc:  # a stored value of a damaged file
+        raise store_error(store.conn, exc) from None
+
+
+def _write_csv(path: Path, rows: list[tuple[Any, ...]]) -> Path:
+    """The long metrics table as CSV at ``path``; NaN and undefined values as empty fields."""
+    try:
+        with path.open("w", newline="", encoding="utf-8") as f:
+            w = csv.writer(f)
+            w.writerow(METRICS_LONG_COLUMNS)
+            for r in rows:
+                w.writerow(["" if (isinstance(v, float) and math.isnan(v)) or v is None else v for v in r])
+    except OSError as exc:
+        raise StoreError(f"cannot write {path}: {exc}") from exc
+    return path
+
+
+def _write_parquet(out: Path, stem: str, rows: list[tuple[Any, ...]]) -> Path:
+    """The long metrics table as Parquet (``out`` or ``out/<stem>.parquet``), typed column by column."""
     try:
         import pyarrow as pa
         import pyarrow.parquet as pq
@@ -87,7 +101,7 @@ def export(
         raise MissingDependencyError(
             "Parquet export needs pyarrow: pip install 'hrieval[parquet]' (or pip install pyarrow)"
         ) from exc
-    path = _target(out, ".parquet", f"{info.name}_metrics")
+    path = _target(out, ".parquet", stem)
     cols: list[Sequence[Any]] = list(zip(*rows, strict=True)) if rows else [() for _ in METRICS_LONG_COLUMNS]
     types = (pa.string(), pa.string(), pa.string(), pa.int64(), pa.string(), pa.string(), pa.float64(), pa.int64())
     table = pa.table(
@@ -97,4 +111,4 @@ def export(
         pq.write_table(table, path)
     except OSError as exc:
         raise StoreError(f"cannot write {path}: {exc}") from exc
-    return [path]
+    return path

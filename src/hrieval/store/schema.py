@@ -387,8 +387,32 @@ def connect(path: str | Path, *, readonly: bool = False, shared: bool = False) -
     if path.exists():
         _check_header(path)
     query_only = readonly and os.access(path, os.W_OK) and os.access(path.parent, os.W_OK | os.X_OK)
+    conn = _open(path, mode_ro=readonly and not query_only, shared=shared)
     try:
-        if readonly and not query_only:
+        if query_only:
+            conn.execute("PRAGMA query_only = ON")
+        conn.execute("PRAGMA foreign_keys = ON")
+        conn.execute("PRAGMA busy_timeout = 30000")
+        version = conn.execute("PRAGMA user_version").fetchone()[0]
+        conn.row_factory = sqlite3.Row
+        _check_version(conn, path, version, readonly=readonly)
+        if not readonly:
+            if version > 0:
+                _quick_check(conn, path)  # a writer never starts writing into a damaged file
+            if version < SCHEMA_VERSION:
+                _migrate(conn, version)
+            conn.execute("PRAGMA journal_mode = WAL")
+            conn.execute("PRAGMA synchronous = NORMAL")
+    except BaseException:
+        conn.close()
+        raise
+    return conn
+
+
+def _open(path: Path, *, mode_ro: bool, shared: bool) -> _Connection:
+    """The SQLite connection in autocommit (``mode_ro``: SQLite's read-only URI mode), ``db_path`` set."""
+    try:
+        if mode_ro:
             conn = sqlite3.connect(
                 f"{path.resolve().as_uri()}?mode=ro",
                 uri=True,
@@ -402,38 +426,23 @@ def connect(path: str | Path, *, readonly: bool = False, shared: bool = False) -
         raise StoreError(f"cannot open result database {path}: {one_line(exc)} ({_hint(exc)})") from exc
     conn.db_path = path
     conn.isolation_level = None  # autocommit; every write goes through transaction()
-    try:
-        if query_only:
-            conn.execute("PRAGMA query_only = ON")
-        conn.execute("PRAGMA foreign_keys = ON")
-        conn.execute("PRAGMA busy_timeout = 30000")
-        version = conn.execute("PRAGMA user_version").fetchone()[0]
-        conn.row_factory = sqlite3.Row
-        _check_application(conn, path, version)
-        if version > SCHEMA_VERSION:
-            raise StoreError(
-                f"{path} has schema version {version}, newer than this hrieval's {SCHEMA_VERSION}; upgrade hrieval"
-            )
-        if 0 < version <= SCHEMA_VERSION:
-            _check_tables(conn, path, version)
-        if not readonly and version > 0:
-            _quick_check(conn, path)  # a writer never starts writing into a damaged file
-        if version < SCHEMA_VERSION:
-            if readonly:
-                if version == 0:
-                    raise StoreError(
-                        f"{path} holds no hrieval results yet (an empty database); run hrieval bench --db {path}, "
-                        f"or hrieval migrate {path} to create the schema (version {SCHEMA_VERSION})"
-                    )
-            else:
-                _migrate(conn, version)
-        if not readonly:
-            conn.execute("PRAGMA journal_mode = WAL")
-            conn.execute("PRAGMA synchronous = NORMAL")
-    except BaseException:
-        conn.close()
-        raise
     return conn
+
+
+def _check_version(conn: sqlite3.Connection, path: Path, version: int, *, readonly: bool) -> None:
+    """Refuse a foreign file, a newer schema, missing tables, and (to a reader) an empty database."""
+    _check_application(conn, path, version)
+    if version > SCHEMA_VERSION:
+        raise StoreError(
+            f"{path} has schema version {version}, newer than this hrieval's {SCHEMA_VERSION}; upgrade hrieval"
+        )
+    if 0 < version <= SCHEMA_VERSION:
+        _check_tables(conn, path, version)
+    if readonly and version == 0:
+        raise StoreError(
+            f"{path} holds no hrieval results yet (an empty database); run hrieval bench --db {path}, "
+            f"or hrieval migrate {path} to create the schema (version {SCHEMA_VERSION})"
+        )
 
 
 def peek_version(path: str | Path) -> int:
