@@ -13,6 +13,7 @@ from __future__ import annotations
 import sqlite3
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -52,6 +53,26 @@ def read_metric_table(
     conn: sqlite3.Connection, campaign_id: int, *, experiments: Sequence[str] | None = None
 ) -> MetricTable:
     """The runs of ``campaign_id`` (only those of ``experiments`` when given) and their metrics as columns."""
+    runs, rows = _select(conn, campaign_id, experiments)
+    run_id = np.array([r[0] for r in runs], dtype=np.int64)
+    names, values = _metric_columns(run_id, rows)
+    return MetricTable(
+        run_id=run_id,
+        experiment=tuple(r[1] for r in runs),
+        query=tuple(r[2] for r in runs),
+        planner=tuple(r[3] for r in runs),
+        planner_config_id=np.array([r[4] for r in runs], dtype=np.int64),
+        solved=np.array([bool(r[5]) for r in runs], dtype=bool),
+        metrics=tuple(names),
+        values=values,
+    )
+
+
+def _select(
+    conn: sqlite3.Connection, campaign_id: int, experiments: Sequence[str] | None
+) -> tuple[list[Any], list[Any]]:
+    """The run rows (id, experiment, query, planner, planner_config_id, solved) in table order, and the
+    metric rows (run_id, metric, value) of the same runs."""
     only, names_args = "", []
     if experiments is not None:
         only = f" AND e.name IN ({', '.join('?' for _ in experiments)})"
@@ -68,7 +89,11 @@ def read_metric_table(
         f"WHERE e.campaign_id = ?{only}",
         [campaign_id, *names_args],
     ).fetchall()
-    run_id = np.array([r[0] for r in runs], dtype=np.int64)
+    return runs, rows
+
+
+def _metric_columns(run_id: np.ndarray, rows: list[Any]) -> tuple[list[str], np.ndarray]:
+    """The sorted metric names and the (R, M) float64 table of ``rows`` placed by run (NaN: not stored)."""
     names = sorted({r[1] for r in rows})
     values = np.full((run_id.size, len(names)), np.nan)
     if rows and run_id.size:
@@ -81,13 +106,4 @@ def read_metric_table(
         pos = np.minimum(pos, run_id.size - 1)
         found = run_id[order[pos]] == m_run  # a metric of a run outside the selection (none, by the query)
         values[order[pos[found]], m_col[found]] = m_val[found]
-    return MetricTable(
-        run_id=run_id,
-        experiment=tuple(r[1] for r in runs),
-        query=tuple(r[2] for r in runs),
-        planner=tuple(r[3] for r in runs),
-        planner_config_id=np.array([r[4] for r in runs], dtype=np.int64),
-        solved=np.array([bool(r[5]) for r in runs], dtype=bool),
-        metrics=tuple(names),
-        values=values,
-    )
+    return names, values

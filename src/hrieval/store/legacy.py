@@ -134,13 +134,7 @@ def _group(run_key: str, kind: str) -> str:
 
 def _campaign(conn: sqlite3.Connection, group: str, kind: str, runs: list[sqlite3.Row]) -> int:
     members = [r for r in runs if _group(str(r["run_id"]), "dynamic" if r["kind"] == "dynamic" else "live") == group]
-    scenario = {
-        "kind": kind,
-        "imported_from": SOURCE,
-        "experiments": sorted({str(r["experiment"]) for r in members}),
-        "inputs": sorted({str(r["input"]) for r in members}),
-        "planners": [{"planner": p} for p in dict.fromkeys(str(r["planner"]) for r in members)],
-    }
+    scenario = _scenario(kind, members)
     digest = config_hash({"imported_live_runs": group})
     row = conn.execute("SELECT id FROM campaigns WHERE config_hash = ?", (digest,)).fetchone()
     if row is not None:
@@ -168,6 +162,17 @@ def _campaign(conn: sqlite3.Connection, group: str, kind: str, runs: list[sqlite
         ),
     )
     return last_rowid(cur)
+
+
+def _scenario(kind: str, members: list[sqlite3.Row]) -> dict[str, Any]:
+    """The scenario recorded for an imported campaign: its kind, experiments, inputs and planners."""
+    return {
+        "kind": kind,
+        "imported_from": SOURCE,
+        "experiments": sorted({str(r["experiment"]) for r in members}),
+        "inputs": sorted({str(r["input"]) for r in members}),
+        "planners": [{"planner": p} for p in dict.fromkeys(str(r["planner"]) for r in members)],
+    }
 
 
 def _experiment(
