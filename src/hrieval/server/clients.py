@@ -172,7 +172,11 @@ class Client:
         text = isinstance(frame, TextFrame)
         if self.queued_messages == 0 and self.write_now is not None and self.write_now(frame, text):
             return
-        entry = _Entry(frame, text, topic)
+        self._enqueue(_Entry(frame, text, topic), queue_length)
+
+    def _enqueue(self, entry: _Entry, queue_length: int) -> None:
+        """Queue a frame the socket did not take at once; shed or drop the client when over the limits."""
+        topic = entry.topic
         if topic is not None:
             waiting = self._by_topic.get(topic)
             if waiting is None:
@@ -187,18 +191,26 @@ class Client:
         self.queued_messages += 1
         self.queued_bytes += entry.size
         limits = self.limits
-        if self.queued_messages > limits.max_messages or self.queued_bytes > limits.max_bytes:
-            stalled_s = time.monotonic() - self.progress_s
-            if stalled_s > limits.stall_s:
-                self._overflow(f"it took no frame for {stalled_s:.1f} s")
-                return
-            while self.queued_messages > limits.max_messages or self.queued_bytes > limits.max_bytes:
-                if not self._shed_one(topic):
-                    self._overflow("no topic message is left to shed")
-                    return
+        over = self.queued_messages > limits.max_messages or self.queued_bytes > limits.max_bytes
+        if over and not self._make_room(topic):
+            return
         if len(self._out) > 2 * limits.max_messages:  # entries shed or dropped by queue_length pile up
             self._out = deque(e for e in self._out if e.alive)
         self.wakeup.set()
+
+    def _make_room(self, topic: str | None) -> bool:
+        """Shed topic messages until the queue is within its limits; ``False`` when the client was dropped
+        instead (it took no frame for ``stall_s``, or no topic message is left to shed)."""
+        limits = self.limits
+        stalled_s = time.monotonic() - self.progress_s
+        if stalled_s > limits.stall_s:
+            self._overflow(f"it took no frame for {stalled_s:.1f} s")
+            return False
+        while self.queued_messages > limits.max_messages or self.queued_bytes > limits.max_bytes:
+            if not self._shed_one(topic):
+                self._overflow("no topic message is left to shed")
+                return False
+        return True
 
     def _discard(self, old: _Entry) -> None:
         old.alive, old.data = False, None

@@ -20,7 +20,7 @@ import json
 import math
 import re
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from types import ModuleType
 from typing import Any, Final, Literal
 
@@ -161,6 +161,18 @@ def validate(message: Mapping[str, Any]) -> None:
         raise ProtocolError("missing string field 'op'", id=msg_id)
     if op not in _FIELDS:
         raise ProtocolError(f"unknown op {op!r}; supported ops: {', '.join(OPS)}", id=msg_id)
+    _check_fields(op, message, msg_id)
+    if not _RANGED.isdisjoint(message):
+        _check_ranges(op, message, msg_id)
+    payload = _PAYLOAD_FIELDS.get(op)
+    if payload is not None and payload in message:
+        check_payload(op, payload, message[payload], msg_id)
+    if op in _OP_CHECKS:
+        _OP_CHECKS[op](message, msg_id)
+
+
+def _check_fields(op: str, message: Mapping[str, Any], msg_id: str | int | None) -> None:
+    """The fields of ``op``: the required ones present, each field of its type, names well formed."""
     required, optional = _FIELDS[op]
     for name, types in required.items():
         if name not in message:
@@ -174,28 +186,45 @@ def validate(message: Mapping[str, Any]) -> None:
             check_name(op, name, message[name], msg_id)
     if isinstance(message.get("type"), str) and len(message["type"]) > MAX_TYPE_CHARS:
         raise ProtocolError(f"op {op!r}: field 'type' must be at most {MAX_TYPE_CHARS} characters", id=msg_id)
-    for name, (low, high) in FIELD_RANGES.items() if not _RANGED.isdisjoint(message) else ():
+
+
+def _check_ranges(op: str, message: Mapping[str, Any], msg_id: str | int | None) -> None:
+    """Each field of :data:`FIELD_RANGES` the message has within its bounds."""
+    for name, (low, high) in FIELD_RANGES.items():
         value = message.get(name)
         # Compared as Python numbers: an integer beyond float range is still ordered, never converted.
         if value is not None and not low <= value <= high:
             shown = value if len(str(value)) <= 24 else f"{str(value)[:20]}..."
             raise ProtocolError(f"op {op!r}: field {name!r} must be in {low}..{high}, got {shown}", id=msg_id)
-    payload = _PAYLOAD_FIELDS.get(op)
-    if payload is not None and payload in message:
-        check_payload(op, payload, message[payload], msg_id)
-    if op == "subscribe":
-        compression = message.get("compression") or "none"
-        if compression not in COMPRESSIONS:
-            raise ProtocolError(
-                f"compression {compression!r} is not supported; supported: {', '.join(COMPRESSIONS)}",
-                id=msg_id,
-            )
-    if op == "set_level" and message["level"] not in LEVELS:
+
+
+def _check_subscribe(message: Mapping[str, Any], msg_id: str | int | None) -> None:
+    compression = message.get("compression") or "none"
+    if compression not in COMPRESSIONS:
+        raise ProtocolError(
+            f"compression {compression!r} is not supported; supported: {', '.join(COMPRESSIONS)}",
+            id=msg_id,
+        )
+
+
+def _check_set_level(message: Mapping[str, Any], msg_id: str | int | None) -> None:
+    if message["level"] not in LEVELS:
         raise ProtocolError(f"unknown level {message['level']!r}; valid levels: {', '.join(LEVELS)}", id=msg_id)
-    if op == "fragment" and not 0 <= message["num"] < message["total"]:
+
+
+def _check_fragment(message: Mapping[str, Any], msg_id: str | int | None) -> None:
+    if not 0 <= message["num"] < message["total"]:
         raise ProtocolError(
             f"op 'fragment': field 'num' is {message['num']}, outside 0..total-1 (total={message['total']})", id=msg_id
         )
+
+
+#: the checks of one op beyond its fields' types and ranges
+_OP_CHECKS: Final[dict[str, Callable[[Mapping[str, Any], str | int | None], None]]] = {
+    "subscribe": _check_subscribe,
+    "set_level": _check_set_level,
+    "fragment": _check_fragment,
+}
 
 
 def check_payload(op: str, field: str, value: Any, msg_id: str | int | None = None) -> None:
