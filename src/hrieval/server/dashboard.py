@@ -114,6 +114,23 @@ def list_reports(report_dir: Path) -> list[dict[str, Any]]:
 def _report_entry(root: Path, here: Path, rel: Path) -> dict[str, Any]:
     name_parts = rel.parts[:-1] if rel.parts and rel.parts[-1] == "report" else rel.parts
     name = "/".join(name_parts) or root.resolve().name
+    figures, tables, newest = _report_files(root, here)
+    return {
+        "name": name,
+        "title": _title(here / "index.html") or name,
+        "sources": ["report"],
+        "runs": None,
+        "planners": [],
+        "updated": _iso(newest) if newest else None,
+        "report_url": _url(rel / "index.html"),
+        "figures": figures,
+        "tables": tables,
+    }
+
+
+def _report_files(root: Path, here: Path) -> tuple[list[dict[str, str]], list[dict[str, str]], float]:
+    """The figures and tables of the report in ``here`` (at most :data:`_MAX_FILES` each, in name order,
+    hidden files left out) and the newest modification time of its files (0.0 when none is readable)."""
     figures: list[dict[str, str]] = []
     tables: list[dict[str, str]] = []
     newest = 0.0
@@ -133,17 +150,7 @@ def _report_entry(root: Path, here: Path, rel: Path) -> dict[str, Any]:
                 figures.append(item)
             elif suffix in _TABLES and file != "index.html" and len(tables) < _MAX_FILES:
                 tables.append(item)
-    return {
-        "name": name,
-        "title": _title(here / "index.html") or name,
-        "sources": ["report"],
-        "runs": None,
-        "planners": [],
-        "updated": _iso(newest) if newest else None,
-        "report_url": _url(rel / "index.html"),
-        "figures": figures,
-        "tables": tables,
-    }
+    return figures, tables, newest
 
 
 def _empty(db_path: Path) -> bool:
@@ -257,39 +264,7 @@ def campaigns_listing(
         except OSError as exc:
             errors.append(f"reports in {report_dir}: {exc}")
     if db_path is not None and Path(db_path).is_file():
-        readable = True
-        try:
-            stored = list_store_campaigns(Path(db_path))
-        except StoreError as exc:
-            errors.append(str(exc))
-            stored, readable = [], False
-        for found in stored:
-            entry = by_name.get(found["name"])
-            if entry is None:
-                entry = by_name[found["name"]] = {
-                    "name": found["name"], "title": found["name"], "sources": [], "runs": None,
-                    "planners": [], "updated": None, "report_url": None, "figures": [], "tables": [],
-                }  # fmt: skip
-            if "store" in entry["sources"]:  # two campaigns of one name (another config): counts add up
-                entry["runs"] += found["runs"]
-                entry["solved"] += found["solved"]
-                entry["planners"] = sorted({*entry["planners"], *found["planners"]})
-                entry["experiments"] = list(dict.fromkeys([*entry["experiments"], *found["experiments"]]))
-            else:
-                entry["sources"].append("store")
-                entry.update({k: found[k] for k in ("kind", "runs", "solved", "planners", "experiments")})
-            entry["updated"] = max(filter(None, (entry["updated"], found["updated"])), default=None)
-        if recommendations is not None and any(s["kind"] == "static" and s["solved"] for s in stored):
-            value, why = recommendations.get(Path(db_path), tuple(s["_mark"] for s in stored))
-            if value is not None:
-                _attach_recommendations(by_name, value, stored)
-            else:
-                errors.append(f"recommendation: {why}")
-        if readable:
-            try:
-                sessions = list_app_sessions(Path(db_path))
-            except StoreError as exc:
-                errors.append(f"app sessions: {exc}")
+        sessions = _merge_store(Path(db_path), by_name, errors, recommendations)
     return {
         "version": LISTING_VERSION,
         "generated": _iso(_dt.datetime.now(_dt.UTC).timestamp()),
@@ -297,6 +272,52 @@ def campaigns_listing(
         "app_sessions": sessions,
         "errors": errors,
     }
+
+
+def _merge_store(
+    db_path: Path, by_name: dict[str, dict[str, Any]], errors: list[str], recommendations: RecommendationCache | None
+) -> list[dict[str, Any]]:
+    """Merge the database's campaigns (and their recommendations) into ``by_name``; its app sessions.
+
+    What cannot be read is said in ``errors``; an unreadable database gives no app sessions either.
+    """
+    try:
+        stored = list_store_campaigns(db_path)
+    except StoreError as exc:
+        errors.append(str(exc))
+        return []
+    for found in stored:
+        _merge_campaign(by_name, found)
+    if recommendations is not None and any(s["kind"] == "static" and s["solved"] for s in stored):
+        value, why = recommendations.get(db_path, tuple(s["_mark"] for s in stored))
+        if value is not None:
+            _attach_recommendations(by_name, value, stored)
+        else:
+            errors.append(f"recommendation: {why}")
+    try:
+        return list_app_sessions(db_path)
+    except StoreError as exc:
+        errors.append(f"app sessions: {exc}")
+        return []
+
+
+def _merge_campaign(by_name: dict[str, dict[str, Any]], found: dict[str, Any]) -> None:
+    """Add a store campaign to the card of its name (a new card when no report has it)."""
+    entry = by_name.get(found["name"])
+    if entry is None:
+        entry = by_name[found["name"]] = {
+            "name": found["name"], "title": found["name"], "sources": [], "runs": None,
+            "planners": [], "updated": None, "report_url": None, "figures": [], "tables": [],
+        }  # fmt: skip
+    if "store" in entry["sources"]:  # two campaigns of one name (another config): counts add up
+        entry["runs"] += found["runs"]
+        entry["solved"] += found["solved"]
+        entry["planners"] = sorted({*entry["planners"], *found["planners"]})
+        entry["experiments"] = list(dict.fromkeys([*entry["experiments"], *found["experiments"]]))
+    else:
+        entry["sources"].append("store")
+        entry.update({k: found[k] for k in ("kind", "runs", "solved", "planners", "experiments")})
+    entry["updated"] = max(filter(None, (entry["updated"], found["updated"])), default=None)
 
 
 def register_dashboard_services(

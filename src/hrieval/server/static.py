@@ -92,6 +92,18 @@ def content_type(path: Path) -> str:
     return guessed or "application/octet-stream"
 
 
+def _safe_parts(url_path: str) -> list[str] | None:
+    """The non-empty segments of a URL's path, or ``None`` for an unsafe one (NUL, backslash, relative,
+    a ``.`` / ``..`` or hidden segment); raises ``UnicodeDecodeError`` for a bad percent-encoding."""
+    path = unquote(urlsplit(url_path).path, errors="strict")
+    if "\x00" in path or "\\" in path or not path.startswith("/"):
+        return None
+    parts = [p for p in path.split("/") if p]
+    if any(p in ("..", ".") or p.startswith(".") for p in parts):
+        return None
+    return parts
+
+
 class StaticSite:
     """Files under one root directory (and under mounted directories), served read-only."""
 
@@ -110,17 +122,10 @@ class StaticSite:
 
     def _resolve(self, url_path: str) -> tuple[Path, bool] | None:
         """(file, whether it is under a mount) for a URL path, or ``None``."""
-        path = unquote(urlsplit(url_path).path, errors="strict")
-        if "\x00" in path or "\\" in path or not path.startswith("/"):
+        parts = _safe_parts(url_path)
+        if parts is None:
             return None
-        parts = [p for p in path.split("/") if p]
-        if any(p in ("..", ".") or p.startswith(".") for p in parts):
-            return None
-        root, mounted = self.root, False
-        for prefix, directory in self.mounts:
-            if prefix and tuple(parts[: len(prefix)]) == prefix:
-                root, parts, mounted = directory, parts[len(prefix) :], True
-                break
+        root, parts, mounted = self._mounted(parts)
         if root is None:
             return None
         candidate = root.joinpath(*parts).resolve()
@@ -129,6 +134,14 @@ class StaticSite:
         if candidate.is_dir():
             candidate = candidate / "index.html"
         return (candidate, mounted) if candidate.is_file() else None
+
+    def _mounted(self, parts: list[str]) -> tuple[Path | None, list[str], bool]:
+        """(the directory, the parts below it, whether it is a mount) of a URL path's parts: the longest
+        mount prefix the path starts with, else the root (``None`` without one)."""
+        for prefix, directory in self.mounts:
+            if prefix and tuple(parts[: len(prefix)]) == prefix:
+                return directory, parts[len(prefix) :], True
+        return self.root, parts, False
 
     def reply(self, url_path: str) -> HttpReply:
         """The reply to ``GET url_path``: the file with its type, or 404."""
