@@ -60,13 +60,7 @@ def tpix_per_iteration(runs) -> tuple[dict, dict]:
         series: dict[str, list[float | None]] = {p: [None] * n for p in planners}
         series_sep: dict[str, list[float | None]] = {p: [None] * n for p in planners}
         for i in range(n):
-            table, table_sep = {}, {}
-            for p, recs in planners.items():
-                if i < len(recs) and (v := _plan_values(recs[i])) is not None:
-                    table[p] = v
-                    s = recs[i].safety
-                    if s is not None and math.isfinite(s.min_separation_true_m):
-                        table_sep[p] = {**v, "min_separation": max(0.0, s.min_separation_true_m)}
+            table, table_sep = _iteration_tables(planners, i)
             if len(table) >= 2:
                 for p, x in tpix(table).items():
                     series[p][i] = x
@@ -76,6 +70,19 @@ def tpix_per_iteration(runs) -> tuple[dict, dict]:
         out[inp][exp] = series
         out_sep[inp][exp] = series_sep
     return dict(out), dict(out_sep)
+
+
+def _iteration_tables(planners: dict[str, list], i: int) -> tuple[dict, dict]:
+    """planner → metric values of its ``i``-th plan (solved ones only), and the same with the plan's
+    ground-truth separation (only the plans that recorded a finite one)."""
+    table, table_sep = {}, {}
+    for p, recs in planners.items():
+        if i < len(recs) and (v := _plan_values(recs[i])) is not None:
+            table[p] = v
+            s = recs[i].safety
+            if s is not None and math.isfinite(s.min_separation_true_m):
+                table_sep[p] = {**v, "min_separation": max(0.0, s.min_separation_true_m)}
+    return table, table_sep
 
 
 def update_rates(runs) -> dict[str, dict[str, float]]:
@@ -113,11 +120,10 @@ def update_rates(runs) -> dict[str, dict[str, float]]:
 
 
 def _safety_rows(runs) -> list[dict[str, Any]]:
+    """One row of safety figures per run (the columns of :func:`_safety_markdown` and the JSON table)."""
     rows = []
     for run in runs:
         ex = [r for r in run.records if r.safety is not None]
-        figs = [r.safety.figures for r in ex if r.safety.figures is not None]
-        meas = [r.safety.measured for r in ex if r.safety.measured is not None]
         rows.append(
             {
                 "input": run.input,
@@ -126,25 +132,40 @@ def _safety_rows(runs) -> list[dict[str, Any]]:
                 "plans": run.plans,
                 "solved": run.solved,
                 "executed": len(ex),
-                "min_separation_true_m": min((f.min_separation_m for f in figs), default=math.nan),
-                "min_separation_measured_m": min((f.min_separation_m for f in meas), default=math.nan),
-                "protective_distance_max_m": max((f.protective_distance_max_m for f in figs), default=math.nan),
-                "time_below_protective_s": sum(f.time_below_protective_s for f in figs),
-                "ssm_stops": sum(f.stops for f in figs),
+                **_ssm_figures(ex),
                 "loop_stops": run.stops,
                 "replans": run.replans,
                 "collisions": run.collisions,
                 "contact_plans": sum(1 for r in ex if r.safety.contact),
                 "penetration_max_m": max((r.safety.penetration_max_m for r in ex), default=0.0),
-                "goal_moved_plans": sum(1 for r in run.records if r.goal_rule == "nearest_valid"),
-                "goal_offset_deg_max": max((r.goal_offset_deg for r in run.records), default=0.0),
-                "metrics_ms_mean": run.metrics_ms_mean,
-                "plan_time_ms_mean": float(np.mean([r.times_s["T"] for r in run.records]) * 1e3)
-                if run.records
-                else math.nan,
+                **_goal_and_time_figures(run),
             }
         )
     return rows
+
+
+def _ssm_figures(executed: list) -> dict[str, Any]:
+    """Separation and speed-and-separation-monitoring figures over a run's executed plans (ground truth,
+    and the separation as measured by the plan's input)."""
+    figs = [r.safety.figures for r in executed if r.safety.figures is not None]
+    meas = [r.safety.measured for r in executed if r.safety.measured is not None]
+    return {
+        "min_separation_true_m": min((f.min_separation_m for f in figs), default=math.nan),
+        "min_separation_measured_m": min((f.min_separation_m for f in meas), default=math.nan),
+        "protective_distance_max_m": max((f.protective_distance_max_m for f in figs), default=math.nan),
+        "time_below_protective_s": sum(f.time_below_protective_s for f in figs),
+        "ssm_stops": sum(f.stops for f in figs),
+    }
+
+
+def _goal_and_time_figures(run) -> dict[str, Any]:
+    """Moved goals (count, largest offset) and the mean metric / planning times of a run's plans."""
+    return {
+        "goal_moved_plans": sum(1 for r in run.records if r.goal_rule == "nearest_valid"),
+        "goal_offset_deg_max": max((r.goal_offset_deg for r in run.records), default=0.0),
+        "metrics_ms_mean": run.metrics_ms_mean,
+        "plan_time_ms_mean": float(np.mean([r.times_s["T"] for r in run.records]) * 1e3) if run.records else math.nan,
+    }
 
 
 def _mm(x: float) -> str:

@@ -281,8 +281,6 @@ def read_runs(db_path: str | Path, *, campaign: int | str | None = None) -> list
 def summary_of(run: DynamicRunInfo, records: list[LivePlanRecord], *, db_path: str = "") -> LiveSummary:
     """The :class:`LiveSummary` of a stored run: its stored summary, else what its records give."""
     stored = dict(run.summary or {})
-    safe = [r.safety for r in records if r.safety is not None]
-    mins = [s.min_separation_true_m for s in safe]
     nan = float("nan")
     derived: dict[str, Any] = {
         "run_id": run.run_key,
@@ -290,33 +288,49 @@ def summary_of(run: DynamicRunInfo, records: list[LivePlanRecord], *, db_path: s
         "planner": run.planner,
         "input": run.input,
         "seed": run.seed,
-        "plans": len(records),
-        "solved": sum(r.status == "EXACT" for r in records),
-        "completed": sum(r.outcome == "completed" for r in records),
-        "stops": sum(s.stops for s in safe),
-        "replans": sum(r.replan_of is not None for r in records),
-        "failures": sum(r.outcome == "not_executed" for r in records),
-        "collisions": sum(s.collisions for s in safe),
-        "contact_plans": sum(s.collisions > 0 for s in safe),
-        "penetration_max_m": max((getattr(s, "penetration_max_m", 0.0) for s in safe), default=0.0),
-        "mode2_targets": tuple(r.target for r in records if r.mode == 2 and r.replan_of is None),
-        "scene_updates": sum(r.scene_updates for r in records),
+        **_plan_figures(records),
+        **_safety_figures(records),
         "scene_update_ms_mean": nan,
         "scene_update_hz": nan,
         "frames_received": 0,
         "frames_dropped": 0,
-        "metrics_ms_mean": float(np.mean([r.metrics_time_s for r in records]) * 1e3) if records else 0.0,
         "frame_to_plan_ms_p50": nan,
-        "min_separation_m": float(min(mins)) if mins else float("inf"),
-        "scene_time_s": max((r.scene_time_s for r in records), default=0.0),
-        "wall_time_s": max((r.wall_end for r in records), default=0.0)
-        - min((r.wall_start for r in records), default=0.0),
         "db_path": db_path,
         "notes": () if run.summary is not None else ("killed: no summary stored, figures from the records",),
     }
     data = {**derived, **{k: v for k, v in stored.items() if v is not None}}
     data["db_path"] = db_path or data.get("db_path", "")
     return _build(LiveSummary, data, fill=True, records=tuple(records))
+
+
+def _plan_figures(records: list[LivePlanRecord]) -> dict[str, Any]:
+    """The summary's counts and times over a run's plan records."""
+    return {
+        "plans": len(records),
+        "solved": sum(r.status == "EXACT" for r in records),
+        "completed": sum(r.outcome == "completed" for r in records),
+        "replans": sum(r.replan_of is not None for r in records),
+        "failures": sum(r.outcome == "not_executed" for r in records),
+        "mode2_targets": tuple(r.target for r in records if r.mode == 2 and r.replan_of is None),
+        "scene_updates": sum(r.scene_updates for r in records),
+        "metrics_ms_mean": float(np.mean([r.metrics_time_s for r in records]) * 1e3) if records else 0.0,
+        "scene_time_s": max((r.scene_time_s for r in records), default=0.0),
+        "wall_time_s": max((r.wall_end for r in records), default=0.0)
+        - min((r.wall_start for r in records), default=0.0),
+    }
+
+
+def _safety_figures(records: list[LivePlanRecord]) -> dict[str, Any]:
+    """The summary's safety figures over the plans that recorded one (stops, contacts, separation)."""
+    safe = [r.safety for r in records if r.safety is not None]
+    mins = [s.min_separation_true_m for s in safe]
+    return {
+        "stops": sum(s.stops for s in safe),
+        "collisions": sum(s.collisions for s in safe),
+        "contact_plans": sum(s.collisions > 0 for s in safe),
+        "penetration_max_m": max((getattr(s, "penetration_max_m", 0.0) for s in safe), default=0.0),
+        "min_separation_m": float(min(mins)) if mins else float("inf"),
+    }
 
 
 def read_metrics(db_path: str | Path, run_ids: list[str] | None = None) -> list[tuple[str, int, str, str, float]]:
