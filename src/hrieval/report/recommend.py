@@ -372,27 +372,29 @@ def _fmt_pct(x: float) -> str:
 
 
 def _advice(label: str, ranked: list[Standing], pairs: list[PairDifference], excluded: list[Standing]) -> str:
+    """One sentence: the best config, those it cannot be told apart from, and what was excluded."""
     if not ranked:
         why = "; ".join(f"{s.config}: {s.excluded}" for s in excluded)
         return f"no config meets the requirements ({why})" if why else "no config has a solved run"
     best = ranked[0]
     text = f"{best.config}: best {label} in {_fmt_pct(best.first)} of resamples"
     ties = [q for q in pairs if not q.significant]
+    excluded_text = "; excluded: " + ", ".join(s.config for s in excluded) if excluded else ""
     if len(ranked) > 1 and len(ties) == len(pairs):
-        return (
-            text
-            + "; but no difference between the configs is significant after Holm correction"
-            + ("; excluded: " + ", ".join(s.config for s in excluded) if excluded else "")
-        )
-    with_best = [q.b if q.a == best.config else q.a for q in ties if best.config in (q.a, q.b)]
+        return text + "; but no difference between the configs is significant after Holm correction" + excluded_text
+    return text + _ties_text(best.config, ties) + excluded_text
+
+
+def _ties_text(best: str, ties: list[PairDifference]) -> str:
+    """The pairs without a significant difference: those with ``best`` first, then up to three others."""
+    text = ""
+    with_best = [q.b if q.a == best else q.a for q in ties if best in (q.a, q.b)]
     if with_best:
         text += f", not distinguishable from {' and '.join(with_best)}"
-    others = [f"{q.a} and {q.b}" for q in ties if best.config not in (q.a, q.b)]
+    others = [f"{q.a} and {q.b}" for q in ties if best not in (q.a, q.b)]
     if others:
         more = f" and {len(others) - 3} more pairs" if len(others) > 3 else ""
         text += "; " + ", ".join(others[:3]) + more + " not distinguishable"
-    if excluded:
-        text += "; excluded: " + ", ".join(s.config for s in excluded)
     return text
 
 
@@ -411,6 +413,27 @@ def _scene(
     rng: np.random.Generator,
     alpha: float,
 ) -> SceneRecommendation:
+    """The ranking of one scene's configs: those failing a requirement excluded, the others ranked."""
+    eligible, excluded = _eligible(configs, metrics, requirements)
+    ranked: list[Standing] = []
+    pairs: list[PairDifference] = []
+    if eligible:
+        ranked, pairs = _rank(eligible, metrics, polarity, weights, resamples, rng, alpha)
+    return SceneRecommendation(
+        "+".join(campaigns),
+        experiment,
+        posture,
+        tuple(ranked + excluded),
+        tuple(pairs),
+        _advice(label, ranked, pairs, excluded),
+        tuple(campaigns),
+    )
+
+
+def _eligible(
+    configs: list[_Config], metrics: list[str], requirements: Sequence[Requirement]
+) -> tuple[list[_Config], list[Standing]]:
+    """The configs that meet every requirement, and a :class:`Standing` saying why for each of the others."""
     excluded: list[Standing] = []
     eligible: list[_Config] = []
     for cfg in configs:
@@ -423,44 +446,45 @@ def _scene(
             excluded.append(Standing(cfg.label, 0, math.nan, 0.0, math.nan, math.nan, sr, means, why))
         else:
             eligible.append(cfg)
+    return eligible, excluded
+
+
+def _rank(
+    eligible: list[_Config],
+    metrics: list[str],
+    polarity: np.ndarray,
+    weights: np.ndarray,
+    resamples: int,
+    rng: np.random.Generator,
+    alpha: float,
+) -> tuple[list[Standing], list[PairDifference]]:
+    """The standings by score (with bootstrap rank intervals) and the Holm-adjusted pairwise differences."""
+    point = np.stack([c.values.mean(axis=0) for c in eligible])
+    top = point.max(axis=0, keepdims=True)
+    score = _scores(point, weights, polarity)
+    ranks = _bootstrap(eligible, weights, polarity, resamples, rng)
+    per_run = {c.label: _scores(c.values, weights, polarity, top) for c in eligible}
+    tests = [(a.label, b.label, compare(per_run[a.label], per_run[b.label])) for a, b in combinations(eligible, 2)]
+    adjusted = _holm([t.p_value for _, _, t in tests]) if tests else []
+    pairs = [PairDifference(a, b, p, t.cliffs_delta, p < alpha) for (a, b, t), p in zip(tests, adjusted, strict=True)]
     ranked: list[Standing] = []
-    pairs: list[PairDifference] = []
-    if eligible:
-        point = np.stack([c.values.mean(axis=0) for c in eligible])
-        top = point.max(axis=0, keepdims=True)
-        score = _scores(point, weights, polarity)
-        ranks = _bootstrap(eligible, weights, polarity, resamples, rng)
-        per_run = {c.label: _scores(c.values, weights, polarity, top) for c in eligible}
-        tests = [(a.label, b.label, compare(per_run[a.label], per_run[b.label])) for a, b in combinations(eligible, 2)]
-        adjusted = _holm([t.p_value for _, _, t in tests]) if tests else []
-        pairs = [
-            PairDifference(a, b, p, t.cliffs_delta, p < alpha) for (a, b, t), p in zip(tests, adjusted, strict=True)
-        ]
-        order = sorted(range(len(eligible)), key=lambda i: -score[i])
-        for r, i in enumerate(order, start=1):
-            cfg = eligible[i]
-            lo, hi = np.percentile(ranks[:, i], [2.5, 97.5])
-            ranked.append(
-                Standing(
-                    cfg.label,
-                    r,
-                    float(score[i]),
-                    float(np.mean(ranks[:, i] == 1)),
-                    float(lo),
-                    float(hi),
-                    success_rate(cfg.solved, cfg.runs),
-                    {m: float(point[i, j]) for j, m in enumerate(metrics)},
-                )
+    order = sorted(range(len(eligible)), key=lambda i: -score[i])
+    for r, i in enumerate(order, start=1):
+        cfg = eligible[i]
+        lo, hi = np.percentile(ranks[:, i], [2.5, 97.5])
+        ranked.append(
+            Standing(
+                cfg.label,
+                r,
+                float(score[i]),
+                float(np.mean(ranks[:, i] == 1)),
+                float(lo),
+                float(hi),
+                success_rate(cfg.solved, cfg.runs),
+                {m: float(point[i, j]) for j, m in enumerate(metrics)},
             )
-    return SceneRecommendation(
-        "+".join(campaigns),
-        experiment,
-        posture,
-        tuple(ranked + excluded),
-        tuple(pairs),
-        _advice(label, ranked, pairs, excluded),
-        tuple(campaigns),
-    )
+        )
+    return ranked, pairs
 
 
 def _solved_metrics(table: MetricTable) -> set[str]:
