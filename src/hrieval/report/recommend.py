@@ -45,7 +45,7 @@ import numpy as np
 from hrieval.errors import HrievalError, StoreError
 from hrieval.metrics import SuccessRate, compare, success_rate
 from hrieval.report.analysis import _holm
-from hrieval.store import MetricTable, open_store
+from hrieval.store import CampaignInfo, ExperimentInfo, MetricTable, open_store
 
 Objective = Literal["tpix", "time", "length", "clearance", "person-clearance", "smoothness"]
 OBJECTIVES: tuple[str, ...] = ("tpix", "time", "length", "clearance", "person-clearance", "smoothness")
@@ -547,72 +547,21 @@ def recommend(
         seed: seed of the bootstrap.
         alpha: significance level of the Holm-adjusted pairwise tests.
     """
-    if resamples < 10:
-        raise RecommendError(f"resamples is {resamples}; expected >= 10 (default 2000)")
-    if not 0 < alpha < 1:
-        raise RecommendError(f"alpha is {alpha}; expected a level in (0, 1), e.g. 0.05")
-    parsed_w = parse_weights(weights) if weights is not None else {}
-    reqs = tuple(r for r in requirements if isinstance(r, Requirement)) + parse_requirements(
-        [r for r in requirements if isinstance(r, str)]
-    )
+    parsed_w, reqs = _options(weights, requirements, resamples=resamples, alpha=alpha)
     path = Path(db_path)
     if not path.exists():
         raise StoreError(f"no result database {path}; run a campaign first (hrieval bench --db {path})")
     rng = np.random.default_rng(seed)
     wanted = set(experiments) if experiments else None
-    with open_store(path, readonly=True) as store:
-        infos = (
-            [store.campaign(campaign)] if campaign is not None else [c for c in store.campaigns() if c.kind == "static"]
-        )
-        loaded = []
-        available: set[str] = set()
-        seen_exps: set[str] = set()
-        for info in infos:
-            table = store.metric_table(info.id, experiments=sorted(wanted) if wanted is not None else None)
-            available |= _solved_metrics(table)
-            exps = store.experiments(info.id)
-            seen_exps.update(e.name for e in exps)
-            loaded.append((info, exps, table))
-    if wanted is not None and not wanted & seen_exps:
-        raise RecommendError(
-            f"no experiment {', '.join(sorted(wanted))} in {path}; experiments: {', '.join(sorted(seen_exps))}"
-        )
-    if not available:
-        raise StoreError(f"{path} holds no solved static run to recommend from; run a campaign first (hrieval bench)")
-    avail = sorted(available)
+    loaded, avail = _load(path, campaign, wanted)
     w_map = objective_weights(objective, parsed_w, avail)
-    for req in reqs:
-        if req.name not in ("success", "success_low"):
-            req_name = resolve_metric(req.name, avail)
-            if req_name != req.name:
-                reqs = tuple(Requirement(req_name, q.op, q.value) if q is req else q for q in reqs)
+    reqs = _resolve_requirements(reqs, avail)
     metrics = list(w_map)
     w = np.array([w_map[m] for m in metrics], dtype=np.float64)
     pol = np.array([polarity_of(m) for m in metrics], dtype=np.float64)
     label = "score" if parsed_w else ("TPIx" if objective == "tpix" else objective)
     scenes = []
-    # One scene = one experiment config hash (scene, queries, time limit, robot): the campaigns that measured the
-    # same scene (e.g. the trials of hrieval tune, or a rerun with more planners) are pooled.
-    pooled: dict[str, dict] = {}
-    for info, exps, table in loaded:
-        values = _columns(table, avail)
-        series: dict[tuple[str, str], list[int]] = defaultdict(list)  # (experiment, planner) -> rows
-        for i, (e_name, planner) in enumerate(zip(table.experiment, table.planner, strict=True)):
-            series[(e_name, planner)].append(i)
-        for e in exps:
-            planners = [(p, np.array(ix, dtype=np.intp)) for (en, p), ix in series.items() if en == e.name]
-            if (wanted is not None and e.name not in wanted) or not planners:
-                continue
-            scene = pooled.setdefault(e.config_hash, {"campaigns": [], "exp": e, "runs": defaultdict(list), "ids": {}})
-            scene["campaigns"].append(info.name)
-            for planner, rows in planners:
-                cfg_ids = set(table.planner_config_id[rows].tolist())
-                name = planner
-                if scene["ids"].get(name, cfg_ids) != cfg_ids:  # same label, other settings, other campaign
-                    name = f"{planner} ({info.name})"
-                scene["ids"].setdefault(name, cfg_ids)
-                scene["runs"][name].append((table, values, rows))
-    for scene in pooled.values():
+    for scene in _pool_scenes(loaded, avail, wanted).values():
         e = scene["exp"]
         configs = [_config(planner, parts, metrics, avail) for planner, parts in scene["runs"].items()]
         scenes.append(
@@ -645,6 +594,103 @@ def recommend(
     )
 
 
+def _options(
+    weights: Mapping[str, float] | str | None,
+    requirements: Sequence[str] | Sequence[Requirement],
+    *,
+    resamples: int,
+    alpha: float,
+) -> tuple[dict[str, float], tuple[Requirement, ...]]:
+    """The parsed weights and requirements of :func:`recommend`, after checking ``resamples`` and ``alpha``."""
+    if resamples < 10:
+        raise RecommendError(f"resamples is {resamples}; expected >= 10 (default 2000)")
+    if not 0 < alpha < 1:
+        raise RecommendError(f"alpha is {alpha}; expected a level in (0, 1), e.g. 0.05")
+    parsed_w = parse_weights(weights) if weights is not None else {}
+    reqs = tuple(r for r in requirements if isinstance(r, Requirement)) + parse_requirements(
+        [r for r in requirements if isinstance(r, str)]
+    )
+    return parsed_w, reqs
+
+
+_Loaded = list[tuple[CampaignInfo, list[ExperimentInfo], MetricTable]]
+
+
+def _load(path: Path, campaign: int | str | None, wanted: set[str] | None) -> tuple[_Loaded, list[str]]:
+    """(campaign, its experiments, its metric table) of the campaign asked for, else of every static one,
+    and the sorted names of the metrics some solved run has; refuses unknown experiments and no solved run."""
+    with open_store(path, readonly=True) as store:
+        infos = (
+            [store.campaign(campaign)] if campaign is not None else [c for c in store.campaigns() if c.kind == "static"]
+        )
+        loaded = []
+        available: set[str] = set()
+        seen_exps: set[str] = set()
+        for info in infos:
+            table = store.metric_table(info.id, experiments=sorted(wanted) if wanted is not None else None)
+            available |= _solved_metrics(table)
+            exps = store.experiments(info.id)
+            seen_exps.update(e.name for e in exps)
+            loaded.append((info, exps, table))
+    if wanted is not None and not wanted & seen_exps:
+        raise RecommendError(
+            f"no experiment {', '.join(sorted(wanted))} in {path}; experiments: {', '.join(sorted(seen_exps))}"
+        )
+    if not available:
+        raise StoreError(f"{path} holds no solved static run to recommend from; run a campaign first (hrieval bench)")
+    return loaded, sorted(available)
+
+
+def _resolve_requirements(reqs: tuple[Requirement, ...], avail: list[str]) -> tuple[Requirement, ...]:
+    """The requirements with each metric name resolved against the stored ones (an alias to its metric)."""
+    for req in reqs:
+        if req.name not in ("success", "success_low"):
+            req_name = resolve_metric(req.name, avail)
+            if req_name != req.name:
+                reqs = tuple(Requirement(req_name, q.op, q.value) if q is req else q for q in reqs)
+    return reqs
+
+
+def _pool_scenes(loaded: _Loaded, avail: list[str], wanted: set[str] | None) -> dict[str, dict[str, Any]]:
+    """experiment config hash → the scene's campaigns, experiment and runs per planner config.
+
+    One scene = one experiment config hash (scene, queries, time limit, robot): the campaigns that measured the
+    same scene (e.g. the trials of hrieval tune, or a rerun with more planners) are pooled.
+    """
+    pooled: dict[str, dict[str, Any]] = {}
+    for info, exps, table in loaded:
+        values = _columns(table, avail)
+        series: dict[tuple[str, str], list[int]] = defaultdict(list)  # (experiment, planner) -> rows
+        for i, (e_name, planner) in enumerate(zip(table.experiment, table.planner, strict=True)):
+            series[(e_name, planner)].append(i)
+        for e in exps:
+            planners = [(p, np.array(ix, dtype=np.intp)) for (en, p), ix in series.items() if en == e.name]
+            if (wanted is not None and e.name not in wanted) or not planners:
+                continue
+            scene = pooled.setdefault(e.config_hash, {"campaigns": [], "exp": e, "runs": defaultdict(list), "ids": {}})
+            scene["campaigns"].append(info.name)
+            _add_planner_runs(scene, info.name, table, values, planners)
+    return pooled
+
+
+def _add_planner_runs(
+    scene: dict[str, Any],
+    campaign: str,
+    table: MetricTable,
+    values: np.ndarray,
+    planners: list[tuple[str, np.ndarray]],
+) -> None:
+    """Add a campaign's runs of one scene, per planner; a label with other settings than the same label of
+    another campaign becomes ``"<label> (<campaign>)"``."""
+    for planner, rows in planners:
+        cfg_ids = set(table.planner_config_id[rows].tolist())
+        name = planner
+        if scene["ids"].get(name, cfg_ids) != cfg_ids:  # same label, other settings, other campaign
+            name = f"{planner} ({campaign})"
+        scene["ids"].setdefault(name, cfg_ids)
+        scene["runs"][name].append((table, values, rows))
+
+
 def format_recommendation(rec: Recommendation) -> str:
     """The plain-text tables ``hrieval recommend`` prints (times in ms, clearances in m)."""
     lines = [
@@ -654,33 +700,40 @@ def format_recommendation(rec: Recommendation) -> str:
     ]
     for s in rec.scenes:
         lines += ["", f"{s.campaign} / {s.experiment}" + (f" (posture {s.posture})" if s.posture else "")]
-        heads = ["rank", "config", "score", "first", "rank 95 %", "success [95 % CI]"] + [
-            f"{m} ({_unit(m)})" for m in rec.weights
-        ]
-        table = []
-        for t in s.standings:
-            sr = t.success
-            succ = f"{sr.rate:.2f} [{sr.low:.2f}, {sr.high:.2f}]" if sr.n else "-"
-            if t.excluded:
-                row = ["-", t.config, "-", "-", "-", succ] + [_cell(m, t.means.get(m)) for m in rec.weights]
-            else:
-                row = [
-                    str(t.rank),
-                    t.config,
-                    f"{t.score:.3f}",
-                    _fmt_pct(t.first),
-                    f"{t.rank_low:.0f}-{t.rank_high:.0f}",
-                    succ,
-                ] + [_cell(m, t.means.get(m)) for m in rec.weights]
-            table.append(row)
-        widths = [max(len(h), *(len(r[i]) for r in table)) for i, h in enumerate(heads)]
-        lines.append("  ".join(h.ljust(wd) for h, wd in zip(heads, widths, strict=True)))
-        lines += ["  ".join(c.ljust(wd) for c, wd in zip(r, widths, strict=True)) for r in table]
-        for t in s.standings:
-            if t.excluded:
-                lines.append(f"  excluded {t.config}: {t.excluded}")
+        lines += _scene_table(s, list(rec.weights))
+        lines += [f"  excluded {t.config}: {t.excluded}" for t in s.standings if t.excluded]
         lines.append(f"advice: {s.advice}")
     return "\n".join(lines)
+
+
+def _scene_table(scene: SceneRecommendation, metrics: list[str]) -> list[str]:
+    """A scene's standings as a table of left-aligned columns, the header line first."""
+    heads = ["rank", "config", "score", "first", "rank 95 %", "success [95 % CI]"] + [
+        f"{m} ({_unit(m)})" for m in metrics
+    ]
+    table = [_standing_row(t, metrics) for t in scene.standings]
+    widths = [max(len(h), *(len(r[i]) for r in table)) for i, h in enumerate(heads)]
+    lines = ["  ".join(h.ljust(wd) for h, wd in zip(heads, widths, strict=True))]
+    lines += ["  ".join(c.ljust(wd) for c, wd in zip(r, widths, strict=True)) for r in table]
+    return lines
+
+
+def _standing_row(t: Standing, metrics: list[str]) -> list[str]:
+    """The cells of one config's row (``-`` in the rank columns of an excluded one)."""
+    sr = t.success
+    succ = f"{sr.rate:.2f} [{sr.low:.2f}, {sr.high:.2f}]" if sr.n else "-"
+    cells = [_cell(m, t.means.get(m)) for m in metrics]
+    if t.excluded:
+        return ["-", t.config, "-", "-", "-", succ, *cells]
+    return [
+        str(t.rank),
+        t.config,
+        f"{t.score:.3f}",
+        _fmt_pct(t.first),
+        f"{t.rank_low:.0f}-{t.rank_high:.0f}",
+        succ,
+        *cells,
+    ]
 
 
 def _unit(metric: str) -> str:
