@@ -24,6 +24,7 @@ from collections import defaultdict
 from dataclasses import dataclass, field
 from itertools import combinations
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -294,19 +295,8 @@ def analyse(db_path: str | Path, *, campaign: int | str | None = None) -> Campai
         sessions = store.sessions(info.id)
     if not rows:
         raise StoreError(f"campaign {info.name} ({info.config_hash}) in {db_path} has no recorded run yet")
-    scenario_order = [p.get("label", p.get("planner")) for p in info.scenario.get("planners", [])]
-    seen = list(dict.fromkeys(r["planner"] for r in rows))
-    planners = tuple([p for p in scenario_order if p in seen] + [p for p in seen if p not in scenario_order])
-    by_exp: dict[str, dict[str, list[dict]]] = defaultdict(lambda: defaultdict(list))
-    for r in rows:
-        by_exp[r["experiment"]][r["planner"]].append(r)
-    results = []
-    for e in experiments:
-        if e.name not in by_exp:
-            continue
-        pdata = {p: _planner_data(p, by_exp[e.name][p]) for p in planners if p in by_exp[e.name]}
-        t1, excluded = _table1(pdata)
-        results.append(ExperimentResult(e.name, e.posture, pdata, t1, _significance(pdata), excluded))
+    planners = _planner_order(info.scenario, rows)
+    results = _experiment_results(experiments, rows, planners)
     pooled_rows: dict[str, list[dict]] = defaultdict(list)
     for r in rows:
         pooled_rows[r["planner"]].append(r)
@@ -334,3 +324,27 @@ def analyse(db_path: str | Path, *, campaign: int | str | None = None) -> Campai
         failures=failures,
         db_path=Path(db_path),
     )
+
+
+def _planner_order(scenario: dict[str, Any], rows: list[dict[str, Any]]) -> tuple[str, ...]:
+    """The planners that ran, in the scenario's order, then those it does not name in the order they ran."""
+    scenario_order = [p.get("label", p.get("planner")) for p in scenario.get("planners", [])]
+    seen = list(dict.fromkeys(r["planner"] for r in rows))
+    return tuple([p for p in scenario_order if p in seen] + [p for p in seen if p not in scenario_order])
+
+
+def _experiment_results(
+    experiments: list[ExperimentInfo], rows: list[dict[str, Any]], planners: tuple[str, ...]
+) -> list[ExperimentResult]:
+    """One :class:`ExperimentResult` per experiment with runs, in the store's order of experiments."""
+    by_exp: dict[str, dict[str, list[dict]]] = defaultdict(lambda: defaultdict(list))
+    for r in rows:
+        by_exp[r["experiment"]][r["planner"]].append(r)
+    results = []
+    for e in experiments:
+        if e.name not in by_exp:
+            continue
+        pdata = {p: _planner_data(p, by_exp[e.name][p]) for p in planners if p in by_exp[e.name]}
+        t1, excluded = _table1(pdata)
+        results.append(ExperimentResult(e.name, e.posture, pdata, t1, _significance(pdata), excluded))
+    return results
