@@ -2,12 +2,12 @@
 before it was split by concern (issue 15): any change of the format shows up here, not only in Planner Arena.
 
 Only the first line (``OMPL version <installed ompl>``) depends on the machine; it is compared apart.
-Regenerate only for an intended format change: ``HRIEVAL_REGEN_GOLDEN=1 pytest tests/test_store_ompl_log_golden.py``.
+Never regenerated to make the test pass; for an intended format change, write the fixture's text to
+:data:`GOLDEN` by hand and say so in the commit.
 """
 
 from __future__ import annotations
 
-import os
 import re
 from pathlib import Path
 
@@ -50,6 +50,4 @@ def exported(tmp_path: Path) -> str:
 
 
 def test_ompl_logs_are_byte_identical_to_the_golden_files(exported: str) -> None:
-    if os.environ.get("HRIEVAL_REGEN_GOLDEN"):
-        GOLDEN.write_bytes(exported.encode("utf-8"))
     assert exported.encode("utf-8") == GOLDEN.read_bytes()
