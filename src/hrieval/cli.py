@@ -914,7 +914,11 @@ def build_parser() -> argparse.ArgumentParser:
     live.add_argument("--experiment", "-e", default="E1", help="E1, E2 or E3")
     live.add_argument("--planner", "-p", default="RRTConnect", help=f"one of {', '.join(PLANNERS)}")
     live.add_argument(
-        "--input", choices=("depth", "pointcloud", "ground_truth"), default="depth", help="what the scene is built from"
+        "--input",
+        choices=("depth", "pointcloud", "raw_pointcloud", "ground_truth"),
+        default="depth",
+        help="what the scene is built from: the depth map, the filtered cloud (crop box + voxel grid), the raw cloud "
+        "(no crop, no voxel grid: the paper's slowest path), or the person's true shapes",
     )
     live.add_argument("--iterations", type=int, default=100, help="plans of the tracking + reaching task")
     live.add_argument("--seed", type=int, default=0, help="seed of the person's motion, noise and planners")
@@ -962,7 +966,10 @@ def build_parser() -> argparse.ArgumentParser:
     srv.add_argument("--experiment", "-e", default=None, help="run the live loop for this experiment (E1, E2, E3)")
     srv.add_argument("--planner", "-p", default="RRTConnect", help="planner of the live loop")
     srv.add_argument(
-        "--input", choices=("depth", "pointcloud", "ground_truth"), default="depth", help="sensor of the live loop"
+        "--input",
+        choices=("depth", "pointcloud", "raw_pointcloud", "ground_truth"),
+        default="depth",
+        help="sensor of the live loop",
     )
     srv.add_argument("--db", default="hrieval.db", help="SQLite result file of the live loop and the dashboard")
     srv.add_argument("--report-dir", default="report", help="report folder the dashboard links to")

@@ -33,13 +33,15 @@ from hrieval.robot.spheres import RobotSpheres, phone_at_tool0, robot_spheres
 from hrieval.scene.experiments import FACING_PERSON_XYZW, get_experiment, home
 from hrieval.scene.world import Table, World
 
-Input = Literal["depth", "pointcloud", "ground_truth"]
+Input = Literal["depth", "pointcloud", "raw_pointcloud", "ground_truth"]
 
 #: Where the run starts: tool0 at this world position facing the person, the phone held back over the base
 #: (HOME would put the phone inside the extended right hand of E2 / E3, whose fingertips are 0.30 m from
 #: the base; from here the person is ≥ 0.12 m away in every posture).
 READY_POSITION = (0.22, 0.0, 0.42)
-INPUTS: tuple[str, ...] = ("depth", "pointcloud", "ground_truth")
+#: The scene inputs of a live run: the three scene-update paths of the paper's rate comparison (§5.2: the
+#: depth map, the PCL-filtered cloud, the raw cloud with no crop box and no voxel grid) and the ground truth.
+INPUTS: tuple[str, ...] = ("depth", "pointcloud", "raw_pointcloud", "ground_truth")
 
 
 @dataclass
@@ -90,7 +92,8 @@ def ready_state(context: PlanningContext) -> np.ndarray:
 def make_scene(
     input: str, checker: CollisionChecker, operator: SimulatedOperator, *, seed: int = 0, noise: bool = True
 ) -> SceneSource:
-    """The scene source for ``input``: the perception pipeline ("depth", "pointcloud") or the ground truth."""
+    """The scene source for ``input``: the perception pipeline ("depth", "pointcloud", "raw_pointcloud": see
+    :mod:`hrieval.perception.pipeline`) or the ground truth."""
     if input not in INPUTS:
         raise HrievalError(unknown_name("scene input", input, INPUTS))
     if input == "ground_truth":
@@ -208,8 +211,9 @@ def run_live(
     Args:
         experiment: E1, E2 or E3 (the person's posture).
         planner: an OMPL planner name (RRT, KPIECE, SPARS, PRM, RRTConnect, ...).
-        input: "depth" or "pointcloud" (the perception pipeline on synthetic Azure Kinect frames), or
-            "ground_truth" (the person's capsules straight into the field).
+        input: "depth", "pointcloud" (crop box + voxel grid) or "raw_pointcloud" (no crop, no voxel grid, a
+            ray per point): the perception pipeline on synthetic Azure Kinect frames; or "ground_truth" (the
+            person's capsules straight into the field).
         iterations: plans to make.
         seed: OMPL seed base (plan k uses a seed derived from it and k); the person's motion does not
             depend on it (``scenario_seed=`` sets that).

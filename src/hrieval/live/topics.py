@@ -900,7 +900,8 @@ def attach_to_bridge(
         bridge: a started :class:`~hrieval.server.bridge.BridgeServer` (``hrieval.server.app.serve()``).
         experiment: E1, E2 or E3 (the simulated person's posture).
         planner: an OMPL planner name (RRTConnect, RRT, KPIECE, PRM, SPARS, ...).
-        input: "depth" or "pointcloud" (the perception pipeline on synthetic frames) or "ground_truth".
+        input: "depth", "pointcloud" or "raw_pointcloud" (the perception pipeline on synthetic frames) or
+            "ground_truth".
         db_path: SQLite file for the plan records (the ``live_*`` tables; None: in memory).
         stop: set it to stop: the robot is stopped, the run's summary stored, the subscriptions removed.
         realtime: the wall clock; False: the simulated clock paced to the wall clock (:class:`PacedClock`).
