@@ -520,6 +520,12 @@ def _cmd_live(args: argparse.Namespace) -> int:
         raise HrievalError("--bag replays recorded frames: --input depth or pointcloud (ground_truth: simulation only)")
     if args.bag is not None and args.realtime:
         raise HrievalError("--bag replays in bag time; --realtime is for the simulated scene only")
+    if args.figure is not None and (args.bag is not None or args.input == "ground_truth"):
+        raise HrievalError(
+            "--figure draws the synthetic sensor's frames: --input depth, pointcloud or raw_pointcloud, no --bag"
+        )
+    if args.figure_every < 0:
+        raise HrievalError(f"--figure-every is {args.figure_every}; expected 0 (the first plan only) or more plans")
     from hrieval.live import run_live
 
     def show(event) -> None:
@@ -583,8 +589,12 @@ def _cmd_live(args: argparse.Namespace) -> int:
         db_path=args.db,
         on_event=None if args.quiet else show,
         realtime=args.realtime or robot.real,
+        figure_dir=args.figure,
+        figure_every=args.figure_every,
         **options,
     )
+    for note in summary.notes:
+        print(note)
     print(
         f"{summary.plans} plans ({summary.solved} solved, {summary.completed} executed), {summary.stops} stops, "
         f"{summary.replans} replans, {summary.collisions} executed samples in contact "
@@ -939,6 +949,16 @@ def build_parser() -> argparse.ArgumentParser:
     live.add_argument("--dry-run", action="store_true", help="validate the settings, print what would run, exit")
     live.add_argument(
         "--bag", default=None, help="replay a recorded session (ROS 1 .bag or ROS 2 folder of the node's topics)"
+    )
+    live.add_argument(
+        "--figure",
+        default=None,
+        metavar="DIR",
+        help="write Fig. 11 (depth image, occupancy map, overlay) of the first plan's frame, every stop's frame "
+        "and the last frame into DIR (docs/live.md)",
+    )
+    live.add_argument(
+        "--figure-every", type=int, default=0, metavar="N", help="with --figure, also every N-th plan's frame"
     )
     live.set_defaults(func=_cmd_live)
 

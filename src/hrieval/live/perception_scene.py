@@ -58,14 +58,14 @@ class PerceptionScene:
         self.last_depth: DepthFrame | None = None
         """The depth frame of the latest update (None before the first), for :meth:`write_figure`."""
 
-    def write_figure(self, path):
-        """Fig. 11 of the latest frame (:func:`hrieval.perception.fig11.write_frame_figure`); None before the
-        first frame."""
+    def write_figure(self, path, *, title: str = ""):
+        """Fig. 11 of the latest frame (:func:`hrieval.perception.fig11.write_frame_figure`) and the map after
+        it, titled ``title`` and the frame's stamp; None before the first frame."""
         from hrieval.perception.fig11 import write_frame_figure
 
         if self.last_depth is None:
             return None
-        title = f"live run, {self.input}: frame at {self.last_depth.stamp_s:.2f} s (Fig. 11)"
+        title = f"{title or 'live run'} ({self.input}, frame at {self.last_depth.stamp_s:.2f} s; Fig. 11)"
         return write_frame_figure(self.pipeline.camera, self.last_depth, self.pipeline.occupancy, path, title=title)
 
     def update(self, t_s: float, q_robot: np.ndarray) -> SceneUpdate:

@@ -11,6 +11,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
@@ -204,6 +205,8 @@ def run_live(
     db_path: str | None = "hrieval.db",
     on_event: Callable[[LiveEvent], None] | None = None,
     realtime: bool = False,
+    figure_dir: str | Path | None = None,
+    figure_every: int = 0,
     **options: Any,
 ) -> LiveSummary:
     """Run Algorithm 1 for ``iterations`` plans of ``planner`` on ``experiment`` and store every plan.
@@ -221,6 +224,11 @@ def run_live(
             :mod:`hrieval.live.storage`; None: keep them in memory only).
         on_event: called with every :class:`~hrieval.live.loop.LiveEvent` (mode, plan, scene rate, ...).
         realtime: pace the loop by the wall clock instead of scene time.
+        figure_dir: write the paper's Fig. 11 (depth image, occupancy map, overlay) of the frame the first
+            plan was made from, of every frame that stopped a move and of the last frame into this folder
+            (:class:`~hrieval.live.figures.LiveFigures`; perception inputs only). The summary's ``notes``
+            name the files (``figure: PATH ...``).
+        figure_every: with ``figure_dir``, also draw every ``figure_every``-th plan's frame (0: none).
         **options: passed to :func:`build_live` (``config=``, ``script=``, ``driver=``, ``scenario_seed=``...).
     """
     sink: RecordSink = StoreSink(db_path) if db_path else MemorySink()
@@ -243,18 +251,31 @@ def run_live(
         "seed": seed,
         "config": loop.config_dict(),
     }
+    figures = None
+    if figure_dir is not None:
+        from hrieval.live.figures import LiveFigures
+
+        label = f"{loop.experiment}-{loop.config.planner}-{input}"
+        figures = LiveFigures(loop.scene, figure_dir, label=label, every=figure_every, on_event=loop.on_event)
+        loop.on_event = figures
     sink.begin_run(loop.run_id, info)
     t0 = time.perf_counter()
     state = "failed"  # what the store says of a run that raised
     try:
         loop.run()
         state = "finished"
+        if figures is not None:
+            figures.finish()
     except KeyboardInterrupt:
         state = "interrupted"
         raise
     finally:
         wall = time.perf_counter() - t0
-        summary = summarize(loop, wall_time_s=wall, db_path=str(db_path or ""))
+        notes = tuple(
+            f"figure: {f.path} (Fig. 11 at {f.stamp_s:.2f} s, {f.occupied_cells} occupied cells)"
+            for f in (figures.written if figures is not None else ())
+        )
+        summary = summarize(loop, wall_time_s=wall, db_path=str(db_path or ""), notes=notes)
         sink.end_run(loop.run_id, summary.as_dict(), state=state)
         sink.close()
         loop.driver.close()
