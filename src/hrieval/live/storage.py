@@ -226,6 +226,12 @@ class StoreSink:
         self._runs[run_id] = run
         return run
 
+    def campaign_of(self, run_id: str) -> int | None:
+        """The campaign id of a begun run (None: not begun)."""
+        with self._lock:
+            run = self._runs.get(run_id)
+        return None if run is None else run.campaign_id
+
     def write(self, record: LivePlanRecord) -> None:
         """Store one plan (one transaction). A run that was not begun is begun from the record."""
         with self._lock:

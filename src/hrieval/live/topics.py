@@ -20,6 +20,8 @@ topic                           direction  what happens
 ``/hrieval/goal_planner``       in         the planner (and time limit) of the goals that follow:
                                            ``std_msgs/String`` "RRTConnect", or JSON ``{"planner": "PRM",
                                            "time_limit": 0.5}``; "" (or ``{}``) back to the loop's own
+``/hrieval/app_session``        in         who and what (``std_msgs/String`` JSON ``{"participant": "P07",
+                                           "exercise": "touch"}``) of the app sessions stored (below)
 ``/hrieval/plan_metrics``       out        every plan's record (latched)
 ``/hrieval/loop_state``         out        mode, iteration, planner, experiment, status (latched, on change)
 ``/joint_states``               out        ~30 Hz while the robot moves, 1 Hz otherwise
@@ -42,6 +44,10 @@ person steps into it; no automatic replan: the client sends the goal again), and
 next execution sequence, ``target: "external"``; this module publishes it. Frames
 ``base_link``, ``world`` and ``""`` are accepted (they coincide here); others are rejected with a
 ``/rosout`` warning. A goal that arrives while another waits replaces it (newest wins).
+
+**App sessions.** The app's topics are also the person's side of the study: tracking on/off opens and
+ends an app session, every ``/huro_app_circle`` is a repetition of the current exercise, stored as it
+arrives in the run's database beside its plans (:mod:`hrieval.live.app_sessions`, :mod:`hrieval.store.app`).
 
 **Clocks.** ``realtime=True``: the wall clock (planning and perception take the time they take).
 ``realtime=False``: :class:`PacedClock`, the simulated clock (computing costs no scene time, so the
@@ -69,6 +75,7 @@ from hrieval.errors import HrievalError
 from hrieval.live.clock import SimClock
 
 if TYPE_CHECKING:  # the loop and what it needs are imported on the worker thread (a second or so)
+    from hrieval.live.app_sessions import AppSessionRecorder
     from hrieval.live.loop import LiveEvent, LiveLoop, LoopConfig
     from hrieval.live.records import LivePlanRecord, RecordSink
 
@@ -78,6 +85,7 @@ TOPIC_CIRCLE = "/huro_app_circle"
 TOPIC_TRACKING = "/hu_app_user_tracking"
 TOPIC_GOAL = "huro_move_robot_metric"
 TOPIC_GOAL_PLANNER = "/hrieval/goal_planner"
+TOPIC_APP_SESSION = "/hrieval/app_session"
 TOPIC_METRICS = "/hrieval/plan_metrics"
 TOPIC_LOOP = "/hrieval/loop_state"
 TOPIC_SCENE = "/hrieval/scene"
@@ -379,7 +387,7 @@ class LiveBridge:
         self.error: BaseException | None = None
         self.circles = 0
         """``{data: true}`` messages received on /huro_app_circle."""
-        self._commands: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=1000)
+        self._commands: queue.Queue[tuple[str, Any, float]] = queue.Queue(maxsize=1000)  # kind, value, Unix time
         self._halt = threading.Event()
         self._ready = threading.Event()
         self._thread: threading.Thread | None = None
@@ -402,6 +410,8 @@ class LiveBridge:
         self._wall_start = 0.0
         self._links: list[str] = []
         self._kin: Any = None
+        self.app: AppSessionRecorder | None = None
+        """The app sessions of the run (once built)."""
 
     @property
     def loop(self) -> LiveLoop:
@@ -440,6 +450,7 @@ class LiveBridge:
                 (TOPIC_TRACKING, "std_msgs/Bool", self._on_tracking),
                 (TOPIC_GOAL, "geometry_msgs/PoseStamped", self._on_goal),
                 (TOPIC_GOAL_PLANNER, "std_msgs/String", self._on_goal_planner),
+                (TOPIC_APP_SESSION, "std_msgs/String", self._on_app_session),
             ):
                 sub = self.bridge.subscribe(topic, callback, type=type_)
                 with self._subs_lock:
@@ -485,7 +496,7 @@ class LiveBridge:
     # -- bridge callbacks (callback thread: parse and queue, never block) ---------------------------------
     def _put(self, command: tuple[str, Any]) -> None:
         try:
-            self._commands.put_nowait(command)
+            self._commands.put_nowait((*command, time.time()))  # when it arrived: the app sessions' times
         except queue.Full:
             log.warning("live bridge: command queue full, %s dropped", command[0])
 
@@ -497,6 +508,16 @@ class LiveBridge:
         data = msg.get("data")
         if isinstance(data, bool):
             self._put(("tracking", data))
+
+    def _on_app_session(self, msg: dict[str, Any]) -> None:
+        from hrieval.live.app_sessions import parse_app_setting
+
+        try:
+            setting = parse_app_setting(msg.get("data"))
+        except ValueError as exc:
+            self._warn(f"{TOPIC_APP_SESSION}: rejected (the sessions keep the participant and exercise): {exc}")
+            return
+        self._put(("app_session", setting))
 
     def _on_goal(self, msg: dict[str, Any]) -> None:
         try:
@@ -581,6 +602,14 @@ class LiveBridge:
             "config": loop.config_dict(),
         }
         sink.begin_run(loop.run_id, info)
+        from hrieval.live.app_sessions import AppSessionRecorder
+        from hrieval.live.storage import StoreSink as _Sink
+
+        self.app = AppSessionRecorder(
+            self.db_path,
+            campaign_id=sink.campaign_of(loop.run_id) if isinstance(sink, _Sink) else None,
+            info={"run_id": loop.run_id, "experiment": loop.experiment, "source": "hrieval serve"},
+        )
 
     def _run(self) -> None:
         try:
@@ -639,26 +668,13 @@ class LiveBridge:
             except queue.Empty:
                 return
 
-    def _command(self, kind: str, value: Any) -> None:
-        loop = self.loop
+    def _command(self, kind: str, value: Any, at: float) -> None:
+        """One queued message (``at``: the Unix time it arrived), on the worker thread."""
+        self._record_app(kind, value, at)
         if kind == "circle":
-            self.circles += 1
-            if loop.mode == 2:
-                loop.exercise_done()
-                self._awaiting = None
-            else:
-                log.debug("circle in mode 1 ignored: there is no exercise to finish")
+            self._circle()
         elif kind == "tracking":
-            if value:
-                if not self._started or self._paused:
-                    # The loop's own warm-up happens only in the first warmup_s of scene time: after a
-                    # wait on the wall clock (or a pause) the map must be refreshed before it plans.
-                    late = loop.clock.now() >= loop.config.warmup_s
-                    self._needs_warmup = late and (self.realtime or not self._started)
-                loop.start_tracking()
-                self._started, self._paused = True, False
-            elif self._started:
-                self._paused = True
+            self._tracking(bool(value))
         elif kind == "goal_planner":
             self._goal_planner = value
         elif kind == "goal":
@@ -666,6 +682,59 @@ class LiveBridge:
                 log.info("%s: a newer goal replaces the waiting one", TOPIC_GOAL)
             gp = self._goal_planner
             self._goal = replace(value, planner=gp.planner, time_limit_s=gp.time_limit_s)
+
+    def _circle(self) -> None:
+        loop = self.loop
+        self.circles += 1
+        if loop.mode == 2:
+            loop.exercise_done()
+            self._awaiting = None
+        else:
+            log.debug("circle in mode 1 ignored: there is no exercise to finish")
+
+    def _tracking(self, on: bool) -> None:
+        loop = self.loop
+        if on:
+            if not self._started or self._paused:
+                # The loop's own warm-up happens only in the first warmup_s of scene time: after a
+                # wait on the wall clock (or a pause) the map must be refreshed before it plans.
+                late = loop.clock.now() >= loop.config.warmup_s
+                self._needs_warmup = late and (self.realtime or not self._started)
+            loop.start_tracking()
+            self._started, self._paused = True, False
+        elif self._started:
+            self._paused = True
+
+    def _record_app(self, kind: str, value: Any, at: float) -> None:
+        """The person's side of an app message (:mod:`hrieval.live.app_sessions`); a store error is a warning
+        on ``/rosout`` (the loop goes on)."""
+        app = self.app
+        if app is None:
+            return
+        try:
+            if kind == "circle":
+                app.repetition(at)
+            elif kind == "tracking":
+                app.tracking(bool(value), at)
+            elif kind == "app_session":
+                app.setting(value, at)
+        except HrievalError as exc:
+            self._warn(f"app session not stored: {exc}")
+
+    def _close_app(self) -> None:
+        """At shutdown: store the app's messages still queued (the loop no longer acts on them), end the
+        open session."""
+        while True:
+            try:
+                kind, value, at = self._commands.get_nowait()
+            except queue.Empty:
+                break
+            self._record_app(kind, value, at)
+        if self.app is not None:
+            try:
+                self.app.end(time.time())
+            except HrievalError as exc:
+                log.warning("the app session could not be ended: %s", exc)
 
     def _on_event(self, e: LiveEvent) -> None:
         if e.kind == "plan":
@@ -698,6 +767,10 @@ class LiveBridge:
         except Exception:
             log.exception("the live run could not be closed cleanly")
         finally:
+            try:
+                self._close_app()
+            except Exception:
+                log.exception("the app sessions could not be closed")
             if self._sink is not None:
                 self._sink.close()
             if loop is not None:
