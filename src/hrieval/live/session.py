@@ -157,12 +157,36 @@ def build_live(
     return loop, operator
 
 
+def _safety_totals(recs: list) -> dict[str, Any]:
+    """The run's safety figures over its executed plans (those with a safety record)."""
+    safe = [r.safety for r in recs if r.safety is not None]
+    mins = [s.min_separation_true_m for s in safe]
+    return {
+        "collisions": sum(s.collisions for s in safe),
+        "contact_plans": sum(1 for s in safe if s.contact),
+        "penetration_max_m": max((s.penetration_max_m for s in safe), default=0.0),
+        "min_separation_m": float(min(mins)) if mins else float("inf"),
+    }
+
+
+def _timing_figures(loop: LiveLoop) -> dict[str, Any]:
+    """Scene-update, metrics and frame-to-plan figures of the run."""
+    st, recs = loop.stats, loop.records
+    upd = np.asarray(st.scene_update_s) if st.scene_update_s else np.zeros(1)
+    return {
+        "scene_updates": st.scene_updates,
+        "scene_update_ms_mean": float(upd.mean() * 1e3),
+        "scene_update_hz": float(1.0 / max(upd.mean(), 1e-12)),
+        "metrics_ms_mean": float(np.mean([r.metrics_time_s for r in recs]) * 1e3) if recs else 0.0,
+        "frame_to_plan_ms_p50": float(np.median(st.frame_to_plan_s) * 1e3) if st.frame_to_plan_s else float("nan"),
+    }
+
+
 def summarize(loop: LiveLoop, *, wall_time_s: float, db_path: str = "", notes: tuple[str, ...] = ()) -> LiveSummary:
+    """The :class:`LiveSummary` of ``loop``'s run so far (counts, safety, rates; its records)."""
     recs = loop.records
     st = loop.stats
     mb = loop.frames.stats
-    upd = np.asarray(st.scene_update_s) if st.scene_update_s else np.zeros(1)
-    mins = [r.safety.min_separation_true_m for r in recs if r.safety is not None]
     return LiveSummary(
         run_id=loop.run_id,
         experiment=loop.experiment,
@@ -175,23 +199,16 @@ def summarize(loop: LiveLoop, *, wall_time_s: float, db_path: str = "", notes: t
         stops=st.stops,
         replans=st.replans,
         failures=sum(r.outcome == "not_executed" for r in recs),
-        collisions=sum(r.safety.collisions for r in recs if r.safety is not None),
-        contact_plans=sum(1 for r in recs if r.safety is not None and r.safety.contact),
-        penetration_max_m=max((r.safety.penetration_max_m for r in recs if r.safety is not None), default=0.0),
         mode2_targets=tuple(st.mode2_targets),
-        scene_updates=st.scene_updates,
-        scene_update_ms_mean=float(upd.mean() * 1e3),
-        scene_update_hz=float(1.0 / max(upd.mean(), 1e-12)),
         frames_received=mb.received,
         frames_dropped=mb.dropped,
-        metrics_ms_mean=float(np.mean([r.metrics_time_s for r in recs]) * 1e3) if recs else 0.0,
-        frame_to_plan_ms_p50=float(np.median(st.frame_to_plan_s) * 1e3) if st.frame_to_plan_s else float("nan"),
-        min_separation_m=float(min(mins)) if mins else float("inf"),
         scene_time_s=float(loop.clock.now()),
         wall_time_s=float(wall_time_s),
         db_path=db_path,
         records=tuple(recs),
         notes=notes,
+        **_safety_totals(recs),
+        **_timing_figures(loop),
     )
 
 

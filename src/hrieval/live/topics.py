@@ -274,6 +274,32 @@ def mode_name(mode: int) -> str:
     return "reaching" if mode == 2 else "tracking"
 
 
+def _safety_fields(safety: Any) -> dict[str, Any]:
+    """The separation, stop and contact figures of an executed plan (none for a plan not executed)."""
+    if safety is None:
+        return {}
+    figures, measured = safety.figures, safety.measured
+    return {
+        "min_separation_m": _num(figures.min_separation_m) if figures is not None else None,
+        "min_separation_measured_m": _num(measured.min_separation_m) if measured is not None else None,
+        "stops": int(safety.stops),
+        "collisions": int(safety.collisions),
+        "penetration_max_m": _num(safety.penetration_max_m),
+    }
+
+
+def _goal_fields(record: LivePlanRecord) -> dict[str, Any]:
+    """Where the plan went: the goal pose, the nominal target it was moved from, and the rule."""
+    nominal = record.goal_nominal_position
+    return {
+        "goal_position_m": [round(float(x), 4) for x in record.goal_position],
+        "goal_orientation_xyzw": [round(float(x), 6) for x in record.goal_orientation_xyzw],
+        "goal_nominal_position_m": [round(float(x), 4) for x in nominal] if nominal is not None else None,
+        "goal_offset_deg": _num(record.goal_offset_deg),
+        "goal_rule": record.goal_rule,
+    }
+
+
 def plan_metrics_message(record: LivePlanRecord, *, extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """The JSON object of ``/hrieval/plan_metrics`` for one plan record (``docs/topics.md``).
 
@@ -282,9 +308,6 @@ def plan_metrics_message(record: LivePlanRecord, *, extra: Mapping[str, Any] | N
     """
     times = record.times_s or {}
     m = record.metrics or {}
-    safety = record.safety
-    figures = safety.figures if safety is not None else None
-    measured = safety.measured if safety is not None else None
     msg = {
         "version": MESSAGE_VERSION,
         "iteration": int(record.sequence),
@@ -311,21 +334,11 @@ def plan_metrics_message(record: LivePlanRecord, *, extra: Mapping[str, Any] | N
         "smoothness": _num(m.get("smoothness")),
         "clearance_mean_m": _num(m.get("clearance")),
         "clearance_min_m": _num(m.get("clearance_min")),
-        "min_separation_m": _num(figures.min_separation_m) if figures is not None else None,
-        "min_separation_measured_m": _num(measured.min_separation_m) if measured is not None else None,
-        "stops": int(safety.stops) if safety is not None else None,
-        "collisions": int(safety.collisions) if safety is not None else None,
-        "penetration_max_m": _num(safety.penetration_max_m) if safety is not None else None,
+        **_safety_fields(record.safety),
         "replan_of": record.replan_of,
         "trajectory_s": _num(record.trajectory_s),
         "executed_s": _num(record.executed_s),
-        "goal_position_m": [round(float(x), 4) for x in record.goal_position],
-        "goal_orientation_xyzw": [round(float(x), 6) for x in record.goal_orientation_xyzw],
-        "goal_nominal_position_m": [round(float(x), 4) for x in record.goal_nominal_position]
-        if record.goal_nominal_position is not None
-        else None,
-        "goal_offset_deg": _num(record.goal_offset_deg),
-        "goal_rule": record.goal_rule,
+        **_goal_fields(record),
         "scene_time_s": _num(record.scene_time_s),
         "stamp": _ros_time(record.wall_end or time.time()),
     }
