@@ -182,3 +182,10 @@ def test_app_touch_reaches_the_real_loop_and_the_dashboard(tmp_path):
     assert app["swipe_label_after"] == "Swipe right →" and app["swipe_reps"] == 2
     for name in ("app.png", "app-list.png", "dashboard.png"):
         assert (out / name).stat().st_size > 10_000
+    # the person's side, stored from the app's topics beside the plans (docs/topics.md, "App sessions"): one
+    # session (tracking started once), the phone's anonymous id, each exercise's repetitions
+    from hrieval.store.app import read_app_sessions
+
+    (session,) = read_app_sessions(db)
+    assert session.participant.startswith("phone-") and session.ended_at is not None
+    assert session.counts() == {"touch": 1, "hold": 1, "swipe": 2}

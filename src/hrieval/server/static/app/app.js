@@ -10,10 +10,12 @@ import { Progress } from "/app/progress.js";
 
 const TOPIC_CIRCLE = "/huro_app_circle";
 const TOPIC_TRACKING = "/hu_app_user_tracking";
+const TOPIC_APP_SESSION = "/hrieval/app_session";
 const TOPIC_METRICS = "/hrieval/plan_metrics";
 const TOPIC_LOOP = "/hrieval/loop_state";
 const KEY_SERVER = "hrieval.app.server";
 const KEY_TOKEN = "hrieval.app.token";
+const KEY_PARTICIPANT = "hrieval.app.participant";
 
 const $ = (id) => document.getElementById(id);
 const ros = new Ros();
@@ -22,6 +24,7 @@ const server = { plans: 0, lastPlan: null, loop: null };
 let detachGesture = null;
 let tracking = false;
 let current = null; // the exercise on screen
+let told = ""; // the participant and exercise last sent on /hrieval/app_session
 
 // The page may be opened as /app; the service worker's scope (and the installed app) is /app/.
 if (location.pathname === "/app") history.replaceState(null, "", `/app/${location.search}${location.hash}`);
@@ -82,6 +85,7 @@ ros.addEventListener("state", (ev) => {
   pill.className = `pill ${state}`;
   pill.textContent = { open: "Connected", connecting: "Connecting…", closed: "Not connected" }[state];
   if (state === "open") {
+    told = ""; // a new connection (perhaps a restarted server): say it again
     setConnectStatus("Connected.");
     if (!location.hash || location.hash === "#connect") location.hash = "#exercises";
   } else if (state === "closed" && error) {
@@ -155,16 +159,36 @@ function feedback(text) {
   $("feedback").textContent = text;
 }
 
+// The study's app sessions on the server (docs/topics.md, "App sessions"): this phone's anonymous id (random,
+// kept on the phone) and the exercise on screen, sent before the repetition or tracking change they describe.
+function participantId() {
+  let id = storage.get(KEY_PARTICIPANT);
+  if (!/^[A-Za-z0-9_.-]{1,64}$/.test(id)) {
+    const bytes = crypto.getRandomValues(new Uint8Array(4));
+    id = `phone-${Array.from(bytes, (b) => b.toString(16).padStart(2, "0")).join("")}`;
+    storage.set(KEY_PARTICIPANT, id);
+  }
+  return id;
+}
+
+function tellSession() {
+  if (!current) return;
+  const data = JSON.stringify({ participant: participantId(), exercise: current.id });
+  if (data !== told && ros.publish(TOPIC_APP_SESSION, "std_msgs/String", { data })) told = data;
+}
+
 function repetitionDone() {
   const reps = progress.addRep();
   $("reps").textContent = String(reps);
   $("reps-unit").textContent = reps === 1 ? "repetition" : "repetitions";
+  tellSession();
   const sent = ros.publish(TOPIC_CIRCLE, "std_msgs/Bool", { data: true });
   feedback(sent ? `Well done! Repetition ${reps}. The robot is moving…` : "Well done! (Not connected: the robot was not told.)");
   renderProgress();
 }
 
 $("tracking").addEventListener("click", () => {
+  tellSession();
   if (!ros.publish(TOPIC_TRACKING, "std_msgs/Bool", { data: !tracking })) {
     feedback("Not connected: the robot was not told. Try again in a moment.");
     return;
