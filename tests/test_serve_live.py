@@ -148,7 +148,9 @@ def test_roslibpy_drives_the_real_loop(tmp_path):
             end = plan["stamp"]["secs"] + plan["stamp"]["nsecs"] * 1e-9
             stamps = [j["header"]["stamp"]["secs"] + j["header"]["stamp"]["nsecs"] * 1e-9 for j in joints]
             during = [j for j, s in zip(joints, stamps, strict=True) if end - plan["executed_s"] - 0.05 <= s <= end]
-            assert len(during) >= 0.5 * 30 * plan["executed_s"], (len(during), plan["executed_s"])
+            # Streamed, not one at the end: at least a quarter of the nominal 30 Hz (a loaded 2-core machine
+            # delivered 9 of 18.5 in one run; a move that sent none, or only its last state, gives 0-1).
+            assert len(during) >= max(3, 0.25 * 30 * plan["executed_s"]), (len(during), plan["executed_s"])
             final = during[-1]
             assert final["name"][0] == "shoulder_pan_joint" and len(final["position"]) == 6
             assert final["header"]["frame_id"] == "" and set(final["header"]["stamp"]) == {"secs", "nsecs"}
