@@ -23,7 +23,7 @@ from __future__ import annotations
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
@@ -35,10 +35,13 @@ from hrieval.perception.motion import PersonMotion, PersonScript, default_script
 from hrieval.perception.noise import NoiseModel
 from hrieval.perception.pipeline import INPUTS, InputKind, PerceptionConfig, PerceptionPipeline
 from hrieval.perception.render import SceneRenderer
-from hrieval.perception.sensor import SyntheticKinect
+from hrieval.perception.sensor import SyntheticKinect, cloud_of_depth
 from hrieval.perception.timing import StageSummary
 from hrieval.scene.shapes import Box
 from hrieval.scene.world import Table, World
+
+if TYPE_CHECKING:
+    from hrieval.perception.bag import BagFrame, BagReader
 
 SENSE_REPORT_VERSION = 1
 #: Longest stamp gap of a bag counted as dropped frames, seconds; a longer one is reported as a gap.
@@ -305,7 +308,6 @@ def _run_bag(
     world_T_cam: np.ndarray | None,
 ) -> SenseReport:
     from hrieval.perception.bag import BagReader
-    from hrieval.perception.sensor import cloud_of_depth
     from hrieval.planning.experiment import setup_experiment
 
     reader = BagReader(path, world_frame=world_frame, world_T_cam=world_T_cam)
@@ -313,50 +315,79 @@ def _run_bag(
     checker = CollisionChecker(setup.model, setup.spheres, World((Table().shape(),)), resolution=config.resolution_m)
     names = setup.model.joint_names
     pipe = None
-    count = missing = gap_count = 0
-    gaps: list[tuple[float, float]] = []
+    count = 0
+    gaps = _StampGaps()
     for bf in reader.frames():
-        if input == "depth" and bf.depth is None:
-            continue
-        if input in ("pointcloud", "raw_pointcloud") and bf.cloud is None and reader.cloud_topic is not None:
+        if not _bag_frame_wanted(bf, input, reader):
             continue
         if pipe is None:
-            camera = reader.camera
-            if camera is None and input == "depth":
-                raise PerceptionError(f"bag {path}: no CameraInfo on {reader.info_topic or 'any topic'}")
-            if camera is None:  # a cloud-only bag: the cloud carries its own pose; intrinsics are not used
-                assert bf.cloud is not None  # BagReader yields a depth frame only after its CameraInfo
-                camera = CameraModel.azure_kinect(world_T_cam=bf.cloud.world_T_sensor)
-            pipe = PerceptionPipeline(checker, camera, input=input, config=config)
-        period = 1.0 / pipe.camera.fps
-        q = None
-        if bf.q is not None and bf.joint_names:
-            try:
-                q = np.array([bf.q[bf.joint_names.index(n)] for n in names])
-            except ValueError:
-                q = None
-        frame: DepthFrame | CloudFrame | None
-        if input == "depth":
-            frame = bf.depth
-        elif bf.cloud is not None:
-            frame = bf.cloud
-        else:
-            assert bf.depth is not None  # a BagFrame holds a depth image or a cloud
-            frame = cloud_of_depth(bf.depth, pipe.camera)
+            pipe = PerceptionPipeline(checker, _bag_camera(path, reader, bf, input), input=input, config=config)
+        q = _bag_q(bf, names)
         before = pipe.last_stamp_s
-        st = pipe.update(frame, q)
+        st = pipe.update(_bag_input(bf, input, pipe.camera), q)
         if not st.rejected and before is not None:
-            # Counted, never materialised: a gap of 1e5 s is one number, not 3 million dropped-frame records.
-            jump = st.stamp_s - before
-            if 1.5 * period < jump <= MAX_DROP_GAP_S:
-                missing += int(round(jump / period)) - 1
-            elif jump > MAX_DROP_GAP_S or jump < 0:
-                gap_count += 1
-                if len(gaps) < MAX_GAPS_LISTED:
-                    gaps.append((before, jump))
+            gaps.add(before, st.stamp_s - before, 1.0 / pipe.camera.fps)
         count += 1
         if frames and count >= frames:
             break
     if pipe is None:
         raise PerceptionError(f"bag {path} has no frames for the {input} input")
-    return _report(pipe, f"bag:{path}", None, None, warmup, missing=missing, gaps=gaps, gap_count=gap_count)
+    return _report(
+        pipe, f"bag:{path}", None, None, warmup, missing=gaps.missing, gaps=gaps.listed, gap_count=gaps.count
+    )
+
+
+def _bag_frame_wanted(bf: BagFrame, input: InputKind, reader: BagReader) -> bool:
+    """Whether a bag frame feeds ``input``: a depth image for depth, a cloud for clouds when the bag has any."""
+    if input == "depth" and bf.depth is None:
+        return False
+    return not (input in ("pointcloud", "raw_pointcloud") and bf.cloud is None and reader.cloud_topic is not None)
+
+
+def _bag_camera(path: Path, reader: BagReader, bf: BagFrame, input: InputKind) -> CameraModel:
+    """The camera of a bag run: from its CameraInfo, or for a cloud-only bag the first cloud's pose."""
+    camera = reader.camera
+    if camera is None and input == "depth":
+        raise PerceptionError(f"bag {path}: no CameraInfo on {reader.info_topic or 'any topic'}")
+    if camera is None:  # a cloud-only bag: the cloud carries its own pose; intrinsics are not used
+        assert bf.cloud is not None  # BagReader yields a depth frame only after its CameraInfo
+        camera = CameraModel.azure_kinect(world_T_cam=bf.cloud.world_T_sensor)
+    return camera
+
+
+def _bag_q(bf: BagFrame, names: tuple[str, ...]) -> np.ndarray | None:
+    """The robot's joint vector (in ``names`` order) of a bag frame, None without a joint state naming them all."""
+    if bf.q is None or not bf.joint_names:
+        return None
+    try:
+        return np.array([bf.q[bf.joint_names.index(n)] for n in names])
+    except ValueError:
+        return None
+
+
+def _bag_input(bf: BagFrame, input: InputKind, camera: CameraModel) -> DepthFrame | CloudFrame | None:
+    """What the pipeline is given for a bag frame: its depth image, its cloud, or a cloud made of its depth."""
+    if input == "depth":
+        return bf.depth
+    if bf.cloud is not None:
+        return bf.cloud
+    assert bf.depth is not None  # a BagFrame holds a depth image or a cloud
+    return cloud_of_depth(bf.depth, camera)
+
+
+@dataclass
+class _StampGaps:
+    """Stamp jumps of a bag: frames missing from the stream, and gaps too long to count as dropped frames."""
+
+    missing: int = 0
+    count: int = 0
+    listed: list[tuple[float, float]] = field(default_factory=list)
+
+    def add(self, before: float, jump: float, period: float) -> None:
+        # Counted, never materialised: a gap of 1e5 s is one number, not 3 million dropped-frame records.
+        if 1.5 * period < jump <= MAX_DROP_GAP_S:
+            self.missing += int(round(jump / period)) - 1
+        elif jump > MAX_DROP_GAP_S or jump < 0:
+            self.count += 1
+            if len(self.listed) < MAX_GAPS_LISTED:
+                self.listed.append((before, jump))

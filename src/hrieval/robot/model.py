@@ -272,6 +272,35 @@ def load_robot(robot: str | Path = "ur3", *, package_dirs: tuple[Path, ...] = ()
 
 def _parse_robot(robot: str | Path, path: Path, dirs: tuple[Path, ...]) -> RobotModel:
     """Parse the URDF at ``path`` (with yourdfpy) into a :class:`RobotModel`."""
+    urdf = _load_urdf(path)
+    joints = urdf.robot.joints
+    order, child_of = _tree_order(path, urdf.robot.links, joints)
+    actuated = _actuated_joints(path, joints, order)
+    tree = _tree_arrays(order, child_of, {j.name: i for i, j in enumerate(actuated)})
+    lower, upper, vel = _joint_limits(actuated)
+    collision = _collision_geometry(path, urdf.robot.links, dirs)
+    return RobotModel(
+        name=urdf.robot.name if not isinstance(robot, str) or robot.lower() not in KNOWN_ROBOTS else robot.lower(),
+        urdf_path=path,
+        joint_names=tuple(j.name for j in actuated),
+        lower=lower,
+        upper=upper,
+        velocity_limit=vel,
+        acceleration_limit=np.full(len(actuated), DEFAULT_ACCELERATION_LIMIT),
+        link_names=tuple(order),
+        link_parent=tree.link_parent,
+        parent_T_link=tree.parent_T_link,
+        link_joint=tree.link_joint,
+        joint_axis=tree.joint_axis,
+        joint_prismatic=tree.joint_prismatic,
+        collision=collision,
+        disabled_pairs=frozenset(tree.adjacent | _srdf_disabled(path)),
+        fixed_joint_names=tuple(j.name for j in joints if j.type == "fixed"),
+    )
+
+
+def _load_urdf(path: Path) -> Any:
+    """The yourdfpy URDF at ``path`` (no meshes loaded), or a one-line error when it does not load or has no links."""
     import yourdfpy
 
     try:
@@ -285,13 +314,16 @@ def _parse_robot(robot: str | Path, path: Path, dirs: tuple[Path, ...]) -> Robot
         raise RobotModelError(f"cannot load URDF {path}: {exc}") from exc
     if not urdf.robot.links:
         raise RobotModelError(f"URDF {path} defines no links")
+    return urdf
 
-    joints = urdf.robot.joints
+
+def _tree_order(path: Path, links: list[Any], joints: list[Any]) -> tuple[list[str], dict[str, Any]]:
+    """Link names depth first from the single root (parents before children), and the joint above each child link."""
     child_of = {j.child: j for j in joints}
     children: dict[str, list[Any]] = {}  # yourdfpy joints
     for j in joints:
         children.setdefault(j.parent, []).append(j)
-    roots = [link.name for link in urdf.robot.links if link.name not in child_of]
+    roots = [link.name for link in links if link.name not in child_of]
     if len(roots) != 1:
         raise RobotModelError(f"URDF {path} must have exactly one root link; found {roots}")
 
@@ -301,11 +333,16 @@ def _parse_robot(robot: str | Path, path: Path, dirs: tuple[Path, ...]) -> Robot
         name = stack.pop()
         order.append(name)
         stack.extend(j.child for j in reversed(children.get(name, [])))
+    return order, child_of
 
-    actuated = [j for j in joints if j.type in ("revolute", "continuous", "prismatic")]
-    unsupported = [
-        f"{j.name} ({j.type})" for j in joints if j.type not in ("revolute", "continuous", "prismatic", "fixed")
-    ]
+
+_ACTUATED = ("revolute", "continuous", "prismatic")
+
+
+def _actuated_joints(path: Path, joints: list[Any], order: list[str]) -> list[Any]:
+    """The moving joints in the order of the joint vector; an error for unsupported joint types and mimic joints."""
+    actuated = [j for j in joints if j.type in _ACTUATED]
+    unsupported = [f"{j.name} ({j.type})" for j in joints if j.type not in (*_ACTUATED, "fixed")]
     if unsupported:
         raise RobotModelError(
             f"URDF {path}: unsupported joint types {', '.join(unsupported)}; supported: revolute, continuous, "
@@ -315,28 +352,49 @@ def _parse_robot(robot: str | Path, path: Path, dirs: tuple[Path, ...]) -> Robot
         raise RobotModelError(f"URDF {path}: mimic joints are not supported")
     # Keep the joint vector in the URDF's order of actuated joints along the tree walk.
     actuated.sort(key=lambda j: order.index(j.child))
-    jindex = {j.name: i for i, j in enumerate(actuated)}
+    return actuated
 
+
+@dataclass(frozen=True)
+class _TreeArrays:
+    """Per-link arrays of :class:`RobotModel` (see its fields) and the adjacent link pairs."""
+
+    link_parent: np.ndarray
+    parent_T_link: np.ndarray
+    link_joint: np.ndarray
+    joint_axis: np.ndarray
+    joint_prismatic: np.ndarray
+    adjacent: set[frozenset[str]]
+
+
+def _tree_arrays(order: list[str], child_of: dict[str, Any], jindex: dict[str, int]) -> _TreeArrays:
+    """Parent index, joint origin, joint index, axis and kind of every link of ``order``."""
     L = len(order)
-    link_parent = np.full(L, -1, dtype=np.int64)
-    parent_T_link = np.tile(np.eye(4), (L, 1, 1))
-    link_joint = np.full(L, -1, dtype=np.int64)
-    joint_axis = np.zeros((L, 3))
-    joint_prismatic = np.zeros(L, dtype=bool)
-    disabled: set[frozenset[str]] = set()
+    tree = _TreeArrays(
+        link_parent=np.full(L, -1, dtype=np.int64),
+        parent_T_link=np.tile(np.eye(4), (L, 1, 1)),
+        link_joint=np.full(L, -1, dtype=np.int64),
+        joint_axis=np.zeros((L, 3)),
+        joint_prismatic=np.zeros(L, dtype=bool),
+        adjacent=set(),
+    )
     for i, name in enumerate(order):
         j = child_of.get(name)
         if j is None:
             continue
-        link_parent[i] = order.index(j.parent)
-        parent_T_link[i] = _origin(j.origin)
-        disabled.add(frozenset((j.parent, j.child)))
+        tree.link_parent[i] = order.index(j.parent)
+        tree.parent_T_link[i] = _origin(j.origin)
+        tree.adjacent.add(frozenset((j.parent, j.child)))
         if j.name in jindex:
-            link_joint[i] = jindex[j.name]
+            tree.link_joint[i] = jindex[j.name]
             axis = np.asarray(j.axis if j.axis is not None else (1.0, 0.0, 0.0), dtype=np.float64)
-            joint_axis[i] = axis / np.linalg.norm(axis)
-            joint_prismatic[i] = j.type == "prismatic"
+            tree.joint_axis[i] = axis / np.linalg.norm(axis)
+            tree.joint_prismatic[i] = j.type == "prismatic"
+    return tree
 
+
+def _joint_limits(actuated: list[Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Lower, upper and velocity limits of the actuated joints (±pi and pi rad/s where the URDF gives none)."""
     lower, upper, vel = [], [], []
     for j in actuated:
         lim = j.limit
@@ -347,47 +405,36 @@ def _parse_robot(robot: str | Path, path: Path, dirs: tuple[Path, ...]) -> Robot
         lower.append(lo)
         upper.append(hi)
         vel.append(float(lim.velocity) if lim is not None and lim.velocity else np.pi)
+    return np.array(lower), np.array(upper), np.array(vel)
 
+
+def _collision_geometry(
+    path: Path, links: list[Any], dirs: tuple[Path, ...]
+) -> dict[str, tuple[CollisionGeometry, ...]]:
+    """Collision elements per link name (links without any are absent); an error for a mesh file that is missing."""
     collision: dict[str, tuple[CollisionGeometry, ...]] = {}
-    for link in urdf.robot.links:
-        geoms = []
-        for c in link.collisions:
-            g = c.geometry
-            T = _origin(c.origin)
-            if g.mesh is not None:
-                mesh_path = _resolve_uri(g.mesh.filename, path.parent, dirs)
-                if not mesh_path.is_file():
-                    raise RobotModelError(f"URDF {path}: mesh {mesh_path} of link {link.name!r} does not exist")
-                scale = g.mesh.scale if g.mesh.scale is not None else (1.0, 1.0, 1.0)
-                scale = tuple(np.broadcast_to(np.asarray(scale, dtype=float), (3,)).tolist())
-                geoms.append(CollisionGeometry("mesh", T, mesh_path=mesh_path, scale=scale))
-            elif g.box is not None:
-                geoms.append(CollisionGeometry("box", T, size=tuple(map(float, g.box.size))))
-            elif g.cylinder is not None:
-                geoms.append(
-                    CollisionGeometry("cylinder", T, size=(float(g.cylinder.radius), float(g.cylinder.length)))
-                )
-            elif g.sphere is not None:
-                geoms.append(CollisionGeometry("sphere", T, size=(float(g.sphere.radius),)))
+    for link in links:
+        geoms = [geom for c in link.collisions if (geom := _geometry(path, link.name, c, dirs)) is not None]
         if geoms:
             collision[link.name] = tuple(geoms)
+    return collision
 
-    disabled |= _srdf_disabled(path)
-    return RobotModel(
-        name=urdf.robot.name if not isinstance(robot, str) or robot.lower() not in KNOWN_ROBOTS else robot.lower(),
-        urdf_path=path,
-        joint_names=tuple(j.name for j in actuated),
-        lower=np.array(lower),
-        upper=np.array(upper),
-        velocity_limit=np.array(vel),
-        acceleration_limit=np.full(len(actuated), DEFAULT_ACCELERATION_LIMIT),
-        link_names=tuple(order),
-        link_parent=link_parent,
-        parent_T_link=parent_T_link,
-        link_joint=link_joint,
-        joint_axis=joint_axis,
-        joint_prismatic=joint_prismatic,
-        collision=collision,
-        disabled_pairs=frozenset(disabled),
-        fixed_joint_names=tuple(j.name for j in joints if j.type == "fixed"),
-    )
+
+def _geometry(path: Path, link: str, c: Any, dirs: tuple[Path, ...]) -> CollisionGeometry | None:
+    """One yourdfpy collision element as a :class:`CollisionGeometry` (None for a kind without geometry)."""
+    g = c.geometry
+    T = _origin(c.origin)
+    if g.mesh is not None:
+        mesh_path = _resolve_uri(g.mesh.filename, path.parent, dirs)
+        if not mesh_path.is_file():
+            raise RobotModelError(f"URDF {path}: mesh {mesh_path} of link {link!r} does not exist")
+        scale = g.mesh.scale if g.mesh.scale is not None else (1.0, 1.0, 1.0)
+        scale = tuple(np.broadcast_to(np.asarray(scale, dtype=float), (3,)).tolist())
+        return CollisionGeometry("mesh", T, mesh_path=mesh_path, scale=scale)
+    if g.box is not None:
+        return CollisionGeometry("box", T, size=tuple(map(float, g.box.size)))
+    if g.cylinder is not None:
+        return CollisionGeometry("cylinder", T, size=(float(g.cylinder.radius), float(g.cylinder.length)))
+    if g.sphere is not None:
+        return CollisionGeometry("sphere", T, size=(float(g.sphere.radius),))
+    return None
