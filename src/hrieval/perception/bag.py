@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -279,13 +279,10 @@ class BagReader:
         self.world_frame = world_frame
         self.world_T_cam = world_T_cam
         self.camera: CameraModel | None = None
+        self._info: tuple[np.ndarray, int, int, str] | None = None  # the first CameraInfo: K, width, height, frame
         topics = self.contents.topics
-        images = [t for t, m in topics.items() if m == IMAGE]
-        self.depth_topic = DEPTH_TOPIC if DEPTH_TOPIC in images else next((t for t in images if "depth" in t), None)
-        self.info_topic = next(
-            (t for t, m in topics.items() if m == INFO and (self.depth_topic or "").rsplit("/", 1)[0] in t),
-            next((t for t, m in topics.items() if m == INFO), None),
-        )
+        self.depth_topic = _depth_topic(topics)
+        self.info_topic = _info_topic(topics, self.depth_topic)
         self.cloud_topic = next((t for t, m in topics.items() if m == CLOUD), None)
         self.joints_topic = next((t for t, m in topics.items() if m == JOINTS), None)
         if self.depth_topic is None and self.cloud_topic is None:
@@ -299,10 +296,7 @@ class BagReader:
         from rosbags.highlevel import AnyReader
 
         ros1 = self.contents.ros1
-        tf = TfBuffer()
-        q: np.ndarray | None = None
-        names: tuple[str, ...] = ()
-        pending: list[BagFrame] = []  # depth frames (posed) that came before their CameraInfo
+        state = _ReadState()
         wanted = {self.depth_topic, self.info_topic, self.cloud_topic, self.joints_topic, "/tf", "/tf_static"}
         path = self.path
         reader = AnyReader([path], default_typestore=_typestore(ros1))
@@ -312,36 +306,7 @@ class BagReader:
             conns = [c for c in reader.connections if c.topic in wanted]
             for conn, t_ns, msg in _messages(reader, conns, path):
                 try:
-                    if conn.msgtype == TF:
-                        tf.add(msg)
-                    elif conn.topic == self.info_topic and self.camera is None:
-                        K, w, h = _camera_info(msg, ros1)
-                        self._info = (K, w, h, msg.header.frame_id)
-                        if pending:  # images that came before their CameraInfo
-                            first = pending[0].depth
-                            assert first is not None and first.world_T_sensor is not None  # see ``pending``
-                            self.camera = CameraModel.from_camera_info(K, w, h, first.world_T_sensor)
-                            yield from pending
-                            pending = []
-                    elif conn.topic == self.joints_topic:
-                        q, names = _joint_state(msg, t_ns * 1e-9)
-                    elif conn.topic in (self.depth_topic, self.cloud_topic):
-                        frame_id = msg.header.frame_id
-                        pose = self._pose(tf, frame_id)
-                        if conn.topic == self.depth_topic:
-                            depth = _image_frame(msg)
-                            depth = DepthFrame(depth.image, depth.encoding, depth.stamp_s, pose)
-                            if self.camera is None and hasattr(self, "_info"):
-                                K, w, h, _ = self._info
-                                self.camera = CameraModel.from_camera_info(K, w, h, pose)
-                            if self.camera is None:
-                                pending.append(BagFrame(depth.stamp_s, depth, None, q, names))
-                                continue
-                            yield BagFrame(depth.stamp_s, depth, None, q, names)
-                        else:
-                            cloud = _cloud_frame(msg)
-                            cloud = CloudFrame(**{**cloud.__dict__, "world_T_sensor": pose})
-                            yield BagFrame(cloud.stamp_s, None, cloud, q, names)
+                    ready = self._on_message(state, conn, t_ns, msg)
                 except PerceptionError as exc:
                     raise PerceptionError(
                         f"bag {path}, {conn.msgtype} on {conn.topic} at {t_ns * 1e-9:.3f} s: {exc}"
@@ -351,13 +316,80 @@ class BagReader:
                         f"bag {path}: a {conn.msgtype} message on {conn.topic} at {t_ns * 1e-9:.3f} s is malformed "
                         f"({_one_line(exc)}); accepted: {ACCEPTED}"
                     ) from None
+                yield from ready
         finally:
             reader.close()
+
+    def _on_message(self, state: _ReadState, conn, t_ns: int, msg) -> list[BagFrame]:
+        """Take in one message of the bag; the frames it makes ready (none, one, or those held for CameraInfo)."""
+        if conn.msgtype == TF:
+            state.tf.add(msg)
+        elif conn.topic == self.info_topic and self.camera is None:
+            return self._on_camera_info(state, msg)
+        elif conn.topic == self.joints_topic:
+            state.q, state.names = _joint_state(msg, t_ns * 1e-9)
+        elif conn.topic == self.depth_topic:
+            return self._on_depth(state, msg)
+        elif conn.topic == self.cloud_topic:
+            pose = self._pose(state.tf, msg.header.frame_id)
+            cloud = _cloud_frame(msg)
+            cloud = CloudFrame(**{**cloud.__dict__, "world_T_sensor": pose})
+            return [BagFrame(cloud.stamp_s, None, cloud, state.q, state.names)]
+        return []
+
+    def _on_camera_info(self, state: _ReadState, msg) -> list[BagFrame]:
+        """Keep the first CameraInfo; with images already held, the camera (posed at the first) and those images."""
+        K, w, h = _camera_info(msg, self.contents.ros1)
+        self._info = (K, w, h, msg.header.frame_id)
+        if not state.pending:
+            return []
+        first = state.pending[0].depth
+        assert first is not None and first.world_T_sensor is not None  # see ``_ReadState.pending``
+        self.camera = CameraModel.from_camera_info(K, w, h, first.world_T_sensor)
+        ready, state.pending = state.pending, []
+        return ready
+
+    def _on_depth(self, state: _ReadState, msg) -> list[BagFrame]:
+        """A posed depth frame; held back (returned later) while no CameraInfo has come."""
+        pose = self._pose(state.tf, msg.header.frame_id)
+        depth = _image_frame(msg)
+        depth = DepthFrame(depth.image, depth.encoding, depth.stamp_s, pose)
+        if self.camera is None and self._info is not None:
+            K, w, h, _ = self._info
+            self.camera = CameraModel.from_camera_info(K, w, h, pose)
+        frame = BagFrame(depth.stamp_s, depth, None, state.q, state.names)
+        if self.camera is None:
+            state.pending.append(frame)
+            return []
+        return [frame]
 
     def _pose(self, tf: TfBuffer, frame_id: str) -> np.ndarray:
         if self.world_T_cam is not None:
             return np.asarray(self.world_T_cam, dtype=float)
         return tf.lookup(self.world_frame, frame_id)
+
+
+def _depth_topic(topics: dict[str, str]) -> str | None:
+    """The depth image topic: the driver's default, else the first image topic with "depth" in its name."""
+    images = [t for t, m in topics.items() if m == IMAGE]
+    return DEPTH_TOPIC if DEPTH_TOPIC in images else next((t for t in images if "depth" in t), None)
+
+
+def _info_topic(topics: dict[str, str], depth_topic: str | None) -> str | None:
+    """The CameraInfo topic next to the depth images, else the first CameraInfo topic."""
+    infos = [t for t, m in topics.items() if m == INFO]
+    return next((t for t in infos if (depth_topic or "").rsplit("/", 1)[0] in t), next(iter(infos), None))
+
+
+@dataclass
+class _ReadState:
+    """What :meth:`BagReader.frames` carries from message to message."""
+
+    tf: TfBuffer = field(default_factory=TfBuffer)
+    q: np.ndarray | None = None
+    names: tuple[str, ...] = ()
+    pending: list[BagFrame] = field(default_factory=list)
+    """Depth frames (posed) that came before their CameraInfo."""
 
 
 def _messages(reader, conns, path: Path) -> Iterator[tuple]:

@@ -117,32 +117,8 @@ def cloud_to_xyz(frame: CloudFrame) -> np.ndarray:
     if not isinstance(data, np.ndarray):
         raise PerceptionError(f"cloud data must be a numpy array; got {type(data).__name__}")
     if data.ndim == 2:
-        if data.shape[1] != 3 or data.dtype not in (np.float32, np.float64):
-            raise PerceptionError(
-                f"cloud points must be an (N, 3) float32/float64 array or a PointCloud2 byte buffer; "
-                f"got shape {data.shape} dtype {data.dtype}"
-            )
-        return data if data.dtype == np.float32 else data.astype(np.float32)
-    if data.dtype != np.uint8 or data.ndim != 1:
-        raise PerceptionError(
-            f"cloud buffer must be a 1-D uint8 array (PointCloud2 data) or (N, 3) float points; "
-            f"got shape {data.shape} dtype {data.dtype}"
-        )
-    if frame.is_bigendian:
-        raise PerceptionError("big-endian PointCloud2 is not supported; accepted: little-endian FLOAT32 x, y, z")
-    by_name = {name: (offset, dt) for name, offset, dt in frame.fields}
-    missing = [n for n in "xyz" if n not in by_name]
-    if missing or any(by_name[n][1] != FLOAT32 for n in "xyz"):
-        got = ", ".join(f"{n}:{d}" for n, _, d in frame.fields)
-        raise PerceptionError(f"PointCloud2 needs FLOAT32 (datatype 7) fields x, y, z; got fields {got or 'none'}")
-    n = frame.height * frame.width
-    step = frame.point_step
-    if step < 12 or data.size != n * step or any(by_name[c][0] + 4 > step for c in "xyz"):
-        raise PerceptionError(
-            f"PointCloud2 buffer of {data.size} bytes does not match height*width*point_step = "
-            f"{frame.height}*{frame.width}*{step}, or a field lies outside the point"
-        )
-    ox, oy, oz = (by_name[c][0] for c in "xyz")
+        return _xyz_of_points(data)
+    (ox, oy, oz), n, step = _buffer_layout(frame, data)
     if (ox, oy, oz) == (0, 4, 8) and step % 4 == 0:
         # The common layout: a strided (N, 3) float32 view, no copy (the crop reads it in place).
         return data.view(np.float32).reshape(n, step // 4)[:, :3]
@@ -151,6 +127,47 @@ def cloud_to_xyz(frame: CloudFrame) -> np.ndarray:
     out = np.empty((n, 3), dtype=np.float32)
     out[:, 0], out[:, 1], out[:, 2] = rec["x"], rec["y"], rec["z"]
     return out
+
+
+def _xyz_of_points(data: np.ndarray) -> np.ndarray:
+    """An (N, 3) float point array as float32, or the error naming what is accepted."""
+    if data.shape[1] != 3 or data.dtype not in (np.float32, np.float64):
+        raise PerceptionError(
+            f"cloud points must be an (N, 3) float32/float64 array or a PointCloud2 byte buffer; "
+            f"got shape {data.shape} dtype {data.dtype}"
+        )
+    return data if data.dtype == np.float32 else data.astype(np.float32)
+
+
+def _buffer_layout(frame: CloudFrame, data: np.ndarray) -> tuple[tuple[int, int, int], int, int]:
+    """Byte offsets of x, y, z, the number of points and the point step of a PointCloud2 buffer, checked
+    against its fields and size (an error naming what is accepted otherwise)."""
+    if data.dtype != np.uint8 or data.ndim != 1:
+        raise PerceptionError(
+            f"cloud buffer must be a 1-D uint8 array (PointCloud2 data) or (N, 3) float points; "
+            f"got shape {data.shape} dtype {data.dtype}"
+        )
+    if frame.is_bigendian:
+        raise PerceptionError("big-endian PointCloud2 is not supported; accepted: little-endian FLOAT32 x, y, z")
+    offsets = _xyz_offsets(frame)
+    n = frame.height * frame.width
+    step = frame.point_step
+    if step < 12 or data.size != n * step or any(o + 4 > step for o in offsets):
+        raise PerceptionError(
+            f"PointCloud2 buffer of {data.size} bytes does not match height*width*point_step = "
+            f"{frame.height}*{frame.width}*{step}, or a field lies outside the point"
+        )
+    return offsets, n, step
+
+
+def _xyz_offsets(frame: CloudFrame) -> tuple[int, int, int]:
+    """Byte offsets of the FLOAT32 fields x, y, z of a PointCloud2, or the error listing the fields it has."""
+    by_name = {name: (offset, dt) for name, offset, dt in frame.fields}
+    missing = [n for n in "xyz" if n not in by_name]
+    if missing or any(by_name[n][1] != FLOAT32 for n in "xyz"):
+        got = ", ".join(f"{n}:{d}" for n, _, d in frame.fields)
+        raise PerceptionError(f"PointCloud2 needs FLOAT32 (datatype 7) fields x, y, z; got fields {got or 'none'}")
+    return by_name["x"][0], by_name["y"][0], by_name["z"][0]
 
 
 def cloud_from_depth(depth_m: np.ndarray, rays_cam: np.ndarray, *, point_step: int = 16) -> np.ndarray:
