@@ -76,6 +76,27 @@ def signed_distance(occ: np.ndarray, res: Real, far: Real, out: np.ndarray) -> i
     """
     nx, ny, nz = occ.shape
     d = np.empty((nx, ny, nz), np.int64)
+    count = _edt_z(occ, d)
+    if count == 0:
+        _fill(out, far)
+        return 0
+    n = max(nx, ny, nz)
+    f = np.empty(n, np.int64)
+    o = np.empty(n, np.int64)
+    v = np.empty(n, np.int64)
+    zn = np.empty(n + 1, np.int64)
+    zd = np.empty(n + 1, np.int64)
+    _edt_y(d, f, o, v, zn, zd)
+    table = _distance_table(nx * nx + ny * ny + nz * nz, res, far)
+    _edt_x(d, table, far, out, f, o, v, zn, zd)
+    return count
+
+
+@_jit
+def _edt_z(occ, d):
+    """First EDT pass: squared distance along z to the nearest occupied cell of the same (i, j) column
+    (``_INF`` if none), by a forward and a backward sweep; returns the number of occupied cells."""
+    nx, ny, nz = occ.shape
     count = 0
     for i in range(nx):
         for j in range(ny):
@@ -97,18 +118,23 @@ def signed_distance(occ: np.ndarray, res: Real, far: Real, out: np.ndarray) -> i
                     t = (last - k) * (last - k)
                     if t < d[i, j, k]:
                         d[i, j, k] = t
-    if count == 0:
-        for i in range(nx):
-            for j in range(ny):
-                for k in range(nz):
-                    out[i, j, k] = far
-        return 0
-    n = max(nx, ny, nz)
-    f = np.empty(n, np.int64)
-    o = np.empty(n, np.int64)
-    v = np.empty(n, np.int64)
-    zn = np.empty(n + 1, np.int64)
-    zd = np.empty(n + 1, np.int64)
+    return count
+
+
+@_jit
+def _fill(out, value):
+    """Every element of the 3-D array ``out`` set to ``value``."""
+    nx, ny, nz = out.shape
+    for i in range(nx):
+        for j in range(ny):
+            for k in range(nz):
+                out[i, j, k] = value
+
+
+@_jit
+def _edt_y(d, f, o, v, zn, zd):
+    """Second EDT pass, in place: lower envelopes along y of every (i, k) row that has a finite sample."""
+    nx, ny, nz = d.shape
     for i in range(nx):
         for k in range(nz):
             finite = False
@@ -119,10 +145,23 @@ def signed_distance(occ: np.ndarray, res: Real, far: Real, out: np.ndarray) -> i
                 _lower_envelope(f, ny, o, v, zn, zd)
                 for j in range(ny):
                     d[i, j, k] = o[j]
-    top = nx * nx + ny * ny + nz * nz
+
+
+@_jit
+def _distance_table(top, res, far):
+    """(top + 1,) float32 metres of a squared cell distance m: ``min(far, res * sqrt(m) - res / 2)``."""
     table = np.empty(top + 1, np.float32)
     for m in range(top + 1):
         table[m] = min(far, res * math.sqrt(m) - 0.5 * res)
+    return table
+
+
+@_jit
+def _edt_x(d, table, far, out, f, o, v, zn, zd):
+    """Last EDT pass: lower envelopes along x, written to ``out`` as metres through ``table`` (``far`` for
+    rows without a finite sample and beyond the table)."""
+    nx, ny, nz = d.shape
+    top = table.shape[0] - 1
     for j in range(ny):
         for k in range(nz):
             finite = False
@@ -136,7 +175,6 @@ def signed_distance(occ: np.ndarray, res: Real, far: Real, out: np.ndarray) -> i
             else:
                 for i in range(nx):
                     out[i, j, k] = far
-    return count
 
 
 # -- self filter --------------------------------------------------------------------------------------------
@@ -201,7 +239,6 @@ def depth_hits(
     box); NaN, inf, zero and negative depths fail that test, so no-returns never become obstacles.
     Returns (points in the crop box, points removed by the self filter).
     """
-    ny, nz = shape[1], shape[2]
     inside = 0
     removed = 0
     for p in range(depth.shape[0]):
@@ -213,18 +250,27 @@ def depth_hits(
         zz = eye[2] + d * dirs[p, 2]
         if x < crop_lo[0] or x > crop_hi[0] or y < crop_lo[1] or y > crop_hi[1] or zz < crop_lo[2] or zz > crop_hi[2]:
             continue
-        i = int(math.floor((x - origin[0]) / res + 0.5))
-        j = int(math.floor((y - origin[1]) / res + 0.5))
-        k = int(math.floor((zz - origin[2]) / res + 0.5))
-        if i < 0 or j < 0 or k < 0 or i >= shape[0] or j >= ny or k >= nz:
+        c = _cell_of(x, y, zz, origin, res, shape)
+        if c < 0:
             continue
         inside += 1
-        c = (i * ny + j) * nz + k
         if mask[c] != 0:
             removed += 1
             continue
         flags[c] = 2
     return inside, removed
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _cell_of(x, y, z, origin, res, shape):
+    """Flat index of the cell holding the point (x, y, z), -1 outside the grid."""
+    ny, nz = shape[1], shape[2]
+    i = int(math.floor((x - origin[0]) / res + 0.5))
+    j = int(math.floor((y - origin[1]) / res + 0.5))
+    k = int(math.floor((z - origin[2]) / res + 0.5))
+    if i < 0 or j < 0 or k < 0 or i >= shape[0] or j >= ny or k >= nz:
+        return -1
+    return (i * ny + j) * nz + k
 
 
 @_jit
@@ -249,6 +295,29 @@ def depth_free(
 
 
 # -- point-cloud input --------------------------------------------------------------------------------------
+@nb.njit(cache=True, nogil=True, inline="always")
+def _no_return(a, b, c):
+    """Whether a sensor-frame point carries no measurement: a non-finite coordinate, or the origin (zero depth)."""
+    if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(c)):
+        return True
+    return a == 0.0 and b == 0.0 and c == 0.0
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _to_world(R, t, a, b, c):
+    """The sensor-frame point (a, b, c) in the world, ``R @ p + t``."""
+    x = R[0, 0] * a + R[0, 1] * b + R[0, 2] * c + t[0]
+    y = R[1, 0] * a + R[1, 1] * b + R[1, 2] * c + t[1]
+    z = R[2, 0] * a + R[2, 1] * b + R[2, 2] * c + t[2]
+    return x, y, z
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _in_box(x, y, z, lo, hi):
+    """Whether (x, y, z) lies in the closed box [lo, hi] (False for NaN)."""
+    return lo[0] <= x <= hi[0] and lo[1] <= y <= hi[1] and lo[2] <= z <= hi[2]
+
+
 @_jit
 def cloud_crop(
     points: np.ndarray,
@@ -274,11 +343,7 @@ def cloud_crop(
     skipped, e.g. hit cells) deduplicates and is left as found. Returns (n_inside, n_ends, n_outside).
     """
     nx, ny, nz = shape[0], shape[1], shape[2]
-    lo = np.empty(3)
-    hi = np.empty(3)
-    for a in range(3):
-        lo[a] = origin[a] - 0.5 * res
-        hi[a] = origin[a] + (shape[a] - 0.5) * res
+    lo, hi = _box(origin, res, shape)
     ex, ey, ez = t[0], t[1], t[2]
     inv_res = 1.0 / res
     n_in = 0
@@ -289,14 +354,10 @@ def cloud_crop(
         a = points[p, 0]
         b = points[p, 1]
         c = points[p, 2]
-        if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(c)):
+        if _no_return(a, b, c):
             continue
-        if a == 0.0 and b == 0.0 and c == 0.0:
-            continue
-        x = R[0, 0] * a + R[0, 1] * b + R[0, 2] * c + ex
-        y = R[1, 0] * a + R[1, 1] * b + R[1, 2] * c + ey
-        z = R[2, 0] * a + R[2, 1] * b + R[2, 2] * c + ez
-        if crop_lo[0] <= x <= crop_hi[0] and crop_lo[1] <= y <= crop_hi[1] and crop_lo[2] <= z <= crop_hi[2]:
+        x, y, z = _to_world(R, t, a, b, c)
+        if _in_box(x, y, z, crop_lo, crop_hi):
             inside[n_in, 0] = x
             inside[n_in, 1] = y
             inside[n_in, 2] = z
@@ -428,15 +489,9 @@ def _dda_ray(ex, ey, ez, px, py, pz, include_end, origin, inv_res, res, nx, ny, 
         pz, origin[2], inv_res, nz
     )
     # Per axis: step, parameter of the next face crossing, parameter increment per cell.
-    si = 1 if dx > 0 else (-1 if dx < 0 else 0)
-    sj = 1 if dy > 0 else (-1 if dy < 0 else 0)
-    sk = 1 if dz > 0 else (-1 if dz < 0 else 0)
-    txm = (origin[0] + (i + 0.5 * si) * res - ex) / dx if si != 0 else 1e30
-    tym = (origin[1] + (j + 0.5 * sj) * res - ey) / dy if sj != 0 else 1e30
-    tzm = (origin[2] + (k + 0.5 * sk) * res - ez) / dz if sk != 0 else 1e30
-    txd = res / abs(dx) if si != 0 else 1e30
-    tyd = res / abs(dy) if sj != 0 else 1e30
-    tzd = res / abs(dz) if sk != 0 else 1e30
+    si, txm, txd = _dda_axis(ex, dx, i, origin[0], res)
+    sj, tym, tyd = _dda_axis(ey, dy, j, origin[1], res)
+    sk, tzm, tzd = _dda_axis(ez, dz, k, origin[2], res)
     sx = ny * nz
     c = (i * ny + j) * nz + k
     n = 0
@@ -449,30 +504,44 @@ def _dda_ray(ex, ey, ez, px, py, pz, include_end, origin, inv_res, res, nx, ny, 
         buf[n] = c
         n += 1
         if txm <= tym and txm <= tzm:
-            if txm > t1:
-                break
-            i += si
-            if i < 0 or i >= nx:
+            i, txm = _dda_step(i, si, nx, txm, txd, t1)
+            if i < 0:
                 break
             c += si * sx
-            txm += txd
         elif tym <= tzm:
-            if tym > t1:
-                break
-            j += sj
-            if j < 0 or j >= ny:
+            j, tym = _dda_step(j, sj, ny, tym, tyd, t1)
+            if j < 0:
                 break
             c += sj * nz
-            tym += tyd
         else:
-            if tzm > t1:
-                break
-            k += sk
-            if k < 0 or k >= nz:
+            k, tzm = _dda_step(k, sk, nz, tzm, tzd, t1)
+            if k < 0:
                 break
             c += sk
-            tzm += tzd
     return n
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _dda_axis(e, d, i, o, res):
+    """Set-up of the DDA along one axis for a ray from coordinate ``e`` with direction component ``d``,
+    starting in cell ``i`` (grid origin ``o``): step (-1, 0 or 1), parameter of the first face crossing and
+    parameter per cell (both 1e30 when the ray runs parallel to the axis)."""
+    s = 1 if d > 0 else (-1 if d < 0 else 0)
+    if s == 0:
+        return s, 1e30, 1e30
+    return s, (o + (i + 0.5 * s) * res - e) / d, res / abs(d)
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _dda_step(i, s, n, tm, td, t1):
+    """One DDA step along an axis: the next cell index and face-crossing parameter, or index -1 when the
+    crossing lies beyond the segment's end ``t1`` or the step leaves the grid of ``n`` cells."""
+    if tm > t1:
+        return -1, tm
+    i += s
+    if i < 0 or i >= n:
+        return -1, tm
+    return i, tm + td
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
@@ -583,29 +652,19 @@ def cloud_crop_cached(
         a = points[p, 0]
         b = points[p, 1]
         c = points[p, 2]
-        if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(c)):
+        if _no_return(a, b, c):
             continue
-        if a == 0.0 and b == 0.0 and c == 0.0:
-            continue
-        x = R[0, 0] * a + R[0, 1] * b + R[0, 2] * c + t[0]
-        y = R[1, 0] * a + R[1, 1] * b + R[1, 2] * c + t[1]
-        z = R[2, 0] * a + R[2, 1] * b + R[2, 2] * c + t[2]
-        if crop_lo[0] <= x <= crop_hi[0] and crop_lo[1] <= y <= crop_hi[1] and crop_lo[2] <= z <= crop_hi[2]:
+        x, y, z = _to_world(R, t, a, b, c)
+        if _in_box(x, y, z, crop_lo, crop_hi):
             inside[n_in, 0] = x
             inside[n_in, 1] = y
             inside[n_in, 2] = z
             n_in += 1
             continue
         n_out += 1
-        if c <= 1e-9:
+        iu, iv = _table_bin(a, b, c, u0, v0, inv_bin, nu, nv)
+        if iu < 0:
             continue
-        inv = 1.0 / c
-        fu = (a * inv - u0) * inv_bin
-        fv = (b * inv - v0) * inv_bin
-        if fu < 0.0 or fv < 0.0 or fu >= nu or fv >= nv:
-            continue
-        iu = int(fu)
-        iv = int(fv)
         if iu != last_u or iv != last_v:  # neighbouring points often share a bin: skip the table reads
             last_u = iu
             last_v = iv
@@ -623,6 +682,20 @@ def cloud_crop_cached(
     for r in range(m):
         scratch[ends[r]] = -1
     return n_in, m, n_out
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _table_bin(a, b, c, u0, v0, inv_bin, nu, nv):
+    """(column, row) of the ray-end table bin of the sensor-frame direction (a, b, c); (-1, -1) for a point
+    not in front of the sensor or a direction outside the table."""
+    if c <= 1e-9:
+        return -1, -1
+    inv = 1.0 / c
+    fu = (a * inv - u0) * inv_bin
+    fv = (b * inv - v0) * inv_bin
+    if fu < 0.0 or fv < 0.0 or fu >= nu or fv >= nv:
+        return -1, -1
+    return int(fu), int(fv)
 
 
 @_jit
@@ -841,53 +914,55 @@ def raster_capsules(
                 dx = rx / norm
                 dy = ry / norm
                 dz = 1.0 / norm
-                t = -1.0
-                if baba > 1e-18:
-                    bard = bax * dx + bay * dy + baz * dz
-                    rdoa = dx * oax + dy * oay + dz * oaz
-                    qa = baba - bard * bard
-                    qb = baba * rdoa - baoa * bard
-                    qc = baba * oaoa - baoa * baoa - r * r * baba
-                    h = qb * qb - qa * qc
-                    if h >= 0.0 and qa > 1e-18:
-                        tc = (-qb - math.sqrt(h)) / qa
-                        yy = baoa + tc * bard
-                        if 0.0 < yy < baba:
-                            t = tc
-                        else:
-                            if yy <= 0.0:
-                                ocx, ocy, ocz = oax, oay, oaz
-                            else:
-                                ocx, ocy, ocz = obx, oby, obz
-                            b2 = dx * ocx + dy * ocy + dz * ocz
-                            c2 = ocx * ocx + ocy * ocy + ocz * ocz - r * r
-                            h2 = b2 * b2 - c2
-                            if h2 > 0.0:
-                                t = -b2 - math.sqrt(h2)
-                    elif h >= 0.0:
-                        # Ray parallel to the axis: the nearer cap decides.
-                        for cap in range(2):
-                            if cap == 0:
-                                ocx, ocy, ocz = oax, oay, oaz
-                            else:
-                                ocx, ocy, ocz = obx, oby, obz
-                            b2 = dx * ocx + dy * ocy + dz * ocz
-                            c2 = ocx * ocx + ocy * ocy + ocz * ocz - r * r
-                            h2 = b2 * b2 - c2
-                            if h2 > 0.0:
-                                tt = -b2 - math.sqrt(h2)
-                                if tt > 0.0 and (t < 0.0 or tt < t):
-                                    t = tt
-                else:
-                    b2 = dx * oax + dy * oay + dz * oaz
-                    c2 = oaoa - r * r
-                    h2 = b2 * b2 - c2
-                    if h2 > 0.0:
-                        t = -b2 - math.sqrt(h2)
+                t = _ray_capsule(dx, dy, dz, bax, bay, baz, baba, oax, oay, oaz, obx, oby, obz, baoa, oaoa, r)
                 if t > 0.0:
                     z = t * dz
                     if z >= near and z < zbuf[y, x]:
                         zbuf[y, x] = z
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _ray_capsule(dx, dy, dz, bax, bay, baz, baba, oax, oay, oaz, obx, oby, obz, baoa, oaoa, r):
+    """Parameter of the first hit of the unit ray d from the camera centre on the capsule of radius r whose
+    axis runs from A to B (given as ba = B - A, oa = -A, ob = -B and the products baba, baoa, oaoa), -1 if
+    none (Quilez's capsule intersection; a sphere when baba is 0)."""
+    if not baba > 1e-18:
+        return _ray_sphere(dx, dy, dz, oax, oay, oaz, oaoa, r)
+    bard = bax * dx + bay * dy + baz * dz
+    rdoa = dx * oax + dy * oay + dz * oaz
+    qa = baba - bard * bard
+    qb = baba * rdoa - baoa * bard
+    qc = baba * oaoa - baoa * baoa - r * r * baba
+    h = qb * qb - qa * qc
+    if not h >= 0.0:
+        return -1.0
+    if qa > 1e-18:
+        tc = (-qb - math.sqrt(h)) / qa
+        yy = baoa + tc * bard
+        if 0.0 < yy < baba:
+            return tc
+        if yy <= 0.0:
+            return _ray_sphere(dx, dy, dz, oax, oay, oaz, oax * oax + oay * oay + oaz * oaz, r)
+        return _ray_sphere(dx, dy, dz, obx, oby, obz, obx * obx + oby * oby + obz * obz, r)
+    # Ray parallel to the axis: the nearer cap decides.
+    ta = _ray_sphere(dx, dy, dz, oax, oay, oaz, oax * oax + oay * oay + oaz * oaz, r)
+    tb = _ray_sphere(dx, dy, dz, obx, oby, obz, obx * obx + oby * oby + obz * obz, r)
+    t = ta if ta > 0.0 else -1.0
+    if tb > 0.0 and (t < 0.0 or tb < t):
+        t = tb
+    return t
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _ray_sphere(dx, dy, dz, ocx, ocy, ocz, ococ, r):
+    """Parameter of the nearer intersection of the unit ray d from the camera centre with the sphere of
+    radius r centred at -oc (``ococ`` = oc . oc), -1 if the ray misses it."""
+    b2 = dx * ocx + dy * ocy + dz * ocz
+    c2 = ococ - r * r
+    h2 = b2 * b2 - c2
+    if h2 > 0.0:
+        return -b2 - math.sqrt(h2)
+    return -1.0
 
 
 @_jit
@@ -917,29 +992,36 @@ def raster_boxes(
         x0, x1, y0, y1 = _screen_box(lo, hi, fx, fy, cx, cy, near, W, H)
         for a in range(3):
             o[a] = -(Rt[b, a, 0] * C[b, 0] + Rt[b, a, 1] * C[b, 1] + Rt[b, a, 2] * C[b, 2])
+        hb = half[b]
         for y in range(y0, y1 + 1):
             ry = (y - cy) / fy
             for x in range(x0, x1 + 1):
                 rx = (x - cx) / fx
                 for a in range(3):
                     d[a] = Rt[b, a, 0] * rx + Rt[b, a, 1] * ry + Rt[b, a, 2]
-                tn = -1e30
-                tf = 1e30
-                hit = True
-                for a in range(3):
-                    if abs(d[a]) < 1e-15:
-                        if abs(o[a]) > half[b, a]:
-                            hit = False
-                            break
-                        continue
-                    t1 = (-half[b, a] - o[a]) / d[a]
-                    t2 = (half[b, a] - o[a]) / d[a]
-                    if t1 > t2:
-                        t1, t2 = t2, t1
-                    tn = max(tn, t1)
-                    tf = min(tf, t2)
-                if not hit or tn > tf or tf <= 0.0:
-                    continue
-                z = tn if tn > 0.0 else tf  # direction has camera z = 1, so t is the depth
-                if z >= near and z < zbuf[y, x]:
+                hit, z = _ray_box(o, d, hb)
+                if hit and z >= near and z < zbuf[y, x]:
                     zbuf[y, x] = z
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _ray_box(o, d, half):
+    """(hit, depth) of the ray o + t d (box frame; camera z of d = 1, so t is the depth) on the box of half
+    extents ``half`` centred at the origin, by the slab method: the entry, or the exit when the camera is
+    inside."""
+    tn = -1e30
+    tf = 1e30
+    for a in range(3):
+        if abs(d[a]) < 1e-15:
+            if abs(o[a]) > half[a]:
+                return False, 0.0
+            continue
+        t1 = (-half[a] - o[a]) / d[a]
+        t2 = (half[a] - o[a]) / d[a]
+        if t1 > t2:
+            t1, t2 = t2, t1
+        tn = max(tn, t1)
+        tf = min(tf, t2)
+    if tn > tf or tf <= 0.0:
+        return False, 0.0
+    return True, tn if tn > 0.0 else tf

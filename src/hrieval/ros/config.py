@@ -107,17 +107,7 @@ def remap(config: RosConfig, remaps: list[str] | tuple[str, ...]) -> RosConfig:
 def load_config(path: str | Path | None = None, *, remaps: tuple[str, ...] = (), **override: Any) -> RosConfig:
     """Defaults, then the YAML file's keys (``topics``, ``input``, ``planning_frame``, ``stop``, ...), then
     ``override`` (the command line), then the remaps. Raises HrievalError on an unknown key or bad value."""
-    data: dict[str, Any] = {}
-    if path is not None:
-        import yaml
-
-        try:
-            loaded = yaml.safe_load(Path(path).read_text())
-        except (OSError, yaml.YAMLError) as exc:
-            raise HrievalError(f"cannot read the ROS config {path}: {exc}") from None
-        if loaded is not None and not isinstance(loaded, dict):
-            raise HrievalError(f"ROS config {path} must be a mapping of settings; got {type(loaded).__name__}")
-        data = dict(loaded or {})
+    data = _read_settings(path) if path is not None else {}
     known = {f.name for f in fields(RosConfig)}
     bad = sorted(set(data) - known)
     if bad:
@@ -125,15 +115,33 @@ def load_config(path: str | Path | None = None, *, remaps: tuple[str, ...] = (),
     if "topics" in data:
         data["topics"] = {**DEFAULT_TOPICS, **{str(k): str(v) for k, v in (data["topics"] or {}).items()}}
     if "stop" in data:
-        stop_known = {f.name for f in fields(StopRules)}
-        stop = dict(data["stop"] or {})
-        if set(stop) - stop_known:
-            raise HrievalError(f"ROS config {path}: unknown stop rule(s) {', '.join(sorted(set(stop) - stop_known))}")
-        values: dict[str, Any] = {k: int(v) if k == "frame_hits" else float(v) for k, v in stop.items()}
-        data["stop"] = StopRules(**values)
+        data["stop"] = _stop_rules(path, data["stop"])
     data.update({k: v for k, v in override.items() if v is not None})
     try:
         cfg = RosConfig(**data)
     except TypeError as exc:
         raise HrievalError(f"ROS config {path}: {exc}") from None
     return remap(cfg, remaps)
+
+
+def _read_settings(path: str | Path) -> dict[str, Any]:
+    """The mapping of settings of a ROS config YAML file (empty for an empty file)."""
+    import yaml
+
+    try:
+        loaded = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise HrievalError(f"cannot read the ROS config {path}: {exc}") from None
+    if loaded is not None and not isinstance(loaded, dict):
+        raise HrievalError(f"ROS config {path} must be a mapping of settings; got {type(loaded).__name__}")
+    return dict(loaded or {})
+
+
+def _stop_rules(path: str | Path | None, raw: Any) -> StopRules:
+    """The ``stop`` settings of a ROS config as :class:`StopRules` (``frame_hits`` a whole number)."""
+    stop_known = {f.name for f in fields(StopRules)}
+    stop = dict(raw or {})
+    if set(stop) - stop_known:
+        raise HrievalError(f"ROS config {path}: unknown stop rule(s) {', '.join(sorted(set(stop) - stop_known))}")
+    values: dict[str, Any] = {k: int(v) if k == "frame_hits" else float(v) for k, v in stop.items()}
+    return StopRules(**values)

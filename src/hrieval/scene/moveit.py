@@ -239,11 +239,19 @@ def _collision_object(ctx: _Ctx, raw: Any, frames: dict[str, np.ndarray], where:
     base = _frame(ctx, obj.get("header"), frames, where)
     if "pose" in obj and obj["pose"] is not None:
         base = base @ ctx.pose(obj["pose"], f"{where}.pose")
-    shapes: list[Shape] = []
+    shapes = _object_primitives(ctx, obj, base, oid, where) + _object_meshes(ctx, obj, base, oid, where)
+    if obj.get("planes"):
+        raise ctx.fail(f"{where}.planes", "plane obstacles are not supported; accepted: primitives, meshes")
+    return CollisionObject(oid, tuple(shapes))
+
+
+def _object_primitives(ctx: _Ctx, obj: dict[str, Any], base: np.ndarray, oid: str, where: str) -> list[Shape]:
+    """The SolidPrimitives of a collision object, each at ``base`` @ its primitive pose."""
     prims = ctx.sequence(obj.get("primitives"), f"{where}.primitives")
     poses = ctx.sequence(obj.get("primitive_poses"), f"{where}.primitive_poses")
     if len(prims) != len(poses):
         raise ctx.fail(f"{where}.primitive_poses", f"{len(poses)} poses for {len(prims)} primitives")
+    shapes: list[Shape] = []
     for k, (prim, pose) in enumerate(zip(prims, poses, strict=True)):
         w = f"{where}.primitives[{k}]"
         p = ctx.mapping(prim, w)
@@ -252,10 +260,16 @@ def _collision_object(ctx: _Ctx, raw: Any, frames: dict[str, np.ndarray], where:
         dims = ctx.numbers(p.get("dimensions", []), f"{w}.dimensions")
         T = base @ ctx.pose(pose, f"{where}.primitive_poses[{k}]")
         shapes.append(primitive_shape(str(kind).lower(), dims, T, f"{oid}/{k}", ctx, w))
+    return shapes
+
+
+def _object_meshes(ctx: _Ctx, obj: dict[str, Any], base: np.ndarray, oid: str, where: str) -> list[Shape]:
+    """The meshes of a collision object, their vertices moved to ``base`` @ their mesh pose."""
     meshes = ctx.sequence(obj.get("meshes"), f"{where}.meshes")
     mposes = ctx.sequence(obj.get("mesh_poses"), f"{where}.mesh_poses")
     if len(meshes) != len(mposes):
         raise ctx.fail(f"{where}.mesh_poses", f"{len(mposes)} poses for {len(meshes)} meshes")
+    shapes: list[Shape] = []
     for k, (mesh, pose) in enumerate(zip(meshes, mposes, strict=True)):
         w = f"{where}.meshes[{k}]"
         m = ctx.mapping(mesh, w)
@@ -266,9 +280,7 @@ def _collision_object(ctx: _Ctx, raw: Any, frames: dict[str, np.ndarray], where:
             raise ctx.fail(w, "a mesh needs vertices and triangles whose indices lie in range")
         T = base @ ctx.pose(pose, f"{where}.mesh_poses[{k}]")
         shapes.append(Mesh(f"{oid}/m{k}", verts @ T[:3, :3].T + T[:3, 3], faces))
-    if obj.get("planes"):
-        raise ctx.fail(f"{where}.planes", "plane obstacles are not supported; accepted: primitives, meshes")
-    return CollisionObject(oid, tuple(shapes))
+    return shapes
 
 
 def _joint_state(ctx: _Ctx, raw: Any, where: str) -> dict[str, float]:
@@ -290,15 +302,29 @@ def parse_planning_scene(text: str, *, source: str | Path = "<text>") -> Plannin
     path = Path(source)
     ctx = _Ctx(path, "scene")
     data = _parse_yaml(text, path, "scene")
+    frames = _frame_transforms(ctx, data.get("fixed_frame_transforms"))
+    allowed = _allowed_pairs(ctx, data.get("allowed_collision_matrix"))
+    objects = _collision_objects(ctx, data.get("world"), frames)
+    state = _joint_state(ctx, data.get("robot_state"), "robot_state") if data.get("robot_state") else {}
+    return PlanningScene(path, str(data.get("name", "") or ""), objects, state, frozenset(allowed), frames)
+
+
+def _frame_transforms(ctx: _Ctx, raw: Any) -> dict[str, np.ndarray]:
+    """``fixed_frame_transforms``: child frame id -> (4, 4) planning_frame_T_child."""
     frames: dict[str, np.ndarray] = {}
-    for k, tf in enumerate(ctx.sequence(data.get("fixed_frame_transforms"), "fixed_frame_transforms")):
+    for k, tf in enumerate(ctx.sequence(raw, "fixed_frame_transforms")):
         w = f"fixed_frame_transforms[{k}]"
         tf = ctx.mapping(tf, w)
         child = str(tf.get("child_frame_id", "")).lstrip("/")
         if not child:
             raise ctx.fail(f"{w}.child_frame_id", "missing")
         frames[child] = ctx.pose(tf.get("transform"), f"{w}.transform")
-    acm = ctx.mapping(data.get("allowed_collision_matrix"), "allowed_collision_matrix")
+    return frames
+
+
+def _allowed_pairs(ctx: _Ctx, raw: Any) -> set[frozenset[str]]:
+    """The pairs an ``allowed_collision_matrix`` allows to touch (its ``true`` entries off the diagonal)."""
+    acm = ctx.mapping(raw, "allowed_collision_matrix")
     names = [str(n) for n in ctx.sequence(acm.get("entry_names"), "allowed_collision_matrix.entry_names")]
     rows = ctx.sequence(acm.get("entry_values"), "allowed_collision_matrix.entry_values")
     if len(rows) != len(names):
@@ -311,7 +337,12 @@ def parse_planning_scene(text: str, *, source: str | Path = "<text>") -> Plannin
                 f"allowed_collision_matrix.entry_values[{i}]", f"expected {len(names)} true/false values, got {row!r}"
             )
         allowed.update(frozenset((names[i], names[j])) for j, v in enumerate(row) if v and j != i)
-    world = ctx.mapping(data.get("world"), "world")
+    return allowed
+
+
+def _collision_objects(ctx: _Ctx, raw: Any, frames: dict[str, np.ndarray]) -> tuple[CollisionObject, ...]:
+    """``world.collision_objects``, whose ids must differ."""
+    world = ctx.mapping(raw, "world")
     objects = tuple(
         _collision_object(ctx, o, frames, f"world.collision_objects[{k}]")
         for k, o in enumerate(ctx.sequence(world.get("collision_objects"), "world.collision_objects"))
@@ -320,8 +351,7 @@ def parse_planning_scene(text: str, *, source: str | Path = "<text>") -> Plannin
     dup = sorted({i for i in ids if ids.count(i) > 1})
     if dup:
         raise ctx.fail("world.collision_objects", f"duplicate ids {dup}")
-    state = _joint_state(ctx, data.get("robot_state"), "robot_state") if data.get("robot_state") else {}
-    return PlanningScene(path, str(data.get("name", "") or ""), objects, state, frozenset(allowed), frames)
+    return objects
 
 
 def load_scene_text(path: str | Path) -> PlanningScene:
@@ -341,58 +371,75 @@ def load_scene_text(path: str | Path) -> PlanningScene:
     if not lines:
         raise ctx.fail("line 1", "empty file; expected the scene name")
     new_format = lines[0].endswith("+")
-    name = lines[0].rstrip("+")
-    pos = 1
-
-    def take(what: str) -> str:
-        nonlocal pos
-        if pos >= len(lines):
-            raise ctx.fail(f"line {pos + 1}", f"file ends where {what} was expected")
-        pos += 1
-        return lines[pos - 1]
-
-    def nums(what: str, n: int) -> np.ndarray:
-        line = pos + 1
-        return ctx.numbers(take(what).split(), f"line {line} ({what})", n)
-
-    def pose(what: str) -> np.ndarray:
-        p = nums(f"{what} position", 3)
-        q = nums(f"{what} orientation", 4)
-        return ctx.pose({"position": p.tolist(), "orientation": q.tolist()}, what)
-
+    reader = _SceneLines(ctx, lines)
     objects = []
-    while pos < len(lines) and lines[pos] != ".":
-        header = take("'* object id'")
-        if not header.startswith("*"):
-            raise ctx.fail(f"line {pos}", f"expected '* <object id>', got {header!r}")
-        oid = header[1:].strip()
-        base = pose(f"object {oid!r} pose") if new_format else np.eye(4)
-        count = int(nums(f"object {oid!r} shape count", 1)[0])
-        shapes: list[Shape] = []
-        for k in range(count):
-            kind = take(f"object {oid!r} shape {k} type").lower()
-            if kind == "mesh":
-                nv, nt = (int(x) for x in nums(f"object {oid!r} mesh counts", 2))
-                verts = np.array([nums(f"object {oid!r} mesh vertex", 3) for _ in range(nv)])
-                faces = np.array([nums(f"object {oid!r} mesh triangle", 3) for _ in range(nt)], dtype=np.int64)
-                T = base @ pose(f"object {oid!r} shape {k}")
-                shapes.append(Mesh(f"{oid}/{k}", verts @ T[:3, :3].T + T[:3, 3], faces))
-            else:
-                n = {"box": 3, "sphere": 1, "cylinder": 2}.get(kind)
-                if n is None:
-                    raise ctx.fail(f"line {pos}", f"unsupported shape {kind!r}; accepted: box, sphere, cylinder, mesh")
-                dims = nums(f"object {oid!r} {kind} dimensions", n)
-                if kind == "cylinder":  # text order is radius, length; SolidPrimitive's is height, radius
-                    dims = dims[::-1].copy()
-                T = base @ pose(f"object {oid!r} shape {k}")
-                shapes.append(primitive_shape(kind, dims, T, f"{oid}/{k}", ctx, f"line {pos}"))
-            nums(f"object {oid!r} shape {k} colour", 4)
-        if new_format:
-            for _ in range(int(nums(f"object {oid!r} subframe count", 1)[0])):
-                take("subframe name")
-                pose("subframe")
-        objects.append(CollisionObject(oid, tuple(shapes)))
-    return PlanningScene(path, name, tuple(objects))
+    while reader.more():
+        objects.append(_text_object(reader, new_format))
+    return PlanningScene(path, lines[0].rstrip("+"), tuple(objects))
+
+
+class _SceneLines:
+    """The non-empty lines of a ``.scene`` file after its name, read one after the other; errors name the line."""
+
+    def __init__(self, ctx: _Ctx, lines: list[str]) -> None:
+        self.ctx, self.lines, self.pos = ctx, lines, 1
+
+    def more(self) -> bool:
+        """Whether an object follows (the file goes on and is not at its closing ``.``)."""
+        return self.pos < len(self.lines) and self.lines[self.pos] != "."
+
+    def take(self, what: str) -> str:
+        if self.pos >= len(self.lines):
+            raise self.ctx.fail(f"line {self.pos + 1}", f"file ends where {what} was expected")
+        self.pos += 1
+        return self.lines[self.pos - 1]
+
+    def nums(self, what: str, n: int) -> np.ndarray:
+        line = self.pos + 1
+        return self.ctx.numbers(self.take(what).split(), f"line {line} ({what})", n)
+
+    def pose(self, what: str) -> np.ndarray:
+        p = self.nums(f"{what} position", 3)
+        q = self.nums(f"{what} orientation", 4)
+        return self.ctx.pose({"position": p.tolist(), "orientation": q.tolist()}, what)
+
+
+def _text_object(r: _SceneLines, new_format: bool) -> CollisionObject:
+    """One ``* id`` object of a ``.scene`` file: [pose], shapes with their colours, [subframes]."""
+    header = r.take("'* object id'")
+    if not header.startswith("*"):
+        raise r.ctx.fail(f"line {r.pos}", f"expected '* <object id>', got {header!r}")
+    oid = header[1:].strip()
+    base = r.pose(f"object {oid!r} pose") if new_format else np.eye(4)
+    count = int(r.nums(f"object {oid!r} shape count", 1)[0])
+    shapes: list[Shape] = []
+    for k in range(count):
+        shapes.append(_text_shape(r, oid, k, base))
+        r.nums(f"object {oid!r} shape {k} colour", 4)
+    if new_format:
+        for _ in range(int(r.nums(f"object {oid!r} subframe count", 1)[0])):
+            r.take("subframe name")
+            r.pose("subframe")
+    return CollisionObject(oid, tuple(shapes))
+
+
+def _text_shape(r: _SceneLines, oid: str, k: int, base: np.ndarray) -> Shape:
+    """Shape ``k`` of object ``oid`` of a ``.scene`` file: type, dimensions (or mesh), pose (before ``base``)."""
+    kind = r.take(f"object {oid!r} shape {k} type").lower()
+    if kind == "mesh":
+        nv, nt = (int(x) for x in r.nums(f"object {oid!r} mesh counts", 2))
+        verts = np.array([r.nums(f"object {oid!r} mesh vertex", 3) for _ in range(nv)])
+        faces = np.array([r.nums(f"object {oid!r} mesh triangle", 3) for _ in range(nt)], dtype=np.int64)
+        T = base @ r.pose(f"object {oid!r} shape {k}")
+        return Mesh(f"{oid}/{k}", verts @ T[:3, :3].T + T[:3, 3], faces)
+    n = {"box": 3, "sphere": 1, "cylinder": 2}.get(kind)
+    if n is None:
+        raise r.ctx.fail(f"line {r.pos}", f"unsupported shape {kind!r}; accepted: box, sphere, cylinder, mesh")
+    dims = r.nums(f"object {oid!r} {kind} dimensions", n)
+    if kind == "cylinder":  # text order is radius, length; SolidPrimitive's is height, radius
+        dims = dims[::-1].copy()
+    T = base @ r.pose(f"object {oid!r} shape {k}")
+    return primitive_shape(kind, dims, T, f"{oid}/{k}", r.ctx, f"line {r.pos}")
 
 
 def load_motion_request(path: str | Path) -> MotionRequest:
@@ -415,51 +462,62 @@ def parse_motion_request(text: str, *, source: str | Path = "<text>") -> MotionR
             "goal_constraints", "no goal; accepted: joint_constraints, or position + orientation constraints"
         )
     g = ctx.mapping(goals[0], "goal_constraints[0]")
-    joint_goal, tol, pose_goal = None, 0.0, None
+    joint_goal: dict[str, float] | None = None
+    tol, pose_goal = 0.0, None
     jcs = ctx.sequence(g.get("joint_constraints"), "goal_constraints[0].joint_constraints")
     if jcs:
-        joint_goal = {}
-        for k, jc in enumerate(jcs):
-            w = f"goal_constraints[0].joint_constraints[{k}]"
-            jc = ctx.mapping(jc, w)
-            name = jc.get("joint_name")
-            if not isinstance(name, str):
-                raise ctx.fail(f"{w}.joint_name", "missing")
-            joint_goal[name] = float(ctx.numbers(jc.get("position"), f"{w}.position", 1)[0])
-            for side in ("tolerance_above", "tolerance_below"):
-                if side in jc:
-                    tol = max(tol, float(ctx.numbers(jc[side], f"{w}.{side}", 1)[0]))
+        joint_goal, tol = _joint_goal(ctx, jcs)
     else:
-        pcs = ctx.sequence(g.get("position_constraints"), "goal_constraints[0].position_constraints")
-        ocs = ctx.sequence(g.get("orientation_constraints"), "goal_constraints[0].orientation_constraints")
-        if not pcs or not ocs:
-            raise ctx.fail(
-                "goal_constraints[0]", "accepted: joint_constraints, or one position and one orientation constraint"
-            )
-        pc = ctx.mapping(pcs[0], "goal_constraints[0].position_constraints[0]")
-        oc = ctx.mapping(ocs[0], "goal_constraints[0].orientation_constraints[0]")
-        link = pc.get("link_name") or oc.get("link_name")
-        if not isinstance(link, str) or not link:
-            raise ctx.fail("goal_constraints[0].position_constraints[0].link_name", "missing")
-        region = ctx.mapping(
-            pc.get("constraint_region"), "goal_constraints[0].position_constraints[0].constraint_region"
-        )
-        cposes = ctx.sequence(region.get("primitive_poses"), "constraint_region.primitive_poses")
-        prims = ctx.sequence(region.get("primitives"), "constraint_region.primitives")
-        if not cposes:
-            raise ctx.fail("goal_constraints[0].position_constraints[0].constraint_region.primitive_poses", "missing")
-        T = ctx.pose(cposes[0], "constraint_region.primitive_poses[0]")
-        offset = ctx.numbers(_xyz(pc.get("target_point_offset", [0, 0, 0])), "target_point_offset", 3)
-        ptol = 1e-3
-        if prims:
-            dims = ctx.numbers(ctx.mapping(prims[0], "constraint_region.primitives[0]").get("dimensions", []), "dims")
-            ptol = float(dims.min()) if ctx.mapping(prims[0], "p").get("type") == "sphere" else float(dims.min()) / 2
-        q = ctx.numbers(_xyzw(oc.get("orientation", [0, 0, 0, 1])), "orientation_constraints[0].orientation", 4)
-        otol = max(float(oc.get(f"absolute_{a}_axis_tolerance", 1e-2) or 0.0) for a in ("x", "y", "z"))
-        if np.any(offset != 0):
-            raise ctx.fail("target_point_offset", "a non-zero offset is not supported; accepted: [0, 0, 0]")
-        pose_goal = PoseTarget(link, T[:3, 3].copy(), q / np.linalg.norm(q), ptol, otol)
+        pose_goal = _pose_goal(ctx, g)
     apt = float(ctx.numbers(data.get("allowed_planning_time", 5.0), "allowed_planning_time", 1)[0])
     if apt <= 0:
         raise ctx.fail("allowed_planning_time", f"must be positive, got {apt}")
     return MotionRequest(path, group, start, joint_goal, tol, pose_goal, str(data.get("planner_id", "") or ""), apt)
+
+
+def _joint_goal(ctx: _Ctx, jcs: list[Any]) -> tuple[dict[str, float], float]:
+    """Joint name -> position of the joint constraints, and their largest tolerance (0 if none is given)."""
+    joint_goal: dict[str, float] = {}
+    tol = 0.0
+    for k, jc in enumerate(jcs):
+        w = f"goal_constraints[0].joint_constraints[{k}]"
+        jc = ctx.mapping(jc, w)
+        name = jc.get("joint_name")
+        if not isinstance(name, str):
+            raise ctx.fail(f"{w}.joint_name", "missing")
+        joint_goal[name] = float(ctx.numbers(jc.get("position"), f"{w}.position", 1)[0])
+        for side in ("tolerance_above", "tolerance_below"):
+            if side in jc:
+                tol = max(tol, float(ctx.numbers(jc[side], f"{w}.{side}", 1)[0]))
+    return joint_goal, tol
+
+
+def _pose_goal(ctx: _Ctx, g: dict[str, Any]) -> PoseTarget:
+    """The pose goal of the first position and orientation constraints of a goal constraint set."""
+    pcs = ctx.sequence(g.get("position_constraints"), "goal_constraints[0].position_constraints")
+    ocs = ctx.sequence(g.get("orientation_constraints"), "goal_constraints[0].orientation_constraints")
+    if not pcs or not ocs:
+        raise ctx.fail(
+            "goal_constraints[0]", "accepted: joint_constraints, or one position and one orientation constraint"
+        )
+    pc = ctx.mapping(pcs[0], "goal_constraints[0].position_constraints[0]")
+    oc = ctx.mapping(ocs[0], "goal_constraints[0].orientation_constraints[0]")
+    link = pc.get("link_name") or oc.get("link_name")
+    if not isinstance(link, str) or not link:
+        raise ctx.fail("goal_constraints[0].position_constraints[0].link_name", "missing")
+    region = ctx.mapping(pc.get("constraint_region"), "goal_constraints[0].position_constraints[0].constraint_region")
+    cposes = ctx.sequence(region.get("primitive_poses"), "constraint_region.primitive_poses")
+    prims = ctx.sequence(region.get("primitives"), "constraint_region.primitives")
+    if not cposes:
+        raise ctx.fail("goal_constraints[0].position_constraints[0].constraint_region.primitive_poses", "missing")
+    T = ctx.pose(cposes[0], "constraint_region.primitive_poses[0]")
+    offset = ctx.numbers(_xyz(pc.get("target_point_offset", [0, 0, 0])), "target_point_offset", 3)
+    ptol = 1e-3
+    if prims:
+        dims = ctx.numbers(ctx.mapping(prims[0], "constraint_region.primitives[0]").get("dimensions", []), "dims")
+        ptol = float(dims.min()) if ctx.mapping(prims[0], "p").get("type") == "sphere" else float(dims.min()) / 2
+    q = ctx.numbers(_xyzw(oc.get("orientation", [0, 0, 0, 1])), "orientation_constraints[0].orientation", 4)
+    otol = max(float(oc.get(f"absolute_{a}_axis_tolerance", 1e-2) or 0.0) for a in ("x", "y", "z"))
+    if np.any(offset != 0):
+        raise ctx.fail("target_point_offset", "a non-zero offset is not supported; accepted: [0, 0, 0]")
+    return PoseTarget(link, T[:3, 3].copy(), q / np.linalg.norm(q), ptol, otol)
