@@ -92,7 +92,7 @@ def signed_distance(occ: np.ndarray, res: Real, far: Real, out: np.ndarray) -> i
     return count
 
 
-@_jit
+@nb.njit(cache=True, nogil=True, inline="always")
 def _edt_z(occ, d):
     """First EDT pass: squared distance along z to the nearest occupied cell of the same (i, j) column
     (``_INF`` if none), by a forward and a backward sweep; returns the number of occupied cells."""
@@ -121,7 +121,7 @@ def _edt_z(occ, d):
     return count
 
 
-@_jit
+@nb.njit(cache=True, nogil=True, inline="always")
 def _fill(out, value):
     """Every element of the 3-D array ``out`` set to ``value``."""
     nx, ny, nz = out.shape
@@ -131,7 +131,7 @@ def _fill(out, value):
                 out[i, j, k] = value
 
 
-@_jit
+@nb.njit(cache=True, nogil=True, inline="always")
 def _edt_y(d, f, o, v, zn, zd):
     """Second EDT pass, in place: lower envelopes along y of every (i, k) row that has a finite sample."""
     nx, ny, nz = d.shape
@@ -147,7 +147,7 @@ def _edt_y(d, f, o, v, zn, zd):
                     d[i, j, k] = o[j]
 
 
-@_jit
+@nb.njit(cache=True, nogil=True, inline="always")
 def _distance_table(top, res, far):
     """(top + 1,) float32 metres of a squared cell distance m: ``min(far, res * sqrt(m) - res / 2)``."""
     table = np.empty(top + 1, np.float32)
@@ -156,7 +156,7 @@ def _distance_table(top, res, far):
     return table
 
 
-@_jit
+@nb.njit(cache=True, nogil=True, inline="always")
 def _edt_x(d, table, far, out, f, o, v, zn, zd):
     """Last EDT pass: lower envelopes along x, written to ``out`` as metres through ``table`` (``far`` for
     rows without a finite sample and beyond the table)."""
@@ -268,7 +268,7 @@ def _cell_of(x, y, z, origin, res, shape):
     i = int(math.floor((x - origin[0]) / res + 0.5))
     j = int(math.floor((y - origin[1]) / res + 0.5))
     k = int(math.floor((z - origin[2]) / res + 0.5))
-    if i < 0 or j < 0 or k < 0 or i >= shape[0] or j >= ny or k >= nz:
+    if (i < 0) | (j < 0) | (k < 0) | (i >= shape[0]) | (j >= ny) | (k >= nz):  # no short circuit: faster
         return -1
     return (i * ny + j) * nz + k
 
@@ -314,8 +314,9 @@ def _to_world(R, t, a, b, c):
 
 @nb.njit(cache=True, nogil=True, inline="always")
 def _in_box(x, y, z, lo, hi):
-    """Whether (x, y, z) lies in the closed box [lo, hi] (False for NaN)."""
-    return lo[0] <= x <= hi[0] and lo[1] <= y <= hi[1] and lo[2] <= z <= hi[2]
+    """Whether (x, y, z) lies in the closed box [lo, hi] (False for NaN). All six comparisons, no short
+    circuit: written with ``and``, this helper made the crop loops 1.3-1.7 times slower."""
+    return (lo[0] <= x) & (x <= hi[0]) & (lo[1] <= y) & (y <= hi[1]) & (lo[2] <= z) & (z <= hi[2])
 
 
 @_jit
@@ -471,6 +472,8 @@ def _cell(x, o, inv_res, n):
     return min(max(i, 0), n - 1)
 
 
+# complexity: the per-axis set-up (three times the same step / first crossing / increment ternaries) stays inline:
+# as a helper it measured 3-5 % slower per ray in trace_free (14k rays a frame); the walk's step is _dda_step.
 @nb.njit(cache=True, nogil=True, inline="always")
 def _dda_ray(ex, ey, ez, px, py, pz, include_end, origin, inv_res, res, nx, ny, nz, lo, hi, buf):
     """Flat indices of the cells on the segment from (ex, ey, ez) to (px, py, pz) inside the grid, in order
@@ -489,9 +492,15 @@ def _dda_ray(ex, ey, ez, px, py, pz, include_end, origin, inv_res, res, nx, ny, 
         pz, origin[2], inv_res, nz
     )
     # Per axis: step, parameter of the next face crossing, parameter increment per cell.
-    si, txm, txd = _dda_axis(ex, dx, i, origin[0], res)
-    sj, tym, tyd = _dda_axis(ey, dy, j, origin[1], res)
-    sk, tzm, tzd = _dda_axis(ez, dz, k, origin[2], res)
+    si = 1 if dx > 0 else (-1 if dx < 0 else 0)
+    sj = 1 if dy > 0 else (-1 if dy < 0 else 0)
+    sk = 1 if dz > 0 else (-1 if dz < 0 else 0)
+    txm = (origin[0] + (i + 0.5 * si) * res - ex) / dx if si != 0 else 1e30
+    tym = (origin[1] + (j + 0.5 * sj) * res - ey) / dy if sj != 0 else 1e30
+    tzm = (origin[2] + (k + 0.5 * sk) * res - ez) / dz if sk != 0 else 1e30
+    txd = res / abs(dx) if si != 0 else 1e30
+    tyd = res / abs(dy) if sj != 0 else 1e30
+    tzd = res / abs(dz) if sk != 0 else 1e30
     sx = ny * nz
     c = (i * ny + j) * nz + k
     n = 0
@@ -519,17 +528,6 @@ def _dda_ray(ex, ey, ez, px, py, pz, include_end, origin, inv_res, res, nx, ny, 
                 break
             c += sk
     return n
-
-
-@nb.njit(cache=True, nogil=True, inline="always")
-def _dda_axis(e, d, i, o, res):
-    """Set-up of the DDA along one axis for a ray from coordinate ``e`` with direction component ``d``,
-    starting in cell ``i`` (grid origin ``o``): step (-1, 0 or 1), parameter of the first face crossing and
-    parameter per cell (both 1e30 when the ray runs parallel to the axis)."""
-    s = 1 if d > 0 else (-1 if d < 0 else 0)
-    if s == 0:
-        return s, 1e30, 1e30
-    return s, (o + (i + 0.5 * s) * res - e) / d, res / abs(d)
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
