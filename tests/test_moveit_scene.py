@@ -118,6 +118,29 @@ def test_scene_text_format(tmp_path):
     np.testing.assert_allclose(scene.objects[1].shapes[0].center, [0, 1, 0])
 
 
+BAD_SCENE_TEXTS = [
+    ("", "line 1: empty file; expected the scene name"),
+    ("lab\ntable\n", "line 2: expected '* <object id>', got 'table'"),
+    ("lab\n* a\n1\ncone\n", "line 4: unsupported shape 'cone'; accepted: box, sphere, cylinder, mesh"),
+    ("lab\n* a\n1\nbox\n1 2 3\n", "line 6: file ends where object 'a' shape 0 position was expected"),
+    ("lab\n* a\n1\nbox\n1 2\n", "line 5 (object 'a' box dimensions): expected 3 numbers, got 2"),
+    ("lab+\n* a\n0 0 0\n0 0 0 0\n0\n0\n", "object 'a' pose.orientation: quaternion has zero length"),
+    (
+        "lab\n* a\n1\nmesh\n1 1\n0 0 0\n0 0 1\n0 0 0\n0 0 0 1\n0 0 0 1\n0 0 0 1\n",
+        "line 11: expected '* <object id>', got '0 0 0 1'",
+    ),
+]
+
+
+@pytest.mark.parametrize(("text", "what"), BAD_SCENE_TEXTS)
+def test_bad_scene_text_names_the_line(tmp_path, text, what):
+    path = tmp_path / "bad.scene"
+    path.write_text(text)
+    with pytest.raises(SceneError) as err:
+        load_scene_text(path)
+    assert str(err.value) == f"scene {path}: {what}"
+
+
 BAD_SCENES = [
     (
         "world: {collision_objects: [{id: a, primitives: [{type: cone, dimensions: [1, 2]}], primitive_poses: [{}]}]}",
