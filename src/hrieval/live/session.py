@@ -11,6 +11,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
@@ -33,13 +34,15 @@ from hrieval.robot.spheres import RobotSpheres, phone_at_tool0, robot_spheres
 from hrieval.scene.experiments import FACING_PERSON_XYZW, get_experiment, home
 from hrieval.scene.world import Table, World
 
-Input = Literal["depth", "pointcloud", "ground_truth"]
+Input = Literal["depth", "pointcloud", "raw_pointcloud", "ground_truth"]
 
 #: Where the run starts: tool0 at this world position facing the person, the phone held back over the base
 #: (HOME would put the phone inside the extended right hand of E2 / E3, whose fingertips are 0.30 m from
 #: the base; from here the person is ≥ 0.12 m away in every posture).
 READY_POSITION = (0.22, 0.0, 0.42)
-INPUTS: tuple[str, ...] = ("depth", "pointcloud", "ground_truth")
+#: The scene inputs of a live run: the three scene-update paths of the paper's rate comparison (§5.2: the
+#: depth map, the PCL-filtered cloud, the raw cloud with no crop box and no voxel grid) and the ground truth.
+INPUTS: tuple[str, ...] = ("depth", "pointcloud", "raw_pointcloud", "ground_truth")
 
 
 @dataclass
@@ -90,7 +93,8 @@ def ready_state(context: PlanningContext) -> np.ndarray:
 def make_scene(
     input: str, checker: CollisionChecker, operator: SimulatedOperator, *, seed: int = 0, noise: bool = True
 ) -> SceneSource:
-    """The scene source for ``input``: the perception pipeline ("depth", "pointcloud") or the ground truth."""
+    """The scene source for ``input``: the perception pipeline ("depth", "pointcloud", "raw_pointcloud": see
+    :mod:`hrieval.perception.pipeline`) or the ground truth."""
     if input not in INPUTS:
         raise HrievalError(unknown_name("scene input", input, INPUTS))
     if input == "ground_truth":
@@ -153,12 +157,36 @@ def build_live(
     return loop, operator
 
 
+def _safety_totals(recs: list) -> dict[str, Any]:
+    """The run's safety figures over its executed plans (those with a safety record)."""
+    safe = [r.safety for r in recs if r.safety is not None]
+    mins = [s.min_separation_true_m for s in safe]
+    return {
+        "collisions": sum(s.collisions for s in safe),
+        "contact_plans": sum(1 for s in safe if s.contact),
+        "penetration_max_m": max((s.penetration_max_m for s in safe), default=0.0),
+        "min_separation_m": float(min(mins)) if mins else float("inf"),
+    }
+
+
+def _timing_figures(loop: LiveLoop) -> dict[str, Any]:
+    """Scene-update, metrics and frame-to-plan figures of the run."""
+    st, recs = loop.stats, loop.records
+    upd = np.asarray(st.scene_update_s) if st.scene_update_s else np.zeros(1)
+    return {
+        "scene_updates": st.scene_updates,
+        "scene_update_ms_mean": float(upd.mean() * 1e3),
+        "scene_update_hz": float(1.0 / max(upd.mean(), 1e-12)),
+        "metrics_ms_mean": float(np.mean([r.metrics_time_s for r in recs]) * 1e3) if recs else 0.0,
+        "frame_to_plan_ms_p50": float(np.median(st.frame_to_plan_s) * 1e3) if st.frame_to_plan_s else float("nan"),
+    }
+
+
 def summarize(loop: LiveLoop, *, wall_time_s: float, db_path: str = "", notes: tuple[str, ...] = ()) -> LiveSummary:
+    """The :class:`LiveSummary` of ``loop``'s run so far (counts, safety, rates; its records)."""
     recs = loop.records
     st = loop.stats
     mb = loop.frames.stats
-    upd = np.asarray(st.scene_update_s) if st.scene_update_s else np.zeros(1)
-    mins = [r.safety.min_separation_true_m for r in recs if r.safety is not None]
     return LiveSummary(
         run_id=loop.run_id,
         experiment=loop.experiment,
@@ -171,23 +199,16 @@ def summarize(loop: LiveLoop, *, wall_time_s: float, db_path: str = "", notes: t
         stops=st.stops,
         replans=st.replans,
         failures=sum(r.outcome == "not_executed" for r in recs),
-        collisions=sum(r.safety.collisions for r in recs if r.safety is not None),
-        contact_plans=sum(1 for r in recs if r.safety is not None and r.safety.contact),
-        penetration_max_m=max((r.safety.penetration_max_m for r in recs if r.safety is not None), default=0.0),
         mode2_targets=tuple(st.mode2_targets),
-        scene_updates=st.scene_updates,
-        scene_update_ms_mean=float(upd.mean() * 1e3),
-        scene_update_hz=float(1.0 / max(upd.mean(), 1e-12)),
         frames_received=mb.received,
         frames_dropped=mb.dropped,
-        metrics_ms_mean=float(np.mean([r.metrics_time_s for r in recs]) * 1e3) if recs else 0.0,
-        frame_to_plan_ms_p50=float(np.median(st.frame_to_plan_s) * 1e3) if st.frame_to_plan_s else float("nan"),
-        min_separation_m=float(min(mins)) if mins else float("inf"),
         scene_time_s=float(loop.clock.now()),
         wall_time_s=float(wall_time_s),
         db_path=db_path,
         records=tuple(recs),
         notes=notes,
+        **_safety_totals(recs),
+        **_timing_figures(loop),
     )
 
 
@@ -201,6 +222,8 @@ def run_live(
     db_path: str | None = "hrieval.db",
     on_event: Callable[[LiveEvent], None] | None = None,
     realtime: bool = False,
+    figure_dir: str | Path | None = None,
+    figure_every: int = 0,
     **options: Any,
 ) -> LiveSummary:
     """Run Algorithm 1 for ``iterations`` plans of ``planner`` on ``experiment`` and store every plan.
@@ -208,8 +231,9 @@ def run_live(
     Args:
         experiment: E1, E2 or E3 (the person's posture).
         planner: an OMPL planner name (RRT, KPIECE, SPARS, PRM, RRTConnect, ...).
-        input: "depth" or "pointcloud" (the perception pipeline on synthetic Azure Kinect frames), or
-            "ground_truth" (the person's capsules straight into the field).
+        input: "depth", "pointcloud" (crop box + voxel grid) or "raw_pointcloud" (no crop, no voxel grid, a
+            ray per point): the perception pipeline on synthetic Azure Kinect frames; or "ground_truth" (the
+            person's capsules straight into the field).
         iterations: plans to make.
         seed: OMPL seed base (plan k uses a seed derived from it and k); the person's motion does not
             depend on it (``scenario_seed=`` sets that).
@@ -217,6 +241,11 @@ def run_live(
             :mod:`hrieval.live.storage`; None: keep them in memory only).
         on_event: called with every :class:`~hrieval.live.loop.LiveEvent` (mode, plan, scene rate, ...).
         realtime: pace the loop by the wall clock instead of scene time.
+        figure_dir: write the paper's Fig. 11 (depth image, occupancy map, overlay) of the frame the first
+            plan was made from, of every frame that stopped a move and of the last frame into this folder
+            (:class:`~hrieval.live.figures.LiveFigures`; perception inputs only). The summary's ``notes``
+            name the files (``figure: PATH ...``).
+        figure_every: with ``figure_dir``, also draw every ``figure_every``-th plan's frame (0: none).
         **options: passed to :func:`build_live` (``config=``, ``script=``, ``driver=``, ``scenario_seed=``...).
     """
     sink: RecordSink = StoreSink(db_path) if db_path else MemorySink()
@@ -239,18 +268,31 @@ def run_live(
         "seed": seed,
         "config": loop.config_dict(),
     }
+    figures = None
+    if figure_dir is not None:
+        from hrieval.live.figures import LiveFigures
+
+        label = f"{loop.experiment}-{loop.config.planner}-{input}"
+        figures = LiveFigures(loop.scene, figure_dir, label=label, every=figure_every, on_event=loop.on_event)
+        loop.on_event = figures
     sink.begin_run(loop.run_id, info)
     t0 = time.perf_counter()
     state = "failed"  # what the store says of a run that raised
     try:
         loop.run()
         state = "finished"
+        if figures is not None:
+            figures.finish()
     except KeyboardInterrupt:
         state = "interrupted"
         raise
     finally:
         wall = time.perf_counter() - t0
-        summary = summarize(loop, wall_time_s=wall, db_path=str(db_path or ""))
+        notes = tuple(
+            f"figure: {f.path} (Fig. 11 at {f.stamp_s:.2f} s, {f.occupied_cells} occupied cells)"
+            for f in (figures.written if figures is not None else ())
+        )
+        summary = summarize(loop, wall_time_s=wall, db_path=str(db_path or ""), notes=notes)
         sink.end_run(loop.run_id, summary.as_dict(), state=state)
         sink.close()
         loop.driver.close()
