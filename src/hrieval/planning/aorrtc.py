@@ -326,60 +326,95 @@ class AORRTC(ob.Planner):
         sample_limit: int,
     ) -> tuple[Literal["solved", "restart", "ptc"], np.ndarray | None]:
         """One AOX-RRT-Connect search bounded by ``best``: ("solved", (m, dof) path), ("restart", None) or
-        ("ptc", None)."""
-        ts, tg = _Tree(self._dof), _Tree(self._dof)
-        for s in starts:
-            ts.add(s, 0.0, -1)
-        # Only goal states that can improve on the bound join the goal tree (see the module docstring).
-        reach = np.min(np.linalg.norm(goals[:, None, :] - starts[None, :, :], axis=2), axis=1)
-        goals = goals[reach < best]
+        ("ptc", None). Each pass adds a goal root while the goal tree grows, connects the other tree towards
+        the vertex added last (:meth:`_connect`), and extends the tree in turn towards a sample (:meth:`_draw`)."""
+        ts, tg, goals = self._trees(starts, goals, best)
         if not len(goals):  # the bound is the straight-line distance to the nearest goal: optimal
             while not ptc():
                 time.sleep(1e-3)
             return "ptc", None
-        goals_added, samples, grow_start = 0, 0, True
+        goals_added, samples0, grow_start = 0, self._samples, True
         gs, added = REACHED, (ts, ts.roots[-1])  # the straight-line pass: connect the goal tree to the start
         while True:
             if ptc():
                 return "ptc", None
-            if ts.n + tg.n >= vertex_limit or samples >= sample_limit:
+            if ts.n + tg.n >= vertex_limit or self._samples - samples0 >= sample_limit:
                 return "restart", None
             tree, other = (ts, tg) if grow_start else (tg, ts)
-            if (tg.n == 0 or goals_added < tg.n // 2) and goals_added < len(goals):
-                tg.add(goals[self._goal_cursor % len(goals)], 0.0, -1)  # goal roots join as the tree grows
-                self._goal_cursor += 1
-                goals_added += 1
+            goals_added += self._add_goal_root(tg, goals, goals_added)
             if gs != TRAPPED:
-                at, ai = added
-                to = tg if at is ts else ts
-                target, budget = at.X[ai].copy(), best - at.g[ai]
-                gsc, node = self._grow(to, target, budget, connecting=True, best=best)
-                while gsc == ADVANCED:
-                    if ptc():
-                        return "ptc", None
-                    gsc, node = self._grow(to, target, budget, connecting=True, best=best)
-                if gsc == REACHED:
-                    s_i, g_i = (ai, node) if at is ts else (node, ai)
-                    path = np.concatenate([ts.X[ts.chain(s_i)[::-1]], tg.X[tg.chain(g_i)[1:]]])
-                    return "solved", path
+                outcome, path = self._connect(ptc, ts, tg, added, best)
+                if outcome != "open":
+                    return outcome, path
             if abs(tree.n - other.n) / tree.n < 1.0:  # OMPL's balanced RRT-Connect swap
                 grow_start = not grow_start
             tree, other = (ts, tg) if grow_start else (tg, ts)
-            while True:
-                x = sampler.sample(best)
-                samples += 1
-                self._samples += 1
-                if x is not None:
-                    g_hat, h_hat = tree.root_distance(x), other.root_distance(x)
-                    c_range = best - (g_hat + h_hat)
-                    if c_range >= 0.0 or not math.isfinite(best):
-                        break
-                if ptc():
-                    return "ptc", None
-            c_rand = g_hat + self._rng.random() * c_range if math.isfinite(best) else math.inf
-            gs, node = self._grow(tree, x, c_rand, connecting=False, best=best)
+            drawn = self._draw(ptc, tree, other, sampler, best)
+            if drawn is None:
+                return "ptc", None
+            gs, node = self._grow(tree, drawn[0], drawn[1], connecting=False, best=best)
             if gs != TRAPPED:
                 added = (tree, node)
+
+    def _trees(self, starts: np.ndarray, goals: np.ndarray, best: float) -> tuple[_Tree, _Tree, np.ndarray]:
+        """A start tree with the start roots, an empty goal tree, and the goal states that may join it: only
+        those that can improve on the bound ``best`` (see the module docstring)."""
+        ts, tg = _Tree(self._dof), _Tree(self._dof)
+        for s in starts:
+            ts.add(s, 0.0, -1)
+        reach = np.min(np.linalg.norm(goals[:, None, :] - starts[None, :, :], axis=2), axis=1)
+        return ts, tg, goals[reach < best]
+
+    def _add_goal_root(self, tg: _Tree, goals: np.ndarray, goals_added: int) -> int:
+        """Goal roots join as the goal tree grows: add the next goal state (round robin over the searches) as
+        a root of ``tg`` while the roots are fewer than half its vertices; 1 if one was added, else 0."""
+        if (tg.n == 0 or goals_added < tg.n // 2) and goals_added < len(goals):
+            tg.add(goals[self._goal_cursor % len(goals)], 0.0, -1)
+            self._goal_cursor += 1
+            return 1
+        return 0
+
+    def _connect(
+        self, ptc: ob.PlannerTerminationCondition, ts: _Tree, tg: _Tree, added: tuple[_Tree, int], best: float
+    ) -> tuple[Literal["solved", "ptc", "open"], np.ndarray | None]:
+        """Grow the tree other than ``added``'s (tree, vertex) towards that vertex, within the budget
+        ``best - g(vertex)``: ("solved", start-to-goal path) if it reaches it, ("ptc", None) if ``ptc`` ends
+        the connection, ("open", None) if it is trapped."""
+        at, ai = added
+        to = tg if at is ts else ts
+        target, budget = at.X[ai].copy(), best - at.g[ai]
+        gsc, node = self._grow(to, target, budget, connecting=True, best=best)
+        while gsc == ADVANCED:
+            if ptc():
+                return "ptc", None
+            gsc, node = self._grow(to, target, budget, connecting=True, best=best)
+        if gsc != REACHED:
+            return "open", None
+        s_i, g_i = (ai, node) if at is ts else (node, ai)
+        return "solved", np.concatenate([ts.X[ts.chain(s_i)[::-1]], tg.X[tg.chain(g_i)[1:]]])
+
+    def _draw(
+        self,
+        ptc: ob.PlannerTerminationCondition,
+        tree: _Tree,
+        other: _Tree,
+        sampler: PathLengthInformedSampler,
+        best: float,
+    ) -> tuple[np.ndarray, float] | None:
+        """A sample x of the informed set of ``best`` (redrawn while g_hat + h_hat > best) and its cost
+        c_rand ~ U[g_hat, best - h_hat] (inf without a bound), g_hat and h_hat measured to ``tree``'s and
+        ``other``'s roots; None if ``ptc`` ends the drawing."""
+        while True:
+            x = sampler.sample(best)
+            self._samples += 1
+            if x is not None:
+                g_hat, h_hat = tree.root_distance(x), other.root_distance(x)
+                c_range = best - (g_hat + h_hat)
+                if c_range >= 0.0 or not math.isfinite(best):
+                    break
+            if ptc():
+                return None
+        return x, (g_hat + self._rng.random() * c_range if math.isfinite(best) else math.inf)
 
     def _grow(self, tree: _Tree, x: np.ndarray, cost: float, *, connecting: bool, best: float) -> tuple[int, int]:
         """Extend ``tree`` towards ``x`` with cost bound ``cost``: (TRAPPED/ADVANCED/REACHED, new vertex)."""

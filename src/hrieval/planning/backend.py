@@ -181,6 +181,17 @@ class PoseStates:
         return out
 
 
+def _planner_stats(planner: Any) -> dict[str, Any]:
+    """The counters a planner reports through ``stats()`` (a dict, or an object's int/float/str fields); {}
+    for a planner without them."""
+    if not hasattr(planner, "stats"):
+        return {}
+    st = planner.stats()
+    if isinstance(st, dict):
+        return st
+    return {k: v for k, v in vars(st).items() if isinstance(v, int | float | str)} if hasattr(st, "__dict__") else {}
+
+
 class PlanningContext:
     """Plans for one robot in one world; reuses its roadmap planners across queries when asked."""
 
@@ -230,14 +241,11 @@ class PlanningContext:
         budget: WorkBudget | None = None,
     ) -> PlanResult:
         """Plan ``query`` with ``config`` (a config or a planner name) within ``time_limit`` seconds, and within
-        ``budget`` (states checked) if given: the same seed and budget then give the same plan under any load."""
-        if isinstance(config, str):
-            config = planner_config(config)
-        if time_limit <= 0 or not math.isfinite(time_limit):
-            raise PlanningError(f"time_limit must be a positive number of seconds; got {time_limit}")
-        start = np.asarray(query.start, dtype=np.float64)
-        if start.shape != (self.dof,):
-            raise PlanningError(f"query start must have shape ({self.dof},); got {start.shape}")
+        ``budget`` (states checked) if given: the same seed and budget then give the same plan under any load.
+
+        Three stages: set-up (check the input, the start and goal states, the planner), solve (OMPL's
+        ``solve`` and its counts), post-process (simplify, interpolate, evaluate: :meth:`_post_process`)."""
+        config, start = self._checked_input(query, config, time_limit)
         if seed is not None:
             seed_ompl(seed)
         t0 = time.perf_counter()
@@ -248,7 +256,51 @@ class PlanningContext:
         t0 -= ik_s  # a cached IK still counts in ppt: every run records the measured cost of the one computation
         if len(goals) == 0:
             return self._failure(config, PlanStatus.INVALID_GOAL, why, t0, seed)
+        planner = self._set_up(config, start, goals, reuse_roadmap, seed)
 
+        calls0, states0, valid0 = self._mv.calls, self._mv.states, self._svc.calls
+        work0 = self._work()
+        try:
+            status = PlanStatus(int(self.ss.solve(self._termination(time_limit, budget)).getStatus().value))
+        except Exception as exc:  # a planner that throws is a crashed run, recorded, not raised
+            return self._failure(config, PlanStatus.CRASH, f"planner raised {type(exc).__name__}: {exc}", t0, seed)
+        t_plan = time.perf_counter() - t0
+        extra = {
+            "motion_checks": self._mv.calls - calls0,
+            "motion_states": self._mv.states - states0,
+            "state_checks": self._svc.calls - valid0,
+            "goal_states": len(goals),
+        }
+        if budget is not None:
+            extra["budget_states"] = budget.states
+        extra.update(_planner_stats(planner))
+        if status not in (PlanStatus.EXACT, PlanStatus.APPROXIMATE) or not self.ss.haveSolutionPath():
+            reason = {PlanStatus.TIMEOUT: f"no solution within {time_limit:g} s"}.get(status, status.ompl_string)
+            if status == PlanStatus.TIMEOUT and budget is not None and self._work() - work0 >= budget.states:
+                reason = f"no solution within the budget of {budget.states} checked states"
+            return self._failure(config, status, reason, t0, seed, plan_time=t_plan, extra=extra)
+        result = self._post_process(config, status, query, seed, time_limit=time_limit, t_plan=t_plan)
+        return replace(result, extra={**extra, **result.extra})
+
+    def _checked_input(
+        self, query: Query, config: PlannerConfig | str, time_limit: float
+    ) -> tuple[PlannerConfig, np.ndarray]:
+        """The planner config of ``config`` and the start of ``query`` as a (dof,) array; PlanningError for a
+        time limit that is not a positive number or a start of the wrong shape."""
+        if isinstance(config, str):
+            config = planner_config(config)
+        if time_limit <= 0 or not math.isfinite(time_limit):
+            raise PlanningError(f"time_limit must be a positive number of seconds; got {time_limit}")
+        start = np.asarray(query.start, dtype=np.float64)
+        if start.shape != (self.dof,):
+            raise PlanningError(f"query start must have shape ({self.dof},); got {start.shape}")
+        return config, start
+
+    def _set_up(
+        self, config: PlannerConfig, start: np.ndarray, goals: np.ndarray, reuse_roadmap: bool, seed: int | None
+    ) -> Any:
+        """The planner of ``config`` (a kept roadmap if ``reuse_roadmap``) set on the simple setup, with the
+        start state, the goal states and the objective; returns the planner."""
         planner, fresh = self._planner(config, reuse_roadmap, seed)
         self.ss.clear() if fresh else planner.clearQuery()
         self.ss.setPlanner(planner)
@@ -265,38 +317,22 @@ class PlanningContext:
             goal.addState(gs)
         self.ss.setGoal(goal)
         self.ss.setOptimizationObjective(self._objective(config))
-        calls0, states0, valid0 = self._mv.calls, self._mv.states, self._svc.calls
-        work0 = self._work()
-        try:
-            status = PlanStatus(int(self.ss.solve(self._termination(time_limit, budget)).getStatus().value))
-        except Exception as exc:  # a planner that throws is a crashed run, recorded, not raised
-            return self._failure(config, PlanStatus.CRASH, f"planner raised {type(exc).__name__}: {exc}", t0, seed)
-        t_plan = time.perf_counter() - t0
-        extra = {
-            "motion_checks": self._mv.calls - calls0,
-            "motion_states": self._mv.states - states0,
-            "state_checks": self._svc.calls - valid0,
-            "goal_states": len(goals),
-        }
-        if budget is not None:
-            extra["budget_states"] = budget.states
-        if hasattr(planner, "stats"):
-            st = planner.stats()
-            extra.update(
-                st
-                if isinstance(st, dict)
-                else {k: v for k, v in vars(st).items() if isinstance(v, int | float | str)}
-                if hasattr(st, "__dict__")
-                else {}
-            )
-        if status not in (PlanStatus.EXACT, PlanStatus.APPROXIMATE) or not self.ss.haveSolutionPath():
-            reason = {PlanStatus.TIMEOUT: f"no solution within {time_limit:g} s"}.get(status, status.ompl_string)
-            if status == PlanStatus.TIMEOUT and budget is not None and self._work() - work0 >= budget.states:
-                reason = f"no solution within the budget of {budget.states} checked states"
-            return self._failure(config, status, reason, t0, seed, plan_time=t_plan, extra=extra)
+        return planner
+
+    def _post_process(
+        self,
+        config: PlannerConfig,
+        status: PlanStatus,
+        query: Query,
+        seed: int | None,
+        *,
+        time_limit: float,
+        t_plan: float,
+    ) -> PlanResult:
+        """The result of the solved path: simplified (exact solutions, with the time left) and interpolated as
+        the pipeline says, then evaluated; each stage timed in ``times``."""
         path = self.ss.getSolutionPath()
         raw = self._path_array(path)
-
         t_simp = 0.0
         if self.pipeline.simplify and status == PlanStatus.EXACT:
             t1 = time.perf_counter()
@@ -317,8 +353,7 @@ class PlanningContext:
         final = self._path_array(path)
         result = self._evaluate(config, status, final, raw, seed, query)
         t_proc = time.perf_counter() - t1
-        times = PlanTimes(plan=t_plan, interpolate=t_interp, simplify=t_simp, process=t_proc)
-        return replace(result, times=times, extra={**extra, **result.extra})
+        return replace(result, times=PlanTimes(plan=t_plan, interpolate=t_interp, simplify=t_simp, process=t_proc))
 
     def _work(self) -> int:
         """States checked so far: single validity checks plus the states of the motion checks."""

@@ -704,28 +704,38 @@ class SPARS(RoadmapPlanner):
             adj_vp = self._s_adj[vp]
             d_v_vp = float(np.linalg.norm(X[v] - X[vp]))
             for vpp in [c for c in adj_v if c != vp and c not in adj_vp]:
-                targets = self._iface.get((v, vpp))
-                if not targets:
-                    continue
-                xs = [cx for cx in self._s_adj[vpp] if cx in adj_v and cx not in adj_vp and self._iface.get((vpp, cx))]
-                xs.append(vpp)
-                s_max = max((float(np.linalg.norm(X[x] - X[v])) + d_v_vp) / 2.0 for x in xs)
-                if q in targets:
-                    d_min, dense_path = 0.0, [q]
-                else:
-                    found = self._dense_shortest(q, targets, s_max / self._t)
-                    if found is None:
-                        continue
-                    d_min, dense_path = found
-                if not s_max > self._t * d_min:
-                    continue
-                na = self._interface_neighbour(q, vp)
-                nb = self._interface_neighbour(dense_path[-1], vpp)
-                if na is None or nb is None:  # cannot happen with consistent interface lists
-                    continue
-                self._add_path_to_spanner([na, *dense_path, nb], vp, vpp)
-                return True
+                path = self._stretch_path(q, v, vp, vpp, d_v_vp)
+                if path is not None:
+                    self._add_path_to_spanner(path, vp, vpp)
+                    return True
         return False
+
+    def _stretch_path(self, q: int, v: int, vp: int, vpp: int, d_v_vp: float) -> list[int] | None:
+        """The dense path (interface node of ``vp``, ..., interface node of ``vpp``) through ``q`` that the
+        spanner lacks when the sparse path vp - v - vpp (v = rep(q), ``d_v_vp`` = |v - vp|) is more than the
+        stretch factor longer than the dense one; None if the spanner is good enough there."""
+        targets = self._iface.get((v, vpp))
+        if not targets:
+            return None
+        adj_v, adj_vp = self._s_adj[v], self._s_adj[vp]
+        X = self._sX
+        xs = [cx for cx in self._s_adj[vpp] if cx in adj_v and cx not in adj_vp and self._iface.get((vpp, cx))]
+        xs.append(vpp)
+        s_max = max((float(np.linalg.norm(X[x] - X[v])) + d_v_vp) / 2.0 for x in xs)
+        if q in targets:
+            d_min, dense_path = 0.0, [q]
+        else:
+            found = self._dense_shortest(q, targets, s_max / self._t)
+            if found is None:
+                return None
+            d_min, dense_path = found
+        if not s_max > self._t * d_min:
+            return None
+        na = self._interface_neighbour(q, vp)
+        nb = self._interface_neighbour(dense_path[-1], vpp)
+        if na is None or nb is None:  # cannot happen with consistent interface lists
+            return None
+        return [na, *dense_path, nb]
 
     def _interface_neighbour(self, q: int, rep: int) -> int | None:
         for n in self._d_close[q]:
