@@ -209,6 +209,18 @@ def _push(values: list[float], x: float) -> None:
         del values[: len(values) - _WINDOW]
 
 
+def _goal_planner(planner: str | None, time_limit_s: float | None) -> str | None:
+    """The OMPL name of an external goal's planner (None: the loop's); HrievalError for an unknown planner or a
+    time limit that is not a positive number of seconds."""
+    if planner is not None:
+        from hrieval.planning.configs import resolve_planner
+
+        planner = resolve_planner(planner)
+    if time_limit_s is not None and not (np.isfinite(time_limit_s) and time_limit_s > 0):
+        raise HrievalError(f"a goal's time limit must be a positive number of seconds; got {time_limit_s!r}")
+    return planner
+
+
 class LiveLoop:
     """Algorithm 1 over a planning context, a scene source, a person tracker and a driver.
 
@@ -311,9 +323,7 @@ class LiveLoop:
             return
         points = self.person_points(t)
         self._track_hand(t, points)
-        executing = self.state in ("executing", "stopping") or t < cfg.warmup_s
-        about_to_plan = self.state in ("idle", "clearing") and self._wants_plan(t, points)
-        if executing or about_to_plan or t - self._last_update_t >= cfg.idle_update_period_s:
+        if self._needs_scene(t, points):
             self._scene_update(t)
         if self.state == "executing":
             self._execute_step(t)
@@ -324,6 +334,13 @@ class LiveLoop:
         if t > self._max_time and self.state not in ("executing", "stopping"):
             self._finish(t, reason=f"scene time limit {self._max_time:g} s reached")
         self._advance(t)
+
+    def _needs_scene(self, t: float, points: dict[str, np.ndarray]) -> bool:
+        """A scene update is due: every new frame while a trajectory executes (or stops, or the warm-up runs)
+        or a plan is about to be made, every ``idle_update_period_s`` otherwise."""
+        executing = self.state in ("executing", "stopping") or t < self.config.warmup_s
+        about_to_plan = self.state in ("idle", "clearing") and self._wants_plan(t, points)
+        return executing or about_to_plan or t - self._last_update_t >= self.config.idle_update_period_s
 
     def _advance(self, t: float) -> None:
         self.clock.sleep_until(t + self._dt)
@@ -489,14 +506,25 @@ class LiveLoop:
         return None if self._pending is None else self._pending[0]
 
     def _idle(self, t: float, points: dict[str, np.ndarray]) -> None:
-        cfg = self.config
+        """Between moves: finish after the last plan, follow the person's touches, choose the next target
+        (unless one is pending) and plan to it once the retry pause and the warm-up are over."""
         q = self.driver.state().q
-        if self.sequence >= cfg.iterations:
+        if self.sequence >= self.config.iterations:
             self._finish(t)
             return
-        # Touch detection while the robot holds the phone still at its target: the hand reaches the phone
-        # (rising edge: in mode 1 the reaching task begins) and withdraws (falling edge: in simulation, the
-        # exercise is reported done, as the app would after the touch; the next move starts then).
+        self._follow_touch(t, points, q)
+        if self._pending is None:
+            self._choose_target(t, points)
+        if self._pending is None or t < max(self._retry_at, self.config.warmup_s):
+            return
+        target, replan_of = self._pending
+        self._pending = None
+        self._plan_and_start(t, q, target, replan_of, points)
+
+    def _follow_touch(self, t: float, points: dict[str, np.ndarray], q: np.ndarray) -> None:
+        """Touch detection while the robot holds the phone still at its target: the hand reaches the phone
+        (rising edge: in mode 1 the reaching task begins) and withdraws (falling edge: in simulation, the
+        exercise is reported done, as the app would after the touch; the next move starts then)."""
         touching = self._arrived and self._hand_at_phone(points, q)
         touched, released = touching and not self._touching, self._touching and not touching
         self._touching = touching
@@ -504,56 +532,50 @@ class LiveLoop:
             self.mode = 2
             self._mode2_index = -1
             self._emit("mode", t, mode=2, reason="the person reached the target")
-        if released and self.mode == 2 and cfg.simulated_touch:
+        if released and self.mode == 2 and self.config.simulated_touch:
             self._exercise_done.set()
             self._emit("exercise_done", t, target=self._target.label if self._target else "")
-        target: ReachTarget | None  # the next exercise's, or the tracked one
-        if self._pending is None:
-            if self.mode == 2 and self._exercise_done.is_set():
-                self._exercise_done.clear()
-                if self._mode2_index + 1 >= len(Mode2Sequence):
-                    self.mode = 1
-                    self._mode2_index = -1
-                    self._emit("mode", t, mode=1, reason="reaching task complete")
-                else:
-                    self._mode2_index += 1
-                    label = Mode2Sequence[self._mode2_index]
-                    p = points.get(cfg.monitored)
-                    if p is not None:
-                        target = lateral_target(p, label, placement=cfg.placement, workspace=cfg.workspace)
-                        self._pending = (target, None)
-                        self.stats.mode2_targets.append(label)
-            if self.mode == 1 and t >= self._retry_at:
-                target = self._track_target(points)
-                if target is not None and (self._moved(target) or self._crowded(points)):
-                    self._pending = (target, None)
-        if self._pending is None or t < max(self._retry_at, cfg.warmup_s):
+
+    def _choose_target(self, t: float, points: dict[str, np.ndarray]) -> None:
+        """Make the next target pending: mode 2, once the exercise is done, the next exercise's (or back to
+        mode 1 after the last); mode 1, after the retry pause, the tracked reach point if the person moved
+        from the last one or came too close."""
+        if self.mode == 2 and self._exercise_done.is_set():
+            self._next_exercise(t, points)
+        if self.mode == 1 and t >= self._retry_at:
+            target = self._track_target(points)
+            if target is not None and (self._moved(target) or self._crowded(points)):
+                self._pending = (target, None)
+
+    def _next_exercise(self, t: float, points: dict[str, np.ndarray]) -> None:
+        """The exercise is done: the next mode-2 target becomes pending, or mode 1 returns after the last."""
+        cfg = self.config
+        self._exercise_done.clear()
+        if self._mode2_index + 1 >= len(Mode2Sequence):
+            self.mode = 1
+            self._mode2_index = -1
+            self._emit("mode", t, mode=1, reason="reaching task complete")
             return
-        target, replan_of = self._pending
-        self._pending = None
-        self._plan_and_start(t, q, target, replan_of, points)
+        self._mode2_index += 1
+        label = Mode2Sequence[self._mode2_index]
+        p = points.get(cfg.monitored)
+        if p is not None:
+            target = lateral_target(p, label, placement=cfg.placement, workspace=cfg.workspace)
+            self._pending = (target, None)
+            self.stats.mode2_targets.append(label)
 
     # -- planning -----------------------------------------------------------------------------------
     def _plan_and_start(
         self, t: float, q: np.ndarray, target: ReachTarget, replan_of: int | None, points: dict[str, np.ndarray]
     ) -> None:
-        cfg = self.config
+        """Plan from q to ``target`` against the newest frame once the start is clear, then start the move, or
+        record the failure (:meth:`_plan_failed`)."""
         # The newest frame before planning (a plan is made against the scene as it is now).
         self._scene_update(t)
-        # The start must be clear of the person (a hand at the phone withdraws first); after
-        # clear_timeout_s the plan is made anyway and its INVALID_START is recorded.
-        hand = points.get(cfg.hand)
-        near = hand is not None and float(np.linalg.norm(hand - self._phone_screen(q))) < cfg.start_clearance_m
-        if (self.mode == 2 or replan_of is not None) and not self._hand_settled():
-            near = True
-        if near or not self.checker.check(q[None]).valid[0]:
-            if self._clear_since is None:
-                self._clear_since = t
-            if t - self._clear_since < cfg.clear_timeout_s:
-                self._pending = (target, replan_of)
-                self._set_state("clearing", t)
-                return
-        self._clear_since = None
+        if self._wait_for_clear_start(t, q, replan_of, points):
+            self._pending = (target, replan_of)
+            self._set_state("clearing", t)
+            return
         w_frame = time.perf_counter()
         target = self.resolve(target)
         seq, wall_start, result, traj, t_param, outcome_reason = self._plan(q, target)
@@ -563,22 +585,8 @@ class LiveLoop:
         if replan_of is not None:
             self.stats.replans += 1
         if traj is None:
-            self.stats.plan_failures += 1
             reason = "; ".join(r for r in (result.reason, outcome_reason) if r)
-            self._store(
-                LivePlanRecord(**{**rec, "reason": reason}, outcome="not_executed", safety=None, wall_end=time.time())
-            )
-            # The loop goes on: a stopped move or a mode-2 move is tried again after a pause; mode 1 tries
-            # again when it next sees the (same or a new) reach point, since the target did not change.
-            self._retry_at = t + cfg.retry_after_s
-            self._failures += 1
-            if replan_of is not None or self.mode == 2:
-                self._pending = (target, replan_of)
-                if self.mode == 2 and self._failures >= cfg.max_target_failures:
-                    self._pending = None  # give the target up: the next exercise follows
-                    self._exercise_done.set()
-                    self._emit("skip", t, target=target.label, failures=self._failures)
-            self._set_state("idle", t)
+            self._plan_failed(t, target, replan_of, {**rec, "reason": reason})
             return
         self._failures = 0
         self._target = target
@@ -589,6 +597,43 @@ class LiveLoop:
         self._exec = _Execution(record=rec, traj=traj, t0=t)
         self._set_state("executing", t)
         self._emit("execute", t, sequence=seq, duration_s=traj.duration_s, target=target.label, trajectory=traj)
+
+    def _wait_for_clear_start(
+        self, t: float, q: np.ndarray, replan_of: int | None, points: dict[str, np.ndarray]
+    ) -> bool:
+        """The start must be clear of the person (a hand at the phone withdraws first; in mode 2 and for a
+        replan the hand has settled too): True while it is not and ``clear_timeout_s`` has not passed since it
+        first was not; after that the plan is made anyway and its INVALID_START is recorded."""
+        cfg = self.config
+        hand = points.get(cfg.hand)
+        near = hand is not None and float(np.linalg.norm(hand - self._phone_screen(q))) < cfg.start_clearance_m
+        if (self.mode == 2 or replan_of is not None) and not self._hand_settled():
+            near = True
+        if near or not self.checker.check(q[None]).valid[0]:
+            if self._clear_since is None:
+                self._clear_since = t
+            if t - self._clear_since < cfg.clear_timeout_s:
+                return True
+        self._clear_since = None
+        return False
+
+    def _plan_failed(self, t: float, target: ReachTarget, replan_of: int | None, rec: dict[str, Any]) -> None:
+        """Record a plan that is not executed (``rec``: its record fields with the reason) and go on: a stopped
+        move or a mode-2 move is tried again after a pause (a mode-2 target given up after
+        ``max_target_failures``); mode 1 tries again when it next sees the (same or a new) reach point, since
+        the target did not change."""
+        cfg = self.config
+        self.stats.plan_failures += 1
+        self._store(LivePlanRecord(**rec, outcome="not_executed", safety=None, wall_end=time.time()))
+        self._retry_at = t + cfg.retry_after_s
+        self._failures += 1
+        if replan_of is not None or self.mode == 2:
+            self._pending = (target, replan_of)
+            if self.mode == 2 and self._failures >= cfg.max_target_failures:
+                self._pending = None  # give the target up: the next exercise follows
+                self._exercise_done.set()
+                self._emit("skip", t, target=target.label, failures=self._failures)
+        self._set_state("idle", t)
 
     def _plan(
         self,
@@ -648,12 +693,7 @@ class LiveLoop:
         """
         if self._exec is not None:
             raise HrievalError("a goal can be served only between moves (the loop is executing one)")
-        if planner is not None:
-            from hrieval.planning.configs import resolve_planner
-
-            planner = resolve_planner(planner)
-        if time_limit_s is not None and not (np.isfinite(time_limit_s) and time_limit_s > 0):
-            raise HrievalError(f"a goal's time limit must be a positive number of seconds; got {time_limit_s!r}")
+        planner = _goal_planner(planner, time_limit_s)
         prior = self.state
         if perceive:
             self.update_scene()
@@ -681,28 +721,37 @@ class LiveLoop:
         self._emit(
             "execute", t, sequence=seq, duration_s=traj.duration_s, target=target.label, external=True, trajectory=traj
         )
-        frame_period = 1.0 / self.config.frame_rate_hz
-        last_update = t
         try:
-            while self._exec is not None:
-                t = self.clock.now()
-                if self.state == "executing":
-                    if should_stop is not None and should_stop():
-                        self._begin_stop(t, min(self._exec.index + 1, len(traj) - 1), reason="stop requested")
-                    else:
-                        if t - last_update >= frame_period:
-                            self.update_scene(t)
-                            last_update = t
-                        self._execute_step(t)
-                else:
-                    self._stop_step(t)
-                if on_tick is not None:
-                    on_tick()
-                self.clock.sleep_until(t + self._dt)
+            self._execute_external(t, should_stop, on_tick)
         finally:
             self._exec = None
             self._set_state(prior, self.clock.now())
         return self.records[-1]
+
+    def _execute_external(
+        self, t: float, should_stop: Callable[[], bool] | None, on_tick: Callable[[], None] | None
+    ) -> None:
+        """Execute (and stop along) the trajectory of :meth:`handle_goal` started at ``t``, a control period a
+        step, with a scene update at the frame rate, until the execution ends; a stop when ``should_stop()``."""
+        assert self._exec is not None
+        traj = self._exec.traj
+        frame_period = 1.0 / self.config.frame_rate_hz
+        last_update = t
+        while self._exec is not None:
+            t = self.clock.now()
+            if self.state == "executing":
+                if should_stop is not None and should_stop():
+                    self._begin_stop(t, min(self._exec.index + 1, len(traj) - 1), reason="stop requested")
+                else:
+                    if t - last_update >= frame_period:
+                        self.update_scene(t)
+                        last_update = t
+                    self._execute_step(t)
+            else:
+                self._stop_step(t)
+            if on_tick is not None:
+                on_tick()
+            self.clock.sleep_until(t + self._dt)
 
     def halt(self, reason: str) -> LivePlanRecord | None:
         """Stop now, without a stop along the path (the robot is held where it is by the caller: a ROS node's
