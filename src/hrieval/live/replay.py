@@ -208,6 +208,8 @@ class BagReplay:
         self.rejected[key] = self.rejected.get(key, 0) + 1
 
     def _apply(self, topic: str, msgtype: str, t_abs: float, msg: Any) -> None:
+        """One logged message at bag time ``t_abs``: a transform into the tf buffer, the others to the handler
+        of their kind (the key of their topic in the plan); messages of other topics are counted only."""
         self.messages += 1
         t = t_abs - (self.t0 or t_abs)
         if msgtype == TF_TYPE:
@@ -215,56 +217,94 @@ class BagReplay:
             return
         key = self.keys.get(topic)
         if key == "joint_states":
-            if self.joint_names:
-                index = {str(n): i for i, n in enumerate(msg.name)}
-                pos = np.asarray(msg.position, dtype=np.float64)
-                if all(n in index and index[n] < len(pos) for n in self.joint_names):
-                    self.q_recorded = pos[[index[n] for n in self.joint_names]]
-                    if self.q0 is None:
-                        self.q0 = self.q_recorded.copy()
-                else:
-                    self._reject(key)
-        elif key == "camera_info" and self.scene is not None:
-            K = getattr(msg, "K", None)
-            K = msg.k if K is None else K
-            self.scene.put_camera_info(np.asarray(K, dtype=float), msg.width, msg.height)
-        elif key in ("depth", "points") and self.scene is not None:
-            pose = self.tf.pose(self.camera_frame or msg.header.frame_id)
-            if pose is None:
-                self._reject(key)
-                return
-            try:
-                frame = depth_frame(msg, pose) if key == "depth" else cloud_frame(msg, pose)
-            except HrievalError:
-                self._reject(key)
-                return
-            self.scene.put(dataclasses.replace(frame, stamp_s=t))
-            self.frames += 1
-            if self.loop is not None:
-                self.loop.frames.put((self.frames, t))
+            self._on_joint_state(msg)
+        elif key == "camera_info":
+            self._on_camera_info(msg)
+        elif key in ("depth", "points"):
+            self._on_frame(key, msg, t)
         elif key == "body":
-            got = nearest_body(tracked_bodies(msg), self.tf.pose)
-            if got is None:
-                self._reject(key)
-                return
-            body, pose = got
-            self.person.put(to_world(body, pose), body_id=body.body_id, complete=body.complete())
-        elif key == "circle" and self.loop is not None and bool(msg.data):
-            self.loop.exercise_done()
-        elif key == "tracking" and self.loop is not None and bool(msg.data):
-            self.loop.start_tracking()
+            self._on_body(msg)
+        elif key in ("circle", "tracking"):
+            self._on_app_flag(key, msg)
         elif key == "goal":
-            p, o = msg.pose.position, msg.pose.orientation
-            frame = msg.header.frame_id.lstrip("/")
-            T = transform_matrix(p, o)
-            if frame not in ("", "world", self.tf.planning_frame):
-                W = self.tf.pose(frame)
-                if W is None:
-                    self._reject(key)
-                    return
-                T = W @ T
-            extra = {"goal_frame": msg.header.frame_id, "goal_stamp_s": stamp_s(msg.header), "bag_time_s": t}
-            self.goals.append((T[:3, 3].copy(), np.asarray(quaternion_xyzw(T[:3, :3])), extra))
+            self._on_goal(msg, t)
+
+    def _on_joint_state(self, msg: Any) -> None:
+        """The recorded joint state (the first one is the replay's start), once the robot's joints are known;
+        a message that does not name every joint is rejected."""
+        if not self.joint_names:
+            return
+        index = {str(n): i for i, n in enumerate(msg.name)}
+        pos = np.asarray(msg.position, dtype=np.float64)
+        if all(n in index and index[n] < len(pos) for n in self.joint_names):
+            self.q_recorded = pos[[index[n] for n in self.joint_names]]
+            if self.q0 is None:
+                self.q0 = self.q_recorded.copy()
+        else:
+            self._reject("joint_states")
+
+    def _on_camera_info(self, msg: Any) -> None:
+        """The depth camera's intrinsics (ROS 1 ``K`` or ROS 2 ``k``) to the scene."""
+        if self.scene is None:
+            return
+        K = getattr(msg, "K", None)
+        K = msg.k if K is None else K
+        self.scene.put_camera_info(np.asarray(K, dtype=float), msg.width, msg.height)
+
+    def _on_frame(self, key: str, msg: Any, t: float) -> None:
+        """A depth image (``key`` "depth") or point cloud ("points") in the camera's pose at scene time ``t``
+        to the scene, and its (index, time) to the loop's frames; rejected without a pose or when it does not
+        convert."""
+        if self.scene is None:
+            return
+        pose = self.tf.pose(self.camera_frame or msg.header.frame_id)
+        if pose is None:
+            self._reject(key)
+            return
+        try:
+            frame = depth_frame(msg, pose) if key == "depth" else cloud_frame(msg, pose)
+        except HrievalError:
+            self._reject(key)
+            return
+        self.scene.put(dataclasses.replace(frame, stamp_s=t))
+        self.frames += 1
+        if self.loop is not None:
+            self.loop.frames.put((self.frames, t))
+
+    def _on_body(self, msg: Any) -> None:
+        """The tracked body nearest the camera, in the world, to the tracked person; rejected if there is none
+        with a known pose."""
+        got = nearest_body(tracked_bodies(msg), self.tf.pose)
+        if got is None:
+            self._reject("body")
+            return
+        body, pose = got
+        self.person.put(to_world(body, pose), body_id=body.body_id, complete=body.complete())
+
+    def _on_app_flag(self, key: str, msg: Any) -> None:
+        """The app's ``/huro_app_circle`` (``key`` "circle": the exercise is done) or ``/hu_app_user_tracking``
+        ("tracking": start tracking), when true."""
+        if self.loop is None or not bool(msg.data):
+            return
+        if key == "circle":
+            self.loop.exercise_done()
+        else:
+            self.loop.start_tracking()
+
+    def _on_goal(self, msg: Any, t: float) -> None:
+        """A goal pose, in the planning frame, queued with its frame, stamp and bag time; rejected when its
+        frame has no known pose."""
+        p, o = msg.pose.position, msg.pose.orientation
+        frame = msg.header.frame_id.lstrip("/")
+        T = transform_matrix(p, o)
+        if frame not in ("", "world", self.tf.planning_frame):
+            W = self.tf.pose(frame)
+            if W is None:
+                self._reject("goal")
+                return
+            T = W @ T
+        extra = {"goal_frame": msg.header.frame_id, "goal_stamp_s": stamp_s(msg.header), "bag_time_s": t}
+        self.goals.append((T[:3, 3].copy(), np.asarray(quaternion_xyzw(T[:3, :3])), extra))
 
 
 class RecordedRobotScene:
