@@ -140,28 +140,10 @@ def run_dynamic(
     total = len(grid)
     if progress is not None:
         progress("dynamic campaign", 0, total)
-    if resume:
-        key = latest_dynamic_key(db_path) if resume is True else str(resume)
-        if key is None:
-            from hrieval.errors import StoreError
-
-            raise StoreError(f"no dynamic campaign in {db_path} to resume; run hrieval dynamic without --resume")
-        stamp: int | str = key
-    else:
-        stamp = int(time.time())
-    scenario = {
-        "experiments": list(c.experiments),
-        "planners": [{"planner": p} for p in c.planners],
-        "inputs": list(c.inputs),
-        "iterations": c.iterations,
-        "runs_requested": c.iterations * total,
-        "seed": c.seed,
-        "scenario_seed": c.scenario_seed,
-        "loop": asdict(c.config),
-    }
+    stamp = _campaign_stamp(db_path, resume)
     # One campaign per invocation, in the project's result database: hrieval report / export read it.
     sink = StoreSink(
-        db_path, kind="dynamic", campaign=f"dynamic-{stamp}", campaign_key=str(stamp), scenario=scenario,
+        db_path, kind="dynamic", campaign=f"dynamic-{stamp}", campaign_key=str(stamp), scenario=_scenario(c, total),
         source="hrieval dynamic" + (" --quick" if quick else ""),
     )  # fmt: skip
     runs: list[LiveSummary] = []
@@ -173,46 +155,16 @@ def run_dynamic(
             run_id = run_ids[k]
             if run_id in finished:
                 runs.append(finished[run_id])
-                if progress is not None:
-                    progress(f"{exp} {planner} {inp} (stored)", k + 1, total)
-                continue
-            loop, _ = build_live(
-                exp,
-                planner,
-                input=inp,
-                iterations=c.iterations,
-                seed=c.seed,
-                scenario_seed=c.scenario_seed,
-                sink=sink,
-                config=c.config,
-                run_id=run_id,
-            )
-            sink.begin_run(
-                run_id,
-                {
-                    "kind": "dynamic",
-                    "experiment": exp,
-                    "planner": loop.config.planner,
-                    "input": inp,
-                    "seed": c.seed,
-                    "config": loop.config_dict(),
-                },
-            )
-            w0 = time.perf_counter()
-            loop.run()
-            s = summarize(loop, wall_time_s=time.perf_counter() - w0, db_path=db_path)
-            sink.end_run(run_id, s.as_dict())
-            runs.append(s)
+                label = f"{exp} {planner} {inp} (stored)"
+            else:
+                s, name = _run_one(c, sink, db_path, exp, planner, inp, run_id)
+                runs.append(s)
+                label = f"{exp} {name} {inp}"
             if progress is not None:
-                progress(f"{exp} {loop.config.planner} {inp}", k + 1, total)
+                progress(label, k + 1, total)
     finally:
         sink.close()
-    comparison = []
-    if c.rate_comparison_s > 0:
-        from hrieval.perception.rates import measure_update_rates
-
-        comparison = [r.as_dict() for r in measure_update_rates(duration_s=c.rate_comparison_s, seed=c.seed)]
-    report = write_dynamic_report(runs, out_dir=out_dir, comparison=comparison)
+    report = write_dynamic_report(runs, out_dir=out_dir, comparison=_rate_comparison(c))
     return DynamicSummary(
         runs=tuple(runs),
         db_path=db_path,
@@ -222,6 +174,76 @@ def run_dynamic(
         tpix=report.tpix,
         update_rates=report.update_rates,
     )
+
+
+def _campaign_stamp(db_path: str, resume: bool | str) -> int | str:
+    """The key of the campaign: the one to resume (True: stored last in ``db_path``; a string: that key), else
+    a new one (now, Unix seconds); StoreError when there is nothing to resume."""
+    if not resume:
+        return int(time.time())
+    key = latest_dynamic_key(db_path) if resume is True else str(resume)
+    if key is None:
+        from hrieval.errors import StoreError
+
+        raise StoreError(f"no dynamic campaign in {db_path} to resume; run hrieval dynamic without --resume")
+    return key
+
+
+def _scenario(c: DynamicCampaign, total: int) -> dict[str, Any]:
+    """The campaign's scenario as stored (its identity: a changed grid is a new campaign)."""
+    return {
+        "experiments": list(c.experiments),
+        "planners": [{"planner": p} for p in c.planners],
+        "inputs": list(c.inputs),
+        "iterations": c.iterations,
+        "runs_requested": c.iterations * total,
+        "seed": c.seed,
+        "scenario_seed": c.scenario_seed,
+        "loop": asdict(c.config),
+    }
+
+
+def _run_one(
+    c: DynamicCampaign, sink: StoreSink, db_path: str, exp: str, planner: str, inp: str, run_id: str
+) -> tuple[LiveSummary, str]:
+    """One live run of the grid (experiment ``exp``, ``planner``, input ``inp``) stored through ``sink``: its
+    summary and the planner's resolved name."""
+    loop, _ = build_live(
+        exp,
+        planner,
+        input=inp,
+        iterations=c.iterations,
+        seed=c.seed,
+        scenario_seed=c.scenario_seed,
+        sink=sink,
+        config=c.config,
+        run_id=run_id,
+    )
+    sink.begin_run(
+        run_id,
+        {
+            "kind": "dynamic",
+            "experiment": exp,
+            "planner": loop.config.planner,
+            "input": inp,
+            "seed": c.seed,
+            "config": loop.config_dict(),
+        },
+    )
+    w0 = time.perf_counter()
+    loop.run()
+    s = summarize(loop, wall_time_s=time.perf_counter() - w0, db_path=db_path)
+    sink.end_run(run_id, s.as_dict())
+    return s, loop.config.planner
+
+
+def _rate_comparison(c: DynamicCampaign) -> list[dict[str, Any]]:
+    """The three-input update-rate comparison over ``rate_comparison_s`` per input, [] if it is 0."""
+    if not c.rate_comparison_s > 0:
+        return []
+    from hrieval.perception.rates import measure_update_rates
+
+    return [r.as_dict() for r in measure_update_rates(duration_s=c.rate_comparison_s, seed=c.seed)]
 
 
 __all__ = ["PAPER_PLANNERS", "DynamicCampaign", "DynamicSummary", "quick_campaign", "run_dynamic"]
