@@ -488,23 +488,11 @@ def _cmd_sense(args: argparse.Namespace) -> int:
 
 
 def _cmd_live(args: argparse.Namespace) -> int:
-    from hrieval.planning.configs import resolve_planner
-
-    # Names and counts refused before the live stack (NumPy, numba, OMPL, perception) loads.
-    resolve_planner(args.planner)
-    if args.iterations < 1:
-        raise HrievalError(f"--iterations is {args.iterations}; expected at least 1 plan")
-    from hrieval.scene.experiments import get_experiment
-
-    get_experiment(args.experiment)
-    from hrieval.live.robot import describe, parse_robot
-
-    robot = parse_robot(args.robot, speed_scale=args.speed_scale)
-    if args.bag is not None and (robot.real or args.speed_scale is not None):
-        raise HrievalError(
-            "--bag replays with the simulated robot: --robot ur-rtde:HOST and --speed-scale do not apply"
-        )
+    robot = _live_robot(args)
     if args.dry_run:
+        from hrieval.live.robot import describe
+        from hrieval.planning.configs import resolve_planner
+
         print(
             describe(
                 robot,
@@ -516,55 +504,63 @@ def _cmd_live(args: argparse.Namespace) -> int:
             )
         )
         return 0
-    if args.bag is not None and args.input == "ground_truth":
+    if args.bag is not None:
+        return _live_bag(args)
+    return _live_sim(args, robot)
+
+
+def _live_robot(args: argparse.Namespace) -> Any:
+    """The robot of ``hrieval live`` (:func:`hrieval.live.robot.parse_robot`), names and counts refused before
+    the live stack (NumPy, numba, OMPL, perception) loads."""
+    from hrieval.planning.configs import resolve_planner
+
+    resolve_planner(args.planner)
+    if args.iterations < 1:
+        raise HrievalError(f"--iterations is {args.iterations}; expected at least 1 plan")
+    from hrieval.scene.experiments import get_experiment
+
+    get_experiment(args.experiment)
+    from hrieval.live.robot import parse_robot
+
+    robot = parse_robot(args.robot, speed_scale=args.speed_scale)
+    if args.bag is not None and (robot.real or args.speed_scale is not None):
+        raise HrievalError(
+            "--bag replays with the simulated robot: --robot ur-rtde:HOST and --speed-scale do not apply"
+        )
+    return robot
+
+
+def _live_bag(args: argparse.Namespace) -> int:
+    """``hrieval live --bag``: the live loop on a recorded session (:func:`hrieval.live.replay.replay_bag`)."""
+    if args.input == "ground_truth":
         raise HrievalError("--bag replays recorded frames: --input depth or pointcloud (ground_truth: simulation only)")
-    if args.bag is not None and args.realtime:
+    if args.realtime:
         raise HrievalError("--bag replays in bag time; --realtime is for the simulated scene only")
+    from hrieval.live.replay import replay_bag
+
+    result = replay_bag(
+        args.bag,
+        experiment=args.experiment,
+        planner=args.planner,
+        input=args.input,
+        iterations=args.iterations,
+        seed=args.seed,
+        db_path=args.db,
+        on_event=None if args.quiet else _show_live_event,
+    )
+    s = result.summary
+    print(
+        f"{args.bag}: {result.frames} frames, {result.goals} goals replayed; {s.plans} plans ({s.solved} solved, "
+        f"{s.completed} executed), {s.stops} stops, {s.replans} replans; scene update {s.scene_update_hz:.1f} Hz; "
+        f"min separation {s.min_separation_m:.3f} m -> {s.db_path}"
+    )
+    return 0
+
+
+def _live_sim(args: argparse.Namespace, robot: Any) -> int:
+    """``hrieval live`` on the simulated scene, with the simulated robot or a real one (``--robot``)."""
     from hrieval.live import run_live
 
-    def show(event) -> None:
-        if event.kind == "plan":
-            rec = event.data.get("record")
-            if rec is None:
-                return
-            m = rec.metrics or {}
-            t = (rec.times_s or {}).get("T")
-            line = (
-                f"t={event.time_s:7.2f}s mode {rec.mode} it {rec.sequence:>3} {rec.target:<8} {rec.status:<13}"
-                + (f" T {t * 1e3:7.2f} ms" if isinstance(t, float) else "")
-                + (f" length {m['length']:.3f}" if isinstance(m.get("length"), float) else "")
-                + (f" clearance min {m['clearance_min']:.3f} m" if isinstance(m.get("clearance_min"), float) else "")
-                + f" -> {rec.outcome}"
-            )
-            print(line + (f" ({rec.reason})" if rec.reason else ""))
-        elif event.kind in ("mode", "stop"):
-            data = {k: v for k, v in event.data.items() if k != "trajectory"}
-            print(f"t={event.time_s:7.2f}s {event.kind}: {data}")
-        elif event.kind == "scene" and int(event.time_s) % 10 == 0:
-            rate = event.data.get("rate_hz") or event.data.get("rate")
-            if rate:
-                print(f"t={event.time_s:7.2f}s scene update rate {float(rate):.1f} Hz")
-
-    if args.bag is not None:
-        from hrieval.live.replay import replay_bag
-
-        result = replay_bag(
-            args.bag,
-            experiment=args.experiment,
-            planner=args.planner,
-            input=args.input,
-            iterations=args.iterations,
-            seed=args.seed,
-            db_path=args.db,
-            on_event=None if args.quiet else show,
-        )
-        s = result.summary
-        print(
-            f"{args.bag}: {result.frames} frames, {result.goals} goals replayed; {s.plans} plans ({s.solved} solved, "
-            f"{s.completed} executed), {s.stops} stops, {s.replans} replans; scene update {s.scene_update_hz:.1f} Hz; "
-            f"min separation {s.min_separation_m:.3f} m -> {s.db_path}"
-        )
-        return 0
     options: dict = {}
     if robot.speed_scale != 1.0:
         from hrieval.live.loop import LoopConfig
@@ -581,7 +577,7 @@ def _cmd_live(args: argparse.Namespace) -> int:
         iterations=args.iterations,
         seed=args.seed,
         db_path=args.db,
-        on_event=None if args.quiet else show,
+        on_event=None if args.quiet else _show_live_event,
         realtime=args.realtime or robot.real,
         **options,
     )
@@ -594,6 +590,35 @@ def _cmd_live(args: argparse.Namespace) -> int:
         f"min separation {summary.min_separation_m:.3f} m -> {summary.db_path}"
     )
     return 0
+
+
+def _show_live_event(event) -> None:
+    """Print the live loop's plans, mode changes and stops, and the scene update rate every 10 s."""
+    if event.kind == "plan":
+        rec = event.data.get("record")
+        if rec is not None:
+            print(_live_plan_line(event.time_s, rec))
+    elif event.kind in ("mode", "stop"):
+        data = {k: v for k, v in event.data.items() if k != "trajectory"}
+        print(f"t={event.time_s:7.2f}s {event.kind}: {data}")
+    elif event.kind == "scene" and int(event.time_s) % 10 == 0:
+        rate = event.data.get("rate_hz") or event.data.get("rate")
+        if rate:
+            print(f"t={event.time_s:7.2f}s scene update rate {float(rate):.1f} Hz")
+
+
+def _live_plan_line(time_s: float, rec) -> str:
+    """One plan of ``hrieval live``: scene time, mode, iteration, target, status, T, length, clearance, outcome."""
+    m = rec.metrics or {}
+    t = (rec.times_s or {}).get("T")
+    line = (
+        f"t={time_s:7.2f}s mode {rec.mode} it {rec.sequence:>3} {rec.target:<8} {rec.status:<13}"
+        + (f" T {t * 1e3:7.2f} ms" if isinstance(t, float) else "")
+        + (f" length {m['length']:.3f}" if isinstance(m.get("length"), float) else "")
+        + (f" clearance min {m['clearance_min']:.3f} m" if isinstance(m.get("clearance_min"), float) else "")
+        + f" -> {rec.outcome}"
+    )
+    return line + (f" ({rec.reason})" if rec.reason else "")
 
 
 def update_rate_line(inp: str, rate: dict[str, float]) -> str:
