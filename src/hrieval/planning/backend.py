@@ -275,12 +275,18 @@ class PlanningContext:
             extra["budget_states"] = budget.states
         extra.update(_planner_stats(planner))
         if status not in (PlanStatus.EXACT, PlanStatus.APPROXIMATE) or not self.ss.haveSolutionPath():
-            reason = {PlanStatus.TIMEOUT: f"no solution within {time_limit:g} s"}.get(status, status.ompl_string)
-            if status == PlanStatus.TIMEOUT and budget is not None and self._work() - work0 >= budget.states:
-                reason = f"no solution within the budget of {budget.states} checked states"
+            reason = self._unsolved_reason(status, time_limit, budget, self._work() - work0)
             return self._failure(config, status, reason, t0, seed, plan_time=t_plan, extra=extra)
         result = self._post_process(config, status, query, seed, time_limit=time_limit, t_plan=t_plan)
         return replace(result, extra={**extra, **result.extra})
+
+    @staticmethod
+    def _unsolved_reason(status: PlanStatus, time_limit: float, budget: WorkBudget | None, work: int) -> str:
+        """Why a solve with ``status`` gave no path: the time limit, the work budget (``work`` states checked by
+        the solve) or OMPL's status."""
+        if status == PlanStatus.TIMEOUT and budget is not None and work >= budget.states:
+            return f"no solution within the budget of {budget.states} checked states"
+        return {PlanStatus.TIMEOUT: f"no solution within {time_limit:g} s"}.get(status, status.ompl_string)
 
     def _checked_input(
         self, query: Query, config: PlannerConfig | str, time_limit: float
