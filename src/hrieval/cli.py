@@ -548,23 +548,11 @@ def _cmd_sense(args: argparse.Namespace) -> int:
 
 
 def _cmd_live(args: argparse.Namespace) -> int:
-    from hrieval.planning.configs import resolve_planner
-
-    # Names and counts refused before the live stack (NumPy, numba, OMPL, perception) loads.
-    resolve_planner(args.planner)
-    if args.iterations < 1:
-        raise HrievalError(f"--iterations is {args.iterations}; expected at least 1 plan")
-    from hrieval.scene.experiments import get_experiment
-
-    get_experiment(args.experiment)
-    from hrieval.live.robot import describe, parse_robot
-
-    robot = parse_robot(args.robot, speed_scale=args.speed_scale)
-    if args.bag is not None and (robot.real or args.speed_scale is not None):
-        raise HrievalError(
-            "--bag replays with the simulated robot: --robot ur-rtde:HOST and --speed-scale do not apply"
-        )
+    robot = _live_robot(args)
     if args.dry_run:
+        from hrieval.live.robot import describe
+        from hrieval.planning.configs import resolve_planner
+
         print(
             describe(
                 robot,
@@ -576,55 +564,69 @@ def _cmd_live(args: argparse.Namespace) -> int:
             )
         )
         return 0
-    if args.bag is not None and args.input == "ground_truth":
+    if args.figure is not None and (args.bag is not None or args.input == "ground_truth"):
+        raise HrievalError(
+            "--figure draws the synthetic sensor's frames: --input depth, pointcloud or raw_pointcloud, no --bag"
+        )
+    if args.figure_every < 0:
+        raise HrievalError(f"--figure-every is {args.figure_every}; expected 0 (the first plan only) or more plans")
+    if args.bag is not None:
+        return _live_bag(args)
+    return _live_sim(args, robot)
+
+
+def _live_robot(args: argparse.Namespace) -> Any:
+    """The robot of ``hrieval live`` (:func:`hrieval.live.robot.parse_robot`), names and counts refused before
+    the live stack (NumPy, numba, OMPL, perception) loads."""
+    from hrieval.planning.configs import resolve_planner
+
+    resolve_planner(args.planner)
+    if args.iterations < 1:
+        raise HrievalError(f"--iterations is {args.iterations}; expected at least 1 plan")
+    from hrieval.scene.experiments import get_experiment
+
+    get_experiment(args.experiment)
+    from hrieval.live.robot import parse_robot
+
+    robot = parse_robot(args.robot, speed_scale=args.speed_scale)
+    if args.bag is not None and (robot.real or args.speed_scale is not None):
+        raise HrievalError(
+            "--bag replays with the simulated robot: --robot ur-rtde:HOST and --speed-scale do not apply"
+        )
+    return robot
+
+
+def _live_bag(args: argparse.Namespace) -> int:
+    """``hrieval live --bag``: the live loop on a recorded session (:func:`hrieval.live.replay.replay_bag`)."""
+    if args.input == "ground_truth":
         raise HrievalError("--bag replays recorded frames: --input depth or pointcloud (ground_truth: simulation only)")
-    if args.bag is not None and args.realtime:
+    if args.realtime:
         raise HrievalError("--bag replays in bag time; --realtime is for the simulated scene only")
+    from hrieval.live.replay import replay_bag
+
+    result = replay_bag(
+        args.bag,
+        experiment=args.experiment,
+        planner=args.planner,
+        input=args.input,
+        iterations=args.iterations,
+        seed=args.seed,
+        db_path=args.db,
+        on_event=None if args.quiet else _show_live_event,
+    )
+    s = result.summary
+    print(
+        f"{args.bag}: {result.frames} frames, {result.goals} goals replayed; {s.plans} plans ({s.solved} solved, "
+        f"{s.completed} executed), {s.stops} stops, {s.replans} replans; scene update {s.scene_update_hz:.1f} Hz; "
+        f"min separation {s.min_separation_m:.3f} m -> {s.db_path}"
+    )
+    return 0
+
+
+def _live_sim(args: argparse.Namespace, robot: Any) -> int:
+    """``hrieval live`` on the simulated scene, with the simulated robot or a real one (``--robot``)."""
     from hrieval.live import run_live
 
-    def show(event) -> None:
-        if event.kind == "plan":
-            rec = event.data.get("record")
-            if rec is None:
-                return
-            m = rec.metrics or {}
-            t = (rec.times_s or {}).get("T")
-            line = (
-                f"t={event.time_s:7.2f}s mode {rec.mode} it {rec.sequence:>3} {rec.target:<8} {rec.status:<13}"
-                + (f" T {t * 1e3:7.2f} ms" if isinstance(t, float) else "")
-                + (f" length {m['length']:.3f}" if isinstance(m.get("length"), float) else "")
-                + (f" clearance min {m['clearance_min']:.3f} m" if isinstance(m.get("clearance_min"), float) else "")
-                + f" -> {rec.outcome}"
-            )
-            print(line + (f" ({rec.reason})" if rec.reason else ""))
-        elif event.kind in ("mode", "stop"):
-            data = {k: v for k, v in event.data.items() if k != "trajectory"}
-            print(f"t={event.time_s:7.2f}s {event.kind}: {data}")
-        elif event.kind == "scene" and int(event.time_s) % 10 == 0:
-            rate = event.data.get("rate_hz") or event.data.get("rate")
-            if rate:
-                print(f"t={event.time_s:7.2f}s scene update rate {float(rate):.1f} Hz")
-
-    if args.bag is not None:
-        from hrieval.live.replay import replay_bag
-
-        result = replay_bag(
-            args.bag,
-            experiment=args.experiment,
-            planner=args.planner,
-            input=args.input,
-            iterations=args.iterations,
-            seed=args.seed,
-            db_path=args.db,
-            on_event=None if args.quiet else show,
-        )
-        s = result.summary
-        print(
-            f"{args.bag}: {result.frames} frames, {result.goals} goals replayed; {s.plans} plans ({s.solved} solved, "
-            f"{s.completed} executed), {s.stops} stops, {s.replans} replans; scene update {s.scene_update_hz:.1f} Hz; "
-            f"min separation {s.min_separation_m:.3f} m -> {s.db_path}"
-        )
-        return 0
     options: dict = {}
     if robot.speed_scale != 1.0:
         from hrieval.live.loop import LoopConfig
@@ -641,10 +643,14 @@ def _cmd_live(args: argparse.Namespace) -> int:
         iterations=args.iterations,
         seed=args.seed,
         db_path=args.db,
-        on_event=None if args.quiet else show,
+        on_event=None if args.quiet else _show_live_event,
         realtime=args.realtime or robot.real,
+        figure_dir=args.figure,
+        figure_every=args.figure_every,
         **options,
     )
+    for note in summary.notes:
+        print(note)
     print(
         f"{summary.plans} plans ({summary.solved} solved, {summary.completed} executed), {summary.stops} stops, "
         f"{summary.replans} replans, {summary.collisions} executed samples in contact "
@@ -654,6 +660,35 @@ def _cmd_live(args: argparse.Namespace) -> int:
         f"min separation {summary.min_separation_m:.3f} m -> {summary.db_path}"
     )
     return 0
+
+
+def _show_live_event(event) -> None:
+    """Print the live loop's plans, mode changes and stops, and the scene update rate every 10 s."""
+    if event.kind == "plan":
+        rec = event.data.get("record")
+        if rec is not None:
+            print(_live_plan_line(event.time_s, rec))
+    elif event.kind in ("mode", "stop"):
+        data = {k: v for k, v in event.data.items() if k != "trajectory"}
+        print(f"t={event.time_s:7.2f}s {event.kind}: {data}")
+    elif event.kind == "scene" and int(event.time_s) % 10 == 0:
+        rate = event.data.get("rate_hz") or event.data.get("rate")
+        if rate:
+            print(f"t={event.time_s:7.2f}s scene update rate {float(rate):.1f} Hz")
+
+
+def _live_plan_line(time_s: float, rec) -> str:
+    """One plan of ``hrieval live``: scene time, mode, iteration, target, status, T, length, clearance, outcome."""
+    m = rec.metrics or {}
+    t = (rec.times_s or {}).get("T")
+    line = (
+        f"t={time_s:7.2f}s mode {rec.mode} it {rec.sequence:>3} {rec.target:<8} {rec.status:<13}"
+        + (f" T {t * 1e3:7.2f} ms" if isinstance(t, float) else "")
+        + (f" length {m['length']:.3f}" if isinstance(m.get("length"), float) else "")
+        + (f" clearance min {m['clearance_min']:.3f} m" if isinstance(m.get("clearance_min"), float) else "")
+        + f" -> {rec.outcome}"
+    )
+    return line + (f" ({rec.reason})" if rec.reason else "")
 
 
 def update_rate_line(inp: str, rate: dict[str, float]) -> str:
@@ -1005,7 +1040,11 @@ def build_parser() -> argparse.ArgumentParser:
     live.add_argument("--experiment", "-e", default="E1", help="E1, E2 or E3")
     live.add_argument("--planner", "-p", default="RRTConnect", help=f"one of {', '.join(PLANNERS)}")
     live.add_argument(
-        "--input", choices=("depth", "pointcloud", "ground_truth"), default="depth", help="what the scene is built from"
+        "--input",
+        choices=("depth", "pointcloud", "raw_pointcloud", "ground_truth"),
+        default="depth",
+        help="what the scene is built from: the depth map, the filtered cloud (crop box + voxel grid), the raw cloud "
+        "(no crop, no voxel grid: the paper's slowest path), or the person's true shapes",
     )
     live.add_argument("--iterations", type=int, default=100, help="plans of the tracking + reaching task")
     live.add_argument("--seed", type=int, default=0, help="seed of the person's motion, noise and planners")
@@ -1026,6 +1065,16 @@ def build_parser() -> argparse.ArgumentParser:
     live.add_argument("--dry-run", action="store_true", help="validate the settings, print what would run, exit")
     live.add_argument(
         "--bag", default=None, help="replay a recorded session (ROS 1 .bag or ROS 2 folder of the node's topics)"
+    )
+    live.add_argument(
+        "--figure",
+        default=None,
+        metavar="DIR",
+        help="write Fig. 11 (depth image, occupancy map, overlay) of the first plan's frame, every stop's frame "
+        "and the last frame into DIR (docs/live.md)",
+    )
+    live.add_argument(
+        "--figure-every", type=int, default=0, metavar="N", help="with --figure, also every N-th plan's frame"
     )
     live.set_defaults(func=_cmd_live)
 
@@ -1053,7 +1102,10 @@ def build_parser() -> argparse.ArgumentParser:
     srv.add_argument("--experiment", "-e", default=None, help="run the live loop for this experiment (E1, E2, E3)")
     srv.add_argument("--planner", "-p", default="RRTConnect", help="planner of the live loop")
     srv.add_argument(
-        "--input", choices=("depth", "pointcloud", "ground_truth"), default="depth", help="sensor of the live loop"
+        "--input",
+        choices=("depth", "pointcloud", "raw_pointcloud", "ground_truth"),
+        default="depth",
+        help="sensor of the live loop",
     )
     srv.add_argument("--db", default="hrieval.db", help="SQLite result file of the live loop and the dashboard")
     srv.add_argument("--report-dir", default="report", help="report folder the dashboard links to")
@@ -1082,10 +1134,19 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+#: Commands that have closed all they opened when they return, so the console script may end the process
+#: without the interpreter's teardown: its final garbage collections over numba's and OMPL's objects are
+#: ~0.25 s CPU of a one-off ``hrieval plan`` (benchmarks/bench_cli.py).
+FAST_EXIT = frozenset({"plan"})
+
+_last_command: list[str] = []
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     _quiet_native_leaks()
     parser = build_parser()
     args = parser.parse_args(argv)
+    _last_command[:] = [args.command]
     try:
         return int(args.func(args) or 0)
     except HrievalError as exc:
@@ -1098,5 +1159,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
+def run() -> None:
+    """The ``hrieval`` console script: :func:`main` on ``sys.argv``, then the exit — at once, after flushing
+    the output, for the commands of :data:`FAST_EXIT`."""
+    code = main()
+    if _last_command and _last_command[0] in FAST_EXIT:
+        with contextlib.suppress(OSError, ValueError):  # a closed pipe: nothing more can be said
+            sys.stdout.flush()
+            sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    run()

@@ -12,9 +12,10 @@ clearance bounds after the first plan still took a loaded machine past the watch
 types the library passes them (:func:`kernel_signatures`, one specialisation each; ``Dispatcher.compile``:
 nothing is run), or loaded from the cache when a process compiled them already. The executors do it in every
 worker before any run and outside the run watchdog; with several workers the first pass shares the tasks
-out (:func:`share`: on two workers one compiles ``check_motion`` while the other compiles ``check_states`` and the
-clearance bounds and loads the spheres; it fits them too where no fit is stored, and then the clearance bounds
-go to the first), then every worker loads all of them from the caches.
+out (:func:`share`: on two workers one compiles the exact clearance's kernels and loads, or fits, the spheres while
+the other compiles ``check_states`` and ``check_motion``), then every worker loads all of them from the caches.
+The clearance task also loads (on an empty cache: makes with trimesh, and stores) the robot's mesh arrays, so a
+worker's scenes are built without importing trimesh.
 """
 
 from __future__ import annotations
@@ -31,14 +32,19 @@ from hrieval.errors import CampaignError
 #: What :func:`warm` can do, most expensive first: compile (or load) the kernels of the collision checker
 #: (:mod:`hrieval.collision.kernel`) and of the exact clearance (:mod:`hrieval.collision.clearance_bounds`), fit
 #: (or load) the sphere model.
-TASKS: tuple[str, ...] = ("check_motion", "check_states", "spheres", "clearance")
+TASKS: tuple[str, ...] = ("clearance", "check_motion", "check_states", "spheres")
 #: Rough CPU seconds of each task when nothing is cached (2-core Xeon): how :func:`share` balances the workers.
-COST_S: dict[str, float] = {"check_motion": 9.0, "check_states": 6.5, "spheres": 4.0, "clearance": 1.5}
+#: The clearance kernels (link poses, segment samples, candidate pairs, witness test) took 14.2 s CPU to compile
+#: on an empty cache at load 9, numba's start-up included; check_states 4.9 s and check_motion 6.0 s after them.
+COST_S: dict[str, float] = {"clearance": 12.0, "check_motion": 9.0, "check_states": 6.5, "spheres": 4.0}
 #: The kernels each compiling task compiles: (module, function) of a numba dispatcher.
 KERNELS: dict[str, tuple[tuple[str, str], ...]] = {
     "check_states": (("hrieval.collision.kernel", "check_states"),),
     "check_motion": (("hrieval.collision.kernel", "check_motion"),),
-    "clearance": (("hrieval.collision.clearance_bounds", "bounds"), ("hrieval.collision.clearance_bounds", "on_mesh")),
+    "clearance": tuple(
+        ("hrieval.collision.clearance_bounds", name)
+        for name in ("link_poses", "segment_states", "candidates", "on_mesh")
+    ),
 }
 
 
@@ -46,26 +52,38 @@ def kernel_signatures() -> dict[str, tuple]:
     """The numba signatures of the kernels (by function name) as the library calls them: one specialisation each.
 
     ``check_states`` / ``check_motion`` as :class:`~hrieval.collision.checker.CollisionChecker` passes them,
-    ``bounds`` / ``on_mesh`` as :class:`~hrieval.collision.clearance.ExactClearance` does (every array
-    C-contiguous float64 / int64)."""
+    ``link_poses`` / ``segment_states`` / ``candidates`` / ``on_mesh`` as
+    :class:`~hrieval.collision.clearance.ExactClearance` does (every array C-contiguous)."""
     from numba import types
 
     f64_1d = types.Array(types.float64, 1, "C")
     f64_2d = types.Array(types.float64, 2, "C")
     f64_3d = types.Array(types.float64, 3, "C")
+    f64_4d = types.Array(types.float64, 4, "C")
     i64_1d = types.Array(types.int64, 1, "C")
+    i64_2d = types.Array(types.int64, 2, "C")
+    i64_3d = types.Array(types.int64, 3, "C")
+    b_1d = types.Array(types.boolean, 1, "C")
+    b_2d = types.Array(types.boolean, 2, "C")
     grid = types.Array(types.float32, 1, "C")  # DistanceGrid.values (float32), raveled
     model = (f64_1d, i64_1d, i64_1d)  # kernel.pack: f64, i64, meta
     return {
         # check_states(Q (N, dof), f64, i64, meta, grid, valid (N,) out, clearance (N,) out)
-        "check_states": (f64_2d, *model, grid, types.Array(types.boolean, 1, "C"), f64_1d),
+        "check_states": (f64_2d, *model, grid, b_1d, f64_1d),
         # check_motion(qa, qb, min_margin, max_step, jump, f64, i64, meta, grid)
         "check_motion": (f64_1d, f64_1d, types.float64, types.float64, types.float64, *model, grid),
-        # bounds(centres (N, S, 3), radius (S,), starts (B,), pieces (N, B, 3), piece_radius (B,), kind (W,), par)
-        "bounds": (f64_3d, f64_1d, i64_1d, f64_3d, f64_1d, i64_1d, f64_2d),
-        # on_mesh(points, normal, offset, a, e1, e2, gram, slack, x (3,), tol, start_vertex, start_facet)
-        "on_mesh": (f64_2d, f64_2d, f64_1d, f64_2d, f64_2d, f64_2d, f64_2d, f64_1d, f64_1d)
-        + (types.float64, types.int64, types.int64),
+        # link_poses(cos, sin (dof, N), index, parent, joint, code, axis_sign, has_perm, perm, sign, trans,
+        #            trans_mask (Kinematics.step_table), root, links, wanted (L,))
+        "link_poses": (f64_2d, f64_2d, i64_1d, i64_1d, i64_1d, i64_1d, f64_1d, b_1d, i64_2d, f64_2d, f64_2d, b_2d)
+        + (types.int64, types.int64, i64_1d),
+        # segment_states(path (N, dof), m (N - 1,))
+        "segment_states": (f64_2d, i64_1d),
+        # candidates(rot (L, N, 3, 3), pos (L, N, 3), lo, hi, sphere_slot, sphere_local, radius, starts, body_slot,
+        #            body_local, piece_radius, boxes, points, point_start, kind, par, shape_cat, caps)
+        "candidates": (f64_4d, f64_3d, types.int64, types.int64, i64_1d, f64_2d, f64_1d, i64_1d, i64_1d, f64_2d)
+        + (f64_1d, f64_2d, f64_2d, i64_1d, i64_1d, f64_2d, i64_1d, f64_1d),
+        # on_mesh(points, facets, start (B + 1, 2), item (K, 3), xw (K, 3), body_slot, rot, pos, tol, hints (B, W, 2))
+        "on_mesh": (f64_2d, f64_2d, i64_2d, i64_2d, f64_2d, i64_1d, f64_4d, f64_3d, types.float64, i64_3d),
     }
 
 
@@ -100,6 +118,18 @@ def _spheres(scenario: Any) -> bool:
     else:
         robot_spheres(load_robot(scenario.robot), attached=tuple(a.box() for a in scenario.attached))
     return bool(set(folder.glob("*.npz")) - before) if folder.is_dir() else False
+
+
+def _meshes(scenario: Any) -> None:
+    """Load (or, on an empty cache, make with trimesh and store) the triangle arrays of the scenario robot's
+    collision meshes that the exact clearance is built from (:mod:`hrieval.robot.meshes`): a worker then
+    builds its scenes without importing trimesh (~1 s), which it imports only where the cache has none."""
+    from hrieval.robot.meshes import geometry_arrays
+    from hrieval.robot.model import load_robot
+
+    for geoms in load_robot(scenario.robot).collision.values():
+        for g in geoms:
+            geometry_arrays(g)
 
 
 def _cache_folder(dispatcher: Any) -> Path:
@@ -139,7 +169,7 @@ def warm(scenario: Any, tasks: Sequence[str] = TASKS) -> dict[str, dict[str, flo
         t0 = time.perf_counter()
         built = _spheres(scenario) if task == "spheres" else _compile(task)
         if task == "clearance":
-            import trimesh  # noqa: F401 (what the exact clearance loads the robot's meshes with: ~1 s to import)
+            _meshes(scenario)
         out[task] = {"seconds": time.perf_counter() - t0, "built": built}
     return out
 
