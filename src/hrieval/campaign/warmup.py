@@ -124,10 +124,10 @@ def _meshes(scenario: Any) -> None:
     """Load (or, on an empty cache, make with trimesh and store) the triangle arrays of the scenario robot's
     collision meshes that the exact clearance is built from (:mod:`hrieval.robot.meshes`): a worker then
     builds its scenes without importing trimesh (~1 s), which it imports only where the cache has none."""
+    from hrieval.campaign.scenario import scenario_model
     from hrieval.robot.meshes import geometry_arrays
-    from hrieval.robot.model import load_robot
 
-    for geoms in load_robot(scenario.robot).collision.values():
+    for geoms in scenario_model(scenario).collision.values():  # with its SRDF: meshes found beside the URDF
         for g in geoms:
             geometry_arrays(g)
 

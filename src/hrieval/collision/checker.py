@@ -128,6 +128,25 @@ def fitted_grid_box(
     return lo, hi
 
 
+def checker_grid(
+    model: RobotModel, spheres: RobotSpheres, env_keep: np.ndarray, world: World, resolution: float, *, fit: bool
+) -> GridSpec:
+    """The distance grid of a checker: the reach of the spheres ``env_keep`` selects (:func:`reach_bounds`) plus a
+    cell, or with ``fit`` that reach cut to the obstacles (:func:`fitted_grid_box`: exact readings up to
+    :data:`FIT_MARGIN_M` beyond the largest sphere, so no free sphere reads as touching)."""
+    kept = SphereSet(
+        spheres.fine.link[env_keep],
+        spheres.fine.center[env_keep],
+        spheres.fine.radius[env_keep],
+        tuple(b for b, k in zip(spheres.fine.body, env_keep, strict=True) if k),
+    )
+    lo, hi = reach_bounds(model, kept)
+    if fit:
+        margin = float(kept.radius.max(initial=0.0)) + FIT_MARGIN_M
+        lo, hi = fitted_grid_box(lo, hi, world.bounds(), resolution, margin=margin)
+    return GridSpec.covering(lo - resolution, hi + resolution, resolution)
+
+
 def first_joint_links(model: RobotModel) -> tuple[str, ...]:
     """Links moved only by the first actuated joint (rigidly attached to its child link)."""
     first = [i for i in range(len(model.link_names)) if model.link_joint[i] >= 0]
@@ -171,19 +190,7 @@ class CollisionChecker:
         self.clearance_ignore = tuple(clearance_ignore)
         ignore_idx = {model.link_index(n) for n in self.clearance_ignore}
         self._env_counts = np.array([int(li) not in ignore_idx for li in spheres.fine.link[env_keep]])
-        lo, hi = reach_bounds(
-            model,
-            SphereSet(
-                spheres.fine.link[env_keep],
-                spheres.fine.center[env_keep],
-                spheres.fine.radius[env_keep],
-                tuple(b for b, k in zip(spheres.fine.body, env_keep, strict=True) if k),
-            ),
-        )
-        if fit_grid:  # exact readings up to 10 cm beyond the largest sphere: no free sphere reads as touching
-            margin = float(spheres.fine.radius[env_keep].max(initial=0.0)) + FIT_MARGIN_M
-            lo, hi = fitted_grid_box(lo, hi, world.bounds(), resolution, margin=margin)
-        self.spec = GridSpec.covering(lo - resolution, hi + resolution, resolution)
+        self.spec = checker_grid(model, spheres, env_keep, world, resolution, fit=fit_grid)
         self._static = world.grid(self.spec)
         self._field = self._static
         self._flat = self._static.values.ravel()
