@@ -218,3 +218,27 @@ def test_a_fitted_grid_calls_no_far_sphere_in_contact():
     outside = ((centres < c.spec.origin) | (centres > c.spec.upper)).any(axis=2).any(axis=1)
     assert (clear & outside).sum() > 200
     assert c.check(q).valid[clear].all()
+
+
+def test_a_world_with_a_cylinder_is_rechecked_not_given_a_wrong_exact_clearance():
+    """The exact clearance measures boxes, capsules and spheres only: a world with a cylinder is refused by it
+    (it once reported such a shape as infinitely far), and the campaign re-checks those runs with coal's
+    contact and distance instead (the planner's bound stored, as for a problem set)."""
+    from hrieval.campaign.worker import build_scene
+    from hrieval.collision.clearance import ExactClearance, exact_clearance_supports
+    from hrieval.errors import SceneError
+
+    scenario = loads_scenario(CELL, check_reach=False)
+    setup = _setup(scenario)
+    assert not exact_clearance_supports(setup.world)
+    with pytest.raises(SceneError, match="'post' is a Cylinder"):
+        ExactClearance(setup.model, setup.spheres, setup.world)
+    built = build_scene(scenario, scenario.experiments[0])
+    assert built.recheck and built.exact is None and built.coal_checker is not None
+
+    boxes = loads_scenario(
+        CELL.replace("type: cylinder, radius: 0.03, height: 0.5", "type: box, size: [0.06, 0.06, 0.5]"),
+        check_reach=False,
+    )
+    built = build_scene(boxes, boxes.experiments[0])
+    assert not built.recheck and built.exact is not None

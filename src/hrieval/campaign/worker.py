@@ -57,6 +57,10 @@ class Scene:
     runs' watchdog and timing; its kernels are compiled by the warm-up, :mod:`hrieval.campaign.warmup`)."""
     coal_checker: Any = None
     """:class:`hrieval.collision.exact.ExactChecker` of the scene: the exact re-checks of a problem set's runs."""
+    recheck: bool = False
+    """Runs are re-checked with :attr:`coal_checker` (a problem set's, or a world with a cylinder or mesh, which
+    :class:`~hrieval.collision.clearance.ExactClearance` does not measure) and store the planner's clearance
+    bound only, instead of the exact clearances."""
 
     def clearance(self, path: np.ndarray) -> tuple[Any, float]:
         """The labelled clearances (:class:`hrieval.metrics.ClearanceMetrics`) of a final path, and the
@@ -174,10 +178,13 @@ def build_scene(scenario: Scenario, spec: ExperimentSpec) -> Scene:
                 "goal": _spec_dict(q.goal),
             }
         )
-    built = Scene(setup=setup, queries=queries, resolved=resolved)
-    if spec.problem is None:
+    from hrieval.collision.clearance import exact_clearance_supports
+
+    recheck = spec.problem is not None or not exact_clearance_supports(setup.world)
+    built = Scene(setup=setup, queries=queries, resolved=resolved, recheck=recheck)
+    if not recheck:
         built.exact_clearance()  # with the scene: outside the runs' watchdog and timing
-    else:  # a problem's runs are re-checked with coal's contact and distance instead (exact_notes)
+    else:  # re-checked with coal's contact and distance instead (exact_notes)
         built.exact_checker()
     return built
 
@@ -346,7 +353,7 @@ def execute_job(job: Job, emit: Callable[[RunRecord], None], *, on_ready: Callab
         on_ready()
     faults = _faults()
     context = sc.setup.context
-    problem = job.scenario.experiment(job.experiment).problem is not None
+    recheck = sc.recheck
     for spec in job.runs:
         roadmap: Roadmap | None = ("reused" if spec.reuse_roadmap else "fresh") if job.roadmap_job else None
         _maybe_fault(faults, spec)
@@ -376,9 +383,9 @@ def execute_job(job: Job, emit: Callable[[RunRecord], None], *, on_ready: Callab
             )
             continue
         clearance, clearance_s = (None, 0.0)
-        if result.metrics is not None and len(result.path) and not problem:
+        if result.metrics is not None and len(result.path) and not recheck:
             clearance, clearance_s = sc.clearance(result.path)
-        if problem:  # a problem set's run, re-checked in the exact geometry (outside the plan's timing)
+        if recheck:  # re-checked in the exact geometry (outside the plan's timing): exact_notes
             from hrieval.campaign.problems import exact_notes
 
             note = exact_notes(sc.exact_checker(), sc.queries[spec.key.query], result.status, result.path)

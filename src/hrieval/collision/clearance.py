@@ -64,6 +64,7 @@ from hrieval.collision.clearance_geometry import (
     segment_mesh,
 )
 from hrieval.collision.exact import _coal, _segment_frame, _transform
+from hrieval.errors import SceneError
 from hrieval.metrics.clearance import ClearanceMetrics, clearance_metrics
 from hrieval.robot.kinematics import Kinematics
 from hrieval.robot.meshes import geometry_arrays
@@ -253,8 +254,12 @@ class ExactClearance:
         static_idx: list[int] = []
         for s in world.shapes:
             coal_form = _coal_shape(self._coal, s)
-            if coal_form is None:  # pragma: no cover - World holds only these
-                continue
+            if coal_form is None:
+                raise SceneError(
+                    f"exact clearance: shape {s.name!r} is a {type(s).__name__}; it measures the distance to boxes, "
+                    "capsules and spheres only (exact_clearance_supports(world) says whether a world qualifies; "
+                    "check other worlds with hrieval.collision.exact.ExactChecker)"
+                )
             geom, T, form, offset = coal_form
             (person_idx if s.name in person else static_idx).append(len(self._world))
             self._world.append((s, geom, _transform(self._coal, T), form, offset))
@@ -560,6 +565,15 @@ class ExactClearance:
             person_segment_min=pc.segment_person_min,
             static_segment_min=pc.segment_static_min,
         )
+
+
+EXACT_SHAPES = (Box, Capsule, Sphere)
+"""The shape kinds :class:`ExactClearance` measures to (a world with a Cylinder or Mesh is refused)."""
+
+
+def exact_clearance_supports(world: World) -> bool:
+    """Whether :class:`ExactClearance` can measure ``world``: every shape a box, capsule or sphere."""
+    return all(isinstance(s, EXACT_SHAPES) for s in world.shapes)
 
 
 def _coal_shape(coal: Any, s: Shape) -> tuple[Any, np.ndarray, Any, float] | None:
