@@ -70,6 +70,37 @@ def _group(spheres: SphereSet, keep: np.ndarray, scale: float) -> tuple[list[_Li
     return groups, np.concatenate(radii) if radii else np.zeros(0)
 
 
+def _capsule_ends(spheres: RobotSpheres) -> SphereSet:
+    """The two end points of every capsule (rows 2i and 2i + 1 for capsule i) as radius-0 spheres of its link."""
+    cap_link = spheres.body_link[spheres.capsule_body]
+    return SphereSet(
+        np.repeat(cap_link, 2),
+        np.stack([spheres.capsule_a, spheres.capsule_b], axis=1).reshape(-1, 3),
+        np.zeros(2 * len(cap_link)),
+        tuple(spheres.bodies[b] for b in spheres.capsule_body for _ in range(2)),
+    )
+
+
+def _capsule_pairs(spheres: RobotSpheres) -> list[tuple[int, int]]:
+    """Every (capsule of body a, capsule of body b) of the body pairs that may collide."""
+    return [
+        (int(i), int(j))
+        for a, b in spheres.body_pairs
+        for i in np.flatnonzero(spheres.capsule_body == a)
+        for j in np.flatnonzero(spheres.capsule_body == b)
+    ]
+
+
+def _end_rows(ends: SphereSet, keep: np.ndarray, groups: list[_LinkSpheres]) -> dict[int, int]:
+    """The stacked row (in ``_group``'s order, by link) of every kept end point of :func:`_capsule_ends`."""
+    order = (
+        np.concatenate([np.flatnonzero(keep & (ends.link == g.link)) for g in groups])
+        if groups
+        else np.zeros(0, dtype=np.int64)
+    )
+    return {int(o): k for k, o in enumerate(order)}
+
+
 def reach_bounds(model: RobotModel, spheres: SphereSet) -> tuple[np.ndarray, np.ndarray]:
     """A box that contains every sphere for every joint state (a chain-length bound, not sampled).
 
@@ -132,68 +163,9 @@ class CollisionChecker:
         self.spheres = spheres
         self.world = world
         self.padding = float(padding)
-        fixed = static_links(model)
-        env_keep = np.array([int(li) not in fixed for li in spheres.fine.link])
-        if clearance_ignore is None:
-            clearance_ignore = first_joint_links(model)
-        self.clearance_ignore = tuple(clearance_ignore)
-        ignore_idx = {model.link_index(n) for n in self.clearance_ignore}
-        self._env_counts = np.array([int(li) not in ignore_idx for li in spheres.fine.link[env_keep]])
-        lo, hi = reach_bounds(
-            model,
-            SphereSet(
-                spheres.fine.link[env_keep],
-                spheres.fine.center[env_keep],
-                spheres.fine.radius[env_keep],
-                tuple(b for b, k in zip(spheres.fine.body, env_keep, strict=True) if k),
-            ),
-        )
-        self.spec = GridSpec.covering(lo - resolution, hi + resolution, resolution)
-        self._static = world.grid(self.spec)
-        self._field = self._static
-        self._flat = self._static.values.ravel()
-        inv = 1.0 / resolution
-        self._env, radii = _group(spheres.fine, env_keep, inv)
-        self._env_margin = (radii + self._static.error_bound + self.padding)[:, None].astype(np.float32)
-        self._env_bodies = tuple(b for b, k in zip(spheres.fine.body, env_keep, strict=True) if k)
-        # Centre in grid units + 0.5, so truncation to int is rounding to the nearest cell (all positive).
-        self._offset = (-np.asarray(self.spec.origin) * inv + 0.5)[:, None].astype(np.float32)
-        nx, ny, nz = self.spec.shape
-        self._strides = (ny * nz, nz)
-        self._inv = inv
-        # Self-collision: the end points of every capsule of a body in a pair (as radius-0 "spheres"),
-        # and every capsule pair of those body pairs, tested in one vectorised call.
-        cap_link = spheres.body_link[spheres.capsule_body]
-        ends = SphereSet(
-            np.repeat(cap_link, 2),
-            np.stack([spheres.capsule_a, spheres.capsule_b], axis=1).reshape(-1, 3),
-            np.zeros(2 * len(cap_link)),
-            tuple(spheres.bodies[b] for b in spheres.capsule_body for _ in range(2)),
-        )
-        self._pairs = spheres.body_pairs
-        cap_pairs = [
-            (int(i), int(j))
-            for a, b in self._pairs
-            for i in np.flatnonzero(spheres.capsule_body == a)
-            for j in np.flatnonzero(spheres.capsule_body == b)
-        ]
-        used = sorted({i for pair in cap_pairs for i in pair})
-        keep = np.zeros(len(ends.radius), dtype=bool)
-        keep[[2 * i for i in used] + [2 * i + 1 for i in used]] = True
-        self._cap_groups, _ = _group(ends, keep, 1.0)
-        order = (
-            np.concatenate([np.flatnonzero(keep & (ends.link == g.link)) for g in self._cap_groups])
-            if self._cap_groups
-            else np.zeros(0, dtype=np.int64)
-        )
-        row = {int(o): k for k, o in enumerate(order)}  # stacked row of end point o (2 per capsule)
-        self._ia = np.array([row[2 * i] for i, _ in cap_pairs], dtype=np.int64)
-        self._ja = np.array([row[2 * i + 1] for i, _ in cap_pairs], dtype=np.int64)
-        self._ib = np.array([row[2 * j] for _, j in cap_pairs], dtype=np.int64)
-        self._jb = np.array([row[2 * j + 1] for _, j in cap_pairs], dtype=np.int64)
-        rad = spheres.capsule_radius
-        self._pair_r2 = np.array([(rad[i] + rad[j]) ** 2 for i, j in cap_pairs], dtype=np.float32)[:, None]
-        self._self_links = {g.link for g in self._cap_groups}
+        self.clearance_ignore = tuple(first_joint_links(model) if clearance_ignore is None else clearance_ignore)
+        env_keep = self._env_layout(resolution)
+        self._self_layout()
         links = {self.model.link_names[g.link] for g in self._env + self._cap_groups}
         self._kin = Kinematics(model, sorted(links))
         self._kernel_args = self._build_kernel_args(env_keep)
@@ -201,6 +173,52 @@ class CollisionChecker:
         self._buf_clear = np.empty(256)
         self._buf_q = np.empty((256, self.model.dof))
         self._jump = 2.0 * self._static.error_bound
+
+    def _env_layout(self, resolution: float) -> np.ndarray:
+        """The world check's layout: the grid covering every reachable sphere, and the spheres of the links
+        that move, grouped by link (centres in grid units); returns which fine spheres those are."""
+        model, fine = self.model, self.spheres.fine
+        fixed = static_links(model)
+        env_keep = np.array([int(li) not in fixed for li in fine.link])
+        ignore_idx = {model.link_index(n) for n in self.clearance_ignore}
+        self._env_counts = np.array([int(li) not in ignore_idx for li in fine.link[env_keep]])
+        self._env_bodies = tuple(b for b, k in zip(fine.body, env_keep, strict=True) if k)
+        lo, hi = reach_bounds(
+            model, SphereSet(fine.link[env_keep], fine.center[env_keep], fine.radius[env_keep], self._env_bodies)
+        )
+        self.spec = GridSpec.covering(lo - resolution, hi + resolution, resolution)
+        self._static = self.world.grid(self.spec)
+        self._field = self._static
+        self._flat = self._static.values.ravel()
+        inv = 1.0 / resolution
+        self._env, radii = _group(fine, env_keep, inv)
+        self._env_margin = (radii + self._static.error_bound + self.padding)[:, None].astype(np.float32)
+        # Centre in grid units + 0.5, so truncation to int is rounding to the nearest cell (all positive).
+        self._offset = (-np.asarray(self.spec.origin) * inv + 0.5)[:, None].astype(np.float32)
+        nx, ny, nz = self.spec.shape
+        self._strides = (ny * nz, nz)
+        self._inv = inv
+        return env_keep
+
+    def _self_layout(self) -> None:
+        """The self-collision check's layout: the end points of every capsule of a body in a pair (as radius-0
+        "spheres", grouped by link), and every capsule pair of those body pairs, tested in one vectorised call."""
+        sp = self.spheres
+        ends = _capsule_ends(sp)
+        self._pairs = sp.body_pairs
+        cap_pairs = _capsule_pairs(sp)
+        used = sorted({i for pair in cap_pairs for i in pair})
+        keep = np.zeros(len(ends.radius), dtype=bool)
+        keep[[2 * i for i in used] + [2 * i + 1 for i in used]] = True
+        self._cap_groups, _ = _group(ends, keep, 1.0)
+        row = _end_rows(ends, keep, self._cap_groups)
+        self._ia = np.array([row[2 * i] for i, _ in cap_pairs], dtype=np.int64)
+        self._ja = np.array([row[2 * i + 1] for i, _ in cap_pairs], dtype=np.int64)
+        self._ib = np.array([row[2 * j] for _, j in cap_pairs], dtype=np.int64)
+        self._jb = np.array([row[2 * j + 1] for _, j in cap_pairs], dtype=np.int64)
+        rad = sp.capsule_radius
+        self._pair_r2 = np.array([(rad[i] + rad[j]) ** 2 for i, j in cap_pairs], dtype=np.float32)[:, None]
+        self._self_links = {g.link for g in self._cap_groups}
 
     def _build_kernel_args(self, env_keep: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The kernel's arrays, laid out by :mod:`hrieval.collision.layout`, packed (``kernel.pack``)."""
