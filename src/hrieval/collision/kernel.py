@@ -147,6 +147,13 @@ def _sphere_value(R: F64, pg: F64, link: int, c: F64, grid: NDArray[np.float32],
 
 
 @njit(cache=True, inline="always")
+def _face_distance(f: float, o: int) -> float:
+    """Distance along one axis from a point at ``f`` in [0, 1) inside its cell to the neighbour cell at offset
+    ``o`` in {-1, 0, 1} (0 for the own column)."""
+    return f if o < 0 else (1.0 - f if o > 0 else 0.0)
+
+
+@njit(cache=True, inline="always")
 def _free_radius(
     R: F64, pg: F64, link: int, c: F64, grid: NDArray[np.float32], nx: int, ny: int, nz: int, limit: float, cap: float
 ) -> float:
@@ -161,12 +168,12 @@ def _free_radius(
     fx, fy, fz = gx - ix, gy - iy, gz - iz  # position inside the own cell, [0, 1) per axis
     r2 = cap * cap
     for ox in range(-1, 2):
-        ex = fx if ox < 0 else (1.0 - fx if ox > 0 else 0.0)  # distance to the neighbour's face
+        ex = _face_distance(fx, ox)  # distance to the neighbour's face
         if ex * ex >= r2:
             continue
         jx = min(max(ix + ox, 0), nx - 1)
         for oy in range(-1, 2):
-            ey = fy if oy < 0 else (1.0 - fy if oy > 0 else 0.0)
+            ey = _face_distance(fy, oy)
             exy = ex * ex + ey * ey
             if exy >= r2:
                 continue
@@ -174,7 +181,7 @@ def _free_radius(
             for oz in range(-1, 2):
                 if ox == 0 and oy == 0 and oz == 0:
                     continue
-                ez = fz if oz < 0 else (1.0 - fz if oz > 0 else 0.0)
+                ez = _face_distance(fz, oz)
                 e2 = exy + ez * ez
                 if e2 >= r2:
                     continue
@@ -305,6 +312,138 @@ def _segment_distance2(p1: F64, q1: F64, p2: F64, q2: F64) -> float:
     return d2
 
 
+@njit(cache=True, inline="always")
+def _within(q: F64, lower: F64, upper: F64) -> bool:
+    """q (dof,) within the joint limits."""
+    for j in range(q.shape[0]):  # noqa: SIM110 - a loop: numba compiles no generator into all()
+        if q[j] < lower[j] or q[j] > upper[j]:
+            return False
+    return True
+
+
+@njit(cache=True, inline="always")
+def _world_margins(
+    R: F64,
+    pg: F64,
+    env_link: I64,
+    env_center: F64,
+    env_margin: F64,
+    env_counts: I64,
+    grid: NDArray[np.float32],
+    nx: int,
+    ny: int,
+    nz: int,
+) -> tuple[float, float]:
+    """(smallest world margin, smallest margin of the spheres that count for clearance) of the posed state,
+    both up to the first sphere whose margin is <= 0 (the state is then in collision)."""
+    dmin = np.inf  # over all world spheres: validity
+    cmin = np.inf  # over the spheres that count for clearance
+    for s in range(env_link.shape[0]):
+        d = _sphere_value(R, pg, env_link[s], env_center[s], grid, nx, ny, nz) - env_margin[s]
+        if env_counts[s] and d < cmin:
+            cmin = d
+        if d < dmin:
+            dmin = d
+            if dmin <= 0.0:
+                break
+    return dmin, cmin
+
+
+@njit(cache=True, inline="always")
+def _pose_pair(
+    n: int,
+    ba: int,
+    bb: int,
+    posed: I64,
+    R: F64,
+    p: F64,
+    body_cap_start: I64,
+    cap_link: I64,
+    cap_a: F64,
+    cap_b: F64,
+    ends_a: F64,
+    ends_b: F64,
+    mids: F64,
+) -> None:
+    """Pose the capsule ends of bodies ba and bb for state (or step) n, unless ``posed`` says they are."""
+    for side in range(2):
+        b = ba if side == 0 else bb
+        if posed[b] != n:
+            posed[b] = n
+            _pose_capsules(R, p, body_cap_start[b], body_cap_start[b + 1], cap_link, cap_a, cap_b, ends_a, ends_b, mids)
+
+
+@njit(cache=True, inline="always")
+def _capsules_overlap(
+    first: int,
+    end: int,
+    pair_cap_a: I64,
+    pair_cap_b: I64,
+    cap_r: F64,
+    cap_bound: F64,
+    ends_a: F64,
+    ends_b: F64,
+    mids: F64,
+) -> bool:
+    """Some capsule pair first..end-1 (one body pair's, posed) overlaps: bounding spheres, then the exact
+    segment distance."""
+    for m in range(first, end):
+        ca, cb = pair_cap_a[m], pair_cap_b[m]
+        dx = mids[ca, 0] - mids[cb, 0]
+        dy = mids[ca, 1] - mids[cb, 1]
+        dz = mids[ca, 2] - mids[cb, 2]
+        rb = cap_bound[ca] + cap_bound[cb]
+        if dx * dx + dy * dy + dz * dz >= rb * rb:
+            continue
+        rs = cap_r[ca] + cap_r[cb]
+        if _segment_distance2(ends_a[ca], ends_b[ca], ends_a[cb], ends_b[cb]) < rs * rs:
+            return True
+    return False
+
+
+@njit(cache=True, inline="always")
+def _self_hit(
+    n: int,
+    R: F64,
+    p: F64,
+    cap_link: I64,
+    cap_a: F64,
+    cap_b: F64,
+    cap_r: F64,
+    cap_bound: F64,
+    body_link: I64,
+    body_center: F64,
+    body_radius: F64,
+    body_cap_start: I64,
+    pair_body_a: I64,
+    pair_body_b: I64,
+    pair_start: I64,
+    pair_cap_a: I64,
+    pair_cap_b: I64,
+    ends_a: F64,
+    ends_b: F64,
+    mids: F64,
+    bc: F64,
+    posed: I64,
+) -> bool:
+    """State n (posed in R, p) collides with itself. Body centres first; a body's capsule ends only once a
+    pair of it needs them; stops at the first overlap."""
+    for b in range(body_link.shape[0]):
+        _world_point(R, p, body_link[b], body_center[b], bc[b])
+    for k in range(pair_body_a.shape[0]):
+        ba, bb = pair_body_a[k], pair_body_b[k]
+        dx, dy, dz = bc[ba, 0] - bc[bb, 0], bc[ba, 1] - bc[bb, 1], bc[ba, 2] - bc[bb, 2]
+        rr = body_radius[ba] + body_radius[bb]
+        if dx * dx + dy * dy + dz * dz >= rr * rr:
+            continue
+        _pose_pair(n, ba, bb, posed, R, p, body_cap_start, cap_link, cap_a, cap_b, ends_a, ends_b, mids)
+        if _capsules_overlap(
+            pair_start[k], pair_start[k + 1], pair_cap_a, pair_cap_b, cap_r, cap_bound, ends_a, ends_b, mids
+        ):
+            return True
+    return False
+
+
 @njit(cache=True, nogil=True)
 def check_states(
     Q: F64,
@@ -315,77 +454,211 @@ def check_states(
     valid: NDArray[np.bool_],
     clearance: F64,
 ) -> None:
-    """Fill valid (N,) and clearance (N,) for joint states Q (N, dof); f64, i64, meta from :func:`pack`."""
+    """Fill valid (N,) and clearance (N,) for joint states Q (N, dof); f64, i64, meta from :func:`pack`.
+
+    The stages are ``inline="always"`` helpers (numba inlines them into this loop: no call per state)."""
     (
         lower, upper, parent, R0, t0, joint, prismatic,
         env_link, env_center, env_margin, env_counts, origin, inv_res, shape,
         cap_link, cap_a, cap_b, cap_r, cap_bound, body_link, body_center, body_radius, body_cap_start,
         pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b, env_reach, pair_reach,
     ) = _unpack(f64, i64, meta)  # fmt: skip
-    N, dof = Q.shape
+    N = Q.shape[0]
     nx, ny, nz = shape[0], shape[1], shape[2]
-    B = body_link.shape[0]
-    R, p, pg, ends_a, ends_b, mids, bc, posed = _work_buffers(parent.shape[0], cap_link.shape[0], B)
+    R, p, pg, ends_a, ends_b, mids, bc, posed = _work_buffers(parent.shape[0], cap_link.shape[0], body_link.shape[0])
     for n in range(N):
         valid[n] = False
         clearance[n] = 0.0
-        inside = True
-        for j in range(dof):
-            if Q[n, j] < lower[j] or Q[n, j] > upper[j]:
-                inside = False
-                break
-        if not inside:
+        if not _within(Q[n], lower, upper):
             continue
         chain_fk(Q[n], parent, R0, t0, joint, prismatic, origin, inv_res, R, p, pg)
-        dmin = np.inf  # over all world spheres: validity
-        cmin = np.inf  # over the spheres that count for clearance
-        for s in range(env_link.shape[0]):
-            d = _sphere_value(R, pg, env_link[s], env_center[s], grid, nx, ny, nz) - env_margin[s]
-            if env_counts[s] and d < cmin:
-                cmin = d
-            if d < dmin:
-                dmin = d
-                if dmin <= 0.0:
-                    break
+        dmin, cmin = _world_margins(R, pg, env_link, env_center, env_margin, env_counts, grid, nx, ny, nz)
         if dmin <= 0.0:
             continue
-        if pair_body_a.shape[0] > 0:
-            # Self: inline here and in check_motion (a call per state with these ~20 arrays costs more
-            # than the test). Body centres first; a body's capsule ends only once a pair of it needs them.
-            for b in range(B):
-                _world_point(R, p, body_link[b], body_center[b], bc[b])
-            hit = False
-            for k in range(pair_body_a.shape[0]):
-                ba, bb = pair_body_a[k], pair_body_b[k]
-                dx, dy, dz = bc[ba, 0] - bc[bb, 0], bc[ba, 1] - bc[bb, 1], bc[ba, 2] - bc[bb, 2]
-                rr = body_radius[ba] + body_radius[bb]
-                if dx * dx + dy * dy + dz * dz >= rr * rr:
-                    continue
-                for side in range(2):
-                    b = ba if side == 0 else bb
-                    if posed[b] != n:
-                        posed[b] = n
-                        _pose_capsules(
-                            R, p, body_cap_start[b], body_cap_start[b + 1], cap_link, cap_a, cap_b, ends_a, ends_b, mids
-                        )
-                for m in range(pair_start[k], pair_start[k + 1]):
-                    ca, cb = pair_cap_a[m], pair_cap_b[m]
-                    dx = mids[ca, 0] - mids[cb, 0]
-                    dy = mids[ca, 1] - mids[cb, 1]
-                    dz = mids[ca, 2] - mids[cb, 2]
-                    rb = cap_bound[ca] + cap_bound[cb]
-                    if dx * dx + dy * dy + dz * dz >= rb * rb:
-                        continue
-                    rs = cap_r[ca] + cap_r[cb]
-                    if _segment_distance2(ends_a[ca], ends_b[ca], ends_a[cb], ends_b[cb]) < rs * rs:
-                        hit = True
-                        break
-                if hit:
-                    break
-            if hit:
-                continue
+        if pair_body_a.shape[0] > 0 and _self_hit(
+            n, R, p, cap_link, cap_a, cap_b, cap_r, cap_bound, body_link, body_center, body_radius, body_cap_start,
+            pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b, ends_a, ends_b, mids, bc, posed,
+        ):  # fmt: skip
+            continue
         valid[n] = True
         clearance[n] = cmin
+
+
+@njit(cache=True, inline="always")
+def _world_step(
+    t: float,
+    nxt: float,
+    min_margin: float,
+    jump: float,
+    near_cap: float,
+    cell: float,
+    R: F64,
+    pg: F64,
+    env_link: I64,
+    env_center: F64,
+    env_margin: F64,
+    inv_ls: F64,
+    grid: NDArray[np.float32],
+    nx: int,
+    ny: int,
+    nz: int,
+) -> tuple[bool, float]:
+    """(no contact, the step's end ``nxt`` shortened to what every world sphere certifies) at the posed state
+    of parameter t (see :func:`check_motion`)."""
+    for s in range(env_link.shape[0]):
+        d = _sphere_value(R, pg, env_link[s], env_center[s], grid, nx, ny, nz) - env_margin[s]
+        if d <= min_margin:
+            return False, nxt
+        # Every state in between keeps a margin > min_margin for (d - jump - min_margin) / L_s (the grid
+        # is 1-Lipschitz up to the lookup error); within the band, for as far as the centre stays clear of
+        # the cells that read min_margin or less (at most 0.9 cell). Only a sphere that may limit the step
+        # looks around.
+        ts = t + (d - jump - min_margin) * inv_ls[s]
+        if ts < nxt and d - jump - min_margin < near_cap:
+            r = _free_radius(R, pg, env_link[s], env_center[s], grid, nx, ny, nz, env_margin[s] + min_margin, 0.9)
+            r = r * cell - 1e-9  # metres, minus the rounding of the states interpolated along the motion
+            if r <= NEAR_CELL_M:
+                return False, nxt
+            ts = max(ts, t + r * inv_ls[s])
+        if ts < nxt:
+            nxt = ts
+    return True, nxt
+
+
+@njit(cache=True, inline="always")
+def _centre_pair(
+    n: int, ba: int, bb: int, centred: I64, R: F64, p: F64, body_link: I64, body_center: F64, bc: F64
+) -> None:
+    """Pose the centres of bodies ba and bb for step n into bc, unless ``centred`` says they are."""
+    for side in range(2):
+        b = ba if side == 0 else bb
+        if centred[b] != n:
+            centred[b] = n
+            _world_point(R, p, body_link[b], body_center[b], bc[b])
+
+
+@njit(cache=True, inline="always")
+def _capsule_until(
+    m: int,
+    t: float,
+    nxt: float,
+    last: bool,
+    min_margin: float,
+    il: float,
+    pair_cap_a: I64,
+    pair_cap_b: I64,
+    cap_r: F64,
+    cap_bound: F64,
+    ends_a: F64,
+    ends_b: F64,
+    mids: F64,
+    cap_until: F64,
+) -> bool:
+    """Measure capsule pair m (posed) at parameter t and set its horizon ``cap_until[m]``: by its bounding
+    spheres when they allow the step to ``nxt`` (or at the end state), exactly otherwise; False on contact."""
+    ca, cb = pair_cap_a[m], pair_cap_b[m]
+    dx = mids[ca, 0] - mids[cb, 0]
+    dy = mids[ca, 1] - mids[cb, 1]
+    dz = mids[ca, 2] - mids[cb, 2]
+    g = np.sqrt(dx * dx + dy * dy + dz * dz) - cap_bound[ca] - cap_bound[cb]
+    if g > min_margin and (last or t + g * il >= nxt):
+        cap_until[m] = t + g * il  # their bounding spheres are far enough
+        return True
+    g2 = _segment_distance2(ends_a[ca], ends_b[ca], ends_a[cb], ends_b[cb])
+    g = np.sqrt(g2) - cap_r[ca] - cap_r[cb]
+    if g <= min_margin:
+        return False
+    cap_until[m] = t + g * il
+    return True
+
+
+@njit(cache=True, inline="always")
+def _capsule_horizon(
+    first: int,
+    end: int,
+    t: float,
+    nxt: float,
+    last: bool,
+    min_margin: float,
+    il: float,
+    pair_cap_a: I64,
+    pair_cap_b: I64,
+    cap_r: F64,
+    cap_bound: F64,
+    ends_a: F64,
+    ends_b: F64,
+    mids: F64,
+    cap_until: F64,
+) -> tuple[bool, float]:
+    """(no contact, the earliest horizon) of capsule pairs first..end-1 (one body pair's, posed): the pairs
+    whose horizon would shorten the step to ``nxt`` (every pair at the end state) are measured again."""
+    earliest = np.inf
+    for m in range(first, end):
+        if (last or cap_until[m] < nxt) and not _capsule_until(
+            m, t, nxt, last, min_margin, il, pair_cap_a, pair_cap_b, cap_r, cap_bound, ends_a, ends_b, mids, cap_until
+        ):
+            return False, earliest
+        if cap_until[m] < earliest:
+            earliest = cap_until[m]
+    return True, earliest
+
+
+@njit(cache=True, inline="always")
+def _self_step(
+    n: int,
+    t: float,
+    nxt: float,
+    last: bool,
+    min_margin: float,
+    inv_lk: F64,
+    R: F64,
+    p: F64,
+    cap_link: I64,
+    cap_a: F64,
+    cap_b: F64,
+    cap_r: F64,
+    cap_bound: F64,
+    body_link: I64,
+    body_center: F64,
+    body_radius: F64,
+    body_cap_start: I64,
+    pair_body_a: I64,
+    pair_body_b: I64,
+    pair_start: I64,
+    pair_cap_a: I64,
+    pair_cap_b: I64,
+    ends_a: F64,
+    ends_b: F64,
+    mids: F64,
+    bc: F64,
+    centred: I64,
+    posed: I64,
+    cap_until: F64,
+    pair_until: F64,
+) -> tuple[bool, float]:
+    """(no contact, the step's end ``nxt`` shortened to the self pairs' horizons) at step n (parameter t): a
+    body pair whose horizon would shorten the step (every pair at the end state) is measured again, by its
+    bounding spheres when they allow the step, else by its capsule pairs (:func:`_capsule_horizon`)."""
+    for k in range(pair_body_a.shape[0]):
+        if last or pair_until[k] < nxt:
+            il = inv_lk[k]
+            ba, bb = pair_body_a[k], pair_body_b[k]
+            _centre_pair(n, ba, bb, centred, R, p, body_link, body_center, bc)
+            dx, dy, dz = bc[ba, 0] - bc[bb, 0], bc[ba, 1] - bc[bb, 1], bc[ba, 2] - bc[bb, 2]
+            gap = np.sqrt(dx * dx + dy * dy + dz * dz) - body_radius[ba] - body_radius[bb]
+            if gap > min_margin and t + gap * il >= nxt:
+                pair_until[k] = t + gap * il  # the bounding spheres are apart, far enough for this step
+            else:
+                _pose_pair(n, ba, bb, posed, R, p, body_cap_start, cap_link, cap_a, cap_b, ends_a, ends_b, mids)
+                ok, pair_until[k] = _capsule_horizon(
+                    pair_start[k], pair_start[k + 1], t, nxt, last, min_margin, il,
+                    pair_cap_a, pair_cap_b, cap_r, cap_bound, ends_a, ends_b, mids, cap_until,
+                )  # fmt: skip
+                if not ok:
+                    return False, nxt
+        if pair_until[k] < nxt:
+            nxt = pair_until[k]
+    return True, nxt
 
 
 @njit(cache=True, nogil=True)
@@ -441,8 +714,6 @@ def check_motion(
     cell = 1.0 / inv_res  # metres
     near_cap = 0.9 * cell  # the longest centre motion the neighbourhood test certifies
     dof = qa.shape[0]
-    S = env_link.shape[0]
-    P = pair_body_a.shape[0]
     dq = np.empty(dof)
     for j in range(dof):
         dq[j] = abs(qb[j] - qa[j])
@@ -450,15 +721,13 @@ def check_motion(
     inv_lk = _inverse_rates(pair_reach, dq)  # 1 / L_k
     nx, ny, nz = shape[0], shape[1], shape[2]
     B = body_link.shape[0]
-    M = pair_cap_a.shape[0]
     R, p, pg, ends_a, ends_b, mids, bc, posed = _work_buffers(parent.shape[0], cap_link.shape[0], B)
     centred = np.full(B, -1, dtype=np.int64)  # the step whose centre of body b is in bc
     # Horizons of the self pairs: pair i is certified free for every t' in [t_i, until_i]; it is measured
     # again only when its horizon would shorten the step the world spheres allow (body pairs by their
     # bounding spheres; capsule pairs of body pairs whose bounding spheres overlap).
-    body_until = np.zeros(P)
-    cap_until = np.zeros(M)
-    pair_until = np.zeros(P)  # the horizon of body pair k: body_until, or the earliest of its capsule pairs
+    cap_until = np.zeros(pair_cap_a.shape[0])
+    pair_until = np.zeros(pair_body_a.shape[0])  # body pair k: its bounding spheres', or its capsule pairs' earliest
     q = np.empty(dof)
     t = 0.0
     states = 0
@@ -466,83 +735,23 @@ def check_motion(
         last = t >= 1.0  # the end state is measured in full
         for j in range(dof):
             q[j] = qa[j] + (qb[j] - qa[j]) * t
-        for j in range(dof):
-            if q[j] < lower[j] or q[j] > upper[j]:
-                return False, states + 1
+        if not _within(q, lower, upper):
+            return False, states + 1
         chain_fk(q, parent, R0, t0, joint, prismatic, origin, inv_res, R, p, pg)
         states += 1
-        nxt = t + max_step
-        for s in range(S):
-            d = _sphere_value(R, pg, env_link[s], env_center[s], grid, nx, ny, nz) - env_margin[s]
-            if d <= min_margin:
-                return False, states
-            # Every state in between keeps a margin > min_margin for (d - jump - min_margin) / L_s (the grid
-            # is 1-Lipschitz up to the lookup error); within the band, for as far as the centre stays clear of
-            # the cells that read min_margin or less (at most 0.9 cell). Only a sphere that may limit the step
-            # looks around.
-            ts = t + (d - jump - min_margin) * inv_ls[s]
-            if ts < nxt and d - jump - min_margin < near_cap:
-                r = _free_radius(R, pg, env_link[s], env_center[s], grid, nx, ny, nz, env_margin[s] + min_margin, 0.9)
-                r = r * cell - 1e-9  # metres, minus the rounding of the states interpolated along the motion
-                if r <= NEAR_CELL_M:
-                    return False, states
-                ts = max(ts, t + r * inv_ls[s])
-            if ts < nxt:
-                nxt = ts
-        for k in range(P):
-            if last or pair_until[k] < nxt:
-                il = inv_lk[k]
-                ba, bb = pair_body_a[k], pair_body_b[k]
-                for side in range(2):
-                    b = ba if side == 0 else bb
-                    if centred[b] != states:
-                        centred[b] = states
-                        _world_point(R, p, body_link[b], body_center[b], bc[b])
-                dx, dy, dz = bc[ba, 0] - bc[bb, 0], bc[ba, 1] - bc[bb, 1], bc[ba, 2] - bc[bb, 2]
-                gap = np.sqrt(dx * dx + dy * dy + dz * dz) - body_radius[ba] - body_radius[bb]
-                if gap > min_margin and t + gap * il >= nxt:
-                    body_until[k] = t + gap * il  # the bounding spheres are apart, far enough for this step
-                    pair_until[k] = body_until[k]
-                else:
-                    for side in range(2):
-                        b = ba if side == 0 else bb
-                        if posed[b] != states:
-                            posed[b] = states
-                            _pose_capsules(
-                                R,
-                                p,
-                                body_cap_start[b],
-                                body_cap_start[b + 1],
-                                cap_link,
-                                cap_a,
-                                cap_b,
-                                ends_a,
-                                ends_b,
-                                mids,
-                            )
-                    earliest = np.inf
-                    for m in range(pair_start[k], pair_start[k + 1]):
-                        if last or cap_until[m] < nxt:
-                            ca, cb = pair_cap_a[m], pair_cap_b[m]
-                            dx = mids[ca, 0] - mids[cb, 0]
-                            dy = mids[ca, 1] - mids[cb, 1]
-                            dz = mids[ca, 2] - mids[cb, 2]
-                            g = np.sqrt(dx * dx + dy * dy + dz * dz) - cap_bound[ca] - cap_bound[cb]
-                            if g > min_margin and (last or t + g * il >= nxt):
-                                cap_until[m] = t + g * il  # their bounding spheres are far enough
-                                if cap_until[m] < earliest:
-                                    earliest = cap_until[m]
-                                continue
-                            g2 = _segment_distance2(ends_a[ca], ends_b[ca], ends_a[cb], ends_b[cb])
-                            g = np.sqrt(g2) - cap_r[ca] - cap_r[cb]
-                            if g <= min_margin:
-                                return False, states
-                            cap_until[m] = t + g * il
-                        if cap_until[m] < earliest:
-                            earliest = cap_until[m]
-                    pair_until[k] = earliest
-            if pair_until[k] < nxt:
-                nxt = pair_until[k]
+        ok, nxt = _world_step(
+            t, t + max_step, min_margin, jump, near_cap, cell, R, pg, env_link, env_center, env_margin, inv_ls,
+            grid, nx, ny, nz,
+        )  # fmt: skip
+        if not ok:
+            return False, states
+        ok, nxt = _self_step(
+            states, t, nxt, last, min_margin, inv_lk, R, p, cap_link, cap_a, cap_b, cap_r, cap_bound, body_link,
+            body_center, body_radius, body_cap_start, pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b,
+            ends_a, ends_b, mids, bc, centred, posed, cap_until, pair_until,
+        )  # fmt: skip
+        if not ok:
+            return False, states
         if last:
             return True, states
         t = min(1.0, nxt)
