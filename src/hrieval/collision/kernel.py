@@ -401,49 +401,6 @@ def _capsules_overlap(
     return False
 
 
-@njit(cache=True, inline="always")
-def _self_hit(
-    n: int,
-    R: F64,
-    p: F64,
-    cap_link: I64,
-    cap_a: F64,
-    cap_b: F64,
-    cap_r: F64,
-    cap_bound: F64,
-    body_link: I64,
-    body_center: F64,
-    body_radius: F64,
-    body_cap_start: I64,
-    pair_body_a: I64,
-    pair_body_b: I64,
-    pair_start: I64,
-    pair_cap_a: I64,
-    pair_cap_b: I64,
-    ends_a: F64,
-    ends_b: F64,
-    mids: F64,
-    bc: F64,
-    posed: I64,
-) -> bool:
-    """State n (posed in R, p) collides with itself. Body centres first; a body's capsule ends only once a
-    pair of it needs them; stops at the first overlap."""
-    for b in range(body_link.shape[0]):
-        _world_point(R, p, body_link[b], body_center[b], bc[b])
-    for k in range(pair_body_a.shape[0]):
-        ba, bb = pair_body_a[k], pair_body_b[k]
-        dx, dy, dz = bc[ba, 0] - bc[bb, 0], bc[ba, 1] - bc[bb, 1], bc[ba, 2] - bc[bb, 2]
-        rr = body_radius[ba] + body_radius[bb]
-        if dx * dx + dy * dy + dz * dz >= rr * rr:
-            continue
-        _pose_pair(n, ba, bb, posed, R, p, body_cap_start, cap_link, cap_a, cap_b, ends_a, ends_b, mids)
-        if _capsules_overlap(
-            pair_start[k], pair_start[k + 1], pair_cap_a, pair_cap_b, cap_r, cap_bound, ends_a, ends_b, mids
-        ):
-            return True
-    return False
-
-
 @njit(cache=True, nogil=True)
 def check_states(
     Q: F64,
@@ -465,7 +422,8 @@ def check_states(
     ) = _unpack(f64, i64, meta)  # fmt: skip
     N = Q.shape[0]
     nx, ny, nz = shape[0], shape[1], shape[2]
-    R, p, pg, ends_a, ends_b, mids, bc, posed = _work_buffers(parent.shape[0], cap_link.shape[0], body_link.shape[0])
+    B = body_link.shape[0]
+    R, p, pg, ends_a, ends_b, mids, bc, posed = _work_buffers(parent.shape[0], cap_link.shape[0], B)
     for n in range(N):
         valid[n] = False
         clearance[n] = 0.0
@@ -475,11 +433,26 @@ def check_states(
         dmin, cmin = _world_margins(R, pg, env_link, env_center, env_margin, env_counts, grid, nx, ny, nz)
         if dmin <= 0.0:
             continue
-        if pair_body_a.shape[0] > 0 and _self_hit(
-            n, R, p, cap_link, cap_a, cap_b, cap_r, cap_bound, body_link, body_center, body_radius, body_cap_start,
-            pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b, ends_a, ends_b, mids, bc, posed,
-        ):  # fmt: skip
-            continue
+        if pair_body_a.shape[0] > 0:
+            # Self: in this loop, not in a helper taking its ~20 arrays (numba's reference counting of a
+            # helper's array arguments cost ~10 % here). Body centres first; a body's capsule ends only once a
+            # pair of it needs them.
+            for b in range(B):
+                _world_point(R, p, body_link[b], body_center[b], bc[b])
+            hit = False
+            for k in range(pair_body_a.shape[0]):
+                ba, bb = pair_body_a[k], pair_body_b[k]
+                dx, dy, dz = bc[ba, 0] - bc[bb, 0], bc[ba, 1] - bc[bb, 1], bc[ba, 2] - bc[bb, 2]
+                rr = body_radius[ba] + body_radius[bb]
+                if dx * dx + dy * dy + dz * dz < rr * rr:
+                    _pose_pair(n, ba, bb, posed, R, p, body_cap_start, cap_link, cap_a, cap_b, ends_a, ends_b, mids)
+                    hit = _capsules_overlap(
+                        pair_start[k], pair_start[k + 1], pair_cap_a, pair_cap_b, cap_r, cap_bound, ends_a, ends_b, mids
+                    )
+                    if hit:
+                        break
+            if hit:
+                continue
         valid[n] = True
         clearance[n] = cmin
 
@@ -603,64 +576,6 @@ def _capsule_horizon(
     return True, earliest
 
 
-@njit(cache=True, inline="always")
-def _self_step(
-    n: int,
-    t: float,
-    nxt: float,
-    last: bool,
-    min_margin: float,
-    inv_lk: F64,
-    R: F64,
-    p: F64,
-    cap_link: I64,
-    cap_a: F64,
-    cap_b: F64,
-    cap_r: F64,
-    cap_bound: F64,
-    body_link: I64,
-    body_center: F64,
-    body_radius: F64,
-    body_cap_start: I64,
-    pair_body_a: I64,
-    pair_body_b: I64,
-    pair_start: I64,
-    pair_cap_a: I64,
-    pair_cap_b: I64,
-    ends_a: F64,
-    ends_b: F64,
-    mids: F64,
-    bc: F64,
-    centred: I64,
-    posed: I64,
-    cap_until: F64,
-    pair_until: F64,
-) -> tuple[bool, float]:
-    """(no contact, the step's end ``nxt`` shortened to the self pairs' horizons) at step n (parameter t): a
-    body pair whose horizon would shorten the step (every pair at the end state) is measured again, by its
-    bounding spheres when they allow the step, else by its capsule pairs (:func:`_capsule_horizon`)."""
-    for k in range(pair_body_a.shape[0]):
-        if last or pair_until[k] < nxt:
-            il = inv_lk[k]
-            ba, bb = pair_body_a[k], pair_body_b[k]
-            _centre_pair(n, ba, bb, centred, R, p, body_link, body_center, bc)
-            dx, dy, dz = bc[ba, 0] - bc[bb, 0], bc[ba, 1] - bc[bb, 1], bc[ba, 2] - bc[bb, 2]
-            gap = np.sqrt(dx * dx + dy * dy + dz * dz) - body_radius[ba] - body_radius[bb]
-            if gap > min_margin and t + gap * il >= nxt:
-                pair_until[k] = t + gap * il  # the bounding spheres are apart, far enough for this step
-            else:
-                _pose_pair(n, ba, bb, posed, R, p, body_cap_start, cap_link, cap_a, cap_b, ends_a, ends_b, mids)
-                ok, pair_until[k] = _capsule_horizon(
-                    pair_start[k], pair_start[k + 1], t, nxt, last, min_margin, il,
-                    pair_cap_a, pair_cap_b, cap_r, cap_bound, ends_a, ends_b, mids, cap_until,
-                )  # fmt: skip
-                if not ok:
-                    return False, nxt
-        if pair_until[k] < nxt:
-            nxt = pair_until[k]
-    return True, nxt
-
-
 @njit(cache=True, nogil=True)
 def check_motion(
     qa: F64,
@@ -726,8 +641,9 @@ def check_motion(
     # Horizons of the self pairs: pair i is certified free for every t' in [t_i, until_i]; it is measured
     # again only when its horizon would shorten the step the world spheres allow (body pairs by their
     # bounding spheres; capsule pairs of body pairs whose bounding spheres overlap).
+    P = pair_body_a.shape[0]
     cap_until = np.zeros(pair_cap_a.shape[0])
-    pair_until = np.zeros(pair_body_a.shape[0])  # body pair k: its bounding spheres', or its capsule pairs' earliest
+    pair_until = np.zeros(P)  # body pair k: its bounding spheres', or its capsule pairs' earliest
     q = np.empty(dof)
     t = 0.0
     states = 0
@@ -745,13 +661,29 @@ def check_motion(
         )  # fmt: skip
         if not ok:
             return False, states
-        ok, nxt = _self_step(
-            states, t, nxt, last, min_margin, inv_lk, R, p, cap_link, cap_a, cap_b, cap_r, cap_bound, body_link,
-            body_center, body_radius, body_cap_start, pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b,
-            ends_a, ends_b, mids, bc, centred, posed, cap_until, pair_until,
-        )  # fmt: skip
-        if not ok:
-            return False, states
+        # Self: in this loop, not in a helper taking its ~25 arrays (numba's reference counting of a helper's
+        # array arguments cost ~10 % here).
+        for k in range(P):
+            if last or pair_until[k] < nxt:
+                il = inv_lk[k]
+                ba, bb = pair_body_a[k], pair_body_b[k]
+                _centre_pair(states, ba, bb, centred, R, p, body_link, body_center, bc)
+                dx, dy, dz = bc[ba, 0] - bc[bb, 0], bc[ba, 1] - bc[bb, 1], bc[ba, 2] - bc[bb, 2]
+                gap = np.sqrt(dx * dx + dy * dy + dz * dz) - body_radius[ba] - body_radius[bb]
+                if gap > min_margin and t + gap * il >= nxt:
+                    pair_until[k] = t + gap * il  # the bounding spheres are apart, far enough for this step
+                else:
+                    _pose_pair(
+                        states, ba, bb, posed, R, p, body_cap_start, cap_link, cap_a, cap_b, ends_a, ends_b, mids
+                    )
+                    ok, pair_until[k] = _capsule_horizon(
+                        pair_start[k], pair_start[k + 1], t, nxt, last, min_margin, il,
+                        pair_cap_a, pair_cap_b, cap_r, cap_bound, ends_a, ends_b, mids, cap_until,
+                    )  # fmt: skip
+                    if not ok:
+                        return False, states
+            if pair_until[k] < nxt:
+                nxt = pair_until[k]
         if last:
             return True, states
         t = min(1.0, nxt)
