@@ -510,72 +510,7 @@ def _centre_pair(
             _world_point(R, p, body_link[b], body_center[b], bc[b])
 
 
-@njit(cache=True, inline="always")
-def _capsule_until(
-    m: int,
-    t: float,
-    nxt: float,
-    last: bool,
-    min_margin: float,
-    il: float,
-    pair_cap_a: I64,
-    pair_cap_b: I64,
-    cap_r: F64,
-    cap_bound: F64,
-    ends_a: F64,
-    ends_b: F64,
-    mids: F64,
-    cap_until: F64,
-) -> bool:
-    """Measure capsule pair m (posed) at parameter t and set its horizon ``cap_until[m]``: by its bounding
-    spheres when they allow the step to ``nxt`` (or at the end state), exactly otherwise; False on contact."""
-    ca, cb = pair_cap_a[m], pair_cap_b[m]
-    dx = mids[ca, 0] - mids[cb, 0]
-    dy = mids[ca, 1] - mids[cb, 1]
-    dz = mids[ca, 2] - mids[cb, 2]
-    g = np.sqrt(dx * dx + dy * dy + dz * dz) - cap_bound[ca] - cap_bound[cb]
-    if g > min_margin and (last or t + g * il >= nxt):
-        cap_until[m] = t + g * il  # their bounding spheres are far enough
-        return True
-    g2 = _segment_distance2(ends_a[ca], ends_b[ca], ends_a[cb], ends_b[cb])
-    g = np.sqrt(g2) - cap_r[ca] - cap_r[cb]
-    if g <= min_margin:
-        return False
-    cap_until[m] = t + g * il
-    return True
-
-
-@njit(cache=True, inline="always")
-def _capsule_horizon(
-    first: int,
-    end: int,
-    t: float,
-    nxt: float,
-    last: bool,
-    min_margin: float,
-    il: float,
-    pair_cap_a: I64,
-    pair_cap_b: I64,
-    cap_r: F64,
-    cap_bound: F64,
-    ends_a: F64,
-    ends_b: F64,
-    mids: F64,
-    cap_until: F64,
-) -> tuple[bool, float]:
-    """(no contact, the earliest horizon) of capsule pairs first..end-1 (one body pair's, posed): the pairs
-    whose horizon would shorten the step to ``nxt`` (every pair at the end state) are measured again."""
-    earliest = np.inf
-    for m in range(first, end):
-        if (last or cap_until[m] < nxt) and not _capsule_until(
-            m, t, nxt, last, min_margin, il, pair_cap_a, pair_cap_b, cap_r, cap_bound, ends_a, ends_b, mids, cap_until
-        ):
-            return False, earliest
-        if cap_until[m] < earliest:
-            earliest = cap_until[m]
-    return True, earliest
-
-
+# complexity: the self-pair loop stays in the kernel: as inline helpers, its ~25 arrays cost 15-30 % of the CPU time.
 @njit(cache=True, nogil=True)
 def check_motion(
     qa: F64,
@@ -661,8 +596,8 @@ def check_motion(
         )  # fmt: skip
         if not ok:
             return False, states
-        # Self: in this loop, not in a helper taking its ~25 arrays (numba's reference counting of a helper's
-        # array arguments cost ~10 % here).
+        # Self: in this loop, not in helpers taking its ~25 arrays (numba reference-counts an inline helper's
+        # array arguments: a helper for the capsule-pair loop cost 15-30 % of this kernel's CPU time).
         for k in range(P):
             if last or pair_until[k] < nxt:
                 il = inv_lk[k]
@@ -676,12 +611,27 @@ def check_motion(
                     _pose_pair(
                         states, ba, bb, posed, R, p, body_cap_start, cap_link, cap_a, cap_b, ends_a, ends_b, mids
                     )
-                    ok, pair_until[k] = _capsule_horizon(
-                        pair_start[k], pair_start[k + 1], t, nxt, last, min_margin, il,
-                        pair_cap_a, pair_cap_b, cap_r, cap_bound, ends_a, ends_b, mids, cap_until,
-                    )  # fmt: skip
-                    if not ok:
-                        return False, states
+                    earliest = np.inf
+                    for m in range(pair_start[k], pair_start[k + 1]):
+                        if last or cap_until[m] < nxt:
+                            ca, cb = pair_cap_a[m], pair_cap_b[m]
+                            dx = mids[ca, 0] - mids[cb, 0]
+                            dy = mids[ca, 1] - mids[cb, 1]
+                            dz = mids[ca, 2] - mids[cb, 2]
+                            g = np.sqrt(dx * dx + dy * dy + dz * dz) - cap_bound[ca] - cap_bound[cb]
+                            if g > min_margin and (last or t + g * il >= nxt):
+                                cap_until[m] = t + g * il
+                                if cap_until[m] < earliest:
+                                    earliest = cap_until[m]
+                                continue
+                            g2 = _segment_distance2(ends_a[ca], ends_b[ca], ends_a[cb], ends_b[cb])
+                            g = np.sqrt(g2) - cap_r[ca] - cap_r[cb]
+                            if g <= min_margin:
+                                return False, states
+                            cap_until[m] = t + g * il
+                        if cap_until[m] < earliest:
+                            earliest = cap_until[m]
+                    pair_until[k] = earliest
             if pair_until[k] < nxt:
                 nxt = pair_until[k]
         if last:
