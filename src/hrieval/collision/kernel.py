@@ -413,7 +413,8 @@ def check_states(
 ) -> None:
     """Fill valid (N,) and clearance (N,) for joint states Q (N, dof); f64, i64, meta from :func:`pack`.
 
-    The stages are ``inline="always"`` helpers (numba inlines them into this loop: no call per state)."""
+    Limits and world are ``inline="always"`` helpers (numba inlines them into this loop: no call per state); the
+    self-collision loop stays here (see its comment)."""
     (
         lower, upper, parent, R0, t0, joint, prismatic,
         env_link, env_center, env_margin, env_counts, origin, inv_res, shape,
@@ -435,7 +436,7 @@ def check_states(
             continue
         if pair_body_a.shape[0] > 0:
             # Self: in this loop, not in a helper taking its ~20 arrays (numba's reference counting of a
-            # helper's array arguments cost ~10 % here). Body centres first; a body's capsule ends only once a
+            # helper's array arguments cost 5-10 % here). Body centres first; a body's capsule ends only once a
             # pair of it needs them.
             for b in range(B):
                 _world_point(R, p, body_link[b], body_center[b], bc[b])
