@@ -20,7 +20,6 @@ task next to the robot's plans. Without a database (``db_path=None``) the sessio
 
 from __future__ import annotations
 
-import json
 import secrets
 from dataclasses import dataclass
 from pathlib import Path
@@ -55,17 +54,9 @@ def parse_app_setting(data: object) -> AppSetting:
             letters, digits, ``-``, ``_`` or ``.``) or an exercise name that is not 1-64 letters, digits,
             spaces, ``-``, ``_`` or ``.``.
     """
-    if not isinstance(data, str):
-        raise ValueError(f"data must be a string (std_msgs/String); got {type(data).__name__}")
-    try:
-        spec = json.loads(data)
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"not JSON: {exc}") from None
-    if not isinstance(spec, dict):
-        raise ValueError('JSON must be an object {"participant": id, "exercise": name}')
-    unknown = sorted(set(spec) - {"participant", "exercise"})
-    if unknown:
-        raise ValueError(f"unknown key(s) {', '.join(unknown)}; accepted: participant, exercise")
+    from hrieval.live.messages import string_data, string_json_object
+
+    spec = string_json_object(string_data(data), ("participant", "exercise"), '{"participant": id, "exercise": name}')
     who, what = spec.get("participant"), spec.get("exercise")
     if who is not None and not (isinstance(who, str) and PARTICIPANT_RE.match(who)):
         raise ValueError(f"participant {who!r} is not an anonymous id of 1-64 letters, digits, '-', '_' or '.'")

@@ -5,6 +5,7 @@ the fields of its ROS type works: rospy's, a bag reader's).
 - depth ``sensor_msgs/Image`` (16UC1 mm, 32FC1 m) → :class:`~hrieval.perception.frames.DepthFrame`;
   ``sensor_msgs/PointCloud2`` (float32 x, y, z; organised or not) → :class:`~hrieval.perception.frames.CloudFrame`;
 - ``geometry_msgs/Transform`` → (4, 4) matrix;
+- a ``std_msgs/String`` carrying a JSON object of known keys → a dict (:func:`string_json_object`);
 - the Azure Kinect ROS driver's ``/body_tracking_data`` (``visualization_msgs/MarkerArray``) → the skeleton
   points of :func:`hrieval.scene.person.skeleton`'s names. The driver (``src/k4a_ros_device.cpp``,
   ``getBodyMarker``) publishes one SPHERE marker per joint and tracked body, ``id = body.id * 100 + joint``
@@ -14,8 +15,10 @@ the fields of its ROS type works: rospy's, a bag reader's).
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -47,6 +50,29 @@ K4ABT_JOINTS: dict[str, int] = {
 }
 K4ABT_JOINT_COUNT = 32
 MARKER_ADD = 0
+
+
+def string_data(data: object) -> str:
+    """A ``std_msgs/String`` message's ``data``. Raises ValueError when it is not a string."""
+    if not isinstance(data, str):
+        raise ValueError(f"data must be a string (std_msgs/String); got {type(data).__name__}")
+    return data
+
+
+def string_json_object(text: str, keys: tuple[str, ...], shape: str) -> dict[str, Any]:
+    """The JSON object ``text`` holds, with no key outside ``keys`` (all optional). Raises ValueError: not JSON,
+    not an object (the message shows ``shape``, the object expected), or an unknown key (the accepted ones
+    listed)."""
+    try:
+        spec = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"not JSON: {exc}") from None
+    if not isinstance(spec, dict):
+        raise ValueError(f"JSON must be an object {shape}")
+    unknown = sorted(set(spec) - set(keys))
+    if unknown:
+        raise ValueError(f"unknown key(s) {', '.join(unknown)}; accepted: {', '.join(keys)}")
+    return spec
 
 
 def stamp_s(header) -> float:

@@ -185,22 +185,13 @@ def parse_goal_planner(data: object) -> GoalPlanner:
             keys, or a time limit that is not a positive number of seconds (at most 600).
     """
     from hrieval.errors import PlanningError
+    from hrieval.live.messages import string_data, string_json_object
     from hrieval.planning.configs import resolve_planner
 
-    if not isinstance(data, str):
-        raise ValueError(f"data must be a string (std_msgs/String); got {type(data).__name__}")
-    text = data.strip()
+    text = string_data(data).strip()
     spec: dict[str, Any]
     if text.startswith("{"):
-        try:
-            spec = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"not JSON: {exc}") from None
-        if not isinstance(spec, dict):
-            raise ValueError("JSON must be an object {planner, time_limit}")
-        unknown = sorted(set(spec) - {"planner", "time_limit"})
-        if unknown:
-            raise ValueError(f"unknown key(s) {', '.join(unknown)}; accepted: planner, time_limit")
+        spec = string_json_object(text, ("planner", "time_limit"), "{planner, time_limit}")
     else:
         spec = {"planner": text} if text else {}
     planner = spec.get("planner")
