@@ -16,6 +16,8 @@ import pytest
 
 coal = pytest.importorskip("coal")
 
+from _coal_reference import bvh as coal_bvh  # noqa: E402
+from _coal_reference import moving_bodies  # noqa: E402
 from hrieval.collision.checker import CollisionChecker  # noqa: E402
 from hrieval.collision.clearance import PERSON_SHAPE_NAMES, ExactClearance, segment_samples  # noqa: E402
 from hrieval.collision.clearance_bounds import link_poses  # noqa: E402
@@ -32,16 +34,7 @@ def _sliver(a: np.ndarray, b: np.ndarray):
     side = np.array([1e-9, 0.0, 0.0]) if not np.any(side) else side / np.linalg.norm(side) * 1e-9
     if not np.any(d):
         b = a + np.array([0.0, 1e-9, 0.0])
-    return _bvh(np.array([a, b, a + side]), np.array([[0, 1, 2]]))
-
-
-def _bvh(vertices: np.ndarray, faces: np.ndarray):
-    m = coal.BVHModelOBBRSS()
-    m.beginModel(len(faces), len(vertices))
-    m.addVertices(np.ascontiguousarray(vertices, dtype=np.float64))
-    m.addTriangles(np.ascontiguousarray(faces, dtype=np.int64))
-    m.endModel()
-    return m
+    return coal_bvh(coal, np.array([a, b, a + side]), np.array([[0, 1, 2]]))
 
 
 class BruteForce:
@@ -53,22 +46,7 @@ class BruteForce:
 
         self.model = model
         self.kin = Kinematics(model)
-        self.bodies = []
-        for link, geoms in model.collision.items():
-            li = model.link_index(link)
-            if link in ignore or not _moves(model, li):
-                continue
-            for g in geoms:
-                if g.kind == "box":
-                    self.bodies.append((li, coal.Box(*g.size), np.asarray(g.link_T_geom)))
-                    continue
-                assert g.kind == "mesh"
-                mesh = trimesh.load(g.mesh_path, force="mesh")
-                mesh.apply_scale(g.scale[0])
-                mesh.apply_transform(g.link_T_geom)
-                self.bodies.append((li, _bvh(mesh.vertices, mesh.faces), np.eye(4)))
-        for a in spheres.attached:
-            self.bodies.append((model.link_index(a.link), coal.Box(*a.size), np.asarray(a.link_T_box)))
+        self.bodies = moving_bodies(coal, model, spheres, ignore=ignore)  # (link index, geometry, link_T_geom)
         self.shapes = []  # (name, mesh geometry, its offset, primitive, its pose)
         for s in world.shapes:
             if isinstance(s, Capsule | Sphere):
@@ -91,7 +69,7 @@ class BruteForce:
                 T[:3, :3], T[:3, 3] = s.rotation, s.center
                 box.apply_transform(T)
                 prim = coal.Box(*(2 * np.asarray(s.half_extents, dtype=float)))
-                self.shapes.append((s.name, _bvh(box.vertices, box.faces), 0.0, prim, T))
+                self.shapes.append((s.name, coal_bvh(coal, box.vertices, box.faces), 0.0, prim, T))
 
     def distance(self, q: np.ndarray, names: set[str]) -> float:
         poses = self.kin.poses(q[None], self.model.link_names)[0]
@@ -110,14 +88,6 @@ class BruteForce:
                     d = coal.distance(geom, tf, form, identity, coal.DistanceRequest(), coal.DistanceResult()) - offset
                 best = min(best, d)
         return best
-
-
-def _moves(model, li: int) -> bool:
-    while li >= 0:
-        if model.link_joint[li] >= 0:
-            return True
-        li = int(model.link_parent[li])
-    return False
 
 
 @pytest.fixture(scope="module", params=["E2", "E3"])

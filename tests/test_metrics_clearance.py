@@ -10,6 +10,7 @@ import pytest
 
 coal = pytest.importorskip("coal")
 
+from _coal_reference import moving_bodies  # noqa: E402
 from hrieval.collision.checker import CollisionChecker  # noqa: E402
 from hrieval.collision.clearance import PERSON_SHAPE_NAMES, ExactClearance  # noqa: E402
 from hrieval.metrics import CLEARANCE_METRICS, clearance_metrics  # noqa: E402
@@ -27,31 +28,9 @@ class Independent:
     """coal written out plainly: every moving link mesh (from the URDF) and the phone against every shape."""
 
     def __init__(self, model, spheres, world, *, ignore):
-        import trimesh
-
         self.model = model
         self.kin = Kinematics(model)
-        self.bodies = []  # (link index, coal geometry, link_T_geom)
-        for link, geoms in model.collision.items():
-            li = model.link_index(link)
-            if link in ignore or not _moves(model, li):
-                continue
-            for g in geoms:
-                if g.kind == "box":
-                    self.bodies.append((li, coal.Box(*g.size), np.asarray(g.link_T_geom)))
-                    continue
-                assert g.kind == "mesh"
-                mesh = trimesh.load(g.mesh_path, force="mesh")
-                mesh.apply_scale(g.scale[0])
-                mesh.apply_transform(g.link_T_geom)
-                bvh = coal.BVHModelOBBRSS()
-                bvh.beginModel(len(mesh.faces), len(mesh.vertices))
-                bvh.addVertices(np.asarray(mesh.vertices, dtype=np.float64))
-                bvh.addTriangles(np.asarray(mesh.faces, dtype=np.int64))
-                bvh.endModel()
-                self.bodies.append((li, bvh, np.eye(4)))
-        for a in spheres.attached:
-            self.bodies.append((model.link_index(a.link), coal.Box(*a.size), np.asarray(a.link_T_box)))
+        self.bodies = moving_bodies(coal, model, spheres, ignore=ignore)  # (link index, geometry, link_T_geom)
         self.shapes = []  # (name, geometry, transform)
         for s in world.shapes:
             T = np.eye(4)
@@ -82,15 +61,6 @@ class Independent:
                     d = coal.distance(geom, tf, sgeom, stf, coal.DistanceRequest(), coal.DistanceResult())
                     best = min(best, d)
         return best
-
-
-def _moves(model, li: int) -> bool:
-    """Whether some actuated joint lies between the root and link li."""
-    while li >= 0:
-        if model.link_joint[li] >= 0:
-            return True
-        li = int(model.link_parent[li])
-    return False
 
 
 @pytest.fixture(scope="module")
