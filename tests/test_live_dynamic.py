@@ -102,3 +102,38 @@ def test_hrieval_dynamic_prints_a_non_zero_median(tmp_path, monkeypatch, capsys)
     assert main(["dynamic", "--quick", "--db", str(tmp_path / "d.db"), "--out", str(tmp_path / "rep")]) == 0
     medians = [float(m) for m in re.findall(r"scene update \(depth\): .* median ([0-9.]+) ms", capsys.readouterr().out)]
     assert len(medians) == 1 and medians[0] > 0.0
+
+
+def test_runs_in_two_worker_processes_store_the_plans_of_one_process(tmp_path):
+    """``workers=2``: each run in its own process, all in one campaign; scene time makes the plans those of a
+    campaign run in turn (the wall-time figures apart)."""
+    c = DynamicCampaign(experiments=("E1",), planners=("RRTConnect", "RRT", "PRM"), inputs=("ground_truth",),
+                        iterations=2)  # fmt: skip
+    one = run_dynamic(db_path=str(tmp_path / "a.db"), out_dir=str(tmp_path / "ra"), campaign=c)
+    seen = []
+    two = run_dynamic(db_path=str(tmp_path / "b.db"), out_dir=str(tmp_path / "rb"), campaign=c, workers=2,
+                      progress=lambda label, done, total: seen.append((label, done)))  # fmt: skip
+    assert sorted(d for _, d in seen) == [0, 1, 2, 3]
+
+    def plans(db):
+        conn = sqlite3.connect(db)
+        rows = conn.execute(
+            "SELECT d.planner, p.sequence, r.status_name, r.length, r.joint_path FROM dynamic_plans p "
+            "JOIN dynamic_runs d ON d.id = p.dynamic_run_id JOIN runs r ON r.id = p.run_id ORDER BY 1, 2"
+        ).fetchall()
+        campaigns = conn.execute("SELECT COUNT(*) FROM campaigns").fetchone()[0]
+        conn.close()
+        return rows, campaigns
+
+    (a, ca), (b, cb) = plans(tmp_path / "a.db"), plans(tmp_path / "b.db")
+    assert len(a) == 6 and a == b and ca == cb == 1
+    assert [r.planner for r in one.runs] == [r.planner for r in two.runs]
+    assert [r.scene_updates for r in one.runs] == [r.scene_updates for r in two.runs]
+    assert (tmp_path / "rb" / "dynamic_summary.json").exists()
+
+
+def test_workers_below_one_are_refused(tmp_path):
+    from hrieval.errors import HrievalError
+
+    with pytest.raises(HrievalError, match="workers is 0"):
+        run_dynamic(db_path=str(tmp_path / "d.db"), out_dir=str(tmp_path), campaign=DynamicCampaign(), workers=0)

@@ -707,7 +707,9 @@ def _cmd_dynamic(args: argparse.Namespace) -> int:
         print(f"[{done}/{total}] {label}", flush=True)
 
     resume = args.resume_key or bool(args.resume)
-    summary = run_dynamic(quick=args.quick, db_path=args.db, progress=progress, out_dir=args.out, resume=resume)
+    summary = run_dynamic(
+        quick=args.quick, db_path=args.db, progress=progress, out_dir=args.out, resume=resume, workers=args.workers
+    )
     for inp, rate in summary.update_rates.items():
         print(update_rate_line(inp, rate))
     for run in summary.runs:
@@ -1088,6 +1090,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="continue the dynamic campaign stored last in --db (finished runs are kept, a cut-off run is redone)",
     )
     dyn.add_argument("--resume-key", default=None, help="continue the dynamic campaign dynamic-KEY instead")
+    dyn.add_argument(
+        "--workers", type=int, default=1,
+        help="runs at once, one process each (scene time: the same plans; wall times share the machine)",
+    )  # fmt: skip
     dyn.set_defaults(func=_cmd_dynamic)
 
     srv = command("serve", "rosbridge v2 endpoint + phone app (/app) + dashboard (/)")

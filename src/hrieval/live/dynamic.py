@@ -19,6 +19,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from hrieval.errors import HrievalError
 from hrieval.live.loop import LoopConfig
 from hrieval.live.session import LiveSummary, build_live, summarize
 from hrieval.live.storage import StoreSink
@@ -121,6 +122,7 @@ def run_dynamic(
     out_dir: str = "report",
     campaign: DynamicCampaign | None = None,
     resume: bool | str = False,
+    workers: int = 1,
 ) -> DynamicSummary:
     """Run the dynamic campaign, store every plan in ``db_path`` and write the report to ``out_dir``.
 
@@ -132,6 +134,11 @@ def run_dynamic(
     again; a run that was cut off mid-way is removed with its plans and run again from its start (the same
     seed and scene give the same plans), so every plan is stored once. The campaign's grid must be the same
     (the campaign's identity includes it: a changed grid is stored as a new campaign).
+
+    ``workers``: runs at once, each in its own process writing into the same campaign of ``db_path``. The runs
+    are in scene time (:class:`~hrieval.live.clock.SimClock`), so parallel runs store the same plans as one
+    after the other; only the measured wall times (planning, perception) share the machine. Keep ``workers``
+    at or below the cores (one per core on an idle machine).
     """
     from hrieval.report.dynamic import write_dynamic_report
 
@@ -140,30 +147,18 @@ def run_dynamic(
     total = len(grid)
     if progress is not None:
         progress("dynamic campaign", 0, total)
+    if workers < 1:
+        raise HrievalError(f"workers is {workers}; expected at least 1")
     stamp = _campaign_stamp(db_path, resume)
     # One campaign per invocation, in the project's result database: hrieval report / export read it.
-    sink = StoreSink(
-        db_path, kind="dynamic", campaign=f"dynamic-{stamp}", campaign_key=str(stamp), scenario=_scenario(c, total),
-        source="hrieval dynamic" + (" --quick" if quick else ""),
-    )  # fmt: skip
-    runs: list[LiveSummary] = []
+    where = _Campaign(db_path, stamp, _scenario(c, total), "hrieval dynamic" + (" --quick" if quick else ""))
     t0 = time.perf_counter()
     run_ids = [f"dynamic-{stamp}-{exp}-{planner}-{inp}-s{c.seed}" for exp, planner, inp in grid]
     finished, _ = _stored_runs(db_path, run_ids) if resume else ({}, [])
-    try:
-        for k, (exp, planner, inp) in enumerate(grid):
-            run_id = run_ids[k]
-            if run_id in finished:
-                runs.append(finished[run_id])
-                label = f"{exp} {planner} {inp} (stored)"
-            else:
-                s, name = _run_one(c, sink, db_path, exp, planner, inp, run_id)
-                runs.append(s)
-                label = f"{exp} {name} {inp}"
-            if progress is not None:
-                progress(label, k + 1, total)
-    finally:
-        sink.close()
+    if workers == 1:
+        runs = _run_in_turn(c, where, grid, run_ids, finished, progress)
+    else:
+        runs = _run_in_parallel(c, where, grid, run_ids, finished, progress, workers)
     report = write_dynamic_report(runs, out_dir=out_dir, comparison=_rate_comparison(c))
     return DynamicSummary(
         runs=tuple(runs),
@@ -201,6 +196,111 @@ def _scenario(c: DynamicCampaign, total: int) -> dict[str, Any]:
         "scenario_seed": c.scenario_seed,
         "loop": asdict(c.config),
     }
+
+
+@dataclass(frozen=True)
+class _Campaign:
+    """Where the runs of one invocation are stored: its database and campaign (the same in every worker)."""
+
+    db_path: str
+    stamp: int | str
+    scenario: dict[str, Any]
+    source: str
+
+    def sink(self) -> StoreSink:
+        return StoreSink(
+            self.db_path, kind="dynamic", campaign=f"dynamic-{self.stamp}", campaign_key=str(self.stamp),
+            scenario=self.scenario, source=self.source,
+        )  # fmt: skip
+
+
+Progress = Callable[[str, int, int], None] | None
+Grid = list[tuple[str, str, str]]
+
+
+def _run_in_turn(
+    c: DynamicCampaign, where: _Campaign, grid: Grid, run_ids: list[str], finished: dict[str, LiveSummary],
+    progress: Progress,
+) -> list[LiveSummary]:  # fmt: skip
+    """The grid's runs one after the other in this process (the finished ones read back)."""
+    runs: list[LiveSummary] = []
+    sink = where.sink()
+    try:
+        for k, (exp, planner, inp) in enumerate(grid):
+            run_id = run_ids[k]
+            if run_id in finished:
+                runs.append(finished[run_id])
+                label = f"{exp} {planner} {inp} (stored)"
+            else:
+                s, name = _run_one(c, sink, where.db_path, exp, planner, inp, run_id)
+                runs.append(s)
+                label = f"{exp} {name} {inp}"
+            if progress is not None:
+                progress(label, k + 1, len(grid))
+    finally:
+        sink.close()
+    return runs
+
+
+def _run_in_parallel(
+    c: DynamicCampaign, where: _Campaign, grid: Grid, run_ids: list[str], finished: dict[str, LiveSummary],
+    progress: Progress, workers: int,
+) -> list[LiveSummary]:  # fmt: skip
+    """The grid's runs in ``workers`` worker processes (fresh interpreters: no numba, OMPL or SQLite state is
+    shared), each run storing into the same campaign; then every run read back from the database, in grid
+    order."""
+    from concurrent.futures import ThreadPoolExecutor, as_completed
+
+    from hrieval.store.db import open_store
+
+    done = 0
+    for k, run_id in enumerate(run_ids):
+        if run_id in finished:
+            done += 1
+            if progress is not None:
+                exp, planner, inp = grid[k]
+                progress(f"{exp} {planner} {inp} (stored)", done, len(grid))
+    todo = [(k, rid) for k, rid in enumerate(run_ids) if rid not in finished]
+    if todo:
+        with open_store(where.db_path):  # created (schema) before the workers open it
+            pass
+        with ThreadPoolExecutor(max_workers=min(workers, len(todo))) as pool:
+            futures = {pool.submit(_run_in_process, (c, where, *grid[k], rid)): k for k, rid in todo}
+            for fut in as_completed(futures):
+                name = fut.result()
+                done += 1
+                if progress is not None:
+                    exp, _, inp = grid[futures[fut]]
+                    progress(f"{exp} {name} {inp}", done, len(grid))
+    stored, missing = _stored_runs(where.db_path, run_ids)
+    if missing or len(stored) != len(run_ids):
+        raise HrievalError(f"dynamic runs not finished in {where.db_path}: {', '.join(missing) or 'some'}")
+    return [stored[rid] for rid in run_ids]
+
+
+def _run_in_process(job: tuple[Any, ...]) -> str:
+    """One run (``_worker_run``'s arguments) in a fresh ``python -m hrieval.live.dynamic``; the planner's name."""
+    import pickle
+    import subprocess
+    import sys
+
+    r = subprocess.run(
+        [sys.executable, "-m", "hrieval.live.dynamic"], input=pickle.dumps(job), capture_output=True, check=False
+    )
+    if r.returncode != 0:
+        lines = r.stderr.decode(errors="replace").strip().splitlines() or [f"exit code {r.returncode}"]
+        raise HrievalError(f"dynamic run {job[-1]} failed in its worker process: {lines[-1]}")
+    return r.stdout.decode().strip().splitlines()[-1]
+
+
+def _worker_run(c: DynamicCampaign, where: _Campaign, exp: str, planner: str, inp: str, run_id: str) -> str:
+    """One run in a worker process, stored through its own sink; the planner's resolved name."""
+    sink = where.sink()
+    try:
+        _, name = _run_one(c, sink, where.db_path, exp, planner, inp, run_id)
+    finally:
+        sink.close()
+    return name
 
 
 def _run_one(
@@ -247,3 +347,10 @@ def _rate_comparison(c: DynamicCampaign) -> list[dict[str, Any]]:
 
 
 __all__ = ["PAPER_PLANNERS", "DynamicCampaign", "DynamicSummary", "quick_campaign", "run_dynamic"]
+
+
+if __name__ == "__main__":  # a worker of run_dynamic(workers > 1): one pickled job on stdin, its planner on stdout
+    import pickle
+    import sys
+
+    print(_worker_run(*pickle.loads(sys.stdin.buffer.read())), flush=True)
