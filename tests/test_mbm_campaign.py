@@ -171,3 +171,32 @@ experiments:
     (tmp_path / "bad.yaml").write_text(text.replace(f"robot: {d / 'ur5.urdf'}", "robot: ur5"))
     with pytest.raises(CampaignError, match=r"bad.yaml: srdf: an SRDF goes with a URDF robot"):
         load_scenario(tmp_path / "bad.yaml")
+
+
+def test_exact_primitives_make_grasps_millimetres_from_the_object_valid(tmp_path):
+    """MBM's goals are grasps a few millimetres from the object: the 1.5 cm grid alone calls the table_pick and
+    bookshelf goals touching (its error bound, 1.3 cm), the exact distance to the boxes and cylinders does not;
+    every goal it accepts is free of the shapes in the sphere model's exact geometry."""
+    import numpy as np
+
+    from hrieval.campaign.problems import problem_set_scenario
+    from hrieval.campaign.scenes import custom_setup
+
+    sets = ("table_pick", "bookshelf_small", "box")
+    folder = _folder(tmp_path, sets=sets)
+    d = robot_dir("ur5")
+    args = {"robot": d / "ur5.urdf", "srdf": d / "ur5.srdf", "spheres": d / "ur5_spherized.urdf"}
+    grid_valid, exact_valid = [], []
+    for exact in (False, True):
+        s = problem_set_scenario(folder, exact_primitives=exact, **args)
+        assert s.exact_primitives is exact and (("exact_primitives" in s.to_dict()) is exact)
+        for e in s.experiments:
+            setup = custom_setup(s, e)
+            assert setup.checker.exact_world is exact
+            goal = np.array([e.queries[0].goal.joints])
+            ok = bool(setup.checker.check(goal).valid[0])
+            (exact_valid if exact else grid_valid).append(ok)
+            if exact and ok:
+                assert setup.checker.exact_free(goal).all()
+    assert all(exact_valid) and not all(grid_valid)
+    assert all(e for g, e in zip(grid_valid, exact_valid, strict=True) if g)  # nothing valid became invalid

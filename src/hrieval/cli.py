@@ -275,6 +275,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         args.spheres,
         args.self_spheres,
         args.resolution,
+        args.exact_primitives or None,
     )
     if args.problems is not None or any(a is not None for a in problem_args):
         return _cmd_bench_problems(args)
@@ -337,6 +338,7 @@ def _cmd_bench_problems(args: argparse.Namespace) -> int:
         self_spheres=args.self_spheres,
         spheres=args.spheres,
         resolution=0.015 if args.resolution is None else args.resolution,
+        exact_primitives=args.exact_primitives,
         planners=args.planner or ("RRTConnect",),
         time_limit=1.0 if args.time_limit is None else args.time_limit,
         seed=args.seed or 0,
@@ -925,6 +927,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     problems.add_argument(
         "--resolution", type=float, default=None, metavar="M", help="distance-grid cell, m (error 0.87 x cell; 0.015)"
+    )
+    problems.add_argument(
+        "--exact-primitives",
+        action="store_true",
+        help="spheres the grid calls touching measured exactly against the boxes/cylinders/spheres "
+        "(valid grasps mm from objects; with VAMP's spheres paths may touch the meshes)",
     )
     problems.add_argument(
         "--scenario",

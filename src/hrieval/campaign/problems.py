@@ -134,12 +134,14 @@ def problem_set_scenario(
     seed: int = 0,
     resolution: float = 0.015,
     name: str | None = None,
+    exact_primitives: bool = False,
 ) -> Scenario:
     """A problem set as a campaign scenario: one experiment per problem (``box_0001``), its scene file as the
     world (no table, no person), one query ``q`` with the request's start and joint goal in the robot's
     joint order. The experiments keep the identity of their scene and request (sha256 of each file), so a
     campaign stores them as it stores E1–E3 and a resumed one finds them again. Every problem of the set is
     in it (the campaign's identity); :func:`select_problems` names the experiments of a part of it.
+    ``exact_primitives``: :attr:`~hrieval.campaign.scenario.Scenario.exact_primitives`.
 
     Scene texts of a tarball are written once to ``$HRIEVAL_CACHE/problems/<sha256>.yaml`` (content-addressed),
     where the workers read them. Raises :class:`CampaignError` (naming the file and field) for a bad set, robot,
@@ -196,6 +198,7 @@ def problem_set_scenario(
         runs=int(runs),
         seed=int(seed),
         resolution=float(resolution),
+        exact_primitives=bool(exact_primitives),
         description=f"problem set {src}",
         source=str(src),
         srdf=str(srdf_path),

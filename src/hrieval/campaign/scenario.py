@@ -280,6 +280,14 @@ class Scenario:
     """The paper's table under the robot (E1-E3); ``table: false`` for a scene of its own."""
     obstacles: tuple[ObstacleSpec, ...] = ()
     """Obstacles shared by every experiment."""
+    exact_primitives: bool = False
+    """``exact_primitives: true``, in a custom world of boxes, cylinders, spheres (and the person's capsules)
+    only: spheres the distance grid calls touching are measured exactly against the shapes
+    (``CollisionChecker(exact_primitives=True)``), so states millimetres from an object (MotionBenchMaker's
+    grasps) are valid as in the sphere model's exact geometry. Then the sphere model alone stands between a
+    path and the meshes: with spheres that do not contain the meshes (VAMP's), solved paths can touch the
+    meshes (the report's exact-free column says how many). Default: the grid alone, whose error bound keeps a
+    margin of about 1.3 cm."""
 
     @property
     def custom_world(self) -> bool:
@@ -321,6 +329,8 @@ class Scenario:
                 d[key] = {"file": Path(getattr(self, key)).name, "sha256": file_sha256(getattr(self, key))}
         if not self.table:
             d["table"] = False
+        if self.exact_primitives:  # absent by default: hashes unchanged
+            d["exact_primitives"] = True
         if self.obstacles:
             d["obstacles"] = [o.to_dict() for o in self.obstacles]
         return d
@@ -609,6 +619,7 @@ _TOP = (
     "self_spheres",
     "spheres",
     "table",
+    "exact_primitives",
     "obstacles",
     "planners",
     "queries",
@@ -660,10 +671,11 @@ def _world_fields(top: _Fields, path: Path, file: str, robot: str) -> dict[str, 
             out[key] = _file_field(top, key, path, (suffix,), "a file path (relative to the scenario file)")
     if "srdf" in out and robot in _known_robots():
         top.fail("an SRDF goes with a URDF robot (robot: path/to/robot.urdf), not a built-in one", "srdf")
-    if top.has("table"):
-        if not isinstance(top.data["table"], bool):
-            top.fail(f"expected true or false; got {top.data['table']!r}", "table")
-        out["table"] = top.data["table"]
+    for key in ("table", "exact_primitives"):
+        if top.has(key):
+            if not isinstance(top.data[key], bool):
+                top.fail(f"expected true or false; got {top.data[key]!r}", key)
+            out[key] = top.data[key]
     if top.has("obstacles"):
         out["obstacles"] = _obstacles(top, "obstacles", path)
     return out

@@ -86,7 +86,10 @@ def custom_setup(scenario: Scenario, spec: ExperimentSpec) -> Any:
     try:
         model, spheres = scenario_robot(scenario)
         world = experiment_world(scenario, spec, model.link_names)
-        checker = CollisionChecker(model, spheres, world, resolution=scenario.resolution, fit_grid=True)
+        checker = CollisionChecker(
+            model, spheres, world, resolution=scenario.resolution, fit_grid=True,
+            exact_primitives=scenario.exact_primitives,
+        )  # fmt: skip
     except HrievalError as exc:
         raise CampaignError(f"{scenario.source}: experiment {spec.name}: cannot build the scene: {exc}") from exc
     context = PlanningContext(checker, pipeline=scenario.pipeline)

@@ -34,9 +34,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hrieval.collision.kernel import PRIM_ROW, check_segment, check_states, pack
 from hrieval.collision.kernel import check_motion as _check_motion
-from hrieval.collision.kernel import check_segment, check_states, pack
-from hrieval.collision.layout import compact_chain, greedy_order, motion_bounds, self_layout
+from hrieval.collision.layout import compact_chain, greedy_order, motion_bounds, primitive_table, self_layout
 from hrieval.robot.kinematics import Kinematics
 from hrieval.robot.model import RobotModel
 from hrieval.robot.spheres import RobotSpheres, SphereSet, static_links
@@ -207,9 +207,16 @@ class CollisionChecker:
         padding: float = 0.0,
         clearance_ignore: tuple[str, ...] | None = None,
         fit_grid: bool = False,
+        exact_primitives: bool = False,
     ) -> None:
         """``fit_grid``: the distance grid covers only where the robot's reach and the obstacles overlap
-        (:func:`fitted_grid_box`), not the whole reach: far fewer cells for a scene of a few small objects."""
+        (:func:`fitted_grid_box`), not the whole reach: far fewer cells for a scene of a few small objects.
+
+        ``exact_primitives``: in a world of boxes, cylinders, spheres and capsules only, a sphere that the grid
+        calls touching (within its error bound, h·sqrt(3)/2) is measured exactly against those shapes, by
+        states and motions alike (:func:`hrieval.collision.kernel.exact_world_distance`): a state a few
+        millimetres from an object is valid, as in the exact geometry of the sphere model. Ignored (the grid
+        alone, :attr:`exact_world` False) when the world has a mesh, and while a perceived field is set."""
         self.model = model
         self.spheres = spheres
         self.world = world
@@ -219,7 +226,11 @@ class CollisionChecker:
         self._self_layout()
         links = {self.model.link_names[g.link] for g in self._env + self._cap_groups}
         self._kin = Kinematics(model, sorted(links))
-        self._kernel_args = self._build_kernel_args(env_keep)
+        self._grid_args = self._build_kernel_args(env_keep, ())
+        prims = primitive_table(world.shapes) if exact_primitives else None
+        self._exact_args = self._grid_args if prims is None else self._build_kernel_args(env_keep, prims)
+        self.exact_world = prims is not None
+        self._kernel_args = self._exact_args
         self._buf_valid = np.empty(256, dtype=np.bool_)
         self._buf_clear = np.empty(256)
         self._buf_q = np.empty((256, self.model.dof))
@@ -269,8 +280,11 @@ class CollisionChecker:
         self._pair_r2 = np.array([(rad[i] + rad[j]) ** 2 for i, j in cap_pairs], dtype=np.float32)[:, None]
         self._self_links = {g.link for g in self._cap_groups}
 
-    def _build_kernel_args(self, env_keep: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The kernel's arrays, laid out by :mod:`hrieval.collision.layout`, packed (``kernel.pack``)."""
+    def _build_kernel_args(
+        self, env_keep: np.ndarray, prims: tuple[np.ndarray, np.ndarray] | tuple[()]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The kernel's arrays, laid out by :mod:`hrieval.collision.layout`, packed (``kernel.pack``); ``prims``:
+        (kinds, rows) of the analytic obstacles measured exactly (:func:`primitive_table`), () for none."""
         m, sp = self.model, self.spheres
         chain = compact_chain(m)
         env_model_link = sp.fine.link[env_keep]
@@ -315,6 +329,9 @@ class CollisionChecker:
                 "pair_cap_b": sl.pair_cap_b,
                 "env_reach": mb.env_reach,
                 "pair_reach": mb.pair_reach,
+                "env_exact": (env_margin - self._static.error_bound)[order],
+                "prim_kind": prims[0] if prims else np.zeros(0, dtype=np.int64),
+                "prim_f": prims[1] if prims else np.zeros((0, PRIM_ROW)),
             }
         )
 
@@ -323,6 +340,8 @@ class CollisionChecker:
         """Add obstacles seen by perception (a grid with this checker's ``spec``); None removes them."""
         self._field = self._static if grid is None else self._static.minimum(grid)
         self._flat = self._field.values.ravel()
+        # The analytic shapes do not know what perception saw: with a perceived field, the grid alone.
+        self._kernel_args = self._exact_args if grid is None else self._grid_args
 
     @property
     def field(self) -> DistanceGrid:
@@ -460,6 +479,12 @@ class CollisionChecker:
         G = self._centres(self._env, R, p, self._inv, self._offset)
         vals = self._flat.take(self._cells(G))
         vals -= self._env_margin
+        if self._kernel_args is not self._grid_args:  # exact_primitives: what the grid calls touching, exactly
+            s_idx, n_idx = np.nonzero(vals <= 0.0)
+            if len(s_idx):
+                pts = (G[s_idx, :, n_idx].astype(np.float64) - self._offset[:, 0].astype(np.float64)) / self._inv
+                exact = self.world.signed_distance(pts) - (self._env_margin[s_idx, 0] - self._static.error_bound)
+                vals[s_idx, n_idx] = exact
         self._last_clearance = vals[self._env_counts].min(axis=0).astype(np.float64)
         env: np.ndarray = vals.min(axis=0).astype(np.float64)  # (N,) float64 for callers
         return env

@@ -10,7 +10,10 @@ grid units, capsules grouped by body):
 2. forward kinematics of the compact chain (generic: any URDF's revolute/prismatic/fixed joints);
 3. world: for every sphere, the signed distance grid at the nearest cell centre minus (radius + grid error
    bound + padding); a minimum <= 0 is a collision; the minimum over the spheres that count for clearance
-   (``env_counts``) is the clearance lower bound;
+   (``env_counts``) is the clearance lower bound; in a world of analytic shapes only (boxes, cylinders,
+   spheres, capsules: ``prim_kind`` / ``prim_f``, ``CollisionChecker(exact_primitives=True)``), a sphere the
+   grid calls touching (inside its error band) is measured against the shapes exactly instead
+   (:func:`exact_world_distance`), so a state a few millimetres from an object is not called a collision;
 4. self: per body pair a bounding-sphere broad phase (each body's centre posed once per state), then, for
    the two bodies of a pair that passes, their capsule ends (posed once per state, when first needed), a
    bounding-sphere test per capsule pair and the exact segment–segment distance (Ericson 2005, §5.1.9),
@@ -200,11 +203,17 @@ NEAR_CELL_M = 1e-4
 F64_FIELDS = (
     "lower", "upper", "R0", "t0", "env_center", "env_margin", "origin", "inv_res",
     "cap_a", "cap_b", "cap_r", "cap_bound", "body_center", "body_radius", "env_reach", "pair_reach",
+    "env_exact", "prim_f",
 )  # fmt: skip
 I64_FIELDS = (
     "shape", "parent", "joint", "prismatic", "env_link", "env_counts", "cap_link", "body_link", "body_cap_start",
-    "pair_body_a", "pair_body_b", "pair_start", "pair_cap_a", "pair_cap_b",
+    "pair_body_a", "pair_body_b", "pair_start", "pair_cap_a", "pair_cap_b", "prim_kind",
 )  # fmt: skip
+#: Floats per analytic obstacle in ``prim_f``: centre (3), world_R_shape row-major (9), dimensions (4) — box:
+#: half extents; cylinder: radius, half height; sphere: radius; capsule: the segment's other end (3), radius
+#: (the centre is its first end).
+PRIM_ROW = 16
+PRIM_BOX, PRIM_CYLINDER, PRIM_SPHERE, PRIM_CAPSULE = 0, 1, 2, 3
 _NF, _NI = len(F64_FIELDS), len(I64_FIELDS)
 
 
@@ -231,7 +240,7 @@ def pack(arrays: dict[str, Any]) -> tuple[F64, I64, I64]:
 
 
 @njit(cache=True, inline="always")
-def _unpack(f64: F64, i64: I64, meta: I64) -> tuple[Any, ...]:  # the 30 arrays and scalars below, in order
+def _unpack(f64: F64, i64: I64, meta: I64) -> tuple[Any, ...]:  # the 33 arrays and scalars below, in order
     dof, K, S, C, B, P = meta[0], meta[1], meta[2], meta[3], meta[4], meta[5]
     fo = meta[6 : 6 + _NF + 1]
     io = meta[6 + _NF + 1 : 6 + _NF + 1 + _NI + 1]
@@ -251,6 +260,7 @@ def _unpack(f64: F64, i64: I64, meta: I64) -> tuple[Any, ...]:  # the 30 arrays 
     body_radius = f64[fo[13] : fo[14]]
     env_reach = f64[fo[14] : fo[15]].reshape((S, dof))
     pair_reach = f64[fo[15] : fo[16]].reshape((P, dof))
+    env_exact = f64[fo[16] : fo[17]]
     shape = i64[io[0] : io[1]]
     parent = i64[io[1] : io[2]]
     joint = i64[io[2] : io[3]]
@@ -265,12 +275,65 @@ def _unpack(f64: F64, i64: I64, meta: I64) -> tuple[Any, ...]:  # the 30 arrays 
     pair_start = i64[io[11] : io[12]]
     pair_cap_a = i64[io[12] : io[13]]
     pair_cap_b = i64[io[13] : io[14]]
+    prim_kind = i64[io[14] : io[15]]
+    prim_f = f64[fo[17] : fo[18]].reshape((prim_kind.shape[0], PRIM_ROW))
     return (
         lower, upper, parent, R0, t0, joint, prismatic,
         env_link, env_center, env_margin, env_counts, origin, inv_res, shape,
         cap_link, cap_a, cap_b, cap_r, cap_bound, body_link, body_center, body_radius, body_cap_start,
         pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b, env_reach, pair_reach,
+        env_exact, prim_kind, prim_f,
     )  # fmt: skip
+
+
+@njit(cache=True, nogil=True)
+def exact_world_distance(x: float, y: float, z: float, prim_kind: I64, prim_f: F64) -> float:
+    """Exact signed distance (metres, negative inside) of the world point (x, y, z) to the analytic obstacles
+    ``prim_kind`` (O,), ``prim_f`` (O, PRIM_ROW): the formulas of :mod:`hrieval.scene.shapes`; +inf for none.
+
+    Not inlined: it runs only for the spheres the grid cannot tell (inside its error band)."""
+    best = np.inf
+    for o in range(prim_kind.shape[0]):
+        r = prim_f[o]
+        dx, dy, dz = x - r[0], y - r[1], z - r[2]
+        k = prim_kind[o]
+        if k == PRIM_SPHERE:
+            d = math.sqrt(dx * dx + dy * dy + dz * dz) - r[12]
+        elif k == PRIM_CAPSULE:
+            ax, ay, az = r[12] - r[0], r[13] - r[1], r[14] - r[2]
+            den = ax * ax + ay * ay + az * az
+            u = 0.0 if den == 0.0 else min(max((dx * ax + dy * ay + dz * az) / den, 0.0), 1.0)
+            ex, ey, ez = dx - u * ax, dy - u * ay, dz - u * az
+            d = math.sqrt(ex * ex + ey * ey + ez * ez) - r[15]
+        else:
+            # local = (p - c) @ R
+            lx = dx * r[3] + dy * r[6] + dz * r[9]
+            ly = dx * r[4] + dy * r[7] + dz * r[10]
+            lz = dx * r[5] + dy * r[8] + dz * r[11]
+            if k == PRIM_BOX:
+                qx, qy, qz = abs(lx) - r[12], abs(ly) - r[13], abs(lz) - r[14]
+                mx, my, mz = max(qx, 0.0), max(qy, 0.0), max(qz, 0.0)
+                d = math.sqrt(mx * mx + my * my + mz * mz) + min(max(qx, max(qy, qz)), 0.0)
+            else:
+                dr = math.sqrt(lx * lx + ly * ly) - r[12]
+                dh = abs(lz) - r[13]
+                mr, mh = max(dr, 0.0), max(dh, 0.0)
+                d = math.sqrt(mr * mr + mh * mh) + min(max(dr, dh), 0.0)
+        if d < best:
+            best = d
+    return best
+
+
+@njit(cache=True, inline="always")
+def _exact_margin(
+    R: F64, p: F64, link: int, c: F64, inv_res: float, exact_margin: float, prim_kind: I64, prim_f: F64
+) -> float:
+    """Exact world distance of a sphere (centre c in grid units in frame ``link``) minus radius and padding."""
+    cell = 1.0 / inv_res
+    x = p[link, 0] + (R[link, 0, 0] * c[0] + R[link, 0, 1] * c[1] + R[link, 0, 2] * c[2]) * cell
+    y = p[link, 1] + (R[link, 1, 0] * c[0] + R[link, 1, 1] * c[1] + R[link, 1, 2] * c[2]) * cell
+    z = p[link, 2] + (R[link, 2, 0] * c[0] + R[link, 2, 1] * c[1] + R[link, 2, 2] * c[2]) * cell
+    return exact_world_distance(x, y, z, prim_kind, prim_f) - exact_margin
 
 
 @njit(cache=True, nogil=True)
@@ -324,6 +387,7 @@ def _within(q: F64, lower: F64, upper: F64) -> bool:
 @njit(cache=True, inline="always")
 def _world_margins(
     R: F64,
+    p: F64,
     pg: F64,
     env_link: I64,
     env_center: F64,
@@ -333,13 +397,21 @@ def _world_margins(
     nx: int,
     ny: int,
     nz: int,
+    inv_res: float,
+    env_exact: F64,
+    prim_kind: I64,
+    prim_f: F64,
 ) -> tuple[float, float]:
     """(smallest world margin, smallest margin of the spheres that count for clearance) of the posed state,
-    both up to the first sphere whose margin is <= 0 (the state is then in collision)."""
+    both up to the first sphere whose margin is <= 0 (the state is then in collision). With analytic
+    obstacles (``prim_kind`` not empty), a sphere the grid calls touching is measured exactly."""
     dmin = np.inf  # over all world spheres: validity
     cmin = np.inf  # over the spheres that count for clearance
+    exact = prim_kind.shape[0] > 0
     for s in range(env_link.shape[0]):
         d = _sphere_value(R, pg, env_link[s], env_center[s], grid, nx, ny, nz) - env_margin[s]
+        if d <= 0.0 and exact:
+            d = _exact_margin(R, p, env_link[s], env_center[s], inv_res, env_exact[s], prim_kind, prim_f)
         if env_counts[s] and d < cmin:
             cmin = d
         if d < dmin:
@@ -420,6 +492,7 @@ def check_states(
         env_link, env_center, env_margin, env_counts, origin, inv_res, shape,
         cap_link, cap_a, cap_b, cap_r, cap_bound, body_link, body_center, body_radius, body_cap_start,
         pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b, env_reach, pair_reach,
+        env_exact, prim_kind, prim_f,
     ) = _unpack(f64, i64, meta)  # fmt: skip
     N = Q.shape[0]
     nx, ny, nz = shape[0], shape[1], shape[2]
@@ -431,7 +504,10 @@ def check_states(
         if not _within(Q[n], lower, upper):
             continue
         chain_fk(Q[n], parent, R0, t0, joint, prismatic, origin, inv_res, R, p, pg)
-        dmin, cmin = _world_margins(R, pg, env_link, env_center, env_margin, env_counts, grid, nx, ny, nz)
+        dmin, cmin = _world_margins(
+            R, p, pg, env_link, env_center, env_margin, env_counts, grid, nx, ny, nz, inv_res, env_exact, prim_kind,
+            prim_f,
+        )  # fmt: skip
         if dmin <= 0.0:
             continue
         if pair_body_a.shape[0] > 0:
@@ -467,6 +543,7 @@ def _world_step(
     near_cap: float,
     cell: float,
     R: F64,
+    p: F64,
     pg: F64,
     env_link: I64,
     env_center: F64,
@@ -476,11 +553,26 @@ def _world_step(
     nx: int,
     ny: int,
     nz: int,
+    inv_res: float,
+    env_exact: F64,
+    prim_kind: I64,
+    prim_f: F64,
 ) -> tuple[bool, float]:
     """(no contact, the step's end ``nxt`` shortened to what every world sphere certifies) at the posed state
     of parameter t (see :func:`check_motion`)."""
+    exact = prim_kind.shape[0] > 0
     for s in range(env_link.shape[0]):
         d = _sphere_value(R, pg, env_link[s], env_center[s], grid, nx, ny, nz) - env_margin[s]
+        if exact and (d <= min_margin or t + (d - jump - min_margin) * inv_ls[s] < nxt):
+            # A sphere that may limit the step, against analytic obstacles: measured exactly; the exact
+            # distance is 1-Lipschitz in the centre (no lookup error), so it certifies (de - min_margin) / L_s.
+            de = _exact_margin(R, p, env_link[s], env_center[s], inv_res, env_exact[s], prim_kind, prim_f)
+            if de - min_margin <= NEAR_CELL_M:
+                return False, nxt
+            ts = t + (de - min_margin) * inv_ls[s]
+            if ts < nxt:
+                nxt = ts
+            continue
         if d <= min_margin:
             return False, nxt
         # Every state in between keeps a margin > min_margin for (d - jump - min_margin) / L_s (the grid
@@ -561,6 +653,7 @@ def check_motion(
         env_link, env_center, env_margin, env_counts, origin, inv_res, shape,
         cap_link, cap_a, cap_b, cap_r, cap_bound, body_link, body_center, body_radius, body_cap_start,
         pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b, env_reach, pair_reach,
+        env_exact, prim_kind, prim_f,
     ) = _unpack(f64, i64, meta)  # fmt: skip
     cell = 1.0 / inv_res  # metres
     near_cap = 0.9 * cell  # the longest centre motion the neighbourhood test certifies
@@ -592,8 +685,8 @@ def check_motion(
         chain_fk(q, parent, R0, t0, joint, prismatic, origin, inv_res, R, p, pg)
         states += 1
         ok, nxt = _world_step(
-            t, t + max_step, min_margin, jump, near_cap, cell, R, pg, env_link, env_center, env_margin, inv_ls,
-            grid, nx, ny, nz,
+            t, t + max_step, min_margin, jump, near_cap, cell, R, p, pg, env_link, env_center, env_margin, inv_ls,
+            grid, nx, ny, nz, inv_res, env_exact, prim_kind, prim_f,
         )  # fmt: skip
         if not ok:
             return False, states

@@ -23,11 +23,14 @@ construction:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from hrieval.collision.kernel import PRIM_BOX, PRIM_CAPSULE, PRIM_CYLINDER, PRIM_ROW, PRIM_SPHERE
 from hrieval.robot.model import RobotModel
 from hrieval.robot.spheres import RobotSpheres
+from hrieval.scene.shapes import Box, Capsule, Cylinder, Sphere
 
 
 def _z_to(axis: np.ndarray) -> np.ndarray:
@@ -247,3 +250,31 @@ def motion_bounds(
         on_b = point_reach(model, int(spheres.body_link[b]), 1.0) > 0
         pair[k] = np.where(on_b, 0.0, body_reach[a]) * on_a + np.where(on_a, 0.0, body_reach[b]) * on_b
     return MotionBounds(np.ascontiguousarray(env), np.ascontiguousarray(pair))
+
+
+def primitive_table(shapes: tuple[Any, ...]) -> tuple[np.ndarray, np.ndarray] | None:
+    """(kinds (O,) int64, rows (O, PRIM_ROW) float64) of a world's analytic obstacles for the kernel's exact
+    world distance (:func:`hrieval.collision.kernel.exact_world_distance`); None when the world is empty or
+    has a shape without a closed-form distance (a mesh)."""
+    if not shapes:
+        return None
+    kinds, rows = [], []
+    dims: tuple[float, ...]
+    for s in shapes:
+        row = np.zeros(PRIM_ROW)
+        if isinstance(s, Box):
+            kind, centre, rot, dims = PRIM_BOX, s.center, s.rotation, tuple(map(float, s.half_extents))
+        elif isinstance(s, Cylinder):
+            kind, centre, rot, dims = PRIM_CYLINDER, s.center, s.rotation, (s.radius, s.height / 2.0)
+        elif isinstance(s, Sphere):
+            kind, centre, rot, dims = PRIM_SPHERE, s.center, np.eye(3), (s.radius,)
+        elif isinstance(s, Capsule):
+            kind, centre, rot, dims = PRIM_CAPSULE, s.a, np.eye(3), (*map(float, s.b), s.radius)
+        else:
+            return None
+        row[:3] = np.asarray(centre, dtype=float)
+        row[3:12] = np.asarray(rot, dtype=float).reshape(9)
+        row[12 : 12 + len(dims)] = np.asarray(dims, dtype=float)
+        kinds.append(kind)
+        rows.append(row)
+    return np.array(kinds, dtype=np.int64), np.array(rows)
