@@ -324,11 +324,13 @@ def exact_world_distance(x: float, y: float, z: float, prim_kind: I64, prim_f: F
     return best
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True)
 def _exact_margin(
     R: F64, p: F64, link: int, c: F64, inv_res: float, exact_margin: float, prim_kind: I64, prim_f: F64
 ) -> float:
-    """Exact world distance of a sphere (centre c in grid units in frame ``link``) minus radius and padding."""
+    """Exact world distance of a sphere (centre c in grid units in frame ``link``) minus radius and padding.
+
+    Not inlined (it runs only inside the grid's error band): the kernels that call it compile faster."""
     cell = 1.0 / inv_res
     x = p[link, 0] + (R[link, 0, 0] * c[0] + R[link, 0, 1] * c[1] + R[link, 0, 2] * c[2]) * cell
     y = p[link, 1] + (R[link, 1, 0] * c[0] + R[link, 1, 1] * c[1] + R[link, 1, 2] * c[2]) * cell
