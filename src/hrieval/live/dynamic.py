@@ -142,13 +142,13 @@ def run_dynamic(
     """
     from hrieval.report.dynamic import write_dynamic_report
 
+    if workers < 1:
+        raise HrievalError(f"workers is {workers}; expected at least 1")
     c = campaign or (quick_campaign() if quick else DynamicCampaign(rate_comparison_s=20.0))
     grid = [(e, p, i) for i in c.inputs for e in c.experiments for p in c.planners]
     total = len(grid)
     if progress is not None:
         progress("dynamic campaign", 0, total)
-    if workers < 1:
-        raise HrievalError(f"workers is {workers}; expected at least 1")
     stamp = _campaign_stamp(db_path, resume)
     # One campaign per invocation, in the project's result database: hrieval report / export read it.
     where = _Campaign(db_path, stamp, _scenario(c, total), "hrieval dynamic" + (" --quick" if quick else ""))
