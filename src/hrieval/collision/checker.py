@@ -31,6 +31,7 @@ read the whole batch; index arithmetic is int32 and distances stay float32.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -226,10 +227,14 @@ class CollisionChecker:
         self._self_layout()
         links = {self.model.link_names[g.link] for g in self._env + self._cap_groups}
         self._kin = Kinematics(model, sorted(links))
-        self._grid_args = self._build_kernel_args(env_keep, ())
+        arrays = self._kernel_arrays(env_keep)
+        self._grid_args = pack(arrays)
         prims = primitive_table(world.shapes) if exact_primitives else None
-        self._exact_args = self._grid_args if prims is None else self._build_kernel_args(env_keep, prims)
         self.exact_world = prims is not None
+        self._exact_args = (
+            pack({**arrays, "prim_kind": prims[0], "prim_f": prims[1]}) if prims is not None else self._grid_args
+        )
+        self._exact_active = self.exact_world  # off while a perceived field is set
         self._kernel_args = self._exact_args
         self._buf_valid = np.empty(256, dtype=np.bool_)
         self._buf_clear = np.empty(256)
@@ -280,11 +285,9 @@ class CollisionChecker:
         self._pair_r2 = np.array([(rad[i] + rad[j]) ** 2 for i, j in cap_pairs], dtype=np.float32)[:, None]
         self._self_links = {g.link for g in self._cap_groups}
 
-    def _build_kernel_args(
-        self, env_keep: np.ndarray, prims: tuple[np.ndarray, np.ndarray] | tuple[()]
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The kernel's arrays, laid out by :mod:`hrieval.collision.layout`, packed (``kernel.pack``); ``prims``:
-        (kinds, rows) of the analytic obstacles measured exactly (:func:`primitive_table`), () for none."""
+    def _kernel_arrays(self, env_keep: np.ndarray) -> dict[str, Any]:
+        """The kernel's arrays, laid out by :mod:`hrieval.collision.layout`, for ``kernel.pack``; no analytic
+        obstacles (``prim_kind`` / ``prim_f`` empty: the grid alone)."""
         m, sp = self.model, self.spheres
         chain = compact_chain(m)
         env_model_link = sp.fine.link[env_keep]
@@ -297,43 +300,41 @@ class CollisionChecker:
         centre = chain.to_anchor(env_model_link[order], sp.fine.center[env_keep][order]) * self._inv
         sl = self_layout(chain, sp)
         mb = motion_bounds(m, sp, env_model_link[order], sp.fine.center[env_keep][order])
-        return pack(
-            {
-                "lower": m.lower,
-                "upper": m.upper,
-                "parent": chain.parent,
-                "R0": chain.R0,
-                "t0": chain.t0,
-                "joint": chain.joint,
-                "prismatic": chain.prismatic,
-                "env_link": chain.anchor[env_model_link[order]],
-                "env_center": centre,
-                "env_margin": env_margin[order],
-                "env_counts": self._env_counts[order],
-                "origin": np.asarray(self.spec.origin, dtype=np.float64),
-                "inv_res": [self._inv],
-                "shape": self.spec.shape,
-                "cap_link": sl.cap_link,
-                "cap_a": sl.cap_a,
-                "cap_b": sl.cap_b,
-                "cap_r": sl.cap_r,
-                "cap_bound": sl.cap_bound,
-                "body_link": sl.body_link,
-                "body_center": sl.body_center,
-                "body_radius": sl.body_radius,
-                "body_cap_start": sl.body_cap_start,
-                "pair_body_a": sl.pair_body_a,
-                "pair_body_b": sl.pair_body_b,
-                "pair_start": sl.pair_start,
-                "pair_cap_a": sl.pair_cap_a,
-                "pair_cap_b": sl.pair_cap_b,
-                "env_reach": mb.env_reach,
-                "pair_reach": mb.pair_reach,
-                "env_exact": (env_margin - self._static.error_bound)[order],
-                "prim_kind": prims[0] if prims else np.zeros(0, dtype=np.int64),
-                "prim_f": prims[1] if prims else np.zeros((0, PRIM_ROW)),
-            }
-        )
+        return {
+            "lower": m.lower,
+            "upper": m.upper,
+            "parent": chain.parent,
+            "R0": chain.R0,
+            "t0": chain.t0,
+            "joint": chain.joint,
+            "prismatic": chain.prismatic,
+            "env_link": chain.anchor[env_model_link[order]],
+            "env_center": centre,
+            "env_margin": env_margin[order],
+            "env_counts": self._env_counts[order],
+            "origin": np.asarray(self.spec.origin, dtype=np.float64),
+            "inv_res": [self._inv],
+            "shape": self.spec.shape,
+            "cap_link": sl.cap_link,
+            "cap_a": sl.cap_a,
+            "cap_b": sl.cap_b,
+            "cap_r": sl.cap_r,
+            "cap_bound": sl.cap_bound,
+            "body_link": sl.body_link,
+            "body_center": sl.body_center,
+            "body_radius": sl.body_radius,
+            "body_cap_start": sl.body_cap_start,
+            "pair_body_a": sl.pair_body_a,
+            "pair_body_b": sl.pair_body_b,
+            "pair_start": sl.pair_start,
+            "pair_cap_a": sl.pair_cap_a,
+            "pair_cap_b": sl.pair_cap_b,
+            "env_reach": mb.env_reach,
+            "pair_reach": mb.pair_reach,
+            "env_exact": (env_margin - self._static.error_bound)[order],
+            "prim_kind": np.zeros(0, dtype=np.int64),
+            "prim_f": np.zeros((0, PRIM_ROW)),
+        }
 
     # -- world updates ------------------------------------------------------------------------------
     def set_dynamic_field(self, grid: DistanceGrid | None) -> None:
@@ -341,7 +342,8 @@ class CollisionChecker:
         self._field = self._static if grid is None else self._static.minimum(grid)
         self._flat = self._field.values.ravel()
         # The analytic shapes do not know what perception saw: with a perceived field, the grid alone.
-        self._kernel_args = self._exact_args if grid is None else self._grid_args
+        self._exact_active = self.exact_world and grid is None
+        self._kernel_args = self._exact_args if self._exact_active else self._grid_args
 
     @property
     def field(self) -> DistanceGrid:
@@ -479,7 +481,7 @@ class CollisionChecker:
         G = self._centres(self._env, R, p, self._inv, self._offset)
         vals = self._flat.take(self._cells(G))
         vals -= self._env_margin
-        if self._kernel_args is not self._grid_args:  # exact_primitives: what the grid calls touching, exactly
+        if self._exact_active:  # exact_primitives: what the grid calls touching, exactly
             s_idx, n_idx = np.nonzero(vals <= 0.0)
             if len(s_idx):
                 pts = (G[s_idx, :, n_idx].astype(np.float64) - self._offset[:, 0].astype(np.float64)) / self._inv
