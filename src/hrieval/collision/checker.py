@@ -37,7 +37,14 @@ import numpy as np
 
 from hrieval.collision.kernel import PRIM_ROW, check_segment, check_states, pack
 from hrieval.collision.kernel import check_motion as _check_motion
-from hrieval.collision.layout import compact_chain, greedy_order, motion_bounds, primitive_table, self_layout
+from hrieval.collision.layout import (
+    compact_chain,
+    greedy_order,
+    motion_bounds,
+    primitive_table,
+    self_layout,
+    world_clusters,
+)
 from hrieval.robot.kinematics import Kinematics
 from hrieval.robot.model import RobotModel
 from hrieval.robot.spheres import RobotSpheres, SphereSet, static_links
@@ -160,6 +167,16 @@ def fitted_grid_box(
     return lo, hi
 
 
+#: The kernel's cluster arrays, empty: every world sphere looked up (:func:`hrieval.collision.kernel.pack`).
+_NO_CLUSTERS: dict[str, Any] = {
+    "env_grp": np.zeros(0, dtype=np.int64),
+    "grp_link": np.zeros(0, dtype=np.int64),
+    "grp_center": np.zeros((0, 3)),
+    "grp_bound": np.zeros(0),
+    "grp_reach": np.zeros((0, 0)),
+}
+
+
 def checker_grid(
     model: RobotModel, spheres: RobotSpheres, env_keep: np.ndarray, world: World, resolution: float, *, fit: bool
 ) -> GridSpec:
@@ -209,6 +226,7 @@ class CollisionChecker:
         clearance_ignore: tuple[str, ...] | None = None,
         fit_grid: bool = False,
         exact_primitives: bool = False,
+        sphere_clusters: bool = True,
     ) -> None:
         """``fit_grid``: the distance grid covers only where the robot's reach and the obstacles overlap
         (:func:`fitted_grid_box`), not the whole reach: far fewer cells for a scene of a few small objects.
@@ -217,7 +235,11 @@ class CollisionChecker:
         calls touching (within its error bound, h·sqrt(3)/2) is measured exactly against those shapes, by
         states and motions alike (:func:`hrieval.collision.kernel.exact_world_distance`): a state a few
         millimetres from an object is valid, as in the exact geometry of the sphere model. Ignored (the grid
-        alone, :attr:`exact_world` False) when the world has a mesh, and while a perceived field is set."""
+        alone, :attr:`exact_world` False) when the world has a mesh, and while a perceived field is set.
+
+        ``sphere_clusters``: the world check skips the spheres whose cluster's one look-up shows they cannot
+        touch (:func:`hrieval.collision.layout.world_clusters`): the same results as looking every sphere up
+        (False, kept for comparisons), in fewer look-ups; off while a perceived field is set."""
         self.model = model
         self.spheres = spheres
         self.world = world
@@ -228,7 +250,12 @@ class CollisionChecker:
         links = {self.model.link_names[g.link] for g in self._env + self._cap_groups}
         self._kin = Kinematics(model, sorted(links))
         arrays = self._kernel_arrays(env_keep)
+        if not sphere_clusters:
+            arrays.update(_NO_CLUSTERS)
         self._grid_args = pack(arrays)
+        # A perceived field is no distance function everywhere (it is "far" outside the map): every sphere
+        # is looked up, no cluster bound.
+        self._field_args = pack({**arrays, **_NO_CLUSTERS})
         prims = primitive_table(world.shapes) if exact_primitives else None
         self.exact_world = prims is not None
         self._exact_args = (
@@ -300,6 +327,8 @@ class CollisionChecker:
         centre = chain.to_anchor(env_model_link[order], sp.fine.center[env_keep][order]) * self._inv
         sl = self_layout(chain, sp)
         mb = motion_bounds(m, sp, env_model_link[order], sp.fine.center[env_keep][order])
+        env_link = chain.anchor[env_model_link[order]]
+        wc = world_clusters(env_link, centre, env_margin[order], mb.env_reach, 1.0 / self._inv)
         return {
             "lower": m.lower,
             "upper": m.upper,
@@ -308,7 +337,7 @@ class CollisionChecker:
             "t0": chain.t0,
             "joint": chain.joint,
             "prismatic": chain.prismatic,
-            "env_link": chain.anchor[env_model_link[order]],
+            "env_link": env_link,
             "env_center": centre,
             "env_margin": env_margin[order],
             "env_counts": self._env_counts[order],
@@ -334,6 +363,11 @@ class CollisionChecker:
             "env_exact": (env_margin - self._static.error_bound)[order],
             "prim_kind": np.zeros(0, dtype=np.int64),
             "prim_f": np.zeros((0, PRIM_ROW)),
+            "env_grp": wc.sphere_cluster,
+            "grp_link": wc.link,
+            "grp_center": wc.center,
+            "grp_bound": wc.bound,
+            "grp_reach": wc.reach,
         }
 
     # -- world updates ------------------------------------------------------------------------------
@@ -343,7 +377,10 @@ class CollisionChecker:
         self._flat = self._field.values.ravel()
         # The analytic shapes do not know what perception saw: with a perceived field, the grid alone.
         self._exact_active = self.exact_world and grid is None
-        self._kernel_args = self._exact_args if self._exact_active else self._grid_args
+        if grid is not None:
+            self._kernel_args = self._field_args
+        else:
+            self._kernel_args = self._exact_args if self._exact_active else self._grid_args
 
     @property
     def field(self) -> DistanceGrid:
@@ -361,7 +398,7 @@ class CollisionChecker:
     def valid_one(self, q: np.ndarray) -> bool:
         """Validity of one state q (dof,) float64 (trusted shape): a planner's state validity check."""
         v = self._buf_valid[:1]
-        check_states(q.reshape(1, -1), *self._kernel_args, self._flat, v, self._buf_clear[:1])
+        check_states(q.reshape(1, -1), *self._kernel_args, self._flat, v, self._buf_clear[:0])
         return bool(v[0])
 
     def all_valid(self, q: np.ndarray) -> bool:
@@ -371,7 +408,7 @@ class CollisionChecker:
             self._buf_valid = np.empty(2 * n, dtype=np.bool_)
             self._buf_clear = np.empty(2 * n)
         v = self._buf_valid[:n]
-        check_states(q, *self._kernel_args, self._flat, v, self._buf_clear[:n])
+        check_states(q, *self._kernel_args, self._flat, v, self._buf_clear[:0])
         return bool(v.all())
 
     def segment_valid(self, qa: np.ndarray, qb: np.ndarray, inv_resolution: float) -> tuple[bool, int]:

@@ -203,11 +203,11 @@ NEAR_CELL_M = 1e-4
 F64_FIELDS = (
     "lower", "upper", "R0", "t0", "env_center", "env_margin", "origin", "inv_res",
     "cap_a", "cap_b", "cap_r", "cap_bound", "body_center", "body_radius", "env_reach", "pair_reach",
-    "env_exact", "prim_f",
+    "env_exact", "prim_f", "grp_center", "grp_bound", "grp_reach",
 )  # fmt: skip
 I64_FIELDS = (
     "shape", "parent", "joint", "prismatic", "env_link", "env_counts", "cap_link", "body_link", "body_cap_start",
-    "pair_body_a", "pair_body_b", "pair_start", "pair_cap_a", "pair_cap_b", "prim_kind",
+    "pair_body_a", "pair_body_b", "pair_start", "pair_cap_a", "pair_cap_b", "prim_kind", "env_grp", "grp_link",
 )  # fmt: skip
 #: Floats per analytic obstacle in ``prim_f``: centre (3), world_R_shape row-major (9), dimensions (4) — box:
 #: half extents; cylinder: radius, half height; sphere: radius; capsule: the segment's other end (3), radius
@@ -218,7 +218,9 @@ _NF, _NI = len(F64_FIELDS), len(I64_FIELDS)
 
 
 def pack(arrays: dict[str, Any]) -> tuple[F64, I64, I64]:
-    """(f64, i64, meta): the kernel's arrays in two flat buffers, and meta = [dof, K, S, C, B, P] + offsets.
+    """(f64, i64, meta): the kernel's arrays in two flat buffers, and meta = [dof, K, S, C, B, P, G] + offsets.
+
+    Without the sphere clusters (``grp_link`` empty: a perceived field) every sphere is looked up.
 
     One call then passes 4 arrays instead of ~30: numba's dispatcher costs about 0.2 µs per argument, which
     was most of the cost of checking one motion.
@@ -232,6 +234,7 @@ def pack(arrays: dict[str, Any]) -> tuple[F64, I64, I64]:
         len(arrays["cap_link"]),
         len(arrays["body_link"]),
         len(arrays["pair_body_a"]),
+        len(arrays["grp_link"]),
     ]
     f_off = np.concatenate([[0], np.cumsum([len(a) for a in f])])
     i_off = np.concatenate([[0], np.cumsum([len(a) for a in i])])
@@ -240,10 +243,10 @@ def pack(arrays: dict[str, Any]) -> tuple[F64, I64, I64]:
 
 
 @njit(cache=True, inline="always")
-def _unpack(f64: F64, i64: I64, meta: I64) -> tuple[Any, ...]:  # the 33 arrays and scalars below, in order
-    dof, K, S, C, B, P = meta[0], meta[1], meta[2], meta[3], meta[4], meta[5]
-    fo = meta[6 : 6 + _NF + 1]
-    io = meta[6 + _NF + 1 : 6 + _NF + 1 + _NI + 1]
+def _unpack(f64: F64, i64: I64, meta: I64) -> tuple[Any, ...]:  # the 38 arrays and scalars below, in order
+    dof, K, S, C, B, P, G = meta[0], meta[1], meta[2], meta[3], meta[4], meta[5], meta[6]
+    fo = meta[7 : 7 + _NF + 1]
+    io = meta[7 + _NF + 1 : 7 + _NF + 1 + _NI + 1]
     lower = f64[fo[0] : fo[1]]
     upper = f64[fo[1] : fo[2]]
     R0 = f64[fo[2] : fo[3]].reshape((K, 3, 3))
@@ -277,12 +280,17 @@ def _unpack(f64: F64, i64: I64, meta: I64) -> tuple[Any, ...]:  # the 33 arrays 
     pair_cap_b = i64[io[13] : io[14]]
     prim_kind = i64[io[14] : io[15]]
     prim_f = f64[fo[17] : fo[18]].reshape((prim_kind.shape[0], PRIM_ROW))
+    grp_center = f64[fo[18] : fo[19]].reshape((G, 3))
+    grp_bound = f64[fo[19] : fo[20]]
+    grp_reach = f64[fo[20] : fo[21]].reshape((G, dof))
+    env_grp = i64[io[15] : io[16]]
+    grp_link = i64[io[16] : io[17]]
     return (
         lower, upper, parent, R0, t0, joint, prismatic,
         env_link, env_center, env_margin, env_counts, origin, inv_res, shape,
         cap_link, cap_a, cap_b, cap_r, cap_bound, body_link, body_center, body_radius, body_cap_start,
         pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b, env_reach, pair_reach,
-        env_exact, prim_kind, prim_f,
+        env_exact, prim_kind, prim_f, env_grp, grp_link, grp_center, grp_bound, grp_reach,
     )  # fmt: skip
 
 
@@ -388,6 +396,8 @@ def _within(q: F64, lower: F64, upper: F64) -> bool:
 
 @njit(cache=True, inline="always")
 def _world_margins(
+    n: int,
+    want: bool,
     R: F64,
     p: F64,
     pg: F64,
@@ -403,14 +413,34 @@ def _world_margins(
     env_exact: F64,
     prim_kind: I64,
     prim_f: F64,
+    env_grp: I64,
+    grp_link: I64,
+    grp_center: F64,
+    grp_bound: F64,
+    stamp: I64,
+    low: F64,
 ) -> tuple[float, float]:
-    """(smallest world margin, smallest margin of the spheres that count for clearance) of the posed state,
-    both up to the first sphere whose margin is <= 0 (the state is then in collision). With analytic
-    obstacles (``prim_kind`` not empty), a sphere the grid calls touching is measured exactly."""
+    """(smallest world margin, smallest margin of the spheres that count for clearance) of the posed state
+    ``n``, both up to the first sphere whose margin is <= 0 (the state is then in collision). With analytic
+    obstacles (``prim_kind`` not empty), a sphere the grid calls touching is measured exactly.
+
+    With sphere clusters (``grp_link`` not empty), a sphere is skipped when its cluster's lower bound
+    (``low``: the grid value at the cluster centre minus its bound, looked up once per state, ``stamp``) shows
+    it can neither touch the world nor, when the clearance is wanted (``want``), lower the clearance found so
+    far: the same (validity, clearance) as looking every sphere up."""
     dmin = np.inf  # over all world spheres: validity
     cmin = np.inf  # over the spheres that count for clearance
     exact = prim_kind.shape[0] > 0
+    cull = grp_link.shape[0] > 0
     for s in range(env_link.shape[0]):
+        if cull:
+            g = env_grp[s]
+            if stamp[g] != n:
+                stamp[g] = n
+                low[g] = _sphere_value(R, pg, grp_link[g], grp_center[g], grid, nx, ny, nz) - grp_bound[g]
+            lb = low[g]
+            if lb > 0.0 and (not want or env_counts[s] == 0 or lb >= cmin):
+                continue
         d = _sphere_value(R, pg, env_link[s], env_center[s], grid, nx, ny, nz) - env_margin[s]
         if d <= 0.0 and exact:
             d = _exact_margin(R, p, env_link[s], env_center[s], inv_res, env_exact[s], prim_kind, prim_f)
@@ -448,33 +478,17 @@ def _pose_pair(
 
 
 @njit(cache=True, inline="always")
-def _capsules_overlap(
-    first: int,
-    end: int,
-    pair_cap_a: I64,
-    pair_cap_b: I64,
-    cap_r: F64,
-    cap_bound: F64,
-    ends_a: F64,
-    ends_b: F64,
-    mids: F64,
-) -> bool:
-    """Some capsule pair first..end-1 (one body pair's, posed) overlaps: bounding spheres, then the exact
-    segment distance."""
-    for m in range(first, end):
-        ca, cb = pair_cap_a[m], pair_cap_b[m]
-        dx = mids[ca, 0] - mids[cb, 0]
-        dy = mids[ca, 1] - mids[cb, 1]
-        dz = mids[ca, 2] - mids[cb, 2]
-        rb = cap_bound[ca] + cap_bound[cb]
-        if dx * dx + dy * dy + dz * dz >= rb * rb:
-            continue
-        rs = cap_r[ca] + cap_r[cb]
-        if _segment_distance2(ends_a[ca], ends_b[ca], ends_a[cb], ends_b[cb]) < rs * rs:
-            return True
-    return False
+def _reaches(mids: F64, c: int, bc: F64, b: int, r: float) -> bool:
+    """Capsule c's bounding sphere (midpoint ``mids[c]``) reaches within r of body b's centre ``bc[b]``, r its
+    bound plus the body's radius (+ 1e-9 m for rounding): a capsule that does not cannot touch body b's
+    capsules, which lie inside the body's bounding sphere."""
+    dx, dy, dz = mids[c, 0] - bc[b, 0], mids[c, 1] - bc[b, 1], mids[c, 2] - bc[b, 2]
+    rr = r + 1e-9
+    near: bool = dx * dx + dy * dy + dz * dz < rr * rr
+    return near
 
 
+# complexity: the self-pair loop stays in the kernel: as inline helpers, its ~20 arrays cost 5-10 % of the CPU time.
 @njit(cache=True, nogil=True)
 def check_states(
     Q: F64,
@@ -485,7 +499,9 @@ def check_states(
     valid: NDArray[np.bool_],
     clearance: F64,
 ) -> None:
-    """Fill valid (N,) and clearance (N,) for joint states Q (N, dof); f64, i64, meta from :func:`pack`.
+    """Fill valid (N,) and clearance (N,) for joint states Q (N, dof); f64, i64, meta from :func:`pack`. An
+    empty ``clearance`` (0,) asks for validity alone: the world spheres that cannot touch are then skipped
+    whatever their clearance (a planner's check).
 
     Limits and world are ``inline="always"`` helpers (numba inlines them into this loop: no call per state); the
     self-collision loop stays here (see its comment)."""
@@ -494,28 +510,34 @@ def check_states(
         env_link, env_center, env_margin, env_counts, origin, inv_res, shape,
         cap_link, cap_a, cap_b, cap_r, cap_bound, body_link, body_center, body_radius, body_cap_start,
         pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b, env_reach, pair_reach,
-        env_exact, prim_kind, prim_f,
+        env_exact, prim_kind, prim_f, env_grp, grp_link, grp_center, grp_bound, grp_reach,
     ) = _unpack(f64, i64, meta)  # fmt: skip
     N = Q.shape[0]
+    want = clearance.shape[0] > 0
     nx, ny, nz = shape[0], shape[1], shape[2]
     B = body_link.shape[0]
     R, p, pg, ends_a, ends_b, mids, bc, posed = _work_buffers(parent.shape[0], cap_link.shape[0], B)
+    stamp = np.full(grp_link.shape[0], -1, dtype=np.int64)
+    low = np.empty(grp_link.shape[0])
+    near = np.empty(cap_link.shape[0], dtype=np.bool_)
     for n in range(N):
         valid[n] = False
-        clearance[n] = 0.0
+        if want:
+            clearance[n] = 0.0
         if not _within(Q[n], lower, upper):
             continue
         chain_fk(Q[n], parent, R0, t0, joint, prismatic, origin, inv_res, R, p, pg)
         dmin, cmin = _world_margins(
-            R, p, pg, env_link, env_center, env_margin, env_counts, grid, nx, ny, nz, inv_res, env_exact, prim_kind,
-            prim_f,
+            n, want, R, p, pg, env_link, env_center, env_margin, env_counts, grid, nx, ny, nz, inv_res, env_exact,
+            prim_kind, prim_f, env_grp, grp_link, grp_center, grp_bound, stamp, low,
         )  # fmt: skip
         if dmin <= 0.0:
             continue
         if pair_body_a.shape[0] > 0:
             # Self: in this loop, not in a helper taking its ~20 arrays (numba's reference counting of a
             # helper's array arguments cost 5-10 % here). Body centres first; a body's capsule ends only once a
-            # pair of it needs them.
+            # pair of it needs them; of a pair's capsules (all of body a's against all of body b's), only those
+            # that reach the other body's bounding sphere meet.
             for b in range(B):
                 _world_point(R, p, body_link[b], body_center[b], bc[b])
             hit = False
@@ -523,19 +545,44 @@ def check_states(
                 ba, bb = pair_body_a[k], pair_body_b[k]
                 dx, dy, dz = bc[ba, 0] - bc[bb, 0], bc[ba, 1] - bc[bb, 1], bc[ba, 2] - bc[bb, 2]
                 rr = body_radius[ba] + body_radius[bb]
-                if dx * dx + dy * dy + dz * dz < rr * rr:
-                    _pose_pair(n, ba, bb, posed, R, p, body_cap_start, cap_link, cap_a, cap_b, ends_a, ends_b, mids)
-                    hit = _capsules_overlap(
-                        pair_start[k], pair_start[k + 1], pair_cap_a, pair_cap_b, cap_r, cap_bound, ends_a, ends_b, mids
-                    )
+                if dx * dx + dy * dy + dz * dz >= rr * rr:
+                    continue
+                _pose_pair(n, ba, bb, posed, R, p, body_cap_start, cap_link, cap_a, cap_b, ends_a, ends_b, mids)
+                sb, eb = body_cap_start[bb], body_cap_start[bb + 1]
+                any_b = False
+                for cj in range(sb, eb):
+                    near[cj] = _reaches(mids, cj, bc, ba, cap_bound[cj] + body_radius[ba])
+                    any_b = any_b or near[cj]
+                if not any_b:
+                    continue
+                for ci in range(body_cap_start[ba], body_cap_start[ba + 1]):
+                    if not _reaches(mids, ci, bc, bb, cap_bound[ci] + body_radius[bb]):
+                        continue
+                    for cj in range(sb, eb):
+                        if not near[cj]:
+                            continue
+                        dx = mids[ci, 0] - mids[cj, 0]
+                        dy = mids[ci, 1] - mids[cj, 1]
+                        dz = mids[ci, 2] - mids[cj, 2]
+                        rb = cap_bound[ci] + cap_bound[cj]
+                        if dx * dx + dy * dy + dz * dz >= rb * rb:
+                            continue
+                        rs = cap_r[ci] + cap_r[cj]
+                        if _segment_distance2(ends_a[ci], ends_b[ci], ends_a[cj], ends_b[cj]) < rs * rs:
+                            hit = True
+                            break
                     if hit:
                         break
+                if hit:
+                    break
             if hit:
                 continue
         valid[n] = True
-        clearance[n] = cmin
+        if want:
+            clearance[n] = cmin
 
 
+# complexity: one loop over the spheres with its cluster skip and both near-contact rules, inlined per step.
 @njit(cache=True, inline="always")
 def _world_step(
     t: float,
@@ -559,11 +606,34 @@ def _world_step(
     env_exact: F64,
     prim_kind: I64,
     prim_f: F64,
+    n: int,
+    env_grp: I64,
+    grp_link: I64,
+    grp_center: F64,
+    grp_bound: F64,
+    inv_lg: F64,
+    stamp: I64,
+    low: F64,
 ) -> tuple[bool, float]:
     """(no contact, the step's end ``nxt`` shortened to what every world sphere certifies) at the posed state
-    of parameter t (see :func:`check_motion`)."""
+    of parameter t, step ``n`` (see :func:`check_motion`).
+
+    With sphere clusters, a sphere is skipped when its cluster shows it would neither end the motion nor
+    shorten the step: every sphere's margin is at least the cluster's ``low`` (the grid value at its centre's
+    cell minus its bound, looked up once per step), and its rate at most the cluster's (``inv_lg`` <= each
+    sphere's 1 / L_s), so its step is at least ``t + (low - jump - min_margin) * inv_lg``. The spheres are
+    visited in the same order either way, and a skipped sphere is one that would have changed nothing."""
     exact = prim_kind.shape[0] > 0
+    cull = grp_link.shape[0] > 0
     for s in range(env_link.shape[0]):
+        if cull:
+            g = env_grp[s]
+            if stamp[g] != n:
+                stamp[g] = n
+                low[g] = _sphere_value(R, pg, grp_link[g], grp_center[g], grid, nx, ny, nz) - grp_bound[g]
+            free = low[g] - jump - min_margin
+            if free > 0.0 and t + free * inv_lg[g] >= nxt:
+                continue
         d = _sphere_value(R, pg, env_link[s], env_center[s], grid, nx, ny, nz) - env_margin[s]
         if exact and (d <= min_margin or t + (d - jump - min_margin) * inv_ls[s] < nxt):
             # A sphere that may limit the step, against analytic obstacles: measured exactly; the exact
@@ -655,7 +725,7 @@ def check_motion(
         env_link, env_center, env_margin, env_counts, origin, inv_res, shape,
         cap_link, cap_a, cap_b, cap_r, cap_bound, body_link, body_center, body_radius, body_cap_start,
         pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b, env_reach, pair_reach,
-        env_exact, prim_kind, prim_f,
+        env_exact, prim_kind, prim_f, env_grp, grp_link, grp_center, grp_bound, grp_reach,
     ) = _unpack(f64, i64, meta)  # fmt: skip
     cell = 1.0 / inv_res  # metres
     near_cap = 0.9 * cell  # the longest centre motion the neighbourhood test certifies
@@ -665,6 +735,9 @@ def check_motion(
         dq[j] = abs(qb[j] - qa[j])
     inv_ls = _inverse_rates(env_reach, dq)  # 1 / L_s
     inv_lk = _inverse_rates(pair_reach, dq)  # 1 / L_k
+    inv_lg = _inverse_rates(grp_reach, dq)  # 1 / L of the sphere clusters (<= their spheres')
+    stamp = np.full(grp_link.shape[0], -1, dtype=np.int64)
+    low = np.empty(grp_link.shape[0])
     nx, ny, nz = shape[0], shape[1], shape[2]
     B = body_link.shape[0]
     R, p, pg, ends_a, ends_b, mids, bc, posed = _work_buffers(parent.shape[0], cap_link.shape[0], B)
@@ -688,7 +761,8 @@ def check_motion(
         states += 1
         ok, nxt = _world_step(
             t, t + max_step, min_margin, jump, near_cap, cell, R, p, pg, env_link, env_center, env_margin, inv_ls,
-            grid, nx, ny, nz, inv_res, env_exact, prim_kind, prim_f,
+            grid, nx, ny, nz, inv_res, env_exact, prim_kind, prim_f, states, env_grp, grp_link, grp_center, grp_bound,
+            inv_lg, stamp, low,
         )  # fmt: skip
         if not ok:
             return False, states
@@ -749,8 +823,9 @@ def check_segment(
     grid: NDArray[np.float32],
 ) -> tuple[bool, int]:
     """Discrete check of qa -> qb (dof,): states qa + (qb - qa) * k / n, k = 1..n, n = max(1, ceil(|qb - qa|
-    * inv_resolution)), written to the buffer Q and checked by :func:`check_states` (valid, clearance: (>= n,)
-    buffers). Returns (every state valid, n); n = -needed rows when Q is too short (nothing checked)."""
+    * inv_resolution)), written to the buffer Q and checked by :func:`check_states` for validity alone (valid: a
+    (>= n,) buffer; the clearance is not computed). Returns (every state valid, n); n = -needed rows when Q is too
+    short (nothing checked)."""
     dof = qa.shape[0]
     s = 0.0
     for j in range(dof):
@@ -763,7 +838,7 @@ def check_segment(
         f = k / n
         for j in range(dof):
             Q[k - 1, j] = qa[j] + (qb[j] - qa[j]) * f
-    check_states(Q[:n], f64, i64, meta, grid, valid[:n], clearance[:n])
+    check_states(Q[:n], f64, i64, meta, grid, valid[:n], clearance[:0])
     for k in range(n):
         if not valid[k]:
             return False, n

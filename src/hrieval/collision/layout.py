@@ -17,7 +17,14 @@ construction:
   sample of random states (the sphere that rejects most of the remaining states, repeatedly); it changes
   the speed only, never a result.
 * **Capsules are grouped by body**, so a body's capsule ends are computed only when a body pair passes the
-  bounding-sphere test.
+  bounding-sphere test, and a capsule only meets the other body's capsules when it reaches that body's
+  bounding sphere.
+* **Spheres are clustered** (:func:`world_clusters`): a few neighbouring spheres of one frame share a centre
+  and a bound, so one grid look-up at the cluster's centre shows that none of them can touch the world (or
+  lower the clearance found so far, or shorten a certified step) and their own look-ups are skipped. The
+  bound holds because the grid's values are a distance function sampled at cell centres (1-Lipschitz
+  between cells); a perceived field, which is not (it jumps to "far" outside the map), is checked sphere by
+  sphere.
 """
 
 from __future__ import annotations
@@ -109,6 +116,77 @@ def greedy_order(hit: np.ndarray) -> np.ndarray:
         remaining.remove(best)
         left &= ~hit[:, best]
     return np.asarray(order, dtype=np.int64)
+
+
+@dataclass(frozen=True)
+class WorldClusters:
+    """Neighbouring world spheres of one frame, for the kernel's cluster test (:func:`world_clusters`)."""
+
+    sphere_cluster: np.ndarray  # (S,) int64 cluster of each sphere (kernel order)
+    link: np.ndarray  # (G,) int64 compact frame of each cluster
+    center: np.ndarray  # (G, 3) centre in grid units in that frame (as the spheres' centres)
+    bound: np.ndarray  # (G,) metres: a sphere's margin >= the grid value at the centre's cell - bound
+    reach: np.ndarray  # (G, dof) elementwise maximum of the spheres' motion bounds (env_reach)
+
+
+#: Spheres per cluster at most: small clusters bound tightly, large ones save look-ups (measured: 4).
+CLUSTER_SIZE = 4
+
+
+def _split(points: np.ndarray, idx: np.ndarray, size: int) -> list[np.ndarray]:
+    """Halve ``idx`` at the median of its points' widest axis until every part has at most ``size``."""
+    if len(idx) <= size:
+        return [idx]
+    pts = points[idx]
+    axis = int(np.argmax(pts.max(axis=0) - pts.min(axis=0)))
+    order = idx[np.argsort(pts[:, axis], kind="stable")]
+    half = len(order) // 2
+    return _split(points, order[:half], size) + _split(points, order[half:], size)
+
+
+def world_clusters(
+    env_link: np.ndarray,
+    env_center: np.ndarray,
+    env_margin: np.ndarray,
+    env_reach: np.ndarray,
+    resolution: float,
+    *,
+    size: int = CLUSTER_SIZE,
+) -> WorldClusters:
+    """Clusters of the kernel's world spheres (``env_link`` compact frames, ``env_center`` grid units,
+    ``env_margin`` metres: radius + grid error + padding, ``env_reach``), at most ``size`` per frame's cluster.
+
+    A cluster's ``bound`` is ``max_s(|c_s - c| h + margin_s) + h sqrt(3) + 1e-6``. The grid value at the
+    nearest cell of a sphere centre c_s is at least the value at the nearest cell of the cluster centre c
+    minus the distance of the two cells (the grid samples a distance function), and those cells lie within
+    ``|c_s - c| h + h sqrt(3)`` of each other (each within h sqrt(3)/2 of its point; clamping to the grid
+    only brings them closer); the last term covers float32 values and the rounding of posed points. So
+    every sphere's margin is at least the centre's value minus ``bound``."""
+    S = len(env_link)
+    cluster = np.zeros(S, dtype=np.int64)
+    links: list[int] = []
+    bounds: list[float] = []
+    centres: list[np.ndarray] = []
+    reaches: list[np.ndarray] = []
+    for link in dict.fromkeys(int(x) for x in env_link):  # frames in order of first appearance
+        members = np.flatnonzero(env_link == link)
+        for part in _split(env_center, members, size):
+            pts = env_center[part]
+            c = (pts.min(axis=0) + pts.max(axis=0)) / 2.0
+            cluster[part] = len(links)
+            links.append(link)
+            centres.append(c)
+            far = np.linalg.norm(pts - c, axis=1) * resolution + env_margin[part]
+            bounds.append(float(far.max()) + resolution * float(np.sqrt(3.0)) + 1e-6)
+            reaches.append(env_reach[part].max(axis=0))
+    dof = env_reach.shape[1]
+    return WorldClusters(
+        cluster,
+        np.asarray(links, dtype=np.int64),
+        np.asarray(centres, dtype=np.float64).reshape(-1, 3),
+        np.asarray(bounds, dtype=np.float64),
+        np.asarray(reaches, dtype=np.float64).reshape(-1, dof),
+    )
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,121 @@
+"""The world check's sphere clusters skip look-ups, never change a result (validity, clearance, certified
+motions), and are off where their bound does not hold (a perceived field)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hrieval.collision.checker import CollisionChecker
+from hrieval.collision.layout import world_clusters
+from hrieval.robot.model import load_robot
+from hrieval.robot.spheres import phone_at_tool0, robot_spheres
+from hrieval.scene.field import DistanceGrid
+from hrieval.scene.world import experiment_world
+
+
+@pytest.fixture(scope="module")
+def ur3():
+    model = load_robot("ur3")
+    return model, robot_spheres(model, attached=(phone_at_tool0(),))
+
+
+def _boundary_states(checker: CollisionChecker, rng: np.random.Generator, n: int) -> np.ndarray:
+    """Random states and states on lines between a valid and an invalid one (near contact, world and self)."""
+    m = checker.model
+    q = rng.uniform(m.lower, m.upper, (4 * n, m.dof))
+    ok = checker.check(q).valid
+    good, bad = q[ok], q[~ok]
+    k = min(len(good), len(bad), n)
+    t = np.linspace(0.0, 1.0, 16)[None, :, None]
+    line = good[:k, None, :] + (bad[:k, None, :] - good[:k, None, :]) * t
+    return np.ascontiguousarray(np.vstack([q, line.reshape(-1, m.dof)]))
+
+
+@pytest.mark.parametrize("posture", ["E1", "E2", "E3"])
+@pytest.mark.parametrize("exact", [False, True])
+def test_clusters_give_the_same_validity_and_clearance(ur3, posture, exact):
+    model, spheres = ur3
+    world = experiment_world(posture)
+    on = CollisionChecker(model, spheres, world, exact_primitives=exact)
+    off = CollisionChecker(model, spheres, world, exact_primitives=exact, sphere_clusters=False)
+    q = _boundary_states(on, np.random.default_rng(7), 300)
+    a, b = on.check(q), off.check(q)
+    assert 0.2 < a.valid.mean() < 0.8  # both kinds of state, many near contact
+    np.testing.assert_array_equal(a.valid, b.valid)
+    np.testing.assert_array_equal(a.clearance, b.clearance)  # bit for bit: the same minimum
+    # the planner's check (validity alone: clusters skip regardless of clearance)
+    one = np.array([on.valid_one(np.ascontiguousarray(x)) for x in q[:400]])
+    np.testing.assert_array_equal(one, b.valid[:400])
+
+
+@pytest.mark.parametrize("posture", ["E2", "E3"])
+def test_clusters_give_the_same_certified_motions(ur3, posture):
+    model, spheres = ur3
+    world = experiment_world(posture)
+    on = CollisionChecker(model, spheres, world)
+    off = CollisionChecker(model, spheres, world, sphere_clusters=False)
+    rng = np.random.default_rng(11)
+    q = rng.uniform(model.lower, model.upper, (6000, model.dof))
+    free = q[on.check(q).valid]
+    assert len(free) >= 600
+    results = {True: [], False: []}
+    for i in range(300):
+        a = np.ascontiguousarray(free[i])
+        d = rng.normal(size=model.dof)
+        # short motions (a planner's 0.5 rad) and long ones to another free state
+        b = np.ascontiguousarray(a + 0.5 * d / np.linalg.norm(d) if i % 2 else free[i + 300])
+        for flag, checker in ((True, on), (False, off)):
+            results[flag].append(checker.motion_free(a, b))
+            results[flag].append(checker.segment_valid(a, b, 1.0 / 0.154))
+    assert results[True] == results[False]  # (free, states checked) of every motion
+    free_count = sum(ok for ok, _ in results[True][::2])
+    assert 30 < free_count < 270  # both outcomes occur
+
+
+def test_a_perceived_field_is_checked_sphere_by_sphere(ur3):
+    """A perceived field is 'far' outside the map (no distance function): the cluster bound does not hold, so
+    the checker looks every sphere up; the same results as without clusters."""
+    model, spheres = ur3
+    world = experiment_world("E2")
+    on = CollisionChecker(model, spheres, world)
+    off = CollisionChecker(model, spheres, world, sphere_clusters=False)
+    values = np.full(on.spec.shape, 10.0, dtype=np.float32)  # far everywhere ...
+    i, j, k = (s // 2 for s in on.spec.shape)
+    values[i - 3 : i + 3, j - 3 : j + 3, k : k + 6] = -0.01  # ... but one occupied box, no distance around it
+    field = DistanceGrid(on.spec, values)
+    for c in (on, off):
+        c.set_dynamic_field(field)
+    q = _boundary_states(off, np.random.default_rng(5), 300)
+    a, b = on.check(q), off.check(q)
+    np.testing.assert_array_equal(a.valid, b.valid)
+    np.testing.assert_array_equal(a.clearance, b.clearance)
+    touched = off.check(q).valid != CollisionChecker(model, spheres, world).check(q).valid
+    assert touched.any()  # the box is in reach: some states collide with it only
+
+
+def test_cluster_bound_covers_its_spheres():
+    """A cluster's bound: its farthest sphere's distance from the centre (grid units x h) plus that sphere's
+    margin, plus the two look-ups' rounding (h sqrt(3)) and 1e-6 m; clusters never span two frames."""
+    centres = np.random.default_rng(0).normal(size=(6, 3)) * 3.0
+    wc = world_clusters(np.array([0, 0, 0, 1, 1, 1]), centres, np.full(6, 0.05), np.ones((6, 2)), 0.015, size=2)
+    assert len(wc.link) == 4 and set(wc.sphere_cluster[:3]) != set(wc.sphere_cluster[3:])  # never across frames
+    for g in range(len(wc.link)):
+        members = centres[wc.sphere_cluster == g]
+        far = np.linalg.norm(members - wc.center[g], axis=1).max() * 0.015 + 0.05
+        assert wc.bound[g] == pytest.approx(far + 0.015 * np.sqrt(3.0) + 1e-6)
+        np.testing.assert_array_equal(wc.reach[g], [1.0, 1.0])
+
+
+def test_static_grid_is_a_distance_function_between_cells():
+    """The bound needs |G(a) - G(b)| <= |a - b| between any two cell centres of a static grid."""
+    model = load_robot("ur3")
+    checker = CollisionChecker(model, robot_spheres(model, attached=(phone_at_tool0(),)), experiment_world("E2"))
+    g = checker.field.values
+    h = checker.spec.resolution
+    rng = np.random.default_rng(1)
+    a = rng.integers(0, g.shape, (200_000, 3))
+    b = np.clip(a + rng.integers(-6, 7, a.shape), 0, np.asarray(g.shape) - 1)
+    lhs = np.abs(g[tuple(a.T)].astype(float) - g[tuple(b.T)].astype(float))
+    rhs = np.linalg.norm((a - b) * h, axis=1)
+    assert np.all(lhs <= rhs + 1e-6)
