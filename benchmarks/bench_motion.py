@@ -1,0 +1,125 @@
+"""One motion check and the validity kernel, per call (issue 18's targets), this tree beside a reference tree.
+
+Prints medians of CPU time per call, in one process per tree, the trees run alternately (``--rounds``):
+
+- a certified 0.5-rad motion check (``CollisionChecker.motion_free``, the default motion validator's call) and a
+  discrete one (``segment_valid`` at OMPL's resolution, 0.005 x the joint space's extent): 400 motions from
+  random valid states of E2 in random directions (goals: certified <= 10 us, discrete <= 6 us);
+- the validity kernel on collision-free random states of E2, states per CPU second: validity alone (a planner's
+  check, ``all_valid``) and with the clearance (``check``) (goal >= 1.5 M/s).
+
+    python benchmarks/bench_motion.py                              # this tree only
+    python benchmarks/bench_motion.py --against /work/wt/base/src  # beside another tree's src
+
+The machine's load average is printed with each round, and ``machine_ms``: a fixed piece of work (sorting 1M
+floats) timed in the same process, so a slow host (this VM's speed varies by ~25 % over a day, CPU time
+included) can be told apart from a slow tree. Read the ratios of the same round first.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+CHILD = r"""
+import json, sys, time
+import numpy as np
+from hrieval.collision.checker import CollisionChecker
+from hrieval.robot.model import load_robot
+from hrieval.robot.spheres import phone_at_tool0, robot_spheres
+from hrieval.scene.world import experiment_world
+
+model = load_robot("ur3")
+checker = CollisionChecker(model, robot_spheres(model, attached=(phone_at_tool0(),)), experiment_world("E2"))
+rng = np.random.default_rng(0)
+q = rng.uniform(model.lower, model.upper, (40000, model.dof))
+free = np.ascontiguousarray(q[checker.check(q).valid])
+starts = free[:400]
+d = rng.normal(size=(400, model.dof))
+ends = np.ascontiguousarray(starts + 0.5 * d / np.linalg.norm(d, axis=1, keepdims=True))
+inv_res = 1.0 / (0.005 * float(np.linalg.norm(model.upper - model.lower)))
+
+def machine_ms():  # a fixed piece of work (sorting 1M floats, the fastest of 5): a slow host, not a slow tree
+    x = np.random.default_rng(1).random(1_000_000)
+    out = []
+    for _ in range(5):
+        t = time.process_time(); np.sort(x); out.append(time.process_time() - t)
+    return min(out) * 1e3
+
+def per_call(fn, passes=7):
+    fn(0)
+    out = []
+    for _ in range(passes):
+        t = time.process_time()
+        for i in range(400):
+            fn(i)
+        out.append((time.process_time() - t) / 400)
+    return float(np.median(out))
+
+def rate(fn, n):
+    fn()
+    out = []
+    for _ in range(5):
+        t = time.process_time(); r = 0
+        while time.process_time() - t < 0.5:
+            fn(); r += 1
+        out.append(r * n / (time.process_time() - t))
+    return float(np.median(out))
+
+certified = per_call(lambda i: checker.motion_free(starts[i], ends[i]))
+discrete = per_call(lambda i: checker.segment_valid(starts[i], ends[i], inv_res))
+outcomes = [checker.motion_free(starts[i], ends[i]) for i in range(400)]
+print(json.dumps({
+    "certified_us": certified * 1e6,
+    "discrete_us": discrete * 1e6,
+    "certified_states": float(np.median([n for _, n in outcomes])),
+    "free_motions": int(sum(ok for ok, _ in outcomes)),
+    "valid_only_Mps": rate(lambda: checker.all_valid(free), len(free)) / 1e6,
+    "with_clearance_Mps": rate(lambda: checker.check(free), len(free)) / 1e6,
+    "free_states": len(free),
+    "machine_ms": machine_ms(),
+}))
+"""
+
+
+def run(src: Path) -> dict:
+    env = dict(os.environ, PYTHONPATH=str(src), NB_LEAK_CHECK="0")
+    out = subprocess.run([sys.executable, "-c", CHILD], env=env, capture_output=True, text=True, check=True).stdout
+    result: dict = json.loads(out.strip().splitlines()[-1])
+    return result
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--against", type=Path, default=None, help="another tree's src folder to run beside this one")
+    ap.add_argument("--rounds", type=int, default=2)
+    args = ap.parse_args()
+    here = Path(__file__).resolve().parents[1] / "src"
+    trees = {"this": here} | ({"ref": args.against} if args.against else {})
+    keys = (
+        "certified_us", "discrete_us", "valid_only_Mps", "with_clearance_Mps", "certified_states", "free_motions",
+        "machine_ms",
+    )  # fmt: skip
+    print(f"{'round':>5} {'tree':>5} " + " ".join(f"{k:>19}" for k in keys) + "   load")
+    rows: dict[str, list[dict]] = {k: [] for k in trees}
+    for r in range(args.rounds):
+        for name, src in trees.items():
+            t = time.perf_counter()
+            res = run(src)
+            rows[name].append(res)
+            vals = " ".join(f"{res[k]:19.3f}" for k in keys)
+            print(f"{r:5} {name:>5} {vals}   {os.getloadavg()[0]:.1f} ({time.perf_counter() - t:.0f} s)")
+    if args.against:
+        for k in keys[:4]:
+            ratios = [a[k] / b[k] for a, b in zip(rows["this"], rows["ref"], strict=True)]
+            print(f"{k}: this / ref = " + ", ".join(f"{x:.2f}" for x in ratios))
+    print("goals: certified <= 10 us, discrete <= 6 us, validity >= 1.5 M states/s (issue 18)")
+
+
+if __name__ == "__main__":
+    main()
