@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import hashlib
 
+import numpy as np
 import pytest
 
 from _mbm_data import problem_texts, robot_dir
@@ -52,12 +53,88 @@ def test_a_problem_set_is_a_scenario_with_the_problems_identity(tmp_path):
     assert problem_set_scenario(folder, **_robot_args()).experiments[0].scene.sha256 == e.scene.sha256
 
 
-def test_a_pose_goal_or_another_group_is_refused_naming_the_request(tmp_path):
+def test_another_group_or_a_pose_goal_of_no_link_is_refused_naming_the_request(tmp_path):
     from hrieval.campaign.problems import problem_set_scenario
 
     folder = _folder(tmp_path, "panda", ("box",))
     with pytest.raises(CampaignError, match=r"request0001.yaml: group_name 'panda_arm' is not the robot's group"):
         problem_set_scenario(folder, **_robot_args("ur5"))
+    folder, _, _ = _pose_goal_folder(tmp_path / "pose", link="gripper_link")
+    with pytest.raises(CampaignError, match=r"request0001.yaml: goal_constraints\[0\].position_constraints\[0\]."
+                       r"link_name: 'gripper_link' is not a link of"):  # fmt: skip
+        problem_set_scenario(folder, **_robot_args())
+
+
+def _pose_goal_folder(tmp_path, *, link=None, set_name="box"):
+    """One UR5 problem whose request's joint goal is replaced by the pose of the tip link there (1 mm,
+    0.01 rad): a MoveIt pose-goal request."""
+    import yaml
+
+    from hrieval.robot.kinematics import Kinematics
+    from hrieval.robot.srdf import load_robot_srdf
+    from hrieval.scene.moveit import parse_motion_request
+
+    scene, request = problem_texts("ur5")[set_name]
+    d = robot_dir("ur5")
+    model, _ = load_robot_srdf(d / "ur5.urdf", d / "ur5.srdf")
+    req = parse_motion_request(request, source="request0001.yaml")
+    goal = req.vector(model.joint_names, req.joint_goal, "goal")
+    tip = model.tip_link
+    T = Kinematics(model, [tip]).poses(goal[None], [tip])[0, 0]
+    from scipy.spatial.transform import Rotation
+
+    xyzw = Rotation.from_matrix(T[:3, :3]).as_quat()
+    data = yaml.safe_load(request)
+    data["goal_constraints"] = [
+        {
+            "position_constraints": [{
+                "link_name": link or tip,
+                "constraint_region": {
+                    "primitives": [{"type": "sphere", "dimensions": [0.001]}],
+                    "primitive_poses": [{"position": T[:3, 3].tolist(), "orientation": [0, 0, 0, 1]}],
+                },
+            }],
+            "orientation_constraints": [{
+                "link_name": link or tip, "orientation": xyzw.tolist(), "absolute_x_axis_tolerance": 0.01,
+                "absolute_y_axis_tolerance": 0.01, "absolute_z_axis_tolerance": 0.01,
+            }],
+        }
+    ]  # fmt: skip
+    folder = tmp_path / "problems" / f"{set_name}_ur5"
+    folder.mkdir(parents=True)
+    (folder / "scene0001.yaml").write_text(scene)
+    (folder / "request0001.yaml").write_text(yaml.safe_dump(data))
+    return tmp_path / "problems", T, tip
+
+
+def test_a_pose_goal_request_runs_as_a_campaign_through_ik(tmp_path):
+    """A MoveIt pose-goal request is stored as a pose goal and solved by IK in the run: the plan ends at the
+    pose within the request's tolerances."""
+    from hrieval.campaign.problems import problem_set_scenario
+    from hrieval.campaign.runner import run_campaign
+    from hrieval.campaign.scenario import PoseSpec
+    from hrieval.robot.kinematics import Kinematics
+    from hrieval.store.db import open_store
+
+    folder, T, tip = _pose_goal_folder(tmp_path)
+    scenario = problem_set_scenario(folder, **_robot_args(), time_limit=2.0)
+    goal = scenario.experiments[0].queries[0].goal
+    assert isinstance(goal, PoseSpec) and goal.link == tip
+    assert goal.position == pytest.approx(tuple(T[:3, 3])) and goal.position_tolerance == 0.001
+    assert goal.orientation_tolerance == 0.01
+    result = run_campaign(scenario, db_path=tmp_path / "pose.db", runs=1, workers=1)
+    with open_store(tmp_path / "pose.db", readonly=True) as store:
+        (run,) = store.records(result.campaign_id)
+    assert run.status_name == "EXACT" and run.correct
+    path = run.joint_path
+    d = robot_dir("ur5")
+    from hrieval.robot.srdf import load_robot_srdf
+
+    model, _ = load_robot_srdf(d / "ur5.urdf", d / "ur5.srdf")
+    end = Kinematics(model, [tip]).poses(path[-1:], [tip])[0, 0]
+    assert np.linalg.norm(end[:3, 3] - T[:3, 3]) <= 0.001
+    angle = np.arccos(np.clip((np.trace(end[:3, :3].T @ T[:3, :3]) - 1.0) / 2.0, -1.0, 1.0))
+    assert angle <= 0.02  # within the per-axis tolerances (0.01 rad each)
 
 
 @pytest.fixture(scope="module")

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from hrieval.campaign.scenario import Scenario
+from hrieval.campaign.scenario import JointState, PoseSpec, Scenario
 from hrieval.collision.checker import CollisionChecker
 from hrieval.errors import CampaignError, HrievalError
 from hrieval.planning.backend import PipelineConfig, PlanningContext
@@ -137,19 +137,19 @@ def problem_set_scenario(
     exact_primitives: bool = False,
 ) -> Scenario:
     """A problem set as a campaign scenario: one experiment per problem (``box_0001``), its scene file as the
-    world (no table, no person), one query ``q`` with the request's start and joint goal in the robot's
-    joint order. The experiments keep the identity of their scene and request (sha256 of each file), so a
+    world (no table, no person), one query ``q`` with the request's start and goal (joints in the robot's
+    joint order, or a pose). The experiments keep the identity of their scene and request (sha256 of each file), so a
     campaign stores them as it stores E1–E3 and a resumed one finds them again. Every problem of the set is
     in it (the campaign's identity); :func:`select_problems` names the experiments of a part of it.
     ``exact_primitives``: :attr:`~hrieval.campaign.scenario.Scenario.exact_primitives`.
 
     Scene texts of a tarball are written once to ``$HRIEVAL_CACHE/problems/<sha256>.yaml`` (content-addressed),
     where the workers read them. Raises :class:`CampaignError` (naming the file and field) for a bad set, robot,
-    planner or a request this robot cannot take (another group, a pose goal, missing joints).
+    planner or a request this robot cannot take (another group, missing joints, a pose goal of a link it does not
+    have). A pose goal is stored as one (:class:`~hrieval.campaign.scenario.PoseSpec`) and solved by IK in each run.
     """
     from hrieval.campaign.scenario import (
         ExperimentSpec,
-        JointState,
         PlannerSpec,
         ProblemRef,
         QuerySpec,
@@ -174,7 +174,7 @@ def problem_set_scenario(
         try:
             request = parse_motion_request(request_text, source=request_label)
             parse_planning_scene(scene_text, source=scene_label)  # a bad scene fails here, before any run
-            start, goal = _joint_query(request, model)
+            start, goal = _problem_query(request, model)
         except HrievalError as exc:
             raise CampaignError(str(exc)) from exc
         scene_file = _cached_text(scene_text, scene_label) if not Path(scene_label).is_file() else Path(scene_label)
@@ -182,7 +182,7 @@ def problem_set_scenario(
             ExperimentSpec(
                 name=f"{set_name}_{num:04d}",
                 person=None,
-                queries=(QuerySpec("q", JointState(tuple(map(float, start))), JointState(tuple(map(float, goal)))),),
+                queries=(QuerySpec("q", JointState(tuple(map(float, start))), goal),),
                 scene=SceneFileSpec(str(scene_file), _text_sha256(scene_text), scene_label),
                 problem=ProblemRef(set_name, num, request_label, _text_sha256(request_text)),
             )
@@ -256,20 +256,34 @@ def _cached_text(text: str, label: str) -> Path:
     return path
 
 
-def _joint_query(request: MotionRequest, model: RobotModel) -> tuple[np.ndarray, np.ndarray]:
-    """Start and joint goal of a request in the model's joint order (a campaign scenario takes joint goals)."""
+def _problem_query(request: MotionRequest, model: RobotModel) -> tuple[np.ndarray, JointState | PoseSpec]:
+    """Start (the model's joint order) and goal of a request as a campaign stores them: a joint goal in the
+    model's joint order, or a pose goal of one of the model's links with the request's tolerances (solved by
+    IK in each run: no valid solution is the run's INVALID_GOAL, counted and listed like an invalid start)."""
     if model.group and request.group != model.group:
         raise CampaignError(
             f"request {request.path}: group_name {request.group!r} is not the robot's group {model.group!r}"
         )
-    if request.joint_goal is None:
-        raise CampaignError(
-            f"request {request.path}: goal_constraints[0]: a pose goal; a problem-set campaign takes joint goals "
-            "(run it with hrieval.campaign.problems.run_problem)"
-        )
     start = request.vector(model.joint_names, request.start, "start_state")
-    goal = request.vector(model.joint_names, request.joint_goal, "goal_constraints[0].joint_constraints")
-    return start, goal
+    if request.joint_goal is not None:
+        goal = request.vector(model.joint_names, request.joint_goal, "goal_constraints[0].joint_constraints")
+        return start, JointState(tuple(map(float, goal)))
+    pg = request.pose_goal
+    assert pg is not None  # parse_motion_request gives a request a joint goal or a pose goal
+    if pg.link not in model.link_names:
+        raise CampaignError(
+            f"request {request.path}: goal_constraints[0].position_constraints[0].link_name: {pg.link!r} is not a "
+            f"link of {model.name}"
+        )
+    x, y, z = (float(v) for v in pg.position)
+    qx, qy, qz, qw = (float(v) for v in pg.orientation_xyzw)
+    return start, PoseSpec(
+        (x, y, z),
+        (qx, qy, qz, qw),
+        link=pg.link,
+        position_tolerance=float(pg.position_tolerance),
+        orientation_tolerance=float(pg.orientation_tolerance),
+    )
 
 
 def problem_query(problem: Problem, model: RobotModel) -> Query:

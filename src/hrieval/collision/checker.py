@@ -455,6 +455,12 @@ class CollisionChecker:
         )
         return bool(ok), int(n)
 
+    def kernel_args(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(f64, i64, meta): the packed model the compiled kernels take now (:func:`hrieval.collision.kernel.pack`;
+        with the field as set, :attr:`field`)."""
+        f64, i64, meta = self._kernel_args
+        return f64, i64, meta
+
     def motion_free(self, qa: np.ndarray, qb: np.ndarray) -> tuple[bool, int]:
         """:meth:`check_motion` with its default margins on trusted (dof,) float64 C-contiguous arrays (a motion
         validator's call): the compiled call and nothing around it."""

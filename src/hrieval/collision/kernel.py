@@ -242,6 +242,15 @@ def pack(arrays: dict[str, Any]) -> tuple[F64, I64, I64]:
     return np.concatenate(f), np.concatenate(i), meta
 
 
+def unpacked_fields(f64: F64, i64: I64, meta: I64) -> dict[str, np.ndarray]:
+    """The arrays of :func:`pack`'s buffers by field name, flat (1-D), e.g. to pack them again for another
+    version of the kernel in a benchmark."""
+    fo = meta[7 : 7 + _NF + 1]
+    io = meta[7 + _NF + 1 : 7 + _NF + 1 + _NI + 1]
+    out = {k: f64[fo[n] : fo[n + 1]] for n, k in enumerate(F64_FIELDS)}
+    return out | {k: i64[io[n] : io[n + 1]] for n, k in enumerate(I64_FIELDS)}
+
+
 @njit(cache=True, inline="always")
 def _unpack(f64: F64, i64: I64, meta: I64) -> tuple[Any, ...]:  # the 38 arrays and scalars below, in order
     dof, K, S, C, B, P, G = meta[0], meta[1], meta[2], meta[3], meta[4], meta[5], meta[6]
