@@ -12,11 +12,12 @@ Prints medians of CPU time per call, in one process per tree, the trees run alte
     python benchmarks/bench_motion.py --against /work/wt/base/src  # beside another tree's src
     python benchmarks/bench_motion.py --kernel-ab /work/wt/base/src/hrieval/collision/kernel.py
 
-``--kernel-ab``: that file's kernel against this tree's, in one process on the same model arrays (each packed by
-its own ``pack``; the other kernel must take a subset of this one's fields), the two called alternately call by
-call, 40 times each: UR3 + phone in E2, and the MBM UR5 and Panda with VAMP's spheres in ``box`` problem 1 when
-``../shared/data/mbm`` is there. Prints the median of the per-repetition ratios this / other, so a host that
-changes speed between repetitions changes both sides alike, and whether both gave the same results.
+``--kernel-ab``: that file's kernel (compiled afresh from a copy: about a minute) against this tree's, in one
+process on the same model arrays (each packed by its own ``pack``; the other kernel must take a subset of this
+one's fields), the two called alternately, 40 times each: UR3 + phone in E2, and the MBM UR5 and Panda with
+VAMP's spheres in ``box`` problem 1 when ``../shared/data/mbm`` is there. Prints the median of the
+per-repetition ratios this / other (a host that changes speed between repetitions changes both sides alike)
+and whether both gave the same results.
 
 The machine's load average is printed with each round, and ``machine_ms``: a fixed piece of work (sorting 1M
 floats) timed in the same process, so a slow host (this VM's speed varies by ~25 % over a day, CPU time
@@ -102,11 +103,19 @@ def run(src: Path) -> dict:
 
 
 def _load_kernel(path: Path):
+    """The kernel file ``path`` as the module ``other_kernel``, from a copy in a temporary folder: its numba
+    cache is then its own (a cached function of the original file would resolve its callees in the module of
+    that name, which may be this tree's kernel)."""
     import importlib.util
+    import shutil
+    import tempfile
 
-    spec = importlib.util.spec_from_file_location("other_kernel", path)
+    copy = Path(tempfile.mkdtemp(prefix="other_kernel_")) / "other_kernel.py"
+    shutil.copyfile(path, copy)
+    spec = importlib.util.spec_from_file_location("other_kernel", copy)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
+    sys.modules["other_kernel"] = module  # numba's cache re-imports a function's module by name
     spec.loader.exec_module(module)
     return module
 
@@ -149,7 +158,7 @@ def _checkers():
     return out
 
 
-def _ab_case(case: tuple, this, other, reps: int) -> None:
+def _ab_case(case: tuple, this, other, reps: int) -> None:  # noqa: C901 - four closures over one case
     """One case of :func:`kernel_ab`: four checks, each kernel on its own packing of the same model arrays."""
     import numpy as np
 
@@ -159,8 +168,10 @@ def _ab_case(case: tuple, this, other, reps: int) -> None:
     buf = np.empty((64, checker.model.dof)), np.empty(64, dtype=np.bool_), np.empty(64)
 
     def states(k, args, want):
+        # validity alone: an empty clearance buffer; the other kernel always gets a full one (kernels before
+        # the sphere clusters write it whatever is asked)
         v = np.empty(len(free), dtype=np.bool_)
-        k.check_states(free, *args, grid, v, np.empty(len(free) if want else 0))
+        k.check_states(free, *args, grid, v, np.empty(len(free) if want or k is other else 0))
         return v
 
     def motions(k, args):
