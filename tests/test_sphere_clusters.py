@@ -1,5 +1,6 @@
-"""The world check's sphere clusters skip look-ups, never change a result (validity, clearance, certified
-motions), and are off where their bound does not hold (a perceived field)."""
+"""The world check's sphere clusters skip look-ups, never change a result (validity, clearance, and the
+discrete and certified motions built on them), and are off where their bound does not hold (a perceived
+field)."""
 
 from __future__ import annotations
 
@@ -98,13 +99,12 @@ def test_cluster_bound_covers_its_spheres():
     """A cluster's bound: its farthest sphere's distance from the centre (grid units x h) plus that sphere's
     margin, plus the two look-ups' rounding (h sqrt(3)) and 1e-6 m; clusters never span two frames."""
     centres = np.random.default_rng(0).normal(size=(6, 3)) * 3.0
-    wc = world_clusters(np.array([0, 0, 0, 1, 1, 1]), centres, np.full(6, 0.05), np.ones((6, 2)), 0.015, size=2)
+    wc = world_clusters(np.array([0, 0, 0, 1, 1, 1]), centres, np.full(6, 0.05), 0.015, size=2)
     assert len(wc.link) == 4 and set(wc.sphere_cluster[:3]) != set(wc.sphere_cluster[3:])  # never across frames
     for g in range(len(wc.link)):
         members = centres[wc.sphere_cluster == g]
         far = np.linalg.norm(members - wc.center[g], axis=1).max() * 0.015 + 0.05
         assert wc.bound[g] == pytest.approx(far + 0.015 * np.sqrt(3.0) + 1e-6)
-        np.testing.assert_array_equal(wc.reach[g], [1.0, 1.0])
 
 
 def test_static_grid_is_a_distance_function_between_cells():

@@ -173,7 +173,6 @@ _NO_CLUSTERS: dict[str, Any] = {
     "grp_link": np.zeros(0, dtype=np.int64),
     "grp_center": np.zeros((0, 3)),
     "grp_bound": np.zeros(0),
-    "grp_reach": np.zeros((0, 0)),
 }
 
 
@@ -328,7 +327,7 @@ class CollisionChecker:
         sl = self_layout(chain, sp)
         mb = motion_bounds(m, sp, env_model_link[order], sp.fine.center[env_keep][order])
         env_link = chain.anchor[env_model_link[order]]
-        wc = world_clusters(env_link, centre, env_margin[order], mb.env_reach, 1.0 / self._inv)
+        wc = world_clusters(env_link, centre, env_margin[order], 1.0 / self._inv)
         return {
             "lower": m.lower,
             "upper": m.upper,
@@ -367,7 +366,6 @@ class CollisionChecker:
             "grp_link": wc.link,
             "grp_center": wc.center,
             "grp_bound": wc.bound,
-            "grp_reach": wc.reach,
         }
 
     # -- world updates ------------------------------------------------------------------------------

@@ -203,7 +203,7 @@ NEAR_CELL_M = 1e-4
 F64_FIELDS = (
     "lower", "upper", "R0", "t0", "env_center", "env_margin", "origin", "inv_res",
     "cap_a", "cap_b", "cap_r", "cap_bound", "body_center", "body_radius", "env_reach", "pair_reach",
-    "env_exact", "prim_f", "grp_center", "grp_bound", "grp_reach",
+    "env_exact", "prim_f", "grp_center", "grp_bound",
 )  # fmt: skip
 I64_FIELDS = (
     "shape", "parent", "joint", "prismatic", "env_link", "env_counts", "cap_link", "body_link", "body_cap_start",
@@ -252,7 +252,7 @@ def unpacked_fields(f64: F64, i64: I64, meta: I64) -> dict[str, np.ndarray]:
 
 
 @njit(cache=True, inline="always")
-def _unpack(f64: F64, i64: I64, meta: I64) -> tuple[Any, ...]:  # the 38 arrays and scalars below, in order
+def _unpack(f64: F64, i64: I64, meta: I64) -> tuple[Any, ...]:  # the 37 arrays and scalars below, in order
     dof, K, S, C, B, P, G = meta[0], meta[1], meta[2], meta[3], meta[4], meta[5], meta[6]
     fo = meta[7 : 7 + _NF + 1]
     io = meta[7 + _NF + 1 : 7 + _NF + 1 + _NI + 1]
@@ -291,7 +291,6 @@ def _unpack(f64: F64, i64: I64, meta: I64) -> tuple[Any, ...]:  # the 38 arrays 
     prim_f = f64[fo[17] : fo[18]].reshape((prim_kind.shape[0], PRIM_ROW))
     grp_center = f64[fo[18] : fo[19]].reshape((G, 3))
     grp_bound = f64[fo[19] : fo[20]]
-    grp_reach = f64[fo[20] : fo[21]].reshape((G, dof))
     env_grp = i64[io[15] : io[16]]
     grp_link = i64[io[16] : io[17]]
     return (
@@ -299,7 +298,7 @@ def _unpack(f64: F64, i64: I64, meta: I64) -> tuple[Any, ...]:  # the 38 arrays 
         env_link, env_center, env_margin, env_counts, origin, inv_res, shape,
         cap_link, cap_a, cap_b, cap_r, cap_bound, body_link, body_center, body_radius, body_cap_start,
         pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b, env_reach, pair_reach,
-        env_exact, prim_kind, prim_f, env_grp, grp_link, grp_center, grp_bound, grp_reach,
+        env_exact, prim_kind, prim_f, env_grp, grp_link, grp_center, grp_bound,
     )  # fmt: skip
 
 
@@ -519,7 +518,7 @@ def check_states(
         env_link, env_center, env_margin, env_counts, origin, inv_res, shape,
         cap_link, cap_a, cap_b, cap_r, cap_bound, body_link, body_center, body_radius, body_cap_start,
         pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b, env_reach, pair_reach,
-        env_exact, prim_kind, prim_f, env_grp, grp_link, grp_center, grp_bound, grp_reach,
+        env_exact, prim_kind, prim_f, env_grp, grp_link, grp_center, grp_bound,
     ) = _unpack(f64, i64, meta)  # fmt: skip
     N = Q.shape[0]
     want = clearance.shape[0] > 0
@@ -591,7 +590,6 @@ def check_states(
             clearance[n] = cmin
 
 
-# complexity: one loop over the spheres with its cluster skip and both near-contact rules, inlined per step.
 @njit(cache=True, inline="always")
 def _world_step(
     t: float,
@@ -615,34 +613,15 @@ def _world_step(
     env_exact: F64,
     prim_kind: I64,
     prim_f: F64,
-    n: int,
-    env_grp: I64,
-    grp_link: I64,
-    grp_center: F64,
-    grp_bound: F64,
-    inv_lg: F64,
-    stamp: I64,
-    low: F64,
 ) -> tuple[bool, float]:
     """(no contact, the step's end ``nxt`` shortened to what every world sphere certifies) at the posed state
-    of parameter t, step ``n`` (see :func:`check_motion`).
+    of parameter t (see :func:`check_motion`).
 
-    With sphere clusters, a sphere is skipped when its cluster shows it would neither end the motion nor
-    shorten the step: every sphere's margin is at least the cluster's ``low`` (the grid value at its centre's
-    cell minus its bound, looked up once per step), and its rate at most the cluster's (``inv_lg`` <= each
-    sphere's 1 / L_s), so its step is at least ``t + (low - jump - min_margin) * inv_lg``. The spheres are
-    visited in the same order either way, and a skipped sphere is one that would have changed nothing."""
+    Every sphere is looked up: a step must be the minimum over all of them, so the sphere clusters of
+    :func:`check_states` skipped few look-ups here and saved nothing measurable (``bench_motion.py
+    --kernel-ab``: 0.99-1.03)."""
     exact = prim_kind.shape[0] > 0
-    cull = grp_link.shape[0] > 0
     for s in range(env_link.shape[0]):
-        if cull:
-            g = env_grp[s]
-            if stamp[g] != n:
-                stamp[g] = n
-                low[g] = _sphere_value(R, pg, grp_link[g], grp_center[g], grid, nx, ny, nz) - grp_bound[g]
-            free = low[g] - jump - min_margin
-            if free > 0.0 and t + free * inv_lg[g] >= nxt:
-                continue
         d = _sphere_value(R, pg, env_link[s], env_center[s], grid, nx, ny, nz) - env_margin[s]
         if exact and (d <= min_margin or t + (d - jump - min_margin) * inv_ls[s] < nxt):
             # A sphere that may limit the step, against analytic obstacles: measured exactly; the exact
@@ -734,7 +713,7 @@ def check_motion(
         env_link, env_center, env_margin, env_counts, origin, inv_res, shape,
         cap_link, cap_a, cap_b, cap_r, cap_bound, body_link, body_center, body_radius, body_cap_start,
         pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b, env_reach, pair_reach,
-        env_exact, prim_kind, prim_f, env_grp, grp_link, grp_center, grp_bound, grp_reach,
+        env_exact, prim_kind, prim_f, env_grp, grp_link, grp_center, grp_bound,
     ) = _unpack(f64, i64, meta)  # fmt: skip
     cell = 1.0 / inv_res  # metres
     near_cap = 0.9 * cell  # the longest centre motion the neighbourhood test certifies
@@ -744,9 +723,6 @@ def check_motion(
         dq[j] = abs(qb[j] - qa[j])
     inv_ls = _inverse_rates(env_reach, dq)  # 1 / L_s
     inv_lk = _inverse_rates(pair_reach, dq)  # 1 / L_k
-    inv_lg = _inverse_rates(grp_reach, dq)  # 1 / L of the sphere clusters (<= their spheres')
-    stamp = np.full(grp_link.shape[0], -1, dtype=np.int64)
-    low = np.empty(grp_link.shape[0])
     nx, ny, nz = shape[0], shape[1], shape[2]
     B = body_link.shape[0]
     R, p, pg, ends_a, ends_b, mids, bc, posed = _work_buffers(parent.shape[0], cap_link.shape[0], B)
@@ -770,8 +746,7 @@ def check_motion(
         states += 1
         ok, nxt = _world_step(
             t, t + max_step, min_margin, jump, near_cap, cell, R, p, pg, env_link, env_center, env_margin, inv_ls,
-            grid, nx, ny, nz, inv_res, env_exact, prim_kind, prim_f, states, env_grp, grp_link, grp_center, grp_bound,
-            inv_lg, stamp, low,
+            grid, nx, ny, nz, inv_res, env_exact, prim_kind, prim_f,
         )  # fmt: skip
         if not ok:
             return False, states

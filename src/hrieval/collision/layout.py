@@ -21,7 +21,7 @@ construction:
   bounding sphere.
 * **Spheres are clustered** (:func:`world_clusters`): a few neighbouring spheres of one frame share a centre
   and a bound, so one grid look-up at the cluster's centre shows that none of them can touch the world (or
-  lower the clearance found so far, or shorten a certified step) and their own look-ups are skipped. The
+  lower the clearance found so far) and their own look-ups are skipped in a state check. The
   bound holds because the grid's values are a distance function sampled at cell centres (1-Lipschitz
   between cells); a perceived field, which is not (it jumps to "far" outside the map), is checked sphere by
   sphere.
@@ -126,7 +126,6 @@ class WorldClusters:
     link: np.ndarray  # (G,) int64 compact frame of each cluster
     center: np.ndarray  # (G, 3) centre in grid units in that frame (as the spheres' centres)
     bound: np.ndarray  # (G,) metres: a sphere's margin >= the grid value at the centre's cell - bound
-    reach: np.ndarray  # (G, dof) elementwise maximum of the spheres' motion bounds (env_reach)
 
 
 #: Spheres per cluster at most: small clusters bound tightly, large ones save look-ups (measured: 4).
@@ -148,13 +147,12 @@ def world_clusters(
     env_link: np.ndarray,
     env_center: np.ndarray,
     env_margin: np.ndarray,
-    env_reach: np.ndarray,
     resolution: float,
     *,
     size: int = CLUSTER_SIZE,
 ) -> WorldClusters:
     """Clusters of the kernel's world spheres (``env_link`` compact frames, ``env_center`` grid units,
-    ``env_margin`` metres: radius + grid error + padding, ``env_reach``), at most ``size`` per frame's cluster.
+    ``env_margin`` metres: radius + grid error + padding), at most ``size`` per frame's cluster.
 
     A cluster's ``bound`` is ``max_s(|c_s - c| h + margin_s) + h sqrt(3) + 1e-6``. The grid value at the
     nearest cell of a sphere centre c_s is at least the value at the nearest cell of the cluster centre c
@@ -167,7 +165,6 @@ def world_clusters(
     links: list[int] = []
     bounds: list[float] = []
     centres: list[np.ndarray] = []
-    reaches: list[np.ndarray] = []
     for link in dict.fromkeys(int(x) for x in env_link):  # frames in order of first appearance
         members = np.flatnonzero(env_link == link)
         for part in _split(env_center, members, size):
@@ -178,14 +175,11 @@ def world_clusters(
             centres.append(c)
             far = np.linalg.norm(pts - c, axis=1) * resolution + env_margin[part]
             bounds.append(float(far.max()) + resolution * float(np.sqrt(3.0)) + 1e-6)
-            reaches.append(env_reach[part].max(axis=0))
-    dof = env_reach.shape[1]
     return WorldClusters(
         cluster,
         np.asarray(links, dtype=np.int64),
         np.asarray(centres, dtype=np.float64).reshape(-1, 3),
         np.asarray(bounds, dtype=np.float64),
-        np.asarray(reaches, dtype=np.float64).reshape(-1, dof),
     )
 
 
