@@ -14,10 +14,14 @@ grid units, capsules grouped by body):
    spheres, capsules: ``prim_kind`` / ``prim_f``, ``CollisionChecker(exact_primitives=True)``), a sphere the
    grid calls touching (inside its error band) is measured against the shapes exactly instead
    (:func:`exact_world_distance`), so a state a few millimetres from an object is not called a collision;
+   in a state check the spheres come in clusters (:func:`hrieval.collision.layout.world_clusters`): one
+   look-up at a cluster's centre skips its spheres when none can touch (or, with the clearance asked for,
+   lower the clearance found so far);
 4. self: per body pair a bounding-sphere broad phase (each body's centre posed once per state), then, for
    the two bodies of a pair that passes, their capsule ends (posed once per state, when first needed), a
    bounding-sphere test per capsule pair and the exact segment–segment distance (Ericson 2005, §5.1.9),
-   stopping at the first overlap.
+   stopping at the first overlap; in a state check only the capsules that reach the other body's bounding
+   sphere meet.
 
 States stop at the first failing stage (a state in collision with the world is not tested for
 self-collision; its clearance is 0 either way).
