@@ -25,8 +25,9 @@ VAMP_VALID = {"ur5": 608, "panda": 699}
 
 
 def throughput(model, spheres, problem, *, states: int = 200_000) -> dict[str, float]:
-    """Validity checks per CPU second on collision-free random states of ``problem``'s scene (every sphere and
-    every self pair checked: free states short-circuit nothing), with the fitted grid of a problem scene."""
+    """Validity checks per CPU second on collision-free random states of ``problem``'s scene (free states end
+    no test early: every sphere is checked, alone or through its cluster, and every self pair), with the fitted
+    grid of a problem scene: validity alone (``all_valid``, a planner's check) and with the clearance."""
     from hrieval.collision.checker import CollisionChecker
 
     world = problem.scene.world(robot_links=model.link_names)
@@ -34,15 +35,20 @@ def throughput(model, spheres, problem, *, states: int = 200_000) -> dict[str, f
     q = np.random.default_rng(0).uniform(model.lower, model.upper, (states, model.dof))
     free = np.ascontiguousarray(q[checker.check(q).valid])
     checker.check(free[:10])
-    t0 = time.process_time()
-    repeats = 0
-    while time.process_time() - t0 < 2.0:
-        checker.check(free)
-        repeats += 1
-    cpu = time.process_time() - t0
+    checker.all_valid(free[:10])
+
+    def rate(fn) -> float:
+        t0 = time.process_time()
+        repeats = 0
+        while time.process_time() - t0 < 2.0:
+            fn(free)
+            repeats += 1
+        return repeats * len(free) / (time.process_time() - t0)
+
     return {
         "free_states": len(free),
-        "states_per_cpu_s": repeats * len(free) / cpu,
+        "states_per_cpu_s": rate(checker.all_valid),  # validity alone: a planner's check
+        "with_clearance_per_cpu_s": rate(checker.check),
         "cells": float(np.prod(checker.spec.shape)),
     }
 
@@ -76,7 +82,8 @@ def main() -> None:
         r = throughput(model, spheres, first)
         print(
             f"{args.robot} ({args.spheres} spheres, box/0001): "
-            f"{r['states_per_cpu_s'] / 1e6:.2f} M free states per CPU s "
+            f"{r['states_per_cpu_s'] / 1e6:.2f} M free states per CPU s (validity alone; with the clearance "
+            f"{r['with_clearance_per_cpu_s'] / 1e6:.2f} M) "
             f"({r['free_states']} free of 200,000 random; grid {r['cells'] / 1e6:.2f} M cells); load "
             f"{os.getloadavg()[0]:.1f}"
         )
