@@ -276,6 +276,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         args.self_spheres,
         args.resolution,
         args.exact_primitives or None,
+        args.pair_tables or None,
     )
     if args.problems is not None or any(a is not None for a in problem_args):
         return _cmd_bench_problems(args)
@@ -339,6 +340,7 @@ def _cmd_bench_problems(args: argparse.Namespace) -> int:
         spheres=args.spheres,
         resolution=0.015 if args.resolution is None else args.resolution,
         exact_primitives=args.exact_primitives,
+        pair_tables=args.pair_tables,
         planners=args.planner or ("RRTConnect",),
         time_limit=1.0 if args.time_limit is None else args.time_limit,
         seed=args.seed or 0,
@@ -933,6 +935,12 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="spheres the grid calls touching measured exactly against the boxes/cylinders/spheres "
         "(valid grasps mm from objects; with VAMP's spheres paths may touch the meshes)",
+    )
+    problems.add_argument(
+        "--pair-tables",
+        action="store_true",
+        help="self pairs moved against each other by 1-2 joints decided by a table of their meshes' distance "
+        "(conservative where fitted capsules are too loose; built once per robot, seconds per pair)",
     )
     problems.add_argument(
         "--scenario",

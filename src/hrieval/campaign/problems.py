@@ -135,13 +135,15 @@ def problem_set_scenario(
     resolution: float = 0.015,
     name: str | None = None,
     exact_primitives: bool = False,
+    pair_tables: bool = False,
 ) -> Scenario:
     """A problem set as a campaign scenario: one experiment per problem (``box_0001``), its scene file as the
     world (no table, no person), one query ``q`` with the request's start and goal (joints in the robot's
     joint order, or a pose). The experiments keep the identity of their scene and request (sha256 of each file), so a
     campaign stores them as it stores E1–E3 and a resumed one finds them again. Every problem of the set is
     in it (the campaign's identity); :func:`select_problems` names the experiments of a part of it.
-    ``exact_primitives``: :attr:`~hrieval.campaign.scenario.Scenario.exact_primitives`.
+    ``exact_primitives``, ``pair_tables``: :attr:`~hrieval.campaign.scenario.Scenario.exact_primitives`,
+    :attr:`~hrieval.campaign.scenario.Scenario.pair_tables`.
 
     Scene texts of a tarball are written once to ``$HRIEVAL_CACHE/problems/<sha256>.yaml`` (content-addressed),
     where the workers read them. Raises :class:`CampaignError` (naming the file and field) for a bad set, robot,
@@ -199,6 +201,7 @@ def problem_set_scenario(
         seed=int(seed),
         resolution=float(resolution),
         exact_primitives=bool(exact_primitives),
+        pair_tables=bool(pair_tables),
         description=f"problem set {src}",
         source=str(src),
         srdf=str(srdf_path),
@@ -412,10 +415,12 @@ def summarise(outcomes: list[ProblemOutcome]) -> dict[str, dict[str, float]]:
 
 
 def load_problem_robot(
-    urdf: str | Path, srdf: str | Path, *, spherized: str | Path | None = None
+    urdf: str | Path, srdf: str | Path, *, spherized: str | Path | None = None, pair_tables: bool = False
 ) -> tuple[RobotModel, RobotSpheres]:
     """The robot of a problem set: spheres fitted to the collision meshes (conservative) against the world;
-    for self-collision the spheres of ``spherized`` when given (VAMP's model), else the fitted capsules."""
+    for self-collision the spheres of ``spherized`` when given (VAMP's model), else the fitted capsules; with
+    ``pair_tables``, the near self pairs decided by their tables (:func:`hrieval.collision.pair_tables.
+    with_pair_tables`)."""
     from hrieval.robot.spheres import robot_spheres
     from hrieval.robot.spherized import spheres_from_urdf, with_self_model
     from hrieval.robot.srdf import load_robot_srdf
@@ -424,6 +429,10 @@ def load_problem_robot(
     spheres = robot_spheres(model)
     if spherized is not None:
         spheres = with_self_model(spheres, spheres_from_urdf(model, spherized))
+    if pair_tables:
+        from hrieval.collision.pair_tables import with_pair_tables
+
+        spheres = with_pair_tables(model, spheres)
     return model, spheres
 
 

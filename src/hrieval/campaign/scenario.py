@@ -288,6 +288,11 @@ class Scenario:
     path and the meshes: with spheres that do not contain the meshes (VAMP's), solved paths can touch the
     meshes (the report's exact-free column says how many). Default: the grid alone, whose error bound keeps a
     margin of about 1.3 cm."""
+    pair_tables: bool = False
+    """``pair_tables: true``: the self pairs whose bodies one or two joints move against each other are decided by
+    a table of their meshes' exact distance over those joints (:func:`hrieval.collision.pair_tables.
+    with_pair_tables`), the other pairs by their capsules: a conservative self model where the fitted capsules
+    are too loose (the Panda's wrist)."""
 
     @property
     def custom_world(self) -> bool:
@@ -296,6 +301,7 @@ class Scenario:
             self.srdf
             or self.self_spheres
             or self.spheres
+            or self.pair_tables
             or not self.table
             or self.obstacles
             or any(e.person is None or e.obstacles or e.scene is not None for e in self.experiments)
@@ -331,6 +337,8 @@ class Scenario:
             d["table"] = False
         if self.exact_primitives:  # absent by default: hashes unchanged
             d["exact_primitives"] = True
+        if self.pair_tables:
+            d["pair_tables"] = True
         if self.obstacles:
             d["obstacles"] = [o.to_dict() for o in self.obstacles]
         return d
@@ -620,6 +628,7 @@ _TOP = (
     "spheres",
     "table",
     "exact_primitives",
+    "pair_tables",
     "obstacles",
     "planners",
     "queries",
@@ -671,7 +680,7 @@ def _world_fields(top: _Fields, path: Path, file: str, robot: str) -> dict[str, 
             out[key] = _file_field(top, key, path, (suffix,), "a file path (relative to the scenario file)")
     if "srdf" in out and robot in _known_robots():
         top.fail("an SRDF goes with a URDF robot (robot: path/to/robot.urdf), not a built-in one", "srdf")
-    for key in ("table", "exact_primitives"):
+    for key in ("table", "exact_primitives", "pair_tables"):
         if top.has(key):
             if not isinstance(top.data[key], bool):
                 top.fail(f"expected true or false; got {top.data[key]!r}", key)

@@ -24,12 +24,18 @@ def scenario_robot(scenario: Scenario) -> tuple[Any, Any]:
     """(:class:`~hrieval.robot.model.RobotModel`, :class:`~hrieval.robot.spheres.RobotSpheres`) of the
     scenario: spheres fitted to the collision meshes (with the attached bodies), or those of the spherized URDF
     ``spheres``, against the world and, with ``self_spheres``, that spherized URDF's spheres between links
-    (:func:`hrieval.robot.spherized.with_self_model`)."""
-    return _robot(scenario.robot, scenario.srdf, scenario.spheres, scenario.self_spheres, tuple(scenario.attached))
+    (:func:`hrieval.robot.spherized.with_self_model`); with ``pair_tables``, the near self pairs decided by their
+    tables (:func:`hrieval.collision.pair_tables.with_pair_tables`)."""
+    return _robot(
+        scenario.robot, scenario.srdf, scenario.spheres, scenario.self_spheres, tuple(scenario.attached),
+        scenario.pair_tables,
+    )  # fmt: skip
 
 
 @lru_cache(maxsize=4)
-def _robot(robot: str, srdf: str, spheres_urdf: str, self_spheres: str, attached: tuple) -> tuple[Any, Any]:
+def _robot(
+    robot: str, srdf: str, spheres_urdf: str, self_spheres: str, attached: tuple, pair_tables: bool = False
+) -> tuple[Any, Any]:
     from dataclasses import replace
 
     from hrieval.robot.spheres import robot_spheres
@@ -48,6 +54,10 @@ def _robot(robot: str, srdf: str, spheres_urdf: str, self_spheres: str, attached
         from hrieval.robot.spherized import with_self_model
 
         spheres = with_self_model(spheres, spheres_from_urdf(model, self_spheres))
+    if pair_tables:
+        from hrieval.collision.pair_tables import with_pair_tables
+
+        spheres = with_pair_tables(model, spheres)
     return model, spheres
 
 

@@ -30,7 +30,7 @@ read the whole batch; index arithmetic is int32 and distances stay float32.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -47,7 +47,7 @@ from hrieval.collision.layout import (
 )
 from hrieval.robot.kinematics import Kinematics
 from hrieval.robot.model import RobotModel
-from hrieval.robot.spheres import RobotSpheres, SphereSet, static_links
+from hrieval.robot.spheres import PairTable, RobotSpheres, SphereSet, static_links
 from hrieval.scene.field import DistanceGrid, GridSpec
 from hrieval.scene.world import World
 
@@ -176,6 +176,41 @@ _NO_CLUSTERS: dict[str, Any] = {
 }
 
 
+def _table_arrays(tables: tuple[PairTable, ...]) -> dict[str, Any]:
+    """The kernel's pair-table arrays (``tab_*``): per table its joints, cells' lower edges and widths, cell
+    counts, periodic axes, and its free cells as bits (cell i * n2 + j is bit c % 64 of word c // 64)."""
+    starts, words = [0], []
+    for t in tables:
+        bits = np.packbits(np.ascontiguousarray(t.free, dtype=bool).ravel(), bitorder="little")
+        bits = np.concatenate([bits, np.zeros(-len(bits) % 8, dtype=np.uint8)])
+        words.append(bits.view(np.int64))
+        starts.append(starts[-1] + len(words[-1]))
+    return {
+        "tab_lower": np.array([t.lower for t in tables], dtype=np.float64).reshape(-1, 2),
+        "tab_step": np.array([t.step for t in tables], dtype=np.float64).reshape(-1, 2),
+        "tab_joint": np.array([t.joints for t in tables], dtype=np.int64).reshape(-1, 2),
+        "tab_count": np.array([t.count for t in tables], dtype=np.int64).reshape(-1, 2),
+        "tab_periodic": np.array([t.periodic for t in tables], dtype=np.int64).reshape(-1, 2),
+        "tab_start": np.array(starts, dtype=np.int64),
+        "tab_bits": np.concatenate(words) if words else np.zeros(0, dtype=np.int64),
+    }
+
+
+def table_free_reference(table: PairTable, q: np.ndarray) -> np.ndarray:
+    """(N,) bool: the cells of joint states q (N, dof) are free in ``table`` (NumPy; the kernel's rule)."""
+    idx = []
+    for k in range(2):
+        n = table.count[k]
+        j = table.joints[k]
+        if j < 0:
+            idx.append(np.zeros(len(q), dtype=np.int64))
+            continue
+        i = np.floor((q[:, j] - table.lower[k]) / table.step[k]).astype(np.int64)
+        idx.append(np.mod(i, n) if table.periodic[k] else np.clip(i, 0, n - 1))
+    free: np.ndarray = table.free[idx[0], idx[1]]
+    return free
+
+
 def checker_grid(
     model: RobotModel, spheres: RobotSpheres, env_keep: np.ndarray, world: World, resolution: float, *, fit: bool
 ) -> GridSpec:
@@ -243,6 +278,11 @@ class CollisionChecker:
         self.spheres = spheres
         self.world = world
         self.padding = float(padding)
+        # the pairs of a pair table are decided by it, not by their capsules
+        tabled = {(t.body_a, t.body_b) for t in spheres.pair_tables}
+        pairs = np.asarray(spheres.body_pairs, dtype=np.int64).reshape(-1, 2)
+        keep = np.array([(int(a), int(b)) not in tabled for a, b in pairs], dtype=bool)
+        self._capsule_model = replace(spheres, body_pairs=pairs[keep]) if tabled else spheres
         self.clearance_ignore = tuple(first_joint_links(model) if clearance_ignore is None else clearance_ignore)
         env_keep = self._env_layout(resolution, fit_grid)
         self._self_layout()
@@ -294,7 +334,7 @@ class CollisionChecker:
     def _self_layout(self) -> None:
         """The self-collision check's layout: the end points of every capsule of a body in a pair (as radius-0
         "spheres", grouped by link), and every capsule pair of those body pairs, tested in one vectorised call."""
-        sp = self.spheres
+        sp = self._capsule_model
         ends = _capsule_ends(sp)
         self._pairs = sp.body_pairs
         cap_pairs = _capsule_pairs(sp)
@@ -324,8 +364,8 @@ class CollisionChecker:
         hit = self.sphere_distances(sample)[0] <= 0.0
         order = rows[greedy_order(hit)]
         centre = chain.to_anchor(env_model_link[order], sp.fine.center[env_keep][order]) * self._inv
-        sl = self_layout(chain, sp)
-        mb = motion_bounds(m, sp, env_model_link[order], sp.fine.center[env_keep][order])
+        sl = self_layout(chain, self._capsule_model)
+        mb = motion_bounds(m, self._capsule_model, env_model_link[order], sp.fine.center[env_keep][order])
         env_link = chain.anchor[env_model_link[order]]
         wc = world_clusters(env_link, centre, env_margin[order], 1.0 / self._inv)
         return {
@@ -362,6 +402,7 @@ class CollisionChecker:
             "env_exact": (env_margin - self._static.error_bound)[order],
             "prim_kind": np.zeros(0, dtype=np.int64),
             "prim_f": np.zeros((0, PRIM_ROW)),
+            **_table_arrays(sp.pair_tables),
             "env_grp": wc.sphere_cluster,
             "grp_link": wc.link,
             "grp_center": wc.center,
@@ -470,6 +511,8 @@ class CollisionChecker:
         R, p = self._kin.forward(q, dtype=np.float32)
         env = self._env_distance(R, p)
         valid = (env > 0.0) & self.model.within_bounds(q)
+        for t in self.spheres.pair_tables:
+            valid &= table_free_reference(t, q)
         if len(self._pairs):
             # Self-collision only decides states that passed the world check (short-circuit "and").
             todo = np.flatnonzero(valid)

@@ -207,11 +207,12 @@ NEAR_CELL_M = 1e-4
 F64_FIELDS = (
     "lower", "upper", "R0", "t0", "env_center", "env_margin", "origin", "inv_res",
     "cap_a", "cap_b", "cap_r", "cap_bound", "body_center", "body_radius", "env_reach", "pair_reach",
-    "env_exact", "prim_f", "grp_center", "grp_bound",
+    "env_exact", "prim_f", "grp_center", "grp_bound", "tab_lower", "tab_step",
 )  # fmt: skip
 I64_FIELDS = (
     "shape", "parent", "joint", "prismatic", "env_link", "env_counts", "cap_link", "body_link", "body_cap_start",
     "pair_body_a", "pair_body_b", "pair_start", "pair_cap_a", "pair_cap_b", "prim_kind", "env_grp", "grp_link",
+    "tab_joint", "tab_count", "tab_periodic", "tab_start", "tab_bits",
 )  # fmt: skip
 #: Floats per analytic obstacle in ``prim_f``: centre (3), world_R_shape row-major (9), dimensions (4) — box:
 #: half extents; cylinder: radius, half height; sphere: radius; capsule: the segment's other end (3), radius
@@ -222,7 +223,8 @@ _NF, _NI = len(F64_FIELDS), len(I64_FIELDS)
 
 
 def pack(arrays: dict[str, Any]) -> tuple[F64, I64, I64]:
-    """(f64, i64, meta): the kernel's arrays in two flat buffers, and meta = [dof, K, S, C, B, P, G] + offsets.
+    """(f64, i64, meta): the kernel's arrays in two flat buffers, and meta = [dof, K, S, C, B, P, G, T] +
+    offsets.
 
     Without the sphere clusters (``grp_link`` empty: a perceived field) every sphere is looked up.
 
@@ -239,6 +241,7 @@ def pack(arrays: dict[str, Any]) -> tuple[F64, I64, I64]:
         len(arrays["body_link"]),
         len(arrays["pair_body_a"]),
         len(arrays["grp_link"]),
+        len(arrays["tab_start"]) - 1,
     ]
     f_off = np.concatenate([[0], np.cumsum([len(a) for a in f])])
     i_off = np.concatenate([[0], np.cumsum([len(a) for a in i])])
@@ -249,17 +252,17 @@ def pack(arrays: dict[str, Any]) -> tuple[F64, I64, I64]:
 def unpacked_fields(f64: F64, i64: I64, meta: I64) -> dict[str, np.ndarray]:
     """The arrays of :func:`pack`'s buffers by field name, flat (1-D), e.g. to pack them again for another
     version of the kernel in a benchmark."""
-    fo = meta[7 : 7 + _NF + 1]
-    io = meta[7 + _NF + 1 : 7 + _NF + 1 + _NI + 1]
+    fo = meta[8 : 8 + _NF + 1]
+    io = meta[8 + _NF + 1 : 8 + _NF + 1 + _NI + 1]
     out = {k: f64[fo[n] : fo[n + 1]] for n, k in enumerate(F64_FIELDS)}
     return out | {k: i64[io[n] : io[n + 1]] for n, k in enumerate(I64_FIELDS)}
 
 
 @njit(cache=True, inline="always")
-def _unpack(f64: F64, i64: I64, meta: I64) -> tuple[Any, ...]:  # the 37 arrays and scalars below, in order
-    dof, K, S, C, B, P, G = meta[0], meta[1], meta[2], meta[3], meta[4], meta[5], meta[6]
-    fo = meta[7 : 7 + _NF + 1]
-    io = meta[7 + _NF + 1 : 7 + _NF + 1 + _NI + 1]
+def _unpack(f64: F64, i64: I64, meta: I64) -> tuple[Any, ...]:  # the 44 arrays and scalars below, in order
+    dof, K, S, C, B, P, G, T = meta[0], meta[1], meta[2], meta[3], meta[4], meta[5], meta[6], meta[7]
+    fo = meta[8 : 8 + _NF + 1]
+    io = meta[8 + _NF + 1 : 8 + _NF + 1 + _NI + 1]
     lower = f64[fo[0] : fo[1]]
     upper = f64[fo[1] : fo[2]]
     R0 = f64[fo[2] : fo[3]].reshape((K, 3, 3))
@@ -297,12 +300,20 @@ def _unpack(f64: F64, i64: I64, meta: I64) -> tuple[Any, ...]:  # the 37 arrays 
     grp_bound = f64[fo[19] : fo[20]]
     env_grp = i64[io[15] : io[16]]
     grp_link = i64[io[16] : io[17]]
+    tab_lower = f64[fo[20] : fo[21]].reshape((T, 2))
+    tab_step = f64[fo[21] : fo[22]].reshape((T, 2))
+    tab_joint = i64[io[17] : io[18]].reshape((T, 2))
+    tab_count = i64[io[18] : io[19]].reshape((T, 2))
+    tab_periodic = i64[io[19] : io[20]].reshape((T, 2))
+    tab_start = i64[io[20] : io[21]]
+    tab_bits = i64[io[21] : io[22]]
     return (
         lower, upper, parent, R0, t0, joint, prismatic,
         env_link, env_center, env_margin, env_counts, origin, inv_res, shape,
         cap_link, cap_a, cap_b, cap_r, cap_bound, body_link, body_center, body_radius, body_cap_start,
         pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b, env_reach, pair_reach,
-        env_exact, prim_kind, prim_f, env_grp, grp_link, grp_center, grp_bound,
+        env_exact, prim_kind, prim_f, env_grp, grp_link, grp_center, grp_bound, tab_lower, tab_step, tab_joint,
+        tab_count, tab_periodic, tab_start, tab_bits,
     )  # fmt: skip
 
 
@@ -500,6 +511,66 @@ def _reaches(mids: F64, c: int, bc: F64, b: int, r: float) -> bool:
     return near
 
 
+@njit(cache=True, inline="always")
+def _table_coord(q: F64, k: int, axis: int, tab_joint: I64, tab_lower: F64, tab_step: F64) -> float:
+    """Position of state q on axis ``axis`` of table k, in cells (unwrapped; 0.5 on an axis of no joint)."""
+    j = tab_joint[k, axis]
+    if j < 0:
+        return 0.5
+    coord: float = (q[j] - tab_lower[k, axis]) / tab_step[k, axis]
+    return coord
+
+
+@njit(cache=True, inline="always")
+def _table_free(k: int, i: int, j: int, tab_count: I64, tab_periodic: I64, tab_start: I64, tab_bits: I64) -> bool:
+    """Table k's cell (i, j) (unwrapped indices: a periodic axis modulo its cells, another clamped) is free."""
+    n1, n2 = tab_count[k, 0], tab_count[k, 1]
+    i = i % n1 if tab_periodic[k, 0] else min(max(i, 0), n1 - 1)
+    j = j % n2 if tab_periodic[k, 1] else min(max(j, 0), n2 - 1)
+    c = i * n2 + j
+    word = tab_bits[tab_start[k] + (c >> 6)]
+    free: bool = (word >> (c & 63)) & 1 == 1
+    return free
+
+
+# complexity: one grid traversal (Amanatides & Woo) per table, its stepping rule in one place.
+@njit(cache=True)
+def tables_free(
+    qa: F64, qb: F64, tab_joint: I64, tab_lower: F64, tab_step: F64, tab_count: I64, tab_periodic: I64,
+    tab_start: I64, tab_bits: I64,
+) -> bool:  # fmt: skip
+    """Every cell of every pair table that the straight motion qa -> qb crosses is free (qa == qb: the state).
+
+    The cells are walked along the motion's projection on the table's two joints (Amanatides & Woo's grid
+    traversal; a step onto the axis that reaches its last cell first when rounding leaves one behind), so every
+    configuration of the motion lies in the closure of a visited cell."""
+    for k in range(tab_joint.shape[0]):
+        x0 = _table_coord(qa, k, 0, tab_joint, tab_lower, tab_step)
+        y0 = _table_coord(qa, k, 1, tab_joint, tab_lower, tab_step)
+        x1 = _table_coord(qb, k, 0, tab_joint, tab_lower, tab_step)
+        y1 = _table_coord(qb, k, 1, tab_joint, tab_lower, tab_step)
+        ix, iy = int(math.floor(x0)), int(math.floor(y0))
+        ex, ey = int(math.floor(x1)), int(math.floor(y1))
+        if not _table_free(k, ix, iy, tab_count, tab_periodic, tab_start, tab_bits):
+            return False
+        dx, dy = x1 - x0, y1 - y0
+        sx, sy = (1 if dx > 0 else -1), (1 if dy > 0 else -1)
+        tdx = abs(1.0 / dx) if dx != 0.0 else np.inf
+        tdy = abs(1.0 / dy) if dy != 0.0 else np.inf
+        tmx = ((ix + 1 - x0) if dx > 0 else (x0 - ix)) * tdx if dx != 0.0 else np.inf
+        tmy = ((iy + 1 - y0) if dy > 0 else (y0 - iy)) * tdy if dy != 0.0 else np.inf
+        for _ in range(abs(ex - ix) + abs(ey - iy)):
+            if iy == ey or (ix != ex and tmx < tmy):
+                ix += sx
+                tmx += tdx
+            else:
+                iy += sy
+                tmy += tdy
+            if not _table_free(k, ix, iy, tab_count, tab_periodic, tab_start, tab_bits):
+                return False
+    return True
+
+
 # complexity: the self-pair loop stays in the kernel: as inline helpers, its ~20 arrays cost 5-10 % of the CPU time.
 @njit(cache=True, nogil=True)
 def check_states(
@@ -522,7 +593,8 @@ def check_states(
         env_link, env_center, env_margin, env_counts, origin, inv_res, shape,
         cap_link, cap_a, cap_b, cap_r, cap_bound, body_link, body_center, body_radius, body_cap_start,
         pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b, env_reach, pair_reach,
-        env_exact, prim_kind, prim_f, env_grp, grp_link, grp_center, grp_bound,
+        env_exact, prim_kind, prim_f, env_grp, grp_link, grp_center, grp_bound, tab_lower, tab_step, tab_joint,
+        tab_count, tab_periodic, tab_start, tab_bits,
     ) = _unpack(f64, i64, meta)  # fmt: skip
     N = Q.shape[0]
     want = clearance.shape[0] > 0
@@ -544,6 +616,10 @@ def check_states(
             prim_kind, prim_f, env_grp, grp_link, grp_center, grp_bound, stamp, low,
         )  # fmt: skip
         if dmin <= 0.0:
+            continue
+        if tab_joint.shape[0] > 0 and not tables_free(
+            Q[n], Q[n], tab_joint, tab_lower, tab_step, tab_count, tab_periodic, tab_start, tab_bits
+        ):
             continue
         if pair_body_a.shape[0] > 0:
             # Self: in this loop, not in a helper taking its ~20 arrays (numba's reference counting of a
@@ -717,8 +793,13 @@ def check_motion(
         env_link, env_center, env_margin, env_counts, origin, inv_res, shape,
         cap_link, cap_a, cap_b, cap_r, cap_bound, body_link, body_center, body_radius, body_cap_start,
         pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b, env_reach, pair_reach,
-        env_exact, prim_kind, prim_f, env_grp, grp_link, grp_center, grp_bound,
+        env_exact, prim_kind, prim_f, env_grp, grp_link, grp_center, grp_bound, tab_lower, tab_step, tab_joint,
+        tab_count, tab_periodic, tab_start, tab_bits,
     ) = _unpack(f64, i64, meta)  # fmt: skip
+    if tab_joint.shape[0] > 0 and not tables_free(
+        qa, qb, tab_joint, tab_lower, tab_step, tab_count, tab_periodic, tab_start, tab_bits
+    ):
+        return False, 0  # a near self pair's table has a cell on the way that is not free
     cell = 1.0 / inv_res  # metres
     near_cap = 0.9 * cell  # the longest centre motion the neighbourhood test certifies
     dof = qa.shape[0]

@@ -85,6 +85,28 @@ class SphereSet:
 
 
 @dataclass(frozen=True)
+class PairTable:
+    """Where a self pair is free, over the one or two joints that move its bodies against each other.
+
+    Cell (i, j) covers ``lower + [i, i + 1) * step`` on each axis (an axis of ``joints[k] = -1`` has one cell);
+    a periodic axis (a revolute joint with a range of 2 pi or more) covers [0, 2 pi) and is read modulo 2 pi.
+    ``free[i, j]``: the two bodies' meshes are apart at every configuration in the cell (their exact distance
+    at the cell centre exceeds how far they can approach within the cell, plus a margin:
+    :func:`hrieval.collision.pair_tables.pair_tables`)."""
+
+    body_a: int
+    """Index into :attr:`RobotSpheres.bodies`."""
+    body_b: int
+    joints: tuple[int, int]
+    lower: tuple[float, float]
+    step: tuple[float, float]
+    count: tuple[int, int]
+    periodic: tuple[bool, bool]
+    free: np.ndarray
+    """(count[0], count[1]) bool."""
+
+
+@dataclass(frozen=True)
 class RobotSpheres:
     """The sphere model of a robot with its attached bodies, and the body pairs tested for self-collision."""
 
@@ -104,6 +126,9 @@ class RobotSpheres:
     body_pairs: np.ndarray
     """(P, 2) int64 indices into ``bodies`` of the pairs tested for self-collision."""
     attached: tuple[AttachedBox, ...]
+    pair_tables: tuple[PairTable, ...] = ()
+    """Pairs of ``body_pairs`` decided by a table of their meshes' distance instead of their capsules
+    (:func:`hrieval.collision.pair_tables.with_pair_tables`)."""
 
 
 def geometry_mesh(geom: CollisionGeometry) -> trimesh.Trimesh:
