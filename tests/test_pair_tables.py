@@ -147,3 +147,37 @@ experiments:
     (tmp_path / "bad.yaml").write_text(text.replace("pair_tables: true", "pair_tables: yes please"))
     with pytest.raises(CampaignError, match=r"bad.yaml: pair_tables: expected true or false"):
         load_scenario(tmp_path / "bad.yaml")
+
+
+@pytest.mark.slow
+def test_a_free_cell_is_free_everywhere_inside_ur5_base_and_upper_arm(tmp_path):
+    """The UR5's base and upper arm are 1-2 cm apart: only the pointwise bound (the upper arm's far end moves
+    fast but is far) frees their cells, at the default 0.05 rad (about a minute to build). Configurations
+    drawn inside free cells are apart in coal."""
+    import os
+
+    from hrieval.campaign.problems import load_problem_robot
+    from hrieval.collision.exact import ExactChecker
+    from hrieval.collision.pair_tables import pair_tables
+    from hrieval.scene.world import World
+
+    os.environ["HRIEVAL_CACHE"] = str(tmp_path)
+    d = robot_dir("ur5")
+    model, fitted = load_problem_robot(d / "ur5.urdf", d / "ur5.srdf")
+    (t,) = pair_tables(model, fitted, only={("base_link", "upper_arm_link")})
+    assert t.joints == (0, 1) and t.free.mean() > 0.5
+    rng = np.random.default_rng(0)
+    # free cells next to one that is not: where the meshes come closest within a free cell
+    f = t.free
+    edge = f & ~(np.roll(f, 1, 0) & np.roll(f, -1, 0) & np.roll(f, 1, 1) & np.roll(f, -1, 1))
+    assert edge.sum() >= 50
+    cells = np.argwhere(edge)[rng.choice(int(edge.sum()), min(300, int(edge.sum())), replace=False)]
+    q = np.tile(rng.uniform(model.lower, model.upper, (1, model.dof)), (len(cells) * 10, 1))
+    for k in range(2):
+        lo = t.lower[k] + np.repeat(cells[:, k], 10) * t.step[k]
+        q[:, t.joints[k]] = lo + rng.uniform(0.0, t.step[k], len(lo))
+    a, b = fitted.bodies.index("base_link"), fitted.bodies.index("upper_arm_link")
+    from dataclasses import replace
+
+    only_pair = replace(fitted, body_pairs=np.array([[a, b]]))
+    assert not ExactChecker(model, only_pair, World(())).contact(q).contact.any()

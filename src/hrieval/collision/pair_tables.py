@@ -24,6 +24,7 @@ from __future__ import annotations
 import hashlib
 import math
 import os
+from collections.abc import Collection
 from dataclasses import replace
 from pathlib import Path
 
@@ -37,7 +38,7 @@ from hrieval.robot.meshes import geometry_arrays
 from hrieval.robot.model import RobotModel, cache_dir
 from hrieval.robot.spheres import PairTable, RobotSpheres
 
-TABLES_VERSION = 1
+TABLES_VERSION = 2
 #: Cell edge (rad) of the tables: a UR5 wrist pair's 1.4 cm gap survives the ~4 mm a cell of 0.05 rad allows.
 STEP_RAD = 0.05
 #: Distance the meshes must keep beyond the cell's motion bound (the certified check's contact margin).
@@ -110,12 +111,73 @@ def _table(model: RobotModel, spheres: RobotSpheres, pair: tuple[int, int, list[
     ga = [bvh_mesh(coal, *geometry_arrays(g)) for g in model.collision[names[0]]]
     gb = [bvh_mesh(coal, *geometry_arrays(g)) for g in model.collision[names[1]]]
     request = coal.DistanceRequest()
-    free = np.zeros(n1 * n2, dtype=bool)
+    gap = np.empty(n1 * n2)
     for n in range(n1 * n2):
         ta, tb = _transform(coal, poses[n, 0]), _transform(coal, poses[n, 1])
-        d = min(coal.distance(x, ta, y, tb, request, coal.DistanceResult()) for x in ga for y in gb)
-        free[n] = d > motion + MARGIN_M
+        gap[n] = min(coal.distance(x, ta, y, tb, request, coal.DistanceResult()) for x in ga for y in gb)
+    free = gap > motion + MARGIN_M
+    todo = np.flatnonzero(~free & (gap > MARGIN_M))  # cells the pointwise bound may still free
+    pointwise = _pointwise_bound(model, spheres, pair, shape, poses[todo], gap[todo]) if len(todo) else None
+    if pointwise is not None:
+        free[todo] = pointwise > MARGIN_M
     return replace(shape, free=free.reshape(n1, n2))
+
+
+#: Longest edge of the surface points of the moving body in the pointwise bound (metres).
+POINT_EDGE_M = 0.02
+
+
+def _pointwise_bound(
+    model: RobotModel,
+    spheres: RobotSpheres,
+    pair: tuple[int, int, list[int]],
+    shape: PairTable,
+    poses: np.ndarray,
+    gap: np.ndarray,
+) -> np.ndarray | None:
+    """(cells,) a lower bound of the pair's distance over each cell, point by point, when one body (``fixed``)
+    does not move against the common frame (the other, ``moving``, carries every joint in between); else None.
+
+    A point p of the moving body moves within a cell by at most ``sum_j (L_j + |p|) step_j / 2`` (its distance
+    from joint j's axis is at most its distance from the joint's origin, the chain's length L_j to the body's
+    frame plus |p|), and at the cell centre lies at least ``max(gap, distance to the fixed body's bounding
+    sphere)`` from the fixed body. Points of the surface are within e / sqrt(3) of a vertex of the surface
+    subdivided to edges of at most e (:data:`POINT_EDGE_M`). So far parts of a long link, which move fast,
+    bound nothing when they are far: only the points near the other body do."""
+    import trimesh
+
+    a, b, _ = pair
+    la, lb = int(spheres.body_link[a]), int(spheres.body_link[b])
+    own_a = set(_joints(model, la)) - set(_joints(model, lb))
+    own_b = set(_joints(model, lb)) - set(_joints(model, la))
+    if own_a and own_b:
+        return None
+    moving, fixed, col = (b, a, 1) if not own_a else (a, b, 0)
+    lm = int(spheres.body_link[moving])
+    verts = []
+    for g in model.collision[spheres.bodies[moving]]:
+        v, f = geometry_arrays(g)
+        verts.append(trimesh.remesh.subdivide_to_size(v, f, max_edge=POINT_EDGE_M, max_iter=20)[0])
+    pts = np.unique(np.round(np.vstack(verts), 9), axis=0)
+    slack = POINT_EDGE_M / np.sqrt(3.0)
+    norm = np.linalg.norm(pts, axis=1) + slack
+    chain = point_reach(model, lm, 0.0)
+    speed = np.zeros(len(pts))
+    for k, j in enumerate(shape.joints):
+        if j >= 0:
+            speed += (chain[j] + norm) * shape.step[k] / 2.0
+    fv = np.vstack([geometry_arrays(g)[0] for g in model.collision[spheres.bodies[fixed]]])
+    centre = (fv.min(axis=0) + fv.max(axis=0)) / 2.0
+    radius = float(np.linalg.norm(fv - centre, axis=1).max())
+    out = np.empty(len(gap))
+    chunk = max(1, 4_000_000 // max(1, len(pts)))
+    for s in range(0, len(gap), chunk):
+        Tm, Tf = poses[s : s + chunk, col], poses[s : s + chunk, 1 - col]
+        world = np.einsum("nij,pj->npi", Tm[:, :3, :3], pts) + Tm[:, None, :3, 3]
+        c = np.einsum("nij,j->ni", Tf[:, :3, :3], centre) + Tf[:, :3, 3]
+        ball = np.linalg.norm(world - c[:, None, :], axis=2) - radius - slack
+        out[s : s + chunk] = (np.maximum(gap[s : s + chunk, None], ball) - speed[None, :]).min(axis=1)
+    return out
 
 
 def _cache_path(model: RobotModel, spheres: RobotSpheres, pair: tuple[int, int, list[int]], step: float) -> Path:
@@ -131,12 +193,20 @@ def _cache_path(model: RobotModel, spheres: RobotSpheres, pair: tuple[int, int, 
 
 
 def pair_tables(
-    model: RobotModel, spheres: RobotSpheres, *, step: float = STEP_RAD, use_cache: bool = True
+    model: RobotModel,
+    spheres: RobotSpheres,
+    *,
+    step: float = STEP_RAD,
+    use_cache: bool = True,
+    only: Collection[tuple[str, str]] | None = None,
 ) -> tuple[PairTable, ...]:
-    """The tables of the near pairs of ``spheres`` (:func:`near_pairs`): read from the cache or computed (coal,
-    about 0.2 ms per cell: seconds per pair at the default step)."""
+    """The tables of the near pairs of ``spheres`` (:func:`near_pairs`; ``only`` those of these body names):
+    read from the cache or computed (coal, about 0.2 ms per cell, and the pointwise bound where the cell's
+    motion bound leaves it blocked: from seconds (Panda) to a minute (UR5's base and upper arm) per pair)."""
     out = []
     for pair in near_pairs(model, spheres):
+        if only is not None and (spheres.bodies[pair[0]], spheres.bodies[pair[1]]) not in only:
+            continue
         path = _cache_path(model, spheres, pair, step)
         table = _table(model, spheres, pair, step) if not (use_cache and path.is_file()) else None
         if table is None:
