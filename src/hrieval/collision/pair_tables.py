@@ -182,7 +182,8 @@ def _pointwise_bound(
 
 def _cache_path(model: RobotModel, spheres: RobotSpheres, pair: tuple[int, int, list[int]], step: float) -> Path:
     a, b, joints = pair
-    h = hashlib.sha256(repr((TABLES_VERSION, step, MARGIN_M, joints, spheres.bodies[a], spheres.bodies[b])).encode())
+    key = (TABLES_VERSION, step, MARGIN_M, POINT_EDGE_M, joints, spheres.bodies[a], spheres.bodies[b])
+    h = hashlib.sha256(repr(key).encode())
     for x in (a, b):
         for g in model.collision[spheres.bodies[x]]:
             for arr in geometry_arrays(g):
