@@ -16,15 +16,14 @@ STEP = 0.1  # coarser than the default (0.05 rad) to keep the test quick
 
 @pytest.fixture(scope="module")
 def panda(tmp_path_factory):
-    import os
-
     from hrieval.campaign.problems import load_problem_robot
     from hrieval.collision.pair_tables import with_pair_tables
 
-    os.environ["HRIEVAL_CACHE"] = str(tmp_path_factory.mktemp("cache"))
-    d = robot_dir("panda")
-    model, fitted = load_problem_robot(d / "panda.urdf", d / "panda.srdf")
-    return model, fitted, with_pair_tables(model, fitted, step=STEP)
+    with pytest.MonkeyPatch.context() as mp:  # the tables in a cache of this module's own
+        mp.setenv("HRIEVAL_CACHE", str(tmp_path_factory.mktemp("cache")))
+        d = robot_dir("panda")
+        model, fitted = load_problem_robot(d / "panda.urdf", d / "panda.srdf")
+        yield model, fitted, with_pair_tables(model, fitted, step=STEP)
 
 
 def test_the_near_pairs_of_the_panda_get_tables(panda):
@@ -150,18 +149,16 @@ experiments:
 
 
 @pytest.mark.slow
-def test_a_free_cell_is_free_everywhere_inside_ur5_base_and_upper_arm(tmp_path):
+def test_a_free_cell_is_free_everywhere_inside_ur5_base_and_upper_arm(tmp_path, monkeypatch):
     """The UR5's base and upper arm are 1-2 cm apart: only the pointwise bound (the upper arm's far end moves
     fast but is far) frees their cells, at the default 0.05 rad (about a minute to build). Configurations
     drawn inside free cells are apart in coal."""
-    import os
-
     from hrieval.campaign.problems import load_problem_robot
     from hrieval.collision.exact import ExactChecker
     from hrieval.collision.pair_tables import pair_tables
     from hrieval.scene.world import World
 
-    os.environ["HRIEVAL_CACHE"] = str(tmp_path)
+    monkeypatch.setenv("HRIEVAL_CACHE", str(tmp_path))
     d = robot_dir("ur5")
     model, fitted = load_problem_robot(d / "ur5.urdf", d / "ur5.srdf")
     (t,) = pair_tables(model, fitted, only={("base_link", "upper_arm_link")})
