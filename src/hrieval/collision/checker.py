@@ -294,7 +294,7 @@ class CollisionChecker:
         self._grid_args = pack(arrays)
         # A perceived field is no distance function everywhere (it is "far" outside the map): every sphere
         # is looked up, no cluster bound.
-        self._field_args = pack({**arrays, **_NO_CLUSTERS})
+        self._field_args = pack({**arrays, **_NO_CLUSTERS}) if sphere_clusters else self._grid_args
         prims = primitive_table(world.shapes) if exact_primitives else None
         self.exact_world = prims is not None
         self._exact_args = (
@@ -416,10 +416,7 @@ class CollisionChecker:
         self._flat = self._field.values.ravel()
         # The analytic shapes do not know what perception saw: with a perceived field, the grid alone.
         self._exact_active = self.exact_world and grid is None
-        if grid is not None:
-            self._kernel_args = self._field_args
-        else:
-            self._kernel_args = self._exact_args if self._exact_active else self._grid_args
+        self._kernel_args = self._exact_args if grid is None else self._field_args
 
     @property
     def field(self) -> DistanceGrid:

@@ -209,11 +209,11 @@ def pair_tables(
         if only is not None and (spheres.bodies[pair[0]], spheres.bodies[pair[1]]) not in only:
             continue
         path = _cache_path(model, spheres, pair, step)
-        table = _table(model, spheres, pair, step) if not (use_cache and path.is_file()) else None
-        if table is None:
-            free = np.load(path, allow_pickle=False)
-            table = replace(_table_shape(model, pair, step), free=free)
-        elif use_cache:
+        if use_cache and path.is_file():
+            out.append(replace(_table_shape(model, pair, step), free=np.load(path, allow_pickle=False)))
+            continue
+        table = _table(model, spheres, pair, step)
+        if use_cache:
             path.parent.mkdir(parents=True, exist_ok=True)
             tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npy")
             np.save(tmp, table.free)
