@@ -178,6 +178,71 @@ def test_certified_motion_is_free_between_its_states(posture, ur3, ur3_spheres):
     assert accepted > 50 and rejected_touching > 10, (accepted, rejected_touching)  # both outcomes happen
 
 
+@pytest.mark.parametrize("posture", ["E2", "E3"])
+def test_certified_motion_keeps_every_state_in_between_valid_near_contact(posture, ur3, ur3_spheres):
+    """The certified check's promise in its own model: every state of an accepted motion passes the state
+    check, not only the states it measured. Motions start within 3 cm of the world or of the robot itself,
+    where the bounds of how fast a sphere or a capsule pair can approach (``layout.axis_reach``) decide."""
+    checker = CollisionChecker(ur3, ur3_spheres, experiment_world(posture))
+    rng = np.random.default_rng(21)
+    q = rng.uniform(ur3.lower, ur3.upper, (20000, 6))
+    r = checker.check(q)
+    near = q[r.valid & (r.clearance < 0.03)][:250]
+    d = rng.normal(size=near.shape)
+    ends = np.clip(
+        near + rng.uniform(0.1, 1.0, (len(near), 1)) * d / np.linalg.norm(d, axis=1, keepdims=True),
+        ur3.lower,
+        ur3.upper,
+    )
+    t = np.linspace(0.0, 1.0, 1500)[:, None]
+    accepted = rejected = 0
+    for a, b in zip(near, ends, strict=True):
+        if checker.check_motion(a, b)[0]:
+            accepted += 1
+            dense = a + t * (b - a)
+            assert checker.check(dense).valid.all(), "a certified motion passes through a state the check rejects"
+        else:
+            rejected += 1
+    assert accepted > 60 and rejected > 30, (accepted, rejected)
+
+
+def test_certified_motion_rejects_every_one_joint_sweep_through_contact(ur3, ur3_spheres):
+    """A motion of one joint moves the sphere and capsule points the fastest its bounds allow (all of the
+    motion on one term of ``axis_reach @ |dq|``): every such sweep between two valid states that passes a
+    state the check rejects is rejected, so the bounds and the horizons kept between states are not too
+    long. The sweeps cross a rejected stretch of 0.03-3 rad (the world of E2, or the robot itself), found
+    on lines of 100 states along one joint from random valid states."""
+    checker = CollisionChecker(ur3, ur3_spheres, experiment_world("E2"))
+    rng = np.random.default_rng(22)
+    q = rng.uniform(ur3.lower, ur3.upper, (12000, 6))
+    starts = q[checker.check(q).valid][:2000]
+    offsets = np.linspace(0.0, 3.0, 100)
+    pairs = []
+    for qa in starts:
+        j = int(rng.integers(0, 6))
+        line = np.repeat(qa[None], len(offsets), axis=0)
+        line[:, j] += rng.choice([-1.0, 1.0]) * offsets
+        outside = np.flatnonzero(~np.all((line >= ur3.lower) & (line <= ur3.upper), axis=1))
+        line = line[: outside[0]] if len(outside) else line
+        valid = checker.check(line).valid
+        blocked = np.flatnonzero(~valid)
+        if len(blocked) and valid[blocked[0] :].any():
+            pairs.append((qa, line[blocked[0] + int(np.argmax(valid[blocked[0] :]))]))
+        if rng.random() < 0.05:  # and some sweeps that end before the first rejected state on the line
+            pairs.append((qa, line[blocked[0] - 1] if len(blocked) else line[-1]))
+    t = np.linspace(0.0, 1.0, 2000)[:, None]
+    through = accepted = 0
+    for qa, qb in pairs:
+        if not checker.check(qb[None]).valid[0]:
+            continue
+        ok = checker.check_motion(qa, qb)[0]
+        accepted += ok
+        if not checker.check(qa + t * (qb - qa)).valid.all():
+            through += 1
+            assert not ok, "a one-joint sweep through contact was certified"
+    assert through > 100 and accepted > 30, (through, accepted)
+
+
 def test_certified_motion_catches_self_collision_between_states(ur3, ur3_spheres):
     """Motions whose end states are free but which pass through a self-collision are rejected, however long."""
     checker = CollisionChecker(ur3, ur3_spheres, experiment_world("E1"))

@@ -1,4 +1,5 @@
-"""The compiled checker's data layout: the compact chain poses every point as the model's kinematics does."""
+"""The compiled checker's data layout: the compact chain poses every point as the model's kinematics does, and
+the certified check's motion bounds hold for every point and motion."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import numpy as np
 import pytest
 
 from hrieval.collision import kernel
-from hrieval.collision.layout import compact_chain, greedy_order
+from hrieval.collision.layout import axis_reach, compact_chain, greedy_order, point_reach
 from hrieval.robot.kinematics import Kinematics
 from hrieval.robot.model import load_robot
 
@@ -73,3 +74,52 @@ def test_greedy_order_rejects_most_states_first():
     # sphere 0 rejects nothing and comes last.
     assert greedy_order(hit).tolist() == [1, 2, 3, 0]
     assert sorted(greedy_order(np.zeros((3, 5), dtype=bool)).tolist()) == [0, 1, 2, 3, 4]
+
+
+def _frame_points(chain, q, frames, points):
+    """(N, M, 3) world positions of ``points`` (M, 3) given in compact ``frames`` (M,), at states q (N, dof)."""
+    K = len(chain.parent)
+    R, p, pg = np.empty((K, 3, 3)), np.empty((K, 3)), np.empty((K, 3))
+    out = np.empty((len(q), len(points), 3))
+    c = chain
+    for n in range(len(q)):
+        kernel.chain_fk(q[n], c.parent, c.R0, c.t0, c.joint, c.prismatic, np.zeros(3), 1.0, R, p, pg)
+        out[n] = np.einsum("mij,mj->mi", R[frames], points) + p[frames]
+    return out
+
+
+@pytest.mark.parametrize("robot", ["arm", "ur3"])
+def test_axis_reach_bounds_how_far_every_point_moves(robot, request):
+    """A motion dq moves a point of a frame by at most ``axis_reach @ |dq|`` (the certified check's premise),
+    and the bound is tight: one joint's small turn at a worst configuration comes within 2 % of it. The bound is
+    never above :func:`point_reach`'s (the chain length from the joint's origin plus the point's radius)."""
+    model = request.getfixturevalue(robot)
+    chain = compact_chain(model)
+    rng = np.random.default_rng(5)
+    frames = np.repeat(np.arange(len(chain.parent)), 6)
+    points = rng.normal(size=(len(frames), 3)) * 0.15
+    lo, hi = model.lower, model.upper
+    reach = np.stack([axis_reach(chain, lo, hi, int(f), x) for f, x in zip(frames, points, strict=True)])
+    moving = {int(chain.anchor[i]): i for i in range(len(model.link_names)) if model.link_joint[i] >= 0} | {0: 0}
+    for m, f in enumerate(frames):
+        loose = point_reach(model, moving[int(f)], float(np.linalg.norm(points[m])))
+        assert np.all(reach[m] <= loose + 1e-12), (m, reach[m], loose)
+    qa = rng.uniform(lo, hi, (400, model.dof))
+    dq = rng.normal(size=qa.shape) * rng.choice([0.02, 0.3, 1.0], size=(len(qa), 1))
+    qb = np.clip(qa + dq, lo, hi)
+    moved = np.linalg.norm(_frame_points(chain, qb, frames, points) - _frame_points(chain, qa, frames, points), axis=2)
+    allowed = np.abs(qb - qa) @ reach.T  # (N, M)
+    assert np.all(moved <= allowed + 1e-12), float((moved - allowed).max())
+    # Tight: per point and joint, the worst of many states turned by 1e-4 along that joint alone.
+    best = np.zeros_like(reach)
+    q = rng.uniform(lo, hi, (3000, model.dof))
+    base = _frame_points(chain, q, frames, points)
+    for j in range(model.dof):
+        step = np.zeros(model.dof)
+        step[j] = 1e-4
+        ok = q[:, j] + 1e-4 <= hi[j]
+        d = np.linalg.norm(_frame_points(chain, q[ok] + step, frames, points) - base[ok], axis=2) / 1e-4
+        best[:, j] = d.max(axis=0)
+    on = reach > 0.01
+    assert np.all(best[on] <= reach[on] * (1 + 1e-6))
+    assert np.median(best[on] / reach[on]) > 0.98, np.median(best[on] / reach[on])

@@ -3,7 +3,9 @@
 ``tests/data/golden_scenario.yaml`` (UR3 + phone, E1 and E3, both manoeuvres, RRT, KPIECE1, SPARS, PRM,
 RRTConnect and an RRT* that grows until its budget, 2 runs each: 48 runs) runs with a work budget, so every
 plan is the same under any machine load. ``tests/data/golden_campaign.json`` holds what it stored on main
-876535e, read straight from the SQLite file: per run the seed, status, reason, the path metrics, the sha256
+876535e, regenerated once since, for the certified check's tighter motion bounds (``layout.axis_reach``, 2026-12-21:
+the same 44 paths with fewer checked states; the 4 plans the budget of states cuts, two RRTs and two RRT*s on E3,
+went further), read straight from the SQLite file: per run the seed, status, reason, the path metrics, the sha256
 of the joint and tool0 path BLOBs and the planner's work counters, and every row of the long metrics table.
 Left out, because they depend on the clock or the machine: the time parts (``time``, ``ppt``, ``it``, ``st``,
 ``pt``, ``construction_time``, ``query_time`` and ``extra``'s ``*_s``), the load average and CPU count,

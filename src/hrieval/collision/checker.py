@@ -363,10 +363,11 @@ class CollisionChecker:
         sample = np.random.default_rng(0).uniform(m.lower, m.upper, (4096, m.dof))
         hit = self.sphere_distances(sample)[0] <= 0.0
         order = rows[greedy_order(hit)]
-        centre = chain.to_anchor(env_model_link[order], sp.fine.center[env_keep][order]) * self._inv
+        metric = chain.to_anchor(env_model_link[order], sp.fine.center[env_keep][order])
+        centre = metric * self._inv
         sl = self_layout(chain, self._capsule_model)
-        mb = motion_bounds(m, self._capsule_model, env_model_link[order], sp.fine.center[env_keep][order])
         env_link = chain.anchor[env_model_link[order]]
+        mb = motion_bounds(chain, m, sl, env_link, metric)
         wc = world_clusters(env_link, centre, env_margin[order], 1.0 / self._inv)
         return {
             "lower": m.lower,
@@ -399,6 +400,7 @@ class CollisionChecker:
             "pair_cap_b": sl.pair_cap_b,
             "env_reach": mb.env_reach,
             "pair_reach": mb.pair_reach,
+            "cpair_reach": mb.cpair_reach,
             "env_exact": (env_margin - self._static.error_bound)[order],
             "prim_kind": np.zeros(0, dtype=np.int64),
             "prim_f": np.zeros((0, PRIM_ROW)),

@@ -207,7 +207,7 @@ NEAR_CELL_M = 1e-4
 F64_FIELDS = (
     "lower", "upper", "R0", "t0", "env_center", "env_margin", "origin", "inv_res",
     "cap_a", "cap_b", "cap_r", "cap_bound", "body_center", "body_radius", "env_reach", "pair_reach",
-    "env_exact", "prim_f", "grp_center", "grp_bound", "tab_lower", "tab_step",
+    "env_exact", "prim_f", "grp_center", "grp_bound", "tab_lower", "tab_step", "cpair_reach",
 )  # fmt: skip
 I64_FIELDS = (
     "shape", "parent", "joint", "prismatic", "env_link", "env_counts", "cap_link", "body_link", "body_cap_start",
@@ -259,7 +259,7 @@ def unpacked_fields(f64: F64, i64: I64, meta: I64) -> dict[str, np.ndarray]:
 
 
 @njit(cache=True, inline="always")
-def _unpack(f64: F64, i64: I64, meta: I64) -> tuple[Any, ...]:  # the 44 arrays and scalars below, in order
+def _unpack(f64: F64, i64: I64, meta: I64) -> tuple[Any, ...]:  # the 45 arrays and scalars below, in order
     dof, K, S, C, B, P, G, T = meta[0], meta[1], meta[2], meta[3], meta[4], meta[5], meta[6], meta[7]
     fo = meta[8 : 8 + _NF + 1]
     io = meta[8 + _NF + 1 : 8 + _NF + 1 + _NI + 1]
@@ -307,13 +307,14 @@ def _unpack(f64: F64, i64: I64, meta: I64) -> tuple[Any, ...]:  # the 44 arrays 
     tab_periodic = i64[io[19] : io[20]].reshape((T, 2))
     tab_start = i64[io[20] : io[21]]
     tab_bits = i64[io[21] : io[22]]
+    cpair_reach = f64[fo[22] : fo[23]].reshape((pair_cap_a.shape[0], dof))
     return (
         lower, upper, parent, R0, t0, joint, prismatic,
         env_link, env_center, env_margin, env_counts, origin, inv_res, shape,
         cap_link, cap_a, cap_b, cap_r, cap_bound, body_link, body_center, body_radius, body_cap_start,
         pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b, env_reach, pair_reach,
         env_exact, prim_kind, prim_f, env_grp, grp_link, grp_center, grp_bound, tab_lower, tab_step, tab_joint,
-        tab_count, tab_periodic, tab_start, tab_bits,
+        tab_count, tab_periodic, tab_start, tab_bits, cpair_reach,
     )  # fmt: skip
 
 
@@ -594,7 +595,7 @@ def check_states(
         cap_link, cap_a, cap_b, cap_r, cap_bound, body_link, body_center, body_radius, body_cap_start,
         pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b, env_reach, pair_reach,
         env_exact, prim_kind, prim_f, env_grp, grp_link, grp_center, grp_bound, tab_lower, tab_step, tab_joint,
-        tab_count, tab_periodic, tab_start, tab_bits,
+        tab_count, tab_periodic, tab_start, tab_bits, cpair_reach,
     ) = _unpack(f64, i64, meta)  # fmt: skip
     N = Q.shape[0]
     want = clearance.shape[0] > 0
@@ -693,15 +694,19 @@ def _world_step(
     env_exact: F64,
     prim_kind: I64,
     prim_f: F64,
+    until: F64,
+    last: bool,
 ) -> tuple[bool, float]:
     """(no contact, the step's end ``nxt`` shortened to what every world sphere certifies) at the posed state
     of parameter t (see :func:`check_motion`).
 
-    Every sphere is looked up: a step must be the minimum over all of them, so the sphere clusters of
-    :func:`check_states` skipped few look-ups here and saved nothing measurable (``bench_motion.py
-    --kernel-ab``: 0.99-1.03)."""
+    Sphere s is certified free up to ``until[s]`` by an earlier state; it is looked up again (and its horizon
+    renewed) only when that horizon would shorten the step, and at the end state (``last``). A step is then
+    the minimum of the renewed horizons, each a certificate from the state it was measured at."""
     exact = prim_kind.shape[0] > 0
     for s in range(env_link.shape[0]):
+        if not last and until[s] >= nxt:
+            continue
         d = _sphere_value(R, pg, env_link[s], env_center[s], grid, nx, ny, nz) - env_margin[s]
         if exact and (d <= min_margin or t + (d - jump - min_margin) * inv_ls[s] < nxt):
             # A sphere that may limit the step, against analytic obstacles: measured exactly; the exact
@@ -710,6 +715,7 @@ def _world_step(
             if de - min_margin <= NEAR_CELL_M:
                 return False, nxt
             ts = t + (de - min_margin) * inv_ls[s]
+            until[s] = ts
             if ts < nxt:
                 nxt = ts
             continue
@@ -726,6 +732,7 @@ def _world_step(
             if r <= NEAR_CELL_M:
                 return False, nxt
             ts = max(ts, t + r * inv_ls[s])
+        until[s] = ts
         if ts < nxt:
             nxt = ts
     return True, nxt
@@ -759,8 +766,9 @@ def check_motion(
     """Certified check of the straight joint motion qa -> qb (conservative advancement); returns (ok, states).
 
     Along the motion q(t) = qa + t (qb - qa), t in [0, 1], sphere s's centre moves at most
-    ``L_s = env_reach[s] @ |qb - qa|`` and the gap of self pair k shrinks at most
-    ``L_k = pair_reach[k] @ |qb - qa|`` (:func:`hrieval.collision.layout.motion_bounds`). A motion that
+    ``L_s = env_reach[s] @ |qb - qa|``, the gap of body pair k's bounding spheres shrinks at most
+    ``L_k = pair_reach[k] @ |qb - qa|`` and that of capsule pair m at most ``L_m = cpair_reach[m] @ |qb - qa|``
+    (:func:`hrieval.collision.layout.motion_bounds`, from each point's distance to each joint's axis). A motion that
     passes guarantees that **every** state q(t) in between passes :func:`check_states` (not only the ones
     checked), with every world margin above ``min_margin``, which implies it is free in the sphere and
     capsule models against the exact world:
@@ -773,7 +781,7 @@ def check_motion(
       distance to the nearest cell of its 3 x 3 x 3 neighbourhood whose margin is <= ``min_margin``
       (:func:`_free_radius`, at most 0.9 cell): every lookup on the way reads one of the cells within r.
       The sphere steps by the larger of the two;
-    - self: from pair gaps g_k (exact capsule distances), g_k / L_k (the gap stays positive).
+    - self: from capsule pair gaps g_m (exact capsule distances), g_m / L_m (the gap stays positive).
 
     A piece of a passed motion passes again unless one of its ends has a self gap in (0, min_margin] or a
     centre within ``NEAR_CELL_M`` of a cell whose margin is <= ``min_margin`` (a step must not shrink to 0
@@ -783,10 +791,10 @@ def check_motion(
     (0.1 mm) of a cell whose margin is at most ``min_margin``, count as contact, which bounds the number of
     steps; ``max_step`` caps a step (a fraction of the motion).
 
-    The world spheres are measured at every state. A self pair keeps the horizon up to which it is certified
-    free and is measured again only when that horizon would shorten the step the spheres allow: a body pair
-    (a capsule pair) by its bounding spheres when they allow that step, exactly otherwise. The end state qb
-    is measured in full.
+    Every world sphere and self pair keeps the horizon up to which it is certified free and is measured again
+    only when that horizon would shorten the step: a world sphere by its grid look-up, a body pair (a capsule
+    pair) by its bounding spheres when they allow that step, exactly otherwise. The end state qb is measured
+    in full.
     """
     (
         lower, upper, parent, R0, t0, joint, prismatic,
@@ -794,7 +802,7 @@ def check_motion(
         cap_link, cap_a, cap_b, cap_r, cap_bound, body_link, body_center, body_radius, body_cap_start,
         pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b, env_reach, pair_reach,
         env_exact, prim_kind, prim_f, env_grp, grp_link, grp_center, grp_bound, tab_lower, tab_step, tab_joint,
-        tab_count, tab_periodic, tab_start, tab_bits,
+        tab_count, tab_periodic, tab_start, tab_bits, cpair_reach,
     ) = _unpack(f64, i64, meta)  # fmt: skip
     if tab_joint.shape[0] > 0 and not tables_free(
         qa, qb, tab_joint, tab_lower, tab_step, tab_count, tab_periodic, tab_start, tab_bits
@@ -817,6 +825,8 @@ def check_motion(
     # bounding spheres; capsule pairs of body pairs whose bounding spheres overlap).
     P = pair_body_a.shape[0]
     cap_until = np.zeros(pair_cap_a.shape[0])
+    cap_il = np.full(pair_cap_a.shape[0], -1.0)  # 1 / L_m of capsule pair m, made when first needed
+    env_until = np.zeros(env_link.shape[0])  # world sphere s is certified free up to env_until[s]
     pair_until = np.zeros(P)  # body pair k: its bounding spheres', or its capsule pairs' earliest
     q = np.empty(dof)
     t = 0.0
@@ -831,7 +841,7 @@ def check_motion(
         states += 1
         ok, nxt = _world_step(
             t, t + max_step, min_margin, jump, near_cap, cell, R, p, pg, env_link, env_center, env_margin, inv_ls,
-            grid, nx, ny, nz, inv_res, env_exact, prim_kind, prim_f,
+            grid, nx, ny, nz, inv_res, env_exact, prim_kind, prim_f, env_until, last,
         )  # fmt: skip
         if not ok:
             return False, states
@@ -839,13 +849,12 @@ def check_motion(
         # array arguments: a helper for the capsule-pair loop cost 15-30 % of this kernel's CPU time).
         for k in range(P):
             if last or pair_until[k] < nxt:
-                il = inv_lk[k]
                 ba, bb = pair_body_a[k], pair_body_b[k]
                 _centre_pair(states, ba, bb, centred, R, p, body_link, body_center, bc)
                 dx, dy, dz = bc[ba, 0] - bc[bb, 0], bc[ba, 1] - bc[bb, 1], bc[ba, 2] - bc[bb, 2]
                 gap = np.sqrt(dx * dx + dy * dy + dz * dz) - body_radius[ba] - body_radius[bb]
-                if gap > min_margin and t + gap * il >= nxt:
-                    pair_until[k] = t + gap * il  # the bounding spheres are apart, far enough for this step
+                if gap > min_margin and t + gap * inv_lk[k] >= nxt:
+                    pair_until[k] = t + gap * inv_lk[k]  # the bounding spheres are apart, far enough for this step
                 else:
                     _pose_pair(
                         states, ba, bb, posed, R, p, body_cap_start, cap_link, cap_a, cap_b, ends_a, ends_b, mids
@@ -854,6 +863,13 @@ def check_motion(
                     for m in range(pair_start[k], pair_start[k + 1]):
                         if last or cap_until[m] < nxt:
                             ca, cb = pair_cap_a[m], pair_cap_b[m]
+                            il = cap_il[m]
+                            if il < 0.0:
+                                acc = 0.0
+                                for j in range(dof):
+                                    acc += cpair_reach[m, j] * dq[j]
+                                il = np.inf if acc <= 0.0 else 1.0 / acc
+                                cap_il[m] = il
                             dx = mids[ca, 0] - mids[cb, 0]
                             dy = mids[ca, 1] - mids[cb, 1]
                             dz = mids[ca, 2] - mids[cb, 2]

@@ -266,7 +266,8 @@ def _chain_links(model: RobotModel, link: int) -> list[int]:
 def point_reach(model: RobotModel, link: int, radius_m: float) -> np.ndarray:
     """(dof,) per joint j, a bound of how far any point within ``radius_m`` of ``link``'s origin moves per
     unit of joint j: its distance bound from joint j's axis (revolute, the chain length from the joint's
-    origin), 1 (prismatic), or 0 (joint j is not on the link's chain).
+    origin, with the farthest slide of every prismatic joint in between), 1 (prismatic), or 0 (joint j is not
+    on the link's chain).
 
     A motion Δq then moves such a point by at most ``sum_j |Δq_j| * reach_j``: the point's velocity is a sum
     of one term per joint, each at most |q̇_j| times its distance from that joint's axis.
@@ -280,8 +281,17 @@ def point_reach(model: RobotModel, link: int, radius_m: float) -> np.ndarray:
         if model.joint_prismatic[li]:
             out[j] = 1.0
             continue
-        out[j] = sum(float(np.linalg.norm(model.parent_T_link[x][:3, 3])) for x in chain[k + 1 :]) + radius_m
+        out[j] = sum(float(np.linalg.norm(model.parent_T_link[x][:3, 3])) + _slide(model, x) for x in chain[k + 1 :])
+        out[j] += radius_m
     return out
+
+
+def _slide(model: RobotModel, link: int) -> float:
+    """How far link's prismatic joint moves it from its origin (0 for any other joint)."""
+    j = int(model.link_joint[link])
+    if j < 0 or not model.joint_prismatic[link]:
+        return 0.0
+    return max(abs(float(model.lower[j])), abs(float(model.upper[j])))
 
 
 @dataclass(frozen=True)
@@ -289,39 +299,149 @@ class MotionBounds:
     """Per joint, how fast the world gap of each sphere and the gap of each self pair can shrink."""
 
     env_reach: np.ndarray  # (S, dof): a sphere centre moves at most env_reach[s] @ |Δq|
-    pair_reach: np.ndarray  # (P, dof): the gap of body pair k shrinks at most pair_reach[k] @ |Δq|
+    pair_reach: np.ndarray  # (P, dof): the gap of body pair k's bounding spheres shrinks at most pair_reach[k] @ |Δq|
+    cpair_reach: np.ndarray  # (M, dof): the gap of capsule pair m shrinks at most cpair_reach[m] @ |Δq|
+
+
+#: Samples of the one joint between a point's frame and an axis in :func:`axis_reach`'s exact case.
+AXIS_SAMPLES = 2048
+
+
+def _frames_down(chain: Chain, frame: int) -> list[int]:
+    """The compact frames from the root down to ``frame``."""
+    path = [int(frame)]
+    while chain.parent[path[0]] >= 0:
+        path.insert(0, int(chain.parent[path[0]]))
+    return path
+
+
+def _travel(chain: Chain, lower: np.ndarray, upper: np.ndarray, f: int) -> float:
+    """How far prismatic frame f slides from its origin (0 for a revolute one)."""
+    j = int(chain.joint[f])
+    return max(abs(float(lower[j])), abs(float(upper[j]))) if chain.prismatic[f] else 0.0
+
+
+def _origin_reach(chain: Chain, lower: np.ndarray, upper: np.ndarray, path: list[int], p: np.ndarray) -> float:
+    """A bound of |p| in frame path[0] over every value of the joints of path[1:] (p given in path[-1]).
+
+    Exact for the last joint (a revolute joint carries p on a circle about its axis; the farthest point of a
+    circle from the origin is closed-form; a prismatic one is farthest at an end of its range); the frames
+    above it add their origins' distances (triangle inequality)."""
+    if len(path) == 1:
+        return float(np.linalg.norm(p))
+    a = path[-1]
+    n = chain.R0[a][:, 2]
+    if chain.prismatic[a]:
+        j = int(chain.joint[a])
+        side = chain.t0[a] + chain.R0[a][:, :2] @ p[:2]
+        r = max(float(np.linalg.norm(side + n * (p[2] + d))) for d in (lower[j], upper[j]))
+    else:
+        c = chain.t0[a] + n * p[2]
+        c_par = float(c @ n)
+        r = float(np.hypot(c_par, np.linalg.norm(c - c_par * n) + np.hypot(p[0], p[1])))
+    for f in path[1:-1]:
+        r += float(np.linalg.norm(chain.t0[f])) + _travel(chain, lower, upper, f)
+    return r
+
+
+def _rz(theta: np.ndarray) -> np.ndarray:
+    c, s = np.cos(theta), np.sin(theta)
+    R = np.zeros((*theta.shape, 3, 3))
+    R[..., 0, 0], R[..., 0, 1], R[..., 1, 0], R[..., 1, 1], R[..., 2, 2] = c, -s, s, c, 1.0
+    return R
+
+
+def axis_reach(chain: Chain, lower: np.ndarray, upper: np.ndarray, frame: int, points: np.ndarray) -> np.ndarray:
+    """(dof,) per joint j, a bound of the distance from joint j's axis of every point of ``points`` (M, 3),
+    given in compact ``frame``, over every value of the joints between j and the frame (1 for a prismatic
+    joint, 0 for a joint not on the frame's chain): how far those points move per unit of joint j.
+
+    Tighter than :func:`point_reach` (the chain length from the joint's origin plus the point's radius), which
+    counts the distance from the joint's origin rather than from its axis and adds every link's offset:
+
+    - the frame's own joint: the distance from its axis, exact (the joint turns the point about it);
+    - one joint in between: the circle that joint carries the point on, sampled at ``AXIS_SAMPLES`` angles
+      plus the largest error of the sampling (the circle's radius times half a sample's angle);
+    - more: the distance of the next frame's origin from the axis plus the points' distance from that origin
+      (:func:`_origin_reach`).
+
+    A motion Δq then moves each point by at most ``sum_j |Δq_j| * reach_j``: the point's velocity is a sum of
+    one term per joint, each |q̇_j| times its distance from that joint's axis.
+    """
+    out = np.zeros(len(lower))
+    path = _frames_down(chain, frame)
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    theta = np.linspace(0.0, 2.0 * np.pi, AXIS_SAMPLES, endpoint=False)
+    for i, k in enumerate(path):
+        j = int(chain.joint[k])
+        if j < 0:
+            continue
+        if chain.prismatic[k]:
+            out[j] = 1.0
+            continue
+        rest = path[i + 1 :]
+        best = 0.0
+        for p in pts:
+            if not rest:
+                best = max(best, float(np.hypot(p[0], p[1])))
+                continue
+            c1 = rest[0]
+            d = float(np.hypot(chain.t0[c1][0], chain.t0[c1][1])) + _travel(chain, lower, upper, c1)
+            bound = d + _origin_reach(chain, lower, upper, rest, p)
+            if len(rest) == 1 and not chain.prismatic[c1]:
+                x = chain.t0[c1] + np.einsum("ij,njk,k->ni", chain.R0[c1], _rz(theta), p)
+                slack = float(np.hypot(p[0], p[1])) * np.pi / AXIS_SAMPLES
+                bound = min(bound, float(np.hypot(x[:, 0], x[:, 1]).max()) + slack)
+            best = max(best, bound)
+        out[j] = best
+    return out
+
+
+def _frame_joints(chain: Chain, frame: int, dof: int) -> np.ndarray:
+    """(dof,) bool: the joints on ``frame``'s chain."""
+    out = np.zeros(dof, dtype=bool)
+    for f in _frames_down(chain, frame):
+        if chain.joint[f] >= 0:
+            out[int(chain.joint[f])] = True
+    return out
 
 
 def motion_bounds(
-    model: RobotModel, spheres: RobotSpheres, env_link: np.ndarray, env_center: np.ndarray
+    chain: Chain, model: RobotModel, layout: SelfLayout, env_link: np.ndarray, env_center: np.ndarray
 ) -> MotionBounds:
-    """Bounds for the certified motion check; ``env_link``/``env_center``: the kernel's spheres (model links,
-    centres in their link frames), in the kernel's order.
+    """Bounds for the certified motion check (:func:`axis_reach`); ``env_link``/``env_center``: the kernel's
+    spheres (compact frames, centres in those frames in metres), in the kernel's order.
 
     A self pair's gap changes only by the joints that move one body and not the other (the joints they share
-    move both rigidly), so its rate is the sum of each body's reach over the joints of its own branch.
+    move both rigidly), so its rate is the sum of each side's reach over the joints of its own branch: of the
+    bodies' bounding-sphere centres for a body pair (the spheres move rigidly with them), of the two
+    capsules' end points for a capsule pair (a capsule's axis points lie between its ends, and the distance
+    from an axis is convex).
     """
+    lo, hi, dof = model.lower, model.upper, model.dof
     env = (
-        np.stack(
-            [point_reach(model, int(li), float(np.linalg.norm(c))) for li, c in zip(env_link, env_center, strict=True)]
-        )
+        np.stack([axis_reach(chain, lo, hi, int(f), c) for f, c in zip(env_link, env_center, strict=True)])
         if len(env_link)
-        else np.zeros((0, model.dof))
+        else np.zeros((0, dof))
     )
-    body_reach = np.zeros((len(spheres.bodies), model.dof))
-    for b in range(len(spheres.bodies)):
-        sel = spheres.capsule_body == b
-        if not sel.any():
-            continue
-        r = float(np.max(np.linalg.norm(np.vstack([spheres.capsule_a[sel], spheres.capsule_b[sel]]), axis=1)))
-        body_reach[b] = point_reach(model, int(spheres.body_link[b]), r)
-    pairs = np.asarray(spheres.body_pairs, dtype=np.int64).reshape(-1, 2)
-    pair = np.zeros((len(pairs), model.dof))
-    for k, (a, b) in enumerate(pairs):
-        on_a = point_reach(model, int(spheres.body_link[a]), 1.0) > 0
-        on_b = point_reach(model, int(spheres.body_link[b]), 1.0) > 0
-        pair[k] = np.where(on_b, 0.0, body_reach[a]) * on_a + np.where(on_a, 0.0, body_reach[b]) * on_b
-    return MotionBounds(np.ascontiguousarray(env), np.ascontiguousarray(pair))
+    cap = np.zeros((len(layout.cap_link), dof))
+    used = np.unique(np.concatenate([layout.pair_cap_a, layout.pair_cap_b]))
+    for c in used:
+        cap[c] = axis_reach(chain, lo, hi, int(layout.cap_link[c]), np.stack([layout.cap_a[c], layout.cap_b[c]]))
+    centre = np.zeros((len(layout.body_link), dof))
+    for b in np.unique(np.concatenate([layout.pair_body_a, layout.pair_body_b])):
+        centre[b] = axis_reach(chain, lo, hi, int(layout.body_link[b]), layout.body_center[b])
+    P, M = len(layout.pair_body_a), len(layout.pair_cap_a)
+    pair, cpair = np.zeros((P, dof)), np.zeros((M, dof))
+    for k in range(P):
+        a, b = int(layout.pair_body_a[k]), int(layout.pair_body_b[k])
+        on_a = _frame_joints(chain, int(layout.body_link[a]), dof)
+        on_b = _frame_joints(chain, int(layout.body_link[b]), dof)
+        own_a, own_b = on_a & ~on_b, on_b & ~on_a
+        pair[k] = centre[a] * own_a + centre[b] * own_b
+        for m in range(int(layout.pair_start[k]), int(layout.pair_start[k + 1])):
+            cpair[m] = cap[layout.pair_cap_a[m]] * own_a + cap[layout.pair_cap_b[m]] * own_b
+    return MotionBounds(np.ascontiguousarray(env), np.ascontiguousarray(pair), np.ascontiguousarray(cpair))
 
 
 def primitive_table(shapes: tuple[Any, ...]) -> tuple[np.ndarray, np.ndarray] | None:
