@@ -853,8 +853,10 @@ def check_motion(
                 _centre_pair(states, ba, bb, centred, R, p, body_link, body_center, bc)
                 dx, dy, dz = bc[ba, 0] - bc[bb, 0], bc[ba, 1] - bc[bb, 1], bc[ba, 2] - bc[bb, 2]
                 gap = np.sqrt(dx * dx + dy * dy + dz * dz) - body_radius[ba] - body_radius[bb]
-                if gap > min_margin and t + gap * inv_lk[k] >= nxt:
-                    pair_until[k] = t + gap * inv_lk[k]  # the bounding spheres are apart, far enough for this step
+                if gap > min_margin and (last or t + gap * inv_lk[k] >= nxt):
+                    # the bounding spheres are apart, far enough for this step (at the end state: apart, which
+                    # keeps every capsule of the pair apart, each inside its body's sphere)
+                    pair_until[k] = t + gap * inv_lk[k]
                 else:
                     _pose_pair(
                         states, ba, bb, posed, R, p, body_cap_start, cap_link, cap_a, cap_b, ends_a, ends_b, mids
@@ -870,6 +872,8 @@ def check_motion(
                                     acc += cpair_reach[m, j] * dq[j]
                                 il = np.inf if acc <= 0.0 else 1.0 / acc
                                 cap_il[m] = il
+                            if last and (cap_until[m] - 1.0) > min_margin * il:
+                                continue  # an earlier state's gap, less what it can lose by t = 1, is enough
                             dx = mids[ca, 0] - mids[cb, 0]
                             dy = mids[ca, 1] - mids[cb, 1]
                             dz = mids[ca, 2] - mids[cb, 2]
