@@ -142,3 +142,14 @@ def test_reuse_roadmap_keeps_prm_graph(setups):
     b = s.context.plan(s.queries[1], "SPARS", seed=1, reuse_roadmap=True)
     assert a.solved and b.solved
     assert b.extra["dense_nodes"] >= a.extra["dense_nodes"]
+
+
+def test_tcp_poses_are_the_kinematics_bits(setups):
+    """The context's tool poses (one compiled call) equal :meth:`Kinematics.poses` bit for bit, for the tip and
+    for another link of the chain: the stored tool0 paths do not depend on which computes them."""
+    ctx = setups("E2").context
+    q = np.random.default_rng(4).uniform(ctx.model.lower, ctx.model.upper, (300, ctx.model.dof))
+    kin = Kinematics(ctx.model, [ctx.model.tip_link])
+    for link in (ctx.model.tip_link, "wrist_2_link"):
+        assert ctx.tcp(q, link).tobytes() == kin.poses(q, [link])[:, 0].tobytes()
+    assert ctx.tcp(q[:0]).shape == (0, 4, 4)

@@ -49,7 +49,7 @@ from typing import Any
 
 import numpy as np
 
-from hrieval.collision.clearance_bounds import candidates, link_poses, segment_states, shape_table
+from hrieval.collision.clearance_bounds import candidates, segment_states, shape_table, step_poses
 from hrieval.collision.clearance_bounds import on_mesh as _on_mesh
 from hrieval.collision.clearance_geometry import (
     ON_MESH_M,
@@ -297,26 +297,7 @@ class ExactClearance:
             rot = np.stack([np.transpose(R[i], (2, 1, 0)) for i in self._links])
             pos = np.stack([p[i].T for i in self._links])
         else:
-            qT = np.ascontiguousarray(q.T, dtype=np.float64)
-            cos = np.array([np.cos(qT[j]) for j in range(len(qT))])  # row by row, as Kinematics.forward
-            sin = np.array([np.sin(qT[j]) for j in range(len(qT))])
-            rot, pos = link_poses(
-                cos,
-                sin,
-                t.index,
-                t.parent,
-                t.joint,
-                t.code,
-                t.axis_sign,
-                t.has_perm,
-                t.perm,
-                t.sign,
-                t.trans,
-                t.trans_mask,
-                t.root,
-                t.links,
-                self._link_array,
-            )
+            rot, pos = step_poses(t, q, self._link_array)
         return _Frames(rot, pos, {li: (rot[k], pos[k]) for k, li in enumerate(self._links)})
 
     def _candidates(self, frames: _Frames, lo: int, hi: int, caps: tuple[float, float]) -> _Candidates:

@@ -15,6 +15,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from hrieval.robot.kinematics import StepTable
 from hrieval.scene.shapes import Box, Capsule, Shape, Sphere
 
 F64 = NDArray[np.float64]
@@ -59,6 +60,20 @@ def _sd(kind: int, par: F64, x: float, y: float, z: float) -> float:
     qx, qy, qz = abs(lx) - par[3], abs(ly) - par[4], abs(lz) - par[5]
     ox, oy, oz = max(qx, 0.0), max(qy, 0.0), max(qz, 0.0)
     return math.sqrt(ox * ox + oy * oy + oz * oz) + min(max(qx, max(qy, qz)), 0.0)
+
+
+def step_poses(steps: StepTable, q: np.ndarray, wanted: np.ndarray) -> tuple[F64, F64]:
+    """World poses of the links ``wanted`` (L,) at states q (N, dof) by :func:`link_poses` on ``steps`` (a
+    :meth:`~hrieval.robot.kinematics.Kinematics.step_table`): rotations (L, N, 3, 3), positions (L, N, 3), the
+    same bits as :meth:`~hrieval.robot.kinematics.Kinematics.forward`, in one compiled call."""
+    qT = np.ascontiguousarray(q.T, dtype=np.float64)
+    cos = np.array([np.cos(qT[j]) for j in range(len(qT))])  # row by row, as Kinematics.forward
+    sin = np.array([np.sin(qT[j]) for j in range(len(qT))])
+    t = steps
+    return link_poses(
+        cos, sin, t.index, t.parent, t.joint, t.code, t.axis_sign, t.has_perm, t.perm, t.sign, t.trans,
+        t.trans_mask, t.root, t.links, wanted,
+    )  # fmt: skip
 
 
 @njit(cache=True, nogil=True)

@@ -36,6 +36,7 @@ from ompl import geometric as og
 from ompl import util as ou
 
 from hrieval.collision.checker import CollisionChecker
+from hrieval.collision.clearance_bounds import step_poses
 from hrieval.errors import PlanningError
 from hrieval.metrics import evaluate_path
 from hrieval.planning.configs import (
@@ -224,6 +225,7 @@ class PlanningContext:
         self.si.setup()  # not ss.setup(): with no goal yet, it would pick a default planner for a null goal
         self._ik = InverseKinematics(self.model, link=self.model.tip_link)
         self._tcp = Kinematics(self.model, [self.model.tip_link])
+        self._tcp_steps = self._tcp.step_table()  # None: a chain the compiled pass does not cover (NumPy then)
         self._projections: dict[tuple[int, ...], Any] = {}  # OMPL projection evaluators
         self._reusable: dict[str, Any] = {}  # OMPL planners
         self._goal_cache: dict[tuple[str, bytes, bytes, bytes], tuple[np.ndarray, str, float]] = {}
@@ -434,8 +436,19 @@ class PlanningContext:
         return first
 
     def tcp(self, q: np.ndarray, link: str | None = None) -> np.ndarray:
-        """(N, 4, 4) ``root_T_link`` of ``link`` (default the tip link, tool0) at the joint states q (N, dof)."""
-        return self._tcp.poses(q, [self.model.tip_link if link is None else link])[:, 0]
+        """(N, 4, 4) ``root_T_link`` of ``link`` (default the tip link, tool0) at the joint states q (N, dof): in
+        one compiled call when the chain allows it (:func:`~hrieval.collision.clearance_bounds.step_poses`), the
+        same bits as :meth:`Kinematics.poses`."""
+        name = self.model.tip_link if link is None else link
+        if self._tcp_steps is None:
+            return self._tcp.poses(q, [name])[:, 0]
+        q = self.model.check_joint_array(q)
+        rot, pos = step_poses(self._tcp_steps, q, np.array([self.model.link_index(name)], dtype=np.int64))
+        out = np.zeros((q.shape[0], 4, 4))
+        out[:, :3, :3] = rot[0]
+        out[:, :3, 3] = pos[0]
+        out[:, 3, 3] = 1.0
+        return out
 
     @property
     def motion_states(self) -> int:
