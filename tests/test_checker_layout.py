@@ -27,10 +27,30 @@ ARM = """<robot name="arm">
 </robot>"""
 
 
+# Two revolute joints about general axes, then a prismatic one: a slide two joints below an axis.
+SLIDER = """<robot name="slider">
+  <link name="base"/><link name="l1"/><link name="l2"/><link name="slide"/><link name="tip"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><origin xyz="0.05 0 0.1" rpy="0.2 0 0"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" velocity="1" effort="1"/></joint>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0.2 0.03 0" rpy="0 0.3 0"/>
+    <axis xyz="0 0.8 0.6"/><limit lower="-3" upper="3" velocity="1" effort="1"/></joint>
+  <joint name="j3" type="prismatic"><parent link="l2"/><child link="slide"/><origin xyz="0.1 0 0.05" rpy="0.4 0 0"/>
+    <axis xyz="1 0 0"/><limit lower="-0.2" upper="0.3" velocity="1" effort="1"/></joint>
+  <joint name="fix" type="fixed"><parent link="slide"/><child link="tip"/><origin xyz="0 0.05 0.02"/></joint>
+</robot>"""
+
+
 @pytest.fixture(scope="module")
 def arm(tmp_path_factory):
     path = tmp_path_factory.mktemp("urdf") / "arm.urdf"
     path.write_text(ARM)
+    return load_robot(path)
+
+
+@pytest.fixture(scope="module")
+def slider(tmp_path_factory):
+    path = tmp_path_factory.mktemp("urdf") / "slider.urdf"
+    path.write_text(SLIDER)
     return load_robot(path)
 
 
@@ -88,7 +108,7 @@ def _frame_points(chain, q, frames, points):
     return out
 
 
-@pytest.mark.parametrize("robot", ["arm", "ur3"])
+@pytest.mark.parametrize("robot", ["arm", "slider", "ur3"])
 def test_axis_reach_bounds_how_far_every_point_moves(robot, request):
     """A motion dq moves a point of a frame by at most ``axis_reach @ |dq|`` (the certified check's premise),
     and the bound is tight: one joint's small turn at a worst configuration comes within 2 % of it. The bound is
