@@ -119,3 +119,42 @@ def test_static_grid_is_a_distance_function_between_cells():
     lhs = np.abs(g[tuple(a.T)].astype(float) - g[tuple(b.T)].astype(float))
     rhs = np.linalg.norm((a - b) * h, axis=1)
     assert np.all(lhs <= rhs + 1e-6)
+
+
+def test_a_perceived_field_has_no_horizons_between_the_states_of_a_certified_motion(ur3):
+    """A world sphere's horizon (how far an earlier state certified it) assumes a distance function; a perceived
+    field is none at the map's edge, so while one is set every sphere is looked up at every state of a certified
+    motion (``horizons`` off in the packed arrays, on again when the field is removed). A perceived box with no
+    distance around it: every motion between two valid states through a state that touches only the box is
+    rejected, and looking every sphere up never accepts a motion that horizons would reject."""
+    from hrieval.collision import kernel
+
+    model, spheres = ur3
+    c = CollisionChecker(model, spheres, experiment_world("E2"))
+    static = CollisionChecker(model, spheres, experiment_world("E2"))
+    assert kernel.unpacked_fields(*c.kernel_args())["horizons"][0] == 1.0
+    values = np.full(c.spec.shape, 10.0, dtype=np.float32)
+    i, j, k = (s // 2 + 16 for s in c.spec.shape)  # a box 24 cm from the grid's centre (the base) on each axis
+    values[i - 4 : i + 4, j - 4 : j + 4, k - 4 : k + 4] = -0.01
+    c.set_dynamic_field(DistanceGrid(c.spec, values))
+    fields = kernel.unpacked_fields(*c.kernel_args())
+    assert fields["horizons"][0] == 0.0
+    with_horizons = kernel.pack({**fields, "horizons": np.ones(1)})
+    rng = np.random.default_rng(8)
+    q = rng.uniform(model.lower, model.upper, (60000, model.dof))
+    touching = q[~c.check(q).valid & static.check(q).valid][:400]  # touch the box and nothing else
+    crossing = 0
+    for x in touching:
+        d = rng.normal(size=model.dof)
+        d *= rng.uniform(0.2, 0.8) / np.linalg.norm(d)
+        a, b = np.ascontiguousarray(x - d), np.ascontiguousarray(x + d)
+        ends = np.stack([a, b])
+        if not (np.all((ends >= model.lower) & (ends <= model.upper)) and c.check(ends).valid.all()):
+            continue
+        crossing += 1
+        assert not c.motion_free(a, b)[0], "a certified motion through a perceived box"
+        jump = 2.0 * c.field.error_bound
+        assert not kernel.check_motion(a, b, 0.002, 1.0, jump, *with_horizons, c.field.values.ravel())[0]
+    assert crossing >= 10, crossing
+    c.set_dynamic_field(None)
+    assert kernel.unpacked_fields(*c.kernel_args())["horizons"][0] == 1.0

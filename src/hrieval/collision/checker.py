@@ -293,8 +293,9 @@ class CollisionChecker:
             arrays.update(_NO_CLUSTERS)
         self._grid_args = pack(arrays)
         # A perceived field is no distance function everywhere (it is "far" outside the map): every sphere
-        # is looked up, no cluster bound.
-        self._field_args = pack({**arrays, **_NO_CLUSTERS}) if sphere_clusters else self._grid_args
+        # is looked up, no cluster bound, and a certified motion looks every sphere up at every state (no
+        # horizons carried between states).
+        self._field_args = pack({**arrays, **_NO_CLUSTERS, "horizons": [0.0]})
         prims = primitive_table(world.shapes) if exact_primitives else None
         self.exact_world = prims is not None
         self._exact_args = (
@@ -401,6 +402,7 @@ class CollisionChecker:
             "env_reach": mb.env_reach,
             "pair_reach": mb.pair_reach,
             "cpair_reach": mb.cpair_reach,
+            "horizons": [1.0],
             "env_exact": (env_margin - self._static.error_bound)[order],
             "prim_kind": np.zeros(0, dtype=np.int64),
             "prim_f": np.zeros((0, PRIM_ROW)),

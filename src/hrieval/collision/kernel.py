@@ -207,7 +207,7 @@ NEAR_CELL_M = 1e-4
 F64_FIELDS = (
     "lower", "upper", "R0", "t0", "env_center", "env_margin", "origin", "inv_res",
     "cap_a", "cap_b", "cap_r", "cap_bound", "body_center", "body_radius", "env_reach", "pair_reach",
-    "env_exact", "prim_f", "grp_center", "grp_bound", "tab_lower", "tab_step", "cpair_reach",
+    "env_exact", "prim_f", "grp_center", "grp_bound", "tab_lower", "tab_step", "cpair_reach", "horizons",
 )  # fmt: skip
 I64_FIELDS = (
     "shape", "parent", "joint", "prismatic", "env_link", "env_counts", "cap_link", "body_link", "body_cap_start",
@@ -259,7 +259,7 @@ def unpacked_fields(f64: F64, i64: I64, meta: I64) -> dict[str, np.ndarray]:
 
 
 @njit(cache=True, inline="always")
-def _unpack(f64: F64, i64: I64, meta: I64) -> tuple[Any, ...]:  # the 45 arrays and scalars below, in order
+def _unpack(f64: F64, i64: I64, meta: I64) -> tuple[Any, ...]:  # the 46 arrays and scalars below, in order
     dof, K, S, C, B, P, G, T = meta[0], meta[1], meta[2], meta[3], meta[4], meta[5], meta[6], meta[7]
     fo = meta[8 : 8 + _NF + 1]
     io = meta[8 + _NF + 1 : 8 + _NF + 1 + _NI + 1]
@@ -308,13 +308,14 @@ def _unpack(f64: F64, i64: I64, meta: I64) -> tuple[Any, ...]:  # the 45 arrays 
     tab_start = i64[io[20] : io[21]]
     tab_bits = i64[io[21] : io[22]]
     cpair_reach = f64[fo[22] : fo[23]].reshape((pair_cap_a.shape[0], dof))
+    horizons = f64[fo[23]] > 0.0
     return (
         lower, upper, parent, R0, t0, joint, prismatic,
         env_link, env_center, env_margin, env_counts, origin, inv_res, shape,
         cap_link, cap_a, cap_b, cap_r, cap_bound, body_link, body_center, body_radius, body_cap_start,
         pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b, env_reach, pair_reach,
         env_exact, prim_kind, prim_f, env_grp, grp_link, grp_center, grp_bound, tab_lower, tab_step, tab_joint,
-        tab_count, tab_periodic, tab_start, tab_bits, cpair_reach,
+        tab_count, tab_periodic, tab_start, tab_bits, cpair_reach, horizons,
     )  # fmt: skip
 
 
@@ -595,7 +596,7 @@ def check_states(
         cap_link, cap_a, cap_b, cap_r, cap_bound, body_link, body_center, body_radius, body_cap_start,
         pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b, env_reach, pair_reach,
         env_exact, prim_kind, prim_f, env_grp, grp_link, grp_center, grp_bound, tab_lower, tab_step, tab_joint,
-        tab_count, tab_periodic, tab_start, tab_bits, cpair_reach,
+        tab_count, tab_periodic, tab_start, tab_bits, cpair_reach, horizons,
     ) = _unpack(f64, i64, meta)  # fmt: skip
     N = Q.shape[0]
     want = clearance.shape[0] > 0
@@ -695,17 +696,19 @@ def _world_step(
     prim_kind: I64,
     prim_f: F64,
     until: F64,
-    last: bool,
+    every: bool,
 ) -> tuple[bool, float]:
     """(no contact, the step's end ``nxt`` shortened to what every world sphere certifies) at the posed state
     of parameter t (see :func:`check_motion`).
 
     Sphere s is certified free up to ``until[s]`` by an earlier state; it is looked up again (and its horizon
-    renewed) only when that horizon would shorten the step, and at the end state (``last``). A step is then
-    the minimum of the renewed horizons, each a certificate from the state it was measured at."""
+    renewed) only when that horizon would shorten the step, and whenever ``every`` is set: at the end state,
+    and at every state while the field is not a distance function (a perceived one: ``horizons`` off in the
+    packed arrays). A step is then the minimum of the renewed horizons, each a certificate from the state it
+    was measured at."""
     exact = prim_kind.shape[0] > 0
     for s in range(env_link.shape[0]):
-        if not last and until[s] >= nxt:
+        if not every and until[s] >= nxt:
             continue
         d = _sphere_value(R, pg, env_link[s], env_center[s], grid, nx, ny, nz) - env_margin[s]
         if exact and (d <= min_margin or t + (d - jump - min_margin) * inv_ls[s] < nxt):
@@ -794,7 +797,8 @@ def check_motion(
     Every world sphere and self pair keeps the horizon up to which it is certified free and is measured again
     only when that horizon would shorten the step: a world sphere by its grid look-up, a body pair (a capsule
     pair) by its bounding spheres when they allow that step, exactly otherwise. The end state qb is measured
-    in full.
+    in full. With a perceived field (``horizons`` off), which is no distance function at the map's edge, every
+    world sphere is looked up at every state, as a horizon from a wrong value would carry further.
     """
     (
         lower, upper, parent, R0, t0, joint, prismatic,
@@ -802,7 +806,7 @@ def check_motion(
         cap_link, cap_a, cap_b, cap_r, cap_bound, body_link, body_center, body_radius, body_cap_start,
         pair_body_a, pair_body_b, pair_start, pair_cap_a, pair_cap_b, env_reach, pair_reach,
         env_exact, prim_kind, prim_f, env_grp, grp_link, grp_center, grp_bound, tab_lower, tab_step, tab_joint,
-        tab_count, tab_periodic, tab_start, tab_bits, cpair_reach,
+        tab_count, tab_periodic, tab_start, tab_bits, cpair_reach, horizons,
     ) = _unpack(f64, i64, meta)  # fmt: skip
     if tab_joint.shape[0] > 0 and not tables_free(
         qa, qb, tab_joint, tab_lower, tab_step, tab_count, tab_periodic, tab_start, tab_bits
@@ -841,7 +845,7 @@ def check_motion(
         states += 1
         ok, nxt = _world_step(
             t, t + max_step, min_margin, jump, near_cap, cell, R, p, pg, env_link, env_center, env_margin, inv_ls,
-            grid, nx, ny, nz, inv_res, env_exact, prim_kind, prim_f, env_until, last,
+            grid, nx, ny, nz, inv_res, env_exact, prim_kind, prim_f, env_until, last or not horizons,
         )  # fmt: skip
         if not ok:
             return False, states
