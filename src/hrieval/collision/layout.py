@@ -321,34 +321,67 @@ def _travel(chain: Chain, lower: np.ndarray, upper: np.ndarray, f: int) -> float
     return max(abs(float(lower[j])), abs(float(upper[j]))) if chain.prismatic[f] else 0.0
 
 
-def _origin_reach(chain: Chain, lower: np.ndarray, upper: np.ndarray, path: list[int], p: np.ndarray) -> float:
-    """A bound of |p| in frame path[0] over every value of the joints of path[1:] (p given in path[-1]).
+def _origin_reach(chain: Chain, lower: np.ndarray, upper: np.ndarray, path: list[int], p: np.ndarray) -> np.ndarray:
+    """(M,) a bound of |p| in frame path[0] over every value of the joints of path[1:], for points p (M, 3) given
+    in path[-1].
 
     Exact for the last joint (a revolute joint carries p on a circle about its axis; the farthest point of a
     circle from the origin is closed-form; a prismatic one is farthest at an end of its range); the frames
     above it add their origins' distances (triangle inequality)."""
     if len(path) == 1:
-        return float(np.linalg.norm(p))
+        out: np.ndarray = np.linalg.norm(p, axis=1)
+        return out
     a = path[-1]
     n = chain.R0[a][:, 2]
     if chain.prismatic[a]:
         j = int(chain.joint[a])
-        side = chain.t0[a] + chain.R0[a][:, :2] @ p[:2]
-        r = max(float(np.linalg.norm(side + n * (p[2] + d))) for d in (lower[j], upper[j]))
+        side = chain.t0[a] + p[:, :2] @ chain.R0[a][:, :2].T
+        lo_end, hi_end = (np.linalg.norm(side + np.outer(p[:, 2] + d, n), axis=1) for d in (lower[j], upper[j]))
+        r: np.ndarray = np.maximum(lo_end, hi_end)
     else:
-        c = chain.t0[a] + n * p[2]
-        c_par = float(c @ n)
-        r = float(np.hypot(c_par, np.linalg.norm(c - c_par * n) + np.hypot(p[0], p[1])))
+        c = chain.t0[a] + np.outer(p[:, 2], n)
+        c_par = c @ n
+        r = np.hypot(c_par, np.linalg.norm(c - np.outer(c_par, n), axis=1) + np.hypot(p[:, 0], p[:, 1]))
     for f in path[1:-1]:
-        r += float(np.linalg.norm(chain.t0[f])) + _travel(chain, lower, upper, f)
+        r = r + (float(np.linalg.norm(chain.t0[f])) + _travel(chain, lower, upper, f))
     return r
 
 
-def _rz(theta: np.ndarray) -> np.ndarray:
-    c, s = np.cos(theta), np.sin(theta)
-    R = np.zeros((*theta.shape, 3, 3))
-    R[..., 0, 0], R[..., 0, 1], R[..., 1, 0], R[..., 1, 1], R[..., 2, 2] = c, -s, s, c, 1.0
-    return R
+_ANGLES = np.linspace(0.0, 2.0 * np.pi, AXIS_SAMPLES, endpoint=False)
+_COS, _SIN = np.cos(_ANGLES), np.sin(_ANGLES)
+
+
+def point_axis_reach(chain: Chain, lower: np.ndarray, upper: np.ndarray, frame: int, points: np.ndarray) -> np.ndarray:
+    """(M, dof): :func:`axis_reach` of each of ``points`` (M, 3) alone."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    out = np.zeros((len(pts), len(lower)))
+    path = _frames_down(chain, frame)
+    radial = np.hypot(pts[:, 0], pts[:, 1])
+    for i, k in enumerate(path):
+        j = int(chain.joint[k])
+        if j < 0:
+            continue
+        if chain.prismatic[k]:
+            out[:, j] = 1.0
+            continue
+        rest = path[i + 1 :]
+        if not rest:
+            out[:, j] = radial
+            continue
+        c1 = rest[0]
+        d = float(np.hypot(chain.t0[c1][0], chain.t0[c1][1])) + _travel(chain, lower, upper, c1)
+        bound = d + _origin_reach(chain, lower, upper, rest, pts)
+        if len(rest) == 1 and not chain.prismatic[c1]:
+            # the point turned by the joint between, in frame k: t0 + R0 (c px - s py, s px + c py, pz), x and y
+            u = _COS[None, :] * pts[:, :1] - _SIN[None, :] * pts[:, 1:2]  # (M, samples)
+            v = _SIN[None, :] * pts[:, :1] + _COS[None, :] * pts[:, 1:2]
+            R0, t0 = chain.R0[c1], chain.t0[c1]
+            x = t0[0] + R0[0, 0] * u + R0[0, 1] * v + R0[0, 2] * pts[:, 2:3]
+            y = t0[1] + R0[1, 0] * u + R0[1, 1] * v + R0[1, 2] * pts[:, 2:3]
+            sampled = np.hypot(x, y).max(axis=1) + radial * np.pi / AXIS_SAMPLES
+            bound = np.minimum(bound, sampled)
+        out[:, j] = bound
+    return out
 
 
 def axis_reach(chain: Chain, lower: np.ndarray, upper: np.ndarray, frame: int, points: np.ndarray) -> np.ndarray:
@@ -368,32 +401,7 @@ def axis_reach(chain: Chain, lower: np.ndarray, upper: np.ndarray, frame: int, p
     A motion Δq then moves each point by at most ``sum_j |Δq_j| * reach_j``: the point's velocity is a sum of
     one term per joint, each |q̇_j| times its distance from that joint's axis.
     """
-    out = np.zeros(len(lower))
-    path = _frames_down(chain, frame)
-    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    theta = np.linspace(0.0, 2.0 * np.pi, AXIS_SAMPLES, endpoint=False)
-    for i, k in enumerate(path):
-        j = int(chain.joint[k])
-        if j < 0:
-            continue
-        if chain.prismatic[k]:
-            out[j] = 1.0
-            continue
-        rest = path[i + 1 :]
-        best = 0.0
-        for p in pts:
-            if not rest:
-                best = max(best, float(np.hypot(p[0], p[1])))
-                continue
-            c1 = rest[0]
-            d = float(np.hypot(chain.t0[c1][0], chain.t0[c1][1])) + _travel(chain, lower, upper, c1)
-            bound = d + _origin_reach(chain, lower, upper, rest, p)
-            if len(rest) == 1 and not chain.prismatic[c1]:
-                x = chain.t0[c1] + np.einsum("ij,njk,k->ni", chain.R0[c1], _rz(theta), p)
-                slack = float(np.hypot(p[0], p[1])) * np.pi / AXIS_SAMPLES
-                bound = min(bound, float(np.hypot(x[:, 0], x[:, 1]).max()) + slack)
-            best = max(best, bound)
-        out[j] = best
+    out: np.ndarray = point_axis_reach(chain, lower, upper, frame, points).max(axis=0)
     return out
 
 
@@ -419,18 +427,21 @@ def motion_bounds(
     from an axis is convex).
     """
     lo, hi, dof = model.lower, model.upper, model.dof
-    env = (
-        np.stack([axis_reach(chain, lo, hi, int(f), c) for f, c in zip(env_link, env_center, strict=True)])
-        if len(env_link)
-        else np.zeros((0, dof))
-    )
+    env = np.zeros((len(env_link), dof))
+    for f in np.unique(env_link):
+        sel = np.flatnonzero(env_link == f)
+        env[sel] = point_axis_reach(chain, lo, hi, int(f), env_center[sel])
     cap = np.zeros((len(layout.cap_link), dof))
     used = np.unique(np.concatenate([layout.pair_cap_a, layout.pair_cap_b]))
-    for c in used:
-        cap[c] = axis_reach(chain, lo, hi, int(layout.cap_link[c]), np.stack([layout.cap_a[c], layout.cap_b[c]]))
+    for f in np.unique(layout.cap_link[used]):
+        sel = used[layout.cap_link[used] == f]
+        ends = point_axis_reach(chain, lo, hi, int(f), np.vstack([layout.cap_a[sel], layout.cap_b[sel]]))
+        cap[sel] = np.maximum(ends[: len(sel)], ends[len(sel) :])
     centre = np.zeros((len(layout.body_link), dof))
-    for b in np.unique(np.concatenate([layout.pair_body_a, layout.pair_body_b])):
-        centre[b] = axis_reach(chain, lo, hi, int(layout.body_link[b]), layout.body_center[b])
+    bodies = np.unique(np.concatenate([layout.pair_body_a, layout.pair_body_b]))
+    for f in np.unique(layout.body_link[bodies]):
+        sel = bodies[layout.body_link[bodies] == f]
+        centre[sel] = point_axis_reach(chain, lo, hi, int(f), layout.body_center[sel])
     P, M = len(layout.pair_body_a), len(layout.pair_cap_a)
     pair, cpair = np.zeros((P, dof)), np.zeros((M, dof))
     for k in range(P):
