@@ -420,19 +420,11 @@ def load_problem_robot(
     """The robot of a problem set: spheres fitted to the collision meshes (conservative) against the world;
     for self-collision the spheres of ``spherized`` when given (VAMP's model), else the fitted capsules; with
     ``pair_tables``, the near self pairs decided by their tables (:func:`hrieval.collision.pair_tables.
-    with_pair_tables`)."""
-    from hrieval.robot.spheres import robot_spheres
-    from hrieval.robot.spherized import spheres_from_urdf, with_self_model
-    from hrieval.robot.srdf import load_robot_srdf
+    with_pair_tables`). The same robot a campaign of the set loads (:func:`hrieval.campaign.scenes.scenario_robot`,
+    kept per process)."""
+    from hrieval.campaign.scenes import _robot
 
-    model, _ = load_robot_srdf(urdf, srdf)
-    spheres = robot_spheres(model)
-    if spherized is not None:
-        spheres = with_self_model(spheres, spheres_from_urdf(model, spherized))
-    if pair_tables:
-        from hrieval.collision.pair_tables import with_pair_tables
-
-        spheres = with_pair_tables(model, spheres)
+    model, spheres = _robot(str(urdf), str(srdf), "", "" if spherized is None else str(spherized), (), pair_tables)
     return model, spheres
 
 

@@ -291,13 +291,7 @@ class ExactClearance:
 
     # -- bounds -------------------------------------------------------------------------------------------
     def _frames(self, q: np.ndarray) -> _Frames:
-        t = self._steps
-        if t is None:  # a chain the compiled pass does not cover: NumPy (the same values)
-            R, p = self._kin.forward(q)
-            rot = np.stack([np.transpose(R[i], (2, 1, 0)) for i in self._links])
-            pos = np.stack([p[i].T for i in self._links])
-        else:
-            rot, pos = step_poses(t, q, self._link_array)
+        rot, pos = step_poses(self._kin, self._steps, q, self._link_array)
         return _Frames(rot, pos, {li: (rot[k], pos[k]) for k, li in enumerate(self._links)})
 
     def _candidates(self, frames: _Frames, lo: int, hi: int, caps: tuple[float, float]) -> _Candidates:

@@ -15,7 +15,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from hrieval.robot.kinematics import StepTable
+from hrieval.robot.kinematics import Kinematics, StepTable
 from hrieval.scene.shapes import Box, Capsule, Shape, Sphere
 
 F64 = NDArray[np.float64]
@@ -62,10 +62,14 @@ def _sd(kind: int, par: F64, x: float, y: float, z: float) -> float:
     return math.sqrt(ox * ox + oy * oy + oz * oz) + min(max(qx, max(qy, qz)), 0.0)
 
 
-def step_poses(steps: StepTable, q: np.ndarray, wanted: np.ndarray) -> tuple[F64, F64]:
-    """World poses of the links ``wanted`` (L,) at states q (N, dof) by :func:`link_poses` on ``steps`` (a
-    :meth:`~hrieval.robot.kinematics.Kinematics.step_table`): rotations (L, N, 3, 3), positions (L, N, 3), the
-    same bits as :meth:`~hrieval.robot.kinematics.Kinematics.forward`, in one compiled call."""
+def step_poses(kin: Kinematics, steps: StepTable | None, q: np.ndarray, wanted: np.ndarray) -> tuple[F64, F64]:
+    """World poses of the links ``wanted`` (L,) of ``kin`` at states q (N, dof): rotations (L, N, 3, 3),
+    positions (L, N, 3). One compiled call (:func:`link_poses`) on ``steps``, ``kin``'s
+    :meth:`~hrieval.robot.kinematics.Kinematics.step_table`, with the same bits as
+    :meth:`~hrieval.robot.kinematics.Kinematics.forward`; that NumPy pass for a chain it does not cover (None)."""
+    if steps is None:
+        R, p = kin.forward(q)
+        return np.stack([np.transpose(R[i], (2, 1, 0)) for i in wanted]), np.stack([p[i].T for i in wanted])
     qT = np.ascontiguousarray(q.T, dtype=np.float64)
     cos = np.array([np.cos(qT[j]) for j in range(len(qT))])  # row by row, as Kinematics.forward
     sin = np.array([np.sin(qT[j]) for j in range(len(qT))])

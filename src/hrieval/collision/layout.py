@@ -281,17 +281,18 @@ def point_reach(model: RobotModel, link: int, radius_m: float) -> np.ndarray:
         if model.joint_prismatic[li]:
             out[j] = 1.0
             continue
-        out[j] = sum(float(np.linalg.norm(model.parent_T_link[x][:3, 3])) + _slide(model, x) for x in chain[k + 1 :])
-        out[j] += radius_m
+        lengths = (
+            float(np.linalg.norm(model.parent_T_link[x][:3, 3]))
+            + (_slide(model.lower, model.upper, int(model.link_joint[x])) if model.joint_prismatic[x] else 0.0)
+            for x in chain[k + 1 :]
+        )
+        out[j] = sum(lengths) + radius_m
     return out
 
 
-def _slide(model: RobotModel, link: int) -> float:
-    """How far link's prismatic joint moves it from its origin (0 for any other joint)."""
-    j = int(model.link_joint[link])
-    if j < 0 or not model.joint_prismatic[link]:
-        return 0.0
-    return max(abs(float(model.lower[j])), abs(float(model.upper[j])))
+def _slide(lower: np.ndarray, upper: np.ndarray, j: int) -> float:
+    """How far prismatic joint j moves its link from its origin."""
+    return max(abs(float(lower[j])), abs(float(upper[j])))
 
 
 @dataclass(frozen=True)
@@ -317,8 +318,7 @@ def _frames_down(chain: Chain, frame: int) -> list[int]:
 
 def _travel(chain: Chain, lower: np.ndarray, upper: np.ndarray, f: int) -> float:
     """How far prismatic frame f slides from its origin (0 for a revolute one)."""
-    j = int(chain.joint[f])
-    return max(abs(float(lower[j])), abs(float(upper[j]))) if chain.prismatic[f] else 0.0
+    return _slide(lower, upper, int(chain.joint[f])) if chain.prismatic[f] else 0.0
 
 
 def _origin_reach(chain: Chain, lower: np.ndarray, upper: np.ndarray, path: list[int], p: np.ndarray) -> np.ndarray:
@@ -426,22 +426,23 @@ def motion_bounds(
     capsules' end points for a capsule pair (a capsule's axis points lie between its ends, and the distance
     from an axis is convex).
     """
-    lo, hi, dof = model.lower, model.upper, model.dof
-    env = np.zeros((len(env_link), dof))
-    for f in np.unique(env_link):
-        sel = np.flatnonzero(env_link == f)
-        env[sel] = point_axis_reach(chain, lo, hi, int(f), env_center[sel])
+    dof = model.dof
+
+    def rows(frames: np.ndarray, points: np.ndarray) -> np.ndarray:  # point_axis_reach, one call per frame
+        out = np.zeros((len(frames), dof))
+        for f in np.unique(frames):
+            sel = np.flatnonzero(frames == f)
+            out[sel] = point_axis_reach(chain, model.lower, model.upper, int(f), points[sel])
+        return out
+
+    env = rows(env_link, env_center)
     cap = np.zeros((len(layout.cap_link), dof))
     used = np.unique(np.concatenate([layout.pair_cap_a, layout.pair_cap_b]))
-    for f in np.unique(layout.cap_link[used]):
-        sel = used[layout.cap_link[used] == f]
-        ends = point_axis_reach(chain, lo, hi, int(f), np.vstack([layout.cap_a[sel], layout.cap_b[sel]]))
-        cap[sel] = np.maximum(ends[: len(sel)], ends[len(sel) :])
+    ends = rows(np.tile(layout.cap_link[used], 2), np.vstack([layout.cap_a[used], layout.cap_b[used]]))
+    cap[used] = np.maximum(ends[: len(used)], ends[len(used) :])
     centre = np.zeros((len(layout.body_link), dof))
     bodies = np.unique(np.concatenate([layout.pair_body_a, layout.pair_body_b]))
-    for f in np.unique(layout.body_link[bodies]):
-        sel = bodies[layout.body_link[bodies] == f]
-        centre[sel] = point_axis_reach(chain, lo, hi, int(f), layout.body_center[sel])
+    centre[bodies] = rows(layout.body_link[bodies], layout.body_center[bodies])
     P, M = len(layout.pair_body_a), len(layout.pair_cap_a)
     pair, cpair = np.zeros((P, dof)), np.zeros((M, dof))
     for k in range(P):

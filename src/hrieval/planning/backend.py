@@ -440,10 +440,9 @@ class PlanningContext:
         one compiled call when the chain allows it (:func:`~hrieval.collision.clearance_bounds.step_poses`), the
         same bits as :meth:`Kinematics.poses`."""
         name = self.model.tip_link if link is None else link
-        if self._tcp_steps is None:
-            return self._tcp.poses(q, [name])[:, 0]
         q = self.model.check_joint_array(q)
-        rot, pos = step_poses(self._tcp_steps, q, np.array([self.model.link_index(name)], dtype=np.int64))
+        wanted = np.array([self.model.link_index(name)], dtype=np.int64)
+        rot, pos = step_poses(self._tcp, self._tcp_steps, q, wanted)
         out = np.zeros((q.shape[0], 4, 4))
         out[:, :3, :3] = rot[0]
         out[:, :3, 3] = pos[0]
